@@ -1,0 +1,28 @@
+# make test  : set up .venv (when missing or out of date) and run the whole test suite
+# make demo  : set up .venv and fly the demo; results under runs/demo/
+PY ?= python3
+VENV ?= .venv
+STAMP := $(VENV)/.installed
+
+.PHONY: test demo bench lint clean
+
+$(STAMP): setup.cfg pyproject.toml
+	test -x $(VENV)/bin/python || $(PY) -m venv $(VENV)
+	$(VENV)/bin/python -m pip install -q --upgrade pip
+	$(VENV)/bin/python -m pip install -q -e '.[dev]'
+	touch $(STAMP)
+
+test: $(STAMP)
+	$(VENV)/bin/python -m pytest -q
+
+demo: $(STAMP)
+	$(VENV)/bin/python tools/demo.py
+
+bench: $(STAMP)
+	$(VENV)/bin/python tools/bench.py
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check bulletrace tools tests
+
+clean:
+	rm -rf runs/demo .pytest_cache build *.egg-info

@@ -1,0 +1,134 @@
+"""The FPV camera: mounted on the body, tilted up, rolling with the drone.
+
+Image geometry follows OpenCV: camera frame x right, y down, z forward; pixel (0, 0)'s
+centre is at (0, 0). The intrinsics ``K`` come from the same horizontal field of
+view and resolution that render the image, with square pixels, so a world point
+projected with :meth:`Camera.project` lands where PyBullet draws it.
+"""
+
+from __future__ import annotations
+
+import math
+import pkgutil
+import warnings
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+import pybullet as pb
+
+from bulletrace.config import ConfigError
+from bulletrace.geometry import quat_to_rot
+
+
+@dataclass
+class CameraConfig:
+    """FPV camera. Defaults: the paper's camera at the networks' 400×300."""
+
+    width: int = 400  # px
+    height: int = 300  # px
+    hfov_deg: float = 80.0  # horizontal field of view
+    uptilt_deg: float = 25.0  # optical axis pitched up from body x
+    mount: tuple[float, float, float] = (0.2, 0.0, 0.1)  # m, body frame
+    near: float = 0.05  # m
+    far: float = 120.0  # m
+    rate_hz: float = 15.0  # frames per simulated second (used by the rollout loop)
+    renderer: Literal["tiny", "opengl"] = "tiny"  # opengl = hardware (EGL) when available
+
+    def validate(self, source: str, prefix: str) -> None:
+        if self.width < 8 or self.height < 8:
+            raise ConfigError(source, prefix + "width/height", "at least 8 px", (self.width, self.height))
+        if not 1.0 < self.hfov_deg < 179.0:
+            raise ConfigError(source, prefix + "hfov_deg", "a field of view in (1, 179) degrees", self.hfov_deg)
+        if not 0 < self.near < self.far:
+            raise ConfigError(source, prefix + "near", "0 < near < far", (self.near, self.far))
+        if not self.rate_hz > 0:
+            raise ConfigError(source, prefix + "rate_hz", "a positive rate", self.rate_hz)
+
+    @property
+    def vfov_deg(self) -> float:
+        """Vertical field of view implied by the horizontal one and the aspect ratio."""
+        return math.degrees(2 * math.atan(math.tan(math.radians(self.hfov_deg) / 2) * self.height / self.width))
+
+
+def intrinsics(width: int, height: int, hfov_deg: float) -> np.ndarray:
+    """OpenCV camera matrix for square pixels; pixel centres at integer coordinates."""
+    f = (width / 2) / math.tan(math.radians(hfov_deg) / 2)
+    return np.array([[f, 0.0, width / 2 - 0.5], [0.0, f, height / 2 - 0.5], [0.0, 0.0, 1.0]])
+
+
+class Camera:
+    """FPV camera rendering through PyBullet client ``client``."""
+
+    def __init__(self, client: int, config: CameraConfig | None = None):
+        self.client = client
+        self.cfg = config or CameraConfig()
+        c = self.cfg
+        self.K = intrinsics(c.width, c.height, c.hfov_deg)
+        t = math.radians(c.uptilt_deg)
+        fwd, up = np.array([math.cos(t), 0.0, math.sin(t)]), np.array([-math.sin(t), 0.0, math.cos(t)])
+        down = -up
+        right = np.cross(down, fwd)
+        self.R_body_cam = np.stack([right, down, fwd], axis=1)  # OpenCV camera -> body
+        # OpenGL camera axes (x right, y up, z backward) -> body.
+        self._R_body_gl = np.stack([right, up, -fwd], axis=1)
+        self.mount = np.asarray(c.mount, dtype=float)
+        self._proj = pb.computeProjectionMatrixFOV(c.vfov_deg, c.width / c.height, c.near, c.far)
+        self.renderer_used = self._pick_renderer(c.renderer)
+
+    def _pick_renderer(self, wanted: str) -> str:
+        if wanted == "tiny":
+            return "tiny"
+        info = pb.getConnectionInfo(self.client)
+        if info.get("connectionMethod") == pb.GUI:
+            return "opengl"
+        egl = pkgutil.get_loader("eglRenderer")
+        plugin = -1
+        if egl is not None:
+            plugin = pb.loadPlugin(egl.get_filename(), "_eglRendererPlugin", physicsClientId=self.client)
+        if plugin < 0:
+            warnings.warn("hardware renderer (EGL) not available: using TinyRenderer", RuntimeWarning, stacklevel=3)
+            return "tiny"
+        return "opengl"
+
+    @property
+    def _renderer_flag(self) -> int:
+        return pb.ER_BULLET_HARDWARE_OPENGL if self.renderer_used == "opengl" else pb.ER_TINY_RENDERER
+
+    def pose(self, p: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Camera centre (world, m) and rotation OpenCV-camera -> world for body pose (p, q wxyz)."""
+        r_wb = quat_to_rot(q)
+        return np.asarray(p, dtype=float) + r_wb @ self.mount, r_wb @ self.R_body_cam
+
+    def view_matrix(self, p: np.ndarray, q: np.ndarray) -> list[float]:
+        """PyBullet (OpenGL, column-major) view matrix for body pose (p, q)."""
+        r_wb = quat_to_rot(q)
+        eye = np.asarray(p, dtype=float) + r_wb @ self.mount
+        r_wg = r_wb @ self._R_body_gl
+        v = np.eye(4)
+        v[:3, :3] = r_wg.T
+        v[:3, 3] = -r_wg.T @ eye
+        return v.T.ravel().tolist()
+
+    def render(self, p: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """RGB image (H, W, 3) uint8 seen from body pose (p world m, q wxyz)."""
+        c = self.cfg
+        _, _, rgba, _, _ = pb.getCameraImage(
+            c.width, c.height, self.view_matrix(p, q), self._proj, renderer=self._renderer_flag,
+            flags=pb.ER_NO_SEGMENTATION_MASK, shadow=0, physicsClientId=self.client)
+        return np.asarray(rgba, dtype=np.uint8).reshape(c.height, c.width, 4)[:, :, :3]
+
+    def project(self, points_world: np.ndarray, p: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Pixel coordinates (N, 2) of world points (N, 3) and a mask of those in front of the camera."""
+        centre, r_wc = self.pose(p, q)
+        xc = (np.asarray(points_world, dtype=float).reshape(-1, 3) - centre) @ r_wc
+        z = xc[:, 2]
+        in_front = z > self.cfg.near
+        zs = np.where(in_front, z, np.nan)
+        uv = np.stack([self.K[0, 0] * xc[:, 0] / zs + self.K[0, 2], self.K[1, 1] * xc[:, 1] / zs + self.K[1, 2]], 1)
+        return uv, in_front
+
+    def in_image(self, uv: np.ndarray) -> np.ndarray:
+        """Mask of pixel coordinates (N, 2) inside the image."""
+        c = self.cfg
+        return (uv[:, 0] >= -0.5) & (uv[:, 0] <= c.width - 0.5) & (uv[:, 1] >= -0.5) & (uv[:, 1] <= c.height - 0.5)

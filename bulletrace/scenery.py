@@ -1,0 +1,220 @@
+"""What the FPV camera sees besides the gates: a textured floor, walls and props.
+
+Textures are procedural and non-repeating (multi-scale noise plus random marks, so
+a corner detector finds distinct, trackable corners everywhere), drawn from a
+generator seeded by the track's ``scenery.seed`` and cached as PNG files, because
+PyBullet loads textures only from disk.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pybullet as pb
+
+from bulletrace.track import Track
+
+TEXTURE_VERSION = 1
+
+
+def cache_dir() -> Path:
+    """Where generated assets go: ``$BULLETRACE_CACHE`` or ``~/.cache/bulletrace``."""
+    root = os.environ.get("BULLETRACE_CACHE") or Path.home() / ".cache" / "bulletrace"
+    d = Path(root) / "textures"
+    d.mkdir(parents=True, exist_ok=True)
+    return d
+
+
+def make_texture(rng: np.random.Generator, width: int, height: int, palette: str = "floor") -> np.ndarray:
+    """A non-repeating RGB texture (H, W, 3) uint8: smooth noise at three scales plus marks."""
+    img = np.zeros((height, width), dtype=np.float32)
+    for cells, amp in ((8, 0.5), (32, 0.3), (128, 0.2)):
+        small = rng.random((max(2, cells * height // width), cells)).astype(np.float32)
+        img += amp * cv2.resize(small, (width, height), interpolation=cv2.INTER_CUBIC)
+    base = {"floor": (0.35, 0.42, 0.30), "wall": (0.55, 0.55, 0.60)}[palette]
+    rgb = np.stack([img * 0.6 + b for b in base], axis=-1)
+    rgb = np.clip(rgb * 255, 0, 255).astype(np.uint8)
+    n_marks = width * height // 4000
+    for _ in range(n_marks):
+        color = tuple(int(v) for v in rng.integers(0, 256, 3))
+        kind = rng.integers(0, 3)
+        x, y = int(rng.integers(0, width)), int(rng.integers(0, height))
+        s = int(rng.integers(4, max(5, width // 40)))
+        if kind == 0:
+            cv2.rectangle(rgb, (x, y), (x + s, y + int(rng.integers(4, s + 1))), color, -1)
+        elif kind == 1:
+            cv2.circle(rgb, (x, y), s // 2, color, -1)
+        else:
+            x2, y2 = x + int(rng.integers(-2 * s, 2 * s)), y + int(rng.integers(-2 * s, 2 * s))
+            cv2.line(rgb, (x, y), (x2, y2), color, int(rng.integers(1, 4)))
+    return rgb
+
+
+def texture_file(seed: int, name: str, width: int, height: int, palette: str) -> Path:
+    """Path of a cached texture, generated on first use (written atomically)."""
+    path = cache_dir() / f"{name}_v{TEXTURE_VERSION}_s{seed}_{width}x{height}.png"
+    if not path.exists():
+        rng = np.random.default_rng([seed, sum(map(ord, name))])
+        img = make_texture(rng, width, height, palette)
+        tmp = path.with_suffix(f".tmp{os.getpid()}.png")
+        cv2.imwrite(str(tmp), cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
+        os.replace(tmp, path)
+    return path
+
+
+def _grid_mesh(x0: float, x1: float, y0: float, y1: float, nx: int, ny: int):
+    """A flat grid at z = 0 with UVs spanning [0, 1]² once (no tiling)."""
+    xs, ys = np.linspace(x0, x1, nx + 1), np.linspace(y0, y1, ny + 1)
+    verts, uvs = [], []
+    for j, y in enumerate(ys):
+        for i, x in enumerate(xs):
+            verts.append([float(x), float(y), 0.0])
+            uvs.append([i / nx, j / ny])
+    idx = []
+    for j in range(ny):
+        for i in range(nx):
+            a = j * (nx + 1) + i
+            b, c, d = a + 1, a + nx + 1, a + nx + 2
+            idx += [a, b, d, a, d, c]
+    normals = [[0.0, 0.0, 1.0]] * len(verts)
+    return verts, idx, uvs, normals
+
+
+def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    ab = b - a
+    t = np.clip(np.dot(p - a, ab) / max(np.dot(ab, ab), 1e-9), 0.0, 1.0)
+    return float(np.linalg.norm(p - (a + t * ab)))
+
+
+def build_scenery(client: int, track: Track) -> dict[str, list[int]]:
+    """Create floor, walls and props in PyBullet client ``client``; returns body ids by kind.
+
+    The floor is a collision plane at z = 0 with a textured grid mesh on top. Walls
+    stand 1 m outside the arena bounds and are visual only (the bounds themselves
+    are the virtual colliders). Props (boxes, pillars) keep at least 4 m from every
+    gate and from the straight lines between consecutive gates.
+    """
+    cfg = track.spec.scenery
+    ax, ay, az = track.arena.x, track.arena.y, track.arena.z
+    bodies: dict[str, list[int]] = {"floor": [], "walls": [], "props": []}
+
+    margin = 1.0
+    fx0, fx1, fy0, fy1 = ax[0] - margin, ax[1] + margin, ay[0] - margin, ay[1] + margin
+    verts, idx, uvs, normals = _grid_mesh(fx0, fx1, fy0, fy1, 24, 12)
+    vis = pb.createVisualShape(pb.GEOM_MESH, vertices=verts, indices=idx, uvs=uvs, normals=normals,
+                               physicsClientId=client)
+    col = pb.createCollisionShape(pb.GEOM_PLANE, physicsClientId=client)
+    floor = pb.createMultiBody(0, col, vis, basePosition=[0, 0, az[0]], physicsClientId=client)
+    tex = pb.loadTexture(str(texture_file(cfg.seed, "floor", 2048, 1024, "floor")), physicsClientId=client)
+    pb.changeVisualShape(floor, -1, textureUniqueId=tex, rgbaColor=[1, 1, 1, 1], physicsClientId=client)
+    bodies["floor"].append(floor)
+
+    if cfg.walls:
+        wall_tex = pb.loadTexture(str(texture_file(cfg.seed, "wall", 1024, 256, "wall")), physicsClientId=client)
+        h = az[1] - az[0] + 2.0
+        zc = az[0] + h / 2
+        walls = [((fx0 - 0.1, 0.0), (0.1, (fy1 - fy0) / 2, h / 2)), ((fx1 + 0.1, 0.0), (0.1, (fy1 - fy0) / 2, h / 2)),
+                 ((0.0, fy0 - 0.1), ((fx1 - fx0) / 2, 0.1, h / 2)), ((0.0, fy1 + 0.1), ((fx1 - fx0) / 2, 0.1, h / 2))]
+        for (x, y), half in walls:
+            v = pb.createVisualShape(pb.GEOM_BOX, halfExtents=half, physicsClientId=client)
+            b = pb.createMultiBody(0, -1, v, basePosition=[x, y, zc], physicsClientId=client)
+            pb.changeVisualShape(b, -1, textureUniqueId=wall_tex, rgbaColor=[1, 1, 1, 1], physicsClientId=client)
+            bodies["walls"].append(b)
+
+    rng = np.random.default_rng([cfg.seed, 7])
+    gates = track.positions
+    segs = [(gates[i, :2], gates[(i + 1) % len(gates), :2]) for i in range(len(gates))]
+    placed, tries = 0, 0
+    while placed < cfg.props and tries < 200 * max(cfg.props, 1):
+        tries += 1
+        xy = np.array([rng.uniform(ax[0] + 1, ax[1] - 1), rng.uniform(ay[0] + 1, ay[1] - 1)])
+        if min(np.linalg.norm(gates[:, :2] - xy, axis=1)) < 4.0:
+            continue
+        if min(_segment_distance(xy, a, b) for a, b in segs) < 4.0:
+            continue
+        color = [*rng.uniform(0.1, 0.95, 3).tolist(), 1.0]
+        if rng.random() < 0.5:
+            half = rng.uniform([0.3, 0.3, 0.3], [1.2, 1.2, 1.5])
+            v = pb.createVisualShape(pb.GEOM_BOX, halfExtents=half.tolist(), rgbaColor=color, physicsClientId=client)
+            c = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=half.tolist(), physicsClientId=client)
+            z = half[2]
+        else:
+            r, hh = rng.uniform(0.2, 0.6), rng.uniform(1.5, 4.0)
+            v = pb.createVisualShape(pb.GEOM_CYLINDER, radius=r, length=2 * hh, rgbaColor=color,
+                                     physicsClientId=client)
+            c = pb.createCollisionShape(pb.GEOM_CYLINDER, radius=r, height=2 * hh, physicsClientId=client)
+            z = hh
+        yaw = rng.uniform(-np.pi, np.pi)
+        orn = pb.getQuaternionFromEuler([0, 0, yaw])
+        b = pb.createMultiBody(0, c, v, basePosition=[xy[0], xy[1], az[0] + z], baseOrientation=orn,
+                               physicsClientId=client)
+        bodies["props"].append(b)
+        placed += 1
+    return bodies
+
+
+GATE_COLOR = (1.0, 0.42, 0.05, 1.0)
+
+
+def gate_urdf(size: float = 2.5, bar: float = 0.2) -> str:
+    """URDF text of a square gate with inner opening ``size`` and frame bars ``bar`` (m).
+
+    Link frame: x = direction of flight through the gate, y left, z up, origin at the
+    centre of the opening. ``worlds/gate.urdf`` is this function's output for the defaults.
+    """
+    h = size / 2 + bar / 2
+    outer = size + 2 * bar
+    boxes = [((0, 0, h), (bar, outer, bar)), ((0, 0, -h), (bar, outer, bar)),
+             ((0, h, 0), (bar, bar, size)), ((0, -h, 0), (bar, bar, size))]
+
+    def fmt(v) -> str:
+        return " ".join(f"{x:.6g}" for x in v)
+
+    vis = "".join(f'    <visual><origin xyz="{fmt(o)}"/><geometry><box size="{fmt(s)}"/></geometry>'
+                  f'<material name="gate_orange"/></visual>\n' for o, s in boxes)
+    col = "".join(f'    <collision><origin xyz="{fmt(o)}"/><geometry><box size="{fmt(s)}"/></geometry>'
+                  f'</collision>\n' for o, s in boxes)
+    return (
+        '<?xml version="1.0"?>\n'
+        f'<!-- Square racing gate: {size:g} m inner opening, {bar:g} m frame bars, static.\n'
+        '     Link frame: x = direction of flight through the gate, y left, z up, origin at the\n'
+        '     centre of the opening. Generated by bulletrace.scenery.gate_urdf. -->\n'
+        '<robot name="gate">\n'
+        f'  <material name="gate_orange"><color rgba="{fmt(GATE_COLOR)}"/></material>\n'
+        '  <link name="frame">\n'
+        '    <inertial><mass value="0"/><inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/></inertial>\n'
+        f'{vis}{col}'
+        '  </link>\n'
+        '</robot>\n'
+    )
+
+
+def gate_urdf_file(size: float, bar: float) -> Path:
+    """The shipped ``worlds/gate.urdf`` for the default gate, else a generated, cached one."""
+    from bulletrace.track import WORLDS_DIR
+
+    text = gate_urdf(size, bar)
+    shipped = WORLDS_DIR / "gate.urdf"
+    if shipped.exists() and shipped.read_text() == text:
+        return shipped
+    path = cache_dir().parent / "urdf" / f"gate_{size:.4g}_{bar:.4g}.urdf"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if not path.exists() or path.read_text() != text:
+        tmp = path.with_suffix(f".tmp{os.getpid()}")
+        tmp.write_text(text)
+        os.replace(tmp, path)
+    return path
+
+
+def build_gates(client: int, track: Track) -> list[int]:
+    """Load one static gate body per track gate; returns their body ids in racing order."""
+    ids = []
+    for i in range(track.n_gates):
+        path = gate_urdf_file(float(track.sizes[i]), track.frame_width)
+        orn = pb.getQuaternionFromEuler([0.0, 0.0, float(track.yaws[i])])
+        ids.append(pb.loadURDF(str(path), track.positions[i].tolist(), orn, useFixedBase=True,
+                               physicsClientId=client))
+    return ids

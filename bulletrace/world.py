@@ -1,0 +1,236 @@
+"""The simulated race world: PyBullet arena, gates, scenery and the quadrotor.
+
+:class:`World` owns one PyBullet client (given or created) and steps the
+quadrotor at the physics rate: each step reads the rigid-body state, runs the
+body-rate controller and motor model of :mod:`bulletrace.quadrotor`, applies the
+resulting wrench and advances PyBullet. Events (gates, collisions, lap) are
+collected into a :class:`bulletrace.race.StepInfo`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pybullet as pb
+
+from bulletrace.camera import Camera, CameraConfig
+from bulletrace.config import ConfigError
+from bulletrace.geometry import GRAVITY, quat_from_pybullet, quat_from_yaw, quat_to_pybullet, quat_to_rot
+from bulletrace.quadrotor import QuadrotorConfig, RateController, quat_wxyz_to_rot_list
+from bulletrace.race import RaceMonitor, StepInfo
+from bulletrace.scenery import build_gates, build_scenery
+from bulletrace.track import WORLDS_DIR, Track, load_track
+
+
+@dataclass
+class WorldConfig:
+    """Simulation settings. ``camera: null`` in YAML disables the FPV camera."""
+
+    physics_hz: float = 500.0
+    quadrotor: QuadrotorConfig = field(default_factory=QuadrotorConfig)
+    camera: CameraConfig | None = field(default_factory=CameraConfig)
+
+    def validate(self, source: str, prefix: str) -> None:
+        if not self.physics_hz >= 100:
+            raise ConfigError(source, prefix + "physics_hz", "a physics rate >= 100 Hz", self.physics_hz)
+
+
+@dataclass
+class QuadState:
+    """Rigid-body state: p (world, m), q (w, x, y, z) body->world, v (world, m/s), w (body, rad/s)."""
+
+    p: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
+    w: np.ndarray
+
+    def as_array(self) -> np.ndarray:
+        """(13,) = p, q, v, ω."""
+        return np.concatenate([self.p, self.q, self.v, self.w])
+
+    @classmethod
+    def from_array(cls, x: np.ndarray) -> "QuadState":
+        x = np.asarray(x, dtype=float)
+        return cls(x[0:3].copy(), x[3:7].copy(), x[7:10].copy(), x[10:13].copy())
+
+    @classmethod
+    def hover(cls, p, yaw: float = 0.0, v=(0.0, 0.0, 0.0)) -> "QuadState":
+        return cls(np.asarray(p, dtype=float), quat_from_yaw(yaw), np.asarray(v, dtype=float), np.zeros(3))
+
+
+class World:
+    """PyBullet race world for one quadrotor on ``track``.
+
+    Args:
+        track: a :class:`Track` or a track name/path (``"flat"``).
+        config: simulation settings.
+        client: an existing PyBullet client id; by default a new DIRECT client is made
+            (and closed by :meth:`close`).
+    """
+
+    def __init__(self, track: Track | str | Path = "flat", config: WorldConfig | None = None,
+                 client: int | None = None):
+        self.track = track if isinstance(track, Track) else load_track(track)
+        self.cfg = config or WorldConfig()
+        self._own_client = client is None
+        self.client = pb.connect(pb.DIRECT) if client is None else client
+        self.dt = 1.0 / self.cfg.physics_hz
+        c = self.client
+        pb.resetSimulation(physicsClientId=c)
+        pb.setGravity(0, 0, -GRAVITY, physicsClientId=c)
+        pb.setTimeStep(self.dt, physicsClientId=c)
+        pb.setPhysicsEngineParameter(numSubSteps=0, physicsClientId=c)
+        self.scenery = build_scenery(c, self.track)
+        self.gate_ids = build_gates(c, self.track)
+        qc = self.cfg.quadrotor
+        self.quad = pb.loadURDF(str(WORLDS_DIR / "quadrotor.urdf"), [0, 0, 1], physicsClientId=c)
+        pb.changeDynamics(self.quad, -1, mass=qc.mass, localInertiaDiagonal=list(qc.inertia),
+                          linearDamping=0.0, angularDamping=0.0, physicsClientId=c)
+        self._kind = {b: "gate" for b in self.gate_ids}
+        self._kind.update({b: "floor" for b in self.scenery["floor"]})
+        self._kind.update({b: "obstacle" for b in self.scenery["props"]})
+        self.controller = RateController(qc, self.dt)
+        self.race = RaceMonitor(self.track)
+        self.camera = Camera(c, self.cfg.camera) if self.cfg.camera is not None else None
+        self._drag = tuple(qc.linear_drag)
+        self.t = 0.0
+        self.collision: str | None = None
+        self.reset()
+
+    # --- state -------------------------------------------------------------------------
+    def reset(self, state: QuadState | None = None, t: float = 0.0) -> QuadState:
+        """Place the drone (default: the track's start state, hovering) and clear events."""
+        if state is None:
+            tr = self.track
+            state = QuadState.hover(tr.start_position, tr.start_yaw, tr.start_velocity)
+        r = quat_to_rot(state.q)
+        pb.resetBasePositionAndOrientation(self.quad, state.p.tolist(), quat_to_pybullet(state.q),
+                                           physicsClientId=self.client)
+        pb.resetBaseVelocity(self.quad, state.v.tolist(), (r @ state.w).tolist(), physicsClientId=self.client)
+        self.controller.reset(hover=True)
+        self.race.reset()
+        self.t = t
+        self.collision = None
+        return self.state()
+
+    def state(self) -> QuadState:
+        """The current rigid-body state."""
+        pos, orn = pb.getBasePositionAndOrientation(self.quad, physicsClientId=self.client)
+        lin, ang = pb.getBaseVelocity(self.quad, physicsClientId=self.client)
+        q = quat_from_pybullet(orn)
+        return QuadState(np.array(pos), q, np.array(lin), quat_to_rot(q).T @ np.array(ang))
+
+    @property
+    def rotor_thrusts(self) -> np.ndarray:
+        """Actual rotor thrusts after the motor lag (4,), N."""
+        return np.array(self.controller.thrusts)
+
+    # --- stepping ------------------------------------------------------------------------
+    def step(self, command, n_steps: int = 1) -> StepInfo:
+        """Hold ``command`` = (c m/s², ωx, ωy, ωz rad/s) for ``n_steps`` physics steps.
+
+        Stops early at a collision or when the lap completes; once a collision has
+        happened the world no longer moves and every further call reports it.
+        """
+        passed: list[int] = []
+        if self.collision is not None or self.race.lap_complete:
+            return self.info(passed)
+        self.controller.set_command(command)
+        c, quad, ctrl, race = self.client, self.quad, self.controller, self.race
+        dx, dy, dz = self._drag
+        get_pose, get_vel = pb.getBasePositionAndOrientation, pb.getBaseVelocity
+        force, torque, step, contacts = (pb.applyExternalForce, pb.applyExternalTorque, pb.stepSimulation,
+                                         pb.getContactPoints)
+        world_frame = pb.WORLD_FRAME
+        pos, orn = get_pose(quad, physicsClientId=c)
+        for _ in range(n_steps):
+            lin, ang = get_vel(quad, physicsClientId=c)
+            qx, qy, qz, qw = orn
+            r00, r01, r02, r10, r11, r12, r20, r21, r22 = quat_wxyz_to_rot_list(qw, qx, qy, qz)
+            wb = (r00 * ang[0] + r10 * ang[1] + r20 * ang[2],
+                  r01 * ang[0] + r11 * ang[1] + r21 * ang[2],
+                  r02 * ang[0] + r12 * ang[1] + r22 * ang[2])
+            thrust, tx, ty, tz = ctrl.step(wb)
+            fx, fy, fz = 0.0, 0.0, thrust
+            if dx or dy or dz:  # linear drag on the body-frame velocity
+                fx -= dx * (r00 * lin[0] + r10 * lin[1] + r20 * lin[2])
+                fy -= dy * (r01 * lin[0] + r11 * lin[1] + r21 * lin[2])
+                fz -= dz * (r02 * lin[0] + r12 * lin[1] + r22 * lin[2])
+            force(quad, -1, (r00 * fx + r01 * fy + r02 * fz, r10 * fx + r11 * fy + r12 * fz,
+                             r20 * fx + r21 * fy + r22 * fz), pos, world_frame, physicsClientId=c)
+            torque(quad, -1, (r00 * tx + r01 * ty + r02 * tz, r10 * tx + r11 * ty + r12 * tz,
+                              r20 * tx + r21 * ty + r22 * tz), world_frame, physicsClientId=c)
+            step(physicsClientId=c)
+            t0 = self.t
+            self.t = t0 + self.dt
+            new_pos, orn = get_pose(quad, physicsClientId=c)
+            gate = race.update(pos, new_pos, t0, self.t)
+            pos = new_pos
+            if gate is not None:
+                passed.append(gate)
+            hits = contacts(bodyA=quad, physicsClientId=c)
+            if hits:
+                self.collision = self._kind.get(hits[0][2], "obstacle")
+                break
+            if race.out_of_arena(pos):
+                self.collision = "arena"
+                break
+            if race.lap_complete:
+                break
+        return self.info(passed)
+
+    def info(self, passed: list[int] | None = None) -> StepInfo:
+        """Events so far; ``passed`` lists gates passed by the current call."""
+        return StepInfo(t=self.t, next_gate=self.race.next_gate, gates_passed=list(passed or []),
+                        gate_times=list(self.race.gate_times), collision=self.collision,
+                        lap_complete=self.race.lap_complete, lap_time=self.race.lap_time)
+
+    # --- camera ----------------------------------------------------------------------------
+    def render(self, state: QuadState | None = None) -> np.ndarray:
+        """FPV image (H, W, 3) uint8 at ``state``'s pose (default: the drone's current pose)."""
+        if self.camera is None:
+            raise RuntimeError("this World was made with camera=None; pass a CameraConfig to render")
+        s = state or self.state()
+        return self.camera.render(s.p, s.q)
+
+    def close(self) -> None:
+        if self._own_client and pb.isConnected(self.client):
+            pb.disconnect(self.client)
+
+    def __enter__(self) -> "World":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def hover_command() -> np.ndarray:
+    """(c, ωx, ωy, ωz) that holds a level hover."""
+    return np.array([GRAVITY, 0.0, 0.0, 0.0])
+
+
+def simplified_model_step(x: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
+    """One RK4 step of the simplified quadrotor model on x = (p, q, v) (10,), u = (c, ω).
+
+    ṗ = v, q̇ = ½ q ⊗ (0, ω), v̇ = R(q) e3 c − g e3. Used to check the PyBullet flight.
+    """
+
+    def f(x):
+        q = x[3:7]
+        w, xq, yq, zq = q
+        ox, oy, oz = u[1:]
+        qdot = 0.5 * np.array([-xq * ox - yq * oy - zq * oz, w * ox + yq * oz - zq * oy,
+                               w * oy - xq * oz + zq * ox, w * oz + xq * oy - yq * ox])
+        acc = quat_to_rot(q)[:, 2] * u[0] - np.array([0, 0, GRAVITY])
+        return np.concatenate([x[7:10], qdot, acc])
+
+    k1 = f(x)
+    k2 = f(x + 0.5 * dt * k1)
+    k3 = f(x + 0.5 * dt * k2)
+    k4 = f(x + dt * k3)
+    out = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    out[3:7] /= math.sqrt(float(out[3:7] @ out[3:7]))
+    return out

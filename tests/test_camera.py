@@ -1,0 +1,107 @@
+"""The FPV camera: intrinsics agree with the rendered image, the image rolls with the body."""
+
+import math
+
+import cv2
+import numpy as np
+import pybullet as pb
+import pytest
+
+from bulletrace.camera import Camera, CameraConfig, intrinsics
+from bulletrace.geometry import quat_mul, quat_from_axis_angle, quat_from_yaw, rot_to_quat
+from bulletrace.track import load_track
+from bulletrace.world import QuadState, World, WorldConfig
+
+
+@pytest.fixture(scope="module")
+def world():
+    track = load_track("flat")
+    track.spec.scenery.props = 0
+    w = World(track, WorldConfig(camera=CameraConfig(width=400, height=300)))
+    yield w
+    w.close()
+
+
+def camera_pose_facing_gate(track, i: int, dist: float, roll: float, offset=(0.0, 0.0)):
+    """Body pose whose camera looks level at gate i from ``dist`` m before it, rolled by ``roll``."""
+    g, n, lat = track.positions[i], track.normals[i], track.laterals[i]
+    q = quat_from_yaw(float(track.yaws[i]))
+    q = quat_mul(q, quat_from_axis_angle([0, 1, 0], math.radians(25.0)))  # pitch down: optical axis level
+    q = quat_mul(q, quat_from_axis_angle([math.cos(math.radians(25)), 0, math.sin(math.radians(25))], roll))
+    return g - dist * n + offset[0] * lat + [0, 0, offset[1]], q
+
+
+def orange_corners(img: np.ndarray, near: np.ndarray) -> np.ndarray:
+    """The 4 outer corners of the largest orange (gate-coloured) region within 4 px of ``near``."""
+    hsv = cv2.cvtColor(img, cv2.COLOR_RGB2HSV)
+    mask = cv2.inRange(hsv, (5, 150, 60), (22, 255, 255))
+    # Only look around the predicted quadrilateral, so gates further away cannot merge with it.
+    roi = np.zeros_like(mask)
+    cv2.fillConvexPoly(roi, np.round(near).astype(np.int32), 255)
+    roi = cv2.dilate(roi, np.ones((9, 9), np.uint8))
+    mask &= roi
+    contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    c = max(contours, key=cv2.contourArea)
+    poly = cv2.approxPolyDP(c, 3.0, True).reshape(-1, 2).astype(float)
+    assert len(poly) == 4, poly
+    return poly
+
+
+@pytest.mark.parametrize("roll_deg,offset", [(0.0, (0.0, 0.0)), (20.0, (0.3, -0.2)), (-35.0, (0.5, -0.3)), (10.0, (0.0, 0.5))])
+def test_gate_corner_projects_onto_rendered_corner(world, roll_deg, offset):
+    track = world.track
+    p, q = camera_pose_facing_gate(track, 2, 6.0, math.radians(roll_deg), offset)
+    mount = world.camera.mount
+    # Place the body so that the camera itself sits at the chosen point.
+    from bulletrace.geometry import quat_to_rot
+    p = p - quat_to_rot(q) @ mount
+    img = world.camera.render(p, q)
+    corners = track.gate_corners(2, inner=False) - 0.1 * track.normals[2]  # the front face of the frame
+    uv, front = world.camera.project(corners, p, q)
+    assert front.all() and world.camera.in_image(uv).all()
+    found = orange_corners(img, uv)
+    d = np.linalg.norm(found[None, :, :] - uv[:, None, :], axis=2).min(axis=1)
+    assert d.max() <= 2.0, (d, uv, found)
+
+
+def test_image_rolls_with_the_drone(world):
+    track = world.track
+    p0, q0 = camera_pose_facing_gate(track, 0, 6.0, 0.0)
+    p1, q1 = camera_pose_facing_gate(track, 0, 6.0, math.radians(30.0))
+    top = np.array([track.positions[0] + [0, 0, 1.45]])
+    uv0, _ = world.camera.project(top, p0, q0)
+    uv1, _ = world.camera.project(top, p1, q1)
+    c = world.camera.K[:2, 2]
+    a0 = math.atan2(*(uv0[0] - c)[::-1])
+    a1 = math.atan2(*(uv1[0] - c)[::-1])
+    # Rolling the body right (positive roll about the optical axis) turns the image left.
+    assert abs(abs(a1 - a0) - math.radians(30.0)) < math.radians(1.0)
+
+
+def test_intrinsics_match_fov_and_resolution():
+    for w, h in [(400, 300), (800, 600)]:
+        k = intrinsics(w, h, 80.0)
+        assert k[0, 0] == pytest.approx((w / 2) / math.tan(math.radians(40)))
+        assert k[0, 0] == k[1, 1]
+        assert (k[0, 2], k[1, 2]) == (w / 2 - 0.5, h / 2 - 0.5)
+    cfg = CameraConfig(width=800, height=600)
+    assert cfg.vfov_deg == pytest.approx(math.degrees(2 * math.atan(math.tan(math.radians(40)) * 0.75)))
+
+
+def test_view_matrix_matches_pybullet_lookat(world):
+    cam = world.camera
+    p = np.array([1.0, 2.0, 3.0])
+    q = rot_to_quat(np.eye(3))
+    centre, r_wc = cam.pose(p, q)
+    up = -r_wc[:, 1]
+    expected = pb.computeViewMatrix(centre.tolist(), (centre + r_wc[:, 2]).tolist(), up.tolist())
+    np.testing.assert_allclose(cam.view_matrix(p, q), expected, atol=1e-5)
+
+
+def test_render_shape_and_content(world):
+    img = world.render(QuadState.hover([4.0, -4.0, 2.1], yaw=math.radians(135)))
+    assert img.shape == (300, 400, 3) and img.dtype == np.uint8
+    assert img.std() > 10  # not a blank frame
+    gray = cv2.cvtColor(img, cv2.COLOR_RGB2GRAY)
+    corners = cv2.goodFeaturesToTrack(gray, 200, 0.01, 8)
+    assert corners is not None and len(corners) >= 40  # the scene gives a tracker something

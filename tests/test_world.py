@@ -1,0 +1,181 @@
+"""The quadrotor in the PyBullet world: hover, free fall, rate response, model agreement, events."""
+
+import math
+
+import numpy as np
+import pytest
+
+from bulletrace.geometry import GRAVITY, quat_from_yaw, quat_integrate
+from bulletrace.quadrotor import QuadrotorConfig
+from bulletrace.track import load_track
+from bulletrace.world import QuadState, World, WorldConfig, simplified_model_step
+
+
+def make_world(**quad) -> World:
+    track = load_track("flat")
+    track.spec.scenery.props = 0  # nothing to bump into but the gates
+    return World(track, WorldConfig(quadrotor=QuadrotorConfig(**quad), camera=None))
+
+
+def test_hover_holds_altitude_for_5s():
+    with make_world() as w:
+        w.reset(QuadState.hover([10.0, 0.0, 2.0]))
+        zs = []
+        for _ in range(50):
+            info = w.step([GRAVITY, 0, 0, 0], n_steps=50)  # 0.1 s each
+            zs.append(w.state().p[2])
+        assert info.collision is None
+        assert abs(w.t - 5.0) < 1e-9
+        assert max(abs(z - 2.0) for z in zs) < 0.02
+
+
+def test_free_fall_matches_gravity():
+    with make_world(motor_tau=0.0) as w:
+        w.reset(QuadState.hover([10.0, 0.0, 7.0]))
+        w.step([0.0, 0, 0, 0], n_steps=500)  # 1 s
+        s = w.state()
+        assert s.p[2] == pytest.approx(7.0 - 0.5 * GRAVITY * 1.0, abs=0.01)
+        assert s.v[2] == pytest.approx(-GRAVITY, abs=0.01)
+
+
+def rate_step_t90(tau: float, gain: float, target: float = 3.0) -> tuple[float, float]:
+    """Time to 90 % of a roll-rate step in PyBullet, and the linear loop's prediction."""
+    with make_world(motor_tau=tau, rate_gain=(gain, gain, 12.0)) as w:
+        w.reset(QuadState.hover([10.0, 0.0, 4.0]))
+        t90 = None
+        for k in range(1, 200):
+            w.step([GRAVITY, target, 0, 0])
+            if w.state().w[0] >= 0.9 * target:
+                t90 = k * w.dt
+                break
+    # Independent prediction: J ω̇ = τ_act, τ_act lags τ_cmd = J K (ω_d − ω) with time constant tau.
+    dt, om, a, t = 1e-5, 0.0, 0.0, 0.0  # a = actual angular acceleration command (lagged)
+    while om < 0.9 * target:
+        a_cmd = gain * (target - om)
+        a += (a_cmd - a) * (dt / tau if tau > 0 else 1.0)
+        om += a * dt
+        t += dt
+    return t90, t
+
+
+@pytest.mark.parametrize("tau", [0.03, 0.06])
+def test_body_rate_step_follows_motor_lag(tau):
+    t90, predicted = rate_step_t90(tau, 25.0)
+    assert t90 is not None
+    assert t90 == pytest.approx(predicted, rel=0.15, abs=0.006)
+
+
+def test_slower_motors_give_slower_rate_response():
+    fast, _ = rate_step_t90(0.01, 25.0)
+    slow, _ = rate_step_t90(0.06, 25.0)
+    assert slow > fast
+
+
+def test_pybullet_flight_agrees_with_simplified_model():
+    # Near-zero motor lag and a stiff rate loop: the body rates follow the command almost
+    # at once, which is what the simplified model (ω = command) assumes.
+    with make_world(motor_tau=1e-4, rate_gain=(300.0, 300.0, 120.0)) as w:
+        x0 = QuadState.hover([0.0, 0.0, 5.0], yaw=0.3, v=(2.0, 0.0, 0.0))
+        w.reset(x0)
+        x = np.concatenate([x0.p, x0.q, x0.v])
+        dt = w.dt
+        for k in range(1000):  # 2 s, command changes smoothly
+            t = k * dt
+            u = np.array([GRAVITY + 2.0 * math.sin(2.0 * t), 0.8 * math.sin(3.0 * t),
+                          0.6 * math.cos(2.5 * t) - 0.6, 0.3 * math.sin(1.5 * t)])
+            w.step(u)
+            x = simplified_model_step(x, u, dt)
+        err = np.linalg.norm(w.state().p - x[:3])
+        assert w.collision is None
+        assert err < 0.05, err
+
+
+def test_rates_are_clipped_to_max_rate():
+    with make_world(motor_tau=0.0) as w:
+        w.reset(QuadState.hover([10.0, 0.0, 4.0]))
+        w.step([GRAVITY, 0, 0, 20.0], n_steps=250)
+        assert abs(w.state().w[2]) <= 6.0 + 0.05
+
+
+def fly_straight(w: World, p0, direction_yaw: float, speed: float, seconds: float):
+    """Start at p0 moving along yaw at ``speed`` with thrust cancelling gravity (ballistic-free line)."""
+    v = speed * np.array([math.cos(direction_yaw), math.sin(direction_yaw), 0.0])
+    w.reset(QuadState.hover(p0, yaw=direction_yaw, v=v))
+    return w.step([GRAVITY, 0, 0, 0], n_steps=int(seconds / w.dt))
+
+
+def test_flying_through_gate_opening_counts_it():
+    with make_world(motor_tau=0.0) as w:
+        g = w.track.positions[0]
+        yaw = w.track.yaws[0]
+        n = w.track.normals[0]
+        info = fly_straight(w, g - 3.0 * n + [0, 0, 0.6], yaw, 5.0, 1.0)
+        assert info.collision is None
+        assert info.gates_passed == [0]
+        assert info.next_gate == 1
+        assert info.gate_times[0] == pytest.approx(0.6, abs=0.01)
+
+
+def test_clipping_gate_frame_is_a_collision():
+    with make_world(motor_tau=0.0) as w:
+        g = w.track.positions[0]
+        n, lat = w.track.normals[0], w.track.laterals[0]
+        # Aim at the side bar: 1.35 m off-centre along the gate's lateral axis.
+        info = fly_straight(w, g - 3.0 * n + 1.35 * lat, w.track.yaws[0], 5.0, 1.5)
+        assert info.collision == "gate"
+        assert info.gates_passed == []
+        assert info.done
+        t = w.t
+        again = w.step([GRAVITY, 0, 0, 0], 10)
+        assert again.collision == "gate" and w.t == t
+
+
+def test_passing_gate_out_of_order_does_not_count():
+    with make_world(motor_tau=0.0) as w:
+        g, n = w.track.positions[2], w.track.normals[2]
+        info = fly_straight(w, g - 3.0 * n, w.track.yaws[2], 5.0, 1.0)
+        assert info.collision is None and info.gates_passed == [] and info.next_gate == 0
+
+
+def test_leaving_the_arena_ends_the_episode():
+    with make_world(motor_tau=0.0) as w:
+        info = fly_straight(w, [27.0, 0.0, 4.0], 0.0, 10.0, 1.0)
+        assert info.collision == "arena"
+        assert 29.9 < w.state().p[0] < 30.1
+        w.reset(QuadState.hover([0.0, 12.0, 7.5], v=(0.0, 0.0, 3.0)))
+        assert w.step([GRAVITY, 0, 0, 0], 500).collision == "arena"
+
+
+def test_touching_the_floor_ends_the_episode():
+    with make_world(motor_tau=0.0) as w:
+        w.reset(QuadState.hover([10.0, 3.0, 1.0]))
+        info = w.step([0.0, 0, 0, 0], n_steps=1000)
+        assert info.collision == "floor"
+        assert w.t < 0.6
+
+
+def test_lap_completes_after_last_gate():
+    # Teleport through each gate in order: the monitor counts them and reports the lap time.
+    with make_world(motor_tau=0.0) as w:
+        for i in range(w.track.n_gates):
+            g, n = w.track.positions[i], w.track.normals[i]
+            w.reset(QuadState.hover(g - 0.5 * n, yaw=w.track.yaws[i], v=5.0 * n), t=float(i))
+            if i:
+                w.race.gate_times, w.race.next_gate = times, i
+            info = w.step([GRAVITY, 0, 0, 0], n_steps=100)
+            times = list(w.race.gate_times)
+        assert info.lap_complete and info.done
+        assert info.lap_time == pytest.approx(9.0, abs=0.01)
+
+
+def test_reset_restores_state_exactly():
+    with make_world() as w:
+        s0 = QuadState.hover([1.0, 2.0, 3.0], yaw=0.5, v=(1.0, 0.0, 0.0))
+        s0.w = np.array([0.1, -0.2, 0.3])
+        s = w.reset(s0)
+        np.testing.assert_allclose(s.as_array(), s0.as_array(), atol=1e-9)
+
+
+def test_quat_integrate_matches_axis_angle():
+    q = quat_integrate(quat_from_yaw(0.0), np.array([0.0, 0.0, 1.0]), 0.5)
+    np.testing.assert_allclose(q, quat_from_yaw(0.5), atol=1e-12)
