@@ -14,6 +14,7 @@ import warnings
 from dataclasses import dataclass
 from typing import Literal
 
+import cv2
 import numpy as np
 import pybullet as pb
 
@@ -34,6 +35,7 @@ class CameraConfig:
     far: float = 120.0  # m
     rate_hz: float = 15.0  # frames per simulated second (used by the rollout loop)
     renderer: Literal["tiny", "opengl"] = "tiny"  # opengl = hardware (EGL) when available
+    sky: bool = True  # paint the background as a horizon-to-zenith gradient (no texture)
 
     def validate(self, source: str, prefix: str) -> None:
         if self.width < 8 or self.height < 8:
@@ -75,6 +77,14 @@ class Camera:
         self.mount = np.asarray(c.mount, dtype=float)
         self._proj = pb.computeProjectionMatrixFOV(c.vfov_deg, c.width / c.height, c.near, c.far)
         self.renderer_used = self._pick_renderer(c.renderer)
+        # Unit rays of every pixel in the camera frame, for the sky gradient.
+        u, v = np.meshgrid(np.arange(c.width), np.arange(c.height))
+        rays = np.stack([(u - self.K[0, 2]) / self.K[0, 0], (v - self.K[1, 2]) / self.K[1, 1],
+                         np.ones_like(u, dtype=float)], axis=-1).reshape(-1, 3)
+        self._rays = (rays / np.linalg.norm(rays, axis=1, keepdims=True)).astype(np.float32)
+        elev = np.clip(np.linspace(-1.0, 1.0, 256), 0.0, 1.0) ** 0.5
+        horizon, zenith = np.array([200, 215, 230.0]), np.array([70, 120, 190.0])
+        self._sky_lut = (horizon + elev[:, None] * (zenith - horizon)).astype(np.uint8).reshape(1, 256, 3)
 
     def _pick_renderer(self, wanted: str) -> str:
         if wanted == "tiny":
@@ -113,10 +123,18 @@ class Camera:
     def render(self, p: np.ndarray, q: np.ndarray) -> np.ndarray:
         """RGB image (H, W, 3) uint8 seen from body pose (p world m, q wxyz)."""
         c = self.cfg
-        _, _, rgba, _, _ = pb.getCameraImage(
+        _, _, rgba, depth, _ = pb.getCameraImage(
             c.width, c.height, self.view_matrix(p, q), self._proj, renderer=self._renderer_flag,
             flags=pb.ER_NO_SEGMENTATION_MASK, shadow=0, physicsClientId=self.client)
-        return np.asarray(rgba, dtype=np.uint8).reshape(c.height, c.width, 4)[:, :, :3]
+        rgb = cv2.cvtColor(np.asarray(rgba, dtype=np.uint8).reshape(c.height, c.width, 4), cv2.COLOR_RGBA2RGB)
+        if c.sky:
+            # Whole-image arithmetic in OpenCV: numpy's boolean indexing costs ~10x more here.
+            bg = (np.asarray(depth).reshape(c.height, c.width) >= 1.0).view(np.uint8)  # far plane: nothing drawn
+            up = self._rays @ (quat_to_rot(q) @ self.R_body_cam)[2].astype(np.float32)  # sin(elevation)
+            idx = cv2.convertScaleAbs(up.reshape(c.height, c.width), alpha=127.5, beta=127.5)
+            sky = cv2.LUT(cv2.merge([idx, idx, idx]), self._sky_lut)
+            cv2.copyTo(sky, bg, rgb)
+        return rgb
 
     def project(self, points_world: np.ndarray, p: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Pixel coordinates (N, 2) of world points (N, 3) and a mask of those in front of the camera."""

@@ -65,8 +65,8 @@ def texture_file(seed: int, name: str, width: int, height: int, palette: str) ->
     return path
 
 
-def _grid_mesh(x0: float, x1: float, y0: float, y1: float, nx: int, ny: int):
-    """A flat grid at z = 0 with UVs spanning [0, 1]² once (no tiling)."""
+def _grid_mesh(x0: float, x1: float, y0: float, y1: float, nx: int, ny: int, up: bool = True):
+    """A flat grid at z = 0 with UVs spanning [0, 1]² once (no tiling), facing +z (or -z)."""
     xs, ys = np.linspace(x0, x1, nx + 1), np.linspace(y0, y1, ny + 1)
     verts, uvs = [], []
     for j, y in enumerate(ys):
@@ -78,8 +78,8 @@ def _grid_mesh(x0: float, x1: float, y0: float, y1: float, nx: int, ny: int):
         for i in range(nx):
             a = j * (nx + 1) + i
             b, c, d = a + 1, a + nx + 1, a + nx + 2
-            idx += [a, b, d, a, d, c]
-    normals = [[0.0, 0.0, 1.0]] * len(verts)
+            idx += [a, b, d, a, d, c] if up else [a, d, b, a, c, d]
+    normals = [[0.0, 0.0, 1.0 if up else -1.0]] * len(verts)
     return verts, idx, uvs, normals
 
 

@@ -132,12 +132,14 @@ class World:
     def step(self, command, n_steps: int = 1) -> StepInfo:
         """Hold ``command`` = (c m/s², ωx, ωy, ωz rad/s) for ``n_steps`` physics steps.
 
-        Stops early at a collision or when the lap completes; once a collision has
-        happened the world no longer moves and every further call reports it.
+        Stops early at a collision or at the step that completes the lap (so the caller
+        sees it on time; later calls fly on). Once a collision has happened the world no
+        longer moves and every further call reports it.
         """
         passed: list[int] = []
-        if self.collision is not None or self.race.lap_complete:
+        if self.collision is not None:
             return self.info(passed)
+        lap_was_complete = self.race.lap_complete
         self.controller.set_command(command)
         c, quad, ctrl, race = self.client, self.quad, self.controller, self.race
         dx, dy, dz = self._drag
@@ -178,7 +180,7 @@ class World:
             if race.out_of_arena(pos):
                 self.collision = "arena"
                 break
-            if race.lap_complete:
+            if race.lap_complete and not lap_was_complete:
                 break
         return self.info(passed)
 

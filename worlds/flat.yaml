@@ -18,8 +18,8 @@ arena:
   y: [-15, 15]
   z: [0, 8]
 start:
-  position: [4.0, -4.0, 0.6]
-  yaw_deg: 135
+  position: [5.0, -4.0, 0.6]
+  yaw_deg: 45
 scenery:
   seed: 0
   props: 24

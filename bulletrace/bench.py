@@ -1,0 +1,101 @@
+"""Speed benchmarks behind ``tools/bench.py``; every figure is measured, none asserted.
+
+Each benchmark returns a flat dict of numbers. Run on one core (the tool pins the
+process) so figures compare with the targets in the issues.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Callable
+
+import numpy as np
+import pybullet as pb
+
+from bulletrace.camera import Camera, CameraConfig
+from bulletrace.geometry import GRAVITY
+from bulletrace.rollout import Observation, RolloutConfig, rollout
+from bulletrace.track import load_track
+from bulletrace.world import QuadState, World, WorldConfig
+
+
+class HoverPolicy:
+    """Constant hover command (a :class:`bulletrace.rollout.Policy`)."""
+
+    def __init__(self, rate_hz: float = 100.0):
+        self.rate_hz = rate_hz
+
+    def reset(self) -> None:
+        pass
+
+    def act(self, obs: Observation) -> np.ndarray:
+        return np.array([GRAVITY, 0.0, 0.0, 0.0])
+
+
+def _poses(track) -> list[QuadState]:
+    """Camera poses around the track, facing each gate from 5 m before it."""
+    return [QuadState.hover(track.positions[i] - 5.0 * track.normals[i], float(track.yaws[i]))
+            for i in range(track.n_gates)]
+
+
+def bench_physics(seconds: float = 20.0) -> dict:
+    """Physics + rate-control steps per second (hover, camera off)."""
+    with World("flat", WorldConfig(camera=None)) as w:
+        w.reset(QuadState.hover([10.0, 0.0, 2.0]))
+        n = int(seconds * w.cfg.physics_hz)
+        t = time.perf_counter()
+        for _ in range(n // 50):
+            w.step([GRAVITY, 0.0, 0.0, 0.0], 50)
+        el = time.perf_counter() - t
+    return {"physics_steps_per_s": n / el, "physics_hz": w.cfg.physics_hz}
+
+
+def bench_camera(sizes=((400, 300), (800, 600)), frames: int = 30) -> dict:
+    """FPV frames/s beside a raw getCameraImage with the same matrices, size and flags."""
+    out = {}
+    with World("flat", WorldConfig(camera=None)) as w:
+        poses = _poses(w.track)
+        for width, height in sizes:
+            cam = Camera(w.client, CameraConfig(width=width, height=height))
+            mats = [cam.view_matrix(s.p, s.q) for s in poses]
+            proj = cam._proj
+            cam.render(poses[0].p, poses[0].q)  # warm-up
+            # Interleave the two so load changes hit both alike.
+            t_cam = t_raw = 0.0
+            for k in range(frames):
+                s = poses[k % len(poses)]
+                t = time.perf_counter()
+                cam.render(s.p, s.q)
+                t_cam += time.perf_counter() - t
+                t = time.perf_counter()
+                pb.getCameraImage(width, height, mats[k % len(poses)], proj, renderer=pb.ER_TINY_RENDERER,
+                                  flags=pb.ER_NO_SEGMENTATION_MASK, shadow=0, physicsClientId=w.client)
+                t_raw += time.perf_counter() - t
+            key = f"{width}x{height}"
+            out[f"camera_fps_{key}"] = frames / t_cam
+            out[f"raw_getCameraImage_fps_{key}"] = frames / t_raw
+            out[f"camera_overhead_{key}"] = t_cam / t_raw - 1.0
+    return out
+
+
+def bench_realtime(seconds: float = 10.0) -> dict:
+    """Real-time factor of a hover flight through the rollout loop, camera off and at 15 Hz (400×300)."""
+    out = {}
+    for label, cam in (("no_camera", None), ("camera_15hz_400x300", CameraConfig())):
+        tr = load_track("flat")
+        with World(tr, WorldConfig(camera=cam)) as w:
+            start = QuadState.hover(tr.positions[0] - 5.0 * tr.normals[0], float(tr.yaws[0]))
+            t = time.perf_counter()
+            ep = rollout(w, HoverPolicy(), initial_state=start,
+                         config=RolloutConfig(duration=seconds, camera_hz=15.0 if cam else None))
+            el = time.perf_counter() - t
+        out[f"realtime_factor_{label}"] = (ep.t[-1] - ep.t[0]) / el
+    return out
+
+
+BENCHMARKS: dict[str, Callable[[], dict]] = {
+    "physics": bench_physics,
+    "camera": bench_camera,
+    "realtime": bench_realtime,
+}

@@ -1,0 +1,235 @@
+"""The one rollout loop: fly a policy in the world, on the simulation clock.
+
+Every flight in bulletrace — data collection, DAgger, evaluation, the demo — goes
+through :func:`rollout`. Callers differ only in the policy that acts, whether an
+expert labels the flight (and may take over, see ``mixer``), and what they do with
+the returned :class:`Episode`.
+
+Components run at their own rates on the physics clock (rates are configuration):
+the camera renders at ``camera_hz``, the acting policy runs at its ``rate_hz``, the
+expert at its own ``rate_hz``, and the state is recorded at ``record_hz``. Each tick
+falls on the physics step nearest its ideal time; the command is held between
+policy updates.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Callable, Protocol
+
+import numpy as np
+
+from bulletrace.world import QuadState, World
+
+
+@dataclass
+class Observation:
+    """What a policy sees at a control tick.
+
+    ``state`` is (13,) = p (world m), q (w, x, y, z), v (world m/s), ω (body rad/s);
+    ``image`` is the latest FPV frame (or None) rendered at ``image_t``; ``new_image``
+    says whether it arrived since the previous tick.
+    """
+
+    t: float
+    state: np.ndarray
+    reference: Any = None
+    image: np.ndarray | None = None
+    image_t: float | None = None
+    new_image: bool = False
+
+
+class Policy(Protocol):
+    """Anything that maps an :class:`Observation` to a command (c m/s², ωx, ωy, ωz rad/s)."""
+
+    rate_hz: float
+
+    def reset(self) -> None: ...
+
+    def act(self, obs: Observation) -> np.ndarray: ...
+
+
+@dataclass
+class Episode:
+    """One flight. Per-record arrays share the leading axis; frames have their own clock.
+
+    Arrays: ``t`` (N,) s; ``state`` (N, 13); ``reference`` (N, 13) reference state
+    (p, q, v, ω; NaN without a reference); ``command`` (N, 4) executed command;
+    ``expert_command`` (N, 4) the expert's latest command (NaN without an expert);
+    ``policy_command`` (N, 4) the acting policy's latest command; ``expert_acting`` (N,)
+    whether the expert's command was executed. ``frames`` (F, H, W, 3) uint8 at
+    ``frame_t`` (F,). ``events``: gate times, collision, lap time, solver failures.
+    """
+
+    t: np.ndarray
+    state: np.ndarray
+    reference: np.ndarray
+    command: np.ndarray
+    expert_command: np.ndarray
+    policy_command: np.ndarray
+    expert_acting: np.ndarray
+    frame_t: np.ndarray
+    frames: np.ndarray | None
+    events: dict[str, Any]
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def gates_passed(self) -> int:
+        return len(self.events.get("gate_times", []))
+
+    @property
+    def success(self) -> bool:
+        return bool(self.events.get("lap_complete")) and self.events.get("collision") is None
+
+    def position_error(self) -> np.ndarray:
+        """|p − p_ref| (N,) in m (NaN where there is no reference)."""
+        return np.linalg.norm(self.state[:, :3] - self.reference[:, :3], axis=1)
+
+
+@dataclass
+class RolloutConfig:
+    """Rates (Hz, simulation clock) and limits of one flight."""
+
+    duration: float | None = None  # s; default: the reference's end, else 20 s
+    record_hz: float = 100.0
+    camera_hz: float | None = 15.0  # None: no frames (also when the world has no camera)
+    keep_frames: bool = True  # store frames in the episode (else only pass them to the policy)
+    stop_on_done: bool = True  # stop at a collision or when the lap is complete
+    extra_time: float = 0.0  # s flown after the reference ends (evaluation can use it)
+
+
+Mixer = Callable[[float, np.ndarray, np.ndarray | None], tuple[np.ndarray, bool]]
+"""(t, policy_command, expert_command) -> (command to execute, expert_acting)."""
+
+
+def reference_state(reference: Any, t: float) -> np.ndarray:
+    """(13,) reference state (p, q, v, ω) at time t from an object with ``sample(t)``."""
+    s = reference.sample(np.array([t]))
+    return np.concatenate([s.p[0], s.q[0], s.v[0], s.omega[0]])
+
+
+def _ticks(rate: float | None, physics_hz: float, n_steps: int) -> list[int]:
+    if not rate:
+        return []
+    period = physics_hz / rate
+    return [int(round(k * period)) for k in range(int(math.floor(n_steps / period)) + 1)]
+
+
+def rollout(world: World, policy: Policy, reference: Any = None, expert: Policy | None = None,
+            initial_state: QuadState | None = None, t0: float | None = None,
+            config: RolloutConfig | None = None, mixer: Mixer | None = None,
+            on_frame: Callable[[float, np.ndarray], None] | None = None) -> Episode:
+    """Fly ``policy`` in ``world`` and record the flight.
+
+    Args:
+        world: the world; it is reset to ``initial_state`` (default: the reference's
+            state at ``t0``, else the track's start).
+        policy: acts at ``policy.rate_hz``; its command is executed unless ``mixer``
+            picks the expert's.
+        reference: a lap with ``sample(t)`` (see :mod:`bulletrace.trajectory`); the
+            flight runs on the reference's clock from ``t0`` (default its start).
+        expert: optional labeller, run at ``expert.rate_hz``; its commands are recorded.
+        mixer: chooses the executed command from the policy's and the expert's.
+        on_frame: called with (t, image) for every rendered frame.
+    """
+    cfg = config or RolloutConfig()
+    if t0 is None:
+        t0 = float(getattr(reference, "t0", 0.0)) if reference is not None else 0.0
+    if initial_state is None and reference is not None:
+        initial_state = QuadState.from_array(reference_state(reference, t0))
+    world.reset(initial_state, t=t0)
+    duration = cfg.duration
+    if duration is None:
+        duration = (float(reference.t_end) - t0 if reference is not None else 20.0) + cfg.extra_time
+    hz = world.cfg.physics_hz
+    n_total = int(round(duration * hz))
+    use_camera = world.camera is not None and cfg.camera_hz
+    schedule = {
+        "camera": _ticks(cfg.camera_hz if use_camera else None, hz, n_total),
+        "policy": _ticks(policy.rate_hz, hz, n_total),
+        "expert": _ticks(expert.rate_hz, hz, n_total) if expert is not None else [],
+        "record": _ticks(cfg.record_hz, hz, n_total),
+    }
+    nxt = {k: 0 for k in schedule}
+    policy.reset()
+    if expert is not None:
+        expert.reset()
+
+    rec: dict[str, list] = {k: [] for k in ("t", "state", "reference", "command", "expert_command",
+                                            "policy_command", "expert_acting")}
+    frames, frame_t = [], []
+    image, image_t, new_image = None, None, False
+    nan4 = np.full(4, np.nan)
+    cmd = np.array([9.81, 0.0, 0.0, 0.0])
+    pol_cmd, exp_cmd, expert_acting = cmd.copy(), nan4.copy(), False
+    step, info = 0, world.info()
+
+    def record(t, state, cmd, pol_cmd, exp_cmd, expert_acting):
+        rec["t"].append(t)
+        rec["state"].append(state.as_array())
+        rec["reference"].append(reference_state(reference, t) if reference is not None else np.full(13, np.nan))
+        rec["command"].append(np.array(cmd, dtype=float))
+        rec["expert_command"].append(exp_cmd.copy())
+        rec["policy_command"].append(pol_cmd.copy())
+        rec["expert_acting"].append(bool(expert_acting))
+
+    while step <= n_total:
+        t = world.t
+        state = None
+
+        def due(name: str) -> bool:
+            ticks = schedule[name]
+            return nxt[name] < len(ticks) and ticks[nxt[name]] == step
+
+        if due("camera"):
+            state = world.state()
+            image, image_t, new_image = world.camera.render(state.p, state.q), t, True
+            if cfg.keep_frames:
+                frames.append(image)
+                frame_t.append(t)
+            if on_frame is not None:
+                on_frame(t, image)
+            nxt["camera"] += 1
+        act_policy, act_expert = due("policy"), due("expert")
+        if act_policy or act_expert:
+            state = state or world.state()
+            obs = Observation(t, state.as_array(), reference, image, image_t, new_image)
+            if act_expert:
+                exp_cmd = np.asarray(expert.act(obs), dtype=float)
+                nxt["expert"] += 1
+            if act_policy:
+                pol_cmd = np.asarray(policy.act(obs), dtype=float)
+                new_image = False
+                nxt["policy"] += 1
+            if mixer is not None:
+                cmd, expert_acting = mixer(t, pol_cmd, exp_cmd if expert is not None else None)
+            else:
+                cmd, expert_acting = pol_cmd, policy is expert
+        if due("record"):
+            record(t, state or world.state(), cmd, pol_cmd, exp_cmd, expert_acting)
+            nxt["record"] += 1
+        if step == n_total:
+            break
+        upcoming = [schedule[k][nxt[k]] for k in schedule if nxt[k] < len(schedule[k])]
+        target = min([n_total] + upcoming)
+        info = world.step(cmd, target - step)
+        if info.collision is not None or (cfg.stop_on_done and info.done):
+            record(world.t, world.state(), cmd, pol_cmd, exp_cmd, expert_acting)  # where the flight ended
+            break
+        # A completed lap stops world.step early: carry on from where it stopped.
+        step = int(round((world.t - t0) * hz))
+    events = info.as_dict()
+    events.pop("gates_passed", None)
+    for who, p in (("policy", policy), ("expert", expert)):
+        failures = getattr(p, "failures", None)
+        if failures is not None:
+            events[f"{who}_failures"] = int(failures)
+    arr = {k: np.array(v) for k, v in rec.items()}
+    return Episode(
+        t=arr["t"], state=arr["state"].reshape(-1, 13), reference=arr["reference"].reshape(-1, 13),
+        command=arr["command"].reshape(-1, 4), expert_command=arr["expert_command"].reshape(-1, 4),
+        policy_command=arr["policy_command"].reshape(-1, 4), expert_acting=arr["expert_acting"].astype(bool),
+        frame_t=np.array(frame_t), frames=np.stack(frames) if frames else None, events=events,
+        meta={"physics_hz": hz, "record_hz": cfg.record_hz, "camera_hz": cfg.camera_hz if use_camera else None,
+              "t0": t0, "duration": duration, "track": world.track.name})

@@ -1,0 +1,34 @@
+"""MP4 writing for FPV views (H.264 through imageio-ffmpeg's bundled ffmpeg)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Iterable
+
+import cv2
+import imageio.v2 as imageio
+import numpy as np
+
+
+def hud(frame: np.ndarray, lines: list[str]) -> np.ndarray:
+    """Copy of an RGB frame with text lines in the top-left corner."""
+    out = frame.copy()
+    for i, text in enumerate(lines):
+        y = 16 + 16 * i
+        cv2.putText(out, text, (6, y), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 3, cv2.LINE_AA)
+        cv2.putText(out, text, (6, y), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1, cv2.LINE_AA)
+    return out
+
+
+def write_mp4(path: str | Path, frames: Iterable[np.ndarray], fps: float) -> Path:
+    """Write RGB uint8 frames (H, W, 3) to an MP4, atomically (temporary name, then rename)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}.mp4")
+    with imageio.get_writer(str(tmp), fps=fps, codec="libx264", quality=7, macro_block_size=2,
+                            ffmpeg_log_level="error") as w:
+        for f in frames:
+            w.append_data(np.ascontiguousarray(f))
+    os.replace(tmp, path)
+    return path

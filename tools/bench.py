@@ -1,0 +1,33 @@
+"""Run bulletrace's speed benchmarks on one core and print (and optionally write) JSON."""
+
+import argparse
+import json
+import os
+import platform
+import sys
+
+from bulletrace.bench import BENCHMARKS
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--only", nargs="*", choices=sorted(BENCHMARKS), help="run only these benchmarks")
+    ap.add_argument("--out", help="also write the JSON to this file")
+    ap.add_argument("--all-cores", action="store_true", help="do not pin the process to one core")
+    args = ap.parse_args()
+    if not args.all_cores and hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+    results = {"python": sys.version.split()[0], "machine": platform.machine(),
+               "cores_used": 1 if not args.all_cores else os.cpu_count()}
+    for name in args.only or BENCHMARKS:
+        print(f"running {name} ...", file=sys.stderr)
+        results[name] = BENCHMARKS[name]()
+    text = json.dumps(results, indent=2)
+    print(text)
+    if args.out:
+        with open(args.out, "w") as f:
+            f.write(text + "\n")
+
+
+if __name__ == "__main__":
+    main()
