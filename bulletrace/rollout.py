@@ -113,7 +113,7 @@ def _ticks(rate: float | None, physics_hz: float, n_steps: int) -> list[int]:
     if not rate:
         return []
     period = physics_hz / rate
-    return [int(round(k * period)) for k in range(int(math.floor(n_steps / period)) + 1)]
+    return [int(round(k * period)) for k in range(int(math.floor(n_steps / period + 1e-9)) + 1)]
 
 
 def rollout(world: World, policy: Policy, reference: Any = None, expert: Policy | None = None,
