@@ -59,11 +59,13 @@ def intrinsics(width: int, height: int, hfov_deg: float) -> np.ndarray:
     return np.array([[f, 0.0, width / 2 - 0.5], [0.0, f, height / 2 - 0.5], [0.0, 0.0, 1.0]])
 
 
-class Camera:
-    """FPV camera rendering through PyBullet client ``client``."""
+class CameraModel:
+    """The FPV camera's geometry (no rendering): intrinsics, mount and projection.
 
-    def __init__(self, client: int, config: CameraConfig | None = None):
-        self.client = client
+    Usable without a PyBullet client, e.g. to project gaze targets along a lap.
+    """
+
+    def __init__(self, config: CameraConfig | None = None):
         self.cfg = config or CameraConfig()
         c = self.cfg
         self.K = intrinsics(c.width, c.height, c.hfov_deg)
@@ -75,6 +77,35 @@ class Camera:
         # OpenGL camera axes (x right, y up, z backward) -> body.
         self._R_body_gl = np.stack([right, up, -fwd], axis=1)
         self.mount = np.asarray(c.mount, dtype=float)
+
+    def pose(self, p: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Camera centre (world, m) and rotation OpenCV-camera -> world for body pose (p, q wxyz)."""
+        r_wb = quat_to_rot(q)
+        return np.asarray(p, dtype=float) + r_wb @ self.mount, r_wb @ self.R_body_cam
+
+    def project(self, points_world: np.ndarray, p: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Pixel coordinates (N, 2) of world points (N, 3) and a mask of those in front of the camera."""
+        centre, r_wc = self.pose(p, q)
+        xc = (np.asarray(points_world, dtype=float).reshape(-1, 3) - centre) @ r_wc
+        z = xc[:, 2]
+        in_front = z > self.cfg.near
+        zs = np.where(in_front, z, np.nan)
+        uv = np.stack([self.K[0, 0] * xc[:, 0] / zs + self.K[0, 2], self.K[1, 1] * xc[:, 1] / zs + self.K[1, 2]], 1)
+        return uv, in_front
+
+    def in_image(self, uv: np.ndarray) -> np.ndarray:
+        """Mask of pixel coordinates (N, 2) inside the image."""
+        c = self.cfg
+        return (uv[:, 0] >= -0.5) & (uv[:, 0] <= c.width - 0.5) & (uv[:, 1] >= -0.5) & (uv[:, 1] <= c.height - 0.5)
+
+
+class Camera(CameraModel):
+    """FPV camera rendering through PyBullet client ``client``."""
+
+    def __init__(self, client: int, config: CameraConfig | None = None):
+        super().__init__(config)
+        self.client = client
+        c = self.cfg
         self._proj = pb.computeProjectionMatrixFOV(c.vfov_deg, c.width / c.height, c.near, c.far)
         self.renderer_used = self._pick_renderer(c.renderer)
         # Unit rays of every pixel in the camera frame, for the sky gradient.
@@ -105,11 +136,6 @@ class Camera:
     def _renderer_flag(self) -> int:
         return pb.ER_BULLET_HARDWARE_OPENGL if self.renderer_used == "opengl" else pb.ER_TINY_RENDERER
 
-    def pose(self, p: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Camera centre (world, m) and rotation OpenCV-camera -> world for body pose (p, q wxyz)."""
-        r_wb = quat_to_rot(q)
-        return np.asarray(p, dtype=float) + r_wb @ self.mount, r_wb @ self.R_body_cam
-
     def view_matrix(self, p: np.ndarray, q: np.ndarray) -> list[float]:
         """PyBullet (OpenGL, column-major) view matrix for body pose (p, q)."""
         r_wb = quat_to_rot(q)
@@ -135,18 +161,3 @@ class Camera:
             sky = cv2.LUT(cv2.merge([idx, idx, idx]), self._sky_lut)
             cv2.copyTo(sky, bg, rgb)
         return rgb
-
-    def project(self, points_world: np.ndarray, p: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Pixel coordinates (N, 2) of world points (N, 3) and a mask of those in front of the camera."""
-        centre, r_wc = self.pose(p, q)
-        xc = (np.asarray(points_world, dtype=float).reshape(-1, 3) - centre) @ r_wc
-        z = xc[:, 2]
-        in_front = z > self.cfg.near
-        zs = np.where(in_front, z, np.nan)
-        uv = np.stack([self.K[0, 0] * xc[:, 0] / zs + self.K[0, 2], self.K[1, 1] * xc[:, 1] / zs + self.K[1, 2]], 1)
-        return uv, in_front
-
-    def in_image(self, uv: np.ndarray) -> np.ndarray:
-        """Mask of pixel coordinates (N, 2) inside the image."""
-        c = self.cfg
-        return (uv[:, 0] >= -0.5) & (uv[:, 0] <= c.width - 0.5) & (uv[:, 1] >= -0.5) & (uv[:, 1] <= c.height - 0.5)

@@ -17,7 +17,7 @@ import pybullet as pb
 
 from bulletrace.track import Track
 
-TEXTURE_VERSION = 1
+TEXTURE_VERSION = 2
 
 
 def cache_dir() -> Path:
@@ -37,7 +37,7 @@ def make_texture(rng: np.random.Generator, width: int, height: int, palette: str
     base = {"floor": (0.35, 0.42, 0.30), "wall": (0.55, 0.55, 0.60)}[palette]
     rgb = np.stack([img * 0.6 + b for b in base], axis=-1)
     rgb = np.clip(rgb * 255, 0, 255).astype(np.uint8)
-    n_marks = width * height // 4000
+    n_marks = width * height // 1200
     for _ in range(n_marks):
         color = tuple(int(v) for v in rng.integers(0, 256, 3))
         kind = rng.integers(0, 3)
@@ -113,8 +113,8 @@ def build_scenery(client: int, track: Track) -> dict[str, list[int]]:
     bodies["floor"].append(floor)
 
     if cfg.walls:
-        wall_tex = pb.loadTexture(str(texture_file(cfg.seed, "wall", 1024, 256, "wall")), physicsClientId=client)
-        h = az[1] - az[0] + 2.0
+        wall_tex = pb.loadTexture(str(texture_file(cfg.seed, "wall", 2048, 512, "wall")), physicsClientId=client)
+        h = az[1] - az[0] + 12.0
         zc = az[0] + h / 2
         walls = [((fx0 - 0.1, 0.0), (0.1, (fy1 - fy0) / 2, h / 2)), ((fx1 + 0.1, 0.0), (0.1, (fy1 - fy0) / 2, h / 2)),
                  ((0.0, fy0 - 0.1), ((fx1 - fx0) / 2, 0.1, h / 2)), ((0.0, fy1 + 0.1), ((fx1 - fx0) / 2, 0.1, h / 2))]
