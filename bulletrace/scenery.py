@@ -17,7 +17,7 @@ import pybullet as pb
 
 from bulletrace.track import Track
 
-TEXTURE_VERSION = 2
+TEXTURE_VERSION = 3
 
 
 def cache_dir() -> Path:
@@ -26,6 +26,15 @@ def cache_dir() -> Path:
     d = Path(root) / "textures"
     d.mkdir(parents=True, exist_ok=True)
     return d
+
+
+def not_gate_colored(rgb: np.ndarray) -> np.ndarray:
+    """Colour(s) (..., 3) in [0, 255] moved out of the gates' orange hue band, so gates stay unique."""
+    rgb = np.asarray(rgb, dtype=np.uint8).reshape(-1, 1, 3)
+    hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV)
+    orange = (hsv[..., 0] <= 30) & (hsv[..., 1] >= 80)
+    hsv[..., 0] = np.where(orange, (hsv[..., 0].astype(int) + 60) % 180, hsv[..., 0])
+    return cv2.cvtColor(hsv, cv2.COLOR_HSV2RGB).reshape(-1, 3)
 
 
 def make_texture(rng: np.random.Generator, width: int, height: int, palette: str = "floor") -> np.ndarray:
@@ -39,7 +48,7 @@ def make_texture(rng: np.random.Generator, width: int, height: int, palette: str
     rgb = np.clip(rgb * 255, 0, 255).astype(np.uint8)
     n_marks = width * height // 1200
     for _ in range(n_marks):
-        color = tuple(int(v) for v in rng.integers(0, 256, 3))
+        color = tuple(int(v) for v in not_gate_colored(rng.integers(0, 256, 3))[0])
         kind = rng.integers(0, 3)
         x, y = int(rng.integers(0, width)), int(rng.integers(0, height))
         s = int(rng.integers(4, max(5, width // 40)))
@@ -135,7 +144,7 @@ def build_scenery(client: int, track: Track) -> dict[str, list[int]]:
             continue
         if min(_segment_distance(xy, a, b) for a, b in segs) < 4.0:
             continue
-        color = [*rng.uniform(0.1, 0.95, 3).tolist(), 1.0]
+        color = [*(not_gate_colored(rng.uniform(25, 240, 3))[0] / 255.0).tolist(), 1.0]
         if rng.random() < 0.5:
             half = rng.uniform([0.3, 0.3, 0.3], [1.2, 1.2, 1.5])
             v = pb.createVisualShape(pb.GEOM_BOX, halfExtents=half.tolist(), rgbaColor=color, physicsClientId=client)
