@@ -1,0 +1,151 @@
+"""The episode dataset: one compressed, chunked HDF5 file per episode plus an index.
+
+Layout of ``<root>/``::
+
+    index.json              one entry per complete episode (name, summary), rebuilt from the files
+    <name>.h5               one episode (below); written as ``.<name>.h5.tmp`` and renamed when complete
+
+Episode file (every array of :class:`bulletrace.rollout.Episode`, same names)::
+
+    /t (N,) /state (N,13) /reference (N,13) /command (N,4) /expert_command (N,4)
+    /policy_command (N,4) /expert_acting (N,) /frame_t (F,) /frames (F,H,W,3) uint8, chunked per frame
+    /extras/<name>/...      optional per-consumer data (feature tracks, gaze, ...), arrays or groups
+    attrs: events (JSON), meta (JSON), format_version
+
+Writes are atomic: an interrupted collection leaves at most a ``.tmp`` file, which is
+ignored and overwritten; a re-run skips episodes whose file exists (see :func:`is_complete`).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any, Iterator
+
+import h5py
+import numpy as np
+
+from bulletrace.rollout import Episode
+
+FORMAT_VERSION = 1
+ARRAYS = ("t", "state", "reference", "command", "expert_command", "policy_command", "expert_acting", "frame_t")
+
+
+def _json_default(o: Any):
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+def _write_extras(group: h5py.Group, extras: dict[str, Any]) -> None:
+    for key, value in extras.items():
+        if isinstance(value, dict):
+            _write_extras(group.create_group(key), value)
+        else:
+            arr = np.asarray(value)
+            kw = {"compression": "lzf", "chunks": True} if arr.ndim >= 1 and arr.size > 1024 else {}
+            group.create_dataset(key, data=arr, **kw)
+
+
+def _read_group(group: h5py.Group) -> dict[str, Any]:
+    return {k: (_read_group(v) if isinstance(v, h5py.Group) else v[()]) for k, v in group.items()}
+
+
+def write_episode(path: str | Path, episode: Episode, extras: dict[str, Any] | None = None) -> Path:
+    """Write ``episode`` to ``path`` (.h5) atomically: a temporary name, renamed when complete."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    with h5py.File(tmp, "w") as f:
+        for name in ARRAYS:
+            f.create_dataset(name, data=getattr(episode, name))
+        if episode.frames is not None and len(episode.frames):
+            fr = episode.frames
+            f.create_dataset("frames", data=fr, chunks=(1, *fr.shape[1:]), compression="lzf")
+        if extras:
+            _write_extras(f.create_group("extras"), extras)
+        f.attrs["events"] = json.dumps(episode.events, default=_json_default)
+        f.attrs["meta"] = json.dumps(episode.meta, default=_json_default)
+        f.attrs["format_version"] = FORMAT_VERSION
+    os.replace(tmp, path)
+    return path
+
+
+def read_episode(path: str | Path, frames: bool = True) -> tuple[Episode, dict[str, Any]]:
+    """Read an episode file; returns the episode and its extras (nested dict of arrays)."""
+    with h5py.File(path, "r") as f:
+        version = int(f.attrs.get("format_version", -1))
+        if version != FORMAT_VERSION:
+            raise ValueError(f"{path}: episode format {version}, this bulletrace reads {FORMAT_VERSION}")
+        arrays = {name: f[name][()] for name in ARRAYS}
+        fr = f["frames"][()] if frames and "frames" in f else None
+        extras = _read_group(f["extras"]) if "extras" in f else {}
+        ep = Episode(**arrays, frames=fr, events=json.loads(f.attrs["events"]), meta=json.loads(f.attrs["meta"]))
+    ep.expert_acting = ep.expert_acting.astype(bool)
+    return ep, extras
+
+
+def is_complete(path: str | Path) -> bool:
+    """True when ``path`` is a readable episode file (renamed into place after a full write)."""
+    try:
+        with h5py.File(path, "r") as f:
+            return int(f.attrs.get("format_version", -1)) == FORMAT_VERSION and "t" in f
+    except (OSError, KeyError):
+        return False
+
+
+class EpisodeDataset:
+    """A folder of episode files with an index; safe to resume after an interruption."""
+
+    def __init__(self, root: str | Path):
+        self.root = Path(root)
+        self.root.mkdir(parents=True, exist_ok=True)
+        self.index_path = self.root / "index.json"
+        self.index: dict[str, dict] = {}
+        self._load_index()
+
+    def _load_index(self) -> None:
+        if self.index_path.exists():
+            try:
+                self.index = json.loads(self.index_path.read_text())
+            except json.JSONDecodeError:
+                self.index = {}
+        # The files are the truth: drop entries without a file, add complete files the index
+        # missed (a stop between the rename and the index update).
+        self.index = {k: v for k, v in self.index.items() if (self.root / f"{k}.h5").exists()}
+        for p in sorted(self.root.glob("*.h5")):
+            if p.stem not in self.index and is_complete(p):
+                with h5py.File(p, "r") as f:
+                    self.index[p.stem] = {"recovered": True, **json.loads(f.attrs["events"])}
+
+    def path(self, name: str) -> Path:
+        return self.root / f"{name}.h5"
+
+    def has(self, name: str) -> bool:
+        return self.path(name).exists() and is_complete(self.path(name))
+
+    def add(self, name: str, episode: Episode, summary: dict | None = None, extras: dict | None = None) -> Path:
+        """Write one episode and record it in the index (both atomically)."""
+        p = write_episode(self.path(name), episode, extras)
+        self.index[name] = summary or {}
+        self._save_index()
+        return p
+
+    def _save_index(self) -> None:
+        tmp = self.index_path.with_name(".index.json.tmp")
+        tmp.write_text(json.dumps(self.index, indent=1, sort_keys=True, default=_json_default))
+        os.replace(tmp, self.index_path)
+
+    def names(self) -> list[str]:
+        return sorted(self.index)
+
+    def __len__(self) -> int:
+        return len(self.index)
+
+    def __iter__(self) -> Iterator[tuple[str, Episode, dict]]:
+        for name in self.names():
+            ep, extras = read_episode(self.path(name))
+            yield name, ep, extras
