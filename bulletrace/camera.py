@@ -59,6 +59,17 @@ def intrinsics(width: int, height: int, hfov_deg: float) -> np.ndarray:
     return np.array([[f, 0.0, width / 2 - 0.5], [0.0, f, height / 2 - 0.5], [0.0, 0.0, 1.0]])
 
 
+def load_egl(client: int) -> bool:
+    """Load PyBullet's EGL hardware renderer into ``client``; True on success.
+
+    Must happen before bodies are created: the plugin only sees visual shapes made after it.
+    """
+    egl = pkgutil.get_loader("eglRenderer")
+    if egl is None:
+        return False
+    return pb.loadPlugin(egl.get_filename(), "_eglRendererPlugin", physicsClientId=client) >= 0
+
+
 class CameraModel:
     """The FPV camera's geometry (no rendering): intrinsics, mount and projection.
 
@@ -102,12 +113,13 @@ class CameraModel:
 class Camera(CameraModel):
     """FPV camera rendering through PyBullet client ``client``."""
 
-    def __init__(self, client: int, config: CameraConfig | None = None):
+    def __init__(self, client: int, config: CameraConfig | None = None, hardware: bool = False):
+        """``hardware``: the EGL plugin was loaded in ``client`` before the scene (see :func:`load_egl`)."""
         super().__init__(config)
         self.client = client
         c = self.cfg
         self._proj = pb.computeProjectionMatrixFOV(c.vfov_deg, c.width / c.height, c.near, c.far)
-        self.renderer_used = self._pick_renderer(c.renderer)
+        self.renderer_used = self._pick_renderer(c.renderer, hardware)
         # Unit rays of every pixel in the camera frame, for the sky gradient.
         u, v = np.meshgrid(np.arange(c.width), np.arange(c.height))
         rays = np.stack([(u - self.K[0, 2]) / self.K[0, 0], (v - self.K[1, 2]) / self.K[1, 1],
@@ -117,20 +129,14 @@ class Camera(CameraModel):
         horizon, zenith = np.array([200, 215, 230.0]), np.array([70, 120, 190.0])
         self._sky_lut = (horizon + elev[:, None] * (zenith - horizon)).astype(np.uint8).reshape(1, 256, 3)
 
-    def _pick_renderer(self, wanted: str) -> str:
+    def _pick_renderer(self, wanted: str, hardware: bool) -> str:
         if wanted == "tiny":
             return "tiny"
-        info = pb.getConnectionInfo(self.client)
-        if info.get("connectionMethod") == pb.GUI:
+        if hardware or pb.getConnectionInfo(self.client).get("connectionMethod") == pb.GUI:
             return "opengl"
-        egl = pkgutil.get_loader("eglRenderer")
-        plugin = -1
-        if egl is not None:
-            plugin = pb.loadPlugin(egl.get_filename(), "_eglRendererPlugin", physicsClientId=self.client)
-        if plugin < 0:
-            warnings.warn("hardware renderer (EGL) not available: using TinyRenderer", RuntimeWarning, stacklevel=3)
-            return "tiny"
-        return "opengl"
+        warnings.warn("hardware renderer not available (no GUI, EGL plugin not loaded before the scene): "
+                      "using TinyRenderer", RuntimeWarning, stacklevel=3)
+        return "tiny"
 
     @property
     def _renderer_flag(self) -> int:

@@ -74,24 +74,6 @@ def texture_file(seed: int, name: str, width: int, height: int, palette: str) ->
     return path
 
 
-def _grid_mesh(x0: float, x1: float, y0: float, y1: float, nx: int, ny: int, up: bool = True):
-    """A flat grid at z = 0 with UVs spanning [0, 1]² once (no tiling), facing +z (or -z)."""
-    xs, ys = np.linspace(x0, x1, nx + 1), np.linspace(y0, y1, ny + 1)
-    verts, uvs = [], []
-    for j, y in enumerate(ys):
-        for i, x in enumerate(xs):
-            verts.append([float(x), float(y), 0.0])
-            uvs.append([i / nx, j / ny])
-    idx = []
-    for j in range(ny):
-        for i in range(nx):
-            a = j * (nx + 1) + i
-            b, c, d = a + 1, a + nx + 1, a + nx + 2
-            idx += [a, b, d, a, d, c] if up else [a, d, b, a, c, d]
-    normals = [[0.0, 0.0, 1.0 if up else -1.0]] * len(verts)
-    return verts, idx, uvs, normals
-
-
 def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
     ab = b - a
     t = np.clip(np.dot(p - a, ab) / max(np.dot(ab, ab), 1e-9), 0.0, 1.0)
@@ -112,11 +94,12 @@ def build_scenery(client: int, track: Track) -> dict[str, list[int]]:
 
     margin = 1.0
     fx0, fx1, fy0, fy1 = ax[0] - margin, ax[1] + margin, ay[0] - margin, ay[1] + margin
-    verts, idx, uvs, normals = _grid_mesh(fx0, fx1, fy0, fy1, 24, 12)
-    vis = pb.createVisualShape(pb.GEOM_MESH, vertices=verts, indices=idx, uvs=uvs, normals=normals,
+    # A thin box: its top face carries the whole texture once (no tiling); the collision is a plane.
+    vis = pb.createVisualShape(pb.GEOM_BOX, halfExtents=[(fx1 - fx0) / 2, (fy1 - fy0) / 2, 0.01],
                                physicsClientId=client)
     col = pb.createCollisionShape(pb.GEOM_PLANE, physicsClientId=client)
     floor = pb.createMultiBody(0, col, vis, basePosition=[0, 0, az[0]], physicsClientId=client)
+    pb.resetBasePositionAndOrientation(floor, [0, 0, az[0]], [0, 0, 0, 1], physicsClientId=client)
     tex = pb.loadTexture(str(texture_file(cfg.seed, "floor", 2048, 1024, "floor")), physicsClientId=client)
     pb.changeVisualShape(floor, -1, textureUniqueId=tex, rgbaColor=[1, 1, 1, 1], physicsClientId=client)
     bodies["floor"].append(floor)

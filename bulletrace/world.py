@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pybullet as pb
 
-from bulletrace.camera import Camera, CameraConfig
+from bulletrace.camera import Camera, CameraConfig, load_egl
 from bulletrace.config import ConfigError
 from bulletrace.geometry import GRAVITY, quat_from_pybullet, quat_from_yaw, quat_to_pybullet, quat_to_rot
 from bulletrace.quadrotor import QuadrotorConfig, RateController, quat_wxyz_to_rot_list
@@ -83,6 +83,8 @@ class World:
         pb.setGravity(0, 0, -GRAVITY, physicsClientId=c)
         pb.setTimeStep(self.dt, physicsClientId=c)
         pb.setPhysicsEngineParameter(numSubSteps=0, physicsClientId=c)
+        cam = self.cfg.camera
+        hardware = cam is not None and cam.renderer == "opengl" and load_egl(c)
         self.scenery = build_scenery(c, self.track)
         self.gate_ids = build_gates(c, self.track)
         qc = self.cfg.quadrotor
@@ -94,7 +96,7 @@ class World:
         self._kind.update({b: "obstacle" for b in self.scenery["props"]})
         self.controller = RateController(qc, self.dt)
         self.race = RaceMonitor(self.track)
-        self.camera = Camera(c, self.cfg.camera) if self.cfg.camera is not None else None
+        self.camera = Camera(c, cam, hardware) if cam is not None else None
         self._drag = tuple(qc.linear_drag)
         self.t = 0.0
         self.collision: str | None = None

@@ -105,3 +105,23 @@ def test_render_shape_and_content(world):
     gray = cv2.cvtColor(img, cv2.COLOR_RGB2GRAY)
     corners = cv2.goodFeaturesToTrack(gray, 200, 0.01, 8)
     assert corners is not None and len(corners) >= 40  # the scene gives a tracker something
+
+
+def test_hardware_renderer_when_asked_for():
+    # EGL where the machine has it (Mesa's software GL counts), else TinyRenderer with a warning.
+    import warnings
+
+    track = load_track("flat")
+    track.spec.scenery.props = 0
+    with warnings.catch_warnings(record=True):
+        warnings.simplefilter("always")
+        w = World(track, WorldConfig(camera=CameraConfig(renderer="opengl")))
+    try:
+        assert w.camera.renderer_used in ("opengl", "tiny")
+        p, q = camera_pose_facing_gate(track, 2, 6.0, 0.0)
+        img = w.camera.render(p, q)
+        hsv = cv2.cvtColor(img, cv2.COLOR_RGB2HSV)
+        gate_pixels = cv2.inRange(hsv, (5, 150, 60), (22, 255, 255)).mean() / 255
+        assert gate_pixels > 0.02  # the gate is drawn, whichever renderer ran
+    finally:
+        w.close()
