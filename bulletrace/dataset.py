@@ -134,6 +134,13 @@ class EpisodeDataset:
         self._save_index()
         return p
 
+    def record(self, name: str, summary: dict | None = None) -> None:
+        """Record an episode file written elsewhere (e.g. by a worker) in the index."""
+        if not self.has(name):
+            raise FileNotFoundError(f"{self.path(name)}: no complete episode file to record")
+        self.index[name] = summary or {}
+        self._save_index()
+
     def _save_index(self) -> None:
         tmp = self.index_path.with_name(".index.json.tmp")
         tmp.write_text(json.dumps(self.index, indent=1, sort_keys=True, default=_json_default))

@@ -97,6 +97,10 @@ class RolloutConfig:
     keep_frames: bool = True  # store frames in the episode (else only pass them to the policy)
     stop_on_done: bool = True  # stop at a collision or when the lap is complete
     extra_time: float = 0.0  # s flown after the reference ends (evaluation can use it)
+    # Replay the reference kinematically instead of flying: the drone is placed on the
+    # reference pose at every tick (how the paper rendered the pilots' laps for the
+    # attention dataset). The policy still runs (its commands are recorded).
+    kinematic: bool = False
 
 
 Mixer = Callable[[float, np.ndarray, np.ndarray | None], tuple[np.ndarray, bool]]
@@ -213,7 +217,13 @@ def rollout(world: World, policy: Policy, reference: Any = None, expert: Policy 
             break
         upcoming = [schedule[k][nxt[k]] for k in schedule if nxt[k] < len(schedule[k])]
         target = min([n_total] + upcoming)
-        info = world.step(cmd, target - step)
+        if cfg.kinematic:
+            if reference is None:
+                raise ValueError("a kinematic replay needs a reference")
+            t_next = t0 + target / hz
+            info = world.teleport(QuadState.from_array(reference_state(reference, t_next)), t_next)
+        else:
+            info = world.step(cmd, target - step)
         if info.collision is not None or (cfg.stop_on_done and info.done):
             record(world.t, world.state(), cmd, pol_cmd, exp_cmd, expert_acting)  # where the flight ended
             break

@@ -186,6 +186,21 @@ class World:
                 break
         return self.info(passed)
 
+    def teleport(self, state: QuadState, t: float) -> StepInfo:
+        """Place the drone at ``state`` at time ``t`` without physics (kinematic replay).
+
+        Gate crossings along the straight segment from the previous position count as
+        in flight; collisions are not checked (a replayed pose is taken as given).
+        """
+        pos, _ = pb.getBasePositionAndOrientation(self.quad, physicsClientId=self.client)
+        r = quat_to_rot(state.q)
+        pb.resetBasePositionAndOrientation(self.quad, state.p.tolist(), quat_to_pybullet(state.q),
+                                           physicsClientId=self.client)
+        pb.resetBaseVelocity(self.quad, state.v.tolist(), (r @ state.w).tolist(), physicsClientId=self.client)
+        gate = self.race.update(pos, state.p.tolist(), self.t, t)
+        self.t = t
+        return self.info([] if gate is None else [gate])
+
     def info(self, passed: list[int] | None = None) -> StepInfo:
         """Events so far; ``passed`` lists gates passed by the current call."""
         return StepInfo(t=self.t, next_gate=self.race.next_gate, gates_passed=list(passed or []),
