@@ -44,6 +44,8 @@ def _write_extras(group: h5py.Group, extras: dict[str, Any]) -> None:
     for key, value in extras.items():
         if isinstance(value, dict):
             _write_extras(group.create_group(key), value)
+        elif isinstance(value, str):
+            group.create_dataset(key, data=value, dtype=h5py.string_dtype())
         else:
             arr = np.asarray(value)
             kw = {"compression": "lzf", "chunks": True} if arr.ndim >= 1 and arr.size > 1024 else {}
@@ -51,7 +53,14 @@ def _write_extras(group: h5py.Group, extras: dict[str, Any]) -> None:
 
 
 def _read_group(group: h5py.Group) -> dict[str, Any]:
-    return {k: (_read_group(v) if isinstance(v, h5py.Group) else v[()]) for k, v in group.items()}
+    out: dict[str, Any] = {}
+    for k, v in group.items():
+        if isinstance(v, h5py.Group):
+            out[k] = _read_group(v)
+        else:
+            val = v[()]
+            out[k] = val.decode() if isinstance(val, bytes) else val
+    return out
 
 
 def write_episode(path: str | Path, episode: Episode, extras: dict[str, Any] | None = None) -> Path:

@@ -32,35 +32,81 @@ def scripted_waypoints(track: Track) -> list[Waypoint]:
     ]
 
 
-def fpv_video(path: Path, episode: Episode, fps: float) -> Path:
-    """FPV MP4 with a small HUD (time, speed, next gate)."""
-    frames = []
-    for t, f in zip(episode.frame_t, episode.frames):
-        k = min(np.searchsorted(episode.t, t), len(episode.t) - 1)
-        v = np.linalg.norm(episode.state[k, 7:10])
+def overlay_frames(episode: Episode, world: World, track: Track, rng: np.random.Generator,
+                   reference=None) -> list[np.ndarray]:
+    """FPV frames with the front ends drawn: feature tracks (arrows), modelled gaze attention (blue)."""
+    from bulletrace.trajectory import SampledLap
+    from bulletrace.vision.attention_maps import attention_maps_for_frames
+    from bulletrace.vision.features import FeatureTracker
+    from bulletrace.vision.gaze import model_gaze
+    from bulletrace.vision.overlay import draw_attention, draw_gaze, draw_tracks
+
+    poses = SampledLap.from_states(episode.t, episode.state, np.asarray(episode.events.get("gate_times", [])))
+    gaze = model_gaze(poses, track, world.camera, rng)
+    h, w = episode.frames.shape[1:3]
+    maps, valid = attention_maps_for_frames(gaze.t, gaze.px, episode.frame_t, (h, w))
+    tracker = FeatureTracker(world.camera.K)
+    out = []
+    for k, (t, frame) in enumerate(zip(episode.frame_t, episode.frames)):
+        res = tracker.track(frame, float(t))
+        f = draw_attention(frame, maps[k], color=(40, 90, 255)) if valid[k] else frame
+        f = draw_tracks(f, res.pixels, res.tracks, world.camera.K, counts=res.counts)
+        g = np.argmin(np.abs(gaze.t - t))
+        f = draw_gaze(f, gaze.px[g])
+        i = min(np.searchsorted(episode.t, t), len(episode.t) - 1)
+        v = np.linalg.norm(episode.state[i, 7:10])
+        err = np.linalg.norm(episode.state[i, :3] - episode.reference[i, :3]) if reference is not None else np.nan
         passed = sum(1 for tg in episode.events.get("gate_times", []) if tg <= t)
-        frames.append(hud(f, [f"t {t:5.2f} s", f"v {v:4.1f} m/s", f"gates {passed}"]))
-    return write_mp4(path, frames, fps)
+        lines = [f"t {t:5.2f} s  v {v:4.1f} m/s", f"gates {passed}/{track.n_gates}  features {len(res.ids)}"]
+        if np.isfinite(err):
+            lines.append(f"tracking error {err:4.2f} m")
+        out.append(hud(f, lines))
+    return out
 
 
-def run_demo(out_dir: str | Path = "runs/demo", track: str = "flat", width: int = 400, height: int = 300,
-             camera_hz: float = 15.0, duration: float = 12.0) -> dict:
-    """Fly the scripted demo and write ``fpv.mp4``, ``top_down.png`` and ``summary.json`` under ``out_dir``."""
+def run_demo(out_dir: str | Path = "runs/demo", track: str = "flat", lap: str = "train_00", pilot: str = "expert",
+             width: int = 400, height: int = 300, camera_hz: float = 15.0, seed: int = 0) -> dict:
+    """Fly the demo and write ``fpv.mp4``, ``top_down.png``, ``tracking_error.png``, ``summary.json``.
+
+    ``pilot="expert"``: the MPC expert flies reference lap ``lap`` of ``track``; ``"scripted"``:
+    a waypoint pilot takes off, climbs, turns towards gate 0 and flies through it.
+    """
+    from bulletrace.collect import lap_dir
+    from bulletrace.control.mpc import MPCExpert
+    from bulletrace.plots import tracking_error
+    from bulletrace.trajectory import load_lap
+
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     tr = load_track(track)
+    reference = None
     with World(tr, WorldConfig(camera=CameraConfig(width=width, height=height, rate_hz=camera_hz))) as world:
-        pilot = WaypointPilot(scripted_waypoints(tr))
-        start = QuadState.hover(tr.start_position, tr.start_yaw)
-        ep = rollout(world, pilot, initial_state=start,
-                     config=RolloutConfig(duration=duration, camera_hz=camera_hz))
-    files = {
-        "fpv": str(fpv_video(out / "fpv.mp4", ep, camera_hz)),
-        "top_down": str(top_down(out / "top_down.png", tr, {"flown": ep.state[:, :3]},
-                                 title=f"scripted flight on '{tr.name}'")),
-    }
-    summary = {"pilot": "scripted", "track": tr.name, "gates_passed": ep.gates_passed,
-               "collision": ep.events.get("collision"), "flight_time_s": float(ep.t[-1] - ep.t[0]),
-               "frames": int(len(ep.frame_t)), "files": files}
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+        if pilot == "expert":
+            reference = load_lap(lap_dir(track) / f"{lap}.csv", tr)
+            ep = rollout(world, MPCExpert(), reference=reference, config=RolloutConfig(camera_hz=camera_hz))
+        elif pilot == "scripted":
+            start = QuadState.hover(tr.start_position, tr.start_yaw)
+            ep = rollout(world, WaypointPilot(scripted_waypoints(tr)), initial_state=start,
+                         config=RolloutConfig(duration=12.0, camera_hz=camera_hz))
+        else:
+            raise ValueError(f"pilot must be 'expert' or 'scripted', got {pilot!r}")
+        frames = overlay_frames(ep, world, tr, np.random.default_rng(seed), reference)
+    files = {"fpv": str(write_mp4(out / "fpv.mp4", frames, camera_hz))}
+    paths = {"flown": ep.state[:, :3]}
+    if reference is not None:
+        paths["reference"] = reference.sample(reference.sample_times(50.0)).p
+        err = ep.position_error()
+        files["tracking_error"] = str(tracking_error(out / "tracking_error.png", ep.t, err,
+                                                     ep.events.get("gate_times", []),
+                                                     title=f"MPC expert on {track}/{lap}"))
+    title = f"{pilot} on '{tr.name}'" + (f", lap {lap}" if reference is not None else "")
+    files["top_down"] = str(top_down(out / "top_down.png", tr, paths, title=title))
+    summary = {"pilot": pilot, "track": tr.name, "lap": lap if reference is not None else None, "n_gates": tr.n_gates,
+               "gates_passed": ep.gates_passed, "collision": ep.events.get("collision"),
+               "lap_time_s": ep.events.get("lap_time"),
+               "reference_lap_time_s": float(reference.lap_time) if reference is not None else None,
+               "mean_tracking_error_m": float(np.nanmean(ep.position_error())) if reference is not None else None,
+               "max_tracking_error_m": float(np.nanmax(ep.position_error())) if reference is not None else None,
+               "flight_time_s": float(ep.t[-1] - ep.t[0]), "frames": int(len(ep.frame_t)), "files": files}
+    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=float))
     return summary

@@ -18,7 +18,8 @@ def fake_episode(n=50, frames=3, seed=0) -> Episode:
 
 def test_round_trip_is_exact(tmp_path):
     ep = fake_episode()
-    extras = {"gaze": {"t": np.arange(5.0), "px": np.ones((5, 2))}, "tracks": np.zeros((3, 40, 5), np.float32)}
+    extras = {"gaze": {"t": np.arange(5.0), "px": np.ones((5, 2))}, "tracks": np.zeros((3, 40, 5), np.float32),
+              "split": "train"}
     write_episode(tmp_path / "a.h5", ep, extras)
     back, ex = read_episode(tmp_path / "a.h5")
     for name in ("t", "state", "reference", "command", "expert_command", "policy_command", "expert_acting",
@@ -26,7 +27,7 @@ def test_round_trip_is_exact(tmp_path):
         np.testing.assert_array_equal(getattr(back, name), getattr(ep, name))
     assert back.events == ep.events and back.meta == ep.meta
     np.testing.assert_array_equal(ex["gaze"]["px"], extras["gaze"]["px"])
-    assert ex["tracks"].dtype == np.float32
+    assert ex["tracks"].dtype == np.float32 and ex["split"] == "train"
 
 
 def test_interrupted_write_leaves_no_episode(tmp_path):

@@ -11,8 +11,11 @@ def main() -> None:
     ap.add_argument("--out", default=None, help="output folder (default worlds/laps/<track>)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--replan", action="store_true", help="re-optimise the racing line instead of reusing it")
+    ap.add_argument("--train", type=int, default=18, help="number of training laps")
+    ap.add_argument("--test", type=int, default=18, help="number of test laps")
     args = ap.parse_args()
-    report = regenerate(args.track, args.out, seed=args.seed, replan=args.replan)
+    report = regenerate(args.track, args.out, seed=args.seed, replan=args.replan,
+                        split_sizes={"train": args.train, "test": args.test})
     print(report.table())
     print(f"{'all' if report.all_feasible else 'NOT all'} laps feasible; {report.runtime_s:.1f} s")
 
