@@ -94,8 +94,72 @@ def bench_realtime(seconds: float = 10.0) -> dict:
     return out
 
 
+def bench_mpc(n: int = 500) -> dict:
+    """MPC expert solve times along an aggressive figure-eight (see control.mpc.benchmark_mpc)."""
+    from bulletrace.control.mpc import benchmark_mpc
+
+    r = benchmark_mpc(n)
+    return {f"mpc_{k}": v for k, v in r.items()}
+
+
+def bench_expert_flight(lap: str = "train_00") -> dict:
+    """Real-time factor of the MPC expert flying a reference lap, camera off and at 15 Hz (400×300)."""
+    from bulletrace.collect import lap_dir
+    from bulletrace.control.mpc import MPCExpert
+    from bulletrace.trajectory import load_lap
+
+    tr = load_track("flat")
+    ref = load_lap(lap_dir("flat") / f"{lap}.csv", tr)
+    out = {}
+    for label, cam in (("no_camera", None), ("camera_15hz_400x300", CameraConfig())):
+        with World(tr, WorldConfig(camera=cam)) as w:
+            expert = MPCExpert()
+            t = time.perf_counter()
+            ep = rollout(w, expert, reference=ref, config=RolloutConfig(camera_hz=15.0 if cam else None))
+            el = time.perf_counter() - t
+        out[f"expert_realtime_factor_{label}"] = (ep.t[-1] - ep.t[0]) / el
+        out[f"expert_gates_{label}"] = ep.gates_passed
+    return out
+
+
+def bench_vision(frames: int = 60) -> dict:
+    """Feature tracker ms per 400×300 frame along a lap, and one 400×300 attention map (25 samples)."""
+    from bulletrace.collect import lap_dir
+    from bulletrace.trajectory import load_lap
+    from bulletrace.vision.attention_maps import attention_map
+    from bulletrace.vision.features import FeatureTracker
+
+    tr = load_track("flat")
+    ref = load_lap(lap_dir("flat") / "train_00.csv", tr)
+    with World(tr, WorldConfig(camera=CameraConfig())) as w:
+        ts = ref.t0 + np.arange(frames) / 15.0
+        s = ref.sample(ts)
+        images = [w.camera.render(s.p[k], s.q[k]) for k in range(frames)]
+        tracker = FeatureTracker(w.camera.K)
+    times, counts = [], []
+    for t, img in zip(ts, images):
+        t0 = time.perf_counter()
+        res = tracker.track(img, float(t))
+        times.append(time.perf_counter() - t0)
+        counts.append(len(res.ids))
+    rng = np.random.default_rng(0)
+    gaze = np.column_stack([rng.uniform(100, 300, 25), rng.uniform(80, 220, 25)])
+    map_times = []
+    for _ in range(200):
+        t0 = time.perf_counter()
+        attention_map(gaze, (300, 400))
+        map_times.append(time.perf_counter() - t0)
+    return {"tracker_ms_per_frame_400x300_median": 1e3 * float(np.median(times)),
+            "tracker_ms_per_frame_400x300_p90": 1e3 * float(np.percentile(times, 90)),
+            "tracker_features_median": float(np.median(counts)),
+            "attention_map_ms_400x300_median": 1e3 * float(np.median(map_times))}
+
+
 BENCHMARKS: dict[str, Callable[[], dict]] = {
     "physics": bench_physics,
     "camera": bench_camera,
     "realtime": bench_realtime,
+    "mpc": bench_mpc,
+    "expert_flight": bench_expert_flight,
+    "vision": bench_vision,
 }

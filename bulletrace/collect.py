@@ -163,7 +163,7 @@ def _collect_lap(task: dict[str, Any]) -> list[dict[str, Any]]:
             rc = RolloutConfig(camera_hz=cfg.camera_hz if cfg.camera else None, keep_frames=cfg.keep_frames,
                                kinematic=cfg.mode == "replay")
             t = time.perf_counter()
-            ep = rollout(world, expert, reference=reference, initial_state=start, config=rc)
+            ep = rollout(world, expert, reference=reference, expert=expert, initial_state=start, config=rc)
             ep.meta.update({"lap": lap_name, "split": entry["split"], "repetition": rep, "mode": cfg.mode,
                             "seed": cfg.seed, "lap_seed": entry["seed"]})
             extras = front_end_extras(cfg, world, track, ep, reference, rng)

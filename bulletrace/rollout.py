@@ -133,7 +133,8 @@ def rollout(world: World, policy: Policy, reference: Any = None, expert: Policy 
             picks the expert's.
         reference: a lap with ``sample(t)`` (see :mod:`bulletrace.trajectory`); the
             flight runs on the reference's clock from ``t0`` (default its start).
-        expert: optional labeller, run at ``expert.rate_hz``; its commands are recorded.
+        expert: optional labeller, run at ``expert.rate_hz``; its commands are recorded. Pass
+            the same object as ``policy`` for an expert flight (it is asked once per tick).
         mixer: chooses the executed command from the policy's and the expert's.
         on_frame: called with (t, image) for every rendered frame.
     """
@@ -152,12 +153,12 @@ def rollout(world: World, policy: Policy, reference: Any = None, expert: Policy 
     schedule = {
         "camera": _ticks(cfg.camera_hz if use_camera else None, hz, n_total),
         "policy": _ticks(policy.rate_hz, hz, n_total),
-        "expert": _ticks(expert.rate_hz, hz, n_total) if expert is not None else [],
+        "expert": _ticks(expert.rate_hz, hz, n_total) if expert is not None else [],  # same as policy's if same
         "record": _ticks(cfg.record_hz, hz, n_total),
     }
     nxt = {k: 0 for k in schedule}
     policy.reset()
-    if expert is not None:
+    if expert is not None and expert is not policy:
         expert.reset()
 
     rec: dict[str, list] = {k: [] for k in ("t", "state", "reference", "command", "expert_command",
@@ -199,13 +200,14 @@ def rollout(world: World, policy: Policy, reference: Any = None, expert: Policy 
         if act_policy or act_expert:
             state = state or world.state()
             obs = Observation(t, state.as_array(), reference, image, image_t, new_image)
-            if act_expert:
-                exp_cmd = np.asarray(expert.act(obs), dtype=float)
-                nxt["expert"] += 1
             if act_policy:
                 pol_cmd = np.asarray(policy.act(obs), dtype=float)
                 new_image = False
                 nxt["policy"] += 1
+            if act_expert:
+                # The expert flying itself (expert is policy) is asked once per tick.
+                exp_cmd = pol_cmd.copy() if expert is policy else np.asarray(expert.act(obs), dtype=float)
+                nxt["expert"] += 1
             if mixer is not None:
                 cmd, expert_acting = mixer(t, pol_cmd, exp_cmd if expert is not None else None)
             else:
