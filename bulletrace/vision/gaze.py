@@ -21,6 +21,8 @@ The model, per lap (every random draw from the generator passed in):
    circle within ``saccade_s``.
 4. Fixational noise: Gaussian angular noise ``noise_deg`` on each sample (drift,
    microsaccades and eye-tracker error together).
+5. The screen: gaze is recorded on the FPV screen, so a direction off the image is
+   clamped to the image border (pilots look at the edge nearest the target).
 """
 
 from __future__ import annotations
@@ -135,7 +137,9 @@ def model_gaze(lap, track: Track, camera: CameraModel, rng: np.random.Generator,
         if xc[2] <= 1e-3:
             px[k] = np.nan
             continue
-        px[k] = camera.K[0, 0] * xc[0] / xc[2] + camera.K[0, 2], camera.K[1, 1] * xc[1] / xc[2] + camera.K[1, 2]
+        u, v = camera.K[0, 0] * xc[0] / xc[2] + camera.K[0, 2], camera.K[1, 1] * xc[1] / xc[2] + camera.K[1, 2]
+        # The pilot looks at the screen: a target off the image is looked at from its edge.
+        px[k] = min(max(u, 0.0), w - 1.0), min(max(v, 0.0), h - 1.0)
     inside = np.isfinite(px[:, 0]) & camera.in_image(np.nan_to_num(px, nan=-1e9))
     return GazeTrace(t=t, px=px, target=target, in_image=inside, width=w, height=h)
 

@@ -1,0 +1,40 @@
+"""Feature tracks on frames rendered along a reference lap of the flat track (400×300)."""
+
+import numpy as np
+
+from bulletrace.camera import CameraConfig
+from bulletrace.collect import lap_dir
+from bulletrace.rollout import RolloutConfig, rollout
+from bulletrace.track import load_track
+from bulletrace.trajectory import load_lap
+from bulletrace.vision.features import FeatureTracker, sample_tracks
+from bulletrace.world import World, WorldConfig
+
+
+class Idle:
+    rate_hz = 15.0
+
+    def reset(self):
+        pass
+
+    def act(self, obs):
+        return np.array([9.81, 0.0, 0.0, 0.0])
+
+
+def test_enough_features_along_a_lap():
+    track = load_track("flat")
+    lap = load_lap(lap_dir("flat") / "test_07.csv", track)
+    with World(track, WorldConfig(camera=CameraConfig(width=400, height=300))) as w:
+        ep = rollout(w, Idle(), reference=lap, config=RolloutConfig(camera_hz=15.0, kinematic=True))
+        tracker = FeatureTracker(w.camera.K)
+    counts, samples = [], []
+    rng = np.random.default_rng(0)
+    for t, frame in zip(ep.frame_t, ep.frames):
+        res = tracker.track(frame, float(t))
+        counts.append(len(res.ids))
+        s, ok = sample_tracks(res.tracks, 40, rng=rng)
+        samples.append(ok)
+    counts = np.array(counts)
+    assert len(counts) > 150
+    assert np.mean(counts >= 40) >= 0.95, np.percentile(counts, [1, 5, 50])
+    assert all(samples[1:])
