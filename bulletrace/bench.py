@@ -6,9 +6,8 @@ process) so figures compare with the targets in the issues.
 
 from __future__ import annotations
 
-import math
 import time
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 import pybullet as pb

@@ -11,9 +11,10 @@ disk are skipped, so an interrupted collection resumes where it stopped.
 from __future__ import annotations
 
 import time
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable, Literal
+from typing import Any, Literal
 
 import numpy as np
 from tqdm import tqdm

@@ -15,8 +15,9 @@ policy updates.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Callable, Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -183,7 +184,7 @@ def rollout(world: World, policy: Policy, reference: Any = None, expert: Policy 
         t = world.t
         state = None
 
-        def due(name: str) -> bool:
+        def due(name: str, step: int = step) -> bool:
             ticks = schedule[name]
             return nxt[name] < len(ticks) and ticks[nxt[name]] == step
 

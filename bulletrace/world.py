@@ -52,12 +52,12 @@ class QuadState:
         return np.concatenate([self.p, self.q, self.v, self.w])
 
     @classmethod
-    def from_array(cls, x: np.ndarray) -> "QuadState":
+    def from_array(cls, x: np.ndarray) -> QuadState:
         x = np.asarray(x, dtype=float)
         return cls(x[0:3].copy(), x[3:7].copy(), x[7:10].copy(), x[10:13].copy())
 
     @classmethod
-    def hover(cls, p, yaw: float = 0.0, v=(0.0, 0.0, 0.0)) -> "QuadState":
+    def hover(cls, p, yaw: float = 0.0, v=(0.0, 0.0, 0.0)) -> QuadState:
         return cls(np.asarray(p, dtype=float), quat_from_yaw(yaw), np.asarray(v, dtype=float), np.zeros(3))
 
 
@@ -219,7 +219,7 @@ class World:
         if self._own_client and pb.isConnected(self.client):
             pb.disconnect(self.client)
 
-    def __enter__(self) -> "World":
+    def __enter__(self) -> World:
         return self
 
     def __exit__(self, *exc) -> None:

@@ -7,8 +7,8 @@ import numpy as np
 import pybullet as pb
 import pytest
 
-from bulletrace.camera import Camera, CameraConfig, intrinsics
-from bulletrace.geometry import quat_mul, quat_from_axis_angle, quat_from_yaw, rot_to_quat
+from bulletrace.camera import CameraConfig, intrinsics
+from bulletrace.geometry import quat_from_axis_angle, quat_from_yaw, quat_mul, rot_to_quat
 from bulletrace.track import load_track
 from bulletrace.world import QuadState, World, WorldConfig
 
@@ -47,7 +47,8 @@ def orange_corners(img: np.ndarray, near: np.ndarray) -> np.ndarray:
     return poly
 
 
-@pytest.mark.parametrize("roll_deg,offset", [(0.0, (0.0, 0.0)), (20.0, (0.3, -0.2)), (-35.0, (0.5, -0.3)), (10.0, (0.0, 0.5))])
+@pytest.mark.parametrize("roll_deg,offset",
+                         [(0.0, (0.0, 0.0)), (20.0, (0.3, -0.2)), (-35.0, (0.5, -0.3)), (10.0, (0.0, 0.5))])
 def test_gate_corner_projects_onto_rendered_corner(world, roll_deg, offset):
     track = world.track
     p, q = camera_pose_facing_gate(track, 2, 6.0, math.radians(roll_deg), offset)

@@ -157,6 +157,7 @@ def test_touching_the_floor_ends_the_episode():
 def test_lap_completes_after_last_gate():
     # Teleport through each gate in order: the monitor counts them and reports the lap time.
     with make_world(motor_tau=0.0) as w:
+        times: list[float] = []
         for i in range(w.track.n_gates):
             g, n = w.track.positions[i], w.track.normals[i]
             w.reset(QuadState.hover(g - 0.5 * n, yaw=w.track.yaws[i], v=5.0 * n), t=float(i))

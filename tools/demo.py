@@ -19,7 +19,8 @@ def main() -> None:
     s = run_demo(args.out, args.track, args.lap, args.pilot, args.width, args.height, args.camera_hz)
     print(json.dumps(s, indent=2, default=float))
     lap_time = f"{s['lap_time_s']:.2f} s" if s["lap_time_s"] else "-"
-    print(f"gates passed: {s['gates_passed']}/{s['n_gates']}, collision: {s['collision'] or 'none'}, lap time: {lap_time}")
+    print(f"gates passed: {s['gates_passed']}/{s['n_gates']}, collision: {s['collision'] or 'none'}, "
+          f"lap time: {lap_time}")
     print(f"wrote {', '.join(s['files'].values())}")
 
 
