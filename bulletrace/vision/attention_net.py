@@ -1,0 +1,382 @@
+"""Visual attention prediction network (Pfeiffer et al. 2022, Fig 2) and its controller encoder.
+
+Encoder: ResNet-18 ``conv1, bn1, relu, maxpool, layer1, layer2`` (torchvision names,
+so ImageNet weights load), 128 x ceil(H/8) x ceil(W/8) features (128 x 38 x 50 at
+300 x 400). Decoder: bilinear upsampling to (H/4, W/4), conv3x3 128->64, ReLU,
+conv3x3 64->64, ReLU; to (H/2, W/2), conv3x3 64->32, ReLU, conv3x3 32->32, ReLU;
+to (H, W), conv3x3 32->1 -> logits; 2D log-softmax over all pixels. Sizes are
+relative to the input, so any input size works.
+
+Controller features (475 at the default 19 x 25): mean over the 128 channels of the
+layer2 map, bilinear resize to 19 x 25, flattened row-major (v, then u).
+
+Images: RGB. ``preprocess`` takes uint8 (B, H, W, 3) or float (B, 3, H, W) in
+[0, 1], resizes to the network's input size (bilinear, antialiased) and
+normalises with the config's mean / std.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+from torch.nn.utils.fusion import fuse_conv_bn_eval
+
+from bulletrace.vision.resnet import (
+    IMAGENET_MEAN,
+    IMAGENET_STD,
+    init_resnet_weights,
+    load_torchvision_state_dict,
+    make_layer,
+)
+
+CHECKPOINT_KIND = "attention_net"
+CHECKPOINT_FORMAT = 1
+
+
+@dataclass
+class AttentionNetConfig:
+    """Network settings that travel with every checkpoint.
+
+    Attributes:
+        input_size: (H, W) in pixels the network sees (the paper: 300 x 400).
+        mean, std: per-channel RGB normalisation of [0, 1] images (ImageNet's by default).
+        feature_size: (h, w) of the controller feature grid (19 x 25 -> 475 features).
+    """
+
+    input_size: tuple[int, int] = (300, 400)
+    mean: tuple[float, float, float] = IMAGENET_MEAN
+    std: tuple[float, float, float] = IMAGENET_STD
+    feature_size: tuple[int, int] = (19, 25)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {k: list(v) for k, v in dataclasses.asdict(self).items()}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> AttentionNetConfig:
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = set(d) - names
+        if unknown:
+            raise KeyError(f"unknown AttentionNetConfig field(s): {sorted(unknown)}")
+        return cls(**{k: tuple(v) for k, v in d.items()})
+
+    @property
+    def feature_dim(self) -> int:
+        return int(self.feature_size[0] * self.feature_size[1])
+
+
+def _to_tensor_frames(frames: Any) -> torch.Tensor:
+    """(B, 3, H, W) float32 in [0, 1] from uint8 (B, H, W, 3) / (H, W, 3) or float (B, 3, H, W)."""
+    x = torch.from_numpy(np.ascontiguousarray(frames)) if isinstance(frames, np.ndarray) else torch.as_tensor(frames)
+    if x.dtype == torch.uint8:
+        if x.ndim == 3:
+            x = x[None]
+        if x.ndim != 4 or x.shape[-1] != 3:
+            raise ValueError(f"uint8 frames must be (B, H, W, 3) RGB, got shape {tuple(x.shape)}")
+        return x.permute(0, 3, 1, 2).float().div_(255.0)
+    if not torch.is_floating_point(x):
+        raise ValueError(f"frames must be uint8 (B, H, W, 3) or float (B, 3, H, W), got dtype {x.dtype}")
+    if x.ndim == 3:
+        x = x[None]
+    if x.ndim != 4 or x.shape[1] != 3:
+        raise ValueError(f"float frames must be (B, 3, H, W) in [0, 1], got shape {tuple(x.shape)}")
+    return x.float()
+
+
+def resize_images(x: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
+    """Bilinear resize of (B, C, H, W) float images to ``size`` (H, W); antialiased when shrinking."""
+    size = (int(size[0]), int(size[1]))
+    if tuple(x.shape[-2:]) == size:
+        return x
+    shrink = x.shape[-2] > size[0] or x.shape[-1] > size[1]
+    return F.interpolate(x, size=size, mode="bilinear", align_corners=False, antialias=shrink)
+
+
+def resize_frames_uint8(frames: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """(N, H, W, 3) uint8 RGB frames resized to ``size`` (H, W) with :func:`resize_images`, as uint8."""
+    frames = np.asarray(frames)
+    if tuple(frames.shape[1:3]) == tuple(size):
+        return frames
+    x = resize_images(_to_tensor_frames(frames), size)
+    return x.mul_(255.0).round_().clamp_(0, 255).to(torch.uint8).permute(0, 2, 3, 1).contiguous().numpy()
+
+
+def normalise(x: torch.Tensor, mean: tuple[float, ...], std: tuple[float, ...]) -> torch.Tensor:
+    """(B, 3, H, W) [0, 1] images -> (x - mean) / std per channel."""
+    m = torch.as_tensor(mean, dtype=x.dtype, device=x.device).view(1, -1, 1, 1)
+    s = torch.as_tensor(std, dtype=x.dtype, device=x.device).view(1, -1, 1, 1)
+    return (x - m) / s
+
+
+def preprocess(
+    frames: Any,
+    size: tuple[int, int] | None = None,
+    mean: tuple[float, ...] = IMAGENET_MEAN,
+    std: tuple[float, ...] = IMAGENET_STD,
+    device: str | torch.device = "cpu",
+) -> torch.Tensor:
+    """Network input from frames.
+
+    Args:
+        frames: uint8 RGB (B, H, W, 3) or (H, W, 3) (numpy or torch), or float
+            (B, 3, H, W) with values in [0, 1].
+        size: (H, W) to resize to (bilinear, antialiased when shrinking); None keeps the size.
+        mean, std: per-channel normalisation.
+        device: where the result lives.
+
+    Returns:
+        (B, 3, H', W') float32 normalised tensor.
+    """
+    x = _to_tensor_frames(frames).to(device)
+    if size is not None:
+        x = resize_images(x, size)
+    return normalise(x, mean, std)
+
+
+def log_softmax_2d(logits: torch.Tensor) -> torch.Tensor:
+    """Log-softmax over all pixels of each map; (B, 1, H, W) or (B, H, W), shape kept."""
+    flat = logits.reshape(logits.shape[0], -1)
+    return F.log_softmax(flat, dim=1).reshape(logits.shape)
+
+
+def kl_loss(log_pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """KL(target || pred) in nats, summed over pixels, mean over the batch.
+
+    ``log_pred``: log-probabilities (B, 1, H, W) or (B, H, W) (from :func:`log_softmax_2d`);
+    ``target``: maps of the same number of pixels, each summing to 1. Pixels with
+    target 0 contribute 0 (the 0 log 0 = 0 convention).
+    """
+    b = log_pred.shape[0]
+    lp = log_pred.reshape(b, -1)
+    t = target.reshape(b, -1).to(lp.dtype)
+    if t.shape != lp.shape:
+        raise ValueError(f"target {tuple(target.shape)} and prediction {tuple(log_pred.shape)} differ in size")
+    pos = t > 0
+    terms = torch.where(pos, t * (torch.log(torch.where(pos, t, torch.ones_like(t))) - lp), torch.zeros_like(t))
+    return terms.sum(dim=1).mean()
+
+
+class ResNet18Trunk(nn.Module):
+    """ResNet-18 stem + layer1 + layer2 with torchvision's names (so ImageNet weights load)."""
+
+    def __init__(self):
+        super().__init__()
+        self.conv1 = nn.Conv2d(3, 64, kernel_size=7, stride=2, padding=3, bias=False)
+        self.bn1 = nn.BatchNorm2d(64)
+        self.relu = nn.ReLU(inplace=True)
+        self.maxpool = nn.MaxPool2d(kernel_size=3, stride=2, padding=1)
+        self.layer1 = make_layer(64, 64, 1)
+        self.layer2 = make_layer(64, 128, 2)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.layer2(self.layer1(self.maxpool(self.relu(self.bn1(self.conv1(x))))))
+
+
+class AttentionNet(nn.Module):
+    """Attention prediction network; normalised (B, 3, H, W) -> log-probabilities (B, 1, H, W)."""
+
+    def __init__(self, config: AttentionNetConfig | None = None, generator: torch.Generator | None = None):
+        super().__init__()
+        self.config = config or AttentionNetConfig()
+        self.encoder = ResNet18Trunk()
+        self.dec1 = nn.Sequential(
+            nn.Conv2d(128, 64, 3, padding=1), nn.ReLU(inplace=True), nn.Conv2d(64, 64, 3, padding=1),
+            nn.ReLU(inplace=True),
+        )
+        self.dec2 = nn.Sequential(
+            nn.Conv2d(64, 32, 3, padding=1), nn.ReLU(inplace=True), nn.Conv2d(32, 32, 3, padding=1),
+            nn.ReLU(inplace=True),
+        )
+        self.head = nn.Conv2d(32, 1, 3, padding=1)
+        init_resnet_weights(self.encoder, generator)
+        for m in (*self.dec1, *self.dec2, self.head):
+            if isinstance(m, nn.Conv2d):
+                # PyTorch's default conv init, drawn from ``generator``.
+                nn.init.kaiming_uniform_(m.weight, a=5**0.5, generator=generator)
+                bound = 1.0 / (m.in_channels * m.kernel_size[0] * m.kernel_size[1]) ** 0.5
+                nn.init.uniform_(m.bias, -bound, bound, generator=generator)
+
+    def encode(self, x: torch.Tensor) -> torch.Tensor:
+        """Layer2 feature map (B, 128, ceil(H/8), ceil(W/8)) of a normalised (B, 3, H, W) input."""
+        return self.encoder(x)
+
+    def decode(self, z: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
+        """Logits (B, 1, H, W) from the layer2 map for an input of ``size`` (H, W)."""
+        h, w = int(size[0]), int(size[1])
+        z = self.dec1(F.interpolate(z, size=(h // 4, w // 4), mode="bilinear", align_corners=False))
+        z = self.dec2(F.interpolate(z, size=(h // 2, w // 2), mode="bilinear", align_corners=False))
+        return self.head(F.interpolate(z, size=(h, w), mode="bilinear", align_corners=False))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """Log-probabilities (B, 1, H, W) summing (after exp) to 1 per image."""
+        return log_softmax_2d(self.decode(self.encode(x), x.shape[-2:]))
+
+    def features_from_map(self, z: torch.Tensor) -> torch.Tensor:
+        """(B, feature_dim) controller features from a layer2 map (B, 128, h, w)."""
+        m = z.mean(dim=1, keepdim=True)
+        m = F.interpolate(m, size=tuple(self.config.feature_size), mode="bilinear", align_corners=False)
+        return m.flatten(1)
+
+    def features(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, 475) controller features of a normalised (B, 3, H, W) input (channel mean of layer2, 19x25)."""
+        return self.features_from_map(self.encode(x))
+
+    def preprocess(self, frames: Any, device: str | torch.device | None = None) -> torch.Tensor:
+        """:func:`preprocess` with this network's input size and normalisation."""
+        if device is None:
+            device = next(self.parameters()).device
+        c = self.config
+        return preprocess(frames, tuple(c.input_size), tuple(c.mean), tuple(c.std), device)
+
+    def load_pretrained_encoder(self, path_or_dict: Any) -> None:
+        """Load a torchvision ResNet-18 (e.g. ImageNet) state dict into the encoder (layer3/4, fc ignored)."""
+        load_torchvision_state_dict(self.encoder, path_or_dict, strict=True,
+                                    ignore_prefixes=("layer3.", "layer4.", "fc."))
+
+
+def _bulletrace_version() -> str:
+    try:
+        from importlib.metadata import version
+
+        return version("bulletrace")
+    except Exception:  # not installed (running from a source tree)
+        return "unknown"
+
+
+def make_checkpoint(model: AttentionNet, **fields: Any) -> dict[str, Any]:
+    """The checkpoint dict of ``model``: kind, format, version, model config, state dict, plus ``fields``."""
+    return {
+        "kind": CHECKPOINT_KIND,
+        "format_version": CHECKPOINT_FORMAT,
+        "bulletrace_version": _bulletrace_version(),
+        "model_config": model.config.to_dict(),
+        "input_size": list(model.config.input_size),
+        "mean": list(model.config.mean),
+        "std": list(model.config.std),
+        "state_dict": {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()},
+        **fields,
+    }
+
+
+def load_checkpoint(path_or_dict: str | Path | dict[str, Any]) -> dict[str, Any]:
+    """Read an attention-net checkpoint and check its kind; returns the dict.
+
+    Raises:
+        FileNotFoundError: no such file.
+        ValueError: not a dict, or ``kind`` is not ``'attention_net'`` (e.g. a DDA checkpoint).
+        KeyError: a required field is missing.
+    """
+    if isinstance(path_or_dict, (str, Path)):
+        path = Path(path_or_dict)
+        if not path.exists():
+            raise FileNotFoundError(f"no checkpoint at {path}")
+        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+        where = str(path)
+    else:
+        ckpt, where = path_or_dict, "checkpoint"
+    if not isinstance(ckpt, dict):
+        raise ValueError(f"{where}: expected a checkpoint dict, got {type(ckpt).__name__}")
+    kind = ckpt.get("kind")
+    if kind is None:
+        raise KeyError(f"{where}: no 'kind' field; not a bulletrace attention-net checkpoint "
+                       f"(top-level keys: {sorted(map(str, ckpt))[:12]})")
+    if kind != CHECKPOINT_KIND:
+        raise ValueError(f"{where}: checkpoint kind is {kind!r}, expected {CHECKPOINT_KIND!r}")
+    for key in ("model_config", "state_dict"):
+        if key not in ckpt:
+            raise KeyError(f"{where}: attention-net checkpoint lacks the {key!r} field")
+    return ckpt
+
+
+def model_from_checkpoint(
+    path_or_dict: str | Path | dict[str, Any], device: str | torch.device = "cpu"
+) -> AttentionNet:
+    """AttentionNet rebuilt from a checkpoint, in eval mode.
+
+    Raises:
+        ValueError / KeyError: wrong kind, missing fields, or a state dict that does not
+            fit the network (missing/unexpected keys or shapes listed).
+    """
+    ckpt = load_checkpoint(path_or_dict)
+    model = AttentionNet(AttentionNetConfig.from_dict(ckpt["model_config"]))
+    sd = ckpt["state_dict"]
+    own = model.state_dict()
+    missing, unexpected = sorted(set(own) - set(sd)), sorted(set(sd) - set(own))
+    if missing or unexpected:
+        raise ValueError(f"checkpoint state dict does not fit AttentionNet: missing {missing[:10]}"
+                         f"{' ...' if len(missing) > 10 else ''}, unexpected {unexpected[:10]}"
+                         f"{' ...' if len(unexpected) > 10 else ''}")
+    bad = [f"{k}: {tuple(sd[k].shape)} vs {tuple(own[k].shape)}" for k in own if sd[k].shape != own[k].shape]
+    if bad:
+        raise ValueError("checkpoint state dict shapes do not fit AttentionNet: " + "; ".join(bad[:10]))
+    model.load_state_dict(sd, strict=True)
+    return model.to(device).eval()
+
+
+def fuse_trunk_for_inference(trunk: ResNet18Trunk) -> nn.Module:
+    """Copy of an (eval-mode) encoder with every BatchNorm folded into the conv before it.
+
+    Same outputs up to float rounding (~1e-5), about 20% faster on a CPU.
+    """
+    f = copy.deepcopy(trunk).eval()
+    f.conv1, f.bn1 = fuse_conv_bn_eval(f.conv1, f.bn1), nn.Identity()
+    for layer in (f.layer1, f.layer2):
+        for b in layer:
+            b.conv1, b.bn1 = fuse_conv_bn_eval(b.conv1, b.bn1), nn.Identity()
+            b.conv2, b.bn2 = fuse_conv_bn_eval(b.conv2, b.bn2), nn.Identity()
+            if b.downsample is not None:
+                b.downsample = fuse_conv_bn_eval(b.downsample[0], b.downsample[1])
+    return f
+
+
+class AttentionEncoder:
+    """Controller front end: frames -> (B, 475) attention features from a trained AttentionNet.
+
+    Frames are resized to the checkpoint's input size and normalised as in training;
+    the network runs in eval mode without gradients. Only the encoder runs for features,
+    with BatchNorm folded into the convolutions when ``fuse`` (the default), on a copy of
+    the encoder made here: later changes to ``model``'s weights do not reach it.
+    """
+
+    def __init__(self, model: AttentionNet, device: str | torch.device = "cpu", fuse: bool = True,
+                 channels_last: bool = True):
+        self.device = torch.device(device)
+        self.model = model.to(self.device).eval()
+        self.config = model.config
+        trunk = fuse_trunk_for_inference(self.model.encoder) if fuse else copy.deepcopy(self.model.encoder)
+        # channels_last: oneDNN's 7x7 stem conv and max-pool are ~4x faster in it on a CPU.
+        self._format = torch.channels_last if channels_last else torch.contiguous_format
+        self._trunk = trunk.to(memory_format=self._format).eval()
+
+    @classmethod
+    def from_checkpoint(cls, path: str | Path | dict[str, Any], device: str | torch.device = "cpu",
+                        fuse: bool = True, channels_last: bool = True) -> AttentionEncoder:
+        """Encoder from a trainer checkpoint (``best.pt`` / ``last.pt``); see :func:`model_from_checkpoint`."""
+        return cls(model_from_checkpoint(path, device), device, fuse, channels_last)
+
+    @property
+    def input_size(self) -> tuple[int, int]:
+        return tuple(self.config.input_size)
+
+    @property
+    def feature_dim(self) -> int:
+        return self.config.feature_dim
+
+    @torch.inference_mode()
+    def __call__(self, frames: Any) -> np.ndarray:
+        """(B, 475) float32 features of uint8 RGB frames (B, H, W, 3) (numpy or torch) at any resolution."""
+        x = self.model.preprocess(frames, self.device).contiguous(memory_format=self._format)
+        return self.model.features_from_map(self._trunk(x)).float().cpu().numpy()
+
+    @torch.inference_mode()
+    def predict_maps(self, frames: Any) -> np.ndarray:
+        """(B, H, W) float32 predicted attention maps (each summing to 1) at the network's input size."""
+        x = self.model.preprocess(frames, self.device)
+        return self.model(x)[:, 0].exp().float().cpu().numpy()
