@@ -13,6 +13,15 @@ import numpy as np  # noqa: E402
 from bulletrace.track import Track  # noqa: E402
 
 
+def _save(fig, path: str | Path) -> Path:
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
 def draw_track(ax, track: Track) -> None:
     """Gates as bars across their opening with an arrow along the flight direction, numbered."""
     for i in range(track.n_gates):
@@ -40,12 +49,7 @@ def top_down(path: str | Path, track: Track, paths: dict[str, np.ndarray], title
     if paths:
         ax.legend(loc="upper right", fontsize=8)
     ax.set_title(title)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def tracking_error(path: str | Path, t: np.ndarray, error: np.ndarray, gate_times=(), title: str = "") -> Path:
@@ -59,9 +63,4 @@ def tracking_error(path: str | Path, t: np.ndarray, error: np.ndarray, gate_time
     ax.set_ylabel("|p - p_ref| [m]")
     ax.set_title(title)
     ax.grid(alpha=0.3)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return _save(fig, path)

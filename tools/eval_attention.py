@@ -1,0 +1,28 @@
+"""Evaluate an attention checkpoint on the test laps: the paper's Table 1 (model, mean-map and
+shuffled baselines; KL, CC, NSS, SIM, AUC-Judd) as Markdown + JSON, and a Fig-4-style PNG."""
+
+import argparse
+from pathlib import Path
+
+from bulletrace.vision.attention_train import evaluate_attention, format_table, plot_examples, save_results
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--ckpt", default="runs/attention/best.pt")
+    ap.add_argument("--data", default="runs/attention_data", help="episode dataset with the test laps")
+    ap.add_argument("--out", default=None, help="output folder (default: the checkpoint's folder)")
+    ap.add_argument("--stride", type=int, default=1, help="evaluate every k-th test frame")
+    ap.add_argument("--device", default="cpu")
+    ap.add_argument("--examples", type=int, default=8, help="frames in the example figure")
+    args = ap.parse_args()
+    out = Path(args.out or Path(args.ckpt).parent)
+    results = evaluate_attention(args.ckpt, args.data, frame_stride=args.stride, device=args.device, progress=True)
+    md, js = save_results(results, out / "table1")
+    png = plot_examples(args.ckpt, args.data, out / "examples.png", n=args.examples, device=args.device)
+    print(format_table(results))
+    print(f"wrote {md}, {js}, {png}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,48 @@
+"""Train the attention prediction network on a replayed-lap dataset (frames + gaze).
+
+Make the data first:
+  python tools/collect.py --mode replay --camera --gaze --camera-hz 20 --out runs/attention_data
+Then:
+  python tools/train_attention.py --preset cpu            # this 2-core machine, under an hour
+  python tools/train_attention.py --preset paper --device cuda
+Checkpoints (last.pt, best.pt) and history.json go to --out; --resume continues an interrupted run.
+"""
+
+import argparse
+import json
+
+from bulletrace.vision.attention_train import PRESETS, preset, train_attention
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--data", default="runs/attention_data", help="episode dataset folder")
+    ap.add_argument("--out", default="runs/attention", help="checkpoint folder")
+    ap.add_argument("--preset", choices=sorted(PRESETS), default="cpu")
+    ap.add_argument("--epochs", type=int, help="override the preset's epochs")
+    ap.add_argument("--batch-size", type=int, help="override the preset's batch size")
+    ap.add_argument("--lr", type=float, help="override the preset's learning rate")
+    ap.add_argument("--subset", type=float, help="fraction of frames used")
+    ap.add_argument("--stride", type=int, help="keep every k-th frame")
+    ap.add_argument("--pretrained", help="torchvision ResNet-18 ImageNet state dict (.pth) on local disk")
+    ap.add_argument("--device", help="cpu or cuda")
+    ap.add_argument("--threads", type=int, help="torch CPU threads")
+    ap.add_argument("--no-augment", action="store_true")
+    ap.add_argument("--seed", type=int)
+    ap.add_argument("--resume", action="store_true", help="continue from OUT/last.pt")
+    args = ap.parse_args()
+    overrides = {"out_dir": args.out, "data": args.data}
+    for key, value in (("epochs", args.epochs), ("batch_size", args.batch_size), ("lr", args.lr),
+                       ("subset_fraction", args.subset), ("frame_stride", args.stride),
+                       ("pretrained", args.pretrained), ("device", args.device), ("num_threads", args.threads),
+                       ("seed", args.seed)):
+        if value is not None:
+            overrides[key] = value
+    if args.no_augment:
+        overrides["augment"] = False
+    result = train_attention(preset(args.preset, **overrides), resume=args.resume)
+    print(json.dumps({k: v for k, v in result.items() if k != "history"}, indent=1, default=str))
+
+
+if __name__ == "__main__":
+    main()
