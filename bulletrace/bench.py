@@ -154,6 +154,45 @@ def bench_vision(frames: int = 60) -> dict:
             "attention_map_ms_400x300_median": 1e3 * float(np.median(map_times))}
 
 
+def bench_attention(frames: int = 20, steps: int = 6) -> dict:
+    """Attention encoder: ms per 400×300 frame for the 475 features (one thread); training img/s."""
+    import torch
+
+    from bulletrace.vision.attention_net import AttentionEncoder, AttentionNet, AttentionNetConfig, kl_loss
+
+    threads = torch.get_num_threads()
+    out = {}
+    try:
+        torch.set_num_threads(1)
+        rng = np.random.default_rng(0)
+        batch = rng.integers(0, 255, (1, 300, 400, 3), dtype=np.uint8)
+        for size in ((300, 400), (150, 200)):
+            enc = AttentionEncoder(AttentionNet(AttentionNetConfig(input_size=size)).eval())
+            enc(batch)
+            times = []
+            for _ in range(frames):
+                t = time.perf_counter()
+                enc(batch)
+                times.append(time.perf_counter() - t)
+            out[f"encoder_ms_per_frame_input_{size[0]}x{size[1]}"] = 1e3 * float(np.median(times))
+        torch.set_num_threads(max(threads, 1))
+        for size, bs in (((150, 200), 32), ((300, 400), 8)):
+            net = AttentionNet(AttentionNetConfig(input_size=size)).to(memory_format=torch.channels_last)
+            opt = torch.optim.Adam(net.parameters(), lr=2e-4)
+            x = torch.rand(bs, 3, *size).contiguous(memory_format=torch.channels_last)
+            target = torch.softmax(torch.randn(bs, size[0] * size[1]), 1).view(bs, 1, *size)
+            for k in range(steps + 1):
+                if k == 1:
+                    t = time.perf_counter()
+                opt.zero_grad()
+                kl_loss(net(x), target).backward()
+                opt.step()
+            out[f"train_img_per_s_{size[0]}x{size[1]}_{threads}threads"] = steps * bs / (time.perf_counter() - t)
+    finally:
+        torch.set_num_threads(threads)
+    return out
+
+
 BENCHMARKS: dict[str, Callable[[], dict]] = {
     "physics": bench_physics,
     "camera": bench_camera,
@@ -161,4 +200,5 @@ BENCHMARKS: dict[str, Callable[[], dict]] = {
     "mpc": bench_mpc,
     "expert_flight": bench_expert_flight,
     "vision": bench_vision,
+    "attention": bench_attention,
 }
