@@ -17,6 +17,9 @@ def main() -> None:
     args = ap.parse_args()
     if not args.all_cores and hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+        import cv2
+
+        cv2.setNumThreads(1)  # one core: OpenCV's pool would only contend with itself
     results = {"python": sys.version.split()[0], "machine": platform.machine(),
                "cores_used": 1 if not args.all_cores else os.cpu_count()}
     for name in args.only or BENCHMARKS:
