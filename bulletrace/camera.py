@@ -33,7 +33,6 @@ class CameraConfig:
     mount: tuple[float, float, float] = (0.2, 0.0, 0.1)  # m, body frame
     near: float = 0.05  # m
     far: float = 120.0  # m
-    rate_hz: float = 15.0  # frames per simulated second (used by the rollout loop)
     renderer: Literal["tiny", "opengl"] = "tiny"  # opengl = hardware (EGL) when available
     sky: bool = True  # paint the background as a horizon-to-zenith gradient (no texture)
 
@@ -44,8 +43,8 @@ class CameraConfig:
             raise ConfigError(source, prefix + "hfov_deg", "a field of view in (1, 179) degrees", self.hfov_deg)
         if not 0 < self.near < self.far:
             raise ConfigError(source, prefix + "near", "0 < near < far", (self.near, self.far))
-        if not self.rate_hz > 0:
-            raise ConfigError(source, prefix + "rate_hz", "a positive rate", self.rate_hz)
+        if not (math.isfinite(self.uptilt_deg) and all(math.isfinite(m) for m in self.mount)):
+            raise ConfigError(source, prefix + "uptilt_deg/mount", "finite numbers", (self.uptilt_deg, self.mount))
 
     @property
     def vfov_deg(self) -> float:

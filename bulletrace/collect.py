@@ -59,9 +59,20 @@ class CollectConfig:
         if (self.features or self.gaze or self.mode == "replay") and not self.camera:
             raise ConfigError(source, prefix + "camera", "true when features, gaze or replay are asked for",
                               self.camera)
-        if self.perturb_pos < 0 or self.perturb_vel < 0:
-            raise ConfigError(source, prefix + "perturb_pos/perturb_vel", "non-negative", (self.perturb_pos,
-                                                                                          self.perturb_vel))
+        for name in ("perturb_pos", "perturb_vel"):
+            if not getattr(self, name) >= 0:
+                raise ConfigError(source, prefix + name, "a finite value >= 0", getattr(self, name))
+        if not 0 < self.camera_hz <= self.physics_hz:
+            raise ConfigError(source, prefix + "camera_hz", "a rate in (0, physics_hz]", self.camera_hz)
+        self.world_config().validate(source, prefix)
+        self.mpc.validate(source, prefix + "mpc.")
+
+    def world_config(self) -> WorldConfig:
+        """The world these episodes are flown in."""
+        from bulletrace.quadrotor import QuadrotorConfig
+
+        cam = CameraConfig(width=self.width, height=self.height) if self.camera else None
+        return WorldConfig(physics_hz=self.physics_hz, quadrotor=QuadrotorConfig(motor_tau=self.motor_tau), camera=cam)
 
 
 def lap_dir(track: str) -> Path:
@@ -148,12 +159,8 @@ def _collect_lap(task: dict[str, Any]) -> list[dict[str, Any]]:
     entry = task["entry"]
     lap_name = Path(entry["file"]).stem
     reference = load_lap(lap_dir(cfg.track) / entry["file"], track)
-    cam = CameraConfig(width=cfg.width, height=cfg.height, rate_hz=cfg.camera_hz) if cfg.camera else None
-    from bulletrace.quadrotor import QuadrotorConfig
-
-    wcfg = WorldConfig(physics_hz=cfg.physics_hz, quadrotor=QuadrotorConfig(motor_tau=cfg.motor_tau), camera=cam)
     rows = []
-    with World(track, wcfg) as world:
+    with World(track, cfg.world_config()) as world:
         expert = MPCExpert(cfg.mpc)
         for rep in task["reps"]:
             name = episode_name(lap_name, rep)
@@ -171,8 +178,9 @@ def _collect_lap(task: dict[str, Any]) -> list[dict[str, Any]]:
             extras["split"] = entry["split"]
             extras["lap"] = lap_name
             wall = time.perf_counter() - t
-            write_episode(Path(task["root"]) / f"{name}.h5", ep, extras)
-            rows.append(summarise(name, ep, wall))
+            row = summarise(name, ep, wall)
+            write_episode(Path(task["root"]) / f"{name}.h5", ep, extras, summary=row)
+            rows.append(row)
     return rows
 
 
@@ -227,17 +235,18 @@ def check_expert(out: str | Path, workers: int = 1, reps: int = 10, perturb_pos:
     collect(perturbed_cfg, out / "perturbed", workers)
     nominal = sorted(EpisodeDataset(out / "nominal").index.values(), key=lambda r: r["episode"])
     perturbed = list(EpisodeDataset(out / "perturbed").index.values())
-    ok_nominal = [r for r in nominal
-                  if r["success"] and r["mean_err_m"] <= mean_limit and r["max_err_m"] <= max_limit]
-    share = sum(r["success"] for r in perturbed) / max(len(perturbed), 1)
+    ok_nominal = [r for r in nominal if r.get("success") and r.get("mean_err_m", np.inf) <= mean_limit
+                  and r.get("max_err_m", np.inf) <= max_limit]
+    share = sum(bool(r.get("success")) for r in perturbed) / max(len(perturbed), 1)
     return {
         "nominal_rows": nominal,
         "nominal_pass": len(ok_nominal), "nominal_total": len(nominal),
-        "nominal_mean_err_m": float(np.mean([r["mean_err_m"] for r in nominal])) if nominal else None,
-        "nominal_worst_max_err_m": float(max(r["max_err_m"] for r in nominal)) if nominal else None,
+        "nominal_mean_err_m": float(np.mean([r.get("mean_err_m", np.nan) for r in nominal])) if nominal else None,
+        "nominal_worst_max_err_m": float(max(r.get("max_err_m", np.inf) for r in nominal)) if nominal else None,
         "perturbed_success": share, "perturbed_total": len(perturbed),
-        "perturbed_worst_max_err_m": float(max(r["max_err_m"] for r in perturbed)) if perturbed else None,
-        "mpc_failures": int(sum(r["mpc_failures"] for r in nominal + perturbed)),
+        "perturbed_worst_max_err_m": (float(max(r.get("max_err_m", np.inf) for r in perturbed))
+                                      if perturbed else None),
+        "mpc_failures": int(sum(r.get("mpc_failures", 0) for r in nominal + perturbed)),
         "criteria": {"mean_limit_m": mean_limit, "max_limit_m": max_limit, "reps": reps,
                      "perturb_pos_m": perturb_pos, "perturb_vel_m_s": perturb_vel},
     }

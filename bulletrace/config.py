@@ -9,6 +9,7 @@ expected when something is wrong.
 from __future__ import annotations
 
 import dataclasses
+import math
 import types
 import typing
 from pathlib import Path
@@ -88,8 +89,8 @@ def _convert(value: Any, tp: Any, source: str, field: str) -> Any:
             raise ConfigError(source, field, "a list", value)
         return [_convert(v, args[0], source, f"{field}[{i}]") for i, v in enumerate(value)]
     if tp is float:
-        if not _is_number(value):
-            raise ConfigError(source, field, "a number", value)
+        if not _is_number(value) or not math.isfinite(value):
+            raise ConfigError(source, field, "a finite number", value)
         return float(value)
     if tp is int:
         if not isinstance(value, int) or isinstance(value, bool):

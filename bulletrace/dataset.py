@@ -64,11 +64,15 @@ def _read_group(group: h5py.Group) -> dict[str, Any]:
     return out
 
 
-def write_episode(path: str | Path, episode: Episode, extras: dict[str, Any] | None = None) -> Path:
-    """Write ``episode`` to ``path`` (.h5) atomically: a temporary name, renamed when complete."""
+def write_episode(path: str | Path, episode: Episode, extras: dict[str, Any] | None = None,
+                  summary: dict[str, Any] | None = None) -> Path:
+    """Write ``episode`` to ``path`` (.h5) atomically: a temporary name, synced, renamed when complete.
+
+    ``summary`` (the episode's index row) is stored too, so an index can be rebuilt from the files.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     with h5py.File(tmp, "w") as f:
         for name in ARRAYS:
             f.create_dataset(name, data=getattr(episode, name))
@@ -79,7 +83,10 @@ def write_episode(path: str | Path, episode: Episode, extras: dict[str, Any] | N
             _write_extras(f.create_group("extras"), extras)
         f.attrs["events"] = json.dumps(episode.events, default=_json_default)
         f.attrs["meta"] = json.dumps(episode.meta, default=_json_default)
+        f.attrs["summary"] = json.dumps(summary or {}, default=_json_default)
         f.attrs["format_version"] = FORMAT_VERSION
+    with open(tmp, "rb+") as fh:
+        os.fsync(fh.fileno())
     os.replace(tmp, path)
     return path
 
@@ -115,7 +122,19 @@ class EpisodeDataset:
         self.root.mkdir(parents=True, exist_ok=True)
         self.index_path = self.root / "index.json"
         self.index: dict[str, dict] = {}
+        self._remove_stale_tmp()
         self._load_index()
+
+    def _remove_stale_tmp(self) -> None:
+        """Delete temporary files left by writers that are gone (e.g. killed with kill -9)."""
+        for p in self.root.glob(".*.tmp"):
+            try:
+                pid = int(p.name.rsplit(".", 2)[-2])
+                os.kill(pid, 0)  # still running: a concurrent writer, leave it
+            except ProcessLookupError:
+                p.unlink(missing_ok=True)
+            except (ValueError, PermissionError):
+                pass
 
     def _load_index(self) -> None:
         if self.index_path.exists():
@@ -129,7 +148,8 @@ class EpisodeDataset:
         for p in sorted(self.root.glob("*.h5")):
             if p.stem not in self.index and is_complete(p):
                 with h5py.File(p, "r") as f:
-                    self.index[p.stem] = {"recovered": True, **json.loads(f.attrs["events"])}
+                    summary = json.loads(f.attrs.get("summary", "{}")) or json.loads(f.attrs["events"])
+                self.index[p.stem] = {**summary, "recovered": True}
 
     def path(self, name: str) -> Path:
         return self.root / f"{name}.h5"
@@ -139,7 +159,7 @@ class EpisodeDataset:
 
     def add(self, name: str, episode: Episode, summary: dict | None = None, extras: dict | None = None) -> Path:
         """Write one episode and record it in the index (both atomically)."""
-        p = write_episode(self.path(name), episode, extras)
+        p = write_episode(self.path(name), episode, extras, summary)
         self.index[name] = summary or {}
         self._save_index()
         return p
@@ -152,7 +172,7 @@ class EpisodeDataset:
         self._save_index()
 
     def _save_index(self) -> None:
-        tmp = self.index_path.with_name(".index.json.tmp")
+        tmp = self.index_path.with_name(f".index.json.{os.getpid()}.tmp")
         tmp.write_text(json.dumps(self.index, indent=1, sort_keys=True, default=_json_default))
         os.replace(tmp, self.index_path)
 

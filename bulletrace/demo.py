@@ -80,7 +80,7 @@ def run_demo(out_dir: str | Path = "runs/demo", track: str = "flat", lap: str = 
     out.mkdir(parents=True, exist_ok=True)
     tr = load_track(track)
     reference = None
-    with World(tr, WorldConfig(camera=CameraConfig(width=width, height=height, rate_hz=camera_hz))) as world:
+    with World(tr, WorldConfig(camera=CameraConfig(width=width, height=height))) as world:
         if pilot == "expert":
             reference = load_lap(lap_dir(track) / f"{lap}.csv", tr)
             ep = rollout(world, MPCExpert(), reference=reference, config=RolloutConfig(camera_hz=camera_hz))

@@ -8,10 +8,10 @@ returns the resulting body-frame force and torque that the world applies.
 
 Rotor layout (body frame, x forward, y left), arm length ``l``, d = l/√2::
 
-    0 front-left  (+d, +d)  spins CW  seen from above -> yaw torque -κ f
-    1 rear-left   (-d, +d)  spins CCW                 -> yaw torque +κ f
-    2 rear-right  (-d, -d)  spins CW                  -> -κ f
-    3 front-right (+d, -d)  spins CCW                 -> +κ f
+    0 front-left  (+d, +d)  yaw reaction torque -κ f (its drag turns the body that way)
+    1 rear-left   (-d, +d)  +κ f
+    2 rear-right  (-d, -d)  -κ f
+    3 front-right (+d, -d)  +κ f
 
 The plain-Python arithmetic here is deliberate: the physics step is the hot path
 and numpy's per-call overhead on 3-vectors would dominate it.
@@ -47,8 +47,17 @@ class QuadrotorConfig:
                 raise ConfigError(source, prefix + name, "a positive number", getattr(self, name))
         if any(not j > 0 for j in self.inertia):
             raise ConfigError(source, prefix + "inertia", "three positive moments of inertia", self.inertia)
-        if self.motor_tau < 0:
+        if not self.motor_tau >= 0:
             raise ConfigError(source, prefix + "motor_tau", "a time constant >= 0 s", self.motor_tau)
+        if any(not g > 0 for g in self.rate_gain):
+            raise ConfigError(source, prefix + "rate_gain", "three positive gains (1/s)", self.rate_gain)
+        if any(not d >= 0 for d in self.linear_drag):
+            raise ConfigError(source, prefix + "linear_drag", "three drag coefficients >= 0", self.linear_drag)
+        if not self.yaw_torque_coeff >= 0:
+            raise ConfigError(source, prefix + "yaw_torque_coeff", "a coefficient >= 0 m", self.yaw_torque_coeff)
+        if not self.max_thrust > 9.81 * self.mass:
+            raise ConfigError(source, prefix + "max_thrust", f"more than the weight ({9.81 * self.mass:.2f} N)",
+                              self.max_thrust)
 
     @property
     def max_collective(self) -> float:

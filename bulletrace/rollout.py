@@ -103,6 +103,17 @@ class RolloutConfig:
     # attention dataset). The policy still runs (its commands are recorded).
     kinematic: bool = False
 
+    def validate(self, physics_hz: float, rates: dict[str, float | None]) -> None:
+        """Every rate must be positive and at most the physics rate; raises ValueError."""
+        for name, rate in {"record_hz": self.record_hz, "camera_hz": self.camera_hz, **rates}.items():
+            if rate is None and name == "camera_hz":
+                continue
+            if rate is None or not (0 < rate <= physics_hz):
+                raise ValueError(f"rollout: {name} = {rate!r}: expected a rate in (0, {physics_hz}] Hz "
+                                 "(the physics rate)")
+        if self.duration is not None and not self.duration > 0:
+            raise ValueError(f"rollout: duration = {self.duration!r}: expected a positive time in s")
+
 
 Mixer = Callable[[float, np.ndarray, np.ndarray | None], tuple[np.ndarray, bool]]
 """(t, policy_command, expert_command) -> (command to execute, expert_acting)."""
@@ -118,7 +129,8 @@ def _ticks(rate: float | None, physics_hz: float, n_steps: int) -> list[int]:
     if not rate:
         return []
     period = physics_hz / rate
-    return [int(round(k * period)) for k in range(int(math.floor(n_steps / period + 1e-9)) + 1)]
+    # Nearest physics step, halves rounded up (Python's round() goes to even and could repeat ticks).
+    return [int(math.floor(k * period + 0.5)) for k in range(int(math.floor(n_steps / period + 1e-9)) + 1)]
 
 
 def rollout(world: World, policy: Policy, reference: Any = None, expert: Policy | None = None,
@@ -149,6 +161,8 @@ def rollout(world: World, policy: Policy, reference: Any = None, expert: Policy 
     if duration is None:
         duration = (float(reference.t_end) - t0 if reference is not None else 20.0) + cfg.extra_time
     hz = world.cfg.physics_hz
+    cfg.validate(hz, {"policy.rate_hz": policy.rate_hz,
+                      **({"expert.rate_hz": expert.rate_hz} if expert is not None else {})})
     n_total = int(round(duration * hz))
     use_camera = world.camera is not None and cfg.camera_hz
     schedule = {
@@ -191,6 +205,7 @@ def rollout(world: World, policy: Policy, reference: Any = None, expert: Policy 
         if due("camera"):
             state = world.state()
             image, image_t, new_image = world.camera.render(state.p, state.q), t, True
+            image.flags.writeable = False  # shared by the policy and the episode: nobody edits it
             if cfg.keep_frames:
                 frames.append(image)
                 frame_t.append(t)

@@ -34,8 +34,11 @@ class WorldConfig:
     camera: CameraConfig | None = field(default_factory=CameraConfig)
 
     def validate(self, source: str, prefix: str) -> None:
-        if not self.physics_hz >= 100:
-            raise ConfigError(source, prefix + "physics_hz", "a physics rate >= 100 Hz", self.physics_hz)
+        if not (self.physics_hz >= 100 and math.isfinite(self.physics_hz)):
+            raise ConfigError(source, prefix + "physics_hz", "a finite physics rate >= 100 Hz", self.physics_hz)
+        self.quadrotor.validate(source, prefix + "quadrotor.")
+        if self.camera is not None:
+            self.camera.validate(source, prefix + "camera.")
 
 
 @dataclass
@@ -67,15 +70,19 @@ class World:
     Args:
         track: a :class:`Track` or a track name/path (``"flat"``).
         config: simulation settings.
-        client: an existing PyBullet client id; by default a new DIRECT client is made
-            (and closed by :meth:`close`).
+        client: an existing, empty PyBullet client id (e.g. a GUI one); it is reset. By default
+            a new DIRECT client is made (and closed by :meth:`close`).
     """
 
     def __init__(self, track: Track | str | Path = "flat", config: WorldConfig | None = None,
                  client: int | None = None):
         self.track = track if isinstance(track, Track) else load_track(track)
         self.cfg = config or WorldConfig()
+        self.cfg.validate("<WorldConfig>", "")
         self._own_client = client is None
+        if client is not None and pb.getNumBodies(physicsClientId=client) > 0:
+            raise ValueError(f"PyBullet client {client} already has bodies: a World resets its client, "
+                             "so give it a client of its own")
         self.client = pb.connect(pb.DIRECT) if client is None else client
         self.dt = 1.0 / self.cfg.physics_hz
         c = self.client

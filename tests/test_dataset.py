@@ -31,9 +31,10 @@ def test_round_trip_is_exact(tmp_path):
 
 
 def test_interrupted_write_leaves_no_episode(tmp_path):
+    (tmp_path / ".lap_00.h5.999999999.tmp").write_bytes(b"partial")  # what a kill -9 mid-write leaves
     ds = EpisodeDataset(tmp_path)
-    (tmp_path / ".lap_00.h5.tmp").write_bytes(b"partial")  # what a kill -9 mid-write leaves
     assert not ds.has("lap_00") and len(ds) == 0
+    assert not list(tmp_path.glob(".*.tmp"))  # the dead writer's leftover is removed
     ds.add("lap_00", fake_episode(), {"gates": 2})
     assert ds.has("lap_00") and is_complete(ds.path("lap_00"))
 
@@ -41,8 +42,8 @@ def test_interrupted_write_leaves_no_episode(tmp_path):
 def test_index_recovers_files_written_before_a_stop(tmp_path):
     ds = EpisodeDataset(tmp_path)
     ds.add("a", fake_episode(seed=1), {"gates": 1})
-    write_episode(tmp_path / "b.h5", fake_episode(seed=2))  # renamed, index not yet updated
+    write_episode(tmp_path / "b.h5", fake_episode(seed=2), summary={"gates": 7})  # renamed, index not updated
     ds2 = EpisodeDataset(tmp_path)
-    assert ds2.names() == ["a", "b"] and ds2.index["b"]["recovered"]
+    assert ds2.names() == ["a", "b"] and ds2.index["b"]["recovered"] and ds2.index["b"]["gates"] == 7
     names = [n for n, _, _ in ds2]
     assert names == ["a", "b"]

@@ -90,3 +90,24 @@ def test_waypoint_pilot_passes_gate_zero(world):
     assert ep.events["collision"] is None
     assert ep.gates_passed == 1 and ep.events["next_gate"] == 1
     assert not math.isnan(ep.events["gate_times"][0])
+
+
+def test_rates_above_physics_or_not_positive_are_refused(world):
+    with pytest.raises(ValueError, match="record_hz"):
+        rollout(world, HoverPolicy(), initial_state=QuadState.hover([10.0, 0.0, 3.0]),
+                config=RolloutConfig(duration=0.1, record_hz=1000.0, camera_hz=None))
+    with pytest.raises(ValueError, match="camera_hz"):
+        rollout(world, HoverPolicy(), initial_state=QuadState.hover([10.0, 0.0, 3.0]),
+                config=RolloutConfig(duration=0.1, camera_hz=-15.0))
+
+
+def test_policy_cannot_edit_the_recorded_frame(world):
+    class Scribbler(HoverPolicy):
+        def act(self, obs):
+            if obs.image is not None:
+                obs.image[0, 0] = 0  # an in-place edit would change the dataset
+            return super().act(obs)
+
+    with pytest.raises(ValueError, match="read-only"):
+        rollout(world, Scribbler(), initial_state=QuadState.hover([10.0, 0.0, 3.0]),
+                config=RolloutConfig(duration=0.2, camera_hz=15.0))

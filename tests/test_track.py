@@ -43,10 +43,11 @@ def test_shipped_gate_urdf_is_the_generated_one():
 @pytest.mark.parametrize("mutate,field,expected", [
     (lambda d: d["gates"][3].pop("yaw_deg"), "gates[3].yaw_deg", "a value"),
     (lambda d: d["gates"][2].update(position="here"), "gates[2].position", "a list of 3 items"),
-    (lambda d: d["gates"][1].update(size="big"), "gates[1].size", "a number"),
+    (lambda d: d["gates"][1].update(size="big"), "gates[1].size", "a finite number"),
     (lambda d: d["gates"][5].update(position=[29.5, 0, 2.1]), "gates[5].position", "inside the arena"),
     (lambda d: d["gates"][0].update(position=[0, 0, 0.5]), "gates[0].position", "inside the arena"),
     (lambda d: d["arena"].update(x=[30, -30]), "arena.x", "low < high"),
+    (lambda d: d["start"].update(velocity=[float("nan"), 0, 0]), "start.velocity[0]", "a finite number"),
     (lambda d: d.pop("start"), "start", "a value"),
     (lambda d: d.update(gatez=[]), "gatez", "known fields"),
 ])

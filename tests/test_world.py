@@ -180,3 +180,20 @@ def test_reset_restores_state_exactly():
 def test_quat_integrate_matches_axis_angle():
     q = quat_integrate(quat_from_yaw(0.0), np.array([0.0, 0.0, 1.0]), 0.5)
     np.testing.assert_allclose(q, quat_from_yaw(0.5), atol=1e-12)
+
+
+@pytest.mark.parametrize("quad,message", [({"motor_tau": float("nan")}, "motor_tau"),
+                                          ({"max_thrust": 5.0}, "max_thrust"),
+                                          ({"rate_gain": (25.0, -1.0, 12.0)}, "rate_gain")])
+def test_bad_world_config_is_refused(quad, message):
+    from bulletrace.config import ConfigError
+
+    with pytest.raises(ConfigError, match=message):
+        World("flat", WorldConfig(quadrotor=QuadrotorConfig(**quad), camera=None))
+
+
+def test_world_refuses_a_client_in_use():
+
+    with make_world() as w:
+        with pytest.raises(ValueError, match="already has bodies"):
+            World("flat", WorldConfig(camera=None), client=w.client)
