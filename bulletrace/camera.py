@@ -141,9 +141,9 @@ class Camera(CameraModel):
     def _renderer_flag(self) -> int:
         return pb.ER_BULLET_HARDWARE_OPENGL if self.renderer_used == "opengl" else pb.ER_TINY_RENDERER
 
-    def view_matrix(self, p: np.ndarray, q: np.ndarray) -> list[float]:
-        """PyBullet (OpenGL, column-major) view matrix for body pose (p, q)."""
-        r_wb = quat_to_rot(q)
+    def view_matrix(self, p: np.ndarray, q: np.ndarray, r_wb: np.ndarray | None = None) -> list[float]:
+        """PyBullet (OpenGL, column-major) view matrix for body pose (p, q); ``r_wb`` = R(q) if known."""
+        r_wb = quat_to_rot(q) if r_wb is None else r_wb
         eye = np.asarray(p, dtype=float) + r_wb @ self.mount
         r_wg = r_wb @ self._R_body_gl
         v = np.eye(4)
@@ -154,14 +154,15 @@ class Camera(CameraModel):
     def render(self, p: np.ndarray, q: np.ndarray) -> np.ndarray:
         """RGB image (H, W, 3) uint8 seen from body pose (p world m, q wxyz)."""
         c = self.cfg
+        r_wb = quat_to_rot(q)
         _, _, rgba, depth, _ = pb.getCameraImage(
-            c.width, c.height, self.view_matrix(p, q), self._proj, renderer=self._renderer_flag,
+            c.width, c.height, self.view_matrix(p, q, r_wb), self._proj, renderer=self._renderer_flag,
             flags=pb.ER_NO_SEGMENTATION_MASK, shadow=0, physicsClientId=self.client)
         rgb = cv2.cvtColor(np.asarray(rgba, dtype=np.uint8).reshape(c.height, c.width, 4), cv2.COLOR_RGBA2RGB)
         if c.sky:
             # Whole-image arithmetic in OpenCV: numpy's boolean indexing costs ~10x more here.
             bg = (np.asarray(depth).reshape(c.height, c.width) >= 1.0).view(np.uint8)  # far plane: nothing drawn
-            up = self._rays @ (quat_to_rot(q) @ self.R_body_cam)[2].astype(np.float32)  # sin(elevation)
+            up = self._rays @ (r_wb @ self.R_body_cam)[2].astype(np.float32)  # sin(elevation)
             idx = cv2.convertScaleAbs(up.reshape(c.height, c.width), alpha=127.5, beta=127.5)
             sky = cv2.LUT(cv2.merge([idx, idx, idx]), self._sky_lut)
             cv2.copyTo(sky, bg, rgb)

@@ -27,9 +27,9 @@ def test_flat_track_matches_design():
     assert (t.sizes == 2.5).all()
 
 
-def test_lap_passes_each_gate_along_its_yaw():
-    # Consecutive gates: the next one lies ahead of the current gate's flight direction,
-    # or within the turn (never straight behind it).
+def test_next_gate_lies_ahead_of_each_gates_flight_direction():
+    # The yaw signs agree with the gate order: flying through gate i along its yaw heads
+    # towards gate i+1, never away from it (lap-level crossing is tested in test_trajectory).
     t = load_track("flat")
     for i in range(t.n_gates):
         d = t.positions[(i + 1) % t.n_gates] - t.positions[i]
