@@ -163,6 +163,8 @@ def rollout(world: World, policy: Policy, reference: Any = None, expert: Policy 
     hz = world.cfg.physics_hz
     cfg.validate(hz, {"policy.rate_hz": policy.rate_hz,
                       **({"expert.rate_hz": expert.rate_hz} if expert is not None else {})})
+    if cfg.kinematic and reference is None:
+        raise ValueError("a kinematic replay needs a reference")
     n_total = int(round(duration * hz))
     use_camera = world.camera is not None and cfg.camera_hz
     schedule = {
@@ -194,15 +196,14 @@ def rollout(world: World, policy: Policy, reference: Any = None, expert: Policy 
         rec["policy_command"].append(pol_cmd.copy())
         rec["expert_acting"].append(bool(expert_acting))
 
+    def due(name: str, step: int) -> bool:
+        ticks = schedule[name]
+        return nxt[name] < len(ticks) and ticks[nxt[name]] == step
+
     while step <= n_total:
         t = world.t
         state = None
-
-        def due(name: str, step: int = step) -> bool:
-            ticks = schedule[name]
-            return nxt[name] < len(ticks) and ticks[nxt[name]] == step
-
-        if due("camera"):
+        if due("camera", step):
             state = world.state()
             image, image_t, new_image = world.camera.render(state.p, state.q), t, True
             image.flags.writeable = False  # shared by the policy and the episode: nobody edits it
@@ -212,7 +213,7 @@ def rollout(world: World, policy: Policy, reference: Any = None, expert: Policy 
             if on_frame is not None:
                 on_frame(t, image)
             nxt["camera"] += 1
-        act_policy, act_expert = due("policy"), due("expert")
+        act_policy, act_expert = due("policy", step), due("expert", step)
         if act_policy or act_expert:
             state = state or world.state()
             obs = Observation(t, state.as_array(), reference, image, image_t, new_image)
@@ -228,7 +229,7 @@ def rollout(world: World, policy: Policy, reference: Any = None, expert: Policy 
                 cmd, expert_acting = mixer(t, pol_cmd, exp_cmd if expert is not None else None)
             else:
                 cmd, expert_acting = pol_cmd, policy is expert
-        if due("record"):
+        if due("record", step):
             record(t, state or world.state(), cmd, pol_cmd, exp_cmd, expert_acting)
             nxt["record"] += 1
         if step == n_total:
@@ -236,8 +237,6 @@ def rollout(world: World, policy: Policy, reference: Any = None, expert: Policy 
         upcoming = [schedule[k][nxt[k]] for k in schedule if nxt[k] < len(schedule[k])]
         target = min([n_total] + upcoming)
         if cfg.kinematic:
-            if reference is None:
-                raise ValueError("a kinematic replay needs a reference")
             t_next = t0 + target / hz
             info = world.teleport(QuadState.from_array(reference_state(reference, t_next)), t_next)
         else:

@@ -2,6 +2,7 @@
 
 import numpy as np
 
+from bulletrace.bench import HoverPolicy
 from bulletrace.camera import CameraConfig
 from bulletrace.collect import lap_dir
 from bulletrace.rollout import RolloutConfig, rollout
@@ -11,21 +12,11 @@ from bulletrace.vision.features import FeatureTracker, sample_tracks
 from bulletrace.world import World, WorldConfig
 
 
-class Idle:
-    rate_hz = 15.0
-
-    def reset(self):
-        pass
-
-    def act(self, obs):
-        return np.array([9.81, 0.0, 0.0, 0.0])
-
-
 def test_enough_features_along_a_lap():
     track = load_track("flat")
     lap = load_lap(lap_dir("flat") / "test_07.csv", track)
     with World(track, WorldConfig(camera=CameraConfig(width=400, height=300))) as w:
-        ep = rollout(w, Idle(), reference=lap, config=RolloutConfig(camera_hz=15.0, kinematic=True))
+        ep = rollout(w, HoverPolicy(15.0), reference=lap, config=RolloutConfig(camera_hz=15.0, kinematic=True))
         tracker = FeatureTracker(w.camera.K)
     counts, samples = [], []
     rng = np.random.default_rng(0)

@@ -68,8 +68,10 @@ def test_expert_labels_and_mixer(world):
 
 def test_stops_at_collision_and_records_the_end(world):
     ep = rollout(world, HoverPolicy(), initial_state=QuadState.hover([10.0, 0.0, 1.0]),
-                 config=RolloutConfig(duration=5.0, camera_hz=None))
-    # Hover at 1 m is fine; now fall: zero thrust.
+                 config=RolloutConfig(duration=2.0, camera_hz=None))
+    assert ep.events["collision"] is None and ep.t[-1] == pytest.approx(2.0)  # hovering at 1 m is fine
+
+    # Now fall: zero thrust.
     class Off(HoverPolicy):
         def act(self, obs):
             return np.zeros(4)
