@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 import pkgutil
 import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
 
@@ -20,6 +21,7 @@ import pybullet as pb
 
 from bulletrace.config import ConfigError
 from bulletrace.geometry import quat_to_rot
+from bulletrace.scenery import RoomFace
 
 
 @dataclass
@@ -35,6 +37,11 @@ class CameraConfig:
     far: float = 120.0  # m
     renderer: Literal["tiny", "opengl"] = "tiny"  # opengl = hardware (EGL) when available
     sky: bool = True  # paint the background as a horizon-to-zenith gradient (no texture)
+    # How the floor and walls are drawn. "warp": not PyBullet bodies; each is painted by an
+    # exact perspective warp of its texture with TinyRenderer's shading behind whatever the
+    # renderer drew (the same image, a third of the time). "pybullet": bodies drawn by the
+    # renderer. The hardware renderer always uses "pybullet".
+    room: Literal["warp", "pybullet"] = "warp"
 
     def validate(self, source: str, prefix: str) -> None:
         if self.width < 8 or self.height < 8:
@@ -43,6 +50,10 @@ class CameraConfig:
             raise ConfigError(source, prefix + "hfov_deg", "a field of view in (1, 179) degrees", self.hfov_deg)
         if not 0 < self.near < self.far:
             raise ConfigError(source, prefix + "near", "0 < near < far", (self.near, self.far))
+        if self.room not in ("warp", "pybullet"):
+            raise ConfigError(source, prefix + "room", "'warp' or 'pybullet'", self.room)
+        if self.renderer not in ("tiny", "opengl"):
+            raise ConfigError(source, prefix + "renderer", "'tiny' or 'opengl'", self.renderer)
         if not (math.isfinite(self.uptilt_deg) and all(math.isfinite(m) for m in self.mount)):
             raise ConfigError(source, prefix + "uptilt_deg/mount", "finite numbers", (self.uptilt_deg, self.mount))
 
@@ -109,14 +120,81 @@ class CameraModel:
         return (uv[:, 0] >= -0.5) & (uv[:, 0] <= c.width - 0.5) & (uv[:, 1] >= -0.5) & (uv[:, 1] <= c.height - 0.5)
 
 
+class RoomPainter:
+    """Draws flat textured faces (the room's floor and walls) into an image by perspective warps.
+
+    Every face is clipped to the camera's near plane, its visible polygon rasterised as a
+    mask, and the texture warped through the plane-to-image homography with nearest-texel
+    sampling, as TinyRenderer samples. The faces must bound a convex room that contains the
+    camera, so none hides another and no depth test is needed.
+    """
+
+    def __init__(self, model: CameraModel, faces: Sequence[RoomFace]):
+        self.model = model
+        self.faces = list(faces)
+        c = model.cfg
+        self._mask = np.zeros((c.height, c.width), np.uint8)
+
+    def _visible_polygon(self, corners_cam: np.ndarray) -> np.ndarray:
+        """The face's polygon (N, 3) in the camera frame clipped to z >= near (Sutherland-Hodgman)."""
+        near = self.model.cfg.near
+        out = []
+        n = len(corners_cam)
+        for i in range(n):
+            a, b = corners_cam[i], corners_cam[(i + 1) % n]
+            if a[2] >= near:
+                out.append(a)
+            if (a[2] >= near) != (b[2] >= near):
+                out.append(a + (near - a[2]) / (b[2] - a[2]) * (b - a))
+        return np.array(out)
+
+    def paint(self, image: np.ndarray, where: np.ndarray, centre: np.ndarray, r_wc: np.ndarray) -> None:
+        """Paint the faces into ``image`` (H, W, 3) where ``where`` (H, W) uint8 is non-zero.
+
+        ``centre``: camera centre (world, m); ``r_wc``: rotation OpenCV camera -> world.
+        """
+        K = self.model.K
+        c = self.model.cfg
+        for face in self.faces:
+            poly = self._visible_polygon((face.corners - centre) @ r_wc)
+            if len(poly) < 3:
+                continue
+            uv = poly[:, :2] / poly[:, 2:] * [K[0, 0], K[1, 1]] + K[:2, 2] + (0.5, -0.5)
+            lo = np.clip(np.floor(uv.min(0)), 0, [c.width, c.height]).astype(int)
+            hi = np.clip(np.ceil(uv.max(0)) + 1, 0, [c.width, c.height]).astype(int)
+            if np.any(hi <= lo):
+                continue
+            (x0, y0), (x1, y1) = lo, hi
+            mask = self._mask[y0:y1, x0:x1]
+            mask[:] = 0
+            cv2.fillConvexPoly(mask, np.round((uv - lo) * 16).astype(np.int32), 255, cv2.LINE_8, shift=4)
+            cv2.bitwise_and(mask, where[y0:y1, x0:x1], dst=mask)
+            th, tw = face.texture.shape[:2]
+            # Texel index (i, j) covers texel coordinates [i, i + 1): its centre is at i + 0.5,
+            # and nearest sampling rounds, so texel index i = floor(texel coordinate).
+            origin = face.origin + 0.5 * face.du / tw + 0.5 * face.dv / th
+            m = K @ np.column_stack([r_wc.T @ (face.du / tw), r_wc.T @ (face.dv / th), r_wc.T @ (origin - centre)])
+            # Into the ROI, with TinyRenderer's sampling: its pixel (i, j) is the point (i - 0.5, j + 0.5) of K.
+            m = np.array([[1.0, 0.0, 0.5 - x0], [0.0, 1.0, -0.5 - y0], [0.0, 0.0, 1.0]]) @ m
+            warped = cv2.warpPerspective(face.texture, m, (x1 - x0, y1 - y0), flags=cv2.INTER_NEAREST,
+                                         borderMode=cv2.BORDER_REPLICATE)
+            cv2.copyTo(warped, mask, image[y0:y1, x0:x1])
+
+
 class Camera(CameraModel):
     """FPV camera rendering through PyBullet client ``client``."""
 
-    def __init__(self, client: int, config: CameraConfig | None = None, hardware: bool = False):
-        """``hardware``: the EGL plugin was loaded in ``client`` before the scene (see :func:`load_egl`)."""
+    def __init__(self, client: int, config: CameraConfig | None = None, hardware: bool = False,
+                 room: Sequence[RoomFace] = ()):
+        """``hardware``: the EGL plugin was loaded in ``client`` before the scene (see :func:`load_egl`).
+
+        ``room``: faces to paint behind what the renderer draws (see :class:`RoomPainter`);
+        they must not also exist as PyBullet bodies.
+        """
         super().__init__(config)
         self.client = client
         c = self.cfg
+        self.painter = RoomPainter(self, room) if room else None
         self._proj = pb.computeProjectionMatrixFOV(c.vfov_deg, c.width / c.height, c.near, c.far)
         self.renderer_used = self._pick_renderer(c.renderer, hardware)
         # Unit rays of every pixel in the camera frame, for the sky gradient.
@@ -159,11 +237,15 @@ class Camera(CameraModel):
             c.width, c.height, self.view_matrix(p, q, r_wb), self._proj, renderer=self._renderer_flag,
             flags=pb.ER_NO_SEGMENTATION_MASK, shadow=0, physicsClientId=self.client)
         rgb = cv2.cvtColor(np.asarray(rgba, dtype=np.uint8).reshape(c.height, c.width, 4), cv2.COLOR_RGBA2RGB)
-        if c.sky:
+        if c.sky or self.painter is not None:
             # Whole-image arithmetic in OpenCV: numpy's boolean indexing costs ~10x more here.
             bg = (np.asarray(depth).reshape(c.height, c.width) >= 1.0).view(np.uint8)  # far plane: nothing drawn
-            up = self._rays @ (r_wb @ self.R_body_cam)[2].astype(np.float32)  # sin(elevation)
-            idx = cv2.convertScaleAbs(up.reshape(c.height, c.width), alpha=127.5, beta=127.5)
-            sky = cv2.LUT(cv2.merge([idx, idx, idx]), self._sky_lut)
-            cv2.copyTo(sky, bg, rgb)
+            r_wc = r_wb @ self.R_body_cam
+            if c.sky:
+                up = self._rays @ r_wc[2].astype(np.float32)  # sin(elevation)
+                idx = cv2.convertScaleAbs(up.reshape(c.height, c.width), alpha=127.5, beta=127.5)
+                sky = cv2.LUT(cv2.merge([idx, idx, idx]), self._sky_lut)
+                cv2.copyTo(sky, bg, rgb)
+            if self.painter is not None:
+                self.painter.paint(rgb, bg, np.asarray(p, dtype=float) + r_wb @ self.mount, r_wc)
         return rgb

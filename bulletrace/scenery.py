@@ -9,6 +9,7 @@ PyBullet loads textures only from disk.
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
@@ -80,41 +81,153 @@ def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
     return float(np.linalg.norm(p - (a + t * ab)))
 
 
-def build_scenery(client: int, track: Track) -> dict[str, list[int]]:
+# PyBullet maps a texture onto a GEOM_BOX as an atlas: each face shows one quarter-by-quarter
+# block of the image. Per face normal: (u0, v0) of its block, and which box axis (with sign)
+# runs along the block's columns (u) and rows (v). Measured from TinyRenderer's output with a
+# texture that encodes its own texel coordinates (tests/test_camera.py checks it through the room).
+_BOX_ATLAS = {
+    "+z": ((0.75, 0.75), ("+x", "+y")),
+    "+x": ((0.00, 0.50), ("-z", "+y")),
+    "-x": ((0.50, 0.75), ("+y", "-z")),
+    "+y": ((0.00, 0.75), ("+x", "-z")),
+    "-y": ((0.25, 0.50), ("+x", "+z")),
+}
+# TinyRenderer's lighting in PyBullet when getCameraImage gets no light arguments (z up).
+TINY_LIGHT_DIR = np.array([-50.0, 30.0, 100.0]) / np.linalg.norm([-50.0, 30.0, 100.0])
+TINY_AMBIENT, TINY_DIFFUSE, TINY_SPECULAR = 0.6, 0.35, 0.05
+
+
+def tiny_shading_lut(normal: np.ndarray) -> np.ndarray:
+    """Colour LUT (256,) uint8 of TinyRenderer's shading for a flat face with world normal ``normal``.
+
+    TinyRenderer lights every fragment with ambient + diffuse + specular (exponent 2) terms
+    that depend only on the face normal and the light, not the viewer, so a flat face's
+    texels are scaled by one constant, computed here in the renderer's float32 arithmetic.
+    """
+    n = np.asarray(normal, dtype=np.float32)
+    light = TINY_LIGHT_DIR.astype(np.float32)
+    nl = np.float32(n @ light)
+    r = n * (2 * nl) - light
+    r /= np.linalg.norm(r)
+    diffuse, specular = max(np.float32(0), nl), max(np.float32(0), r[2]) ** 2
+    c = np.arange(256, dtype=np.float32)
+    shaded = np.float32(TINY_AMBIENT) * c + (np.float32(TINY_DIFFUSE) * diffuse
+                                            + np.float32(TINY_SPECULAR) * specular) * c
+    return np.minimum(shaded.astype(np.int32), 255).astype(np.uint8)
+
+
+@dataclass(frozen=True)
+class RoomFace:
+    """One textured inner face of the room (floor or a wall), as TinyRenderer shows it.
+
+    Texel coordinates (col, row) in [0, w] x [0, h] of ``texture`` map to the world point
+    ``origin + col / w * du + row / h * dv`` (m); ``texture`` is already shaded.
+    """
+
+    name: str
+    origin: np.ndarray  # (3,) world, m
+    du: np.ndarray  # (3,) world, m: along the texture's full width
+    dv: np.ndarray  # (3,) world, m: along its full height
+    texture: np.ndarray  # (h, w, 3) RGB uint8
+
+    @property
+    def corners(self) -> np.ndarray:
+        """(4, 3) world corners at texel (0, 0), (w, 0), (w, h), (0, h)."""
+        o, du, dv = self.origin, self.du, self.dv
+        return np.stack([o, o + du, o + du + dv, o + dv])
+
+
+@dataclass(frozen=True)
+class _RoomBox:
+    name: str
+    centre: tuple[float, float, float]
+    half: tuple[float, float, float]
+    texture: Path
+    inner: str  # the face that looks into the arena
+
+
+def _room_boxes(track: Track) -> list[_RoomBox]:
+    """Floor and walls as PyBullet boxes: a convex room around the arena, open at the top."""
+    cfg = track.spec.scenery
+    ax, ay, az = track.arena.x, track.arena.y, track.arena.z
+    margin, t = 1.0, 0.1  # walls 1 m outside the bounds; wall half thickness, m
+    fx0, fx1, fy0, fy1 = ax[0] - margin, ax[1] + margin, ay[0] - margin, ay[1] + margin
+    cx, cy, hx, hy = (fx0 + fx1) / 2, (fy0 + fy1) / 2, (fx1 - fx0) / 2, (fy1 - fy0) / 2
+    boxes = [_RoomBox("floor", (cx, cy, az[0] - 0.01), (hx, hy, 0.01),
+                      texture_file(cfg.seed, "floor", 2048, 1024, "floor"), "+z")]
+    if cfg.walls:
+        wall = texture_file(cfg.seed, "wall", 2048, 512, "wall")
+        h = (az[1] - az[0] + 12.0) / 2
+        zc = az[0] + h
+        boxes += [_RoomBox("wall_x0", (fx0 - t, cy, zc), (t, hy, h), wall, "+x"),
+                  _RoomBox("wall_x1", (fx1 + t, cy, zc), (t, hy, h), wall, "-x"),
+                  _RoomBox("wall_y0", (cx, fy0 - t, zc), (hx, t, h), wall, "+y"),
+                  _RoomBox("wall_y1", (cx, fy1 + t, zc), (hx, t, h), wall, "-y")]
+    return boxes
+
+
+def room_faces(track: Track) -> list[RoomFace]:
+    """The room's inner faces with the texture block and shading TinyRenderer gives them.
+
+    Drawing these with a perspective warp reproduces TinyRenderer's image of the floor and
+    walls (see :class:`bulletrace.camera.Camera`), at a small fraction of its cost.
+    """
+    faces = []
+    axis = {"x": 0, "y": 1, "z": 2}
+    for box in _room_boxes(track):
+        (u0, v0), (along_u, along_v) = _BOX_ATLAS[box.inner]
+        img = cv2.cvtColor(cv2.imread(str(box.texture), cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
+        h, w = img.shape[:2]
+        block = img[int(v0 * h):int((v0 + 0.25) * h), int(u0 * w):int((u0 + 0.25) * w)]
+        centre, half = np.array(box.centre), np.array(box.half)
+        normal = np.zeros(3)
+        normal[axis[box.inner[1]]] = 1.0 if box.inner[0] == "+" else -1.0
+        origin = centre + normal * half
+        span = []
+        for a in (along_u, along_v):
+            k, sign = axis[a[1]], (1.0 if a[0] == "+" else -1.0)
+            e = np.zeros(3)
+            e[k] = 2 * half[k] * sign
+            origin = origin - e / 2
+            span.append(e)
+        faces.append(RoomFace(box.name, origin, span[0], span[1], cv2.LUT(block, tiny_shading_lut(normal))))
+    return faces
+
+
+def build_scenery(client: int, track: Track, room_visuals: bool = True) -> dict[str, list[int]]:
     """Create floor, walls and props in PyBullet client ``client``; returns body ids by kind.
 
-    The floor is a collision plane at z = 0 with a textured grid mesh on top. Walls
-    stand 1 m outside the arena bounds and are visual only (the bounds themselves
-    are the virtual colliders). Props (boxes, pillars) keep at least 4 m from every
-    gate and from the straight lines between consecutive gates.
+    The floor is a collision plane at z = 0 under a thin textured box. Walls stand 1 m
+    outside the arena bounds and are visual only (the bounds themselves are the virtual
+    colliders). With ``room_visuals=False`` the floor keeps only its collision and no walls
+    are made: the camera then paints the room itself (:func:`room_faces`). Props (boxes,
+    pillars) keep at least 4 m from every gate and from the straight lines between
+    consecutive gates.
     """
     cfg = track.spec.scenery
     ax, ay, az = track.arena.x, track.arena.y, track.arena.z
     bodies: dict[str, list[int]] = {"floor": [], "walls": [], "props": []}
-
-    margin = 1.0
-    fx0, fx1, fy0, fy1 = ax[0] - margin, ax[1] + margin, ay[0] - margin, ay[1] + margin
-    # A thin box: its top face carries the whole texture once (no tiling); the collision is a plane.
-    vis = pb.createVisualShape(pb.GEOM_BOX, halfExtents=[(fx1 - fx0) / 2, (fy1 - fy0) / 2, 0.01],
-                               physicsClientId=client)
-    col = pb.createCollisionShape(pb.GEOM_PLANE, physicsClientId=client)
-    floor = pb.createMultiBody(0, col, vis, basePosition=[0, 0, az[0]], physicsClientId=client)
-    pb.resetBasePositionAndOrientation(floor, [0, 0, az[0]], [0, 0, 0, 1], physicsClientId=client)
-    tex = pb.loadTexture(str(texture_file(cfg.seed, "floor", 2048, 1024, "floor")), physicsClientId=client)
-    pb.changeVisualShape(floor, -1, textureUniqueId=tex, rgbaColor=[1, 1, 1, 1], physicsClientId=client)
-    bodies["floor"].append(floor)
-
-    if cfg.walls:
-        wall_tex = pb.loadTexture(str(texture_file(cfg.seed, "wall", 2048, 512, "wall")), physicsClientId=client)
-        h = az[1] - az[0] + 12.0
-        zc = az[0] + h / 2
-        walls = [((fx0 - 0.1, 0.0), (0.1, (fy1 - fy0) / 2, h / 2)), ((fx1 + 0.1, 0.0), (0.1, (fy1 - fy0) / 2, h / 2)),
-                 ((0.0, fy0 - 0.1), ((fx1 - fx0) / 2, 0.1, h / 2)), ((0.0, fy1 + 0.1), ((fx1 - fx0) / 2, 0.1, h / 2))]
-        for (x, y), half in walls:
-            v = pb.createVisualShape(pb.GEOM_BOX, halfExtents=half, physicsClientId=client)
-            b = pb.createMultiBody(0, -1, v, basePosition=[x, y, zc], physicsClientId=client)
-            pb.changeVisualShape(b, -1, textureUniqueId=wall_tex, rgbaColor=[1, 1, 1, 1], physicsClientId=client)
-            bodies["walls"].append(b)
+    for box in _room_boxes(track):
+        if box.name != "floor" and not room_visuals:
+            continue
+        if room_visuals:
+            vis = pb.createVisualShape(pb.GEOM_BOX, halfExtents=box.half, physicsClientId=client)
+        else:
+            # A body without a visual shape is drawn from its collision shape (a checkered plane),
+            # so the floor gets a speck of a visual far beyond any camera's far plane instead.
+            vis = pb.createVisualShape(pb.GEOM_BOX, halfExtents=[1e-3] * 3, visualFramePosition=[0, 0, -1e4],
+                                       physicsClientId=client)
+        if box.name == "floor":
+            # The collision plane at the arena floor is the top face of the visual box.
+            col = pb.createCollisionShape(pb.GEOM_PLANE, collisionFramePosition=[0, 0, box.half[2]],
+                                          physicsClientId=client)
+            b = pb.createMultiBody(0, col, vis, basePosition=list(box.centre), physicsClientId=client)
+        else:
+            b = pb.createMultiBody(0, -1, vis, basePosition=list(box.centre), physicsClientId=client)
+        if room_visuals:
+            tex = pb.loadTexture(str(box.texture), physicsClientId=client)
+            pb.changeVisualShape(b, -1, textureUniqueId=tex, rgbaColor=[1, 1, 1, 1], physicsClientId=client)
+        bodies["floor" if box.name == "floor" else "walls"].append(b)
 
     rng = np.random.default_rng([cfg.seed, 7])
     gates = track.positions

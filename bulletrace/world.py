@@ -21,7 +21,7 @@ from bulletrace.config import ConfigError
 from bulletrace.geometry import GRAVITY, quat_from_pybullet, quat_from_yaw, quat_to_pybullet, quat_to_rot
 from bulletrace.quadrotor import QuadrotorConfig, RateController, quat_wxyz_to_rot_list
 from bulletrace.race import RaceMonitor, StepInfo
-from bulletrace.scenery import build_gates, build_scenery
+from bulletrace.scenery import build_gates, build_scenery, room_faces
 from bulletrace.track import WORLDS_DIR, Track, load_track
 
 
@@ -92,7 +92,9 @@ class World:
         pb.setPhysicsEngineParameter(numSubSteps=0, physicsClientId=c)
         cam = self.cfg.camera
         hardware = cam is not None and cam.renderer == "opengl" and load_egl(c)
-        self.scenery = build_scenery(c, self.track)
+        # The camera paints the floor and walls itself unless the hardware renderer draws them.
+        painted_room = cam is not None and cam.room == "warp" and not hardware
+        self.scenery = build_scenery(c, self.track, room_visuals=not painted_room)
         self.gate_ids = build_gates(c, self.track)
         qc = self.cfg.quadrotor
         self.quad = pb.loadURDF(str(WORLDS_DIR / "quadrotor.urdf"), [0, 0, 1], physicsClientId=c)
@@ -103,7 +105,8 @@ class World:
         self._kind.update({b: "obstacle" for b in self.scenery["props"]})
         self.controller = RateController(qc, self.dt)
         self.race = RaceMonitor(self.track)
-        self.camera = Camera(c, cam, hardware) if cam is not None else None
+        room = room_faces(self.track) if painted_room else ()
+        self.camera = Camera(c, cam, hardware, room=room) if cam is not None else None
         self._drag = tuple(qc.linear_drag)
         self.t = 0.0
         self.collision: str | None = None
