@@ -12,7 +12,7 @@ from collections.abc import Callable
 import numpy as np
 import pybullet as pb
 
-from bulletrace.camera import Camera, CameraConfig
+from bulletrace.camera import CameraConfig
 from bulletrace.geometry import GRAVITY
 from bulletrace.rollout import Observation, RolloutConfig, rollout
 from bulletrace.track import load_track
@@ -51,30 +51,37 @@ def bench_physics(seconds: float = 20.0) -> dict:
 
 
 def bench_camera(sizes=((400, 300), (800, 600)), frames: int = 30) -> dict:
-    """FPV frames/s beside a raw getCameraImage with the same matrices, size and flags."""
+    """FPV frames/s beside a raw getCameraImage of the same PyBullet scene, matrices, size and flags.
+
+    For each room mode (see :class:`bulletrace.camera.CameraConfig`): with ``warp`` (the
+    default) PyBullet holds no floor or walls, so the overhead includes painting them; the
+    ``room_warp_speedup`` compares the two modes' full frames.
+    """
     out = {}
-    with World("flat", WorldConfig(camera=None)) as w:
-        poses = _poses(w.track)
-        for width, height in sizes:
-            cam = Camera(w.client, CameraConfig(width=width, height=height))
-            mats = [cam.view_matrix(s.p, s.q) for s in poses]
-            proj = cam._proj
-            cam.render(poses[0].p, poses[0].q)  # warm-up
-            # Interleave the two so load changes hit both alike.
-            t_cam = t_raw = 0.0
-            for k in range(frames):
-                s = poses[k % len(poses)]
-                t = time.perf_counter()
-                cam.render(s.p, s.q)
-                t_cam += time.perf_counter() - t
-                t = time.perf_counter()
-                pb.getCameraImage(width, height, mats[k % len(poses)], proj, renderer=pb.ER_TINY_RENDERER,
-                                  flags=pb.ER_NO_SEGMENTATION_MASK, shadow=0, physicsClientId=w.client)
-                t_raw += time.perf_counter() - t
-            key = f"{width}x{height}"
-            out[f"camera_fps_{key}"] = frames / t_cam
-            out[f"raw_getCameraImage_fps_{key}"] = frames / t_raw
-            out[f"camera_overhead_{key}"] = t_cam / t_raw - 1.0
+    for width, height in sizes:
+        key = f"{width}x{height}"
+        for room in ("warp", "pybullet"):
+            with World("flat", WorldConfig(camera=CameraConfig(width=width, height=height, room=room))) as w:
+                cam = w.camera
+                poses = _poses(w.track)
+                mats = [cam.view_matrix(s.p, s.q) for s in poses]
+                cam.render(poses[0].p, poses[0].q)  # warm-up
+                # Interleave the two so load changes hit both alike.
+                t_cam = t_raw = 0.0
+                for k in range(frames):
+                    s = poses[k % len(poses)]
+                    t = time.perf_counter()
+                    cam.render(s.p, s.q)
+                    t_cam += time.perf_counter() - t
+                    t = time.perf_counter()
+                    pb.getCameraImage(width, height, mats[k % len(poses)], cam._proj, renderer=pb.ER_TINY_RENDERER,
+                                      flags=pb.ER_NO_SEGMENTATION_MASK, shadow=0, physicsClientId=w.client)
+                    t_raw += time.perf_counter() - t
+            suffix = "" if room == "warp" else "_room_pybullet"
+            out[f"camera_fps_{key}{suffix}"] = frames / t_cam
+            out[f"raw_getCameraImage_fps_{key}{suffix}"] = frames / t_raw
+            out[f"camera_overhead_{key}{suffix}"] = t_cam / t_raw - 1.0
+        out[f"room_warp_speedup_{key}"] = out[f"camera_fps_{key}"] / out[f"camera_fps_{key}_room_pybullet"]
     return out
 
 

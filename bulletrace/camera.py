@@ -40,7 +40,7 @@ class CameraConfig:
     # How the floor and walls are drawn. "warp": not PyBullet bodies; each is painted by an
     # exact perspective warp of its texture with TinyRenderer's shading behind whatever the
     # renderer drew (the same image, a third of the time). "pybullet": bodies drawn by the
-    # renderer. The hardware renderer always uses "pybullet".
+    # renderer. The hardware renderer and a GUI client always use "pybullet".
     room: Literal["warp", "pybullet"] = "warp"
 
     def validate(self, source: str, prefix: str) -> None:
@@ -123,8 +123,8 @@ class CameraModel:
 class RoomPainter:
     """Draws flat textured faces (the room's floor and walls) into an image by perspective warps.
 
-    Every face is clipped to the camera's near plane, its visible polygon rasterised as a
-    mask, and the texture warped through the plane-to-image homography with nearest-texel
+    Every face is clipped to the camera's near plane and the image, its visible polygon
+    rasterised as a mask, and the texture warped through the plane-to-image homography with nearest-texel
     sampling, as TinyRenderer samples. The faces must bound a convex room that contains the
     camera, so none hides another and no depth test is needed.
     """
@@ -134,18 +134,20 @@ class RoomPainter:
         self.faces = list(faces)
         c = model.cfg
         self._mask = np.zeros((c.height, c.width), np.uint8)
+        self._image_edges = [(np.array([1.0, 0.0]), -1.0), (np.array([-1.0, 0.0]), -c.width),
+                             (np.array([0.0, 1.0]), -1.0), (np.array([0.0, -1.0]), -c.height)]
 
-    def _visible_polygon(self, corners_cam: np.ndarray) -> np.ndarray:
-        """The face's polygon (N, 3) in the camera frame clipped to z >= near (Sutherland-Hodgman)."""
-        near = self.model.cfg.near
+    @staticmethod
+    def _clip(poly: np.ndarray, normal: np.ndarray, offset: float) -> np.ndarray:
+        """The convex polygon (N, d) cut to its part with ``x @ normal >= offset`` (Sutherland-Hodgman)."""
+        side = poly @ normal - offset
         out = []
-        n = len(corners_cam)
-        for i in range(n):
-            a, b = corners_cam[i], corners_cam[(i + 1) % n]
-            if a[2] >= near:
-                out.append(a)
-            if (a[2] >= near) != (b[2] >= near):
-                out.append(a + (near - a[2]) / (b[2] - a[2]) * (b - a))
+        for i in range(len(poly)):
+            j = (i + 1) % len(poly)
+            if side[i] >= 0:
+                out.append(poly[i])
+            if (side[i] >= 0) != (side[j] >= 0):
+                out.append(poly[i] + side[i] / (side[i] - side[j]) * (poly[j] - poly[i]))
         return np.array(out)
 
     def paint(self, image: np.ndarray, where: np.ndarray, centre: np.ndarray, r_wc: np.ndarray) -> None:
@@ -156,10 +158,15 @@ class RoomPainter:
         K = self.model.K
         c = self.model.cfg
         for face in self.faces:
-            poly = self._visible_polygon((face.corners - centre) @ r_wc)
+            poly = self._clip((face.corners - centre) @ r_wc, np.array([0.0, 0.0, 1.0]), c.near)
             if len(poly) < 3:
                 continue
             uv = poly[:, :2] / poly[:, 2:] * [K[0, 0], K[1, 1]] + K[:2, 2] + (0.5, -0.5)
+            for normal, offset in self._image_edges:  # far-off vertices would slow the rasteriser
+                if len(uv) >= 3:
+                    uv = self._clip(uv, normal, offset)
+            if len(uv) < 3:
+                continue
             lo = np.clip(np.floor(uv.min(0)), 0, [c.width, c.height]).astype(int)
             hi = np.clip(np.ceil(uv.max(0)) + 1, 0, [c.width, c.height]).astype(int)
             if np.any(hi <= lo):

@@ -92,8 +92,10 @@ class World:
         pb.setPhysicsEngineParameter(numSubSteps=0, physicsClientId=c)
         cam = self.cfg.camera
         hardware = cam is not None and cam.renderer == "opengl" and load_egl(c)
-        # The camera paints the floor and walls itself unless the hardware renderer draws them.
-        painted_room = cam is not None and cam.room == "warp" and not hardware
+        # The camera paints the floor and walls itself unless the hardware renderer draws them
+        # or a GUI window shows the scene.
+        gui = pb.getConnectionInfo(physicsClientId=c).get("connectionMethod") == pb.GUI
+        painted_room = cam is not None and cam.room == "warp" and not hardware and not gui
         self.scenery = build_scenery(c, self.track, room_visuals=not painted_room)
         self.gate_ids = build_gates(c, self.track)
         qc = self.cfg.quadrotor

@@ -126,3 +126,29 @@ def test_hardware_renderer_when_asked_for():
         assert gate_pixels > 0.02  # the gate is drawn, whichever renderer ran
     finally:
         w.close()
+
+
+def test_painted_room_matches_tinyrenderer():
+    """The warped floor and walls equal TinyRenderer's own drawing of them, up to seam pixels."""
+    from bulletrace.collect import lap_dir
+    from bulletrace.trajectory import load_lap
+
+    track = load_track("flat")
+    ref = load_lap(lap_dir("flat") / "train_03.csv", track)
+    s = ref.sample(np.linspace(ref.t0, ref.t_end, 10))
+    frames = {}
+    for room in ("pybullet", "warp"):
+        with World(track, WorldConfig(camera=CameraConfig(room=room))) as w:
+            assert (len(w.scenery["walls"]) > 0) == (room == "pybullet")
+            frames[room] = np.array([w.camera.render(s.p[k], s.q[k]) for k in range(len(s.p))], dtype=int)
+    diff = np.abs(frames["warp"] - frames["pybullet"]).max(axis=-1)
+    # Measured: mean 0.13 levels; 0.25 % of pixels (the 1-px seams where two faces meet) differ.
+    assert diff.mean() < 0.6
+    assert (diff > 20).mean(axis=(1, 2)).max() < 0.01
+
+
+def test_room_setting_is_validated():
+    from bulletrace.config import ConfigError
+
+    with pytest.raises(ConfigError, match="room"):
+        WorldConfig(camera=CameraConfig(room="painted")).validate("<test>", "")
