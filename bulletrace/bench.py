@@ -88,7 +88,8 @@ def bench_camera(sizes=((400, 300), (800, 600)), frames: int = 30) -> dict:
 def bench_realtime(seconds: float = 10.0) -> dict:
     """Real-time factor of a hover flight through the rollout loop, camera off and at 15 Hz (400×300)."""
     out = {}
-    for label, cam in (("no_camera", None), ("camera_15hz_400x300", CameraConfig())):
+    for label, cam in (("no_camera", None), ("camera_15hz_400x300", CameraConfig()),
+                       ("camera_15hz_400x300_room_pybullet", CameraConfig(room="pybullet"))):
         tr = load_track("flat")
         with World(tr, WorldConfig(camera=cam)) as w:
             start = QuadState.hover(tr.positions[0] - 5.0 * tr.normals[0], float(tr.yaws[0]))
@@ -109,7 +110,10 @@ def bench_mpc(n: int = 500) -> dict:
 
 
 def bench_expert_flight(lap: str = "train_00") -> dict:
-    """Real-time factor of the MPC expert flying a reference lap, camera off and at 15 Hz (400×300)."""
+    """Real-time factor of the MPC expert flying a reference lap, camera off and at 15 Hz (400×300).
+
+    The camera runs in both room modes (painted by default, and drawn by TinyRenderer).
+    """
     from bulletrace.collect import lap_dir
     from bulletrace.control.mpc import MPCExpert
     from bulletrace.trajectory import load_lap
@@ -117,7 +121,8 @@ def bench_expert_flight(lap: str = "train_00") -> dict:
     tr = load_track("flat")
     ref = load_lap(lap_dir("flat") / f"{lap}.csv", tr)
     out = {}
-    for label, cam in (("no_camera", None), ("camera_15hz_400x300", CameraConfig())):
+    for label, cam in (("no_camera", None), ("camera_15hz_400x300", CameraConfig()),
+                       ("camera_15hz_400x300_room_pybullet", CameraConfig(room="pybullet"))):
         with World(tr, WorldConfig(camera=cam)) as w:
             expert = MPCExpert()
             t = time.perf_counter()

@@ -125,8 +125,9 @@ class RoomPainter:
 
     Every face is clipped to the camera's near plane and the image, its visible polygon
     rasterised as a mask, and the texture warped through the plane-to-image homography with nearest-texel
-    sampling, as TinyRenderer samples. The faces must bound a convex room that contains the
-    camera, so none hides another and no depth test is needed.
+    sampling, as TinyRenderer samples. The faces bound a convex room, so seen from inside
+    none hides another and no depth test is needed; a face seen from behind (the camera has
+    left the room) is not drawn.
     """
 
     def __init__(self, model: CameraModel, faces: Sequence[RoomFace]):
@@ -158,6 +159,8 @@ class RoomPainter:
         K = self.model.K
         c = self.model.cfg
         for face in self.faces:
+            if (centre - face.origin) @ face.normal <= 0:
+                continue  # seen from behind: the camera is outside the room
             poly = self._clip((face.corners - centre) @ r_wc, np.array([0.0, 0.0, 1.0]), c.near)
             if len(poly) < 3:
                 continue

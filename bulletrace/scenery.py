@@ -128,6 +128,7 @@ class RoomFace:
     origin: np.ndarray  # (3,) world, m
     du: np.ndarray  # (3,) world, m: along the texture's full width
     dv: np.ndarray  # (3,) world, m: along its full height
+    normal: np.ndarray  # (3,) world unit normal, pointing into the room
     texture: np.ndarray  # (h, w, 3) RGB uint8
 
     @property
@@ -190,7 +191,7 @@ def room_faces(track: Track) -> list[RoomFace]:
             e[k] = 2 * half[k] * sign
             origin = origin - e / 2
             span.append(e)
-        faces.append(RoomFace(box.name, origin, span[0], span[1], cv2.LUT(block, tiny_shading_lut(normal))))
+        faces.append(RoomFace(box.name, origin, span[0], span[1], normal, cv2.LUT(block, tiny_shading_lut(normal))))
     return faces
 
 
