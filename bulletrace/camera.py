@@ -21,7 +21,7 @@ import pybullet as pb
 
 from bulletrace.config import ConfigError
 from bulletrace.geometry import quat_to_rot
-from bulletrace.scenery import RoomFace
+from bulletrace.room import RoomFace, RoomPainter
 
 
 @dataclass
@@ -120,77 +120,6 @@ class CameraModel:
         return (uv[:, 0] >= -0.5) & (uv[:, 0] <= c.width - 0.5) & (uv[:, 1] >= -0.5) & (uv[:, 1] <= c.height - 0.5)
 
 
-class RoomPainter:
-    """Draws flat textured faces (the room's floor and walls) into an image by perspective warps.
-
-    Every face is clipped to the camera's near plane and the image, its visible polygon
-    rasterised as a mask, and the texture warped through the plane-to-image homography with nearest-texel
-    sampling, as TinyRenderer samples. The faces bound a convex room, so seen from inside
-    none hides another and no depth test is needed; a face seen from behind (the camera has
-    left the room) is not drawn.
-    """
-
-    def __init__(self, model: CameraModel, faces: Sequence[RoomFace]):
-        self.model = model
-        self.faces = list(faces)
-        c = model.cfg
-        self._mask = np.zeros((c.height, c.width), np.uint8)
-        self._image_edges = [(np.array([1.0, 0.0]), -1.0), (np.array([-1.0, 0.0]), -c.width),
-                             (np.array([0.0, 1.0]), -1.0), (np.array([0.0, -1.0]), -c.height)]
-
-    @staticmethod
-    def _clip(poly: np.ndarray, normal: np.ndarray, offset: float) -> np.ndarray:
-        """The convex polygon (N, d) cut to its part with ``x @ normal >= offset`` (Sutherland-Hodgman)."""
-        side = poly @ normal - offset
-        out = []
-        for i in range(len(poly)):
-            j = (i + 1) % len(poly)
-            if side[i] >= 0:
-                out.append(poly[i])
-            if (side[i] >= 0) != (side[j] >= 0):
-                out.append(poly[i] + side[i] / (side[i] - side[j]) * (poly[j] - poly[i]))
-        return np.array(out)
-
-    def paint(self, image: np.ndarray, where: np.ndarray, centre: np.ndarray, r_wc: np.ndarray) -> None:
-        """Paint the faces into ``image`` (H, W, 3) where ``where`` (H, W) uint8 is non-zero.
-
-        ``centre``: camera centre (world, m); ``r_wc``: rotation OpenCV camera -> world.
-        """
-        K = self.model.K
-        c = self.model.cfg
-        for face in self.faces:
-            if (centre - face.origin) @ face.normal <= 0:
-                continue  # seen from behind: the camera is outside the room
-            poly = self._clip((face.corners - centre) @ r_wc, np.array([0.0, 0.0, 1.0]), c.near)
-            if len(poly) < 3:
-                continue
-            uv = poly[:, :2] / poly[:, 2:] * [K[0, 0], K[1, 1]] + K[:2, 2] + (0.5, -0.5)
-            for normal, offset in self._image_edges:  # far-off vertices would slow the rasteriser
-                if len(uv) >= 3:
-                    uv = self._clip(uv, normal, offset)
-            if len(uv) < 3:
-                continue
-            lo = np.clip(np.floor(uv.min(0)), 0, [c.width, c.height]).astype(int)
-            hi = np.clip(np.ceil(uv.max(0)) + 1, 0, [c.width, c.height]).astype(int)
-            if np.any(hi <= lo):
-                continue
-            (x0, y0), (x1, y1) = lo, hi
-            mask = self._mask[y0:y1, x0:x1]
-            mask[:] = 0
-            cv2.fillConvexPoly(mask, np.round((uv - lo) * 16).astype(np.int32), 255, cv2.LINE_8, shift=4)
-            cv2.bitwise_and(mask, where[y0:y1, x0:x1], dst=mask)
-            th, tw = face.texture.shape[:2]
-            # Texel index (i, j) covers texel coordinates [i, i + 1): its centre is at i + 0.5,
-            # and nearest sampling rounds, so texel index i = floor(texel coordinate).
-            origin = face.origin + 0.5 * face.du / tw + 0.5 * face.dv / th
-            m = K @ np.column_stack([r_wc.T @ (face.du / tw), r_wc.T @ (face.dv / th), r_wc.T @ (origin - centre)])
-            # Into the ROI, with TinyRenderer's sampling: its pixel (i, j) is the point (i - 0.5, j + 0.5) of K.
-            m = np.array([[1.0, 0.0, 0.5 - x0], [0.0, 1.0, -0.5 - y0], [0.0, 0.0, 1.0]]) @ m
-            warped = cv2.warpPerspective(face.texture, m, (x1 - x0, y1 - y0), flags=cv2.INTER_NEAREST,
-                                         borderMode=cv2.BORDER_REPLICATE)
-            cv2.copyTo(warped, mask, image[y0:y1, x0:x1])
-
-
 class Camera(CameraModel):
     """FPV camera rendering through PyBullet client ``client``."""
 
@@ -205,6 +134,7 @@ class Camera(CameraModel):
         self.client = client
         c = self.cfg
         self.painter = RoomPainter(self, room) if room else None
+        self.room_used = "warp" if room else "pybullet"  # who draws the floor and walls
         self._proj = pb.computeProjectionMatrixFOV(c.vfov_deg, c.width / c.height, c.near, c.far)
         self.renderer_used = self._pick_renderer(c.renderer, hardware)
         # Unit rays of every pixel in the camera frame, for the sky gradient.
@@ -229,10 +159,12 @@ class Camera(CameraModel):
     def _renderer_flag(self) -> int:
         return pb.ER_BULLET_HARDWARE_OPENGL if self.renderer_used == "opengl" else pb.ER_TINY_RENDERER
 
-    def view_matrix(self, p: np.ndarray, q: np.ndarray, r_wb: np.ndarray | None = None) -> list[float]:
-        """PyBullet (OpenGL, column-major) view matrix for body pose (p, q); ``r_wb`` = R(q) if known."""
-        r_wb = quat_to_rot(q) if r_wb is None else r_wb
-        eye = np.asarray(p, dtype=float) + r_wb @ self.mount
+    def view_matrix(self, p: np.ndarray, q: np.ndarray) -> list[float]:
+        """PyBullet (OpenGL, column-major) view matrix for body pose (p world m, q wxyz)."""
+        r_wb = quat_to_rot(q)
+        return self._view(np.asarray(p, dtype=float) + r_wb @ self.mount, r_wb)
+
+    def _view(self, eye: np.ndarray, r_wb: np.ndarray) -> list[float]:
         r_wg = r_wb @ self._R_body_gl
         v = np.eye(4)
         v[:3, :3] = r_wg.T
@@ -243,8 +175,10 @@ class Camera(CameraModel):
         """RGB image (H, W, 3) uint8 seen from body pose (p world m, q wxyz)."""
         c = self.cfg
         r_wb = quat_to_rot(q)
+        eye = np.asarray(p, dtype=float) + r_wb @ self.mount
+        # No light arguments: TinyRenderer's default light, which the room painter reproduces.
         _, _, rgba, depth, _ = pb.getCameraImage(
-            c.width, c.height, self.view_matrix(p, q, r_wb), self._proj, renderer=self._renderer_flag,
+            c.width, c.height, self._view(eye, r_wb), self._proj, renderer=self._renderer_flag,
             flags=pb.ER_NO_SEGMENTATION_MASK, shadow=0, physicsClientId=self.client)
         rgb = cv2.cvtColor(np.asarray(rgba, dtype=np.uint8).reshape(c.height, c.width, 4), cv2.COLOR_RGBA2RGB)
         if c.sky or self.painter is not None:
@@ -257,5 +191,5 @@ class Camera(CameraModel):
                 sky = cv2.LUT(cv2.merge([idx, idx, idx]), self._sky_lut)
                 cv2.copyTo(sky, bg, rgb)
             if self.painter is not None:
-                self.painter.paint(rgb, bg, np.asarray(p, dtype=float) + r_wb @ self.mount, r_wc)
+                self.painter.paint(rgb, bg, eye, r_wc)
         return rgb

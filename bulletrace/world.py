@@ -21,7 +21,8 @@ from bulletrace.config import ConfigError
 from bulletrace.geometry import GRAVITY, quat_from_pybullet, quat_from_yaw, quat_to_pybullet, quat_to_rot
 from bulletrace.quadrotor import QuadrotorConfig, RateController, quat_wxyz_to_rot_list
 from bulletrace.race import RaceMonitor, StepInfo
-from bulletrace.scenery import build_gates, build_scenery, room_faces
+from bulletrace.room import room_faces
+from bulletrace.scenery import build_gates, build_scenery
 from bulletrace.track import WORLDS_DIR, Track, load_track
 
 

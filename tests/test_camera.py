@@ -128,8 +128,12 @@ def test_hardware_renderer_when_asked_for():
         w.close()
 
 
-def test_painted_room_matches_tinyrenderer():
+@pytest.mark.parametrize("cfg", [CameraConfig(), CameraConfig(width=200, height=150, far=20.0)],
+                         ids=["default", "far_20m"])
+def test_painted_room_matches_tinyrenderer(cfg):
     """The warped floor and walls equal TinyRenderer's own drawing of them, up to seam pixels."""
+    from dataclasses import replace
+
     from bulletrace.collect import lap_dir
     from bulletrace.trajectory import load_lap
 
@@ -138,13 +142,30 @@ def test_painted_room_matches_tinyrenderer():
     s = ref.sample(np.linspace(ref.t0, ref.t_end, 10))
     frames = {}
     for room in ("pybullet", "warp"):
-        with World(track, WorldConfig(camera=CameraConfig(room=room))) as w:
-            assert (len(w.scenery["walls"]) > 0) == (room == "pybullet")
+        with World(track, WorldConfig(camera=replace(cfg, room=room))) as w:
+            assert w.camera.room_used == room and (len(w.scenery["walls"]) > 0) == (room == "pybullet")
             frames[room] = np.array([w.camera.render(s.p[k], s.q[k]) for k in range(len(s.p))], dtype=int)
     diff = np.abs(frames["warp"] - frames["pybullet"]).max(axis=-1)
-    # Measured: mean 0.13 levels; 0.25 % of pixels (the 1-px seams where two faces meet) differ.
+    # Measured: mean 0.11 levels; 0.2 % of pixels (the 1-px seams where two faces meet) differ.
     assert diff.mean() < 0.6
     assert (diff > 20).mean(axis=(1, 2)).max() < 0.01
+
+
+def test_painted_room_warns_when_the_camera_leaves_it():
+    import warnings
+
+    track = load_track("flat")
+    track.spec.scenery.props = 0
+    with World(track, WorldConfig(camera=CameraConfig(width=64, height=48))) as w:
+        painter = w.camera.painter
+        assert painter.contains([0.0, 0.0, 2.0]) and painter.contains([30.9, 15.9, 19.9])
+        assert not painter.contains([31.1, 0.0, 2.0]) and not painter.contains([0.0, 0.0, -0.1])
+        assert not painter.contains([0.0, 0.0, 20.1])  # the walls reach 12 m above the 8 m ceiling
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            w.render(QuadState.hover([0.0, 0.0, 2.0]))
+        with pytest.warns(RuntimeWarning, match="outside the painted room"):
+            w.render(QuadState.hover([35.0, 0.0, 2.0], yaw=math.pi))
 
 
 def test_room_setting_is_validated():

@@ -5,16 +5,17 @@ import math
 import numpy as np
 import pytest
 
+from bulletrace.camera import CameraConfig
 from bulletrace.geometry import GRAVITY, quat_from_yaw, quat_integrate
 from bulletrace.quadrotor import QuadrotorConfig
 from bulletrace.track import load_track
 from bulletrace.world import QuadState, World, WorldConfig, simplified_model_step
 
 
-def make_world(**quad) -> World:
+def make_world(camera: CameraConfig | None = None, **quad) -> World:
     track = load_track("flat")
     track.spec.scenery.props = 0  # nothing to bump into but the gates
-    return World(track, WorldConfig(quadrotor=QuadrotorConfig(**quad), camera=None))
+    return World(track, WorldConfig(quadrotor=QuadrotorConfig(**quad), camera=camera))
 
 
 def test_hover_holds_altitude_for_5s():
@@ -146,12 +147,14 @@ def test_leaving_the_arena_ends_the_episode():
         assert w.step([GRAVITY, 0, 0, 0], 500).collision == "arena"
 
 
-def test_touching_the_floor_ends_the_episode():
-    with make_world(motor_tau=0.0) as w:
+@pytest.mark.parametrize("room", ["pybullet", "warp"])
+def test_touching_the_floor_ends_the_episode(room):
+    # Whether PyBullet or the camera draws the floor, it collides at z = 0.
+    with make_world(camera=CameraConfig(width=64, height=48, room=room), motor_tau=0.0) as w:
         w.reset(QuadState.hover([10.0, 3.0, 1.0]))
         info = w.step([0.0, 0, 0, 0], n_steps=1000)
         assert info.collision == "floor"
-        assert w.t < 0.6
+        assert w.t == pytest.approx(math.sqrt(2 * (1.0 - 0.03) / GRAVITY), abs=0.01)  # until the hull's bottom touches
 
 
 def test_lap_completes_after_last_gate():
