@@ -3,9 +3,9 @@
 Image geometry follows OpenCV: camera frame x right, y down, z forward; pixel (0, 0)'s
 centre is at (0, 0). The intrinsics ``K`` come from the same horizontal field of
 view and resolution that render the image, with square pixels, so a world point
-projected with :meth:`Camera.project` lands where PyBullet draws it: exactly with the
-EGL renderer, and half a pixel off with TinyRenderer, which samples its pixel (i, j) at
-the point (i - 0.5, j + 0.5) of ``K`` (:data:`bulletrace.room.TINY_PIXEL_OFFSET`).
+projected with :meth:`Camera.project` lands where PyBullet draws it, to within half a
+pixel: TinyRenderer samples its pixel (i, j) at the point (i - 0.5, j + 0.5) of ``K``
+(:data:`bulletrace.room.TINY_PIXEL_OFFSET`), where a pixel-centre convention would use (i, j).
 """
 
 from __future__ import annotations
