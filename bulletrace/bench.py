@@ -86,7 +86,10 @@ def bench_camera(sizes=((400, 300), (800, 600)), frames: int = 30) -> dict:
 
 
 def bench_realtime(seconds: float = 10.0) -> dict:
-    """Real-time factor of a hover flight through the rollout loop, camera off and at 15 Hz (400×300)."""
+    """Real-time factor of a hover flight through the rollout loop, camera off and at 15 Hz (400×300).
+
+    The camera runs in both room modes (painted by default, and drawn by TinyRenderer).
+    """
     out = {}
     for label, cam in (("no_camera", None), ("camera_15hz_400x300", CameraConfig()),
                        ("camera_15hz_400x300_room_pybullet", CameraConfig(room="pybullet"))):
