@@ -233,6 +233,12 @@ def test_encoder_rejects_wrong_checkpoints(tmp_path):
         AttentionEncoder.from_checkpoint(missing)
     with pytest.raises(FileNotFoundError):
         AttentionEncoder.from_checkpoint(tmp_path / "nope.pt")
+    from bulletrace.config import ConfigError
+
+    with pytest.raises(ConfigError, match="model_config.width"):
+        AttentionEncoder.from_checkpoint({**good, "model_config": {**good["model_config"], "width": 3}})
+    with pytest.raises(ConfigError, match="model_config.input_size"):
+        AttentionEncoder.from_checkpoint({**good, "model_config": {**good["model_config"], "input_size": "big"}})
 
 
 # --------------------------------------------------------------------------- data

@@ -29,6 +29,7 @@ import torch.nn.functional as F
 from torch import nn
 from torch.nn.utils.fusion import fuse_conv_bn_eval
 
+from bulletrace.config import from_mapping
 from bulletrace.vision.resnet import (
     IMAGENET_MEAN,
     IMAGENET_STD,
@@ -58,14 +59,6 @@ class AttentionNetConfig:
 
     def to_dict(self) -> dict[str, Any]:
         return {k: list(v) for k, v in dataclasses.asdict(self).items()}
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> AttentionNetConfig:
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = set(d) - names
-        if unknown:
-            raise KeyError(f"unknown AttentionNetConfig field(s): {sorted(unknown)}")
-        return cls(**{k: tuple(v) for k, v in d.items()})
 
     @property
     def feature_dim(self) -> int:
@@ -301,11 +294,13 @@ def model_from_checkpoint(
     """AttentionNet rebuilt from a checkpoint, in eval mode.
 
     Raises:
-        ValueError / KeyError: wrong kind, missing fields, or a state dict that does not
+        ConfigError: a model config with unknown, missing or mistyped fields.
+        ValueError / KeyError: wrong kind, missing entries, or a state dict that does not
             fit the network (missing/unexpected keys or shapes listed).
     """
     ckpt = load_checkpoint(path_or_dict)
-    model = AttentionNet(AttentionNetConfig.from_dict(ckpt["model_config"]))
+    source = str(path_or_dict) if not isinstance(path_or_dict, dict) else "<checkpoint>"
+    model = AttentionNet(from_mapping(AttentionNetConfig, ckpt["model_config"], source, "model_config."))
     sd = ckpt["state_dict"]
     own = model.state_dict()
     missing, unexpected = sorted(set(own) - set(sd)), sorted(set(sd) - set(own))

@@ -120,18 +120,6 @@ class TrainConfig:
         d["val_laps"] = None if self.val_laps is None else list(self.val_laps)
         return d
 
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> TrainConfig:
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = set(d) - names
-        if unknown:
-            raise KeyError(f"unknown TrainConfig field(s): {sorted(unknown)}")
-        d = dict(d)
-        if "input_size" in d:
-            d["input_size"] = tuple(d["input_size"])
-        if d.get("val_laps") is not None:
-            d["val_laps"] = tuple(d["val_laps"])
-        return cls(**d)
 
 
 # 'cpu': on the 2-core development machine (AMD EPYC, AVX-512, shared with other jobs), 2 threads,
