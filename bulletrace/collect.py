@@ -10,6 +10,7 @@ disk are skipped, so an interrupted collection resumes where it stopped.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -28,6 +29,7 @@ from bulletrace.report import table
 from bulletrace.rollout import Episode, RolloutConfig, reference_state, rollout
 from bulletrace.track import WORLDS_DIR, Track, load_track
 from bulletrace.trajectory import load_lap, read_manifest
+from bulletrace.vision.frontend import TracksFrontEnd
 from bulletrace.world import QuadState, World, WorldConfig
 
 
@@ -47,7 +49,7 @@ class CollectConfig:
     camera_hz: float = 15.0
     physics_hz: float = 500.0
     motor_tau: float = 0.03
-    features: bool = False  # feature tracks per frame (all, and the 40×5 sample)
+    features: bool = False  # the tracks front end in the loop: 40×5 per frame in Episode.front_end
     gaze: bool = False  # modelled gaze at 60 Hz; with the frames it rebuilds the attention maps exactly
     keep_frames: bool = True
     seed: int = 0
@@ -60,8 +62,11 @@ class CollectConfig:
             raise ConfigError(source, prefix + "camera", "true when features, gaze or replay are asked for",
                               self.camera)
         for name in ("perturb_pos", "perturb_vel"):
-            if not getattr(self, name) >= 0:
-                raise ConfigError(source, prefix + name, "a finite value >= 0", getattr(self, name))
+            v = getattr(self, name)
+            if not (math.isfinite(v) and 0 <= v <= 10.0):
+                raise ConfigError(source, prefix + name, "a finite value in [0, 10]", v)
+        if not 0 <= self.seed < 2**32:
+            raise ConfigError(source, prefix + "seed", "a seed in [0, 2**32)", self.seed)
         if not 0 < self.camera_hz <= self.physics_hz:
             raise ConfigError(source, prefix + "camera_hz", "a rate in (0, physics_hz]", self.camera_hz)
         self.world_config().validate(source, prefix)
@@ -119,26 +124,10 @@ def summarise(name: str, ep: Episode, wall_s: float) -> dict[str, Any]:
 
 def front_end_extras(cfg: CollectConfig, world: World, track: Track, ep: Episode, reference,
                      rng: np.random.Generator) -> dict[str, Any]:
-    """Feature tracks and gaze for an episode's frames (what :mod:`bulletrace.vision` computes)."""
-    from bulletrace.vision.features import FeatureTracker, sample_tracks
+    """Modelled gaze for an episode (feature tracks come from the front end in the loop)."""
     from bulletrace.vision.gaze import GazeConfig, model_gaze
 
     extras: dict[str, Any] = {}
-    if cfg.features and ep.frames is not None:
-        tracker = FeatureTracker(world.camera.K)
-        all_tracks, counts, samples, valid = [], [], [], []
-        for t, frame in zip(ep.frame_t, ep.frames):
-            res = tracker.track(frame, float(t))
-            all_tracks.append(res.tracks)
-            counts.append(len(res.tracks))
-            s, ok = sample_tracks(res.tracks, 40, rng=rng)
-            samples.append(s)
-            valid.append(ok)
-        extras["features"] = {
-            "tracks": np.concatenate(all_tracks) if all_tracks else np.zeros((0, 5), np.float32),
-            "offsets": np.concatenate([[0], np.cumsum(counts)]).astype(np.int64),  # frame k: [o[k], o[k+1])
-            "sample": np.stack(samples) if samples else np.zeros((0, 40, 5), np.float32),
-            "sample_valid": np.array(valid, dtype=bool)}
     if cfg.gaze:
         from bulletrace.trajectory import SampledLap
 
@@ -170,8 +159,10 @@ def _collect_lap(task: dict[str, Any]) -> list[dict[str, Any]]:
                 start = None
             rc = RolloutConfig(camera_hz=cfg.camera_hz if cfg.camera else None, keep_frames=cfg.keep_frames,
                                kinematic=cfg.mode == "replay")
+            front = TracksFrontEnd(world.camera.K) if cfg.features else None
             t = time.perf_counter()
-            ep = rollout(world, expert, reference=reference, expert=expert, initial_state=start, config=rc)
+            ep = rollout(world, expert, reference=reference, expert=expert, initial_state=start, config=rc,
+                         front_end=front, rng=rng)
             ep.meta.update({"lap": lap_name, "split": entry["split"], "repetition": rep, "mode": cfg.mode,
                             "seed": cfg.seed, "lap_seed": entry["seed"]})
             extras = front_end_extras(cfg, world, track, ep, reference, rng)
@@ -187,9 +178,10 @@ def _collect_lap(task: dict[str, Any]) -> list[dict[str, Any]]:
 def collect(cfg: CollectConfig, out: str | Path, workers: int = 1, progress: bool = True) -> list[dict[str, Any]]:
     """Collect the episodes of ``cfg`` into ``out``; returns one summary row per new episode."""
     cfg.validate()
+    entries = select_laps(cfg.track, cfg.laps)  # before any folder is made: a bad lap name writes nothing
     ds = EpisodeDataset(out)
     tasks = []
-    for entry in select_laps(cfg.track, cfg.laps):
+    for entry in entries:
         lap_name = Path(entry["file"]).stem
         reps = [r for r in range(cfg.repetitions) if not ds.has(episode_name(lap_name, r))]
         if reps:

@@ -37,17 +37,104 @@ class ConfigError(ValueError):
         super().__init__(msg)
 
 
-def load_yaml(path: str | Path) -> dict[str, Any]:
-    """Read a YAML file whose top level is a mapping."""
-    path = Path(path)
+class DuplicateKeyError(yaml.constructor.ConstructorError):
+    """A YAML mapping names the same key twice (PyYAML's own loaders keep the last silently)."""
+
+    def __init__(self, key: Any, first: yaml.Mark, again: yaml.Mark):
+        self.key, self.first, self.again = key, first, again
+        super().__init__("while constructing a mapping", first, f"found duplicate key {key!r}", again)
+
+
+class UniqueKeyLoader(yaml.SafeLoader):
+    """``yaml.SafeLoader`` that refuses a mapping with a repeated key (:class:`DuplicateKeyError`).
+
+    Keys brought in by a merge (``<<: *anchor``) may still be overridden, as YAML intends.
+    """
+
+    def construct_mapping(self, node: yaml.Node, deep: bool = False) -> dict[Any, Any]:
+        if isinstance(node, yaml.MappingNode):
+            seen: dict[Any, yaml.Node] = {}
+            for key_node, _ in node.value:
+                if key_node.tag == "tag:yaml.org,2002:merge":
+                    continue
+                key = self.construct_object(key_node, deep=True)
+                try:
+                    first = seen.get(key)
+                except TypeError:  # unhashable: the base constructor says so
+                    continue
+                if first is not None:
+                    raise DuplicateKeyError(key, first.start_mark, key_node.start_mark)
+                seen[key] = key_node
+        return super().construct_mapping(node, deep)
+
+
+def _key_path(text: str, mark: yaml.Mark) -> str | None:
+    """Dotted path (``gates[3].yaw_deg``) of the mapping key that starts at ``mark`` in ``text``."""
     try:
-        data = yaml.safe_load(path.read_text())
+        root = yaml.compose(text, Loader=yaml.SafeLoader)
+    except yaml.YAMLError:
+        return None
+    stack, seen = [(root, "")], set()
+    while stack:
+        node, path = stack.pop()
+        if node is None or id(node) in seen:
+            continue
+        seen.add(id(node))
+        if isinstance(node, yaml.MappingNode):
+            for k, v in node.value:
+                name = k.value if isinstance(k, yaml.ScalarNode) else "?"
+                p = f"{path}.{name}" if path else str(name)
+                if k.start_mark.index == mark.index:
+                    return p
+                stack.append((v, p))
+        elif isinstance(node, yaml.SequenceNode):
+            stack.extend((v, f"{path}[{i}]") for i, v in enumerate(node.value))
+    return None
+
+
+def load_yaml(path: str | Path) -> dict[str, Any]:
+    """Read a YAML file whose top level is a mapping.
+
+    The file must be UTF-8 text (a byte-order mark is allowed) and name every key of a
+    mapping once; anything else is a :class:`ConfigError` naming the file.
+    """
+    path = Path(path)
+    src = str(path)
+    try:
+        raw = path.read_bytes()
     except FileNotFoundError:
-        raise ConfigError(str(path), "<file>", "an existing YAML file") from None
+        raise ConfigError(src, "<file>", "an existing YAML file") from None
+    except (OSError, ValueError) as e:  # a directory, no permission, a NUL in the name, ...
+        raise ConfigError(src, "<file>", f"a readable YAML file ({type(e).__name__}: {e})") from None
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as e:
+        line = raw[:e.start].count(b"\n") + 1
+        raise ConfigError(src, "<file>", f"a UTF-8 text file (byte 0x{raw[e.start]:02x} on line {line} is not "
+                                         "UTF-8: a binary file, or text saved as Latin-1?)") from None
+    loader = None
+    try:
+        loader = UniqueKeyLoader(text)  # checks for unprintable characters here
+        loader.name = src  # YAML error marks name the file, not "<unicode string>"
+        data = loader.get_single_data()
+    except DuplicateKeyError as e:
+        where = _key_path(text, e.again) or str(e.key)
+        raise ConfigError(src, where, f"each key once per mapping (duplicate key {e.key!r} at line "
+                                      f"{e.again.line + 1} column {e.again.column + 1}, first at line "
+                                      f"{e.first.line + 1} column {e.first.column + 1})") from None
+    except yaml.reader.ReaderError as e:
+        line = text[:e.position].count("\n") + 1
+        raise ConfigError(src, "<file>", f"a UTF-8 text file without control characters (character "
+                                         f"#x{e.character:04x} on line {line}: a binary file?)") from None
     except yaml.YAMLError as e:
-        raise ConfigError(str(path), "<file>", f"valid YAML ({e})") from None
+        raise ConfigError(src, "<file>", f"valid YAML ({e})") from None
+    except (ValueError, TypeError, OverflowError, RecursionError) as e:  # e.g. a timestamp 2024-13-45
+        raise ConfigError(src, "<file>", f"valid YAML ({type(e).__name__}: {e})") from None
+    finally:
+        if loader is not None:
+            loader.dispose()
     if not isinstance(data, dict):
-        raise ConfigError(str(path), "<top level>", "a mapping", type(data).__name__)
+        raise ConfigError(src, "<top level>", "a mapping", type(data).__name__)
     return data
 
 
@@ -89,9 +176,14 @@ def _convert(value: Any, tp: Any, source: str, field: str) -> Any:
             raise ConfigError(source, field, "a list", value)
         return [_convert(v, args[0], source, f"{field}[{i}]") for i, v in enumerate(value)]
     if tp is float:
-        if not _is_number(value) or not math.isfinite(value):
-            raise ConfigError(source, field, "a finite number", value)
-        return float(value)
+        if _is_number(value):
+            try:
+                f = float(value)
+            except OverflowError:  # an integer beyond the float range
+                f = math.inf
+            if math.isfinite(f):
+                return f
+        raise ConfigError(source, field, "a finite number", value)
     if tp is int:
         if not isinstance(value, int) or isinstance(value, bool):
             raise ConfigError(source, field, "an integer", value)

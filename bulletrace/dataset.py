@@ -5,21 +5,27 @@ Layout of ``<root>/``::
     index.json              one entry per complete episode (name, summary), rebuilt from the files
     <name>.h5               one episode (below); written as ``.<name>.h5.tmp`` and renamed when complete
 
-Episode file (every array of :class:`bulletrace.rollout.Episode`, same names)::
+Episode file (every array of :class:`bulletrace.types.Episode`, same names)::
 
     /t (N,) /state (N,13) /reference (N,13) /command (N,4) /expert_command (N,4)
-    /policy_command (N,4) /expert_acting (N,) /frame_t (F,) /frames (F,H,W,3) uint8, chunked per frame
-    /extras/<name>/...      optional per-consumer data (feature tracks, gaze, ...), arrays or groups
-    attrs: events (JSON), meta (JSON), format_version
+    /policy_command (N,4) /expert_acting (N,) /label_fresh (N,) /solve_ok (N,) /frame_t (F,)
+    /frames (F,H,W,3) uint8, chunked per frame (absent when frames were not kept)
+    /front_end/<name> (F, ...) per-frame front-end outputs (tracks, attention features, small images)
+    /extras/<name>/...      optional per-consumer data (gaze, ...), arrays or groups
+    attrs: events (JSON), meta (JSON), summary (JSON), format_version
 
 Writes are atomic: an interrupted collection leaves at most a ``.tmp`` file, which is
-ignored and overwritten; a re-run skips episodes whose file exists (see :func:`is_complete`).
+ignored and overwritten; a re-run skips episodes whose file is complete (see
+:func:`is_complete`). A corrupt episode file (truncated, damaged) is reported with its path
+and dropped from the index when the dataset is opened, so the next collection flies it again.
+Format 1 files (before ``label_fresh``/``solve_ok``/``front_end``) are still read.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import warnings
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -27,10 +33,20 @@ from typing import Any
 import h5py
 import numpy as np
 
-from bulletrace.rollout import Episode
+from bulletrace.types import Episode
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+READABLE_VERSIONS = (1, 2)
 ARRAYS = ("t", "state", "reference", "command", "expert_command", "policy_command", "expert_acting", "frame_t")
+ARRAYS_V2 = ("label_fresh", "solve_ok")
+
+
+class CorruptEpisodeError(ValueError):
+    """An episode file cannot be read (truncated, damaged, or not an episode file); names the path."""
+
+    def __init__(self, path: str | Path, why: str):
+        self.path = str(path)
+        super().__init__(f"{path}: not a readable bulletrace episode file ({why})")
 
 
 def _json_default(o: Any):
@@ -74,8 +90,14 @@ def write_episode(path: str | Path, episode: Episode, extras: dict[str, Any] | N
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     with h5py.File(tmp, "w") as f:
-        for name in ARRAYS:
+        for name in ARRAYS + ARRAYS_V2:
             f.create_dataset(name, data=getattr(episode, name))
+        if episode.front_end:
+            g = f.create_group("front_end")
+            for key, arr in episode.front_end.items():
+                arr = np.asarray(arr)
+                kw = {"compression": "lzf", "chunks": True} if arr.ndim >= 1 and arr.size > 1024 else {}
+                g.create_dataset(key, data=arr, **kw)
         if episode.frames is not None and len(episode.frames):
             fr = episode.frames
             f.create_dataset("frames", data=fr, chunks=(1, *fr.shape[1:]), compression="lzf")
@@ -92,15 +114,28 @@ def write_episode(path: str | Path, episode: Episode, extras: dict[str, Any] | N
 
 
 def read_episode(path: str | Path, frames: bool = True) -> tuple[Episode, dict[str, Any]]:
-    """Read an episode file; returns the episode and its extras (nested dict of arrays)."""
-    with h5py.File(path, "r") as f:
-        version = int(f.attrs.get("format_version", -1))
-        if version != FORMAT_VERSION:
-            raise ValueError(f"{path}: episode format {version}, this bulletrace reads {FORMAT_VERSION}")
-        arrays = {name: f[name][()] for name in ARRAYS}
-        fr = f["frames"][()] if frames and "frames" in f else None
-        extras = _read_group(f["extras"]) if "extras" in f else {}
-        ep = Episode(**arrays, frames=fr, events=json.loads(f.attrs["events"]), meta=json.loads(f.attrs["meta"]))
+    """Read an episode file; returns the episode and its extras (nested dict of arrays).
+
+    Raises :class:`CorruptEpisodeError` (naming the path) when the file cannot be read.
+    """
+    try:
+        with h5py.File(path, "r") as f:
+            version = int(f.attrs.get("format_version", -1))
+            if version not in READABLE_VERSIONS:
+                raise CorruptEpisodeError(path, f"episode format {version}, this bulletrace reads "
+                                                f"{', '.join(map(str, READABLE_VERSIONS))}")
+            arrays = {name: f[name][()] for name in ARRAYS}
+            if version >= 2:
+                arrays.update({name: f[name][()].astype(bool) for name in ARRAYS_V2})
+            front = {k: v[()] for k, v in f["front_end"].items()} if "front_end" in f else {}
+            fr = f["frames"][()] if frames and "frames" in f else None
+            extras = _read_group(f["extras"]) if "extras" in f else {}
+            ep = Episode(**arrays, frames=fr, events=json.loads(f.attrs["events"]),
+                         meta=json.loads(f.attrs["meta"]), front_end=front)
+    except CorruptEpisodeError:
+        raise
+    except (OSError, KeyError, ValueError, TypeError) as e:  # h5py reports damage as OSError/KeyError
+        raise CorruptEpisodeError(path, f"{type(e).__name__}: {e}") from None
     ep.expert_acting = ep.expert_acting.astype(bool)
     return ep, extras
 
@@ -109,8 +144,11 @@ def is_complete(path: str | Path) -> bool:
     """True when ``path`` is a readable episode file (renamed into place after a full write)."""
     try:
         with h5py.File(path, "r") as f:
-            return int(f.attrs.get("format_version", -1)) == FORMAT_VERSION and "t" in f
-    except (OSError, KeyError):
+            version = int(f.attrs.get("format_version", -1))
+            needed = ARRAYS + (ARRAYS_V2 if version >= 2 else ())
+            return (version in READABLE_VERSIONS and all(n in f for n in needed)
+                    and all(k in f.attrs for k in ("events", "meta")))
+    except (OSError, KeyError, ValueError):
         return False
 
 
@@ -140,16 +178,25 @@ class EpisodeDataset:
         if self.index_path.exists():
             try:
                 self.index = json.loads(self.index_path.read_text())
-            except json.JSONDecodeError:
+            except (json.JSONDecodeError, UnicodeDecodeError):
                 self.index = {}
-        # The files are the truth: drop entries without a file, add complete files the index
-        # missed (a stop between the rename and the index update).
-        self.index = {k: v for k, v in self.index.items() if (self.root / f"{k}.h5").exists()}
+        # The files are the truth: drop entries without a readable file (reported: the next
+        # collection flies them again), add complete files the index missed (a stop between
+        # the rename and the index update).
+        self.corrupt = sorted(str(p) for p in self.root.glob("*.h5") if not is_complete(p))
+        if self.corrupt:
+            warnings.warn(f"{self.root}: {len(self.corrupt)} corrupt episode file(s) dropped from the index "
+                          f"(they are flown again by the next collection): {', '.join(self.corrupt)}",
+                          RuntimeWarning, stacklevel=3)
+        bad = {Path(p).stem for p in self.corrupt}
+        self.index = {k: v for k, v in self.index.items() if (self.root / f"{k}.h5").exists() and k not in bad}
         for p in sorted(self.root.glob("*.h5")):
-            if p.stem not in self.index and is_complete(p):
+            if p.stem not in self.index and p.stem not in bad:
                 with h5py.File(p, "r") as f:
                     summary = json.loads(f.attrs.get("summary", "{}")) or json.loads(f.attrs["events"])
                 self.index[p.stem] = {**summary, "recovered": True}
+        if bad:
+            self._save_index()
 
     def path(self, name: str) -> Path:
         return self.root / f"{name}.h5"

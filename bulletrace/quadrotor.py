@@ -19,6 +19,7 @@ and numpy's per-call overhead on 3-vectors would dominate it.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -42,6 +43,14 @@ class QuadrotorConfig:
     linear_drag: tuple[float, float, float] = (0.0, 0.0, 0.0)  # N/(m/s), body axes, optional
 
     def validate(self, source: str, prefix: str) -> None:
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            values = v if isinstance(v, (tuple, list)) else (v,)
+            if len(values) != (3 if isinstance(v, (tuple, list)) else 1) or not all(
+                    isinstance(x, (int, float, np.floating, np.integer)) and not isinstance(x, bool)
+                    and math.isfinite(x) for x in values):
+                expected = "three finite numbers" if isinstance(v, (tuple, list)) else "a finite number"
+                raise ConfigError(source, prefix + f.name, expected, v)
         for name in ("mass", "arm_length", "max_thrust", "max_rate"):
             if not getattr(self, name) > 0:
                 raise ConfigError(source, prefix + name, "a positive number", getattr(self, name))
@@ -53,8 +62,19 @@ class QuadrotorConfig:
             raise ConfigError(source, prefix + "rate_gain", "three positive gains (1/s)", self.rate_gain)
         if any(not d >= 0 for d in self.linear_drag):
             raise ConfigError(source, prefix + "linear_drag", "three drag coefficients >= 0", self.linear_drag)
-        if not self.yaw_torque_coeff >= 0:
-            raise ConfigError(source, prefix + "yaw_torque_coeff", "a coefficient >= 0 m", self.yaw_torque_coeff)
+        if not self.yaw_torque_coeff > 0:
+            raise ConfigError(source, prefix + "yaw_torque_coeff",
+                              "a coefficient > 0 m (rotor drag torque per newton; without it the motor "
+                              "allocation is singular and yaw cannot be controlled)", self.yaw_torque_coeff)
+        cond = float(np.linalg.cond(allocation_matrix(self.arm_length, self.yaw_torque_coeff)))
+        if not cond <= MAX_ALLOCATION_CONDITION:
+            # Singular values are 2, 2 l/sqrt(2) (twice) and 2 kappa: blame the one furthest from 1.
+            d = self.arm_length / math.sqrt(2.0)
+            name = "arm_length" if abs(math.log(d)) > abs(math.log(self.yaw_torque_coeff)) else "yaw_torque_coeff"
+            raise ConfigError(source, prefix + name,
+                              f"arm_length and yaw_torque_coeff that keep the motor allocation matrix "
+                              f"well conditioned (condition number {cond:.3g} > {MAX_ALLOCATION_CONDITION:g})",
+                              getattr(self, name))
         if not self.max_thrust > 9.81 * self.mass:
             raise ConfigError(source, prefix + "max_thrust", f"more than the weight ({9.81 * self.mass:.2f} N)",
                               self.max_thrust)
@@ -63,6 +83,18 @@ class QuadrotorConfig:
     def max_collective(self) -> float:
         """Largest mass-normalised collective thrust (m/s²)."""
         return self.max_thrust / self.mass
+
+
+MAX_ALLOCATION_CONDITION = 1e6  # the defaults give 62.5
+
+
+def allocation_matrix(arm_length: float, yaw_torque_coeff: float) -> np.ndarray:
+    """(4, 4) map from rotor thrusts to (T, τx, τy, τz) for the rotor layout of the module docstring."""
+    d = arm_length / math.sqrt(2.0)
+    k = yaw_torque_coeff
+    rotors = ((d, d, -k), (-d, d, k), (-d, -d, -k), (d, -d, k))
+    # Rows: total thrust, τx = Σ y f, τy = -Σ x f, τz = Σ s κ f.
+    return np.array([[1.0] * 4, [y for _, y, _ in rotors], [-x for x, _, _ in rotors], [s for _, _, s in rotors]])
 
 
 class RateController:
@@ -74,12 +106,7 @@ class RateController:
         d = config.arm_length / math.sqrt(2.0)
         k = config.yaw_torque_coeff
         self._rotors = ((d, d, -k), (-d, d, k), (-d, -d, -k), (d, -d, k))
-        # Rows: total thrust, τx = Σ y f, τy = -Σ x f, τz = Σ s κ f.
-        a = np.array([[1.0] * 4,
-                      [y for _, y, _ in self._rotors],
-                      [-x for x, _, _ in self._rotors],
-                      [s for _, _, s in self._rotors]])
-        self._alloc = np.linalg.inv(a).tolist()
+        self._alloc = np.linalg.inv(allocation_matrix(config.arm_length, k)).tolist()
         self._f_max = config.max_thrust / 4.0
         self._alpha = 1.0 if config.motor_tau <= 0 else 1.0 - math.exp(-dt / config.motor_tau)
         self.thrusts = [0.0] * 4  # actual rotor thrusts after the lag, N

@@ -16,76 +16,16 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
-from typing import Any, Protocol
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
+from bulletrace.types import Episode, FrontEnd, Mixer, Observation, Policy
 from bulletrace.world import QuadState, World
 
-
-@dataclass
-class Observation:
-    """What a policy sees at a control tick.
-
-    ``state`` is (13,) = p (world m), q (w, x, y, z), v (world m/s), ω (body rad/s);
-    ``image`` is the latest FPV frame (or None) rendered at ``image_t``; ``new_image``
-    says whether it arrived since the previous tick.
-    """
-
-    t: float
-    state: np.ndarray
-    reference: Any = None
-    image: np.ndarray | None = None
-    image_t: float | None = None
-    new_image: bool = False
-
-
-class Policy(Protocol):
-    """Anything that maps an :class:`Observation` to a command (c m/s², ωx, ωy, ωz rad/s)."""
-
-    rate_hz: float
-
-    def reset(self) -> None: ...
-
-    def act(self, obs: Observation) -> np.ndarray: ...
-
-
-@dataclass
-class Episode:
-    """One flight. Per-record arrays share the leading axis; frames have their own clock.
-
-    Arrays: ``t`` (N,) s; ``state`` (N, 13); ``reference`` (N, 13) reference state
-    (p, q, v, ω; NaN without a reference); ``command`` (N, 4) executed command;
-    ``expert_command`` (N, 4) the expert's latest command (NaN without an expert);
-    ``policy_command`` (N, 4) the acting policy's latest command; ``expert_acting`` (N,)
-    whether the expert's command was executed. ``frames`` (F, H, W, 3) uint8 at
-    ``frame_t`` (F,). ``events``: gate times, collision, lap time, solver failures.
-    """
-
-    t: np.ndarray
-    state: np.ndarray
-    reference: np.ndarray
-    command: np.ndarray
-    expert_command: np.ndarray
-    policy_command: np.ndarray
-    expert_acting: np.ndarray
-    frame_t: np.ndarray
-    frames: np.ndarray | None
-    events: dict[str, Any]
-    meta: dict[str, Any] = field(default_factory=dict)
-
-    @property
-    def gates_passed(self) -> int:
-        return len(self.events.get("gate_times", []))
-
-    @property
-    def success(self) -> bool:
-        return bool(self.events.get("lap_complete")) and self.events.get("collision") is None
-
-    def position_error(self) -> np.ndarray:
-        """|p − p_ref| (N,) in m (NaN where there is no reference)."""
-        return np.linalg.norm(self.state[:, :3] - self.reference[:, :3], axis=1)
+__all__ = ["Episode", "FrontEnd", "Mixer", "Observation", "Policy", "RolloutConfig", "reference_state",
+           "rollout"]
 
 
 @dataclass
@@ -115,10 +55,6 @@ class RolloutConfig:
             raise ValueError(f"rollout: duration = {self.duration!r}: expected a positive time in s")
 
 
-Mixer = Callable[[float, np.ndarray, np.ndarray | None], tuple[np.ndarray, bool]]
-"""(t, policy_command, expert_command) -> (command to execute, expert_acting)."""
-
-
 def reference_state(reference: Any, t: float) -> np.ndarray:
     """(13,) reference state (p, q, v, ω) at time t from an object with ``sample(t)``."""
     s = reference.sample(np.array([t]))
@@ -136,7 +72,8 @@ def _ticks(rate: float | None, physics_hz: float, n_steps: int) -> list[int]:
 def rollout(world: World, policy: Policy, reference: Any = None, expert: Policy | None = None,
             initial_state: QuadState | None = None, t0: float | None = None,
             config: RolloutConfig | None = None, mixer: Mixer | None = None,
-            on_frame: Callable[[float, np.ndarray], None] | None = None) -> Episode:
+            on_frame: Callable[[float, np.ndarray], None] | None = None,
+            front_end: FrontEnd | None = None, rng: np.random.Generator | None = None) -> Episode:
     """Fly ``policy`` in ``world`` and record the flight.
 
     Args:
@@ -146,10 +83,16 @@ def rollout(world: World, policy: Policy, reference: Any = None, expert: Policy 
             picks the expert's.
         reference: a lap with ``sample(t)`` (see :mod:`bulletrace.trajectory`); the
             flight runs on the reference's clock from ``t0`` (default its start).
-        expert: optional labeller, run at ``expert.rate_hz``; its commands are recorded. Pass
-            the same object as ``policy`` for an expert flight (it is asked once per tick).
+        expert: optional labeller, run at ``expert.rate_hz`` on the state actually visited;
+            its commands are recorded (``label_fresh`` marks the rows where it was computed,
+            ``solve_ok`` whether it succeeded). Pass the same object as ``policy`` for an
+            expert flight (it is asked once per tick).
         mixer: chooses the executed command from the policy's and the expert's.
         on_frame: called with (t, image) for every rendered frame.
+        front_end: run on every rendered frame (default: ``policy.front_end`` if the policy
+            has one); its outputs reach the policy in ``Observation.front_end`` and are
+            recorded per frame in ``Episode.front_end``.
+        rng: the episode's generator, handed to ``front_end.reset`` (default: seed 0).
     """
     cfg = config or RolloutConfig()
     if t0 is None:
@@ -167,6 +110,11 @@ def rollout(world: World, policy: Policy, reference: Any = None, expert: Policy 
         raise ValueError("a kinematic replay needs a reference")
     n_total = int(round(duration * hz))
     use_camera = world.camera is not None and cfg.camera_hz
+    if front_end is None:
+        front_end = getattr(policy, "front_end", None)
+    if front_end is not None and not use_camera:
+        raise ValueError(f"front end '{front_end.name}' needs the camera: give the world a CameraConfig "
+                         "and the rollout a camera_hz")
     schedule = {
         "camera": _ticks(cfg.camera_hz if use_camera else None, hz, n_total),
         "policy": _ticks(policy.rate_hz, hz, n_total),
@@ -177,17 +125,20 @@ def rollout(world: World, policy: Policy, reference: Any = None, expert: Policy 
     policy.reset()
     if expert is not None and expert is not policy:
         expert.reset()
+    if front_end is not None:
+        front_end.reset(rng if rng is not None else np.random.default_rng(0))
 
     rec: dict[str, list] = {k: [] for k in ("t", "state", "reference", "command", "expert_command",
-                                            "policy_command", "expert_acting")}
-    frames, frame_t = [], []
-    image, image_t, new_image = None, None, False
+                                            "policy_command", "expert_acting", "label_fresh", "solve_ok")}
+    frames, frame_t, fe_out = [], [], []
+    image, image_t, new_image, fe = None, None, False, None
     nan4 = np.full(4, np.nan)
     cmd = np.array([9.81, 0.0, 0.0, 0.0])
     pol_cmd, exp_cmd, expert_acting = cmd.copy(), nan4.copy(), False
+    exp_ok, fresh_step = False, -1
     step, info = 0, world.info()
 
-    def record(t, state, cmd, pol_cmd, exp_cmd, expert_acting):
+    def record(t, step, state, cmd, pol_cmd, exp_cmd, expert_acting):
         rec["t"].append(t)
         rec["state"].append(state.as_array())
         rec["reference"].append(reference_state(reference, t) if reference is not None else np.full(13, np.nan))
@@ -195,6 +146,8 @@ def rollout(world: World, policy: Policy, reference: Any = None, expert: Policy 
         rec["expert_command"].append(exp_cmd.copy())
         rec["policy_command"].append(pol_cmd.copy())
         rec["expert_acting"].append(bool(expert_acting))
+        rec["label_fresh"].append(fresh_step == step)
+        rec["solve_ok"].append(bool(exp_ok))
 
     def due(name: str, step: int) -> bool:
         ticks = schedule[name]
@@ -207,16 +160,21 @@ def rollout(world: World, policy: Policy, reference: Any = None, expert: Policy 
             state = world.state()
             image, image_t, new_image = world.camera.render(state.p, state.q), t, True
             image.flags.writeable = False  # shared by the policy and the episode: nobody edits it
+            frame_t.append(t)
             if cfg.keep_frames:
                 frames.append(image)
-                frame_t.append(t)
+            if front_end is not None:
+                fe = {k: np.asarray(v) for k, v in front_end(image, t).items()}
+                for v in fe.values():
+                    v.flags.writeable = False
+                fe_out.append(fe)
             if on_frame is not None:
                 on_frame(t, image)
             nxt["camera"] += 1
         act_policy, act_expert = due("policy", step), due("expert", step)
         if act_policy or act_expert:
             state = state or world.state()
-            obs = Observation(t, state.as_array(), reference, image, image_t, new_image)
+            obs = Observation(t, state.as_array(), reference, image, image_t, new_image, fe, cmd.copy())
             if act_policy:
                 pol_cmd = np.asarray(policy.act(obs), dtype=float)
                 new_image = False
@@ -224,13 +182,16 @@ def rollout(world: World, policy: Policy, reference: Any = None, expert: Policy 
             if act_expert:
                 # The expert flying itself (expert is policy) is asked once per tick.
                 exp_cmd = pol_cmd.copy() if expert is policy else np.asarray(expert.act(obs), dtype=float)
+                exp_ok = bool(getattr(expert, "last_success", True))
+                fresh_step = step
                 nxt["expert"] += 1
             if mixer is not None:
                 cmd, expert_acting = mixer(t, pol_cmd, exp_cmd if expert is not None else None)
+                cmd = np.asarray(cmd, dtype=float)
             else:
                 cmd, expert_acting = pol_cmd, policy is expert
         if due("record", step):
-            record(t, state or world.state(), cmd, pol_cmd, exp_cmd, expert_acting)
+            record(t, step, state or world.state(), cmd, pol_cmd, exp_cmd, expert_acting)
             nxt["record"] += 1
         if step == n_total:
             break
@@ -242,7 +203,8 @@ def rollout(world: World, policy: Policy, reference: Any = None, expert: Policy 
         else:
             info = world.step(cmd, target - step)
         if info.collision is not None or (cfg.stop_on_done and info.done):
-            record(world.t, world.state(), cmd, pol_cmd, exp_cmd, expert_acting)  # where the flight ended
+            # Where the flight ended (between ticks: no fresh label).
+            record(world.t, -2, world.state(), cmd, pol_cmd, exp_cmd, expert_acting)
             break
         # A completed lap stops world.step early: carry on from where it stopped.
         step = int(round((world.t - t0) * hz))
@@ -253,10 +215,14 @@ def rollout(world: World, policy: Policy, reference: Any = None, expert: Policy 
         if failures is not None:
             events[f"{who}_failures"] = int(failures)
     arr = {k: np.array(v) for k, v in rec.items()}
+    front = {k: np.stack([o[k] for o in fe_out]) for k in fe_out[0]} if fe_out else {}
     return Episode(
         t=arr["t"], state=arr["state"].reshape(-1, 13), reference=arr["reference"].reshape(-1, 13),
         command=arr["command"].reshape(-1, 4), expert_command=arr["expert_command"].reshape(-1, 4),
         policy_command=arr["policy_command"].reshape(-1, 4), expert_acting=arr["expert_acting"].astype(bool),
+        label_fresh=arr["label_fresh"].astype(bool), solve_ok=arr["solve_ok"].astype(bool) & (expert is not None),
         frame_t=np.array(frame_t), frames=np.stack(frames) if frames else None, events=events,
+        front_end=front,
         meta={"physics_hz": hz, "record_hz": cfg.record_hz, "camera_hz": cfg.camera_hz if use_camera else None,
-              "t0": t0, "duration": duration, "track": world.track.name})
+              "t0": t0, "duration": duration, "track": world.track.name,
+              "front_end": front_end.name if front_end is not None else None})

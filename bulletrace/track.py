@@ -24,6 +24,19 @@ Track file format (all lengths in metres, world frame z up, angles in degrees)::
 A gate's local frame has x along the flight direction (the gate normal), y to the
 left and z up; a crossing counts when the path passes the plane x = 0 in the
 direction of +x with |y|, |z| inside the opening.
+
+Besides the types, a track file must satisfy (each violation is a :class:`ConfigError`
+naming the file and the field):
+
+- angles (``yaw_deg``) within [-360, 360] degrees; arena bounds within ±10 km;
+- every gate's whole frame inside the arena, and no two gates' frames overlapping: the
+  frame of a gate is the box ``frame_width`` deep and ``size + 2 frame_width`` square
+  around its opening (as built by :func:`bulletrace.scenery.gate_urdf`), and two gates
+  may not share any volume of these boxes (a gate inside another's opening included);
+- the start inside the arena, at least :data:`DRONE_RADIUS` clear of every gate bar and
+  :data:`DRONE_HALF_HEIGHT` above the floor (else the flight starts in a collision), with
+  a speed of at most :data:`MAX_START_SPEED`;
+- ``scenery.seed`` an integer in [0, 2**32), ``scenery.props`` in [0, :data:`MAX_PROPS`].
 """
 
 from __future__ import annotations
@@ -38,6 +51,67 @@ from bulletrace.config import ConfigError, from_mapping, load_yaml
 
 WORLDS_DIR = Path(__file__).resolve().parent.parent / "worlds"
 
+MAX_YAW_DEG = 360.0  # |yaw_deg| beyond one turn is taken as a mistake
+MAX_EXTENT = 1e4  # m, largest |coordinate| of the arena bounds
+MAX_PROPS = 1000  # scenery props (each is a PyBullet body, placed by rejection sampling)
+MAX_START_SPEED = 100.0  # m/s
+# The drone's collision shape (worlds/quadrotor.urdf): rotors reach 0.12 * sqrt(2) + 0.065 m
+# from the centre, the body 0.03 m below it.
+DRONE_RADIUS = 0.24  # m, bounding sphere
+DRONE_HALF_HEIGHT = 0.03  # m
+
+
+def _check_yaw(source: str, field: str, yaw_deg: float) -> None:
+    if not abs(yaw_deg) <= MAX_YAW_DEG:
+        raise ConfigError(source, field, f"an angle in degrees within [-{MAX_YAW_DEG:g}, {MAX_YAW_DEG:g}]", yaw_deg)
+
+
+def frame_bars(size: float, bar: float) -> list[tuple[tuple[float, float, float], tuple[float, float, float]]]:
+    """The four bars of a gate frame as (centre, half extents) boxes in the gate frame (m).
+
+    The same boxes as the collision shapes of :func:`bulletrace.scenery.gate_urdf`: top and
+    bottom bars span the outer width, the side bars the opening's height.
+    """
+    h, o = size / 2 + bar / 2, size / 2 + bar
+    return [((0.0, 0.0, h), (bar / 2, o, bar / 2)), ((0.0, 0.0, -h), (bar / 2, o, bar / 2)),
+            ((0.0, h, 0.0), (bar / 2, bar / 2, size / 2)), ((0.0, -h, 0.0), (bar / 2, bar / 2, size / 2))]
+
+
+def _gate_axes(yaw_deg: float) -> tuple[np.ndarray, np.ndarray]:
+    """(normal, lateral) horizontal unit vectors (2,) of a gate with yaw ``yaw_deg``."""
+    y = math.radians(yaw_deg)
+    return np.array([math.cos(y), math.sin(y)]), np.array([-math.sin(y), math.cos(y)])
+
+
+def frames_overlap(gate_a: GateSpec, gate_b: GateSpec, bar: float, tol: float = 1e-9) -> bool:
+    """Whether the frame boxes (``bar`` deep, ``size + 2 bar`` square) of two gates share volume.
+
+    Exact for yawed boxes: their vertical extents overlap and no separating axis exists
+    among the two gates' horizontal axes (boxes that only touch do not overlap).
+    """
+    ha, hb = gate_a.size / 2 + bar, gate_b.size / 2 + bar
+    pa, pb = np.asarray(gate_a.position, dtype=float), np.asarray(gate_b.position, dtype=float)
+    if abs(pa[2] - pb[2]) >= ha + hb - tol:
+        return False
+    na, la = _gate_axes(gate_a.yaw_deg)
+    nb, lb = _gate_axes(gate_b.yaw_deg)
+    d = pb[:2] - pa[:2]
+    for axis in (na, la, nb, lb):
+        ra = bar / 2 * abs(na @ axis) + ha * abs(la @ axis)
+        rb = bar / 2 * abs(nb @ axis) + hb * abs(lb @ axis)
+        if abs(d @ axis) >= ra + rb - tol:
+            return False
+    return True
+
+
+def distance_to_frame(gate: GateSpec, bar: float, p) -> float:
+    """Distance (m) from world point ``p`` to the solid bars of ``gate``'s frame (0 inside a bar)."""
+    n, lat = _gate_axes(gate.yaw_deg)
+    d = np.asarray(p, dtype=float) - np.asarray(gate.position, dtype=float)
+    local = np.array([d[:2] @ n, d[:2] @ lat, d[2]])
+    return min(float(np.linalg.norm(np.maximum(np.abs(local - np.asarray(c)) - np.asarray(h), 0.0)))
+               for c, h in frame_bars(gate.size, bar))
+
 
 @dataclass
 class GateSpec:
@@ -48,6 +122,7 @@ class GateSpec:
     def validate(self, source: str, prefix: str) -> None:
         if not self.size > 0:
             raise ConfigError(source, prefix + "size", "a positive opening size in metres", self.size)
+        _check_yaw(source, prefix + "yaw_deg", self.yaw_deg)
 
 
 @dataclass
@@ -61,6 +136,8 @@ class ArenaSpec:
             lo, hi = getattr(self, name)
             if not lo < hi:
                 raise ConfigError(source, prefix + name, "[low, high] with low < high", [lo, hi])
+            if not (abs(lo) <= MAX_EXTENT and abs(hi) <= MAX_EXTENT):
+                raise ConfigError(source, prefix + name, f"bounds within ±{MAX_EXTENT:g} m", [lo, hi])
 
     @property
     def low(self) -> np.ndarray:
@@ -80,6 +157,13 @@ class StartSpec:
     yaw_deg: float = 0.0
     velocity: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
+    def validate(self, source: str, prefix: str) -> None:
+        _check_yaw(source, prefix + "yaw_deg", self.yaw_deg)
+        speed = math.hypot(*self.velocity)
+        if not speed <= MAX_START_SPEED:
+            raise ConfigError(source, prefix + "velocity", f"a start speed of at most {MAX_START_SPEED:g} m/s",
+                              list(self.velocity))
+
 
 @dataclass
 class SceneryConfig:
@@ -88,8 +172,14 @@ class SceneryConfig:
     walls: bool = True
 
     def validate(self, source: str, prefix: str) -> None:
-        if self.props < 0:
-            raise ConfigError(source, prefix + "props", "a non-negative integer", self.props)
+        # The seed feeds numpy generators (props, textures) and texture cache file names.
+        def integer(v) -> bool:
+            return isinstance(v, (int, np.integer)) and not isinstance(v, bool)
+
+        if not (integer(self.seed) and 0 <= self.seed < 2**32):
+            raise ConfigError(source, prefix + "seed", "an integer in [0, 2**32)", self.seed)
+        if not (integer(self.props) and 0 <= self.props <= MAX_PROPS):
+            raise ConfigError(source, prefix + "props", f"an integer in [0, {MAX_PROPS}]", self.props)
 
 
 @dataclass
@@ -121,9 +211,43 @@ class TrackSpec:
                     f"a gate whose frame (opening {g.size} m + bars) lies inside the arena "
                     f"x {list(self.arena.x)}, y {list(self.arena.y)}, z {list(self.arena.z)}",
                     list(g.position))
-        if not self.arena.contains(self.start.position):
+        self._check_overlaps(source, prefix)
+        start = self.start.position
+        if not self.arena.contains(start):
             raise ConfigError(source, prefix + "start.position", "a position inside the arena",
-                              list(self.start.position))
+                              list(start))
+        if not start[2] - self.arena.z[0] > DRONE_HALF_HEIGHT:
+            raise ConfigError(source, prefix + "start.position",
+                              f"a start more than {DRONE_HALF_HEIGHT} m (the drone's half height) above the "
+                              f"floor at z = {self.arena.z[0]:g} m", list(start))
+        for i, g in enumerate(self.gates):
+            d = distance_to_frame(g, self.frame_width, start)
+            if d < DRONE_RADIUS:
+                raise ConfigError(
+                    source, prefix + "start.position",
+                    f"a start at least {DRONE_RADIUS} m (the drone's radius) clear of every gate frame, "
+                    f"but it is {d:.3g} m from the frame of gates[{i}] at {list(g.position)}", list(start))
+
+    def _check_overlaps(self, source: str, prefix: str) -> None:
+        """No two gates' frame boxes share volume (see :func:`frames_overlap`)."""
+        bar = self.frame_width
+        pos = np.array([g.position for g in self.gates], dtype=float)
+        # Quick reject by bounding spheres, then the exact box test on the remaining pairs.
+        reach = np.array([math.hypot(g.size / 2 + bar, g.size / 2 + bar, bar / 2) for g in self.gates])
+        for j in range(1, len(self.gates)):
+            near = np.nonzero(np.linalg.norm(pos[:j] - pos[j], axis=1) < reach[:j] + reach[j])[0]
+            for i in near:
+                a, b = self.gates[i], self.gates[j]
+                if np.allclose(pos[i], pos[j], rtol=0.0, atol=1e-6):
+                    raise ConfigError(source, f"{prefix}gates[{j}].position",
+                                      f"a gate at a different place from gates[{i}] (both at {list(a.position)})",
+                                      list(b.position))
+                if frames_overlap(a, b, bar):
+                    raise ConfigError(
+                        source, f"{prefix}gates[{j}].position",
+                        f"a gate whose frame ({b.size + 2 * bar:g} m square, {bar:g} m deep) does not overlap "
+                        f"the frame of gates[{i}] ({a.size + 2 * bar:g} m square at {list(a.position)}, yaw "
+                        f"{a.yaw_deg:g} deg)", list(b.position))
 
 
 class Track:

@@ -1089,6 +1089,67 @@ def regenerate_lap(lap_dir: str | Path, name: str, track: Track | None = None) -
     return lap.to_csv(None, params.rate_hz)
 
 
+# Regenerated laps equal the stored ones to within |a - b| <= atol + rtol |b| (b = stored),
+# not byte for byte: the minimum-snap block solve amplifies last-bit differences between
+# BLAS kernels (CPU models, OpenBLAS builds) to ~1e-8, and the CSV keeps 9 significant
+# digits, so ~10 % of the printed values may differ in their last digit on another CPU.
+# The tolerance sits well above that and well below 1e-4 for every stored value (|x| < 100).
+REGENERATION_RTOL = 1e-6
+REGENERATION_ATOL = 1e-6
+
+
+@dataclass
+class LapCsvDifference:
+    """How two lap CSV texts differ numerically (:func:`compare_lap_csv`)."""
+
+    columns: list[str]  # header of the reference text
+    rows: int  # data rows compared
+    max_abs: dict[str, float]  # largest |a - b| per column
+    max_excess: float  # largest |a - b| / (atol + rtol |b|): within tolerance while <= 1
+    n_over: int  # values outside the tolerance
+    worst: tuple[int, str] | None  # (data row from 0, column) of max_excess
+    problems: list[str] = field(default_factory=list)  # header or shape mismatches, values out of tolerance
+
+    @property
+    def ok(self) -> bool:
+        return not self.problems
+
+
+def compare_lap_csv(text: str, reference: str, rtol: float = REGENERATION_RTOL,
+                    atol: float = REGENERATION_ATOL) -> LapCsvDifference:
+    """Compare lap CSV ``text`` (e.g. :func:`regenerate_lap`'s) with ``reference`` (the stored file).
+
+    Same header and shape required; every value must satisfy ``|a - b| <= atol + rtol |b|``
+    (b from ``reference``; NaN never matches).
+    """
+    heads = [t.split("\n", 1)[0].strip().split(",") for t in (text, reference)]
+    data = [np.loadtxt(io.StringIO(t), delimiter=",", skiprows=1, ndmin=2) for t in (text, reference)]
+    cols = heads[1]
+    problems = []
+    if heads[0] != heads[1]:
+        problems.append(f"columns {heads[0]} != {heads[1]}")
+    if data[0].shape != data[1].shape:
+        problems.append(f"shape {data[0].shape} != {data[1].shape}")
+    if problems:
+        return LapCsvDifference(cols, 0, {}, math.inf, 0, None, problems)
+    a, b = data
+    diff = np.abs(a - b)
+    excess = np.where(np.isnan(diff), np.inf, diff / (atol + rtol * np.abs(b)))
+    max_abs = {c: float(np.nan_to_num(diff[:, k], nan=np.inf).max(initial=0.0)) for k, c in enumerate(cols)}
+    over = excess > 1.0
+    worst = None
+    if excess.size:
+        r, k = np.unravel_index(int(np.argmax(excess)), excess.shape)
+        worst = (int(r), cols[k])
+    n_over = int(over.sum())
+    if n_over:
+        r, c = worst
+        problems.append(f"{n_over} values outside atol {atol:g} + rtol {rtol:g}; worst row {r} column {c}: "
+                        f"{a[r, cols.index(c)]!r} vs {b[r, cols.index(c)]!r}")
+    return LapCsvDifference(cols, int(a.shape[0]), max_abs, float(excess.max(initial=0.0)), n_over, worst,
+                            problems)
+
+
 def load_lap(path: str | Path, track: Track | None = None) -> SampledLap:
     """Read a reference lap (or a pilot's flight log) in the documented CSV layout.
 

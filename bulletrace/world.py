@@ -56,13 +56,66 @@ class QuadState:
         return np.concatenate([self.p, self.q, self.v, self.w])
 
     @classmethod
-    def from_array(cls, x: np.ndarray) -> QuadState:
-        x = np.asarray(x, dtype=float)
+    def from_array(cls, x: np.ndarray, what: str = "state") -> QuadState:
+        """State from a (13,) array p, q, v, ω; a ValueError naming ``what`` if it is not one."""
+        try:
+            x = np.asarray(x, dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError(f"{what}: expected 13 numbers (p, q, v, ω), got {x!r}") from None
+        if x.shape != (13,):
+            raise ValueError(f"{what}: expected 13 numbers (p, q, v, ω), got shape {x.shape}")
         return cls(x[0:3].copy(), x[3:7].copy(), x[7:10].copy(), x[10:13].copy())
 
     @classmethod
     def hover(cls, p, yaw: float = 0.0, v=(0.0, 0.0, 0.0)) -> QuadState:
         return cls(np.asarray(p, dtype=float), quat_from_yaw(yaw), np.asarray(v, dtype=float), np.zeros(3))
+
+
+_STATE_FIELDS = (("p", 3, "a position in m"), ("q", 4, "a quaternion (w, x, y, z)"),
+                 ("v", 3, "a velocity in m/s"), ("w", 3, "a body rate in rad/s"))
+
+
+def _first_bad(a: np.ndarray) -> int:
+    return int(np.flatnonzero(~np.isfinite(a))[0])
+
+
+def checked_state(state: QuadState, what: str = "state") -> QuadState:
+    """``state`` with float arrays of the right shapes, all finite, and a unit quaternion.
+
+    A non-unit quaternion is normalised; a zero one, a wrong shape or a NaN / inf entry is a
+    ValueError naming the field, e.g. ``state.q[2]: expected a finite number, got nan``.
+    """
+    if not isinstance(state, QuadState):
+        raise TypeError(f"{what}: expected a QuadState, got {type(state).__name__}")
+    out = {}
+    for name, n, desc in _STATE_FIELDS:
+        raw = getattr(state, name)
+        try:
+            a = np.asarray(raw, dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError(f"{what}.{name}: expected {n} numbers ({desc}), got {raw!r}") from None
+        if a.shape != (n,):
+            raise ValueError(f"{what}.{name}: expected {n} numbers ({desc}), got shape {a.shape}")
+        if not np.isfinite(a).all():
+            i = _first_bad(a)
+            raise ValueError(f"{what}.{name}[{i}]: expected a finite number, got {a[i]}")
+        out[name] = a
+    norm = float(np.linalg.norm(out["q"]))
+    if not norm > 1e-9:
+        raise ValueError(f"{what}.q: expected a non-zero quaternion (w, x, y, z), got {out['q'].tolist()}")
+    if abs(norm - 1.0) > 1e-9:
+        out["q"] = out["q"] / norm
+    return QuadState(**out)
+
+
+def _checked_time(t, what: str = "t") -> float:
+    try:
+        t = float(t)
+    except (TypeError, ValueError):
+        raise ValueError(f"{what}: expected a finite time in s, got {t!r}") from None
+    if not math.isfinite(t):
+        raise ValueError(f"{what}: expected a finite time in s, got {t}")
+    return t
 
 
 class World:
@@ -117,10 +170,16 @@ class World:
 
     # --- state -------------------------------------------------------------------------
     def reset(self, state: QuadState | None = None, t: float = 0.0) -> QuadState:
-        """Place the drone (default: the track's start state, hovering) and clear events."""
+        """Place the drone (default: the track's start state, hovering) and clear events.
+
+        Raises ValueError naming the field for a non-finite ``t`` or a state with a wrong
+        shape, a NaN / inf entry or a zero quaternion (see :func:`checked_state`).
+        """
+        t = _checked_time(t)
         if state is None:
             tr = self.track
             state = QuadState.hover(tr.start_position, tr.start_yaw, tr.start_velocity)
+        state = checked_state(state)
         r = quat_to_rot(state.q)
         pb.resetBasePositionAndOrientation(self.quad, state.p.tolist(), quat_to_pybullet(state.q),
                                            physicsClientId=self.client)
@@ -150,12 +209,28 @@ class World:
         Stops early at a collision or at the step that completes the lap (so the caller
         sees it on time; later calls fly on). Once a collision has happened the world no
         longer moves and every further call reports it.
+
+        Raises ValueError for a command that is not 4 finite numbers (naming the entry,
+        e.g. ``command[2]: expected a finite number, got nan``) or a negative ``n_steps``.
+        Finite commands beyond the drone's range are clipped by the controller.
         """
+        expected = "4 finite numbers (c m/s², ωx, ωy, ωz rad/s)"
+        try:
+            cmd = np.asarray(command, dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError(f"command: expected {expected}, got {command!r}") from None
+        if cmd.shape != (4,):
+            raise ValueError(f"command: expected {expected}, got shape {cmd.shape}")
+        if not np.isfinite(cmd).all():
+            i = _first_bad(cmd)
+            raise ValueError(f"command[{i}]: expected a finite number, got {cmd[i]}")
+        if not (isinstance(n_steps, (int, np.integer)) and not isinstance(n_steps, bool) and n_steps >= 0):
+            raise ValueError(f"n_steps: expected an integer >= 0, got {n_steps!r}")
         passed: list[int] = []
         if self.collision is not None:
             return self.info(passed)
         lap_was_complete = self.race.lap_complete
-        self.controller.set_command(command)
+        self.controller.set_command(cmd)
         c, quad, ctrl, race = self.client, self.quad, self.controller, self.race
         dx, dy, dz = self._drag
         get_pose, get_vel = pb.getBasePositionAndOrientation, pb.getBaseVelocity
@@ -203,8 +278,11 @@ class World:
         """Place the drone at ``state`` at time ``t`` without physics (kinematic replay).
 
         Gate crossings along the straight segment from the previous position count as
-        in flight; collisions are not checked (a replayed pose is taken as given).
+        in flight; collisions are not checked (a replayed pose is taken as given). A state or
+        time that is not finite is a ValueError, as in :meth:`reset`.
         """
+        t = _checked_time(t)
+        state = checked_state(state)
         pos, _ = pb.getBasePositionAndOrientation(self.quad, physicsClientId=self.client)
         r = quat_to_rot(state.q)
         pb.resetBasePositionAndOrientation(self.quad, state.p.tolist(), quat_to_pybullet(state.q),

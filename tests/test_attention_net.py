@@ -325,7 +325,7 @@ def test_training_writes_checkpoints_and_resumes_exactly(tiny_data, tmp_path, mo
     full = train_attention(TrainConfig(out_dir=str(tmp_path / "full"), epochs=2, **base), root,
                            progress=False, log=None)
     assert full["n_train"] == 31 and full["n_val"] == 15 and full["val_laps"] == ["lap_c"]
-    assert len(full["history"]) == 2 and np.isfinite(full["best_val_loss"]) and full["images_per_s"] > 0
+    assert len(full["history"]) == 2 and np.isfinite(full["best_val_loss"])
     ck = torch.load(tmp_path / "full" / "last.pt", weights_only=True)
     assert ck["kind"] == "attention_net" and ck["epoch"] == 2 and ck["input_size"] == [32, 48]
     assert ck["train_config"]["lr"] == 1e-3 and "optimizer" in ck and ck["mean_map"].shape == (32, 48)

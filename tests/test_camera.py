@@ -65,18 +65,68 @@ def test_gate_corner_projects_onto_rendered_corner(world, roll_deg, offset):
     assert d.max() <= 2.0, (d, uv, found)
 
 
-def test_image_rolls_with_the_drone(world):
+def _gate_top_edge(img: np.ndarray, near: np.ndarray) -> tuple[float, np.ndarray]:
+    """Angle (deg) of the rendered gate's top edge, atan2(dv, du) from its left to its right
+    end in pixel coordinates (u right, v down), and the centre (u, v) of its four corners."""
+    c = orange_corners(img, near)
+    top = c[np.argsort(c[:, 1])[:2]]
+    left, right = top[np.argsort(top[:, 0])]
+    return math.degrees(math.atan2(right[1] - left[1], right[0] - left[0])), c.mean(axis=0)
+
+
+# Sign of the roll, from the conventions: body x forward, y left, z up; a positive roll θ about
+# body x (right-handed) turns body y towards +z and body z towards -y: the left side rises, the
+# drone banks right. The camera rolls with it, clockwise as seen from behind, so the scene turns
+# counter-clockwise on the screen. In pixel coordinates (OpenCV: u right, v down) that is
+# atan2(v - cy, u - cx) of every point decreasing by θ, and a level edge rising to the right:
+# its angle atan2(dv, du) from left to right end becomes -θ.
+
+
+@pytest.mark.parametrize("roll_deg", [30.0, -30.0])
+def test_image_rolls_with_the_drone(world, roll_deg):
+    """Rolled about the (level) optical axis through the camera centre, the image turns rigidly
+    by -roll about the principal point."""
+    from bulletrace.geometry import quat_to_rot
+
     track = world.track
-    p0, q0 = camera_pose_facing_gate(track, 0, 6.0, 0.0)
-    p1, q1 = camera_pose_facing_gate(track, 0, 6.0, math.radians(30.0))
-    top = np.array([track.positions[0] + [0, 0, 1.45]])
+    (p0, q0), (p1, q1) = (camera_pose_facing_gate(track, 2, 6.0, math.radians(r)) for r in (0.0, roll_deg))
+    # Keep the camera centre (not the body origin) in place, so the roll is a pure rotation.
+    p0, p1 = p0 - quat_to_rot(q0) @ world.camera.mount, p1 - quat_to_rot(q1) @ world.camera.mount
+    top = np.array([track.positions[2] + [0, 0, 1.45]])
     uv0, _ = world.camera.project(top, p0, q0)
     uv1, _ = world.camera.project(top, p1, q1)
     c = world.camera.K[:2, 2]
     a0 = math.atan2(*(uv0[0] - c)[::-1])
     a1 = math.atan2(*(uv1[0] - c)[::-1])
-    # Rolling the body right (positive roll about the optical axis) turns the image left.
-    assert abs(abs(a1 - a0) - math.radians(30.0)) < math.radians(1.0)
+    turn = math.degrees(math.remainder(a1 - a0, 2 * math.pi))
+    assert turn == pytest.approx(-roll_deg, abs=1e-6)
+    # The rendered image agrees: the gate's top edge, level without roll, is at -roll.
+    corners = track.gate_corners(2, inner=False) - 0.1 * track.normals[2]
+    angles = []
+    for p, q in ((p0, q0), (p1, q1)):
+        uv, _ = world.camera.project(corners, p, q)
+        angles.append(_gate_top_edge(world.camera.render(p, q), uv)[0])
+    assert angles[0] == pytest.approx(0.0, abs=0.5)
+    assert angles[1] == pytest.approx(-roll_deg, abs=1.0)  # measured: within 0.3°
+
+
+def test_positive_body_x_roll_banks_the_image(world):
+    """A roll of +20° about body x itself (25° below the optical axis): the scene turns
+    counter-clockwise on the screen (the top edge rises to the right) and, because body x points
+    below the optical axis, the camera also swings right, so the gate moves left in the image.
+    Measured: edge at -16°, gate centre 38 px left of its unrolled position."""
+    track = world.track
+    corners = track.gate_corners(2, inner=False) - 0.1 * track.normals[2]
+    p, q0 = camera_pose_facing_gate(track, 2, 6.0, 0.0)
+    out = {}
+    for roll in (0.0, 20.0, -20.0):
+        q = quat_mul(q0, quat_from_axis_angle([1.0, 0.0, 0.0], math.radians(roll)))
+        uv, _ = world.camera.project(corners, p, q)
+        out[roll] = _gate_top_edge(world.camera.render(p, q), uv)
+    (a0, c0), (a_pos, c_pos), (a_neg, c_neg) = out[0.0], out[20.0], out[-20.0]
+    assert abs(a0) < 0.5
+    assert -20.0 < a_pos < -10.0 and 10.0 < a_neg < 20.0
+    assert c_pos[0] < c0[0] - 20.0 and c_neg[0] > c0[0] + 20.0
 
 
 def test_intrinsics_match_fov_and_resolution():
@@ -108,24 +158,76 @@ def test_render_shape_and_content(world):
     assert corners is not None and len(corners) >= 40  # the scene gives a tracker something
 
 
-def test_hardware_renderer_when_asked_for():
-    # EGL where the machine has it (Mesa's software GL counts), else TinyRenderer with a warning.
+def _gate_view(w: World):
+    """Body pose 6 m before gate 2, level optical axis, the camera itself at the chosen point;
+    and the projected outer corners of the gate's front face there."""
+    from bulletrace.geometry import quat_to_rot
+
+    track = w.track
+    p, q = camera_pose_facing_gate(track, 2, 6.0, 0.0)
+    p = p - quat_to_rot(q) @ w.camera.mount
+    uv, _ = w.camera.project(track.gate_corners(2, inner=False) - 0.1 * track.normals[2], p, q)
+    return p, q, uv
+
+
+def _gate_mask(img: np.ndarray, near: np.ndarray) -> np.ndarray:
+    """Gate-coloured pixels within 4 px of the projected quadrilateral ``near``."""
+    mask = cv2.inRange(cv2.cvtColor(img, cv2.COLOR_RGB2HSV), (5, 150, 60), (22, 255, 255))
+    roi = cv2.dilate(cv2.fillConvexPoly(np.zeros_like(mask), np.round(near).astype(np.int32), 255),
+                     np.ones((9, 9), np.uint8))
+    return (mask & roi) > 0
+
+
+def test_opengl_without_egl_falls_back_to_tinyrenderer(monkeypatch):
+    """Where the EGL plugin cannot be loaded, renderer="opengl" warns and renders exactly what
+    renderer="tiny" renders (the same renderer in the same process, painted room included)."""
+    import bulletrace.world as world_mod
+
+    track = load_track("flat")
+    track.spec.scenery.props = 0
+    with World(track, WorldConfig(camera=CameraConfig())) as w:
+        p, q, uv = _gate_view(w)
+        tiny = w.camera.render(p, q)
+    monkeypatch.setattr(world_mod, "load_egl", lambda client: False)
+    with pytest.warns(RuntimeWarning, match="hardware renderer not available"):
+        w = World(track, WorldConfig(camera=CameraConfig(renderer="opengl")))
+    with w:
+        assert w.camera.renderer_used == "tiny" and w.camera.room_used == "warp"
+        img = w.camera.render(p, q)
+    np.testing.assert_array_equal(img, tiny)
+    found = orange_corners(img, uv)
+    assert np.linalg.norm(found[None] - uv[:, None], axis=2).min(axis=1).max() <= 2.0
+
+
+def test_hardware_renderer_draws_the_same_geometry():
+    """With EGL (a GPU's or Mesa's software GL), renderer="opengl" draws the scene in hardware,
+    with the floor and walls as PyBullet bodies, and the gate lands where TinyRenderer and the
+    camera model put it. Only the geometry is compared: the two renderers shade and texture
+    differently (measured here, Mesa llvmpipe: the walls and floor show different textures, mean
+    pixel difference 74 levels), but the gate mask agrees (IoU 0.91) and its corners lie within
+    0.11 px of the projection (TinyRenderer: 1.5 px, its half-pixel offset)."""
     import warnings
 
     track = load_track("flat")
     track.spec.scenery.props = 0
-    with warnings.catch_warnings(record=True):
+    with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         w = World(track, WorldConfig(camera=CameraConfig(renderer="opengl")))
-    try:
-        assert w.camera.renderer_used in ("opengl", "tiny")
-        p, q = camera_pose_facing_gate(track, 2, 6.0, 0.0)
-        img = w.camera.render(p, q)
-        hsv = cv2.cvtColor(img, cv2.COLOR_RGB2HSV)
-        gate_pixels = cv2.inRange(hsv, (5, 150, 60), (22, 255, 255)).mean() / 255
-        assert gate_pixels > 0.02  # the gate is drawn, whichever renderer ran
-    finally:
-        w.close()
+    with w:
+        if w.camera.renderer_used != "opengl":
+            assert any("hardware renderer not available" in str(c.message) for c in caught)
+            pytest.skip("PyBullet's EGL plugin cannot be loaded here (no libEGL); the fallback is tested above")
+        assert w.camera.room_used == "pybullet"
+        p, q, uv = _gate_view(w)
+        hw = w.camera.render(p, q)
+    with World(track, WorldConfig(camera=CameraConfig(room="pybullet"))) as w:
+        tiny = w.camera.render(p, q)
+    assert hw.shape == tiny.shape == (300, 400, 3) and hw.std() > 10
+    found = orange_corners(hw, uv)
+    assert np.linalg.norm(found[None] - uv[:, None], axis=2).min(axis=1).max() <= 2.0
+    a, b = _gate_mask(hw, uv), _gate_mask(tiny, uv)
+    assert a.sum() > 0.02 * a.size
+    assert (a & b).sum() / (a | b).sum() >= 0.8
 
 
 @pytest.mark.parametrize("cfg", [CameraConfig(), CameraConfig(width=200, height=150, far=20.0)],

@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import time
-
 import cv2
 import numpy as np
 import pytest
 
 from bulletrace.vision.features import (
+    VINS_FOCAL_LENGTH_PX,
     FeatureTracker,
     TrackerConfig,
     reject_outliers,
@@ -165,13 +164,16 @@ def test_normalise_undoes_distortion():
     np.testing.assert_allclose(tr.normalise(px.reshape(-1, 2)), xn, atol=1e-5)
 
 
+_SCENE_ROT = cv2.Rodrigues(np.array([0.03, -0.05, 0.02]))[0]
+_SCENE_T = np.array([0.4, -0.2, 0.3])
+
+
 def _epipolar_scene(rng: np.random.Generator, n: int = 150, noise_px: float = 0.05):
     """Correspondences from a known 3D scene and camera motion, 20 % outliers."""
     uv = np.c_[rng.uniform(0, W, n), rng.uniform(0, H, n)]
     z = rng.uniform(4.0, 20.0, n)
     p0 = np.c_[(uv - K[:2, 2]) / F_PX * z[:, None], z]
-    rot, _ = cv2.Rodrigues(np.array([0.03, -0.05, 0.02]))
-    p1 = p0 @ rot.T + np.array([0.4, -0.2, 0.3])
+    p1 = p0 @ _SCENE_ROT.T + _SCENE_T
     n0, n1 = p0[:, :2] / p0[:, 2:], p1[:, :2] / p1[:, 2:]
     noise = noise_px / F_PX
     m0 = n0 + rng.normal(0.0, noise, n0.shape)
@@ -183,17 +185,44 @@ def _epipolar_scene(rng: np.random.Generator, n: int = 150, noise_px: float = 0.
     return m0, m1, out
 
 
-def test_reject_outliers_on_known_geometry():
-    rejected, lost = [], []
-    # RANSAC at 0.99 confidence stops early on some draws, so judge over 10 scenes.
+def _true_epipolar_distance_px(m0: np.ndarray, m1: np.ndarray) -> np.ndarray:
+    """Distance of each pair from the true epipolar lines (larger of the two images), in
+    pixels of reject_outliers' virtual camera (focal 460 px), from E = [t]x R of the scene."""
+    tx = np.array([[0, -_SCENE_T[2], _SCENE_T[1]], [_SCENE_T[2], 0, -_SCENE_T[0]],
+                   [-_SCENE_T[1], _SCENE_T[0], 0]])
+    e = tx @ _SCENE_ROT  # x1ᵀ E x0 = 0
+    x0, x1 = np.c_[m0, np.ones(len(m0))], np.c_[m1, np.ones(len(m1))]
+    l1, l0 = x0 @ e.T, x1 @ e
+    d1 = np.abs(np.sum(l1 * x1, axis=1)) / np.hypot(l1[:, 0], l1[:, 1])
+    d0 = np.abs(np.sum(l0 * x0, axis=1)) / np.hypot(l0[:, 0], l0[:, 1])
+    return VINS_FOCAL_LENGTH_PX * np.maximum(d0, d1)
+
+
+@pytest.mark.parametrize("method", ["usac", "ransac"])
+def test_reject_outliers_on_known_geometry(method):
+    """Behaviour, not OpenCV's statistics: what the true geometry calls an outlier is rejected,
+    what it calls an inlier is kept. The injected outliers lie >= 18 px from their true epipolar
+    lines (18x the threshold), the inliers < 0.5 px; any sampler that finds the geometry
+    separates them. Measured with OpenCV 5.1: all outliers rejected, inliers kept 100 % (usac)
+    and 98 % (ransac). RANSAC at 0.99 confidence may stop early on an unlucky draw, and the draws
+    depend on the OpenCV version, so the rates are judged over 10 scenes."""
+    rejected, kept = [], []
     for seed in range(10):
         m0, m1, out = _epipolar_scene(np.random.default_rng(seed))
-        keep = reject_outliers(m0, m1, threshold_px=1.0, confidence=0.99)
+        d = _true_epipolar_distance_px(m0, m1)
+        assert d[out].min() > 10.0 and d[~out].max() < 0.6  # the scene is what the test claims
+        keep = reject_outliers(m0, m1, threshold_px=1.0, confidence=0.99, method=method)
         assert keep.shape == out.shape and keep.dtype == bool
         rejected.append(~keep[out])
-        lost.append(~keep[~out])
+        kept.append(keep[~out])
     assert np.mean(np.concatenate(rejected)) >= 0.95
-    assert np.mean(np.concatenate(lost)) <= 0.05
+    assert np.mean(np.concatenate(kept)) >= 0.95
+
+
+def test_reject_outliers_method_is_validated():
+    m0, m1, _ = _epipolar_scene(np.random.default_rng(0))
+    with pytest.raises(ValueError, match="ransac method"):
+        reject_outliers(m0, m1, method="lmeds")
 
 
 def test_reject_outliers_needs_eight_points():
@@ -231,20 +260,3 @@ def test_sample_tracks_is_seeded():
     a, _ = sample_tracks(tracks, rng=np.random.default_rng(7))
     b, _ = sample_tracks(tracks, rng=np.random.default_rng(7))
     np.testing.assert_array_equal(a, b)
-
-
-def test_print_tracker_timing(big_texture):
-    """Reports the time per 400x300 frame (no assertion on timing)."""
-    frames = _shifted_frames(big_texture, 3.0, -2.0, 20)
-    tr = FeatureTracker(K)
-    times = []
-    for rep in range(3):
-        tr.reset()
-        for k, fr in enumerate(frames):
-            t0 = time.perf_counter()
-            tr.track(fr, rep * 10.0 + k / RATE_HZ)
-            times.append(time.perf_counter() - t0)
-    print(
-        f"\nFeatureTracker 400x300: median {1e3 * np.median(times):.2f} ms/frame "
-        f"(cv2 threads {cv2.getNumThreads()})"
-    )

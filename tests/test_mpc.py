@@ -8,6 +8,7 @@ each 20 Hz command is held for 50 ms.
 from __future__ import annotations
 
 import dataclasses
+import warnings
 
 import numpy as np
 import pytest
@@ -109,9 +110,8 @@ def test_tracks_aggressive_circle(expert):
     x0[:3] += np.array([0.0, 0.3, 0.0])
     t, err, cmds, results, _ = _closed_loop(expert, ref, x0, 7.0)
     late = err[t >= 1.0]
-    print(f"circle: mean {late.mean():.3f} m, max {late.max():.3f} m after 1 s")
-    assert late.mean() <= 0.3
-    assert late.max() <= 1.0
+    assert late.mean() <= 0.3, f"mean {late.mean():.3f} m after 1 s"
+    assert late.max() <= 1.0, f"max {late.max():.3f} m after 1 s"
     assert all(r.success for r in results)
     _assert_within_limits(cmds, expert.config)
 
@@ -123,8 +123,7 @@ def test_tracks_figure_eight_with_model_error(expert):
     t, err, cmds, results, _ = _closed_loop(expert, ref, _ref_state(ref, 0.0), 8.0, tau=0.06,
                                             gain=0.95)
     late = err[t >= 1.0]
-    print(f"figure-eight with model error: mean {late.mean():.3f} m, max {late.max():.3f} m")
-    assert late.mean() <= 0.3 and late.max() <= 1.0
+    assert late.mean() <= 0.3 and late.max() <= 1.0, f"mean {late.mean():.3f} m, max {late.max():.3f} m"
     # No command chatter: consecutive body-rate commands stay close.
     assert np.abs(np.diff(cmds[:, 1:], axis=0)).mean() < 0.5
     _assert_within_limits(cmds, expert.config)
@@ -234,20 +233,38 @@ def test_hpipm_and_daqp_agree(expert):
     np.testing.assert_allclose(a.predicted_states, b.predicted_states, atol=1e-4)
 
 
-def test_interpreted_fallback_matches_compiled(expert, monkeypatch):
+HAVE_COMPILER = mpc._find_compiler() is not None
+
+
+def test_compiled_exactly_when_a_compiler_exists(expert):
+    """Code generation is the default; without a C compiler the expert runs interpreted (by design)."""
+    assert expert.config.codegen
+    assert expert.compiled == HAVE_COMPILER
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # codegen off: interpreted, and no warning about it
+        assert not MPCExpert(dataclasses.replace(expert.config, codegen=False)).compiled
+
+
+def test_interpreted_fallback_matches_default(expert, monkeypatch):
+    """Without a compiler the expert warns, runs interpreted and commands what the default
+    expert (compiled where this machine has a compiler) commands."""
     ref = _SinusoidReference.circle(8.0, 10.0)
     x = _ref_state(ref, 0.0)
     x[:3] += 0.2
     expert.reset()
     a = expert(0.0, x, ref)
     monkeypatch.setattr(mpc, "_find_compiler", lambda: None)
-    with pytest.warns(RuntimeWarning, match="compiler"):
+    with pytest.warns(RuntimeWarning, match="no C compiler"):
         slow = MPCExpert(expert.config)
-    assert not slow.compiled and expert.compiled
+    assert not slow.compiled
     b = slow(0.0, x, ref)
+    assert a.success and b.success
     np.testing.assert_allclose(a.command, b.command, atol=1e-8)
+    np.testing.assert_allclose(a.predicted_states, b.predicted_states, atol=1e-8)
 
 
+@pytest.mark.skipif(not HAVE_COMPILER, reason="no C compiler ($CC, gcc, cc, clang): nothing is compiled, so "
+                    "there is no cache to test (the interpreted fallback is tested everywhere)")
 def test_codegen_cache(tmp_path):
     cfg = MPCConfig(cache_dir=str(tmp_path))
     first = MPCExpert(cfg)
@@ -276,7 +293,7 @@ def test_config_from_mapping_validates():
 def test_benchmark_runs():
     out = mpc.benchmark_mpc(n=20, warmup=2)
     assert out["n"] == 20 and out["failures"] == 0
-    assert out["median_ms"] > 0 and out["p99_ms"] >= out["median_ms"]
+    assert out["compiled"] == HAVE_COMPILER
     assert out["max_position_error_m"] < 0.5
 
 

@@ -51,19 +51,101 @@ def test_rates_follow_the_simulation_clock(world):
     assert abs(ep.state[-1, 2] - 3.0) < 0.02
 
 
+class YawPolicy(CountingPolicy):
+    """Hover thrust with a constant yaw rate, so the executed command shows in the flight."""
+
+    def __init__(self, rate_hz, yaw_rate):
+        super().__init__(rate_hz)
+        self.yaw_rate = yaw_rate
+
+    def act(self, obs):
+        super().act(obs)
+        return np.array([9.81, 0.0, 0.0, self.yaw_rate])
+
+
 def test_expert_labels_and_mixer(world):
-    pol, expert = CountingPolicy(25.0), CountingPolicy(20.0)
-    calls = []
+    pol, expert = YawPolicy(25.0, +1.0), YawPolicy(20.0, -1.0)
+    seen = []
 
     def mixer(t, pc, ec):
-        calls.append(t)
+        seen.append((t, pc.copy(), ec.copy()))
         return (ec, True) if t < 0.5 else (pc, False)
 
     ep = rollout(world, pol, expert=expert, mixer=mixer, initial_state=QuadState.hover([10.0, 0.0, 3.0]),
                  config=RolloutConfig(duration=1.0, camera_hz=None))
     assert len(expert.calls) == 21 and np.allclose(np.diff(expert.calls), 0.05)
-    assert ep.expert_acting[ep.t < 0.5].all() and not ep.expert_acting[ep.t > 0.55].any()
-    assert np.isfinite(ep.expert_command).all()
+    # The mixer saw both commands, each the right one.
+    assert all(pc[3] == 1.0 and ec[3] == -1.0 for _, pc, ec in seen)
+    early, late = ep.t < 0.5 - 1e-9, ep.t > 0.52
+    assert ep.expert_acting[early].all() and not ep.expert_acting[late].any()
+    # What was executed is the chosen command, and the drone turned accordingly.
+    np.testing.assert_array_equal(ep.command[early, 3], -1.0)
+    np.testing.assert_array_equal(ep.command[late, 3], 1.0)
+    np.testing.assert_array_equal(ep.policy_command[:, 3], 1.0)
+    np.testing.assert_array_equal(ep.expert_command[:, 3], -1.0)
+    wz = ep.state[:, 12]
+    assert wz[(ep.t > 0.3) & (ep.t < 0.5)].max() < -0.8  # yawing right under the expert
+    assert wz[ep.t > 0.8].min() > 0.8  # and left under the policy
+    # Labels: fresh exactly on the expert's 20 Hz ticks (rows every 10 ms), solve_ok without a solver.
+    fresh_t = ep.t[ep.label_fresh]
+    np.testing.assert_allclose(fresh_t, np.arange(len(fresh_t)) * 0.05, atol=1e-9)
+    assert len(fresh_t) == 21 and ep.solve_ok.all()
+
+
+def test_policy_is_told_what_was_executed(world):
+    class Recorder(YawPolicy):
+        def act(self, obs):
+            self.executed.append(obs.executed.copy())
+            return super().act(obs)
+
+        def reset(self):
+            super().reset()
+            self.executed = []
+
+    pol, expert = Recorder(25.0, 0.5), YawPolicy(25.0, -0.5)
+    rollout(world, pol, expert=expert, mixer=lambda t, pc, ec: (ec, True) if t < 0.2 else (pc, False),
+            initial_state=QuadState.hover([10.0, 0.0, 3.0]), config=RolloutConfig(duration=0.5, camera_hz=None))
+    executed = np.array(pol.executed)[:, 3]
+    # Tick k sees what ran since tick k-1: hover before the first, the expert's up to 0.2 s, then its own.
+    assert executed[0] == 0.0
+    np.testing.assert_array_equal(executed[1:6], -0.5)
+    np.testing.assert_array_equal(executed[7:], 0.5)
+
+
+class FrameCounter:
+    """A front end that reports the frame's time and mean grey level."""
+
+    name = "counter"
+
+    def reset(self, rng):
+        self.draw = rng.integers(0, 1000)
+
+    def __call__(self, image, t):
+        return {"t": np.array(t), "grey": np.array(image.mean(), np.float32), "draw": np.array(self.draw)}
+
+
+def test_front_end_runs_in_the_loop_and_is_recorded(world):
+    seen = []
+
+    class Looker(CountingPolicy):
+        def act(self, obs):
+            seen.append((obs.t, float(obs.front_end["t"]), float(obs.front_end["grey"])))
+            return super().act(obs)
+
+    rc = RolloutConfig(duration=1.0, camera_hz=15.0, keep_frames=False)
+    ep = rollout(world, Looker(25.0), initial_state=QuadState.hover([10.0, 0.0, 3.0]), config=rc,
+                 front_end=FrameCounter(), rng=np.random.default_rng(7))
+    assert ep.frames is None and len(ep.frame_t) == 16  # frame times kept without the frames
+    np.testing.assert_allclose(ep.front_end["t"], ep.frame_t)
+    assert ep.front_end["grey"].shape == (16,) and (ep.front_end["grey"] > 0).all()
+    assert (ep.front_end["draw"] == np.random.default_rng(7).integers(0, 1000)).all()  # the episode's rng
+    # Each control tick saw the output of the latest frame at or before it.
+    for t, ft, grey in seen:
+        k = ep.frame_index(t)
+        assert ft == pytest.approx(ep.frame_t[k]) and grey == pytest.approx(ep.front_end["grey"][k])
+    with pytest.raises(ValueError, match="needs the camera"):
+        rollout(world, Looker(25.0), initial_state=QuadState.hover([10.0, 0.0, 3.0]),
+                config=RolloutConfig(duration=0.1, camera_hz=None), front_end=FrameCounter())
 
 
 def test_stops_at_collision_and_records_the_end(world):

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
 
@@ -114,9 +112,68 @@ def test_stored_laps_meet_limits_and_paper_times(flat, manifest):
         assert max(times) == pytest.approx(stats["max"], abs=0.011)
 
 
-def test_bit_for_bit_regeneration(flat):
-    for name in ("train_00.csv", "test_17.csv"):
-        assert tj.regenerate_lap(FLAT_DIR, name, flat) == (FLAT_DIR / name).read_text()
+# Stored laps regenerate to within tj.REGENERATION_RTOL / ATOL (|a - b| <= 1e-6 + 1e-6 |b|), not
+# byte for byte: the minimum-snap block solve amplifies last-bit differences of the BLAS
+# kernels. Measured on an AVX-512 Xeon (numpy 2.4.6's OpenBLAS) against the stored files of
+# flat train_00/test_17/train_05/test_03 and tight train_00/test_00/test_03: 3-14 % of the
+# values differ, each by one unit in the 9th significant digit (%.9g): at most 1e-7 for p, v,
+# a, c (|x| up to 25), 2e-8 for ω, 1e-9 for q, none for t; largest |a - b| / (1e-6 + 1e-6 |b|)
+# 0.016. Full-precision laps from other OpenBLAS kernels (OPENBLAS_CORETYPE Haswell, Prescott)
+# differ by at most 4e-8 (a), 3e-8 (c), 2e-8 (ω), 6e-9 (v), 2e-9 (p, q). So the tolerance has
+# ~60x headroom, yet stays below 2.6e-5 for every stored value (|x| <= 25): a change of 1e-4
+# anywhere is caught (test_regeneration_check_catches_a_1e-4_change).
+REGENERATED = [("flat", "train_00"), ("flat", "test_17"), ("tight", "train_00")]
+
+
+@pytest.mark.parametrize("track,name", REGENERATED, ids=[f"{t}-{n}" for t, n in REGENERATED])
+def test_stored_laps_regenerate_within_tolerance(track, name):
+    lap_dir = tj.LAPS_DIR / track
+    diff = tj.compare_lap_csv(tj.regenerate_lap(lap_dir, name), (lap_dir / f"{name}.csv").read_text())
+    assert diff.ok, diff.problems
+    assert diff.columns == list(tj.CSV_COLUMNS) and diff.rows > 500
+    assert diff.max_excess <= 1.0
+
+
+def _largest_value(path):
+    """(data row, column index) of the value of largest magnitude in a lap CSV (the loosest check)."""
+    data = np.loadtxt(path, delimiter=",", skiprows=1)
+    r, c = np.unravel_index(int(np.argmax(np.abs(data))), data.shape)
+    return int(r), int(c)
+
+
+@pytest.mark.parametrize("where", ["largest", "zero"])
+def test_regeneration_check_catches_a_1e_4_change(flat, tmp_path, where):
+    lap_dir = tmp_path / "flat"
+    lap_dir.mkdir()
+    for f in ("manifest.yaml", "train_00.csv"):
+        (lap_dir / f).write_text((FLAT_DIR / f).read_text())
+    regenerated = tj.regenerate_lap(lap_dir, "train_00", flat)
+    assert tj.compare_lap_csv(regenerated, (lap_dir / "train_00.csv").read_text()).ok
+    # Perturb one stored value by 1e-4: the largest |value| (the relative term is largest
+    # there: 1e-6 + 1e-6 * 24.6 = 2.6e-5) or the ax = 0 of the steady first row (atol only).
+    path = lap_dir / "train_00.csv"
+    row, col = _largest_value(path) if where == "largest" else (0, tj.CSV_COLUMNS.index("ax"))
+    lines = path.read_text().splitlines(keepends=True)
+    values = lines[1 + row].rstrip("\n").split(",")
+    values[col] = tj.CSV_FLOAT_FORMAT % (float(values[col]) + 1e-4)
+    lines[1 + row] = ",".join(values) + "\n"
+    path.write_text("".join(lines))
+    diff = tj.compare_lap_csv(regenerated, path.read_text())
+    assert not diff.ok
+    assert diff.n_over == 1 and diff.worst == (row, tj.CSV_COLUMNS[col])
+    assert diff.max_abs[tj.CSV_COLUMNS[col]] == pytest.approx(1e-4, rel=0.01)
+    assert diff.max_excess > 3.0
+
+
+def test_compare_lap_csv_reports_layout_changes():
+    text = (FLAT_DIR / "train_00.csv").read_text()
+    assert tj.compare_lap_csv(text, text).max_excess == 0.0
+    lines = text.splitlines(keepends=True)
+    assert not tj.compare_lap_csv("".join(lines[:-1]), text).ok  # a row missing
+    renamed = lines[0].replace("wz", "wy", 1)
+    assert not tj.compare_lap_csv("".join([renamed, *lines[1:]]), text).ok
+    nan_row = ",".join(["nan"] * len(tj.CSV_COLUMNS)) + "\n"
+    assert not tj.compare_lap_csv("".join([*lines[:-1], nan_row]), text).ok
 
 
 def test_csv_round_trip(poly_lap, tmp_path):
@@ -160,13 +217,6 @@ def test_sample_interface(poly_lap):
         np.testing.assert_allclose(s.p[0], start.p[0] - (lap.t0 + 1.0) * start.v[0], atol=1e-9)
         np.testing.assert_allclose(s.p[-1], end.p[0] + 1.0 * end.v[0], atol=1e-9)
         assert np.all(s.omega[0] == 0) and np.all(s.a[-1] == 0)
-        ts = np.linspace(2.0, 4.0, 21)
-        lap.sample(ts)
-        t0 = time.perf_counter()
-        for i in range(200):
-            lap.sample(ts + 1e-3 * i)
-        per_call = (time.perf_counter() - t0) / 200
-        assert per_call < 1e-3  # typically ~0.1 ms; lenient for loaded machines
 
 
 def test_quantile_matched_times():

@@ -1,20 +1,23 @@
 """Run bulletrace's speed benchmarks on one core and print (and optionally write) JSON."""
 
-import argparse
 import json
 import os
 import platform
 import sys
 
+from bulletrace import cli
 from bulletrace.bench import BENCHMARKS
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__)
+def build_parser():
+    ap = cli.parser(__doc__)
     ap.add_argument("--only", nargs="*", choices=sorted(BENCHMARKS), help="run only these benchmarks")
     ap.add_argument("--out", help="also write the JSON to this file")
     ap.add_argument("--all-cores", action="store_true", help="do not pin the process to one core")
-    args = ap.parse_args()
+    return ap
+
+
+def main(args) -> None:
     if not args.all_cores and hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
         import cv2
@@ -33,4 +36,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    cli.main_exit(main, build_parser())

@@ -3,25 +3,30 @@
 Prints the per-lap table and the verdict; episodes are kept under --out (resumable).
 """
 
-import argparse
 import json
 from pathlib import Path
 
+from bulletrace import cli
 from bulletrace.collect import check_expert, summary_table
 from bulletrace.parallel import default_workers
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--out", default="runs/expert_check")
-    ap.add_argument("--track", default="flat")
-    ap.add_argument("--laps", nargs="*", default=[])
-    ap.add_argument("--reps", type=int, default=10)
-    ap.add_argument("--perturb-pos", type=float, default=0.2)
-    ap.add_argument("--perturb-vel", type=float, default=0.5)
-    ap.add_argument("--workers", type=int, default=default_workers())
-    args = ap.parse_args()
-    r = check_expert(args.out, args.workers, args.reps, args.perturb_pos, args.perturb_vel, args.laps, args.track)
+def build_parser():
+    ap = cli.parser(__doc__)
+    ap.add_argument("--out", default="runs/expert_check", help="folder for the episodes and report.json")
+    ap.add_argument("--track", default="flat", help="track name under worlds/ or a YAML path")
+    ap.add_argument("--laps", nargs="*", default=[], help="lap names or splits; empty = all")
+    ap.add_argument("--reps", type=cli.positive_int, default=10, help="perturbed repetitions per lap")
+    ap.add_argument("--perturb-pos", type=cli.nonneg_float, default=0.2, help="m, uniform ± start position noise")
+    ap.add_argument("--perturb-vel", type=cli.nonneg_float, default=0.5, help="m/s, uniform ± start velocity noise")
+    ap.add_argument("--workers", type=cli.positive_int, default=default_workers(), help="worker processes")
+    return ap
+
+
+def main(args) -> None:
+    with cli.output_dir(args.out):
+        r = check_expert(args.out, args.workers, args.reps, args.perturb_pos, args.perturb_vel, args.laps,
+                         args.track)
     print(summary_table(r["nominal_rows"]))
     print(f"\nunperturbed: {r['nominal_pass']}/{r['nominal_total']} laps through all gates with mean error "
           f"<= {r['criteria']['mean_limit_m']} m and max <= {r['criteria']['max_limit_m']} m "
@@ -35,4 +40,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    cli.main_exit(main, build_parser())

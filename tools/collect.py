@@ -6,43 +6,48 @@ Examples:
   python tools/collect.py --mode replay --camera --gaze --features --out runs/attention_data
 """
 
-import argparse
 import json
 from pathlib import Path
 
+from bulletrace import cli
 from bulletrace.collect import CollectConfig, collect, summary_table
 from bulletrace.parallel import default_workers
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+def build_parser():
+    ap = cli.parser(__doc__)
     ap.add_argument("--out", default="runs/expert", help="dataset folder")
-    ap.add_argument("--track", default="flat")
+    ap.add_argument("--track", default="flat", help="track name under worlds/ or a YAML path")
     ap.add_argument("--laps", nargs="*", default=[], help="lap names (train_00 ...) or splits (train, test)")
-    ap.add_argument("--reps", type=int, default=1, help="repetitions per lap")
-    ap.add_argument("--perturb-pos", type=float, default=0.0, help="m, uniform ± initial position noise")
-    ap.add_argument("--perturb-vel", type=float, default=0.0, help="m/s, uniform ± initial velocity noise")
-    ap.add_argument("--mode", choices=["expert", "replay"], default="expert")
+    ap.add_argument("--reps", type=cli.positive_int, default=1, help="repetitions per lap")
+    ap.add_argument("--perturb-pos", type=cli.nonneg_float, default=0.0, help="m, uniform ± initial position noise")
+    ap.add_argument("--perturb-vel", type=cli.nonneg_float, default=0.0, help="m/s, uniform ± initial velocity noise")
+    ap.add_argument("--mode", choices=["expert", "replay"], default="expert", help="fly the expert or replay the laps")
     ap.add_argument("--camera", action="store_true", help="render FPV frames")
-    ap.add_argument("--width", type=int, default=400)
-    ap.add_argument("--height", type=int, default=300)
-    ap.add_argument("--camera-hz", type=float, default=15.0)
-    ap.add_argument("--features", action="store_true", help="add feature tracks per frame")
+    ap.add_argument("--width", type=cli.positive_int, default=400, help="image width, px")
+    ap.add_argument("--height", type=cli.positive_int, default=300, help="image height, px")
+    ap.add_argument("--camera-hz", type=cli.positive_float, default=15.0, help="camera rate, Hz")
+    ap.add_argument("--features", action="store_true", help="run the feature tracker on every frame")
     ap.add_argument("--gaze", action="store_true", help="add modelled gaze (rebuilds attention maps)")
     ap.add_argument("--no-frames", action="store_true", help="do not store frames")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--workers", type=int, default=default_workers())
-    args = ap.parse_args()
+    ap.add_argument("--seed", type=cli.seed, default=0, help="collection seed")
+    ap.add_argument("--workers", type=cli.positive_int, default=default_workers(), help="worker processes")
+    return ap
+
+
+def main(args) -> None:
     cfg = CollectConfig(track=args.track, laps=args.laps, repetitions=args.reps, perturb_pos=args.perturb_pos,
                         perturb_vel=args.perturb_vel, mode=args.mode, camera=args.camera or args.mode == "replay",
                         width=args.width, height=args.height, camera_hz=args.camera_hz, features=args.features,
                         gaze=args.gaze, keep_frames=not args.no_frames, seed=args.seed)
-    rows = collect(cfg, args.out, workers=args.workers)
+    with cli.output_dir(args.out):
+        rows = collect(cfg, args.out, workers=args.workers)
     print(summary_table(rows))
-    summary = Path(args.out) / "summary.json"
-    summary.write_text(json.dumps(rows, indent=1, default=float))
-    print(f"dataset: {args.out}  (index.json, one .h5 per episode; this run's table in {summary})")
+    if rows:
+        summary = Path(args.out) / "summary.json"
+        summary.write_text(json.dumps(rows, indent=1, default=float))
+        print(f"dataset: {args.out}  (index.json, one .h5 per episode; this run's table in {summary})")
 
 
 if __name__ == "__main__":
-    main()
+    cli.main_exit(main, build_parser())

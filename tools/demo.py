@@ -1,21 +1,24 @@
 """Fly the demo flight and write the FPV video and plots under runs/demo/."""
 
-import argparse
 import json
 
+from bulletrace import cli
 from bulletrace.demo import run_demo
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__)
+def build_parser():
+    ap = cli.parser(__doc__)
     ap.add_argument("--out", default="runs/demo", help="output folder")
     ap.add_argument("--track", default="flat", help="track name under worlds/ or a YAML path")
     ap.add_argument("--lap", default="train_00", help="reference lap the expert flies")
-    ap.add_argument("--pilot", choices=["expert", "scripted"], default="expert")
-    ap.add_argument("--width", type=int, default=400)
-    ap.add_argument("--height", type=int, default=300)
-    ap.add_argument("--camera-hz", type=float, default=15.0)
-    args = ap.parse_args()
+    ap.add_argument("--pilot", choices=["expert", "scripted"], default="expert", help="who flies")
+    ap.add_argument("--width", type=cli.positive_int, default=400, help="image width, px")
+    ap.add_argument("--height", type=cli.positive_int, default=300, help="image height, px")
+    ap.add_argument("--camera-hz", type=cli.positive_float, default=15.0, help="camera rate, Hz")
+    return ap
+
+
+def main(args) -> None:
     s = run_demo(args.out, args.track, args.lap, args.pilot, args.width, args.height, args.camera_hz)
     print(json.dumps(s, indent=2, default=float))
     lap_time = f"{s['lap_time_s']:.2f} s" if s["lap_time_s"] else "-"
@@ -25,4 +28,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    cli.main_exit(main, build_parser())

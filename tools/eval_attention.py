@@ -1,21 +1,24 @@
 """Evaluate an attention checkpoint on the test laps: the paper's Table 1 (model, mean-map and
 shuffled baselines; KL, CC, NSS, SIM, AUC-Judd) as Markdown + JSON, and a Fig-4-style PNG."""
 
-import argparse
 from pathlib import Path
 
+from bulletrace import cli
 from bulletrace.vision.attention_train import evaluate_attention, format_table, plot_examples, save_results
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--ckpt", default="runs/attention/best.pt")
+def build_parser():
+    ap = cli.parser(__doc__)
+    ap.add_argument("--ckpt", type=cli.existing_file, default="runs/attention/best.pt", help="attention checkpoint")
     ap.add_argument("--data", default="runs/attention_data", help="episode dataset with the test laps")
     ap.add_argument("--out", default=None, help="output folder (default: the checkpoint's folder)")
-    ap.add_argument("--stride", type=int, default=1, help="evaluate every k-th test frame")
-    ap.add_argument("--device", default="cpu")
-    ap.add_argument("--examples", type=int, default=8, help="frames in the example figure")
-    args = ap.parse_args()
+    ap.add_argument("--stride", type=cli.positive_int, default=1, help="evaluate every k-th test frame")
+    ap.add_argument("--device", choices=["cpu", "cuda"], default="cpu", help="torch device")
+    ap.add_argument("--examples", type=cli.positive_int, default=8, help="frames in the example figure")
+    return ap
+
+
+def main(args) -> None:
     out = Path(args.out or Path(args.ckpt).parent)
     results = evaluate_attention(args.ckpt, args.data, frame_stride=args.stride, device=args.device, progress=True)
     md, js = save_results(results, out / "table1")
@@ -25,4 +28,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    cli.main_exit(main, build_parser())

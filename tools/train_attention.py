@@ -8,29 +8,33 @@ Then:
 Checkpoints (last.pt, best.pt) and history.json go to --out; --resume continues an interrupted run.
 """
 
-import argparse
 import json
 
+from bulletrace import cli
 from bulletrace.vision.attention_train import PRESETS, preset, train_attention
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+def build_parser():
+    ap = cli.parser(__doc__)
     ap.add_argument("--data", default="runs/attention_data", help="episode dataset folder")
     ap.add_argument("--out", default="runs/attention", help="checkpoint folder")
-    ap.add_argument("--preset", choices=sorted(PRESETS), default="cpu")
-    ap.add_argument("--epochs", type=int, help="override the preset's epochs")
-    ap.add_argument("--batch-size", type=int, help="override the preset's batch size")
-    ap.add_argument("--lr", type=float, help="override the preset's learning rate")
-    ap.add_argument("--subset", type=float, help="fraction of frames used")
-    ap.add_argument("--stride", type=int, help="keep every k-th frame")
-    ap.add_argument("--pretrained", help="torchvision ResNet-18 ImageNet state dict (.pth) on local disk")
-    ap.add_argument("--device", help="cpu or cuda")
-    ap.add_argument("--threads", type=int, help="torch CPU threads")
-    ap.add_argument("--no-augment", action="store_true")
-    ap.add_argument("--seed", type=int)
+    ap.add_argument("--preset", choices=sorted(PRESETS), default="cpu", help="training preset")
+    ap.add_argument("--epochs", type=cli.positive_int, help="override the preset's epochs")
+    ap.add_argument("--batch-size", type=cli.positive_int, help="override the preset's batch size")
+    ap.add_argument("--lr", type=cli.positive_float, help="override the preset's learning rate")
+    ap.add_argument("--subset", type=cli.fraction, help="fraction of frames used")
+    ap.add_argument("--stride", type=cli.positive_int, help="keep every k-th frame")
+    ap.add_argument("--pretrained", type=cli.existing_file,
+                    help="torchvision ResNet-18 ImageNet state dict (.pth) on local disk")
+    ap.add_argument("--device", choices=["cpu", "cuda"], help="cpu or cuda")
+    ap.add_argument("--threads", type=cli.positive_int, help="torch CPU threads")
+    ap.add_argument("--no-augment", action="store_true", help="train without augmentation")
+    ap.add_argument("--seed", type=cli.seed, help="training seed")
     ap.add_argument("--resume", action="store_true", help="continue from OUT/last.pt")
-    args = ap.parse_args()
+    return ap
+
+
+def main(args) -> None:
     overrides = {"out_dir": args.out, "data": args.data}
     for key, value in (("epochs", args.epochs), ("batch_size", args.batch_size), ("lr", args.lr),
                        ("subset_fraction", args.subset), ("frame_stride", args.stride),
@@ -45,4 +49,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    cli.main_exit(main, build_parser())

@@ -445,19 +445,26 @@ class MPCExpert:
         """Forget the previous plan (the next call starts cold) and zero the failure count."""
         self._plan: _Plan | None = None
         self.failures = 0
+        self.last_result: MPCResult | None = None
 
     def __call__(self, t: float, state: np.ndarray, reference: Reference) -> MPCResult:
         return self.solve(t, state, reference)
 
-    # --- the rollout Policy interface (bulletrace.rollout.Policy) -------------------------
+    # --- the rollout Policy interface (bulletrace.types.Policy) -------------------------
     @property
     def rate_hz(self) -> float:
         return self.config.rate_hz
 
     def act(self, obs) -> np.ndarray:
-        """Command (c, ω) for a :class:`bulletrace.rollout.Observation` (needs ``obs.reference``)."""
+        """Command (c, ω) for a :class:`bulletrace.types.Observation` (needs ``obs.reference``)."""
         self.last_result = self.solve(obs.t, obs.state, obs.reference)
         return self.last_result.command
+
+    @property
+    def last_success(self) -> bool:
+        """Whether the latest :meth:`act` solved (False: it returned the fallback command)."""
+        last = getattr(self, "last_result", None)
+        return bool(last is not None and last.success)
 
     # CasADi buffers do not pickle: ship the config and plan, rebuild on arrival.
     def __getstate__(self) -> dict[str, Any]:

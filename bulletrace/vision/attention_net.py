@@ -19,6 +19,9 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import os
+import pickle
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -29,7 +32,7 @@ import torch.nn.functional as F
 from torch import nn
 from torch.nn.utils.fusion import fuse_conv_bn_eval
 
-from bulletrace.config import from_mapping
+from bulletrace.config import ConfigError, from_mapping
 from bulletrace.vision.resnet import (
     IMAGENET_MEAN,
     IMAGENET_STD,
@@ -258,33 +261,104 @@ def make_checkpoint(model: AttentionNet, **fields: Any) -> dict[str, Any]:
     }
 
 
+class CheckpointError(ValueError):
+    """A file or dict is not a usable attention-net checkpoint.
+
+    The message names the file (``<checkpoint>`` for a dict) and says what was expected and
+    what was found instead, e.g. ``runs/x.pt: expected a bulletrace attention checkpoint
+    (.pt); the file is empty``. Attributes: ``source``, ``problem``.
+    """
+
+    def __init__(self, source: str, problem: str):
+        self.source, self.problem = source, problem
+        super().__init__(f"{source}: expected {CHECKPOINT_EXPECTED}; {problem}")
+
+    def __str__(self) -> str:  # KeyError (a base of CheckpointFieldError) would quote the message
+        return str(self.args[0])
+
+
+class CheckpointNotFoundError(CheckpointError, FileNotFoundError):
+    """No file at the checkpoint path (also a :class:`FileNotFoundError`)."""
+
+
+class CheckpointFieldError(CheckpointError, KeyError):
+    """A required checkpoint field is missing (also a :class:`KeyError`)."""
+
+
+CHECKPOINT_EXPECTED = "a bulletrace attention checkpoint (.pt)"
+
+
+def _read_checkpoint_file(path: Path) -> Any:
+    where = str(path)
+    if not path.exists():
+        raise CheckpointNotFoundError(where, "no such file")
+    if path.is_dir():
+        raise CheckpointError(where, "it is a directory")
+    try:
+        size = path.stat().st_size
+    except OSError as e:
+        raise CheckpointError(where, f"it cannot be read ({e})") from e
+    if size == 0:
+        raise CheckpointError(where, "the file is empty")
+    try:
+        # weights_only: tensors and plain Python types only, never arbitrary pickled code.
+        return torch.load(path, map_location="cpu", weights_only=True)
+    except MemoryError:
+        raise
+    except OSError as e:
+        raise CheckpointError(where, f"it cannot be read ({e})") from e
+    except Exception as e:  # torch / pickle / zip errors of every kind for a damaged or foreign file
+        if not zipfile.is_zipfile(path):
+            problem = (f"it is not a torch file: torch.load cannot read these {size} bytes ({type(e).__name__}); "
+                       "text, other binary data or a truncated checkpoint?")
+        elif isinstance(e, pickle.UnpicklingError) and "weights only" in str(e).lower():
+            problem = ("it is a torch file holding Python objects other than tensors and plain types "
+                       "(dict, list, str, numbers), which are not loaded")
+        else:
+            problem = f"it is a damaged torch file ({type(e).__name__}: {str(e).splitlines()[0][:200]})"
+        raise CheckpointError(where, problem) from e
+
+
 def load_checkpoint(path_or_dict: str | Path | dict[str, Any]) -> dict[str, Any]:
     """Read an attention-net checkpoint and check its kind; returns the dict.
 
+    Files are read with ``torch.load(..., weights_only=True)``: a checkpoint holds only
+    tensors and plain types (what :func:`make_checkpoint` and the trainer store).
+
     Raises:
-        FileNotFoundError: no such file.
-        ValueError: not a dict, or ``kind`` is not ``'attention_net'`` (e.g. a DDA checkpoint).
-        KeyError: a required field is missing.
+        CheckpointError (a ValueError) naming the file and what was expected, for a file that
+        is empty, damaged, truncated, not a torch file or not a bulletrace attention-net
+        checkpoint (no dict, another ``kind``, e.g. a DDA checkpoint). Its subclasses
+        :class:`CheckpointNotFoundError` (also a FileNotFoundError: no such file) and
+        :class:`CheckpointFieldError` (also a KeyError: a required field is missing).
     """
-    if isinstance(path_or_dict, (str, Path)):
+    if isinstance(path_or_dict, dict):
+        ckpt, where = path_or_dict, "<checkpoint>"
+    elif isinstance(path_or_dict, (str, os.PathLike)):
         path = Path(path_or_dict)
-        if not path.exists():
-            raise FileNotFoundError(f"no checkpoint at {path}")
-        ckpt = torch.load(path, map_location="cpu", weights_only=True)
-        where = str(path)
+        ckpt, where = _read_checkpoint_file(path), str(path)
     else:
-        ckpt, where = path_or_dict, "checkpoint"
+        raise TypeError(f"load_checkpoint takes a path or a checkpoint dict, got {type(path_or_dict).__name__}")
     if not isinstance(ckpt, dict):
-        raise ValueError(f"{where}: expected a checkpoint dict, got {type(ckpt).__name__}")
+        raise CheckpointError(where, f"it holds a {type(ckpt).__name__}, not a checkpoint dict")
     kind = ckpt.get("kind")
     if kind is None:
-        raise KeyError(f"{where}: no 'kind' field; not a bulletrace attention-net checkpoint "
-                       f"(top-level keys: {sorted(map(str, ckpt))[:12]})")
+        raise CheckpointFieldError(where, f"it has no 'kind' field, so it is not a bulletrace checkpoint "
+                                          f"(top-level keys: {sorted(map(str, ckpt))[:12]})")
     if kind != CHECKPOINT_KIND:
-        raise ValueError(f"{where}: checkpoint kind is {kind!r}, expected {CHECKPOINT_KIND!r}")
+        raise CheckpointError(where, f"its kind is {kind!r}, not {CHECKPOINT_KIND!r}")
+    fmt = ckpt.get("format_version", CHECKPOINT_FORMAT)
+    if not (isinstance(fmt, int) and not isinstance(fmt, bool) and 1 <= fmt <= CHECKPOINT_FORMAT):
+        raise CheckpointError(where, f"its format_version is {fmt!r}; this bulletrace reads formats 1 to "
+                                     f"{CHECKPOINT_FORMAT} (a checkpoint from a newer version?)")
     for key in ("model_config", "state_dict"):
         if key not in ckpt:
-            raise KeyError(f"{where}: attention-net checkpoint lacks the {key!r} field")
+            raise CheckpointFieldError(where, f"the attention-net checkpoint lacks the {key!r} field")
+    if not isinstance(ckpt["model_config"], dict):
+        raise CheckpointError(where, f"its 'model_config' is a {type(ckpt['model_config']).__name__}, not a dict")
+    sd = ckpt["state_dict"]
+    if not isinstance(sd, dict) or not all(isinstance(k, str) and isinstance(v, torch.Tensor) for k, v in sd.items()):
+        raise CheckpointError(where, "its 'state_dict' is not a dict of parameter names to tensors")
     return ckpt
 
 
@@ -294,24 +368,36 @@ def model_from_checkpoint(
     """AttentionNet rebuilt from a checkpoint, in eval mode.
 
     Raises:
-        ConfigError: a model config with unknown, missing or mistyped fields.
-        ValueError / KeyError: wrong kind, missing entries, or a state dict that does not
-            fit the network (missing/unexpected keys or shapes listed).
+        ConfigError: a model config with unknown, missing, mistyped or out-of-range fields.
+        CheckpointError (a ValueError; see :func:`load_checkpoint`): an unreadable file, a
+            wrong kind, missing entries (also a KeyError), a missing file (also a
+            FileNotFoundError), or a state dict that does not fit the network
+            (missing/unexpected keys or shapes listed).
     """
     ckpt = load_checkpoint(path_or_dict)
     source = str(path_or_dict) if not isinstance(path_or_dict, dict) else "<checkpoint>"
-    model = AttentionNet(from_mapping(AttentionNetConfig, ckpt["model_config"], source, "model_config."))
+    cfg = from_mapping(AttentionNetConfig, ckpt["model_config"], source, "model_config.")
+    for name in ("input_size", "feature_size"):
+        if not all(v > 0 for v in getattr(cfg, name)):
+            raise ConfigError(source, f"model_config.{name}", "two positive sizes (H, W) in pixels",
+                              list(getattr(cfg, name)))
+    if not all(v > 0 for v in cfg.std):
+        raise ConfigError(source, "model_config.std", "three positive standard deviations", list(cfg.std))
+    model = AttentionNet(cfg)
     sd = ckpt["state_dict"]
     own = model.state_dict()
     missing, unexpected = sorted(set(own) - set(sd)), sorted(set(sd) - set(own))
     if missing or unexpected:
-        raise ValueError(f"checkpoint state dict does not fit AttentionNet: missing {missing[:10]}"
-                         f"{' ...' if len(missing) > 10 else ''}, unexpected {unexpected[:10]}"
-                         f"{' ...' if len(unexpected) > 10 else ''}")
+        raise CheckpointError(source, f"its state dict does not fit AttentionNet: missing {missing[:10]}"
+                                      f"{' ...' if len(missing) > 10 else ''}, unexpected {unexpected[:10]}"
+                                      f"{' ...' if len(unexpected) > 10 else ''}")
     bad = [f"{k}: {tuple(sd[k].shape)} vs {tuple(own[k].shape)}" for k in own if sd[k].shape != own[k].shape]
     if bad:
-        raise ValueError("checkpoint state dict shapes do not fit AttentionNet: " + "; ".join(bad[:10]))
-    model.load_state_dict(sd, strict=True)
+        raise CheckpointError(source, "its state dict shapes do not fit AttentionNet: " + "; ".join(bad[:10]))
+    try:
+        model.load_state_dict(sd, strict=True)
+    except RuntimeError as e:  # e.g. a tensor type that cannot be copied into a parameter
+        raise CheckpointError(source, f"its state dict does not load into AttentionNet ({e})") from e
     return model.to(device).eval()
 
 
@@ -353,7 +439,11 @@ class AttentionEncoder:
     @classmethod
     def from_checkpoint(cls, path: str | Path | dict[str, Any], device: str | torch.device = "cpu",
                         fuse: bool = True, channels_last: bool = True) -> AttentionEncoder:
-        """Encoder from a trainer checkpoint (``best.pt`` / ``last.pt``); see :func:`model_from_checkpoint`."""
+        """Encoder from a trainer checkpoint (``best.pt`` / ``last.pt``); see :func:`model_from_checkpoint`.
+
+        A file that is not a bulletrace attention checkpoint is a :class:`CheckpointError` (a
+        ValueError) naming it; a bad model config a ConfigError.
+        """
         return cls(model_from_checkpoint(path, device), device, fuse, channels_last)
 
     @property

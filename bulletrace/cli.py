@@ -1,0 +1,141 @@
+"""What every command-line tool shares: argument types checked at parse time, one clear
+line for a user's mistake (exit 2; ``--debug`` shows the traceback), and output folders
+that are not left behind empty when a run fails.
+
+A tool builds its parser with :func:`parser` and runs its ``main(args)`` through
+:func:`run`. Errors that are a user's to fix — a bad file or field (:class:`ConfigError`),
+a bad value (``ValueError``), a missing file — print ``<tool>: error: <message>``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import shutil
+import sys
+import traceback
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+USER_ERRORS = (ValueError, FileNotFoundError, IsADirectoryError, NotADirectoryError, PermissionError)
+
+
+class _Formatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
+    """Help shows each option's default and keeps the description's line breaks."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line, not the whole usage block
+        self.exit(2, f"{self.prog}: error: {message}  (see --help)\n")
+
+
+def parser(doc: str | None, prog: str | None = None) -> argparse.ArgumentParser:
+    """An ArgumentParser with the tool's docstring as description and ``--debug``."""
+    ap = _Parser(prog=prog, description=doc, formatter_class=_Formatter)
+    ap.add_argument("--debug", action="store_true", help="show the full traceback of an error")
+    return ap
+
+
+def run(main: Callable[[argparse.Namespace], Any], ap: argparse.ArgumentParser,
+        argv: list[str] | None = None) -> int:
+    """Parse ``argv``, call ``main(args)``; a user error prints one line and returns 2."""
+    args = ap.parse_args(argv)
+    try:
+        main(args)
+    except KeyboardInterrupt:
+        print(f"{ap.prog}: interrupted", file=sys.stderr)
+        return 130
+    except USER_ERRORS as e:
+        if args.debug:
+            traceback.print_exc()
+        msg = str(e) if not isinstance(e, OSError) or not e.filename else f"{e.filename}: {e.strerror}"
+        print(f"{ap.prog}: error: {msg}" + ("" if args.debug else "  (--debug for the traceback)"),
+              file=sys.stderr)
+        return 2
+    return 0
+
+
+def main_exit(main: Callable[[argparse.Namespace], Any], ap: argparse.ArgumentParser) -> None:
+    """``sys.exit(run(main, ap))``: the last line of every tool."""
+    sys.exit(run(main, ap))
+
+
+# --- argument types (argparse turns their ArgumentTypeError into "argument --x: ...", exit 2)
+
+
+def _number(text: str, kind: type) -> float | int:
+    try:
+        v = kind(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected {'an integer' if kind is int else 'a number'}, "
+                                         f"got {text!r}") from None
+    if isinstance(v, float) and not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
+    return v
+
+
+def positive_int(text: str) -> int:
+    v = _number(text, int)
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text}")
+    return v
+
+
+def nonneg_int(text: str) -> int:
+    v = _number(text, int)
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text}")
+    return v
+
+
+def seed(text: str) -> int:
+    v = _number(text, int)
+    if not 0 <= v < 2**32:
+        raise argparse.ArgumentTypeError(f"expected a seed in [0, 2**32), got {text}")
+    return v
+
+
+def nonneg_float(text: str) -> float:
+    v = _number(text, float)
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text}")
+    return v
+
+
+def positive_float(text: str) -> float:
+    v = _number(text, float)
+    if v <= 0:
+        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text}")
+    return v
+
+
+def fraction(text: str) -> float:
+    v = _number(text, float)
+    if not 0 < v <= 1:
+        raise argparse.ArgumentTypeError(f"expected a fraction in (0, 1], got {text}")
+    return v
+
+
+def existing_file(text: str) -> str:
+    if not Path(text).is_file():
+        raise argparse.ArgumentTypeError(f"no such file: {text}")
+    return text
+
+
+@contextmanager
+def output_dir(path: str | Path) -> Iterator[Path]:
+    """Yield ``path``; if the block fails and the folder was made for it, remove what is left
+    unless it holds results (any file other than an index, a summary or a temporary file)."""
+    path = Path(path)
+    existed = path.exists()
+    try:
+        yield path
+    except BaseException:
+        if not existed and path.is_dir():
+            disposable = {"index.json", "summary.json", "config.json"}
+            files = [p for p in path.rglob("*") if p.is_file()]
+            if all(p.name in disposable or p.name.endswith(".tmp") for p in files):
+                shutil.rmtree(path, ignore_errors=True)
+        raise

@@ -1,0 +1,207 @@
+"""A trained DDA network as a rollout policy, and its checkpoint file.
+
+:class:`DDAController` runs at the network rate (25 Hz by default). At every tick it builds
+the step's inputs from the observation — :func:`bulletrace.control.dda.state_features` of
+the state and of the reference at that time, and its branch's front-end output for the
+latest frame — pushes them into its :class:`~bulletrace.control.dda.History` and runs the
+network on the window. At the start of a flight (``reset``) the history is empty, so the
+first window is the first step repeated (the rule of :func:`window_indices`). Its
+``front_end`` is what the rollout runs on each frame.
+
+A controller checkpoint (``torch.save`` of a plain dict, read with ``weights_only=True``)::
+
+    kind "bulletrace.dda_controller", format 1, config (DDAConfig), state_dict (weights and
+    normalisation), attention (the attention network it needs, embedded: model_config and
+    state_dict) with attention_sha256, versions (bulletrace, torch), info (training record)
+
+:func:`load_controller` rebuilds the policy from that file alone.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from bulletrace.config import ConfigError, from_mapping
+from bulletrace.control.dda import VISUAL_KEY, DDAConfig, DDANet, History, state_features
+from bulletrace.rollout import reference_state
+from bulletrace.types import Observation
+
+CONTROLLER_KIND = "bulletrace.dda_controller"
+CONTROLLER_FORMAT = 1
+
+
+class CheckpointError(ValueError):
+    """A file is not a usable controller checkpoint; the message names the file and why."""
+
+
+def _versions() -> dict[str, str]:
+    from bulletrace.vision.attention_net import _bulletrace_version
+
+    return {"bulletrace": _bulletrace_version(), "torch": str(torch.__version__)}
+
+
+def slim_attention_checkpoint(ckpt: dict[str, Any]) -> dict[str, Any]:
+    """What the encoder needs of an attention-net checkpoint (no optimiser, no history)."""
+    keep = ("kind", "format_version", "bulletrace_version", "model_config", "input_size", "mean", "std",
+            "state_dict")
+    return {k: ckpt[k] for k in keep if k in ckpt}
+
+
+def attention_hash(ckpt: dict[str, Any]) -> str:
+    """SHA-256 of an attention checkpoint's weights (names, shapes and values, in name order)."""
+    h = hashlib.sha256()
+    for name in sorted(ckpt["state_dict"]):
+        t = ckpt["state_dict"][name].detach().cpu().contiguous()
+        h.update(name.encode())
+        h.update(str(tuple(t.shape)).encode())
+        h.update(t.numpy().tobytes())
+    return h.hexdigest()
+
+
+def controller_checkpoint(net: DDANet, attention: dict[str, Any] | None = None,
+                          info: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The checkpoint dict of ``net`` (attention: the attention checkpoint the branch needs)."""
+    if net.config.branch == "attention" and attention is None:
+        raise ValueError("an attention controller's checkpoint must carry its attention network")
+    att = slim_attention_checkpoint(attention) if attention is not None else None
+    return {"kind": CONTROLLER_KIND, "format_version": CONTROLLER_FORMAT, "config": net.config.to_dict(),
+            "state_dict": {k: v.detach().cpu().contiguous() for k, v in net.state_dict().items()},
+            "attention": att, "attention_sha256": attention_hash(att) if att is not None else None,
+            "versions": _versions(), "info": dict(info or {})}
+
+
+def save_controller(path: str | Path, ckpt: dict[str, Any]) -> Path:
+    """Write a checkpoint dict atomically (temporary name, then rename)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    torch.save(ckpt, tmp)
+    tmp.replace(path)
+    return path
+
+
+def read_controller_checkpoint(path: str | Path | dict[str, Any]) -> dict[str, Any]:
+    """Read and check a controller checkpoint; :class:`CheckpointError` names the file and what is wrong."""
+    if isinstance(path, dict):
+        ckpt, where = path, "<checkpoint>"
+    else:
+        where = str(path)
+        p = Path(path)
+        if not p.is_file():
+            raise CheckpointError(f"{where}: no such file (expected a controller checkpoint .pt)")
+        try:
+            ckpt = torch.load(io.BytesIO(p.read_bytes()), map_location="cpu", weights_only=True)
+        except Exception as e:  # torch raises many types for damaged or foreign files
+            raise CheckpointError(f"{where}: not a readable controller checkpoint "
+                                  f"({type(e).__name__}: {str(e).splitlines()[0][:160] if str(e) else ''})") from None
+    if not isinstance(ckpt, dict):
+        raise CheckpointError(f"{where}: expected a controller checkpoint dict, got {type(ckpt).__name__}")
+    kind = ckpt.get("kind")
+    if kind != CONTROLLER_KIND:
+        hint = " (an attention network: pass it as the attention checkpoint)" if kind == "attention_net" else ""
+        raise CheckpointError(f"{where}: checkpoint kind is {kind!r}, expected {CONTROLLER_KIND!r}{hint}")
+    if ckpt.get("format_version") != CONTROLLER_FORMAT:
+        raise CheckpointError(f"{where}: controller checkpoint format {ckpt.get('format_version')!r}, "
+                              f"this bulletrace reads {CONTROLLER_FORMAT}")
+    for key in ("config", "state_dict"):
+        if key not in ckpt:
+            raise CheckpointError(f"{where}: controller checkpoint lacks the {key!r} field")
+    try:
+        cfg = from_mapping(DDAConfig, ckpt["config"], where, "config.")
+    except ConfigError as e:
+        raise CheckpointError(str(e)) from None
+    if cfg.branch == "attention":
+        att = ckpt.get("attention")
+        if not isinstance(att, dict) or "state_dict" not in att:
+            raise CheckpointError(f"{where}: an attention controller without its attention network "
+                                  "(field 'attention')")
+        if ckpt.get("attention_sha256") != attention_hash(att):
+            raise CheckpointError(f"{where}: the embedded attention network does not match attention_sha256 "
+                                  "(damaged file)")
+    ckpt["_config"], ckpt["_where"] = cfg, where
+    return ckpt
+
+
+def net_from_checkpoint(ckpt: dict[str, Any]) -> DDANet:
+    """The DDANet of a checked checkpoint dict (see :func:`read_controller_checkpoint`), in eval mode."""
+    net = DDANet(ckpt["_config"])
+    try:
+        net.load_state_dict(ckpt["state_dict"], strict=True)
+    except RuntimeError as e:
+        raise CheckpointError(f"{ckpt['_where']}: weights do not fit the {ckpt['_config'].branch} network: "
+                              f"{str(e).splitlines()[0][:200]}") from None
+    return net.eval()
+
+
+class DDAController:
+    """A DDA network flying at ``config.rate_hz``; a :class:`bulletrace.types.Policy`.
+
+    Args:
+        net: the trained network.
+        front_end: what the rollout runs on each frame for this branch (None for ``none``).
+        threads: torch threads used for inference (1 suits a worker per core).
+    """
+
+    def __init__(self, net: DDANet, front_end: Any = None, threads: int | None = None):
+        self.net = net.eval()
+        self.config = net.config
+        self.rate_hz = float(net.config.rate_hz)
+        self.front_end = front_end
+        self.history = History(net.config.history)
+        self.threads = threads
+        self.last_inputs: dict[str, np.ndarray] | None = None
+
+    def reset(self) -> None:
+        self.history.reset()
+
+    def step_inputs(self, obs: Observation) -> dict[str, np.ndarray]:
+        """This tick's entry of the history: ``state`` (30,) and the branch's visual input."""
+        if obs.reference is None:
+            raise ValueError("a DDA controller flies along a reference: the rollout needs one")
+        item = {"state": state_features(obs.state, reference_state(obs.reference, obs.t))}
+        key = VISUAL_KEY.get(self.config.branch)
+        if key is not None:
+            if obs.front_end is None or key not in obs.front_end:
+                raise ValueError(f"the {self.config.branch} controller needs '{key}' from its front end "
+                                 "(run the rollout with the camera on)")
+            item["visual"] = np.asarray(obs.front_end[key])
+        return item
+
+    def act(self, obs: Observation) -> np.ndarray:
+        self.history.push(self.step_inputs(obs))
+        win = self.history.window()
+        self.last_inputs = win
+        if self.threads is not None and torch.get_num_threads() != self.threads:
+            torch.set_num_threads(self.threads)
+        with torch.inference_mode():
+            state = torch.from_numpy(win["state"][None])
+            visual = torch.from_numpy(np.ascontiguousarray(win["visual"][None])) if "visual" in win else None
+            return self.net.command(state, visual)[0].double().numpy()
+
+
+def load_controller(path: str | Path | dict[str, Any], camera_K: np.ndarray | None = None,
+                    threads: int | None = None) -> DDAController:
+    """A :class:`DDAController` from a checkpoint alone (its front end included).
+
+    ``camera_K`` (3, 3): the intrinsics of the frames the tracks front end will see
+    (required for the ``tracks`` branch).
+    """
+    from bulletrace.vision.frontend import make_front_end
+
+    ckpt = read_controller_checkpoint(path)
+    net = net_from_checkpoint(ckpt)
+    branch = net.config.branch
+    if branch == "tracks" and camera_K is None:
+        raise ValueError("the tracks controller needs the camera intrinsics (camera_K)")
+    front = make_front_end(branch, camera_K if camera_K is not None else np.eye(3), ckpt.get("attention"),
+                           tuple(net.config.image_size))
+    ctrl = DDAController(net, front, threads)
+    ctrl.checkpoint_info = dict(ckpt.get("info") or {})
+    ctrl.source = ckpt["_where"]
+    return ctrl

@@ -1,0 +1,273 @@
+"""The Deep-Drone-Acrobatics (DDA) controller network, one backbone for every visual branch.
+
+Inputs, per network step (25 Hz), over a history of ``history`` steps (8, oldest first):
+
+- **state** (30,): the rotation matrix (9, row-major, body -> world), v (3, world m/s) and ω
+  (3, body rad/s) of the drone's state estimate, then the same 15 of the reference at that
+  time. No positions, as in the paper: where the gates are must come from vision.
+- **visual**, one of the branches (``DDAConfig.branch``):
+  ``tracks`` (40, 5) feature tracks through a reduced PointNet; ``attention`` (475,) attention
+  features; ``image`` (h, w, 3) uint8 frames, stacked over the history (3·H channels);
+  ``none``: no visual input (the blind ablation).
+
+Each temporal branch is Conv1D (kernel 2, same padding) 128 → 64 → 64 → 64 over the
+history with LeakyReLU(0.01) between, flattened, then Dense 128. The head takes the
+concatenation through Dense 128 → 64 → 32 → 4 (LeakyReLU) to a linear output
+(c m/s², ωx, ωy, ωz rad/s). Inputs and outputs are normalised with statistics fitted on
+training data and stored in the module's buffers (so they travel with the weights).
+
+:func:`window_indices` is the one history rule, used online (the controller) and offline
+(training): the window of step k holds steps k−H+1 .. k, and steps before the first one
+are copies of the first step (the history at the start of a flight is the first
+observation repeated).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Any, Literal
+
+import numpy as np
+import torch
+from torch import nn
+
+from bulletrace.config import ConfigError
+from bulletrace.geometry import quat_to_rot
+
+Branch = Literal["tracks", "attention", "image", "none"]
+BRANCHES: tuple[str, ...] = ("tracks", "attention", "image", "none")
+STATE_DIM = 30
+OUT_DIM = 4
+VISUAL_KEY = {"tracks": "tracks", "attention": "attention", "image": "image"}
+"""The front-end output each branch reads (see :mod:`bulletrace.vision.frontend`)."""
+
+
+@dataclass
+class DDAConfig:
+    """Network settings that travel with every controller checkpoint.
+
+    ``branch``: the visual input; ``history``: network steps in the window; ``n_tracks``
+    points per step (tracks); ``attention_dim`` features per step (attention);
+    ``image_size`` (h, w) of the image baseline's frames (the paper's 300×400; the CPU
+    preset uses 60×80); ``rate_hz`` the network rate; ``thrust_range`` (m/s²) and
+    ``body_rate_max`` (rad/s) clip the output command.
+    """
+
+    branch: Branch = "attention"
+    history: int = 8
+    n_tracks: int = 40
+    attention_dim: int = 475
+    image_size: tuple[int, int] = (60, 80)
+    rate_hz: float = 25.0
+    thrust_range: tuple[float, float] = (0.0, 21.7)
+    body_rate_max: float = 6.0
+
+    def validate(self, source: str = "<DDAConfig>", prefix: str = "") -> None:
+        checks = [("branch", self.branch in BRANCHES, "one of " + ", ".join(BRANCHES)),
+                  ("history", 1 <= self.history <= 64, "an integer in [1, 64]"),
+                  ("n_tracks", 1 <= self.n_tracks <= 1024, "an integer in [1, 1024]"),
+                  ("attention_dim", self.attention_dim >= 1, "a positive integer"),
+                  ("image_size", all(8 <= s <= 1080 for s in self.image_size), "(h, w) in [8, 1080] px"),
+                  ("rate_hz", 0 < self.rate_hz <= 500, "a rate in (0, 500] Hz"),
+                  ("thrust_range", 0 <= self.thrust_range[0] < self.thrust_range[1], "0 <= min < max m/s²"),
+                  ("body_rate_max", self.body_rate_max > 0, "a positive rate in rad/s")]
+        for name, ok, expected in checks:
+            if not ok:
+                raise ConfigError(source, prefix + name, expected, getattr(self, name))
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in d.items()}
+
+
+# --------------------------------------------------------------------------- inputs
+
+
+def state_features(state: np.ndarray, reference: np.ndarray) -> np.ndarray:
+    """(…, 30) float32: R (9), v, ω of ``state`` (…, 13) then of ``reference`` (…, 13)."""
+    state, reference = np.asarray(state, dtype=float), np.asarray(reference, dtype=float)
+
+    def part(x):
+        r = quat_to_rot(x[..., 3:7]).reshape(*x.shape[:-1], 9)
+        return np.concatenate([r, x[..., 7:10], x[..., 10:13]], axis=-1)
+
+    return np.concatenate([part(state), part(reference)], axis=-1).astype(np.float32)
+
+
+def window_indices(k: int | np.ndarray, history: int) -> np.ndarray:
+    """Rows of the window ending at step ``k`` (oldest first), steps before 0 clamped to 0.
+
+    ``k`` may be an array of steps: the result is then (len(k), history).
+    """
+    k = np.asarray(k)
+    idx = k[..., None] - np.arange(history - 1, -1, -1)
+    return np.maximum(idx, 0)
+
+
+class History:
+    """The controller's online window: one entry per network step, read with :func:`window_indices`."""
+
+    def __init__(self, history: int):
+        self.history = int(history)
+        self.reset()
+
+    def reset(self) -> None:
+        self._items: list[dict[str, np.ndarray]] = []
+
+    def push(self, item: dict[str, np.ndarray]) -> None:
+        self._items.append(item)
+        if len(self._items) > self.history:  # only the last H are ever read
+            self._items.pop(0)
+
+    def window(self) -> dict[str, np.ndarray]:
+        """name -> (H, ...) arrays of the current window."""
+        if not self._items:
+            raise RuntimeError("empty history: push the first step before reading the window")
+        n = len(self._items)
+        rows = window_indices(n - 1, self.history)
+        return {key: np.stack([self._items[i][key] for i in rows]) for key in self._items[0]}
+
+
+# --------------------------------------------------------------------------- network
+
+
+def _act() -> nn.Module:
+    return nn.LeakyReLU(0.01)
+
+
+class TemporalBranch(nn.Module):
+    """(B, H, D) -> (B, 128): Conv1D k2 'same' 128→64→64→64 over time, flatten, Dense 128."""
+
+    def __init__(self, in_dim: int, history: int):
+        super().__init__()
+        chans = [in_dim, 128, 64, 64, 64]
+        layers: list[nn.Module] = []
+        for i in range(4):
+            # 'same' padding for kernel 2 (as Keras): one zero step after the newest
+            layers += [nn.ConstantPad1d((0, 1), 0.0), nn.Conv1d(chans[i], chans[i + 1], kernel_size=2)]
+            if i < 3:
+                layers.append(_act())
+        self.conv = nn.Sequential(*layers)
+        self.dense = nn.Sequential(nn.Flatten(), nn.Linear(64 * history, 128), _act())
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.dense(self.conv(x.transpose(1, 2)))
+
+
+class PointNet(nn.Module):
+    """Reduced PointNet: (B, N, 5) points -> (B, 128); 1×1 convs 32→64→128→128,
+    InstanceNorm + LeakyReLU after the first three, mean over the points."""
+
+    def __init__(self, in_dim: int = 5):
+        super().__init__()
+        chans = [in_dim, 32, 64, 128, 128]
+        layers: list[nn.Module] = []
+        for i in range(4):
+            layers.append(nn.Conv1d(chans[i], chans[i + 1], kernel_size=1))
+            if i < 3:
+                layers += [nn.InstanceNorm1d(chans[i + 1]), _act()]
+        self.net = nn.Sequential(*layers)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.net(x.transpose(1, 2)).mean(dim=2)
+
+
+class ImageBranch(nn.Module):
+    """(B, 3H, h, w) stacked frames -> (B, 256): conv 64 k7 s2, conv 64 k5, maxpool, conv 128 k3
+    s2, maxpool, conv 128 k3 s2, maxpool, conv 256 k3 s2, global average pool."""
+
+    def __init__(self, history: int):
+        super().__init__()
+        c = 3 * history
+        self.net = nn.Sequential(
+            nn.Conv2d(c, 64, 7, stride=2, padding=3), _act(),
+            nn.Conv2d(64, 64, 5, padding=2), _act(), nn.MaxPool2d(2, ceil_mode=True),
+            nn.Conv2d(64, 128, 3, stride=2, padding=1), _act(), nn.MaxPool2d(2, ceil_mode=True),
+            nn.Conv2d(128, 128, 3, stride=2, padding=1), _act(), nn.MaxPool2d(2, ceil_mode=True),
+            nn.Conv2d(128, 256, 3, stride=2, padding=1), _act(),
+            nn.AdaptiveAvgPool2d(1), nn.Flatten())
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.net(x)
+
+
+class DDANet(nn.Module):
+    """The DDA controller network; ``forward(state, visual)`` -> (B, 4) normalised command.
+
+    ``state`` (B, H, 30) float; ``visual`` per branch: tracks (B, H, N, 5) float, attention
+    (B, H, 475) float, image (B, H, h, w, 3) uint8 or float in [0, 255], none: ignored.
+    :meth:`command` applies the input and output normalisation.
+    """
+
+    def __init__(self, config: DDAConfig):
+        super().__init__()
+        config.validate()
+        self.config = config
+        H = config.history
+        self.state_branch = TemporalBranch(STATE_DIM, H)
+        b = config.branch
+        visual_out = 0
+        if b == "tracks":
+            self.pointnet = PointNet(5)
+            self.visual_branch = TemporalBranch(128, H)
+            visual_out = 128
+        elif b == "attention":
+            self.visual_branch = TemporalBranch(config.attention_dim, H)
+            visual_out = 128
+        elif b == "image":
+            self.visual_branch = ImageBranch(H)
+            visual_out = 256
+        self.head = nn.Sequential(nn.Linear(128 + visual_out, 128), _act(), nn.Linear(128, 64), _act(),
+                                  nn.Linear(64, 32), _act(), nn.Linear(32, OUT_DIM))
+        vdim = {"tracks": 5, "attention": config.attention_dim, "image": 3, "none": 1}[b]
+        for name, dim in (("state", STATE_DIM), ("visual", vdim), ("out", OUT_DIM)):
+            self.register_buffer(f"{name}_mean", torch.zeros(dim))
+            self.register_buffer(f"{name}_std", torch.ones(dim))
+        if b == "image":  # fixed pixel scaling: [0, 255] -> about [-1, 1]
+            self.visual_mean.fill_(127.5)
+            self.visual_std.fill_(127.5)
+
+    def forward(self, state: torch.Tensor, visual: torch.Tensor | None = None) -> torch.Tensor:
+        s = (state - self.state_mean) / self.state_std
+        feats = [self.state_branch(s)]
+        b = self.config.branch
+        if b != "none":
+            if visual is None:
+                raise ValueError(f"the {b} branch needs its visual input")
+            v = (visual.float() - self.visual_mean) / self.visual_std
+            if b == "tracks":
+                B, H, N, D = v.shape
+                v = self.pointnet(v.reshape(B * H, N, D)).reshape(B, H, -1)
+                feats.append(self.visual_branch(v))
+            elif b == "attention":
+                feats.append(self.visual_branch(v))
+            else:  # image: (B, H, h, w, 3) -> (B, 3H, h, w), oldest frame first
+                B, H, h, w, C = v.shape
+                feats.append(self.visual_branch(v.permute(0, 1, 4, 2, 3).reshape(B, H * C, h, w)))
+        return self.head(torch.cat(feats, dim=1))
+
+    def command(self, state: torch.Tensor, visual: torch.Tensor | None = None) -> torch.Tensor:
+        """(B, 4) command in physical units (c m/s², ω rad/s), clipped to the limits."""
+        out = self.forward(state, visual) * self.out_std + self.out_mean
+        lo = torch.tensor([self.config.thrust_range[0]] + [-self.config.body_rate_max] * 3, device=out.device)
+        hi = torch.tensor([self.config.thrust_range[1]] + [self.config.body_rate_max] * 3, device=out.device)
+        return torch.maximum(torch.minimum(out, hi), lo)
+
+    @torch.no_grad()
+    def fit_normalisation(self, state: np.ndarray, visual: np.ndarray | None, labels: np.ndarray) -> None:
+        """Set the normalisation buffers from training arrays: ``state`` (M, 30), ``visual``
+        (M, ..., D) per-step visual inputs (ignored for image and none), ``labels`` (M, 4)."""
+
+        def stats(x: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
+            x = np.asarray(x, dtype=np.float64).reshape(-1, x.shape[-1])
+            return (torch.as_tensor(x.mean(0), dtype=torch.float32),
+                    torch.as_tensor(np.maximum(x.std(0), 1e-3), dtype=torch.float32))
+
+        for name, arr in (("state", state), ("out", labels)):
+            m, s = stats(arr)
+            getattr(self, f"{name}_mean").copy_(m)
+            getattr(self, f"{name}_std").copy_(s)
+        if self.config.branch in ("tracks", "attention") and visual is not None:
+            m, s = stats(visual)
+            self.visual_mean.copy_(m)
+            self.visual_std.copy_(s)

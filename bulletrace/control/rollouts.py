@@ -1,0 +1,257 @@
+"""The controller flights of DAgger and of the evaluation, as worker functions.
+
+Every flight goes through :func:`bulletrace.rollout.rollout`; this module only decides who
+acts when, and with which start:
+
+- **The start.** A flight begins ``lead_s`` seconds before its reference lap's start, on the
+  reference's straight-line continuation (the laps' flying start passes gate 0 about 0.3 s
+  after the lap starts, so the network, which takes over at the lap's start, flies all ten
+  gates itself), optionally perturbed in position and velocity.
+- **DAgger** (:class:`DaggerMixer`): the expert during the lead; then the network's command
+  when it is within the round's threshold of the expert's on every axis, else the expert's;
+  with probability ``noise_p`` per tick the expert's command plus uniform noise.
+- **Evaluation** (:class:`HandOver`): the expert flies the lead while the network already
+  sees every tick (its history fills with real steps); from the lap's start the network
+  alone flies.
+
+Workers keep one world, one expert and one controller per process between flights
+(``_WorkerCache``: building them costs more than a short flight).
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from bulletrace.camera import CameraConfig
+from bulletrace.dataset import write_episode
+from bulletrace.rollout import RolloutConfig, reference_state, rollout
+from bulletrace.types import Observation
+from bulletrace.world import QuadState, World, WorldConfig
+
+
+@dataclass
+class FlightSpec:
+    """One flight: its episode name, reference lap, split and seed (every draw comes from it)."""
+
+    name: str
+    lap: str
+    split: str
+    seed: int
+    repetition: int = 0
+
+
+class DaggerMixer:
+    """DAgger's choice of the executed command (see the module doc).
+
+    Args:
+        t_network: time (s, reference clock) from which the network may act.
+        threshold: the network acts when |Δc| and every |Δω| to the expert are below it.
+        noise_p: probability per tick of executing the expert's command plus noise.
+        noise_scale: (4,) half-widths of the uniform noise on (c, ωx, ωy, ωz).
+        rng: the flight's generator. ``u_min``/``u_max``: command limits (the noisy command is clipped).
+    """
+
+    def __init__(self, t_network: float, threshold: float, noise_p: float, noise_scale: np.ndarray,
+                 rng: np.random.Generator, u_min: np.ndarray, u_max: np.ndarray):
+        self.t_network, self.threshold, self.noise_p = float(t_network), float(threshold), float(noise_p)
+        self.noise_scale = np.asarray(noise_scale, dtype=float)
+        self.rng, self.u_min, self.u_max = rng, np.asarray(u_min, float), np.asarray(u_max, float)
+        self.noisy_ticks = 0
+
+    def __call__(self, t: float, policy_cmd: np.ndarray, expert_cmd: np.ndarray | None) -> tuple[np.ndarray, bool]:
+        if expert_cmd is None:
+            return policy_cmd, False
+        if t < self.t_network - 1e-9:
+            return expert_cmd, True
+        if self.noise_p > 0 and self.rng.random() < self.noise_p:
+            self.noisy_ticks += 1
+            noisy = expert_cmd + self.rng.uniform(-self.noise_scale, self.noise_scale)
+            return np.clip(noisy, self.u_min, self.u_max), True
+        if np.all(np.abs(policy_cmd - expert_cmd) < self.threshold):
+            return policy_cmd, False
+        return expert_cmd, True
+
+
+class HandOver:
+    """Expert before ``t_switch``, the controller after; the controller sees every tick."""
+
+    def __init__(self, expert: Any, controller: Any, t_switch: float):
+        self.expert, self.controller, self.t_switch = expert, controller, float(t_switch)
+        self.rate_hz = controller.rate_hz
+        self.front_end = getattr(controller, "front_end", None)
+
+    def reset(self) -> None:
+        self.expert.reset()
+        self.controller.reset()
+
+    def act(self, obs: Observation) -> np.ndarray:
+        cmd = self.controller.act(obs)
+        return self.expert.act(obs) if obs.t < self.t_switch - 1e-9 else cmd
+
+
+def flight_start(reference: Any, lead_s: float, perturb_pos: float, perturb_vel: float,
+                 rng: np.random.Generator) -> tuple[float, QuadState]:
+    """(start time, start state): ``lead_s`` before the lap's start on the reference, perturbed
+    uniformly by ±``perturb_pos`` m and ±``perturb_vel`` m/s on each axis."""
+    t_start = float(reference.t0) - lead_s
+    s = QuadState.from_array(reference_state(reference, t_start))
+    s.p = s.p + rng.uniform(-perturb_pos, perturb_pos, 3)
+    s.v = s.v + rng.uniform(-perturb_vel, perturb_vel, 3)
+    return t_start, s
+
+
+class _WorkerCache:
+    """Per-process world, experts and controllers, reused between flights."""
+
+    def __init__(self):
+        self.worlds: dict[tuple, World] = {}
+        self.experts: dict[tuple, Any] = {}
+        self.controllers: dict[tuple, Any] = {}
+        self.laps: dict[tuple, Any] = {}
+
+    def world(self, track: str, width: int, height: int) -> World:
+        key = (track, width, height)
+        if key not in self.worlds:
+            from bulletrace.track import load_track
+
+            self.worlds[key] = World(load_track(track), WorldConfig(camera=CameraConfig(width=width, height=height)))
+        return self.worlds[key]
+
+    def expert(self, rate_hz: float, iterations: int) -> Any:
+        from bulletrace.control.mpc import MPCConfig, MPCExpert
+
+        key = (rate_hz, iterations)
+        if key not in self.experts:
+            self.experts[key] = MPCExpert(MPCConfig(rate_hz=rate_hz, sqp_iterations=iterations))
+        return self.experts[key]
+
+    def controller(self, path: str, K: np.ndarray) -> Any:
+        from bulletrace.control.controller import load_controller
+
+        p = Path(path)
+        key = (str(p.resolve()), p.stat().st_mtime_ns, p.stat().st_size)
+        if key not in self.controllers:
+            self.controllers.clear()  # one network at a time: DAgger replaces it every round
+            self.controllers[key] = load_controller(path, K, threads=1)
+        return self.controllers[key]
+
+    def lap(self, world: World, track: str, lap: str) -> Any:
+        from bulletrace.collect import lap_dir
+        from bulletrace.trajectory import load_lap
+
+        key = (track, lap)
+        if key not in self.laps:
+            self.laps[key] = load_lap(lap_dir(track) / f"{lap}.csv", world.track)
+        return self.laps[key]
+
+
+_CACHE: _WorkerCache | None = None
+
+
+def _cache() -> _WorkerCache:
+    global _CACHE
+    if _CACHE is None:
+        import torch
+
+        torch.set_num_threads(1)  # one worker per core
+        _CACHE = _WorkerCache()
+    return _CACHE
+
+
+def flight_row(ep, spec: FlightSpec, t_network: float) -> dict[str, Any]:
+    """The summary of one controller flight; gates count from ``t_network`` (out of all the track's)."""
+    gate_times = np.asarray(ep.events.get("gate_times", []), dtype=float)
+    after = ep.t >= t_network - 1e-9
+    err = ep.position_error()[after]
+    return {"episode": spec.name, "lap": spec.lap, "split": spec.split, "repetition": spec.repetition,
+            "seed": spec.seed, "gates": int(np.sum(gate_times >= t_network - 1e-9)),
+            "gates_before_network": int(np.sum(gate_times < t_network - 1e-9)),
+            "success": bool(ep.success), "collision": ep.events.get("collision"),
+            "lap_time": ep.events.get("lap_time"), "t_network": t_network,
+            "mean_err_m": float(np.nanmean(err)) if len(err) else None,
+            "max_err_m": float(np.nanmax(err)) if len(err) else None,
+            "network_share": float(np.mean(~ep.expert_acting[after])) if after.any() else 0.0,
+            "flight_s": float(ep.t[-1] - ep.t[0])}
+
+
+def fly_dagger(task: dict[str, Any]) -> dict[str, Any]:
+    """Worker: one DAgger flight; writes its episode file and returns its index row."""
+    cfg, spec, r = task["config"], task["spec"], task["round"]
+    c = _cache()
+    world = c.world(cfg.track, cfg.width, cfg.height)
+    ctrl = c.controller(task["checkpoint"], world.camera.K)
+    expert = c.expert(ctrl.rate_hz, cfg.label_iterations)
+    reference = c.lap(world, cfg.track, spec.lap)
+    rng = np.random.default_rng(spec.seed)
+    t_start, x0 = flight_start(reference, cfg.expert_lead_s, cfg.perturb_pos, cfg.perturb_vel, rng)
+    mixer = DaggerMixer(reference.t0, cfg.round_threshold(r), cfg.round_noise_p(r),
+                        np.array([cfg.noise_c] + [cfg.noise_omega] * 3), rng,
+                        expert.config.u_min, expert.config.u_max)
+    rc = RolloutConfig(record_hz=ctrl.rate_hz, camera_hz=cfg.camera_hz, keep_frames=False,
+                       duration=cfg.expert_lead_s + cfg.flight_s if cfg.flight_s > 0 else None)
+    ep = rollout(world, ctrl, reference, expert=expert, initial_state=x0, t0=t_start, config=rc, mixer=mixer, rng=rng)
+    ep.meta.update({"lap": spec.lap, "split": spec.split, "round": r, "seed": spec.seed, "kind": "dagger",
+                    "t_network": float(reference.t0), "noisy_ticks": mixer.noisy_ticks})
+    row = flight_row(ep, spec, float(reference.t0))
+    row.update({"round": r, "used": bool(row["collision"] is None and (row["mean_err_m"] or 0) <= cfg.drop_error_m),
+                "labels": int(np.sum(ep.label_fresh & ep.solve_ok)),
+                "label_failures": int(np.sum(ep.label_fresh & ~ep.solve_ok))})
+    write_episode(Path(task["root"]) / f"{spec.name}.h5", ep, summary=row)
+    return row
+
+
+def fly_eval(task: dict[str, Any]) -> dict[str, Any]:
+    """Worker: one evaluation flight of a controller checkpoint or of the expert (``"expert"``).
+
+    Writes the episode (frames, and the image and attention front-end outputs, only when
+    ``task['keep_frames']``) and returns its row.
+    """
+    cfg, spec = task["config"], task["spec"]
+    c = _cache()
+    world = c.world(cfg.track, cfg.width, cfg.height)
+    reference = c.lap(world, cfg.track, spec.lap)
+    rng = np.random.default_rng(spec.seed)
+    t_start, x0 = flight_start(reference, cfg.lead_s, cfg.perturb_pos, cfg.perturb_vel, rng)
+    rc = RolloutConfig(record_hz=25.0, camera_hz=cfg.camera_hz, keep_frames=bool(task.get("keep_frames")),
+                       extra_time=cfg.extra_time)
+    if task["checkpoint"] == "expert":
+        from bulletrace.control.mpc import MPCConfig, MPCExpert
+
+        policy = MPCExpert(MPCConfig())
+        ep = rollout(world, policy, reference, expert=policy, initial_state=x0, t0=t_start, config=rc, rng=rng)
+    else:
+        ctrl = c.controller(task["checkpoint"], world.camera.K)
+        policy = HandOver(c.expert(ctrl.rate_hz, 1), ctrl, reference.t0)
+        ep = rollout(world, policy, reference, initial_state=x0, t0=t_start, config=rc, rng=rng)
+    if not task.get("keep_frames"):  # the bulky outputs only travel with a video's frames
+        ep.front_end = {k: v for k, v in ep.front_end.items() if k not in ("image", "attention")}
+    ep.meta.update({"lap": spec.lap, "split": spec.split, "seed": spec.seed, "kind": "evaluation",
+                    "checkpoint": task["checkpoint"], "t_network": float(reference.t0)})
+    row = flight_row(ep, spec, float(reference.t0))
+    write_episode(Path(task["root"]) / f"{spec.name}.h5", ep, summary=row)
+    return row
+
+
+def fly_offline(task: dict[str, Any]) -> dict[str, Any]:
+    """Worker: the MPC flies a lap while the controller computes its command at every tick
+    (it never acts); returns per-command squared and absolute errors against the MPC."""
+    cfg, spec = task["config"], task["spec"]
+    c = _cache()
+    world = c.world(cfg.track, cfg.width, cfg.height)
+    reference = c.lap(world, cfg.track, spec.lap)
+    ctrl = c.controller(task["checkpoint"], world.camera.K)
+    expert = c.expert(ctrl.rate_hz, 1)
+    rng = np.random.default_rng(spec.seed)
+    t_start, x0 = flight_start(reference, cfg.lead_s, 0.0, 0.0, rng)
+    rc = RolloutConfig(record_hz=ctrl.rate_hz, camera_hz=cfg.camera_hz, keep_frames=False)
+    ep = rollout(world, ctrl, reference, expert=expert, initial_state=x0, t0=t_start, config=rc,
+                 mixer=lambda t, pc, ec: (ec, True), rng=rng)
+    rows = ep.label_fresh & ep.solve_ok & (ep.t >= reference.t0 - 1e-9)
+    d = ep.policy_command[rows] - ep.expert_command[rows]
+    return {"episode": spec.name, "lap": spec.lap, "split": spec.split, "n": int(rows.sum()),
+            "sq": (d ** 2).sum(axis=0).tolist(), "abs": np.abs(d).sum(axis=0).tolist(), "pid": os.getpid()}

@@ -1,0 +1,213 @@
+"""Closed-loop evaluation of a controller (or the MPC expert) and its offline command errors.
+
+**Protocol** (the paper's, with our start rule). Each flight starts ``lead_s`` (1 s) before
+its reference lap's start, on the reference's straight-line continuation, optionally
+perturbed; the MPC expert flies until the lap's start while the network already sees every
+tick; from the lap's start (≈ 3 m and ≈ 0.3 s before gate 0) the network alone flies until
+the lap is complete or a collision (gate, floor, arena bounds). Gates are counted from the
+network's take-over, out of all the track's gates (every gate is the network's own;
+``gates_before_network`` is recorded and is 0). Success = all gates and no collision.
+Success rates carry a 95 % Wilson score interval.
+
+**Offline errors** (Tables 2–3): the MPC flies each lap while the network computes its
+command at every tick; MSE and L1 per command (c, ωx, ωy, ωz) against the MPC's.
+
+Results are stored per flight (``<out>/flights/<name>.h5`` with the row in the index, and
+``results.json``), so a table is rebuilt without flying again (:func:`load_results`).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from bulletrace.config import ConfigError, to_mapping
+from bulletrace.control.rollouts import FlightSpec, fly_eval, fly_offline
+from bulletrace.dataset import EpisodeDataset
+from bulletrace.parallel import run_parallel
+from bulletrace.report import table
+
+COMMANDS = ("throttle", "roll_rate", "pitch_rate", "yaw_rate")
+
+
+@dataclass
+class EvalConfig:
+    """Which flights: ``laps`` (names or splits), ``repetitions`` each, start perturbations
+    (m, m/s, uniform ±), the camera, ``lead_s`` (s flown by the expert before the lap's
+    start) and ``extra_time`` (s flown past the reference's end)."""
+
+    track: str = "flat"
+    laps: list[str] = field(default_factory=lambda: ["test"])
+    repetitions: int = 3
+    perturb_pos: float = 0.2
+    perturb_vel: float = 0.5
+    seed: int = 0
+    width: int = 400
+    height: int = 300
+    camera_hz: float = 15.0
+    lead_s: float = 1.0
+    extra_time: float = 1.0
+
+    def validate(self, source: str = "<EvalConfig>", prefix: str = "") -> None:
+        checks = [("repetitions", self.repetitions >= 1, "an integer >= 1"),
+                  ("perturb_pos", 0 <= self.perturb_pos <= 10, "a value in [0, 10] m"),
+                  ("perturb_vel", 0 <= self.perturb_vel <= 10, "a value in [0, 10] m/s"),
+                  ("seed", 0 <= self.seed < 2**32, "a seed in [0, 2**32)"),
+                  ("camera_hz", 0 < self.camera_hz <= 100, "a rate in (0, 100] Hz"),
+                  ("lead_s", 0 <= self.lead_s <= 3, "a lead in [0, 3] s"),
+                  ("extra_time", 0 <= self.extra_time <= 10, "a time in [0, 10] s")]
+        for name, ok, expected in checks:
+            if not ok:
+                raise ConfigError(source, prefix + name, expected, getattr(self, name))
+
+
+def wilson_interval(successes: int, trials: int, z: float = 1.959963984540054) -> tuple[float, float]:
+    """95 % Wilson score interval (lo, hi) of a success rate; (nan, nan) without trials."""
+    if trials <= 0:
+        return (math.nan, math.nan)
+    p = successes / trials
+    den = 1 + z * z / trials
+    centre = (p + z * z / (2 * trials)) / den
+    half = z * math.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials)) / den
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+def flight_specs(cfg: EvalConfig) -> list[FlightSpec]:
+    """Every flight of ``cfg``: laps × repetitions, a seed per flight."""
+    from bulletrace.collect import select_laps
+
+    specs = []
+    for e in select_laps(cfg.track, cfg.laps):
+        lap = Path(e["file"]).stem
+        for rep in range(cfg.repetitions):
+            seed = int(np.random.SeedSequence([cfg.seed, int(e["seed"]) % 2**32, rep]).generate_state(1)[0])
+            specs.append(FlightSpec(name=f"{lap}_r{rep:02d}", lap=lap, split=e["split"], seed=seed, repetition=rep))
+    return specs
+
+
+def _check_folder(out: Path, settings: dict[str, Any]) -> None:
+    path = out / "config.json"
+    if path.exists():
+        old = json.loads(path.read_text())
+        diff = sorted(k for k in set(old) | set(settings) if old.get(k) != settings.get(k))
+        if diff:
+            shown = "; ".join(f"{k}: {old.get(k)!r} -> {settings.get(k)!r}" for k in diff[:4])
+            raise ValueError(f"{out}: holds an evaluation with other settings ({shown}); use another --out")
+    else:
+        out.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(settings, indent=1))
+
+
+def _checkpoint_id(checkpoint: str) -> str:
+    if checkpoint == "expert":
+        return "expert"
+    import hashlib
+
+    return hashlib.sha256(Path(checkpoint).read_bytes()).hexdigest()[:16]
+
+
+def evaluate(checkpoint: str, cfg: EvalConfig, out_dir: str | Path, workers: int = 1, video_flights: int = 0,
+             progress: bool = True) -> dict[str, Any]:
+    """Fly ``checkpoint`` (a controller .pt or ``"expert"``) on every flight of ``cfg``.
+
+    Flights already in ``out_dir`` (same checkpoint, same settings) are not flown again. The
+    first ``video_flights`` keep their frames (for a video). Returns :func:`summarise`'s dict.
+    """
+    cfg.validate()
+    if checkpoint != "expert":
+        from bulletrace.control.controller import read_controller_checkpoint
+
+        read_controller_checkpoint(checkpoint)  # a bad file fails here, once, with its name
+    specs = flight_specs(cfg)
+    out = Path(out_dir)
+    _check_folder(out, {"checkpoint_sha": _checkpoint_id(checkpoint), "config": to_mapping(cfg)})
+    ds = EpisodeDataset(out / "flights")
+    todo = [s for s in specs if not ds.has(s.name)]
+    tasks = [{"config": cfg, "spec": s, "checkpoint": checkpoint, "root": str(ds.root),
+              "keep_frames": specs.index(s) < video_flights} for s in todo]
+    bar = tqdm(total=len(tasks), desc=f"evaluate {Path(checkpoint).stem}", unit="flight", disable=not progress)
+    for row in run_parallel(fly_eval, tasks, workers):
+        ds.record(row["episode"], row)
+        bar.update(1)
+        bar.set_postfix(gates=row["gates"], ok=row["success"])
+    bar.close()
+    rows = [ds.index[s.name] for s in specs]
+    result = summarise(rows, n_gates=_n_gates(cfg.track))
+    result.update({"checkpoint": checkpoint, "config": to_mapping(cfg)})
+    (out / "results.json").write_text(json.dumps({"summary": result, "flights": rows}, indent=1, default=float))
+    return result
+
+
+def _n_gates(track: str) -> int:
+    from bulletrace.track import load_track
+
+    return load_track(track).n_gates
+
+
+def summarise(rows: list[dict[str, Any]], n_gates: int) -> dict[str, Any]:
+    """Success rate with its interval, gates passed, per split and overall."""
+    out: dict[str, Any] = {"n_gates": n_gates}
+    for split in sorted({r["split"] for r in rows}) + ["all"]:
+        sel = [r for r in rows if split == "all" or r["split"] == split]
+        k = sum(bool(r["success"]) for r in sel)
+        lo, hi = wilson_interval(k, len(sel))
+        lap_times = [r["lap_time"] for r in sel if r["success"] and r["lap_time"] is not None]
+        out[split] = {"flights": len(sel), "successes": k, "success_rate": k / len(sel) if sel else math.nan,
+                      "ci95": [lo, hi], "gates_mean": float(np.mean([r["gates"] for r in sel])) if sel else math.nan,
+                      "gates_fraction": float(np.mean([r["gates"] for r in sel]) / n_gates) if sel else math.nan,
+                      "lap_time_median": float(np.median(lap_times)) if lap_times else None,
+                      "collisions": {c: sum(r["collision"] == c for r in sel)
+                                     for c in sorted({str(r["collision"]) for r in sel if r["collision"]})}}
+    return out
+
+
+def load_results(out_dir: str | Path) -> dict[str, Any]:
+    """The stored summary and per-flight rows of an evaluation folder (no flying)."""
+    path = Path(out_dir) / "results.json"
+    if not path.exists():
+        raise FileNotFoundError(f"{path}: no evaluation results here (run tools/fly.py --out {out_dir})")
+    return json.loads(path.read_text())
+
+
+def flights_table(rows: list[dict[str, Any]], n_gates: int) -> str:
+    """Per-flight table for the terminal."""
+    view = [{**r, "gates": f"{r['gates']}/{n_gates}", "collision": r["collision"] or "-"} for r in rows]
+    return table(view, ["episode", "split", "gates", "success", "collision", "lap_time", "mean_err_m"])
+
+
+def summary_lines(summary: dict[str, Any]) -> list[str]:
+    """'split: k/n = p % [lo, hi], gates …' lines."""
+    lines = []
+    for split in [s for s in summary if s not in ("n_gates", "checkpoint", "config")]:
+        s = summary[split]
+        lo, hi = s["ci95"]
+        lines.append(f"{split:5s}: success {s['successes']}/{s['flights']} = {100 * s['success_rate']:.0f} % "
+                     f"(95 % Wilson [{100 * lo:.0f}, {100 * hi:.0f}] %), gates {s['gates_mean']:.2f}/"
+                     f"{summary['n_gates']}" + (f", median lap {s['lap_time_median']:.2f} s"
+                                                if s["lap_time_median"] else ""))
+    return lines
+
+
+def offline_errors(checkpoint: str, cfg: EvalConfig, workers: int = 1, progress: bool = True) -> dict[str, Any]:
+    """MSE and L1 per command of the network against the flying MPC, per split (one flight per lap)."""
+    from bulletrace.collect import select_laps
+
+    specs = [FlightSpec(name=Path(e["file"]).stem, lap=Path(e["file"]).stem, split=e["split"], seed=cfg.seed)
+             for e in select_laps(cfg.track, cfg.laps)]
+    tasks = [{"config": cfg, "spec": s, "checkpoint": checkpoint} for s in specs]
+    rows = list(tqdm(run_parallel(fly_offline, tasks, workers), total=len(tasks), desc="offline errors",
+                     disable=not progress))
+    out: dict[str, Any] = {}
+    for split in sorted({r["split"] for r in rows}):
+        sel = [r for r in rows if r["split"] == split]
+        n = sum(r["n"] for r in sel)
+        sq, ab = np.sum([r["sq"] for r in sel], axis=0) / n, np.sum([r["abs"] for r in sel], axis=0) / n
+        out[split] = {"ticks": n, "mse": dict(zip(COMMANDS, map(float, sq))), "l1": dict(zip(COMMANDS, map(float, ab))),
+                      "mse_total": float(sq.mean()), "l1_total": float(ab.mean())}
+    return out

@@ -1,0 +1,53 @@
+"""``tools/fly.py``: fly a controller (or the expert), print the flights, write video and plot."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from bulletrace.evaluation import EvalConfig, evaluate, flights_table, summary_lines
+
+
+def fly(checkpoint: str, out_dir: str | Path, track: str = "flat", laps: list[str] | None = None,
+        split: str = "test", reps: int = 1, perturb_pos: float = 0.2, perturb_vel: float = 0.5, seed: int = 0,
+        workers: int = 1, width: int = 400, height: int = 300, camera_hz: float = 15.0, video: bool = True,
+        progress: bool = True, echo: bool = True) -> dict[str, Any]:
+    """Evaluate ``checkpoint`` on ``laps`` (default: the first lap of ``split``) and write
+    ``results.json``, ``fpv.mp4`` (first flight) and ``top_down.png`` under ``out_dir``."""
+    from bulletrace.collect import lap_dir, select_laps
+    from bulletrace.dataset import EpisodeDataset, read_episode
+    from bulletrace.flight_report import controller_overlay, paths_plot
+    from bulletrace.track import load_track
+    from bulletrace.trajectory import load_lap
+    from bulletrace.video import write_mp4
+
+    if not laps:
+        laps = [Path(select_laps(track, [split])[0]["file"]).stem]
+    cfg = EvalConfig(track=track, laps=list(laps), repetitions=reps, perturb_pos=perturb_pos,
+                     perturb_vel=perturb_vel, seed=seed, width=width, height=height, camera_hz=camera_hz)
+    out = Path(out_dir)
+    summary = evaluate(checkpoint, cfg, out, workers=workers, video_flights=1 if video else 0, progress=progress)
+    ds = EpisodeDataset(out / "flights")
+    rows = [ds.index[n] for n in ds.names()]
+    tr = load_track(track)
+    files = {"results": str(out / "results.json")}
+    name = "MPC expert" if checkpoint == "expert" else Path(checkpoint).stem
+    first = rows[0]["episode"] if rows else None
+    if first:
+        ep0, _ = read_episode(ds.path(first))
+        reference = load_lap(lap_dir(track) / f"{rows[0]['lap']}.csv", tr)
+        eps = [(r["episode"], read_episode(ds.path(r["episode"]), frames=False)[0]) for r in rows[:12]]
+        files["top_down"] = str(paths_plot(out / "top_down.png", tr, eps, reference,
+                                           title=f"{name} on {tr.name}: {len(rows)} flight(s), reference of "
+                                                 f"{rows[0]['lap']}"))
+        if video and ep0.frames is not None:
+            from bulletrace.camera import CameraConfig, CameraModel
+
+            K = CameraModel(CameraConfig(width=width, height=height)).K
+            files["fpv"] = str(write_mp4(out / "fpv.mp4", controller_overlay(ep0, K, tr.n_gates, name), camera_hz))
+    summary["files"] = files
+    if echo:
+        print(flights_table(rows, tr.n_gates))
+        print("\n".join(summary_lines({k: v for k, v in summary.items() if k != "files"})))
+        print("wrote " + ", ".join(files.values()))
+    return summary

@@ -1,0 +1,139 @@
+"""The types every flight shares: what a policy sees, what it is, what a flight records.
+
+The rollout loop (:mod:`bulletrace.rollout`), the controllers (:mod:`bulletrace.control`),
+the MPC expert, the front ends (:mod:`bulletrace.vision.frontend`) and the episode files
+(:mod:`bulletrace.dataset`) import these, and nothing else from each other, to talk.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+
+class Reference(Protocol):
+    """A reference lap: ``sample(times)`` returns an object with arrays ``t, p, q, v, a,
+    omega, thrust`` (world frame, q = (w, x, y, z), ω body rad/s, thrust m/s²) and the
+    attributes ``t0`` and ``t_end`` (s). See :mod:`bulletrace.trajectory`."""
+
+    t0: float
+    t_end: float
+
+    def sample(self, t: Any) -> Any: ...
+
+
+@dataclass
+class Observation:
+    """What a policy sees at a control tick.
+
+    ``state`` is (13,) = p (world m), q (w, x, y, z), v (world m/s), ω (body rad/s);
+    ``image`` is the latest FPV frame (or None) rendered at ``image_t``; ``new_image``
+    says whether it arrived since the previous tick. ``front_end`` holds the outputs
+    of the flight's front end (see :class:`FrontEnd`) for that frame. ``executed`` is
+    the command executed since the previous tick (the mixer may have picked the
+    expert's), (4,) = (c m/s², ωx, ωy, ωz rad/s).
+    """
+
+    t: float
+    state: np.ndarray
+    reference: Any = None
+    image: np.ndarray | None = None
+    image_t: float | None = None
+    new_image: bool = False
+    front_end: dict[str, np.ndarray] | None = None
+    executed: np.ndarray | None = None
+
+
+class Policy(Protocol):
+    """Anything that maps an :class:`Observation` to a command (c m/s², ωx, ωy, ωz rad/s).
+
+    Optional attributes the loop reads: ``front_end`` (a :class:`FrontEnd` the loop runs
+    on every frame when the caller passes none), ``last_success`` (False when the latest
+    command is a fallback, e.g. a failed MPC solve) and ``failures`` (a count).
+    """
+
+    rate_hz: float
+
+    def reset(self) -> None: ...
+
+    def act(self, obs: Observation) -> np.ndarray: ...
+
+
+class FrontEnd(Protocol):
+    """A visual front end run by the rollout on every rendered frame.
+
+    ``reset(rng)`` starts a flight (the generator is the episode's); ``__call__(image, t)``
+    returns a dict of fixed-shape arrays for that frame (e.g. ``tracks`` (40, 5)). The
+    loop hands the dict to the policy (``Observation.front_end``) and records it per
+    frame (``Episode.front_end``), so a live controller, training data and overlays see
+    the same numbers.
+    """
+
+    name: str
+
+    def reset(self, rng: np.random.Generator) -> None: ...
+
+    def __call__(self, image: np.ndarray, t: float) -> dict[str, np.ndarray]: ...
+
+
+Mixer = Callable[[float, np.ndarray, "np.ndarray | None"], "tuple[np.ndarray, bool]"]
+"""(t, policy_command, expert_command) -> (command to execute, expert_acting)."""
+
+
+@dataclass
+class Episode:
+    """One flight. Per-record arrays share the leading axis; frames have their own clock.
+
+    Arrays: ``t`` (N,) s; ``state`` (N, 13); ``reference`` (N, 13) reference state
+    (p, q, v, ω; NaN without a reference); ``command`` (N, 4) executed command;
+    ``expert_command`` (N, 4) the expert's latest command (NaN without an expert);
+    ``policy_command`` (N, 4) the acting policy's latest command; ``expert_acting`` (N,)
+    whether the expert's command was executed; ``label_fresh`` (N,) whether the expert
+    computed ``expert_command`` for this row's state (False where it is held from an
+    earlier tick or there is no expert); ``solve_ok`` (N,) whether that expert command
+    came from a successful solve (False for a fallback or without an expert).
+    ``frame_t`` (F,) camera times (recorded even when frames are not kept); ``frames``
+    (F, H, W, 3) uint8 or None; ``front_end`` name -> (F, ...) per-frame front-end
+    outputs. ``events``: gate times, collision, lap time, solver failures.
+    """
+
+    t: np.ndarray
+    state: np.ndarray
+    reference: np.ndarray
+    command: np.ndarray
+    expert_command: np.ndarray
+    policy_command: np.ndarray
+    expert_acting: np.ndarray
+    frame_t: np.ndarray
+    frames: np.ndarray | None
+    events: dict[str, Any]
+    meta: dict[str, Any] = field(default_factory=dict)
+    label_fresh: np.ndarray | None = None
+    solve_ok: np.ndarray | None = None
+    front_end: dict[str, np.ndarray] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        n = len(self.t)
+        if self.label_fresh is None:
+            self.label_fresh = np.zeros(n, dtype=bool)
+        if self.solve_ok is None:
+            self.solve_ok = np.zeros(n, dtype=bool)
+
+    @property
+    def gates_passed(self) -> int:
+        return len(self.events.get("gate_times", []))
+
+    @property
+    def success(self) -> bool:
+        return bool(self.events.get("lap_complete")) and self.events.get("collision") is None
+
+    def position_error(self) -> np.ndarray:
+        """|p − p_ref| (N,) in m (NaN where there is no reference)."""
+        return np.linalg.norm(self.state[:, :3] - self.reference[:, :3], axis=1)
+
+    def frame_index(self, t: np.ndarray) -> np.ndarray:
+        """Index of the latest frame rendered at or before each time in ``t`` (−1: none yet)."""
+        return np.searchsorted(self.frame_t, np.asarray(t) + 1e-9, side="right") - 1

@@ -1,0 +1,112 @@
+"""Front ends the rollout runs on every rendered frame (see :class:`bulletrace.types.FrontEnd`).
+
+Each turns one FPV frame into the fixed-shape arrays a controller branch reads:
+
+- :class:`TracksFrontEnd`: the VINS-Mono-style tracker, then exactly 40 tracks sampled with
+  the episode's generator: ``tracks`` (40, 5) float32 (x_n, y_n, vx_n, vy_n, count term;
+  normalised image coordinates), ``tracks_valid`` () bool (False: no features at all),
+  ``n_tracks`` () int (features tracked before sampling).
+- :class:`AttentionFrontEnd`: a frozen attention network's encoder: ``attention`` (475,)
+  float32 (the layer-2 channel mean at 19×25).
+- :class:`ImageFrontEnd`: the frame resized for the image baseline: ``image`` (h, w, 3) uint8.
+
+:func:`make_front_end` builds the one a branch needs. The outputs are recorded per frame in
+the episode, which is what DAgger trains on (no full frames needed).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from bulletrace.vision.features import FeatureTracker, TrackerConfig, sample_tracks
+
+N_TRACKS = 40
+
+
+class TracksFrontEnd:
+    """Feature tracks, 40 per frame (sampled without replacement, or padded with replacement)."""
+
+    name = "tracks"
+
+    def __init__(self, K: np.ndarray, n: int = N_TRACKS, config: TrackerConfig | None = None):
+        self.tracker = FeatureTracker(K, config=config)
+        self.n = int(n)
+        self._rng = np.random.default_rng(0)
+
+    def reset(self, rng: np.random.Generator) -> None:
+        self.tracker.reset()
+        self._rng = rng
+
+    def __call__(self, image: np.ndarray, t: float) -> dict[str, np.ndarray]:
+        res = self.tracker.track(image, float(t))
+        sample, valid = sample_tracks(res.tracks, self.n, rng=self._rng)
+        return {"tracks": sample, "tracks_valid": np.array(valid), "n_tracks": np.array(len(res.tracks))}
+
+
+class AttentionFrontEnd:
+    """475 attention features per frame from a frozen :class:`AttentionEncoder`."""
+
+    name = "attention"
+
+    def __init__(self, encoder: Any):
+        self.encoder = encoder
+
+    @classmethod
+    def from_checkpoint(cls, checkpoint: str | Path | dict[str, Any]) -> AttentionFrontEnd:
+        from bulletrace.vision.attention_net import AttentionEncoder
+
+        return cls(AttentionEncoder.from_checkpoint(checkpoint))
+
+    def reset(self, rng: np.random.Generator) -> None:
+        pass
+
+    def __call__(self, image: np.ndarray, t: float) -> dict[str, np.ndarray]:
+        return {"attention": self.encoder(image[None])[0].astype(np.float32)}
+
+
+class ImageFrontEnd:
+    """The frame resized (antialiased bilinear) to ``size`` = (h, w) for the image baseline."""
+
+    name = "image"
+
+    def __init__(self, size: tuple[int, int]):
+        self.size = (int(size[0]), int(size[1]))
+
+    def reset(self, rng: np.random.Generator) -> None:
+        pass
+
+    def __call__(self, image: np.ndarray, t: float) -> dict[str, np.ndarray]:
+        import cv2
+
+        h, w = self.size
+        if image.shape[:2] == (h, w):
+            return {"image": np.array(image, dtype=np.uint8)}
+        return {"image": cv2.resize(np.asarray(image), (w, h), interpolation=cv2.INTER_AREA)}
+
+
+def make_front_end(branch: str, K: np.ndarray, attention: Any = None,
+                   image_size: tuple[int, int] = (60, 80)) -> TracksFrontEnd | AttentionFrontEnd | ImageFrontEnd | None:
+    """The front end of a controller branch (``none`` has none).
+
+    Args:
+        branch: ``tracks``, ``attention``, ``image`` or ``none``.
+        K: the camera intrinsics of the frames it will see (tracks).
+        attention: an attention checkpoint (path or dict) or an :class:`AttentionEncoder` (attention).
+        image_size: (h, w) of the image baseline's input.
+    """
+    if branch == "none":
+        return None
+    if branch == "tracks":
+        return TracksFrontEnd(K)
+    if branch == "image":
+        return ImageFrontEnd(image_size)
+    if branch == "attention":
+        if attention is None:
+            raise ValueError("the attention front end needs an attention checkpoint")
+        if isinstance(attention, (str, Path, dict)):
+            return AttentionFrontEnd.from_checkpoint(attention)
+        return AttentionFrontEnd(attention)
+    raise ValueError(f"unknown branch {branch!r}: expected tracks, attention, image or none")

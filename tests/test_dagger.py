@@ -1,0 +1,229 @@
+"""DAgger: the mixer, the schedule, labels for the visited state, a tiny run, resume after kill -9,
+and the evaluation and fly.py on the tiny run's controller."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bulletrace.config import ConfigError
+from bulletrace.control.dagger import preset_config, train_dagger
+from bulletrace.control.mpc import MPCConfig, MPCExpert
+from bulletrace.control.rollouts import DaggerMixer, flight_start
+from bulletrace.evaluation import wilson_interval
+from bulletrace.rollout import RolloutConfig, rollout
+from bulletrace.track import load_track
+from bulletrace.trajectory import load_lap
+from bulletrace.world import World, WorldConfig
+
+ROOT = Path(__file__).resolve().parent.parent
+U_MIN, U_MAX = np.array([0.5, -6, -6, -6.0]), np.array([21.7, 6, 6, 6.0])
+
+
+def _mixer(threshold=1.0, noise_p=0.0, t_network=1.0, seed=0):
+    return DaggerMixer(t_network, threshold, noise_p, np.array([6.0, 3.5, 3.5, 3.5]), np.random.default_rng(seed),
+                       U_MIN, U_MAX)
+
+
+def test_mixer_executes_the_network_exactly_within_the_threshold():
+    m = _mixer(threshold=1.0)
+    expert = np.array([10.0, 0.5, -0.5, 1.0])
+    # Before t_network the expert flies, whatever the network says.
+    cmd, by_expert = m(0.5, expert + 0.1, expert)
+    assert by_expert and np.array_equal(cmd, expert)
+    for delta, network_acts in [([0.9, 0.9, -0.9, 0.9], True), ([0.999, 0, 0, 0], True),
+                                ([1.0, 0, 0, 0], False), ([0, 0, 0, -1.2], False), ([0, 1.5, 0, 0], False)]:
+        policy = expert + np.array(delta)
+        cmd, by_expert = m(2.0, policy, expert)
+        assert by_expert == (not network_acts), delta
+        np.testing.assert_array_equal(cmd, policy if network_acts else expert)
+    # Without an expert the policy's command passes through.
+    cmd, by_expert = m(2.0, expert, None)
+    assert not by_expert and np.array_equal(cmd, expert)
+
+
+def test_mixer_in_a_flight_with_commands_that_differ():
+    class Const:
+        rate_hz = 25.0
+
+        def __init__(self, cmd):
+            self.cmd = np.array(cmd, dtype=float)
+
+        def reset(self):
+            pass
+
+        def act(self, obs):
+            return self.cmd
+
+    tr = load_track("flat")
+    tr.spec.scenery.props = 0
+    with World(tr, WorldConfig(camera=None)) as world:
+        for gap, network_acts in ((0.5, True), (1.5, False)):
+            pol, exp = Const([9.81, 0, 0, gap]), Const([9.81, 0, 0, 0])
+            ep = rollout(world, pol, expert=exp, mixer=_mixer(1.0, t_network=0.4),
+                         config=RolloutConfig(duration=1.0, record_hz=25.0, camera_hz=None))
+            late = ep.t >= 0.4 - 1e-9  # the network may act from t_network on
+            assert (~ep.expert_acting[late]).all() == network_acts
+            np.testing.assert_allclose(ep.command[late, 3], gap if network_acts else 0.0)
+            assert ep.expert_acting[~late].all()
+
+
+def test_noise_schedule_and_draws():
+    cfg = preset_config("cpu", "none")
+    assert [cfg.round_noise_p(r) for r in range(5)] == pytest.approx([0.05, 0.1, 0.2, 0.3, 0.3])
+    assert [cfg.round_threshold(r) for r in range(4)] == pytest.approx([1.0, 1.5, 2.0, 2.5])
+    m = _mixer(threshold=100.0, noise_p=0.2, seed=3)
+    expert = np.array([10.0, 0.0, 0.0, 0.0])
+    out = [m(2.0, expert + 0.01, expert) for _ in range(20000)]
+    noisy = np.array([e for _, e in out])
+    # Noisy ticks: binomial(20000, 0.2), 5 sigma = ±283.
+    assert abs(noisy.sum() - 4000) < 283 and m.noisy_ticks == noisy.sum()
+    d = np.array([c for c, e in out if e]) - expert
+    assert (np.abs(d[:, 0]) <= 6.0 + 1e-12).all() and (np.abs(d[:, 1:]) <= 3.5 + 1e-12).all()
+    assert d[:, 0].max() > 5.0 and d[:, 0].min() < -5.0 and d[:, 3].max() > 3.0  # the full ± range is used
+    assert np.std(d[:, 2]) == pytest.approx(3.5 / np.sqrt(3), rel=0.05)  # uniform on ±3.5
+
+
+def test_labels_are_solved_for_the_visited_state():
+    """The network (here: a constant command) flies; the labels are the expert's for where it went."""
+    track = load_track("flat")
+    lap = load_lap(ROOT / "worlds/laps/flat/train_04.csv", track)
+
+    class Drifter:
+        rate_hz = 25.0
+
+        def reset(self):
+            pass
+
+        def act(self, obs):
+            return np.array([9.5, 0.1, 0.0, 0.0])  # rolls away from the reference
+
+    with World(track, WorldConfig(camera=None)) as world:
+        expert = MPCExpert(MPCConfig(rate_hz=25.0, sqp_iterations=10))  # DaggerConfig.label_iterations
+        t0, x0 = flight_start(lap, 0.4, 0.0, 0.0, np.random.default_rng(0))
+        ep = rollout(world, Drifter(), lap, expert=expert, initial_state=x0, t0=t0, mixer=_mixer(50.0, 0.0, lap.t0),
+                     config=RolloutConfig(duration=1.2, record_hz=25.0, camera_hz=None))
+        flown_by_expert = rollout(world, expert, lap, expert=expert, initial_state=x0, t0=t0,
+                                  config=RolloutConfig(duration=1.2, record_hz=25.0, camera_hz=None))
+    late = (ep.t > lap.t0 + 0.3) & ep.label_fresh
+    assert ep.label_fresh[:-1].all() and ep.solve_ok[ep.label_fresh].all()
+    assert ep.position_error()[late].max() > 0.3  # it did drift
+    # Labels differ from the expert's own flight at the same times ...
+    n = min(len(ep.t), len(flown_by_expert.t))
+    assert np.abs(ep.expert_command[:n][late[:n]] - flown_by_expert.expert_command[:n][late[:n]]).max() > 0.5
+    # ... and agree with a cold solve iterated to convergence from the visited state: the problem
+    # is not convex (saturated rates), so most, not all, ticks land on the same solution.
+    cold = MPCExpert(MPCConfig(rate_hz=25.0, init_iterations=50, sqp_tol=1e-6))
+    diffs = []
+    for k in np.flatnonzero(late):
+        cold.reset()
+        diffs.append(np.abs(ep.expert_command[k] - cold(float(ep.t[k]), ep.state[k], lap).command).max())
+    assert np.median(diffs) < 0.2 and np.mean(np.array(diffs) < 0.6) >= 0.75, np.round(diffs, 3)
+
+
+def test_config_validation_names_the_field():
+    with pytest.raises(ConfigError, match="epochs"):
+        preset_config("tiny", "none", rollouts=[2, 2], epochs=[1])
+    with pytest.raises(ConfigError, match="attention"):
+        preset_config("tiny", "attention")
+    with pytest.raises(ConfigError, match="noise_p"):
+        preset_config("tiny", "none", noise_p=1.5)
+    with pytest.raises(ValueError, match="unknown preset"):
+        preset_config("huge", "none")
+
+
+def test_wilson_interval():
+    # Wilson (z = 1.96): 8/10 -> [0.490, 0.943] (Newcombe 1998, Table I style values), 0/10 -> [0, 0.278].
+    lo, hi = wilson_interval(8, 10)
+    assert lo == pytest.approx(0.4902, abs=1e-3) and hi == pytest.approx(0.9433, abs=1e-3)
+    lo, hi = wilson_interval(0, 10)
+    assert lo == 0.0 and hi == pytest.approx(0.2775, abs=1e-3)
+    assert np.isnan(wilson_interval(0, 0)[0])
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("dagger") / "tracks"
+    cfg = preset_config("tiny", "tracks")
+    log = train_dagger(cfg, out, workers=1, progress=False)
+    return out, log
+
+
+def test_tiny_dagger_end_to_end(tiny_run):
+    out, log = tiny_run
+    (r,) = log["rounds"]
+    assert r["rollouts"] == 2 and r["samples_train"] > 100 and np.isfinite(r["train_loss"])
+    assert r["network_share"] == 0.0  # round 0: the untrained network never comes within the threshold
+    for name in ("latest.pt", "round_0.pt", "init.pt", "log.json", "log.png", "config.json", "train_state.pt"):
+        assert (out / name).exists(), name
+    index = json.loads((out / "flights" / "index.json").read_text())
+    assert sorted(index) == ["r0_000", "r0_001"] and all(v["used"] for v in index.values())
+    from bulletrace.dataset import read_episode
+
+    ep, _ = read_episode(out / "flights" / "r0_000.h5")
+    assert ep.frames is None and ep.front_end["tracks"].shape[1:] == (40, 5)  # front-end outputs, not frames
+    assert ep.label_fresh[:-1].all() and np.allclose(np.diff(ep.t[:-1]), 0.04)
+    # The same folder with other settings is refused, saying what differs.
+    with pytest.raises(ValueError, match="another configuration.*seed"):
+        train_dagger(preset_config("tiny", "tracks", seed=5), out, progress=False)
+    # A finished run resumed does nothing new.
+    again = train_dagger(preset_config("tiny", "tracks"), out, progress=False)
+    assert len(again["rounds"]) == 1
+
+
+def test_dagger_killed_mid_round_resumes(tmp_path):
+    out = tmp_path / "run"
+    cmd = [sys.executable, str(ROOT / "tools" / "train_controller.py"), "--branch", "none", "--preset", "tiny",
+           "--workers", "1", "--out", str(out)]
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env, cwd=ROOT)
+    try:
+        while proc.poll() is None and not (out / "flights" / "r0_000.h5").exists():
+            time.sleep(0.01)
+        proc.send_signal(signal.SIGKILL)  # during the second flight of round 0
+    finally:
+        proc.kill()
+        proc.wait()
+    assert proc.returncode == -signal.SIGKILL, proc.stderr.read().decode()[-2000:]
+    first = out / "flights" / "r0_000.h5"
+    assert first.exists() and not (out / "latest.pt").exists()
+    mtime = first.stat().st_mtime_ns
+    done = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=ROOT)
+    assert done.returncode == 0, done.stderr[-2000:]
+    log = json.loads((out / "log.json").read_text())
+    assert len(log["rounds"]) == 1 and log["rounds"][0]["rollouts"] == 2
+    assert first.stat().st_mtime_ns == mtime  # the finished flight was kept, not flown again
+    assert (out / "latest.pt").exists()
+
+
+def test_fly_tool_on_the_tiny_controller(tiny_run, tmp_path):
+    out, _ = tiny_run
+    res = subprocess.run([sys.executable, str(ROOT / "tools" / "fly.py"), "--ckpt", str(out / "latest.pt"),
+                          "--laps", "test_03", "--workers", "1", "--width", "160", "--height", "120",
+                          "--camera-hz", "10", "--out", str(tmp_path / "fly")], capture_output=True, text=True,
+                         cwd=ROOT)
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert "test_03_r00" in res.stdout and "95 % Wilson" in res.stdout
+    results = json.loads((tmp_path / "fly" / "results.json").read_text())
+    (row,) = results["flights"]
+    assert row["gates_before_network"] == 0 and 0 <= row["gates"] <= 10
+    assert results["summary"]["test"]["flights"] == 1
+    for f in ("fpv.mp4", "top_down.png"):
+        assert (tmp_path / "fly" / f).stat().st_size > 1000, f
+    # A user's mistakes: one line, exit 2, nothing left behind.
+    for args, msg in ((["--ckpt", str(tmp_path / "nope.pt")], "no such file"),
+                      (["--ckpt", str(ROOT / "README.md")], "not a readable controller checkpoint"),
+                      (["--ckpt", "expert", "--reps", "0"], "--reps: expected an integer >= 1")):
+        bad = subprocess.run([sys.executable, str(ROOT / "tools" / "fly.py"), *args, "--out", str(tmp_path / "bad")],
+                             capture_output=True, text=True, cwd=ROOT)
+        assert bad.returncode == 2 and msg in bad.stderr and "Traceback" not in bad.stderr, (args, bad.stderr)
+        assert len(bad.stderr.strip().splitlines()) == 1
+        assert not (tmp_path / "bad").exists()

@@ -1,0 +1,167 @@
+"""The DDA network, its history rule online and offline, and controller checkpoints."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from bulletrace.camera import CameraConfig
+from bulletrace.control.controller import (
+    CheckpointError,
+    DDAController,
+    controller_checkpoint,
+    load_controller,
+    save_controller,
+)
+from bulletrace.control.dagger_data import DaggerData
+from bulletrace.control.dda import BRANCHES, DDAConfig, DDANet, History, state_features, window_indices
+from bulletrace.geometry import quat_from_yaw
+from bulletrace.rollout import RolloutConfig, rollout
+from bulletrace.track import load_track
+from bulletrace.trajectory import load_lap
+from bulletrace.vision.attention_net import AttentionNet, AttentionNetConfig, make_checkpoint
+from bulletrace.vision.frontend import TracksFrontEnd
+from bulletrace.world import World, WorldConfig
+
+
+def _visual(branch, B, H, gen):
+    return {"tracks": torch.randn(B, H, 40, 5, generator=gen), "attention": torch.randn(B, H, 475, generator=gen),
+            "image": torch.randint(0, 256, (B, H, 24, 32, 3), dtype=torch.uint8, generator=gen), "none": None}[branch]
+
+
+@pytest.fixture(scope="module")
+def attention_ckpt():
+    torch.manual_seed(0)
+    return make_checkpoint(AttentionNet(AttentionNetConfig(input_size=(60, 80))))
+
+
+@pytest.mark.parametrize("branch", BRANCHES)
+def test_every_branch_maps_a_window_to_four_commands(branch):
+    gen = torch.Generator().manual_seed(1)
+    net = DDANet(DDAConfig(branch=branch, image_size=(24, 32)))
+    state, vis = torch.randn(5, 8, 30, generator=gen), _visual(branch, 5, 8, gen)
+    out = net(state, vis)
+    assert out.shape == (5, 4) and torch.isfinite(out).all()
+    # The visual input matters (except for the blind branch), and so does the oldest step.
+    if branch != "none":
+        other = _visual(branch, 5, 8, torch.Generator().manual_seed(2))
+        assert not torch.allclose(net(state, other), out)
+        with pytest.raises(ValueError, match="needs its visual input"):
+            net(state, None)
+    older = state.clone()
+    older[:, 0] += 1.0
+    assert not torch.allclose(net(older, vis), out)
+    cmd = net.command(state * 50, vis)  # far outside the training range: clipped to the limits
+    assert (cmd[:, 0] >= 0).all() and (cmd[:, 0] <= 21.7).all() and (cmd[:, 1:].abs() <= 6.0).all()
+
+
+def test_state_features_are_rotation_velocity_rates_without_position():
+    s = np.concatenate([[5.0, -3.0, 2.0], quat_from_yaw(np.pi / 2), [1.0, 2.0, 3.0], [0.1, 0.2, 0.3]])
+    r = s.copy()
+    r[:3] = [100.0, 100.0, 100.0]
+    f = state_features(s, r)
+    assert f.shape == (30,) and f.dtype == np.float32
+    # Yaw +90°: body x points along world y. R row-major = [[0,-1,0],[1,0,0],[0,0,1]].
+    np.testing.assert_allclose(f[:9], [0, -1, 0, 1, 0, 0, 0, 0, 1], atol=1e-7)
+    np.testing.assert_allclose(f[9:15], [1, 2, 3, 0.1, 0.2, 0.3], atol=1e-7)
+    np.testing.assert_array_equal(f[:15], f[15:])  # positions differ, features do not: none are used
+
+
+def test_history_rule_at_the_start_of_a_flight():
+    np.testing.assert_array_equal(window_indices(0, 4), [0, 0, 0, 0])
+    np.testing.assert_array_equal(window_indices(2, 4), [0, 0, 1, 2])
+    np.testing.assert_array_equal(window_indices(9, 4), [6, 7, 8, 9])
+    h = History(4)
+    for k in range(6):
+        h.push({"x": np.array([k])})
+        expect = np.maximum(np.arange(k - 3, k + 1), 0)
+        np.testing.assert_array_equal(h.window()["x"][:, 0], expect)
+
+
+def test_online_and_offline_windows_are_the_same(tmp_path):
+    """Fly a (untrained) tracks controller; rebuild every tick's window from the episode."""
+    track = load_track("flat")
+    lap = load_lap("worlds/laps/flat/test_00.csv", track)
+    with World(track, WorldConfig(camera=CameraConfig(width=160, height=120))) as world:
+        net = DDANet(DDAConfig(branch="tracks"))
+        ctrl = DDAController(net, TracksFrontEnd(world.camera.K))
+        windows = []
+        act = ctrl.act
+
+        def spy(obs):
+            cmd = act(obs)
+            windows.append({k: v.copy() for k, v in ctrl.last_inputs.items()})
+            return cmd
+
+        ctrl.act = spy
+        ep = rollout(world, ctrl, lap, expert=None, config=RolloutConfig(duration=1.0, record_hz=25.0, camera_hz=10.0),
+                     mixer=lambda t, pc, ec: (np.array([9.81, 0, 0, 0]), False), rng=np.random.default_rng(3))
+    assert len(windows) == 26 == len(ep.t)
+    data = DaggerData("tracks", 8)
+    ep.label_fresh[:] = True
+    ep.solve_ok[:] = True
+    ep.expert_command[:] = 0.0
+    data.add_episode(ep)
+    state, visual, _ = data.batch(np.arange(len(ep.t)))
+    for k, w in enumerate(windows):
+        np.testing.assert_array_equal(state[k].numpy(), w["state"])
+        np.testing.assert_array_equal(visual[k].numpy(), w["visual"])
+    # At the first tick the window is the first step, eight times.
+    np.testing.assert_array_equal(windows[0]["state"], np.repeat(windows[0]["state"][-1:], 8, axis=0))
+
+
+@pytest.mark.parametrize("branch", BRANCHES)
+def test_checkpoint_round_trip(branch, tmp_path, attention_ckpt):
+    torch.manual_seed(4)
+    net = DDANet(DDAConfig(branch=branch, image_size=(24, 32)))
+    net.state_mean.fill_(0.3)  # normalisation travels with the weights
+    att = attention_ckpt if branch == "attention" else None
+    path = save_controller(tmp_path / "c.pt", controller_checkpoint(net, att, {"note": "test"}))
+    ctrl = load_controller(path, camera_K=np.eye(3))
+    assert ctrl.config == net.config and ctrl.checkpoint_info == {"note": "test"}
+    assert (ctrl.front_end is None) == (branch == "none")
+    gen = torch.Generator().manual_seed(5)
+    state, vis = torch.randn(2, 8, 30, generator=gen), _visual(branch, 2, 8, gen)
+    torch.testing.assert_close(ctrl.net.command(state, vis), net.eval().command(state, vis))
+
+
+def test_bad_checkpoints_are_refused_by_name(tmp_path, attention_ckpt):
+    good = controller_checkpoint(DDANet(DDAConfig(branch="attention")), attention_ckpt)
+    cases = {
+        "missing.pt": None,
+        "empty.pt": b"",
+        "random.pt": np.random.default_rng(0).bytes(4096),
+        "text.pt": b"not a checkpoint\n",
+        "foreign.pt": {"a": 1},
+        "attention.pt": attention_ckpt,
+        "no_config.pt": {k: v for k, v in good.items() if k != "config"},
+        "bad_branch.pt": {**good, "config": {**good["config"], "branch": "lidar"}},
+        "no_attention.pt": {**good, "attention": None},
+        "tampered.pt": {**good, "attention": {**good["attention"], "state_dict": {
+            k: v + 1 for k, v in good["attention"]["state_dict"].items()}}},
+        "wrong_shapes.pt": {**good, "config": {**good["config"], "history": 4}},
+    }
+    messages = {
+        "missing.pt": "no such file", "empty.pt": "not a readable controller checkpoint",
+        "random.pt": "not a readable controller checkpoint", "text.pt": "not a readable controller checkpoint",
+        "foreign.pt": "kind is None", "attention.pt": "kind is 'attention_net'.*attention checkpoint",
+        "no_config.pt": "lacks the 'config' field", "bad_branch.pt": "config.branch",
+        "no_attention.pt": "without its attention network", "tampered.pt": "does not match attention_sha256",
+        "wrong_shapes.pt": "weights do not fit",
+    }
+    for name, content in cases.items():
+        p = tmp_path / name
+        if isinstance(content, bytes):
+            p.write_bytes(content)
+        elif content is not None:
+            torch.save(content, p)
+        with pytest.raises(CheckpointError, match=messages[name]) as e:
+            load_controller(p, camera_K=np.eye(3))
+        assert str(p) in str(e.value), name
+    data = (tmp_path / "c.pt")
+    torch.save(good, data)
+    raw = data.read_bytes()
+    data.write_bytes(raw[: len(raw) // 2])
+    with pytest.raises(CheckpointError, match="c.pt: not a readable"):
+        load_controller(data)

@@ -1,0 +1,53 @@
+"""Train a DDA controller by DAgger against the MPC expert (resumable: run it again to continue).
+
+Branches: tracks (feature tracks), attention (attention features; needs --attention),
+image (stacked RGB frames), none (state and reference only: the blind ablation).
+Presets: cpu (this 2-core machine, about 30 min), paper (the paper's schedule and resolution,
+for a GPU machine), tiny (a smoke run). Writes under --out: latest.pt (the controller),
+round_<r>.pt, log.json and log.png (per round: flights, dropped, share of ticks flown by the
+network, gates, samples, train/validation loss), flights/ (the aggregated data).
+
+Examples:
+  python tools/train_controller.py --branch tracks
+  python tools/train_controller.py --branch attention --attention runs/attention/best.pt
+  python tools/fly.py --ckpt runs/dagger_tracks/latest.pt
+"""
+
+from bulletrace import cli
+from bulletrace.parallel import default_workers
+
+
+def build_parser():
+    ap = cli.parser(__doc__)
+    ap.add_argument("--branch", choices=["tracks", "attention", "image", "none"], required=True,
+                    help="visual branch of the controller")
+    ap.add_argument("--preset", choices=["cpu", "paper", "tiny"], default="cpu", help="schedule and sizes")
+    ap.add_argument("--attention", type=cli.existing_file, default=None,
+                    help="attention-net checkpoint (the attention branch)")
+    ap.add_argument("--track", default="flat", help="track name under worlds/ or a YAML path")
+    ap.add_argument("--seed", type=cli.seed, default=0, help="run seed")
+    ap.add_argument("--workers", type=cli.positive_int, default=default_workers(), help="rollout worker processes")
+    ap.add_argument("--out", default=None, help="run folder (default runs/dagger_<branch>)")
+    return ap
+
+
+def main(args) -> None:
+    import json
+
+    from bulletrace.control.dagger import preset_config, train_dagger
+
+    cfg = preset_config(args.preset, args.branch, attention=args.attention, track=args.track, seed=args.seed)
+    out = args.out or f"runs/dagger_{args.branch}"
+    with cli.output_dir(out):
+        log = train_dagger(cfg, out, workers=args.workers)
+    rows = [{k: v for k, v in r.items() if k != "epochs"} for r in log["rounds"]]
+    from bulletrace.report import table
+
+    print(table(rows, ["round", "rollouts", "dropped", "network_share", "gates_mean", "success", "samples_train",
+                       "train_loss", "val_loss", "fly_s", "train_s"]))
+    print(f"controller: {out}/latest.pt  (log: {out}/log.json, {out}/log.png); total {log['wall_s'] / 60:.1f} min")
+    print(json.dumps({"wall_s": log["wall_s"]}))
+
+
+if __name__ == "__main__":
+    cli.main_exit(main, build_parser())
