@@ -208,6 +208,91 @@ def bench_attention(frames: int = 20, steps: int = 6) -> dict:
     return out
 
 
+def _controller(branch: str, K: np.ndarray, attention_ckpt: str | None = None):
+    """A DDA controller of ``branch`` with the CPU preset's sizes (weights untrained: speed only).
+
+    The attention branch uses ``attention_ckpt`` (default ``runs/attention/best.pt`` if it
+    exists), else a freshly initialised attention network at the CPU preset's 150×200 input.
+    """
+    from pathlib import Path
+
+    import torch
+
+    from bulletrace.control.controller import DDAController
+    from bulletrace.control.dda import DDAConfig, DDANet
+    from bulletrace.vision.attention_net import AttentionNet, AttentionNetConfig, make_checkpoint
+    from bulletrace.vision.frontend import make_front_end
+
+    torch.manual_seed(0)
+    att = None
+    if branch == "attention":
+        path = attention_ckpt or "runs/attention/best.pt"
+        att = path if Path(path).exists() else make_checkpoint(AttentionNet(AttentionNetConfig(input_size=(150, 200))))
+    net = DDANet(DDAConfig(branch=branch, image_size=(60, 80)))
+    return DDAController(net, make_front_end(branch, K, att, (60, 80)))
+
+
+def bench_controllers(ticks: int = 60, lap: str = "test_00") -> dict:
+    """Per control tick, for each branch: its front end on a fresh 400×300 frame plus the network
+    (the worst tick: one with a new frame), median ms; frames rendered along a lap."""
+    import torch
+
+    from bulletrace.collect import lap_dir
+    from bulletrace.trajectory import load_lap
+    from bulletrace.types import Observation
+
+    torch.set_num_threads(1)
+    out: dict = {}
+    with World("flat", WorldConfig(camera=CameraConfig(width=400, height=300))) as w:
+        ref = load_lap(lap_dir("flat") / f"{lap}.csv", w.track)
+        times = np.linspace(ref.t0, ref.t_end, ticks)
+        states = [QuadState.from_array(np.concatenate([s.p[0], s.q[0], s.v[0], s.omega[0]]))
+                  for s in (ref.sample(np.array([t])) for t in times)]
+        frames = [w.render(s) for s in states]
+        for branch in ("none", "tracks", "image", "attention"):
+            ctrl = _controller(branch, w.camera.K)
+            fe = ctrl.front_end
+            if fe is not None:
+                fe.reset(np.random.default_rng(0))
+            ctrl.reset()
+            dt = []
+            for t, s, f in zip(times, states, frames):
+                t0 = time.perf_counter()
+                fo = fe(f, float(t)) if fe is not None else None
+                ctrl.act(Observation(float(t), s.as_array(), ref, f, float(t), True, fo))
+                dt.append(time.perf_counter() - t0)
+            dt = np.array(dt[5:]) * 1e3
+            out[f"{branch}_tick_ms_median"] = float(np.median(dt))
+            out[f"{branch}_tick_ms_p90"] = float(np.percentile(dt, 90))
+    out["targets_ms"] = {"none": 1.0, "tracks": 8.0, "image": 15.0, "attention": 20.0}
+    return out
+
+
+def bench_controller_flight(lap: str = "test_00", branch: str = "attention") -> dict:
+    """A closed-loop flight of a DDA controller with the camera (400×300, 15 Hz): simulated
+    seconds per wall second (the expert flies the 1 s lead-in, as in the evaluation)."""
+    import torch
+
+    from bulletrace.collect import lap_dir
+    from bulletrace.control.mpc import MPCConfig, MPCExpert
+    from bulletrace.control.rollouts import HandOver, flight_start
+    from bulletrace.trajectory import load_lap
+
+    torch.set_num_threads(1)
+    with World("flat", WorldConfig(camera=CameraConfig(width=400, height=300))) as w:
+        ref = load_lap(lap_dir("flat") / f"{lap}.csv", w.track)
+        ctrl = _controller(branch, w.camera.K)
+        policy = HandOver(MPCExpert(MPCConfig(rate_hz=25.0)), ctrl, ref.t0)
+        t_start, x0 = flight_start(ref, 1.0, 0.0, 0.0, np.random.default_rng(0))
+        t = time.perf_counter()
+        ep = rollout(w, policy, ref, initial_state=x0, t0=t_start,
+                     config=RolloutConfig(record_hz=25.0, camera_hz=15.0, keep_frames=False))
+        wall = time.perf_counter() - t
+    sim = float(ep.t[-1] - ep.t[0])
+    return {"branch": branch, "sim_s": sim, "wall_s": wall, "realtime_factor": sim / wall, "target": 1.5,
+            "note": "untrained weights: the flight may end early at a collision; the rate is what is measured"}
+
+
 BENCHMARKS: dict[str, Callable[[], dict]] = {
     "physics": bench_physics,
     "camera": bench_camera,
@@ -216,4 +301,6 @@ BENCHMARKS: dict[str, Callable[[], dict]] = {
     "expert_flight": bench_expert_flight,
     "vision": bench_vision,
     "attention": bench_attention,
+    "controllers": bench_controllers,
+    "controller_flight": bench_controller_flight,
 }

@@ -14,6 +14,7 @@ from bulletrace.plots import top_down
 from bulletrace.rollout import Episode, RolloutConfig, rollout
 from bulletrace.track import Track, load_track
 from bulletrace.video import hud, write_mp4
+from bulletrace.vision.frontend import TracksFrontEnd
 from bulletrace.world import QuadState, World, WorldConfig
 
 
@@ -34,10 +35,10 @@ def scripted_waypoints(track: Track) -> list[Waypoint]:
 
 def overlay_frames(episode: Episode, world: World, track: Track, rng: np.random.Generator,
                    reference=None) -> list[np.ndarray]:
-    """FPV frames with the front ends drawn: feature tracks (arrows), modelled gaze attention (blue)."""
+    """FPV frames with the front ends drawn: the 40 feature tracks the controllers read (arrows; the
+    tracks front end ran in the loop, ``episode.front_end``), modelled gaze attention (blue)."""
     from bulletrace.trajectory import SampledLap
     from bulletrace.vision.attention_maps import attention_maps_for_frames
-    from bulletrace.vision.features import FeatureTracker
     from bulletrace.vision.gaze import model_gaze
     from bulletrace.vision.overlay import draw_attention, draw_gaze, draw_tracks
 
@@ -45,19 +46,21 @@ def overlay_frames(episode: Episode, world: World, track: Track, rng: np.random.
     gaze = model_gaze(poses, track, world.camera, rng)
     h, w = episode.frames.shape[1:3]
     maps, valid = attention_maps_for_frames(gaze.t, gaze.px, episode.frame_t, (h, w))
-    tracker = FeatureTracker(world.camera.K)
+    K = world.camera.K
     out = []
     for k, (t, frame) in enumerate(zip(episode.frame_t, episode.frames)):
-        res = tracker.track(frame, float(t))
+        tracks = episode.front_end["tracks"][k]
+        pixels = tracks[:, :2] * [K[0, 0], K[1, 1]] + [K[0, 2], K[1, 2]]
+        counts = np.round(tracks[:, 4] * 10).astype(int)  # count term = min(count, 10) / 10 (TrackerConfig)
         f = draw_attention(frame, maps[k], color=(40, 90, 255)) if valid[k] else frame
-        f = draw_tracks(f, res.pixels, res.tracks, world.camera.K, counts=res.counts)
+        f = draw_tracks(f, pixels, tracks, K, counts=counts)
         g = np.argmin(np.abs(gaze.t - t))
         f = draw_gaze(f, gaze.px[g])
         i = min(np.searchsorted(episode.t, t), len(episode.t) - 1)
         v = np.linalg.norm(episode.state[i, 7:10])
         err = np.linalg.norm(episode.state[i, :3] - episode.reference[i, :3]) if reference is not None else np.nan
         passed = sum(1 for tg in episode.events.get("gate_times", []) if tg <= t)
-        lines = [f"t {t:5.2f} s  v {v:4.1f} m/s", f"gates {passed}/{track.n_gates}  features {len(res.ids)}"]
+        lines = [f"t {t:5.2f} s  v {v:4.1f} m/s", f"gates {passed}/{track.n_gates}  features {int(episode.front_end['n_tracks'][k])}"]
         if np.isfinite(err):
             lines.append(f"tracking error {err:4.2f} m")
         out.append(hud(f, lines))
@@ -83,11 +86,13 @@ def run_demo(out_dir: str | Path = "runs/demo", track: str = "flat", lap: str = 
     with World(tr, WorldConfig(camera=CameraConfig(width=width, height=height))) as world:
         if pilot == "expert":
             reference = load_lap(lap_dir(track) / f"{lap}.csv", tr)
-            ep = rollout(world, MPCExpert(), reference=reference, config=RolloutConfig(camera_hz=camera_hz))
+            ep = rollout(world, MPCExpert(), reference=reference, config=RolloutConfig(camera_hz=camera_hz),
+                         front_end=TracksFrontEnd(world.camera.K), rng=np.random.default_rng(seed))
         elif pilot == "scripted":
             start = QuadState.hover(tr.start_position, tr.start_yaw)
             ep = rollout(world, WaypointPilot(scripted_waypoints(tr)), initial_state=start,
-                         config=RolloutConfig(duration=12.0, camera_hz=camera_hz))
+                         config=RolloutConfig(duration=12.0, camera_hz=camera_hz),
+                         front_end=TracksFrontEnd(world.camera.K), rng=np.random.default_rng(seed))
         else:
             raise ValueError(f"pilot must be 'expert' or 'scripted', got {pilot!r}")
         frames = overlay_frames(ep, world, tr, np.random.default_rng(seed), reference)

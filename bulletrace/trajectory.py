@@ -52,7 +52,8 @@ so that ``R(q) @ [0, 0, c] - [0, 0, 9.81] == a``. :func:`load_lap` reads this la
 also from a real pilot's log (missing v, a, ω, c columns are derived by finite
 differences). ``manifest.yaml`` next to the CSVs records each lap's seed, target and
 achieved lap time, gate times, feasibility, and the nominal plan and parameters that
-regenerate the files byte for byte (:func:`regenerate_lap`).
+regenerate the files: numerically equal within 1e-6 (absolute + relative), byte-identical only
+on the same CPU and BLAS build (:func:`regenerate_lap`, :func:`compare_lap_csv`).
 """
 
 from __future__ import annotations
@@ -475,7 +476,7 @@ def _min_snap(junctions: Sequence[_Junction], durations: np.ndarray) -> np.ndarr
         start += lin.shape[2]
     # The Hessian is block tridiagonal (a segment couples its two junctions): assemble
     # the blocks and solve by block elimination. Small dense solves only, which keeps
-    # the result independent of BLAS threading (bit-for-bit regeneration).
+    # the result independent of BLAS threading (other CPUs' kernels still differ in the last bits).
     m = len(durations)
     diag = [np.zeros((lin.shape[2], lin.shape[2])) for lin, _, _ in maps]
     upper = [np.zeros((maps[k][0].shape[2], maps[k + 1][0].shape[2])) for k in range(m)]
@@ -1080,7 +1081,8 @@ def _manifest_setup(manifest: dict[str, Any]) -> tuple[LapParams, Limits, Nomina
 
 def regenerate_lap(lap_dir: str | Path, name: str, track: Track | None = None) -> str:
     """Regenerate one stored lap's CSV text from its seed, target, and the manifest's
-    plan and parameters (byte-identical to the stored file with the same code)."""
+    plan and parameters (equal to the stored file within :func:`compare_lap_csv`'s tolerance;
+    byte-identical on the same CPU and BLAS build)."""
     manifest = read_manifest(lap_dir)
     entry = next(e for e in manifest["laps"] if e["file"] in (name, f"{name}.csv"))
     params, limits, plan = _manifest_setup(manifest)
@@ -1235,7 +1237,8 @@ def regenerate(track_name: str = "flat", out_dir: str | Path | None = None, seed
 
     The racing line is an optimisation result: it is reused from an existing manifest
     in ``out_dir`` made with the same generator version, parameters and limits, unless
-    ``replan`` (or there is none); the laps are then byte-identical to the stored ones.
+    ``replan`` (or there is none); the laps then equal the stored ones numerically (to ~1e-7;
+byte-identical on the same CPU and BLAS build).
     """
     t_start = time.perf_counter()
     track = load_track(track_name)

@@ -44,7 +44,8 @@ def main(args) -> None:
             overrides[key] = value
     if args.no_augment:
         overrides["augment"] = False
-    result = train_attention(preset(args.preset, **overrides), resume=args.resume)
+    with cli.output_dir(args.out):
+        result = train_attention(preset(args.preset, **overrides), resume=args.resume)
     print(json.dumps({k: v for k, v in result.items() if k != "history"}, indent=1, default=str))
 
 

@@ -136,9 +136,12 @@ PRESETS: dict[str, dict[str, Any]] = {
     # The paper's schedule at full resolution (a GPU machine for the image branch).
     "paper": {"rollouts": [30] * 5, "epochs": [20] * 5, "width": 400, "height": 300,
               "net": {"image_size": [300, 400]}},
-    # This 2-core machine, about 30 min per controller: fewer, shorter rounds, epochs capped.
+    # This 2-core machine, about 30 min per controller: fewer, shorter rounds, epochs capped. The
+    # image branch trains on 30×40 frames with fewer samples per epoch (a batch of 8 stacked 60×80
+    # frames costs ~0.4 s on one core: the paper's schedule would take hours).
     "cpu": {"rollouts": [12, 10, 10, 10], "epochs": [6, 6, 6, 8], "max_samples_per_epoch": 12000,
-            "net": {"image_size": [60, 80]}},
+            "net": {"image_size": [60, 80]},
+            "per_branch": {"image": {"max_samples_per_epoch": 4000, "net": {"image_size": [30, 40]}}}},
     # Tests and smoke runs: one round of two short flights.
     "tiny": {"rollouts": [2], "epochs": [1], "width": 160, "height": 120, "camera_hz": 10.0,
              "label_iterations": 3, "flight_s": 3.0, "val_laps": [], "net": {"image_size": [24, 32]}},
@@ -150,7 +153,9 @@ def preset_config(preset: str, branch: str, **overrides: Any) -> DaggerConfig:
     if preset not in PRESETS:
         raise ValueError(f"unknown preset {preset!r}: expected one of {', '.join(PRESETS)}")
     d = json.loads(json.dumps(PRESETS[preset]))
-    net = {**d.pop("net", {}), **overrides.pop("net", {}), "branch": branch}
+    special = d.pop("per_branch", {}).get(branch, {})
+    net = {**d.pop("net", {}), **special.pop("net", {}), **overrides.pop("net", {}), "branch": branch}
+    d.update(special)
     d.update(overrides)
     d["branch"], d["net"] = branch, net
     return from_mapping(DaggerConfig, d, f"preset '{preset}'")

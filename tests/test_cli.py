@@ -1,0 +1,100 @@
+"""Every tool refuses a user's mistake with one line naming the argument, exit 2, nothing written."""
+
+from __future__ import annotations
+
+import importlib.util
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from bulletrace import cli
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _tool(name: str):
+    spec = importlib.util.spec_from_file_location(f"tool_{name}", ROOT / "tools" / f"{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+# (tool, arguments, what the one line must say). OUT is replaced by a fresh folder that must not appear.
+CASES = [
+    ("collect", ["--workers", "0"], "--workers: expected an integer >= 1, got 0"),
+    ("collect", ["--workers", "-3"], "--workers: expected an integer >= 1"),
+    ("collect", ["--seed", "-1"], r"--seed: expected a seed in \[0, 2\*\*32\)"),
+    ("collect", ["--seed", "1e3"], "--seed: expected an integer"),
+    ("collect", ["--perturb-vel", "inf"], "--perturb-vel: expected a finite number"),
+    ("collect", ["--perturb-pos", "nan"], "--perturb-pos: expected a finite number"),
+    ("collect", ["--perturb-pos", "-0.5"], "--perturb-pos: expected a finite number >= 0"),
+    ("collect", ["--perturb-pos", "50"], r"perturb_pos': expected a finite value in \[0, 10\]"),
+    ("collect", ["--reps", "two"], "--reps: expected an integer, got 'two'"),
+    ("collect", ["--camera-hz", "0"], "--camera-hz: expected a finite number > 0"),
+    ("collect", ["--camera-hz", "900"], "camera_hz'"),
+    ("collect", ["--width", "0"], "--width: expected an integer >= 1"),
+    ("collect", ["--mode", "fly"], "--mode: invalid choice"),
+    ("collect", ["--laps", "train_99"], r"unknown laps or splits for track 'flat': \['train_99'\]"),
+    ("collect", ["--track", "nonexistent_track"], "nonexistent_track"),
+    ("collect", ["--gaze"], "field 'camera': expected true when features, gaze or replay"),
+    ("collect", ["--bogus"], "unrecognized arguments: --bogus"),
+    ("check_expert", ["--reps", "0"], "--reps: expected an integer >= 1"),
+    ("check_expert", ["--perturb-vel", "-1"], "--perturb-vel: expected a finite number >= 0"),
+    ("check_expert", ["--laps", "nope"], "unknown laps or splits"),
+    ("demo", ["--pilot", "human"], "--pilot: invalid choice"),
+    ("demo", ["--camera-hz", "-15"], "--camera-hz: expected a finite number > 0"),
+    ("demo", ["--width", "wide"], "--width: expected an integer"),
+    ("make_laps", ["--train", "-1"], "--train: expected an integer >= 0"),
+    ("make_laps", ["--seed", "x"], "--seed: expected an integer"),
+    ("train_attention", ["--epochs", "0"], "--epochs: expected an integer >= 1"),
+    ("train_attention", ["--subset", "1.5"], r"--subset: expected a fraction in \(0, 1\]"),
+    ("train_attention", ["--lr", "-1"], "--lr: expected a finite number > 0"),
+    ("train_attention", ["--pretrained", "/nonexistent/resnet18.pth"], "no such file: /nonexistent/resnet18.pth"),
+    ("train_attention", ["--device", "tpu"], "--device: invalid choice"),
+    ("train_attention", ["--data", "/nonexistent/data"], "/nonexistent/data"),
+    ("eval_attention", ["--ckpt", "/nonexistent/best.pt"], "no such file"),
+    ("eval_attention", ["--stride", "0"], "--stride: expected an integer >= 1"),
+    ("train_controller", [], "the following arguments are required: --branch"),
+    ("train_controller", ["--branch", "lidar"], "--branch: invalid choice"),
+    ("train_controller", ["--branch", "attention"], "field 'attention': expected the path of an attention checkpoint"),
+    ("train_controller", ["--branch", "none", "--preset", "huge"], "--preset: invalid choice"),
+    ("train_controller", ["--branch", "none", "--workers", "0"], "--workers: expected an integer >= 1"),
+    ("train_controller", ["--branch", "none", "--track", "nowhere"], "nowhere"),
+    ("fly", [], "the following arguments are required: --ckpt"),
+    ("fly", ["--ckpt", "/nonexistent.pt"], "no such file"),
+    ("fly", ["--ckpt", "expert", "--reps", "0"], "--reps: expected an integer >= 1"),
+    ("fly", ["--ckpt", "expert", "--laps", "test_42"], "unknown laps or splits"),
+    ("fly", ["--ckpt", "expert", "--split", "val"], "--split: invalid choice"),
+    ("bench", ["--only", "everything"], "--only: invalid choice"),
+]
+
+OUT_OPTION = {"collect": "--out", "check_expert": "--out", "demo": "--out", "make_laps": "--out",
+              "train_attention": "--out", "eval_attention": "--out", "train_controller": "--out", "fly": "--out",
+              "bench": None}
+
+
+@pytest.mark.parametrize("tool,args,message", CASES, ids=[f"{t}:{' '.join(a)}" for t, a, _ in CASES])
+def test_user_mistake_gives_one_line(tool, args, message, tmp_path, capsys):
+    import re
+
+    mod = _tool(tool)
+    out = tmp_path / "out"
+    argv = list(args) + ([OUT_OPTION[tool], str(out)] if OUT_OPTION[tool] else [])
+    try:
+        code = cli.run(mod.main, mod.build_parser(), argv)
+    except SystemExit as e:  # argparse's own exit
+        code = e.code
+    err = capsys.readouterr().err.strip()
+    assert code == 2, err
+    assert "Traceback" not in err and len(err.splitlines()) == 1, err
+    assert re.search(message, err), err
+    assert not out.exists(), f"{tool} left {out} behind"
+
+
+def test_debug_shows_the_traceback():
+    res = subprocess.run([sys.executable, str(ROOT / "tools" / "collect.py"), "--laps", "nope", "--out",
+                          "/tmp/bulletrace_never_written", "--debug"], capture_output=True, text=True, cwd=ROOT)
+    assert res.returncode == 2 and "Traceback" in res.stderr and "unknown laps" in res.stderr
+    assert not Path("/tmp/bulletrace_never_written").exists()
