@@ -76,46 +76,23 @@ def _number(text: str, kind: type) -> float | int:
     return v
 
 
-def positive_int(text: str) -> int:
-    v = _number(text, int)
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text}")
-    return v
+def _checked(kind: type, ok: Callable[[Any], bool], expected: str, name: str) -> Callable[[str], Any]:
+    def parse(text: str):
+        v = _number(text, kind)
+        if not ok(v):
+            raise argparse.ArgumentTypeError(f"expected {expected}, got {text}")
+        return v
+
+    parse.__name__ = name  # argparse names the type in some messages
+    return parse
 
 
-def nonneg_int(text: str) -> int:
-    v = _number(text, int)
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text}")
-    return v
-
-
-def seed(text: str) -> int:
-    v = _number(text, int)
-    if not 0 <= v < 2**32:
-        raise argparse.ArgumentTypeError(f"expected a seed in [0, 2**32), got {text}")
-    return v
-
-
-def nonneg_float(text: str) -> float:
-    v = _number(text, float)
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text}")
-    return v
-
-
-def positive_float(text: str) -> float:
-    v = _number(text, float)
-    if v <= 0:
-        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text}")
-    return v
-
-
-def fraction(text: str) -> float:
-    v = _number(text, float)
-    if not 0 < v <= 1:
-        raise argparse.ArgumentTypeError(f"expected a fraction in (0, 1], got {text}")
-    return v
+positive_int = _checked(int, lambda v: v >= 1, "an integer >= 1", "positive_int")
+nonneg_int = _checked(int, lambda v: v >= 0, "an integer >= 0", "nonneg_int")
+seed = _checked(int, lambda v: 0 <= v < 2**32, "a seed in [0, 2**32)", "seed")
+nonneg_float = _checked(float, lambda v: v >= 0, "a finite number >= 0", "nonneg_float")
+positive_float = _checked(float, lambda v: v > 0, "a finite number > 0", "positive_float")
+fraction = _checked(float, lambda v: 0 < v <= 1, "a fraction in (0, 1]", "fraction")
 
 
 def existing_file(text: str) -> str:
