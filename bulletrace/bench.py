@@ -270,7 +270,7 @@ def bench_controllers(ticks: int = 60, lap: str = "test_00") -> dict:
 
 def bench_controller_flight(lap: str = "test_00", branch: str = "attention") -> dict:
     """A closed-loop flight of a DDA controller with the camera (400×300, 15 Hz): simulated
-    seconds per wall second (the expert flies the 1 s lead-in, as in the evaluation)."""
+    seconds per wall second (the expert flies the 0.5 s lead-in, as in the evaluation)."""
     import torch
 
     from bulletrace.collect import lap_dir
@@ -283,7 +283,7 @@ def bench_controller_flight(lap: str = "test_00", branch: str = "attention") -> 
         ref = load_lap(lap_dir("flat") / f"{lap}.csv", w.track)
         ctrl = _controller(branch, w.camera.K)
         policy = HandOver(MPCExpert(MPCConfig(rate_hz=25.0)), ctrl, ref.t0)
-        t_start, x0 = flight_start(ref, 1.0, 0.0, 0.0, np.random.default_rng(0))
+        t_start, x0 = flight_start(ref, 0.5, 0.0, 0.0, np.random.default_rng(0))
         t = time.perf_counter()
         ep = rollout(w, policy, ref, initial_state=x0, t0=t_start,
                      config=RolloutConfig(record_hz=25.0, camera_hz=15.0, keep_frames=False))

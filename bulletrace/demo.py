@@ -60,7 +60,8 @@ def overlay_frames(episode: Episode, world: World, track: Track, rng: np.random.
         v = np.linalg.norm(episode.state[i, 7:10])
         err = np.linalg.norm(episode.state[i, :3] - episode.reference[i, :3]) if reference is not None else np.nan
         passed = sum(1 for tg in episode.events.get("gate_times", []) if tg <= t)
-        lines = [f"t {t:5.2f} s  v {v:4.1f} m/s", f"gates {passed}/{track.n_gates}  features {int(episode.front_end['n_tracks'][k])}"]
+        n_feat = int(episode.front_end["n_tracks"][k])
+        lines = [f"t {t:5.2f} s  v {v:4.1f} m/s", f"gates {passed}/{track.n_gates}  features {n_feat}"]
         if np.isfinite(err):
             lines.append(f"tracking error {err:4.2f} m")
         out.append(hud(f, lines))

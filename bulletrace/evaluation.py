@@ -1,6 +1,6 @@
 """Closed-loop evaluation of a controller (or the MPC expert) and its offline command errors.
 
-**Protocol** (the paper's, with our start rule). Each flight starts ``lead_s`` (1 s) before
+**Protocol** (the paper's, with our start rule). Each flight starts ``lead_s`` (0.5 s) before
 its reference lap's start, on the reference's straight-line continuation, optionally
 perturbed; the MPC expert flies until the lap's start while the network already sees every
 tick; from the lap's start (≈ 3 m and ≈ 0.3 s before gate 0) the network alone flies until
@@ -51,7 +51,7 @@ class EvalConfig:
     width: int = 400
     height: int = 300
     camera_hz: float = 15.0
-    lead_s: float = 1.0
+    lead_s: float = 0.5
     extra_time: float = 1.0
 
     def validate(self, source: str = "<EvalConfig>", prefix: str = "") -> None:
@@ -184,7 +184,7 @@ def flights_table(rows: list[dict[str, Any]], n_gates: int) -> str:
 def summary_lines(summary: dict[str, Any]) -> list[str]:
     """'split: k/n = p % [lo, hi], gates …' lines."""
     lines = []
-    for split in [s for s in summary if s not in ("n_gates", "checkpoint", "config")]:
+    for split in [k for k, v in summary.items() if isinstance(v, dict) and "ci95" in v]:
         s = summary[split]
         lo, hi = s["ci95"]
         lines.append(f"{split:5s}: success {s['successes']}/{s['flights']} = {100 * s['success_rate']:.0f} % "

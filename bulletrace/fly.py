@@ -11,9 +11,10 @@ from bulletrace.evaluation import EvalConfig, evaluate, flights_table, summary_l
 def fly(checkpoint: str, out_dir: str | Path, track: str = "flat", laps: list[str] | None = None,
         split: str = "test", reps: int = 1, perturb_pos: float = 0.2, perturb_vel: float = 0.5, seed: int = 0,
         workers: int = 1, width: int = 400, height: int = 300, camera_hz: float = 15.0, video: bool = True,
-        progress: bool = True, echo: bool = True) -> dict[str, Any]:
+        offline: bool = False, progress: bool = True, echo: bool = True) -> dict[str, Any]:
     """Evaluate ``checkpoint`` on ``laps`` (default: the first lap of ``split``) and write
-    ``results.json``, ``fpv.mp4`` (first flight) and ``top_down.png`` under ``out_dir``."""
+    ``results.json``, ``fpv.mp4`` (first flight) and ``top_down.png`` under ``out_dir``;
+    with ``offline``, also the command errors against the flying MPC (``offline.json``)."""
     from bulletrace.collect import lap_dir, select_laps
     from bulletrace.dataset import EpisodeDataset, read_episode
     from bulletrace.flight_report import controller_overlay, paths_plot
@@ -45,9 +46,23 @@ def fly(checkpoint: str, out_dir: str | Path, track: str = "flat", laps: list[st
 
             K = CameraModel(CameraConfig(width=width, height=height)).K
             files["fpv"] = str(write_mp4(out / "fpv.mp4", controller_overlay(ep0, K, tr.n_gates, name), camera_hz))
+    if offline and checkpoint != "expert":
+        import json
+
+        from bulletrace.evaluation import offline_errors
+
+        errs = offline_errors(checkpoint, cfg, workers=workers, progress=progress)
+        (out / "offline.json").write_text(json.dumps(errs, indent=1))
+        files["offline"] = str(out / "offline.json")
+        summary["offline"] = errs
+        if echo:
+            for split, e in errs.items():
+                print(f"offline ({split}, {e['ticks']} ticks): MSE " + ", ".join(f"{k} {v:.3f}" for k, v in
+                                                                                e["mse"].items())
+                      + " | L1 " + ", ".join(f"{k} {v:.3f}" for k, v in e["l1"].items()))
     summary["files"] = files
     if echo:
         print(flights_table(rows, tr.n_gates))
-        print("\n".join(summary_lines({k: v for k, v in summary.items() if k != "files"})))
+        print("\n".join(summary_lines(summary)))
         print("wrote " + ", ".join(files.values()))
     return summary

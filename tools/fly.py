@@ -1,6 +1,6 @@
 """Fly a trained controller (or the MPC expert) in closed loop and report gates passed.
 
-Each flight starts 1 s before its reference lap on the lap's straight-line continuation; the
+Each flight starts 0.5 s before its reference lap on the lap's straight-line continuation; the
 expert flies that lead-in, the network flies the whole lap from its start (before gate 0).
 Prints gates, success and lap time per flight and the success rate with its 95 % Wilson
 interval; writes under --out: results.json (per flight), fpv.mp4 (the first flight, with the
@@ -31,6 +31,8 @@ def build_parser():
     ap.add_argument("--height", type=cli.positive_int, default=300, help="camera height, px")
     ap.add_argument("--camera-hz", type=cli.positive_float, default=15.0, help="camera rate, Hz")
     ap.add_argument("--no-video", action="store_true", help="skip fpv.mp4")
+    ap.add_argument("--offline", action="store_true",
+                    help="also the command errors against the flying MPC (Tables 2-3), one flight per lap")
     ap.add_argument("--out", default=None, help="output folder (default runs/fly/<checkpoint name>)")
     return ap
 
@@ -46,7 +48,8 @@ def main(args) -> None:
     with cli.output_dir(out):
         fly(args.ckpt, out, track=args.track, laps=args.laps, split=args.split, reps=args.reps,
             perturb_pos=args.perturb_pos, perturb_vel=args.perturb_vel, seed=args.seed, workers=args.workers,
-            width=args.width, height=args.height, camera_hz=args.camera_hz, video=not args.no_video)
+            width=args.width, height=args.height, camera_hz=args.camera_hz, video=not args.no_video,
+            offline=args.offline)
 
 
 if __name__ == "__main__":

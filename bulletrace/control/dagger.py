@@ -74,7 +74,7 @@ class DaggerConfig:
     noise_p_max: float = 0.3
     noise_c: float = 6.0
     noise_omega: float = 3.5
-    expert_lead_s: float = 1.0
+    expert_lead_s: float = 0.5  # the laps start at 17-19 m/s: 0.5 s back stays >= 0.9 m inside the arena
     flight_s: float = 0.0  # s flown after the lead; 0: to the end of the lap
     drop_error_m: float = 1.5
     perturb_pos: float = 0.2

@@ -1,0 +1,158 @@
+"""The study's report, rebuilt from stored results alone (``tools/report.py``): no flying.
+
+Reads under the study root ``attention/table1.json``, ``eval_<name>/results.json`` and
+``offline.json``, ``dagger_<branch>/log.json``, and writes ``report.md``, ``report.json`` and
+the figures: success bars with Wilson whiskers (train, test), a lap × controller success heat
+map, gates-passed distributions, and top-down plots of a successful and a failed flight per
+controller. The attention examples (Fig 4) are ``attention/examples.png``.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from bulletrace.results import NAMES, PAPER_SUCCESS, offline_tables, success_table, training_table
+
+DEVIATIONS = [
+    ("Reference laps are generated (minimum snap through the gates, the paper's lap-time statistics), "
+     "not the pilots' flights", "smoother, more regular laps than human ones: likely easier to imitate"),
+    ("Gaze comes from a model of how pilots look (upcoming gate, pursuit, saccades), not eye tracking",
+     "attention maps are cleaner and more predictable than human gaze: the attention network's Table 1 "
+     "is better than it would be on real gaze, and its features are gate-centred by construction"),
+    ("PyBullet's TinyRenderer visuals (flat-shaded gates, procedural textures) instead of Flightmare/Unity",
+     "fewer distractors and less texture for the feature tracker; domain gap to real images not studied"),
+    ("No ImageNet weights: the attention encoder trains from scratch", "weaker, less general features"),
+    ("CPU preset: attention net at 150×200 for 4 epochs; DAgger 4 rounds of 10–12 flights (the paper: 5 × 30), "
+     "epochs capped; the image baseline sees 30×40 frames", "less data and smaller inputs: lower success "
+     "rates, most for the data-hungry image baseline"),
+    ("The expert flies the first 0.5 s of each flight (the paper: 2 s), on the lap's straight-line lead-in",
+     "the laps start at 17–19 m/s; 2 s back would start outside the arena. The network flies all ten gates"),
+    ("The MPC labels each tick with a solve iterated to convergence for the visited state",
+     "cleaner labels far from the expert's plan than a single real-time iteration"),
+]
+
+
+def _rows(folder: Path) -> list[dict[str, Any]]:
+    return json.loads((folder / "results.json").read_text())["flights"]
+
+
+def _figures(root: Path, names: list[str]) -> dict[str, str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from bulletrace.plots import _save
+
+    figs: dict[str, str] = {}
+    data = {n: _rows(root / f"eval_{n}") for n in names}
+    fig, axes = plt.subplots(1, 2, figsize=(11, 3.8), sharey=True)
+    for ax, split in zip(axes, ("train", "test")):
+        for i, n in enumerate(names):
+            sel = [r for r in data[n] if r["split"] == split]
+            if not sel:
+                continue
+            from bulletrace.evaluation import wilson_interval
+
+            k = sum(r["success"] for r in sel)
+            lo, hi = wilson_interval(k, len(sel))
+            p = k / len(sel)
+            ax.bar(i, 100 * p, color="tab:blue" if n != "expert" else "tab:grey")
+            ax.errorbar(i, 100 * p, yerr=[[100 * (p - lo)], [100 * (hi - p)]], color="k", capsize=4)
+            paper = PAPER_SUCCESS.get(n, {}).get(split)
+            if paper:
+                ax.plot(i, 100 * (paper[0] / paper[1] if paper[1] else paper[0]), "r_", ms=22, mew=2,
+                        label="paper" if i == 1 else None)
+        ax.set_xticks(range(len(names)), [NAMES.get(n, n).split(" (")[0] for n in names], rotation=20, fontsize=8)
+        ax.set(title=f"{split} laps: success (95 % Wilson)", ylim=(0, 105))
+        ax.grid(axis="y", alpha=0.3)
+    axes[0].set_ylabel("success rate [%]")
+    axes[0].legend(loc="upper right", fontsize=8)
+    figs["success"] = str(_save(fig, root / "report" / "success.png"))
+
+    laps = sorted({r["lap"] for n in names for r in data[n]}, key=lambda s: (s.split("_")[0] != "train", s))
+    grid = np.full((len(names), len(laps)), np.nan)
+    for i, n in enumerate(names):
+        for j, lap in enumerate(laps):
+            sel = [r["success"] for r in data[n] if r["lap"] == lap]
+            if sel:
+                grid[i, j] = np.mean(sel)
+    fig, ax = plt.subplots(figsize=(max(8, 0.32 * len(laps)), 0.5 * len(names) + 1.5))
+    im = ax.imshow(grid, vmin=0, vmax=1, cmap="RdYlGn", aspect="auto")
+    ax.set_xticks(range(len(laps)), laps, rotation=90, fontsize=7)
+    ax.set_yticks(range(len(names)), [NAMES.get(n, n) for n in names], fontsize=8)
+    fig.colorbar(im, ax=ax, label="success rate")
+    ax.set_title("success per lap and controller")
+    figs["heatmap"] = str(_save(fig, root / "report" / "success_heatmap.png"))
+
+    fig, ax = plt.subplots(figsize=(8, 3.5))
+    bins = np.arange(12) - 0.5
+    for n in names:
+        ax.hist([r["gates"] for r in data[n]], bins=bins, histtype="step", lw=1.5, label=NAMES.get(n, n))
+    ax.set(xlabel="gates passed (of 10)", ylabel="flights", title="gates passed per flight")
+    ax.legend(fontsize=8)
+    figs["gates"] = str(_save(fig, root / "report" / "gates_passed.png"))
+    return figs
+
+
+def _flight_plots(root: Path, names: list[str]) -> dict[str, str]:
+    from bulletrace.collect import lap_dir
+    from bulletrace.dataset import read_episode
+    from bulletrace.flight_report import paths_plot
+    from bulletrace.track import load_track
+    from bulletrace.trajectory import load_lap
+
+    tr, out = load_track("flat"), {}
+    for n in names:
+        rows = _rows(root / f"eval_{n}")
+        for label, pick in (("success", [r for r in rows if r["success"]]), ("failure", [r for r in rows
+                                                                                        if not r["success"]])):
+            if not pick:
+                continue
+            r = pick[0]
+            ep, _ = read_episode(root / f"eval_{n}" / "flights" / f"{r['episode']}.h5", frames=False)
+            ref = load_lap(lap_dir("flat") / f"{r['lap']}.csv", tr)
+            why = "" if r["success"] else f", {r['gates']}/10 gates, {r['collision'] or 'no collision'}"
+            out[f"{n}_{label}"] = str(paths_plot(root / "report" / f"top_down_{n}_{label}.png", tr,
+                                                 [(r["episode"], ep)], ref, title=f"{NAMES.get(n, n)}: "
+                                                                                   f"{r['episode']}{why}"))
+    return out
+
+
+def write_report(root: str | Path, branches: list[str]) -> Path:
+    """Write ``report.md`` and ``report.json`` under ``root`` from its stored results."""
+    root = Path(root)
+    names = ["expert"] + [b for b in branches if (root / f"eval_{b}" / "results.json").exists()]
+    names = [n for n in names if (root / f"eval_{n}" / "results.json").exists()]
+    evals = {n: root / f"eval_{n}" for n in names}
+    md = ["# bulletrace study report", ""]
+    t1 = root / "attention" / "table1.md"
+    if t1.exists():
+        md += ["## Table 1: attention prediction (test laps)", "", t1.read_text(), "",
+               "![attention examples](attention/examples.png)", ""]
+    md += ["## Drone racing performance (Figs 5–6)", "", success_table(evals), ""]
+    figs = _figures(root, names) if names else {}
+    figs.update(_flight_plots(root, names) if names else {})
+    md += [f"![{k}]({Path(v).relative_to(root)})" for k, v in figs.items() if k in ("success", "heatmap", "gates")]
+    md += ["", "## Command errors against the MPC (Tables 2–3)", "",
+           offline_tables({n: p for n, p in evals.items() if n != "expert"}), ""]
+    runs = {b: root / f"dagger_{b}" for b in branches if (root / f"dagger_{b}" / "log.json").exists()}
+    if runs:
+        md += ["## Training (DAgger)", "", training_table(runs), ""]
+    md += ["## Deviations from the paper", ""] + [f"- {d} — *likely effect:* {e}" for d, e in DEVIATIONS]
+    md += ["", "## Flights", ""] + [f"![{k}]({Path(v).relative_to(root)})" for k, v in figs.items()
+                                    if k.endswith(("_success", "_failure"))]
+    (root / "report.md").write_text("\n".join(md) + "\n")
+    js = {"success": {n: json.loads((p / "results.json").read_text())["summary"] for n, p in evals.items()},
+          "offline": {n: json.loads((p / "offline.json").read_text()) for n, p in evals.items()
+                      if (p / "offline.json").exists()},
+          "table1": json.loads((root / "attention" / "table1.json").read_text())
+          if (root / "attention" / "table1.json").exists() else None,
+          "training": {b: json.loads((p / "log.json").read_text()) for b, p in runs.items()},
+          "figures": figs, "deviations": [d for d, _ in DEVIATIONS]}
+    (root / "report.json").write_text(json.dumps(js, indent=1, default=str))
+    return root / "report.md"

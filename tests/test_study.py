@@ -1,0 +1,83 @@
+"""The study's stage bookkeeping and its report from stored results (no flying)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from bulletrace.dataset import write_episode
+from bulletrace.results import offline_tables, success_table
+from bulletrace.study import Stages
+from bulletrace.study_report import write_report
+from bulletrace.types import Episode
+
+
+def test_stage_runs_once_per_settings_and_refuses_others(tmp_path):
+    calls = []
+    st = Stages(tmp_path, echo=lambda s: None)
+    assert st.run("a", {"x": 1}, lambda: calls.append(1) or 7, lambda r: f"value {r}") == 7
+    again = Stages(tmp_path, echo=lambda s: None)
+    assert again.run("a", {"x": 1}, lambda: calls.append(2) or 8) == 7  # skipped: the stored result
+    assert calls == [1] and again.summary[0]["skipped"] and again.summary[0]["key"] == "value 7"
+    with pytest.raises(ValueError, match=r"stage 'a' was run with other settings \(x: 1 -> 2\)"):
+        again.run("a", {"x": 2}, lambda: 9)
+    # A stage that failed midway left no record: it runs again.
+    with pytest.raises(RuntimeError):
+        again.run("b", {}, lambda: (_ for _ in ()).throw(RuntimeError("killed")))
+    assert again.run("b", {}, lambda: 3) == 3
+
+
+def _fake_eval(root, name, outcomes, offline=None):
+    """An evaluation folder as tools/fly.py leaves it: results.json and episode files."""
+    from bulletrace.evaluation import summarise
+
+    d = root / f"eval_{name}"
+    (d / "flights").mkdir(parents=True)
+    rows = []
+    for i, (split, gates) in enumerate(outcomes):
+        name_i = f"{split}_{i:02d}_r00"
+        lap = f"{split}_{i:02d}"
+        rows.append({"episode": name_i, "lap": lap, "split": split, "gates": gates, "success": gates == 10,
+                     "collision": None if gates == 10 else "gate", "lap_time": 11.5 if gates == 10 else None})
+        n = 20
+        t = np.arange(n) * 0.04
+        state = np.zeros((n, 13))
+        state[:, 0] = np.linspace(-5, 5, n)
+        state[:, 2] = 2.0
+        state[:, 3] = 1.0
+        write_episode(d / "flights" / f"{name_i}.h5", Episode(
+            t=t, state=state, reference=state.copy(), command=np.zeros((n, 4)), expert_command=np.zeros((n, 4)),
+            policy_command=np.zeros((n, 4)), expert_acting=np.zeros(n, bool), frame_t=np.zeros(0), frames=None,
+            events={"gate_times": [0.1] * gates, "collision": None}))
+    (d / "results.json").write_text(json.dumps({"summary": summarise(rows, 10), "flights": rows}))
+    if offline:
+        (d / "offline.json").write_text(json.dumps(offline))
+    return d
+
+
+def test_report_from_stored_results(tmp_path):
+    # Attention: 3 of 4 training flights and 1 of 2 test flights succeed.
+    _fake_eval(tmp_path, "attention", [("train", 10), ("train", 10), ("train", 10), ("train", 4), ("test", 10),
+                                       ("test", 7)],
+               {s: {"ticks": 100, "mse": dict.fromkeys(("throttle", "roll_rate", "pitch_rate", "yaw_rate"), 0.5),
+                    "l1": dict.fromkeys(("throttle", "roll_rate", "pitch_rate", "yaw_rate"), 0.25)}
+                for s in ("train", "test")})
+    _fake_eval(tmp_path, "expert", [("train", 10), ("test", 10)])
+    report = write_report(tmp_path, ["attention"])
+    md = report.read_text()
+    # 3/4 = 75 %, Wilson 95 % [30, 95] %; the paper's 88 % (159/180) beside it.
+    assert "| Attention prediction | train | 3/4 = 75 % | [30, 95] % | 8.50 | 88 % (159/180) |" in md
+    assert "| Attention prediction | test | 1/2 = 50 % | [9, 91] % | 8.50 | 72 % (130/180) |" in md
+    assert "| MPC expert | train | 1/1 = 100 %" in md
+    assert "0.50 / 0.45" in md and "0.25 / 0.54" in md  # Table 2 throttle MSE and L1, ours / paper
+    assert "Deviations from the paper" in md
+    js = json.loads((tmp_path / "report.json").read_text())
+    assert js["success"]["attention"]["train"]["successes"] == 3
+    for f in ("success.png", "success_heatmap.png", "gates_passed.png", "top_down_attention_success.png",
+              "top_down_attention_failure.png"):
+        assert (tmp_path / "report" / f).stat().st_size > 5000, f
+    # The tables alone, from the same files.
+    assert "3/4" in success_table({"attention": tmp_path / "eval_attention"})
+    assert "Table 3" in offline_tables({"attention": tmp_path / "eval_attention"})

@@ -1,0 +1,40 @@
+"""Reproduce the paper's study end to end: attention data and network (Table 1), DAgger for the
+four controllers, offline command errors (Tables 2-3), closed-loop evaluation (Figs 5-6) with
+the MPC expert as a reference row, and the report — as resumable stages under --out.
+
+Presets: smoke (toy scale, minutes), cpu (this 2-core machine, hours), paper (the paper's scale).
+A finished stage is skipped when its settings are the same; other settings in the same folder
+are an error saying what differs. --from models/ takes the trained networks from there.
+
+Examples:
+  python tools/reproduce.py --preset smoke --out runs/smoke
+  python tools/reproduce.py --preset cpu --from models/ --workers 2
+"""
+
+from bulletrace import cli
+from bulletrace.parallel import default_workers
+
+
+def build_parser():
+    ap = cli.parser(__doc__)
+    ap.add_argument("--preset", choices=["smoke", "cpu", "paper"], default="cpu", help="study size")
+    ap.add_argument("--out", default=None, help="study folder (default runs/study_<preset>)")
+    ap.add_argument("--from", dest="models", default=None, help="folder of trained models to use (e.g. models/)")
+    ap.add_argument("--branches", nargs="*", default=["attention", "tracks", "image", "none"],
+                    choices=["attention", "tracks", "image", "none"], help="controllers to train and fly")
+    ap.add_argument("--workers", type=cli.positive_int, default=default_workers(), help="worker processes")
+    return ap
+
+
+def main(args) -> None:
+    from bulletrace.report import table
+    from bulletrace.study import reproduce
+
+    out = args.out or f"runs/study_{args.preset}"
+    rows = reproduce(out, args.preset, args.models, args.workers, tuple(args.branches))
+    print(table(rows, ["stage", "wall_min", "key", "skipped"], digits=1))
+    print(f"report: {out}/report.md")
+
+
+if __name__ == "__main__":
+    cli.main_exit(main, build_parser())
