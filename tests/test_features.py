@@ -260,3 +260,34 @@ def test_sample_tracks_is_seeded():
     a, _ = sample_tracks(tracks, rng=np.random.default_rng(7))
     b, _ = sample_tracks(tracks, rng=np.random.default_rng(7))
     np.testing.assert_array_equal(a, b)
+
+
+def test_usac_failure_falls_back_to_ransac(monkeypatch):
+    """OpenCV 5.1's USAC can raise on degenerate sets; the check then uses RANSAC (or keeps all)."""
+    import cv2
+
+    from bulletrace.vision import features
+
+    rng = np.random.default_rng(0)
+    points = np.c_[rng.uniform(-3, 3, (60, 2)), rng.uniform(4, 10, 60)]  # a 3-D scene, two views
+    rot = cv2.Rodrigues(np.array([0.0, 0.05, 0.0]))[0]
+    prev = points[:, :2] / points[:, 2:]
+    moved = points @ rot.T + [0.3, 0.1, 0.2]
+    cur = moved[:, :2] / moved[:, 2:]
+    cur[:6, 1] += 0.05  # six outliers, 23 virtual px (focal 460) off the true match
+    real = cv2.findFundamentalMat
+    methods = []
+
+    def flaky(a, b, method, *args):
+        methods.append(method)
+        if method == cv2.USAC_FAST:
+            raise cv2.error("(-215:Assertion failed) !model.empty() in function 'setModelParameters'")
+        return real(a, b, method, *args)
+
+    monkeypatch.setattr(features.cv2, "findFundamentalMat", flaky)
+    keep = features.reject_outliers(prev, cur, method="usac")
+    assert methods == [cv2.USAC_FAST, cv2.FM_RANSAC]
+    assert not keep[:6].any() and keep[6:].mean() > 0.9
+    monkeypatch.setattr(features.cv2, "findFundamentalMat",
+                        lambda *a: (_ for _ in ()).throw(cv2.error("always")))
+    assert features.reject_outliers(prev, cur).all()  # no model at all: keep everything

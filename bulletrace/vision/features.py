@@ -127,7 +127,9 @@ def reject_outliers(
     RANSAC; a pair is an inlier when its epipolar distance is below
     ``threshold_px`` virtual pixels. Returns an (N,) bool mask, True = keep.
     With fewer than 8 pairs, or when RANSAC finds no model, everything is kept
-    (as VINS-Mono does below 8 points).
+    (as VINS-Mono does below 8 points). OpenCV's USAC can fail an internal assertion
+    on degenerate sets (seen with OpenCV 5.1: ``!model.empty()``); such a frame is
+    checked with plain RANSAC instead.
     """
     prev_norm = np.asarray(prev_norm, dtype=np.float64).reshape(-1, 2)
     cur_norm = np.asarray(cur_norm, dtype=np.float64).reshape(-1, 2)
@@ -137,13 +139,14 @@ def reject_outliers(
     flags = {"usac": cv2.USAC_FAST, "ransac": cv2.FM_RANSAC}
     if method not in flags:
         raise ValueError(f"ransac method must be one of {sorted(flags)}, got {method!r}")
-    _, mask = cv2.findFundamentalMat(
-        focal_px * prev_norm,
-        focal_px * cur_norm,
-        flags[method],
-        float(threshold_px),
-        float(confidence),
-    )
+    a, b = focal_px * prev_norm, focal_px * cur_norm
+    try:
+        _, mask = cv2.findFundamentalMat(a, b, flags[method], float(threshold_px), float(confidence))
+    except cv2.error:
+        try:
+            _, mask = cv2.findFundamentalMat(a, b, cv2.FM_RANSAC, float(threshold_px), float(confidence))
+        except cv2.error:
+            mask = None
     if mask is None or mask.size != n:
         return np.ones(n, dtype=bool)
     return mask.reshape(-1).astype(bool)
