@@ -31,7 +31,7 @@ from bulletrace.config import ConfigError, to_mapping
 from bulletrace.control.rollouts import FlightSpec, fly_eval, fly_offline
 from bulletrace.dataset import EpisodeDataset
 from bulletrace.parallel import run_parallel
-from bulletrace.report import table
+from bulletrace.report import table, write_text_atomic
 
 COMMANDS = ("throttle", "roll_rate", "pitch_rate", "yaw_rate")
 
@@ -75,7 +75,9 @@ def wilson_interval(successes: int, trials: int, z: float = 1.959963984540054) -
     den = 1 + z * z / trials
     centre = (p + z * z / (2 * trials)) / den
     half = z * math.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials)) / den
-    return (max(0.0, centre - half), min(1.0, centre + half))
+    lo, hi = max(0.0, centre - half), min(1.0, centre + half)
+    # Exact ends (the formula gives 1 - 1e-16 at k = n, which would put p outside its own interval).
+    return (0.0 if successes == 0 else lo, 1.0 if successes == trials else hi)
 
 
 def flight_specs(cfg: EvalConfig) -> list[FlightSpec]:
@@ -101,7 +103,7 @@ def _check_folder(out: Path, settings: dict[str, Any]) -> None:
             raise ValueError(f"{out}: holds an evaluation with other settings ({shown}); use another --out")
     else:
         out.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(settings, indent=1))
+        write_text_atomic(path, json.dumps(settings, indent=1))
 
 
 def _checkpoint_id(checkpoint: str) -> str:
@@ -140,7 +142,8 @@ def evaluate(checkpoint: str, cfg: EvalConfig, out_dir: str | Path, workers: int
     rows = [ds.index[s.name] for s in specs]
     result = summarise(rows, n_gates=_n_gates(cfg.track))
     result.update({"checkpoint": checkpoint, "config": to_mapping(cfg)})
-    (out / "results.json").write_text(json.dumps({"summary": result, "flights": rows}, indent=1, default=float))
+    write_text_atomic(out / "results.json", json.dumps({"summary": result, "flights": rows}, indent=1,
+                                                       default=float))
     return result
 
 
@@ -207,6 +210,9 @@ def offline_errors(checkpoint: str, cfg: EvalConfig, workers: int = 1, progress:
     for split in sorted({r["split"] for r in rows}):
         sel = [r for r in rows if r["split"] == split]
         n = sum(r["n"] for r in sel)
+        if n == 0:  # every flight ended before the network's take-over: nothing to compare
+            out[split] = {"ticks": 0, "mse": None, "l1": None, "mse_total": None, "l1_total": None}
+            continue
         sq, ab = np.sum([r["sq"] for r in sel], axis=0) / n, np.sum([r["abs"] for r in sel], axis=0) / n
         out[split] = {"ticks": n, "mse": dict(zip(COMMANDS, map(float, sq))), "l1": dict(zip(COMMANDS, map(float, ab))),
                       "mse_total": float(sq.mean()), "l1_total": float(ab.mean())}

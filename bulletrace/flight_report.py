@@ -34,9 +34,11 @@ def controller_overlay(episode: Episode, K: np.ndarray, n_gates: int, label: str
                 cv2.arrowedLine(f, (int(u), int(v)), (int(u + 0.1 * fx * vx), int(v + 0.1 * fy * vy)),
                                 (40, 255, 40), 1, cv2.LINE_AA, tipLength=0.3)
                 cv2.circle(f, (int(u), int(v)), 2, (40, 255, 40), -1, cv2.LINE_AA)
-        if "image" in fe:
-            small = cv2.resize(fe["image"][k], (fe["image"].shape[2] * 2, fe["image"].shape[1] * 2),
-                               interpolation=cv2.INTER_NEAREST)
+        if "image" in fe:  # the network's input as an inset, at most a third of the frame
+            ih, iw = fe["image"].shape[1:3]
+            scale = max(1, min(f.shape[0] // (3 * ih), f.shape[1] // (3 * iw)))
+            small = cv2.resize(fe["image"][k], (iw * scale, ih * scale), interpolation=cv2.INTER_NEAREST)
+            small = small[: f.shape[0] // 3, : f.shape[1] // 3]
             h, w = small.shape[:2]
             f[-h - 4:-4, -w - 4:-4] = small
         i = min(np.searchsorted(episode.t, t), len(episode.t) - 1)

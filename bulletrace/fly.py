@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Any
 
@@ -29,7 +30,7 @@ def fly(checkpoint: str, out_dir: str | Path, track: str = "flat", laps: list[st
     out = Path(out_dir)
     summary = evaluate(checkpoint, cfg, out, workers=workers, video_flights=1 if video else 0, progress=progress)
     ds = EpisodeDataset(out / "flights")
-    rows = [ds.index[n] for n in ds.names()]
+    rows = json.loads((out / "results.json").read_text())["flights"]  # in flight order: the first kept frames
     tr = load_track(track)
     files = {"results": str(out / "results.json")}
     name = "MPC expert" if checkpoint == "expert" else Path(checkpoint).stem
@@ -37,9 +38,10 @@ def fly(checkpoint: str, out_dir: str | Path, track: str = "flat", laps: list[st
     if first:
         ep0, _ = read_episode(ds.path(first))
         reference = load_lap(lap_dir(track) / f"{rows[0]['lap']}.csv", tr)
-        eps = [(r["episode"], read_episode(ds.path(r["episode"]), frames=False)[0]) for r in rows[:12]]
+        eps = [(r["episode"], read_episode(ds.path(r["episode"]), frames=False)[0]) for r in rows
+               if r["lap"] == rows[0]["lap"]][:12]  # the flights of the plotted reference
         files["top_down"] = str(paths_plot(out / "top_down.png", tr, eps, reference,
-                                           title=f"{name} on {tr.name}: {len(rows)} flight(s), reference of "
+                                           title=f"{name} on {tr.name}: {len(eps)} flight(s) of "
                                                  f"{rows[0]['lap']}"))
         if video and ep0.frames is not None:
             from bulletrace.camera import CameraConfig, CameraModel
@@ -47,8 +49,6 @@ def fly(checkpoint: str, out_dir: str | Path, track: str = "flat", laps: list[st
             K = CameraModel(CameraConfig(width=width, height=height)).K
             files["fpv"] = str(write_mp4(out / "fpv.mp4", controller_overlay(ep0, K, tr.n_gates, name), camera_hz))
     if offline and checkpoint != "expert":
-        import json
-
         from bulletrace.evaluation import offline_errors
 
         errs = offline_errors(checkpoint, cfg, workers=workers, progress=progress)

@@ -2,8 +2,19 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
+
+
+def write_text_atomic(path: str | Path, text: str) -> Path:
+    """Write a result file under a temporary name and rename it: a kill leaves the old file or the new."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+    return path
 
 
 def _fmt(v: Any, digits: int) -> str:

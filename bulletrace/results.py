@@ -71,11 +71,15 @@ def offline_tables(folders: dict[str, str | Path]) -> str:
             cells = []
             for i, c in enumerate(COMMANDS):
                 for metric in ("mse", "l1"):
-                    ours = f"{e[metric][c]:.2f}"
+                    ours = f"{e[metric][c]:.2f}" if e[metric] else "-"
                     cells.append(f"{ours} / {paper[metric][i]:.2f}" if paper else ours)
             lines.append(f"| {NAMES.get(branch, branch)} | " + " | ".join(cells) + " |")
         out.append("\n".join(lines))
     return "\n\n".join(out)
+
+
+def _num(v: float | None) -> str:
+    return "-" if v is None else f"{v:.3f}"
 
 
 def training_table(runs: dict[str, str | Path]) -> str:
@@ -88,6 +92,6 @@ def training_table(runs: dict[str, str | Path]) -> str:
         val = r[-1]["val_loss"]
         lines.append(f"| {NAMES.get(branch, branch)} | {len(r)} | {sum(x['rollouts'] for x in r)} "
                      f"({sum(x['dropped'] for x in r)}) | {100 * r[-1]['network_share']:.0f} % | "
-                     f"{r[-1]['train_loss']:.3f} / {val if val is None else f'{val:.3f}'} | "
+                     f"{_num(r[-1]['train_loss'])} / {_num(val)} | "
                      f"{log.get('wall_s', 0) / 60:.1f} min |")
     return "\n".join(lines)

@@ -26,6 +26,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from bulletrace.report import write_text_atomic
+
 BRANCHES = ("attention", "tracks", "image", "none")
 
 
@@ -90,8 +92,8 @@ class Stages:
         result = fn()
         wall = time.perf_counter() - t
         key = key_figure(result)
-        record.write_text(json.dumps({"hash": h, "settings": settings, "wall_s": wall, "key": key,
-                                      "result": result if _plain(result) else None}, indent=1, default=str))
+        write_text_atomic(record, json.dumps({"hash": h, "settings": settings, "wall_s": wall, "key": key,
+                                              "result": result if _plain(result) else None}, indent=1, default=str))
         self.echo(f"[{name}] done in {wall / 60:.1f} min  {key}")
         self.summary.append({"stage": name, "wall_min": wall / 60, "key": key, "skipped": False})
         return result
@@ -168,7 +170,8 @@ def reproduce(root: str | Path, preset: str = "cpu", models: str | Path | None =
         def run_eval(ckpt=ckpt, out=out):
             s = evaluate(ckpt, ecfg, out, workers=workers, video_flights=1, progress=progress)
             if ckpt != "expert":
-                (out / "offline.json").write_text(json.dumps(offline_errors(ckpt, ecfg, workers, progress), indent=1))
+                write_text_atomic(out / "offline.json",
+                                  json.dumps(offline_errors(ckpt, ecfg, workers, progress), indent=1))
             return {split: s[split]["success_rate"] for split in ("train", "test") if split in s}
 
         st.run(f"eval_{name}", {"checkpoint": ckpt, "config": to_mapping(ecfg)}, run_eval,

@@ -62,7 +62,7 @@ def _figures(root: Path, names: list[str]) -> dict[str, str]:
             lo, hi = wilson_interval(k, len(sel))
             p = k / len(sel)
             ax.bar(i, 100 * p, color="tab:blue" if n != "expert" else "tab:grey")
-            ax.errorbar(i, 100 * p, yerr=[[100 * (p - lo)], [100 * (hi - p)]], color="k", capsize=4)
+            ax.errorbar(i, 100 * p, yerr=[[100 * max(p - lo, 0.0)], [100 * max(hi - p, 0.0)]], color="k", capsize=4)
             paper = PAPER_SUCCESS.get(n, {}).get(split)
             if paper:
                 ax.plot(i, 100 * (paper[0] / paper[1] if paper[1] else paper[0]), "r_", ms=22, mew=2,

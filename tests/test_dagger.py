@@ -147,6 +147,8 @@ def test_wilson_interval():
     lo, hi = wilson_interval(0, 10)
     assert lo == 0.0 and hi == pytest.approx(0.2775, abs=1e-3)
     assert np.isnan(wilson_interval(0, 0)[0])
+    for n in range(1, 200):  # the ends are exact, so a rate never lies outside its own interval
+        assert wilson_interval(n, n)[1] == 1.0 and wilson_interval(0, n)[0] == 0.0
 
 
 @pytest.fixture(scope="module")

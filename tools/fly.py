@@ -33,7 +33,7 @@ def build_parser():
     ap.add_argument("--no-video", action="store_true", help="skip fpv.mp4")
     ap.add_argument("--offline", action="store_true",
                     help="also the command errors against the flying MPC (Tables 2-3), one flight per lap")
-    ap.add_argument("--out", default=None, help="output folder (default runs/fly/<checkpoint name>)")
+    ap.add_argument("--out", default=None, help="output folder (default runs/fly/<checkpoint folder>_<name>)")
     return ap
 
 
@@ -42,7 +42,8 @@ def main(args) -> None:
 
     from bulletrace.fly import fly
 
-    out = args.out or str(Path("runs/fly") / (Path(args.ckpt).stem if args.ckpt != "expert" else "expert"))
+    ckpt = Path(args.ckpt)
+    out = args.out or str(Path("runs/fly") / ("expert" if args.ckpt == "expert" else f"{ckpt.parent.name}_{ckpt.stem}"))
     if args.ckpt != "expert" and not Path(args.ckpt).is_file():
         raise FileNotFoundError(f"--ckpt {args.ckpt}: no such file (a controller checkpoint .pt, or 'expert')")
     with cli.output_dir(out):

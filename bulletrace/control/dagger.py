@@ -52,6 +52,7 @@ from bulletrace.control.dda import DDAConfig, DDANet
 from bulletrace.control.rollouts import FlightSpec, fly_dagger
 from bulletrace.dataset import EpisodeDataset
 from bulletrace.parallel import run_parallel
+from bulletrace.report import write_text_atomic
 
 
 @dataclass
@@ -179,7 +180,7 @@ def _check_config(out: Path, cfg: DaggerConfig) -> None:
                              "use another --out or the same settings")
     else:
         out.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(new, indent=1))
+        write_text_atomic(path, json.dumps(new, indent=1))
 
 
 def _flight_specs(cfg: DaggerConfig, r: int, laps: list[dict[str, Any]]) -> list[FlightSpec]:
@@ -274,7 +275,7 @@ def train_dagger(cfg: DaggerConfig, out_dir: str | Path, workers: int = 1, progr
     data = DaggerData(cfg.branch, cfg.net.history, val_laps=set(cfg.val_laps), drop_error_m=cfg.drop_error_m)
     for name in flights.names():  # what earlier rounds flew
         data.add_file(flights.path(name), flights.index[name])
-    t_run = time.perf_counter()
+    t_run, threads = time.perf_counter(), torch.get_num_threads()
     for r in range(len(log["rounds"]), len(cfg.rollouts)):
         t0 = time.perf_counter()
         # 1. Fly (missing flights only: a resumed round keeps what it flew).
@@ -288,6 +289,7 @@ def train_dagger(cfg: DaggerConfig, out_dir: str | Path, workers: int = 1, progr
             bar.update(1)
             bar.set_postfix(gates=row["gates"], net=f"{row['network_share']:.2f}")
         bar.close()
+        torch.set_num_threads(threads)  # in-process flights set one thread per worker
         rows = [flights.index[s.name] for s in _flight_specs(cfg, r, laps)]
         # 2. Normalisation from the first round's data, then fixed.
         if r == 0 and not (out / "train_state.pt").exists():

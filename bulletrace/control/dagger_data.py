@@ -45,15 +45,19 @@ class DaggerData:
             self.dropped += 1
             return
         ep, _ = read_episode(path, frames=False)
-        self.add_episode(ep, split="val" if row.get("lap") in self.val_laps else "train")
+        self.add_episode(ep, split="val" if row.get("lap") in self.val_laps else "train",
+                         name=str(row.get("episode", Path(path).stem)))
 
-    def add_episode(self, ep: Episode, split: str = "train") -> None:
-        """Add one flight recorded at the network rate (rows = ticks)."""
+    def add_episode(self, ep: Episode, split: str = "train", name: str | None = None) -> None:
+        """Add one flight recorded at the network rate (rows = ticks). Flights are ordered by
+        ``name`` (default: the order added), so the samples do not depend on which worker
+        finished first or on a resume."""
         n = len(ep.t)
         labels = ep.expert_command.astype(np.float32)
         ok = ep.label_fresh & ep.solve_ok & np.isfinite(labels).all(axis=1)
         part = {"state": state_features(ep.state, ep.reference), "label": np.nan_to_num(labels),
-                "ok": ok, "split": np.full(n, split == "val")}
+                "ok": ok, "split": np.full(n, split == "val"),
+                "name": name if name is not None else f"{len(self._parts):08d}"}
         if self.key is not None:
             if self.key not in ep.front_end:
                 raise ValueError(f"episode {ep.meta.get('lap', '?')}: no '{self.key}' front-end output for the "
@@ -67,6 +71,7 @@ class DaggerData:
         if self._cat is None:
             if not self._parts:
                 raise ValueError("no DAgger data yet: every flight so far was dropped")
+            self._parts.sort(key=lambda p: p["name"])
             cat = {k: np.concatenate([p[k] for p in self._parts]) for k in ("state", "label", "ok", "split")}
             lens = [len(p["state"]) for p in self._parts]
             cat["start"] = np.repeat(np.cumsum([0] + lens[:-1]), lens)  # each row's flight's first row
