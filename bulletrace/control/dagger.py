@@ -137,12 +137,14 @@ PRESETS: dict[str, dict[str, Any]] = {
     # The paper's schedule at full resolution (a GPU machine for the image branch).
     "paper": {"rollouts": [30] * 5, "epochs": [20] * 5, "width": 400, "height": 300,
               "net": {"image_size": [300, 400]}},
-    # This 2-core machine, about 30 min per controller: fewer, shorter rounds, epochs capped. The
-    # image branch trains on 30×40 frames with fewer samples per epoch (a batch of 8 stacked 60×80
-    # frames costs ~0.4 s on one core: the paper's schedule would take hours).
-    "cpu": {"rollouts": [12, 10, 10, 10], "epochs": [6, 6, 6, 8], "max_samples_per_epoch": 12000,
+    # This 2-core machine, <= 30 min per controller: the paper's rounds and flights, epochs capped
+    # (10 per round, at most 12000 samples each). Per batch of 32 on one core the tracks branch's
+    # PointNet costs ~75 ms and the image branch ~0.2 s at 30×40 (~0.8 s at 60×80), so they see
+    # fewer samples per epoch; the image branch trains on 30×40 frames.
+    "cpu": {"rollouts": [30] * 5, "epochs": [10] * 5, "max_samples_per_epoch": 12000,
             "net": {"image_size": [60, 80]},
-            "per_branch": {"image": {"max_samples_per_epoch": 4000, "net": {"image_size": [30, 40]}}}},
+            "per_branch": {"tracks": {"max_samples_per_epoch": 6000},
+                           "image": {"max_samples_per_epoch": 3000, "net": {"image_size": [30, 40]}}}},
     # Tests and smoke runs: one round of two short flights.
     "tiny": {"rollouts": [2], "epochs": [1], "width": 160, "height": 120, "camera_hz": 10.0,
              "label_iterations": 3, "flight_s": 3.0, "val_laps": [], "net": {"image_size": [24, 32]}},

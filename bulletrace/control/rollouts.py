@@ -114,13 +114,24 @@ class _WorkerCache:
         self.controllers: dict[tuple, Any] = {}
         self.laps: dict[tuple, Any] = {}
 
-    def world(self, track: str, width: int, height: int) -> World:
-        key = (track, width, height)
+    def world(self, track: str, width: int, height: int, camera: bool = True) -> World:
+        """The worker's world; without a camera where nothing looks (the blind branch, the expert)."""
+        key = (track, width, height, camera)
         if key not in self.worlds:
             from bulletrace.track import load_track
 
-            self.worlds[key] = World(load_track(track), WorldConfig(camera=CameraConfig(width=width, height=height)))
+            cam = CameraConfig(width=width, height=height) if camera else None
+            self.worlds[key] = World(load_track(track), WorldConfig(camera=cam))
         return self.worlds[key]
+
+    def branch(self, path: str) -> str:
+        from bulletrace.control.controller import read_controller_checkpoint
+
+        return read_controller_checkpoint(path)["_config"].branch
+
+    @staticmethod
+    def K(world: World) -> np.ndarray:
+        return world.camera.K if world.camera is not None else np.eye(3)
 
     def expert(self, rate_hz: float, iterations: int) -> Any:
         from bulletrace.control.mpc import MPCConfig, MPCExpert
@@ -183,8 +194,8 @@ def fly_dagger(task: dict[str, Any]) -> dict[str, Any]:
     """Worker: one DAgger flight; writes its episode file and returns its index row."""
     cfg, spec, r = task["config"], task["spec"], task["round"]
     c = _cache()
-    world = c.world(cfg.track, cfg.width, cfg.height)
-    ctrl = c.controller(task["checkpoint"], world.camera.K)
+    world = c.world(cfg.track, cfg.width, cfg.height, camera=cfg.branch != "none")
+    ctrl = c.controller(task["checkpoint"], c.K(world))
     expert = c.expert(ctrl.rate_hz, cfg.label_iterations)
     reference = c.lap(world, cfg.track, spec.lap)
     rng = np.random.default_rng(spec.seed)
@@ -213,7 +224,9 @@ def fly_eval(task: dict[str, Any]) -> dict[str, Any]:
     """
     cfg, spec = task["config"], task["spec"]
     c = _cache()
-    world = c.world(cfg.track, cfg.width, cfg.height)
+    expert_flies = task["checkpoint"] == "expert"
+    looks = bool(task.get("keep_frames")) or (not expert_flies and c.branch(task["checkpoint"]) != "none")
+    world = c.world(cfg.track, cfg.width, cfg.height, camera=looks)
     reference = c.lap(world, cfg.track, spec.lap)
     rng = np.random.default_rng(spec.seed)
     t_start, x0 = flight_start(reference, cfg.lead_s, cfg.perturb_pos, cfg.perturb_vel, rng)
@@ -225,7 +238,7 @@ def fly_eval(task: dict[str, Any]) -> dict[str, Any]:
         policy = MPCExpert(MPCConfig())
         ep = rollout(world, policy, reference, expert=policy, initial_state=x0, t0=t_start, config=rc, rng=rng)
     else:
-        ctrl = c.controller(task["checkpoint"], world.camera.K)
+        ctrl = c.controller(task["checkpoint"], c.K(world))
         policy = HandOver(c.expert(ctrl.rate_hz, 1), ctrl, reference.t0)
         ep = rollout(world, policy, reference, initial_state=x0, t0=t_start, config=rc, rng=rng)
     if not task.get("keep_frames"):  # the bulky outputs only travel with a video's frames
@@ -242,9 +255,9 @@ def fly_offline(task: dict[str, Any]) -> dict[str, Any]:
     (it never acts); returns per-command squared and absolute errors against the MPC."""
     cfg, spec = task["config"], task["spec"]
     c = _cache()
-    world = c.world(cfg.track, cfg.width, cfg.height)
+    world = c.world(cfg.track, cfg.width, cfg.height, camera=c.branch(task["checkpoint"]) != "none")
     reference = c.lap(world, cfg.track, spec.lap)
-    ctrl = c.controller(task["checkpoint"], world.camera.K)
+    ctrl = c.controller(task["checkpoint"], c.K(world))
     expert = c.expert(ctrl.rate_hz, 1)
     rng = np.random.default_rng(spec.seed)
     t_start, x0 = flight_start(reference, cfg.lead_s, 0.0, 0.0, rng)
