@@ -26,8 +26,9 @@ def controller_overlay(episode: Episode, K: np.ndarray, n_gates: int, label: str
     fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
     for k, (t, frame) in enumerate(zip(episode.frame_t, episode.frames)):
         f = frame.copy()
-        if "attention" in fe:
-            f = draw_attention(f, fe["attention"][k].reshape(19, 25), color=(255, 40, 40), alpha=0.5)
+        if "attention" in fe:  # the 19×25 feature grid, stretched to its own range
+            a = fe["attention"][k].reshape(19, 25).astype(np.float32)
+            f = draw_attention(f, a - a.min(), color=(255, 40, 40), alpha=0.5)
         if "tracks" in fe:
             for x, y, vx, vy, _ in fe["tracks"][k]:
                 u, v = fx * x + cx, fy * y + cy

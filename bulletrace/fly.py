@@ -33,7 +33,7 @@ def fly(checkpoint: str, out_dir: str | Path, track: str = "flat", laps: list[st
     rows = json.loads((out / "results.json").read_text())["flights"]  # in flight order: the first kept frames
     tr = load_track(track)
     files = {"results": str(out / "results.json")}
-    name = "MPC expert" if checkpoint == "expert" else Path(checkpoint).stem
+    name = "MPC expert" if checkpoint == "expert" else f"{Path(checkpoint).parent.name}/{Path(checkpoint).stem}"
     first = rows[0]["episode"] if rows else None
     if first:
         ep0, _ = read_episode(ds.path(first))

@@ -12,12 +12,20 @@ import numpy as np
 
 
 def hud(frame: np.ndarray, lines: list[str]) -> np.ndarray:
-    """Copy of an RGB frame with text lines in the top-left corner."""
+    """Copy of an RGB frame with text lines in the top-left corner, white on a dark band.
+
+    (An outline drawn with a thicker stroke advances differently from the text and ghosts
+    it, so the text sits on a translucent box instead.)
+    """
     out = frame.copy()
+    font, scale = cv2.FONT_HERSHEY_SIMPLEX, 0.45
+    if lines:
+        width = max(cv2.getTextSize(t, font, scale, 1)[0][0] for t in lines)
+        h = 16 * len(lines) + 6
+        box = out[:h, : width + 12].astype(np.float32)
+        out[:h, : width + 12] = (0.45 * box).astype(np.uint8)
     for i, text in enumerate(lines):
-        y = 16 + 16 * i
-        cv2.putText(out, text, (6, y), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 3, cv2.LINE_AA)
-        cv2.putText(out, text, (6, y), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1, cv2.LINE_AA)
+        cv2.putText(out, text, (6, 16 + 16 * i), font, scale, (255, 255, 255), 1, cv2.LINE_AA)
     return out
 
 

@@ -141,10 +141,13 @@ PRESETS: dict[str, dict[str, Any]] = {
     # (10 per round, at most 12000 samples each). Per batch of 32 on one core the tracks branch's
     # PointNet costs ~75 ms and the image branch ~0.2 s at 30×40 (~0.8 s at 60×80), so they see
     # fewer samples per epoch; the image branch trains on 30×40 frames.
+    # Visual branches get dropout 0.5 on their features (not in the paper): without it the attention
+    # controller fitted its training flights (loss 0.09 vs 0.61 on held-out laps) and flew worse than
+    # the blind one (2.1 vs 4.7 gates).
     "cpu": {"rollouts": [30] * 5, "epochs": [10] * 5, "max_samples_per_epoch": 12000,
-            "net": {"image_size": [60, 80]},
-            "per_branch": {"tracks": {"max_samples_per_epoch": 6000},
-                           "image": {"max_samples_per_epoch": 3000, "net": {"image_size": [30, 40]}}}},
+            "net": {"image_size": [60, 80], "visual_dropout": 0.5},
+            "per_branch": {"none": {"net": {"visual_dropout": 0.0}}, "tracks": {"max_samples_per_epoch": 6000},
+                           "image": {"max_samples_per_epoch": 2000, "net": {"image_size": [30, 40]}}}},
     # Tests and smoke runs: one round of two short flights.
     "tiny": {"rollouts": [2], "epochs": [1], "width": 160, "height": 120, "camera_hz": 10.0,
              "label_iterations": 3, "flight_s": 3.0, "val_laps": [], "net": {"image_size": [24, 32]}},

@@ -61,6 +61,7 @@ class DDAConfig:
     rate_hz: float = 25.0
     thrust_range: tuple[float, float] = (0.0, 21.7)
     body_rate_max: float = 6.0
+    visual_dropout: float = 0.0  # dropout on the visual branch's 128/256 features in training (ours)
 
     def validate(self, source: str = "<DDAConfig>", prefix: str = "") -> None:
         checks = [("branch", self.branch in BRANCHES, "one of " + ", ".join(BRANCHES)),
@@ -70,7 +71,8 @@ class DDAConfig:
                   ("image_size", all(8 <= s <= 1080 for s in self.image_size), "(h, w) in [8, 1080] px"),
                   ("rate_hz", 0 < self.rate_hz <= 500, "a rate in (0, 500] Hz"),
                   ("thrust_range", 0 <= self.thrust_range[0] < self.thrust_range[1], "0 <= min < max m/s²"),
-                  ("body_rate_max", self.body_rate_max > 0, "a positive rate in rad/s")]
+                  ("body_rate_max", self.body_rate_max > 0, "a positive rate in rad/s"),
+                  ("visual_dropout", 0 <= self.visual_dropout < 1, "a probability in [0, 1)")]
         for name, ok, expected in checks:
             if not ok:
                 raise ConfigError(source, prefix + name, expected, getattr(self, name))
@@ -217,6 +219,7 @@ class DDANet(nn.Module):
         elif b == "image":
             self.visual_branch = ImageBranch(H)
             visual_out = 256
+        self.visual_dropout = nn.Dropout(config.visual_dropout)
         self.head = nn.Sequential(nn.Linear(128 + visual_out, 128), _act(), nn.Linear(128, 64), _act(),
                                   nn.Linear(64, 32), _act(), nn.Linear(32, OUT_DIM))
         vdim = {"tracks": 5, "attention": config.attention_dim, "image": 3, "none": 1}[b]
@@ -238,12 +241,12 @@ class DDANet(nn.Module):
             if b == "tracks":
                 B, H, N, D = v.shape
                 v = self.pointnet(v.reshape(B * H, N, D)).reshape(B, H, -1)
-                feats.append(self.visual_branch(v))
+                feats.append(self.visual_dropout(self.visual_branch(v)))
             elif b == "attention":
-                feats.append(self.visual_branch(v))
+                feats.append(self.visual_dropout(self.visual_branch(v)))
             else:  # image: (B, H, h, w, 3) -> (B, 3H, h, w), oldest frame first
                 B, H, h, w, C = v.shape
-                feats.append(self.visual_branch(v.permute(0, 1, 4, 2, 3).reshape(B, H * C, h, w)))
+                feats.append(self.visual_dropout(self.visual_branch(v.permute(0, 1, 4, 2, 3).reshape(B, H * C, h, w))))
         return self.head(torch.cat(feats, dim=1))
 
     def command(self, state: torch.Tensor, visual: torch.Tensor | None = None) -> torch.Tensor:
