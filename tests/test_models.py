@@ -1,0 +1,50 @@
+"""The shipped models in models/: each loads from its file alone, with its card, within the size budget."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from bulletrace.camera import CameraConfig, CameraModel
+from bulletrace.control.controller import load_controller
+from bulletrace.models import shipped
+from bulletrace.vision.attention_net import AttentionEncoder
+
+MODELS = Path(__file__).resolve().parent.parent / "models"
+EXPECTED = {"attention_net", "attention", "tracks", "image", "none"}
+
+
+def test_the_shipped_set_is_complete_and_small():
+    found = shipped(MODELS)
+    assert set(found) == EXPECTED, sorted(found)
+    total = sum(p.stat().st_size for p in found.values())
+    assert total <= 30 * 2**20, f"{total / 2**20:.1f} MB"
+    cards = (MODELS / "README.md").read_text()
+    for name in EXPECTED:
+        assert f"## {name}.pt" in cards
+
+
+@pytest.mark.parametrize("branch", ["attention", "tracks", "image", "none"])
+def test_each_controller_loads_and_commands(branch):
+    K = CameraModel(CameraConfig(width=400, height=300)).K
+    ctrl = load_controller(MODELS / f"{branch}.pt", camera_K=K)
+    assert ctrl.config.branch == branch and ctrl.rate_hz == 25.0
+    assert (ctrl.front_end is None) == (branch == "none")
+    H = ctrl.config.history
+    vis = {"tracks": torch.zeros(1, H, 40, 5), "attention": torch.zeros(1, H, 475),
+           "image": torch.zeros(1, H, *ctrl.config.image_size, 3, dtype=torch.uint8), "none": None}[branch]
+    hover = np.zeros(30, np.float32)
+    hover[[0, 4, 8, 15, 19, 23]] = 1.0  # identity rotations, zero velocity and rates
+    with torch.no_grad():
+        cmd = ctrl.net.command(torch.from_numpy(np.tile(hover, (1, H, 1))), vis)[0].numpy()
+    assert np.isfinite(cmd).all() and 0.0 <= cmd[0] <= 21.7 and np.abs(cmd[1:]).max() <= 6.0
+
+
+def test_attention_network_gives_475_features():
+    enc = AttentionEncoder.from_checkpoint(MODELS / "attention_net.pt")
+    frames = np.random.default_rng(0).integers(0, 255, (2, 300, 400, 3), dtype=np.uint8)
+    f = enc(frames)
+    assert f.shape == (2, 475) and np.isfinite(f).all() and f.std() > 0
