@@ -105,9 +105,10 @@ def episode_name(lap: str, rep: int) -> str:
     return f"{lap}_r{rep:02d}"
 
 
-def perturbed_start(reference, rng: np.random.Generator, dp: float, dv: float) -> QuadState:
-    """The reference's initial state with uniform position/velocity perturbations."""
-    s = QuadState.from_array(reference_state(reference, float(reference.t0)))
+def perturbed_start(reference, rng: np.random.Generator, dp: float, dv: float, t: float | None = None) -> QuadState:
+    """The reference's state at ``t`` (default its start) with uniform ±``dp`` m / ±``dv`` m/s
+    perturbations on each axis of position and velocity."""
+    s = QuadState.from_array(reference_state(reference, float(reference.t0) if t is None else t))
     s.p = s.p + rng.uniform(-dp, dp, 3)
     s.v = s.v + rng.uniform(-dv, dv, 3)
     return s

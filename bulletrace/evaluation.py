@@ -31,7 +31,7 @@ from bulletrace.config import ConfigError, to_mapping
 from bulletrace.control.rollouts import FlightSpec, fly_eval, fly_offline
 from bulletrace.dataset import EpisodeDataset
 from bulletrace.parallel import run_parallel
-from bulletrace.report import table, write_text_atomic
+from bulletrace.report import record_settings, table, write_text_atomic
 
 COMMANDS = ("throttle", "roll_rate", "pitch_rate", "yaw_rate")
 
@@ -93,19 +93,6 @@ def flight_specs(cfg: EvalConfig) -> list[FlightSpec]:
     return specs
 
 
-def _check_folder(out: Path, settings: dict[str, Any]) -> None:
-    path = out / "config.json"
-    if path.exists():
-        old = json.loads(path.read_text())
-        diff = sorted(k for k in set(old) | set(settings) if old.get(k) != settings.get(k))
-        if diff:
-            shown = "; ".join(f"{k}: {old.get(k)!r} -> {settings.get(k)!r}" for k in diff[:4])
-            raise ValueError(f"{out}: holds an evaluation with other settings ({shown}); use another --out")
-    else:
-        out.mkdir(parents=True, exist_ok=True)
-        write_text_atomic(path, json.dumps(settings, indent=1))
-
-
 def _checkpoint_id(checkpoint: str) -> str:
     if checkpoint == "expert":
         return "expert"
@@ -128,7 +115,8 @@ def evaluate(checkpoint: str, cfg: EvalConfig, out_dir: str | Path, workers: int
         read_controller_checkpoint(checkpoint)  # a bad file fails here, once, with its name
     specs = flight_specs(cfg)
     out = Path(out_dir)
-    _check_folder(out, {"checkpoint_sha": _checkpoint_id(checkpoint), "config": to_mapping(cfg)})
+    record_settings(out / "config.json", {"checkpoint_sha": _checkpoint_id(checkpoint), "config": to_mapping(cfg)},
+                    "an evaluation")
     ds = EpisodeDataset(out / "flights")
     todo = [s for s in specs if not ds.has(s.name)]
     tasks = [{"config": cfg, "spec": s, "checkpoint": checkpoint, "root": str(ds.root),

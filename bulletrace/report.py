@@ -8,6 +8,33 @@ from pathlib import Path
 from typing import Any
 
 
+def settings_diff(old: dict[str, Any], new: dict[str, Any], limit: int = 4) -> str:
+    """'field: old -> new; ...' for the top-level fields that differ ('' when none do)."""
+    keys = sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k))
+    return "; ".join(f"{k}: {old.get(k)!r} -> {new.get(k)!r}" for k in keys[:limit])
+
+
+def record_settings(path: str | Path, settings: dict[str, Any], what: str,
+                    defaults: dict[str, Any] | None = None) -> None:
+    """Write a folder's settings file, or refuse a folder whose file holds other settings.
+
+    ``defaults``: values of fields that an older settings file may lack. Raises ValueError
+    naming the folder, ``what`` it holds and the fields that differ.
+    """
+    import json
+
+    path = Path(path)
+    if path.exists():
+        old = {**(defaults or {}), **json.loads(path.read_text())}
+        diff = settings_diff(old, settings)
+        if diff:
+            raise ValueError(f"{path.parent}: holds {what} with other settings ({diff}); "
+                             "use another --out or the same settings")
+    else:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_text_atomic(path, json.dumps(settings, indent=1))
+
+
 def write_text_atomic(path: str | Path, text: str) -> Path:
     """Write a result file under a temporary name and rename it: a kill leaves the old file or the new."""
     path = Path(path)

@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from bulletrace.report import write_text_atomic
+from bulletrace.report import settings_diff, write_text_atomic
 
 BRANCHES = ("attention", "tracks", "image", "none")
 
@@ -78,11 +78,8 @@ class Stages:
         if record.exists():
             done = json.loads(record.read_text())
             if done["hash"] != h:
-                old = done["settings"]
-                diff = sorted(k for k in set(old) | set(settings) if old.get(k) != settings.get(k))
                 raise ValueError(f"{self.root}: stage '{name}' was run with other settings ("
-                                 + "; ".join(f"{k}: {old.get(k)!r} -> {settings.get(k)!r}" for k in diff[:4])
-                                 + "); use another --out")
+                                 f"{settings_diff(done['settings'], settings)}); use another --out")
             self.echo(f"[{name}] done before with the same settings: skipped")
             self.summary.append({"stage": name, "wall_min": done["wall_s"] / 60, "key": done["key"],
                                  "skipped": True})

@@ -174,7 +174,7 @@ def test_tiny_dagger_end_to_end(tiny_run):
     assert ep.frames is None and ep.front_end["tracks"].shape[1:] == (40, 5)  # front-end outputs, not frames
     assert ep.label_fresh[:-1].all() and np.allclose(np.diff(ep.t[:-1]), 0.04)
     # The same folder with other settings is refused, saying what differs.
-    with pytest.raises(ValueError, match="another configuration.*seed"):
+    with pytest.raises(ValueError, match="a DAgger run with other settings.*seed: 0 -> 5"):
         train_dagger(preset_config("tiny", "tracks", seed=5), out, progress=False)
     # A finished run resumed does nothing new.
     again = train_dagger(preset_config("tiny", "tracks"), out, progress=False)
@@ -220,6 +220,13 @@ def test_fly_tool_on_the_tiny_controller(tiny_run, tmp_path):
     assert results["summary"]["test"]["flights"] == 1
     for f in ("fpv.mp4", "top_down.png"):
         assert (tmp_path / "fly" / f).stat().st_size > 1000, f
+    # The same folder with other settings is refused, naming what differs.
+    again = subprocess.run([sys.executable, str(ROOT / "tools" / "fly.py"), "--ckpt", str(out / "latest.pt"),
+                            "--laps", "test_03", "--reps", "2", "--workers", "1", "--width", "160", "--height", "120",
+                            "--camera-hz", "10", "--out", str(tmp_path / "fly")], capture_output=True, text=True,
+                           cwd=ROOT)
+    assert again.returncode == 2 and "holds an evaluation with other settings" in again.stderr, again.stderr
+    assert "'repetitions': 1" in again.stderr
     # A user's mistakes: one line, exit 2, nothing left behind.
     for args, msg in ((["--ckpt", str(tmp_path / "nope.pt")], "no such file"),
                       (["--ckpt", str(ROOT / "README.md")], "not a readable controller checkpoint"),

@@ -29,7 +29,6 @@ from the last finished epoch. A different configuration in the same folder is an
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import time
 from dataclasses import dataclass, field
@@ -52,7 +51,7 @@ from bulletrace.control.dda import DDAConfig, DDANet
 from bulletrace.control.rollouts import FlightSpec, fly_dagger
 from bulletrace.dataset import EpisodeDataset
 from bulletrace.parallel import run_parallel
-from bulletrace.report import write_text_atomic
+from bulletrace.report import record_settings
 
 
 @dataclass
@@ -173,19 +172,9 @@ def preset_config(preset: str, branch: str, **overrides: Any) -> DaggerConfig:
 def _check_config(out: Path, cfg: DaggerConfig) -> None:
     """Write the run's config, or refuse a folder made with another one (saying what differs)."""
     path = out / "config.json"
-    new = to_mapping(cfg)
-    if path.exists():
-        # A field the folder's file predates counts as its default.
-        old = {**{k: v for k, v in to_mapping(DaggerConfig()).items() if k not in ("branch", "net")},
-               **json.loads(path.read_text())}
-        diff = sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k))
-        if diff:
-            shown = "; ".join(f"{k}: {old.get(k)!r} -> {new.get(k)!r}" for k in diff[:5])
-            raise ValueError(f"{out}: holds a DAgger run with another configuration ({shown}); "
-                             "use another --out or the same settings")
-    else:
-        out.mkdir(parents=True, exist_ok=True)
-        write_text_atomic(path, json.dumps(new, indent=1))
+    # A field the folder's file predates counts as its default.
+    defaults = {k: v for k, v in to_mapping(DaggerConfig()).items() if k not in ("branch", "net")}
+    record_settings(path, to_mapping(cfg), "a DAgger run", defaults)
 
 
 def _flight_specs(cfg: DaggerConfig, r: int, laps: list[dict[str, Any]]) -> list[FlightSpec]:
@@ -199,7 +188,7 @@ def _flight_specs(cfg: DaggerConfig, r: int, laps: list[dict[str, Any]]) -> list
 
 
 def _train_epochs(net: DDANet, data: DaggerData, cfg: DaggerConfig, r: int, state_path: Path,
-                  log: dict[str, Any], progress: bool) -> dict[str, Any]:
+                  progress: bool) -> dict[str, Any]:
     """Train round r's epochs (resuming from ``state_path``); returns the round's loss record."""
     opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
     start, history = 0, []
@@ -301,7 +290,7 @@ def train_dagger(cfg: DaggerConfig, out_dir: str | Path, workers: int = 1, progr
             net.fit_normalisation(*data.normalisation_arrays())
         # 3. Train.
         t_train = time.perf_counter()
-        losses = _train_epochs(net, data, cfg, r, out / "train_state.pt", log, progress)
+        losses = _train_epochs(net, data, cfg, r, out / "train_state.pt", progress)
         # 4. Record the round.
         entry = {"round": r, "rollouts": len(rows), "dropped": int(sum(not x["used"] for x in rows)),
                  "threshold": cfg.round_threshold(r), "noise_p": cfg.round_noise_p(r),
@@ -351,9 +340,3 @@ def plot_log(log: dict[str, Any], path: str | Path) -> Path:
     fig.tight_layout()
     return _save(fig, path)
 
-
-def config_with(cfg: DaggerConfig, **changes: Any) -> DaggerConfig:
-    """A validated copy of ``cfg`` with fields replaced."""
-    new = dataclasses.replace(cfg, **changes)
-    new.validate()
-    return new

@@ -241,12 +241,10 @@ class DDANet(nn.Module):
             if b == "tracks":
                 B, H, N, D = v.shape
                 v = self.pointnet(v.reshape(B * H, N, D)).reshape(B, H, -1)
-                feats.append(self.visual_dropout(self.visual_branch(v)))
-            elif b == "attention":
-                feats.append(self.visual_dropout(self.visual_branch(v)))
-            else:  # image: (B, H, h, w, 3) -> (B, 3H, h, w), oldest frame first
+            elif b == "image":  # (B, H, h, w, 3) -> (B, 3H, h, w), oldest frame first
                 B, H, h, w, C = v.shape
-                feats.append(self.visual_dropout(self.visual_branch(v.permute(0, 1, 4, 2, 3).reshape(B, H * C, h, w))))
+                v = v.permute(0, 1, 4, 2, 3).reshape(B, H * C, h, w)
+            feats.append(self.visual_dropout(self.visual_branch(v)))
         return self.head(torch.cat(feats, dim=1))
 
     def command(self, state: torch.Tensor, visual: torch.Tensor | None = None) -> torch.Tensor:

@@ -29,7 +29,7 @@ import numpy as np
 
 from bulletrace.camera import CameraConfig
 from bulletrace.dataset import write_episode
-from bulletrace.rollout import RolloutConfig, reference_state, rollout
+from bulletrace.rollout import RolloutConfig, rollout
 from bulletrace.types import Observation
 from bulletrace.world import QuadState, World, WorldConfig
 
@@ -98,11 +98,10 @@ def flight_start(reference: Any, lead_s: float, perturb_pos: float, perturb_vel:
                  rng: np.random.Generator) -> tuple[float, QuadState]:
     """(start time, start state): ``lead_s`` before the lap's start on the reference, perturbed
     uniformly by ±``perturb_pos`` m and ±``perturb_vel`` m/s on each axis."""
+    from bulletrace.collect import perturbed_start
+
     t_start = float(reference.t0) - lead_s
-    s = QuadState.from_array(reference_state(reference, t_start))
-    s.p = s.p + rng.uniform(-perturb_pos, perturb_pos, 3)
-    s.v = s.v + rng.uniform(-perturb_vel, perturb_vel, 3)
-    return t_start, s
+    return t_start, perturbed_start(reference, rng, perturb_pos, perturb_vel, t_start)
 
 
 class _WorkerCache:
