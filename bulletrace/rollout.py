@@ -186,7 +186,7 @@ def rollout(world: World, policy: Policy, reference: Any = None, expert: Policy 
                 fresh_step = step
                 nxt["expert"] += 1
             if mixer is not None:
-                cmd, expert_acting = mixer(t, pol_cmd, exp_cmd if expert is not None else None)
+                cmd, expert_acting = mixer(t, pol_cmd, exp_cmd if expert is not None else None, obs)
                 cmd = np.asarray(cmd, dtype=float)
             else:
                 cmd, expert_acting = pol_cmd, policy is expert

@@ -79,8 +79,11 @@ class FrontEnd(Protocol):
     def __call__(self, image: np.ndarray, t: float) -> dict[str, np.ndarray]: ...
 
 
-Mixer = Callable[[float, np.ndarray, "np.ndarray | None"], "tuple[np.ndarray, bool]"]
-"""(t, policy_command, expert_command) -> (command to execute, expert_acting)."""
+Mixer = Callable[[float, np.ndarray, "np.ndarray | None", "Observation"], "tuple[np.ndarray, bool]"]
+"""(t, policy_command, expert_command, observation) -> (command to execute, expert_acting).
+
+The observation is the tick's (its state and reference let a mixer hand over on the
+position error, see :class:`bulletrace.control.rollouts.DaggerMixer`)."""
 
 
 @dataclass

@@ -408,3 +408,39 @@ def test_evaluation_baselines_and_outputs(tiny_data, tmp_path):
     assert r["mean_baseline"]["cc"] != r["mean_baseline"]["cc"]  # NaN: a uniform map has no correlation
     png = plot_examples(net, root, tmp_path / "ex.png", n=4, cols=2)
     assert png.stat().st_size > 1000
+
+
+def test_pooled_map_features_centroid_and_spread():
+    """A map with all its mass on two pixels: pooled values, centroid and spread by hand."""
+    from bulletrace.vision.attention_net import pooled_map_features
+
+    maps = torch.zeros(1, 1, 38, 50, dtype=torch.float64)
+    # Pooled 2x2 to 19x25: cells (row 4, col 5) and (row 4, col 15) get half the mass each.
+    maps[0, 0, 8, 10] = 0.5
+    maps[0, 0, 9, 31] = 0.5
+    f = pooled_map_features(maps, (19, 25))[0].numpy()
+    pooled = f[:475].reshape(19, 25)
+    assert pooled.sum() == pytest.approx(475.0) and pooled[4, 5] == pytest.approx(237.5)
+    assert pooled[4, 15] == pytest.approx(237.5)
+    # Cell centres in [-1, 1]: x = -1 + (2c + 1)/25, y = -1 + (2r + 1)/19.
+    x5, x15, y4 = -1 + 11 / 25, -1 + 31 / 25, -1 + 9 / 19
+    np.testing.assert_allclose(f[475:], [(x5 + x15) / 2, y4, abs(x15 - x5) / 2, 0.0], atol=1e-9)
+
+
+def test_map_features_mode_of_the_encoder():
+    from bulletrace.vision.attention_net import pooled_map_features
+
+    g = torch.Generator().manual_seed(0)
+    net = AttentionNet(AttentionNetConfig(input_size=(120, 160)), generator=g)
+    frames = np.random.default_rng(0).integers(0, 255, (2, 120, 160, 3), dtype=np.uint8)
+    enc = AttentionEncoder(net, features="map")
+    f = enc(frames)
+    assert f.shape == (2, 479) and enc.feature_dim == 479
+    np.testing.assert_allclose(f[:, :475].mean(axis=1), 1.0, rtol=1e-5)
+    assert np.all(np.abs(f[:, 475:477]) < 1) and np.all(f[:, 477:] > 0)
+    # The same as pooling the full-resolution prediction (decoded at half size here): centroids within 2 %.
+    full = torch.from_numpy(enc.predict_maps(frames))[:, None]
+    ref = pooled_map_features(full, (19, 25)).numpy()
+    np.testing.assert_allclose(f[:, 475:477], ref[:, 475:477], atol=0.02)
+    with pytest.raises(ValueError, match="encoder, map"):
+        AttentionEncoder(net, features="maps")

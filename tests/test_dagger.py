@@ -10,6 +10,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -76,10 +77,39 @@ def test_mixer_in_a_flight_with_commands_that_differ():
             assert ep.expert_acting[~late].all()
 
 
+def test_mixer_position_takeover_and_release():
+    """With ``takeover_m`` the expert flies from an error above it until the error is below ``release_m``."""
+    from bulletrace.types import Observation
+
+    class Ref:  # the reference sits at the origin at every time
+        def sample(self, t):
+            return SimpleNamespace(p=np.zeros((1, 3)), q=np.array([[1.0, 0, 0, 0]]), v=np.zeros((1, 3)),
+                                   omega=np.zeros((1, 3)))
+
+    m = DaggerMixer(1.0, 100.0, 0.0, np.array([6.0, 3.5, 3.5, 3.5]), np.random.default_rng(0), U_MIN, U_MAX,
+                    takeover_m=0.5, release_m=0.2)
+    expert, policy = np.array([10.0, 0, 0, 0]), np.array([12.0, 1, 0, 0])
+
+    def tick(x):
+        state = np.zeros(13)
+        state[0], state[3] = x, 1.0
+        return m(2.0, policy, expert, Observation(2.0, state, Ref()))[1]
+
+    # error (m) along a drift out and back, and who flies: the network, the expert from > 0.5 m,
+    # still the expert between 0.5 and 0.2 m on the way back, the network again below 0.2 m.
+    path = [(0.1, False), (0.49, False), (0.51, True), (0.8, True), (0.4, True), (0.21, True), (0.19, False),
+            (0.45, False), (-0.6, True)]
+    assert [tick(x) for x, _ in path] == [who for _, who in path]
+    assert m.takeovers == 2
+    with pytest.raises(ValueError, match="observation"):
+        m(2.0, policy, expert)
+
+
 def test_noise_schedule_and_draws():
     cfg = preset_config("cpu", "none")
     assert [cfg.round_noise_p(r) for r in range(5)] == pytest.approx([0.05, 0.1, 0.2, 0.3, 0.3])
-    assert [cfg.round_threshold(r) for r in range(4)] == pytest.approx([1.0, 1.5, 2.0, 2.5])
+    assert [cfg.round_threshold(r) for r in range(4)] == pytest.approx([1.0, 3.0, 5.0, 7.0])
+    assert (cfg.takeover_m, cfg.release_m) == (0.5, 0.25)
     m = _mixer(threshold=100.0, noise_p=0.2, seed=3)
     expert = np.array([10.0, 0.0, 0.0, 0.0])
     out = [m(2.0, expert + 0.01, expert) for _ in range(20000)]

@@ -96,7 +96,7 @@ def test_online_and_offline_windows_are_the_same(tmp_path):
 
         ctrl.act = spy
         ep = rollout(world, ctrl, lap, expert=None, config=RolloutConfig(duration=1.0, record_hz=25.0, camera_hz=10.0),
-                     mixer=lambda t, pc, ec: (np.array([9.81, 0, 0, 0]), False), rng=np.random.default_rng(3))
+                     mixer=lambda t, pc, ec, obs: (np.array([9.81, 0, 0, 0]), False), rng=np.random.default_rng(3))
     assert len(windows) == 26 == len(ep.t)
     data = DaggerData("tracks", 8)
     ep.label_fresh[:] = True

@@ -67,7 +67,7 @@ def test_expert_labels_and_mixer(world):
     pol, expert = YawPolicy(25.0, +1.0), YawPolicy(20.0, -1.0)
     seen = []
 
-    def mixer(t, pc, ec):
+    def mixer(t, pc, ec, obs):
         seen.append((t, pc.copy(), ec.copy()))
         return (ec, True) if t < 0.5 else (pc, False)
 
@@ -103,7 +103,7 @@ def test_policy_is_told_what_was_executed(world):
             self.executed = []
 
     pol, expert = Recorder(25.0, 0.5), YawPolicy(25.0, -0.5)
-    rollout(world, pol, expert=expert, mixer=lambda t, pc, ec: (ec, True) if t < 0.2 else (pc, False),
+    rollout(world, pol, expert=expert, mixer=lambda t, pc, ec, obs: (ec, True) if t < 0.2 else (pc, False),
             initial_state=QuadState.hover([10.0, 0.0, 3.0]), config=RolloutConfig(duration=0.5, camera_hz=None))
     executed = np.array(pol.executed)[:, 3]
     # Tick k sees what ran since tick k-1: hover before the first, the expert's up to 0.2 s, then its own.

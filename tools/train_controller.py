@@ -24,6 +24,9 @@ def build_parser():
     ap.add_argument("--preset", choices=["cpu", "paper", "tiny"], default="cpu", help="schedule and sizes")
     ap.add_argument("--attention", type=cli.existing_file, default=None,
                     help="attention-net checkpoint (the attention branch)")
+    ap.add_argument("--attention-features", choices=["encoder", "map"], default="encoder",
+                    help="attention branch input: encoder (the paper's 475 layer2 features) or map "
+                         "(the pooled predicted map and its soft-argmax, 479; ours)")
     ap.add_argument("--track", default="flat", help="track name under worlds/ or a YAML path")
     ap.add_argument("--seed", type=cli.seed, default=0, help="run seed")
     ap.add_argument("--workers", type=cli.positive_int, default=default_workers(), help="rollout worker processes")
@@ -36,7 +39,13 @@ def main(args) -> None:
 
     from bulletrace.control.dagger import preset_config, train_dagger
 
-    cfg = preset_config(args.preset, args.branch, attention=args.attention, track=args.track, seed=args.seed)
+    extra = {}
+    if args.attention_features != "encoder":
+        if args.branch != "attention":
+            raise ValueError("--attention-features: only for --branch attention")
+        extra["net"] = {"attention_features": args.attention_features, "attention_dim": 479}
+    cfg = preset_config(args.preset, args.branch, attention=args.attention, track=args.track, seed=args.seed,
+                        **extra)
     out = args.out or f"runs/dagger_{args.branch}"
     with cli.output_dir(out):
         log = train_dagger(cfg, out, workers=args.workers)

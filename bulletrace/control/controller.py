@@ -200,7 +200,7 @@ def load_controller(path: str | Path | dict[str, Any], camera_K: np.ndarray | No
     if branch == "tracks" and camera_K is None:
         raise ValueError("the tracks controller needs the camera intrinsics (camera_K)")
     front = make_front_end(branch, camera_K if camera_K is not None else np.eye(3), ckpt.get("attention"),
-                           tuple(net.config.image_size))
+                           tuple(net.config.image_size), net.config.attention_features)
     ctrl = DDAController(net, front, threads)
     ctrl.checkpoint_info = dict(ckpt.get("info") or {})
     ctrl.source = ckpt["_where"]

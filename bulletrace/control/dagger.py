@@ -77,6 +77,8 @@ class DaggerConfig:
     expert_lead_s: float = 0.5  # the laps start at 17-19 m/s: 0.5 s back stays >= 0.9 m inside the arena
     flight_s: float = 0.0  # s flown after the lead; 0: to the end of the lap
     drop_error_m: float = 1.5
+    takeover_m: float = 0.0  # 0: the paper's command threshold alone; else see DaggerMixer
+    release_m: float = 0.0
     perturb_pos: float = 0.2
     perturb_vel: float = 0.5
     val_laps: list[str] = field(default_factory=lambda: ["train_15", "train_16", "train_17"])
@@ -111,6 +113,10 @@ class DaggerConfig:
                 bad(name, "a probability in [0, 1]")
         if not self.noise_growth >= 1:
             bad("noise_growth", "a factor >= 1")
+        if not 0 <= self.takeover_m <= 100:
+            bad("takeover_m", "0 (off) or a position error in m up to 100")
+        if self.takeover_m > 0 and not 0 <= self.release_m < self.takeover_m:
+            bad("release_m", f"a position error in m in [0, takeover_m = {self.takeover_m})")
         if not self.drop_error_m > 0:
             bad("drop_error_m", "a positive error in m")
         if not (0 < self.lr < 1 and self.batch_size >= 1 and self.grad_clip > 0):
@@ -143,7 +149,12 @@ PRESETS: dict[str, dict[str, Any]] = {
     # Visual branches get dropout 0.5 on their features (not in the paper): without it the attention
     # controller fitted its training flights (loss 0.09 vs 0.61 on held-out laps) and flew worse than
     # the blind one (2.1 vs 4.7 gates).
+    # The network's command threshold grows by 2 per round (1, 3, 5, 7, 9: from round 2 on it
+    # rarely binds) and the expert takes over at 0.5 m from the reference until back within
+    # 0.25 m (not in the paper): with the paper's rule alone the DAgger flights stayed within
+    # ~0.1 m (std) of the reference, while alone the network drifted ~1 m, into states it never saw.
     "cpu": {"rollouts": [30] * 5, "epochs": [10] * 5, "max_samples_per_epoch": 12000,
+            "threshold_step": 2.0, "takeover_m": 0.5, "release_m": 0.25,
             "net": {"image_size": [60, 80], "visual_dropout": 0.5},
             "per_branch": {"none": {"net": {"visual_dropout": 0.0}}, "tracks": {"max_samples_per_epoch": 6000},
                            "image": {"max_samples_per_epoch": 2000, "net": {"image_size": [30, 40]}}}},

@@ -50,7 +50,9 @@ class DDAConfig:
     points per step (tracks); ``attention_dim`` features per step (attention);
     ``image_size`` (h, w) of the image baseline's frames (the paper's 300×400; the CPU
     preset uses 60×80); ``rate_hz`` the network rate; ``thrust_range`` (m/s²) and
-    ``body_rate_max`` (rad/s) clip the output command.
+    ``body_rate_max`` (rad/s) clip the output command. ``attention_features``: what the
+    attention front end computes, ``encoder`` (the paper's 475 layer2 features) or ``map``
+    (the pooled predicted map and its soft-argmax, 479; set ``attention_dim`` to match).
     """
 
     branch: Branch = "attention"
@@ -62,6 +64,7 @@ class DDAConfig:
     thrust_range: tuple[float, float] = (0.0, 21.7)
     body_rate_max: float = 6.0
     visual_dropout: float = 0.0  # dropout on the visual branch's 128/256 features in training (ours)
+    attention_features: str = "encoder"  # the attention front end's mode (vision.attention_net.ATTENTION_FEATURES)
 
     def validate(self, source: str = "<DDAConfig>", prefix: str = "") -> None:
         checks = [("branch", self.branch in BRANCHES, "one of " + ", ".join(BRANCHES)),
@@ -72,7 +75,8 @@ class DDAConfig:
                   ("rate_hz", 0 < self.rate_hz <= 500, "a rate in (0, 500] Hz"),
                   ("thrust_range", 0 <= self.thrust_range[0] < self.thrust_range[1], "0 <= min < max m/s²"),
                   ("body_rate_max", self.body_rate_max > 0, "a positive rate in rad/s"),
-                  ("visual_dropout", 0 <= self.visual_dropout < 1, "a probability in [0, 1)")]
+                  ("visual_dropout", 0 <= self.visual_dropout < 1, "a probability in [0, 1)"),
+                  ("attention_features", self.attention_features in ("encoder", "map"), "'encoder' or 'map'")]
         for name, ok, expected in checks:
             if not ok:
                 raise ConfigError(source, prefix + name, expected, getattr(self, name))

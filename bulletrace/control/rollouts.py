@@ -54,25 +54,48 @@ class DaggerMixer:
         noise_p: probability per tick of executing the expert's command plus noise.
         noise_scale: (4,) half-widths of the uniform noise on (c, ωx, ωy, ωz).
         rng: the flight's generator. ``u_min``/``u_max``: command limits (the noisy command is clipped).
+        takeover_m: 0 (the paper's rule alone), or a position error (m, to the reference at the
+            tick's time) above which the expert takes over until the error is back below
+            ``release_m``. With a wide ``threshold`` this lets the network fly on its own and
+            drift, so its data hold the offsets it will meet alone, yet never far enough to crash.
     """
 
     def __init__(self, t_network: float, threshold: float, noise_p: float, noise_scale: np.ndarray,
-                 rng: np.random.Generator, u_min: np.ndarray, u_max: np.ndarray):
+                 rng: np.random.Generator, u_min: np.ndarray, u_max: np.ndarray,
+                 takeover_m: float = 0.0, release_m: float = 0.0):
         self.t_network, self.threshold, self.noise_p = float(t_network), float(threshold), float(noise_p)
         self.noise_scale = np.asarray(noise_scale, dtype=float)
         self.rng, self.u_min, self.u_max = rng, np.asarray(u_min, float), np.asarray(u_max, float)
+        self.takeover_m, self.release_m = float(takeover_m), float(release_m)
         self.noisy_ticks = 0
+        self.takeovers = 0
+        self._taken_over = False
 
-    def __call__(self, t: float, policy_cmd: np.ndarray, expert_cmd: np.ndarray | None) -> tuple[np.ndarray, bool]:
+    def _position_error(self, t: float, obs: Observation | None) -> float:
+        if obs is None or obs.reference is None:
+            raise ValueError("a position takeover needs the tick's observation with its reference")
+        from bulletrace.rollout import reference_state
+
+        return float(np.linalg.norm(np.asarray(obs.state[:3]) - reference_state(obs.reference, t)[:3]))
+
+    def __call__(self, t: float, policy_cmd: np.ndarray, expert_cmd: np.ndarray | None,
+                 obs: Observation | None = None) -> tuple[np.ndarray, bool]:
         if expert_cmd is None:
             return policy_cmd, False
         if t < self.t_network - 1e-9:
             return expert_cmd, True
+        if self.takeover_m > 0:
+            err = self._position_error(t, obs)
+            if not self._taken_over and err > self.takeover_m:
+                self._taken_over = True
+                self.takeovers += 1
+            elif self._taken_over and err < self.release_m:
+                self._taken_over = False
         if self.noise_p > 0 and self.rng.random() < self.noise_p:
             self.noisy_ticks += 1
             noisy = expert_cmd + self.rng.uniform(-self.noise_scale, self.noise_scale)
             return np.clip(noisy, self.u_min, self.u_max), True
-        if np.all(np.abs(policy_cmd - expert_cmd) < self.threshold):
+        if not self._taken_over and np.all(np.abs(policy_cmd - expert_cmd) < self.threshold):
             return policy_cmd, False
         return expert_cmd, True
 
@@ -201,15 +224,16 @@ def fly_dagger(task: dict[str, Any]) -> dict[str, Any]:
     t_start, x0 = flight_start(reference, cfg.expert_lead_s, cfg.perturb_pos, cfg.perturb_vel, rng)
     mixer = DaggerMixer(reference.t0, cfg.round_threshold(r), cfg.round_noise_p(r),
                         np.array([cfg.noise_c] + [cfg.noise_omega] * 3), rng,
-                        expert.config.u_min, expert.config.u_max)
+                        expert.config.u_min, expert.config.u_max, cfg.takeover_m, cfg.release_m)
     rc = RolloutConfig(record_hz=ctrl.rate_hz, camera_hz=cfg.camera_hz, keep_frames=False,
                        duration=cfg.expert_lead_s + cfg.flight_s if cfg.flight_s > 0 else None)
     ep = rollout(world, ctrl, reference, expert=expert, initial_state=x0, t0=t_start, config=rc, mixer=mixer, rng=rng)
     ep.meta.update({"lap": spec.lap, "split": spec.split, "round": r, "seed": spec.seed, "kind": "dagger",
-                    "t_network": float(reference.t0), "noisy_ticks": mixer.noisy_ticks})
+                    "t_network": float(reference.t0), "noisy_ticks": mixer.noisy_ticks,
+                    "takeovers": mixer.takeovers})
     row = flight_row(ep, spec, float(reference.t0))
     row.update({"round": r, "used": bool(row["collision"] is None and (row["mean_err_m"] or 0) <= cfg.drop_error_m),
-                "labels": int(np.sum(ep.label_fresh & ep.solve_ok)),
+                "labels": int(np.sum(ep.label_fresh & ep.solve_ok)), "takeovers": mixer.takeovers,
                 "label_failures": int(np.sum(ep.label_fresh & ~ep.solve_ok))})
     write_episode(Path(task["root"]) / f"{spec.name}.h5", ep, summary=row)
     return row
@@ -262,7 +286,7 @@ def fly_offline(task: dict[str, Any]) -> dict[str, Any]:
     t_start, x0 = flight_start(reference, cfg.lead_s, 0.0, 0.0, rng)
     rc = RolloutConfig(record_hz=ctrl.rate_hz, camera_hz=cfg.camera_hz, keep_frames=False)
     ep = rollout(world, ctrl, reference, expert=expert, initial_state=x0, t0=t_start, config=rc,
-                 mixer=lambda t, pc, ec: (ec, True), rng=rng)
+                 mixer=lambda t, pc, ec, obs: (ec, True), rng=rng)
     rows = ep.label_fresh & ep.solve_ok & (ep.t >= reference.t0 - 1e-9)
     d = ep.policy_command[rows] - ep.expert_command[rows]
     return {"episode": spec.name, "lap": spec.lap, "split": spec.split, "n": int(rows.sum()),

@@ -55,10 +55,10 @@ class AttentionFrontEnd:
         self.encoder = encoder
 
     @classmethod
-    def from_checkpoint(cls, checkpoint: str | Path | dict[str, Any]) -> AttentionFrontEnd:
+    def from_checkpoint(cls, checkpoint: str | Path | dict[str, Any], features: str = "encoder") -> AttentionFrontEnd:
         from bulletrace.vision.attention_net import AttentionEncoder
 
-        return cls(AttentionEncoder.from_checkpoint(checkpoint))
+        return cls(AttentionEncoder.from_checkpoint(checkpoint, features=features))
 
     def reset(self, rng: np.random.Generator) -> None:
         pass
@@ -88,7 +88,8 @@ class ImageFrontEnd:
 
 
 def make_front_end(branch: str, K: np.ndarray, attention: Any = None,
-                   image_size: tuple[int, int] = (60, 80)) -> TracksFrontEnd | AttentionFrontEnd | ImageFrontEnd | None:
+                   image_size: tuple[int, int] = (60, 80),
+                   attention_features: str = "encoder") -> TracksFrontEnd | AttentionFrontEnd | ImageFrontEnd | None:
     """The front end of a controller branch (``none`` has none).
 
     Args:
@@ -96,6 +97,8 @@ def make_front_end(branch: str, K: np.ndarray, attention: Any = None,
         K: the camera intrinsics of the frames it will see (tracks).
         attention: an attention checkpoint (path or dict) or an :class:`AttentionEncoder` (attention).
         image_size: (h, w) of the image baseline's input.
+        attention_features: ``encoder`` or ``map`` (see
+            :data:`bulletrace.vision.attention_net.ATTENTION_FEATURES`).
     """
     if branch == "none":
         return None
@@ -107,6 +110,6 @@ def make_front_end(branch: str, K: np.ndarray, attention: Any = None,
         if attention is None:
             raise ValueError("the attention front end needs an attention checkpoint")
         if isinstance(attention, (str, Path, dict)):
-            return AttentionFrontEnd.from_checkpoint(attention)
+            return AttentionFrontEnd.from_checkpoint(attention, attention_features)
         return AttentionFrontEnd(attention)
     raise ValueError(f"unknown branch {branch!r}: expected tracks, attention, image or none")
