@@ -266,3 +266,35 @@ def test_fly_tool_on_the_tiny_controller(tiny_run, tmp_path):
         assert bad.returncode == 2 and msg in bad.stderr and "Traceback" not in bad.stderr, (args, bad.stderr)
         assert len(bad.stderr.strip().splitlines()) == 1
         assert not (tmp_path / "bad").exists()
+
+
+def test_side_by_side_holds_the_shorter_video_dimmed():
+    from bulletrace.versus import side_by_side
+
+    left = [np.full((4, 6, 3), 200, np.uint8)] * 3
+    right = [np.full((5, 2, 3), 100, np.uint8)] * 5
+    out = side_by_side(left, right, gap=1)
+    assert len(out) == 5 and out[0].shape == (5, 6 + 1 + 2, 3)
+    assert out[0][0, 0, 0] == 200 and out[4][0, 0, 0] == 100 and out[4][0, 8, 0] == 100
+    assert out[0][4, 0, 0] == 0 and out[0][0, 6, 0] == 0  # padding below the shorter frame, the gap
+    with pytest.raises(ValueError):
+        side_by_side([], right)
+
+
+def test_versus_demo_on_the_tiny_controller(tiny_run, tmp_path):
+    """The demo flies the controller and the expert on one lap and shows both."""
+    import cv2
+
+    from bulletrace.versus import run_versus, versus_table
+
+    out, _ = tiny_run
+    s = run_versus(str(out / "latest.pt"), tmp_path / "demo", lap="test_03", width=160, height=120,
+                   camera_hz=10.0, progress=False)
+    (ctrl, expert) = s["flights"]
+    assert expert["who"] == "MPC expert" and expert["gates"] == "10/10" and expert["collision"] == "none"
+    assert 9.0 < expert["lap_time_s"] < 16.0 and ctrl["who"] == "latest controller"
+    cap = cv2.VideoCapture(s["files"]["video"])
+    assert int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)) == 2 * 160 + 4 and int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) >= 90
+    assert (tmp_path / "demo" / "top_down.png").stat().st_size > 1000
+    assert "MPC expert" in versus_table(s)
+    assert json.loads((tmp_path / "demo" / "summary.json").read_text())["lap"] == "test_03"

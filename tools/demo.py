@@ -1,17 +1,30 @@
-"""Fly the demo flight and write the FPV video and plots under runs/demo/."""
+"""Fly the demo and write the FPV video and plots under runs/demo/.
+
+By default the shipped attention controller (models/attention.pt) and the MPC expert fly
+the same test lap: versus.mp4 shows both FPV views side by side, top_down.png both paths,
+and the terminal gates and lap time of each. --pilot expert or scripted flies one demo
+flight alone (fpv.mp4 with feature tracks and modelled gaze drawn, top_down.png,
+tracking_error.png).
+"""
 
 import json
+from pathlib import Path
 
 from bulletrace import cli
 from bulletrace.demo import run_demo
+
+ROOT = Path(__file__).resolve().parent.parent
 
 
 def build_parser():
     ap = cli.parser(__doc__)
     ap.add_argument("--out", default="runs/demo", help="output folder")
     ap.add_argument("--track", default="flat", help="track name under worlds/ or a YAML path")
-    ap.add_argument("--lap", default="train_00", help="reference lap the expert flies")
-    ap.add_argument("--pilot", choices=["expert", "scripted"], default="expert", help="who flies")
+    ap.add_argument("--lap", default=None, help="reference lap (default: test_00 for versus, train_00 else)")
+    ap.add_argument("--pilot", choices=["versus", "expert", "scripted"], default="versus",
+                    help="versus: --ckpt and the expert side by side; expert or scripted: one flight")
+    ap.add_argument("--ckpt", type=cli.existing_file, default=str(ROOT / "models" / "attention.pt"),
+                    help="controller checkpoint of the versus demo")
     ap.add_argument("--width", type=cli.positive_int, default=400, help="image width, px")
     ap.add_argument("--height", type=cli.positive_int, default=300, help="image height, px")
     ap.add_argument("--camera-hz", type=cli.positive_float, default=15.0, help="camera rate, Hz")
@@ -19,7 +32,15 @@ def build_parser():
 
 
 def main(args) -> None:
-    s = run_demo(args.out, args.track, args.lap, args.pilot, args.width, args.height, args.camera_hz)
+    if args.pilot == "versus":
+        from bulletrace.versus import run_versus, versus_table
+
+        s = run_versus(args.ckpt, args.out, args.track, args.lap or "test_00", args.width, args.height,
+                       args.camera_hz)
+        print(versus_table(s))
+        print(f"wrote {', '.join(s['files'].values())}")
+        return
+    s = run_demo(args.out, args.track, args.lap or "train_00", args.pilot, args.width, args.height, args.camera_hz)
     print(json.dumps(s, indent=2, default=float))
     lap_time = f"{s['lap_time_s']:.2f} s" if s["lap_time_s"] else "-"
     print(f"gates passed: {s['gates_passed']}/{s['n_gates']}, collision: {s['collision'] or 'none'}, "

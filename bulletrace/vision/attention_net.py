@@ -70,7 +70,12 @@ class AttentionNetConfig:
 
 def _to_tensor_frames(frames: Any) -> torch.Tensor:
     """(B, 3, H, W) float32 in [0, 1] from uint8 (B, H, W, 3) / (H, W, 3) or float (B, 3, H, W)."""
-    x = torch.from_numpy(np.ascontiguousarray(frames)) if isinstance(frames, np.ndarray) else torch.as_tensor(frames)
+    if isinstance(frames, np.ndarray):
+        a = np.ascontiguousarray(frames)
+        # Read-only frames (the rollout shares its images) are copied: torch would warn on them.
+        x = torch.from_numpy(a if a.flags.writeable else a.copy())
+    else:
+        x = torch.as_tensor(frames)
     if x.dtype == torch.uint8:
         if x.ndim == 3:
             x = x[None]
