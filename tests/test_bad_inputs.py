@@ -589,7 +589,7 @@ def test_out_of_range_action_is_clipped_to_the_box(env):
     ({"control_hz": 0.0}, r"^control_hz: expected a rate in \(0, physics_hz = 500.0\] Hz, got 0.0$"),
     ({"control_hz": NAN}, r"^control_hz: expected a rate"),
     ({"control_hz": 1000.0}, r"^control_hz: expected a rate"),
-    ({"max_seconds": 0.0}, r"^max_seconds: expected a time limit > 0 s"),
+    ({"max_seconds": 0.0}, r"^max_seconds: expected None or a time limit > 0 s"),
     ({"start_noise_pos": -0.1}, r"^start_noise_pos: expected a finite noise amplitude >= 0 m"),
     ({"start_noise_vel": INF}, r"^start_noise_vel: expected a finite noise amplitude >= 0 m/s"),
 ])
