@@ -29,6 +29,20 @@ def quat_normalize(q: np.ndarray) -> np.ndarray:
     return q / np.linalg.norm(q, axis=-1, keepdims=True)
 
 
+def sign_continuous_quats(q: np.ndarray, anchor: np.ndarray | None = None) -> np.ndarray:
+    """Quaternion rows (N, 4) with signs flipped so consecutive rows have a non-negative dot product.
+
+    q and -q are the same rotation; this picks the sign-continuous sequence starting from
+    row 0's sign, or, with ``anchor`` (4,), the one whose row 0 lies in ``anchor``'s
+    hemisphere. The rows are not normalised (normalise first where needed).
+    """
+    dots = np.einsum("ij,ij->i", q[1:], q[:-1])
+    signs = np.concatenate([[1.0], np.cumprod(np.where(dots < 0, -1.0, 1.0))])
+    if anchor is not None and float(q[0] @ anchor) < 0:
+        signs = -signs
+    return q * signs[:, None]
+
+
 def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamilton product a ⊗ b of (w, x, y, z) quaternions (broadcasts over leading axes)."""
     aw, ax, ay, az = np.moveaxis(np.asarray(a, dtype=float), -1, 0)

@@ -8,6 +8,7 @@ import pytest
 from bulletrace import trajectory as tj
 from bulletrace.geometry import GRAVITY, quat_to_rot, yaw_of
 from bulletrace.track import WORLDS_DIR, load_track
+from bulletrace.trajectory.lapsets import _manifest_setup
 
 FLAT_DIR = tj.LAPS_DIR / "flat"
 
@@ -25,7 +26,7 @@ def manifest():
 @pytest.fixture(scope="module")
 def poly_lap(flat, manifest):
     """train_00 rebuilt as a polynomial lap from the stored plan and its seed."""
-    params, limits, plan = tj._manifest_setup(manifest)
+    params, limits, plan = _manifest_setup(manifest)
     e = manifest["laps"][0]
     return tj.make_lap(flat, e["seed"], e["target_lap_time"], params, limits, plan)
 
@@ -228,7 +229,7 @@ def test_quantile_matched_times():
 
 
 def test_infeasible_target_is_slowed_to_fastest(flat, manifest):
-    params, limits, plan = tj._manifest_setup(manifest)
+    params, limits, plan = _manifest_setup(manifest)
     lap = tj.make_lap(flat, 7, 8.0, params, limits, plan)
     assert not lap.meta["target_feasible"]
     assert lap.lap_time == pytest.approx(lap.meta["lap_time"], abs=1e-6)
