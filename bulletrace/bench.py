@@ -6,20 +6,26 @@ process) so figures compare with the targets in the issues.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pybullet as pb
 
 from bulletrace.camera import CameraConfig
-from bulletrace.geometry import GRAVITY
+from bulletrace.geometry import GRAVITY, rot_to_quat
 from bulletrace.rollout import Observation, RolloutConfig, rollout
 from bulletrace.track import load_track
 from bulletrace.world import QuadState, World, WorldConfig
 
+if TYPE_CHECKING:
+    from bulletrace.control.mpc import MPCConfig
 
-class HoverPolicy:
+
+class _HoverPolicy:
     """Constant hover command (a :class:`bulletrace.rollout.Policy`)."""
 
     def __init__(self, rate_hz: float = 100.0):
@@ -97,17 +103,129 @@ def bench_realtime(seconds: float = 10.0) -> dict:
         with World(tr, WorldConfig(camera=cam)) as w:
             start = QuadState.hover(tr.positions[0] - 5.0 * tr.normals[0], float(tr.yaws[0]))
             t = time.perf_counter()
-            ep = rollout(w, HoverPolicy(), initial_state=start,
+            ep = rollout(w, _HoverPolicy(), initial_state=start,
                          config=RolloutConfig(duration=seconds, camera_hz=15.0 if cam else None))
             el = time.perf_counter() - t
         out[f"realtime_factor_{label}"] = (ep.t[-1] - ep.t[0]) / el
     return out
 
 
-def bench_mpc(n: int = 500) -> dict:
-    """MPC expert solve times along an aggressive figure-eight (see control.mpc.benchmark_mpc)."""
-    from bulletrace.control.mpc import benchmark_mpc
+# ------------------------------------------------------------------ MPC solve times
 
+
+@dataclass
+class FlatSample:
+    """States of a :class:`SinusoidReference` at times t (N,): the fields of :class:`bulletrace.trajectory.FlatState`
+    but the jerk (units and frames as there)."""
+
+    t: np.ndarray
+    p: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    omega: np.ndarray
+    thrust: np.ndarray
+
+
+class SinusoidReference:
+    """Flat reference p_i(t) = c_i + a_i sin(w_i t + φ_i), heading along the velocity.
+
+    Attitude, thrust and body rates by differential flatness: c = |p̈ - g|, body z along
+    p̈ - g, heading ψ along the horizontal velocity, ω from the jerk and ψ̇ (Faessler
+    et al. 2018). Used by :func:`benchmark_mpc` and the MPC tests; the real laps live in
+    :mod:`bulletrace.trajectory`. Units: m, s, rad; world frame z up.
+    """
+
+    def __init__(self, center, amplitude, freq, phase, yaw_fixed: float | None = None):
+        self.c = np.asarray(center, dtype=float)
+        self.a = np.asarray(amplitude, dtype=float)
+        self.w = np.asarray(freq, dtype=float)
+        self.phi = np.asarray(phase, dtype=float)
+        self.yaw_fixed = yaw_fixed
+
+    @classmethod
+    def circle(cls, radius: float, speed: float, height: float = 2.0) -> SinusoidReference:
+        w = speed / radius
+        return cls((0, 0, height), (radius, radius, 0), (w, w, 0), (math.pi / 2, 0, 0))
+
+    @classmethod
+    def figure_eight(cls, size: float, w: float, height: float = 2.0) -> SinusoidReference:
+        return cls((0, 0, height), (size, size / 2, 0), (w, 2 * w, 0), (0, 0, 0))
+
+    @classmethod
+    def hover(cls, position, yaw: float = 0.0) -> SinusoidReference:
+        return cls(position, (0, 0, 0), (0, 0, 0), (0, 0, 0), yaw_fixed=yaw)
+
+    def sample(self, t) -> FlatSample:
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        arg = self.w * t[:, None] + self.phi
+        sn, cs = np.sin(arg), np.cos(arg)
+        p = self.c + self.a * sn
+        v = self.a * self.w * cs
+        acc = -self.a * self.w**2 * sn
+        jerk = -self.a * self.w**3 * cs
+        thrust_vec = acc + np.array([0.0, 0.0, GRAVITY])
+        c = np.linalg.norm(thrust_vec, axis=1)
+        zb = thrust_vec / c[:, None]
+        if self.yaw_fixed is not None:
+            yaw, yaw_rate = np.full(len(t), self.yaw_fixed), np.zeros(len(t))
+        else:
+            yaw = np.arctan2(v[:, 1], v[:, 0])
+            yaw_rate = (v[:, 0] * acc[:, 1] - v[:, 1] * acc[:, 0]) / np.maximum(
+                v[:, 0] ** 2 + v[:, 1] ** 2, 1e-9)
+        zero = np.zeros(len(t))
+        xc = np.stack([np.cos(yaw), np.sin(yaw), zero], axis=1)
+        yc = np.stack([-np.sin(yaw), np.cos(yaw), zero], axis=1)
+        # Faessler et al. 2018: x_B ∝ y_C × z_B, y_B = z_B × x_B, and the matching rates.
+        xb = np.cross(yc, zb)
+        n_ycz = np.linalg.norm(xb, axis=1)
+        xb /= n_ycz[:, None]
+        yb = np.cross(zb, xb)
+        wx = -np.einsum("ij,ij->i", yb, jerk) / c
+        wy = np.einsum("ij,ij->i", xb, jerk) / c
+        wz = (yaw_rate * np.einsum("ij,ij->i", xc, xb) + wy * np.einsum("ij,ij->i", yc, zb)) / n_ycz
+        q = rot_to_quat(np.stack([xb, yb, zb], axis=2))
+        return FlatSample(t=t, p=p, q=q, v=v, a=acc, omega=np.stack([wx, wy, wz], axis=1),
+                           thrust=c)
+
+
+def benchmark_mpc(n: int = 500, config: MPCConfig | None = None, warmup: int = 5) -> dict[str, Any]:
+    """Time ``n`` closed-loop solves along an aggressive figure-eight.
+
+    The reference is a figure-eight 20 m × 10 m flown at up to 13 m/s with up to
+    ~18 m/s² horizontal acceleration (c up to ~20.5 m/s²). Between solves the model is
+    simulated for 1/rate_hz s with a 30 ms body-rate lag. Only ``solve`` is timed
+    (wall clock, this process, one thread). Returns median/p99/mean/max in ms, the
+    failure count and the mean/max position error (m).
+    """
+    from bulletrace.control.mpc import MPCExpert
+    from bulletrace.control.mpc.model import simulate
+
+    expert = MPCExpert(config)
+    cfg = expert.config
+    ref = SinusoidReference.figure_eight(10.0, 0.92)
+    s0 = ref.sample(0.0)
+    x = np.concatenate([s0.p[0], s0.q[0], s0.v[0], s0.omega[0]])
+    period = 1.0 / cfg.rate_hz
+    times, errors = [], []
+    t = 0.0
+    for i in range(n + warmup):
+        res = expert.solve(t, x, ref)
+        if i >= warmup:
+            times.append(res.solve_time_s)
+            errors.append(float(np.linalg.norm(x[:3] - ref.sample(t).p[0])))
+        x = simulate(x, res.command, period, dt=0.005)
+        t += period
+    ms = np.asarray(times) * 1e3
+    return dict(median_ms=float(np.median(ms)), p99_ms=float(np.percentile(ms, 99)),
+                mean_ms=float(ms.mean()), max_ms=float(ms.max()), n=int(n),
+                failures=int(expert.failures), solver=cfg.solver, compiled=expert.compiled,
+                mean_position_error_m=float(np.mean(errors)),
+                max_position_error_m=float(np.max(errors)))
+
+
+def bench_mpc(n: int = 500) -> dict:
+    """MPC expert solve times along an aggressive figure-eight (see :func:`benchmark_mpc`)."""
     r = benchmark_mpc(n)
     return {f"mpc_{k}": v for k, v in r.items()}
 

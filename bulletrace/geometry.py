@@ -73,27 +73,34 @@ def quat_to_rot(q: np.ndarray) -> np.ndarray:
 
 
 def rot_to_quat(r: np.ndarray) -> np.ndarray:
-    """Unit quaternion (w, x, y, z) with w ≥ 0 from rotation matrix/matrices (…, 3, 3)."""
+    """Unit quaternion (w, x, y, z) with w ≥ 0 from rotation matrix/matrices (…, 3, 3).
+
+    Shepperd's method: each matrix uses the formula of its largest of (trace, r00, r11,
+    r22), which keeps the division well conditioned.
+    """
     r = np.asarray(r, dtype=float)
-    flat = r.reshape(-1, 3, 3)
-    out = np.empty((flat.shape[0], 4))
-    for i, m in enumerate(flat):
-        tr = m[0, 0] + m[1, 1] + m[2, 2]
-        if tr > 0:
-            s = 2.0 * math.sqrt(tr + 1.0)
-            q = [0.25 * s, (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s]
-        elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
-            s = 2.0 * math.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2])
-            q = [(m[2, 1] - m[1, 2]) / s, 0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s]
-        elif m[1, 1] > m[2, 2]:
-            s = 2.0 * math.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2])
-            q = [(m[0, 2] - m[2, 0]) / s, (m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s]
-        else:
-            s = 2.0 * math.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1])
-            q = [(m[1, 0] - m[0, 1]) / s, (m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s]
-        q = np.asarray(q)
-        out[i] = q / np.linalg.norm(q) * (1.0 if q[0] >= 0 else -1.0)
-    return out.reshape(r.shape[:-2] + (4,))
+    m = r.reshape(-1, 3, 3)
+    m00, m01, m02 = m[:, 0, 0], m[:, 0, 1], m[:, 0, 2]
+    m10, m11, m12 = m[:, 1, 0], m[:, 1, 1], m[:, 1, 2]
+    m20, m21, m22 = m[:, 2, 0], m[:, 2, 1], m[:, 2, 2]
+    tr = m00 + m11 + m22
+    c0 = tr > 0
+    c1 = ~c0 & (m00 > m11) & (m00 > m22)
+    c2 = ~c0 & ~c1 & (m11 > m22)
+    with np.errstate(divide="ignore", invalid="ignore"):  # the branches not taken may be invalid
+        s = 2.0 * np.sqrt(tr + 1.0)
+        q0 = [0.25 * s, (m21 - m12) / s, (m02 - m20) / s, (m10 - m01) / s]
+        s = 2.0 * np.sqrt(1.0 + m00 - m11 - m22)
+        q1 = [(m21 - m12) / s, 0.25 * s, (m01 + m10) / s, (m02 + m20) / s]
+        s = 2.0 * np.sqrt(1.0 + m11 - m00 - m22)
+        q2 = [(m02 - m20) / s, (m01 + m10) / s, 0.25 * s, (m12 + m21) / s]
+        s = 2.0 * np.sqrt(1.0 + m22 - m00 - m11)
+        q3 = [(m10 - m01) / s, (m02 + m20) / s, (m12 + m21) / s, 0.25 * s]
+    q = np.where(c0[:, None], np.stack(q0, axis=1),
+                 np.where(c1[:, None], np.stack(q1, axis=1),
+                          np.where(c2[:, None], np.stack(q2, axis=1), np.stack(q3, axis=1))))
+    q = q / np.linalg.norm(q, axis=1, keepdims=True) * np.where(q[:, :1] >= 0, 1.0, -1.0)
+    return q.reshape(r.shape[:-2] + (4,))
 
 
 def quat_from_axis_angle(axis, angle: float) -> np.ndarray:

@@ -197,11 +197,6 @@ class World:
         q = quat_from_pybullet(orn)
         return QuadState(np.array(pos), q, np.array(lin), quat_to_rot(q).T @ np.array(ang))
 
-    @property
-    def rotor_thrusts(self) -> np.ndarray:
-        """Actual rotor thrusts after the motor lag (4,), N."""
-        return np.array(self.controller.thrusts)
-
     # --- stepping ------------------------------------------------------------------------
     def step(self, command, n_steps: int = 1) -> StepInfo:
         """Hold ``command`` = (c m/s², ωx, ωy, ωz rad/s) for ``n_steps`` physics steps.
@@ -316,31 +311,3 @@ class World:
     def __exit__(self, *exc) -> None:
         self.close()
 
-
-def hover_command() -> np.ndarray:
-    """(c, ωx, ωy, ωz) that holds a level hover."""
-    return np.array([GRAVITY, 0.0, 0.0, 0.0])
-
-
-def simplified_model_step(x: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
-    """One RK4 step of the simplified quadrotor model on x = (p, q, v) (10,), u = (c, ω).
-
-    ṗ = v, q̇ = ½ q ⊗ (0, ω), v̇ = R(q) e3 c − g e3. Used to check the PyBullet flight.
-    """
-
-    def f(x):
-        q = x[3:7]
-        w, xq, yq, zq = q
-        ox, oy, oz = u[1:]
-        qdot = 0.5 * np.array([-xq * ox - yq * oy - zq * oz, w * ox + yq * oz - zq * oy,
-                               w * oy - xq * oz + zq * ox, w * oz + xq * oy - yq * ox])
-        acc = quat_to_rot(q)[:, 2] * u[0] - np.array([0, 0, GRAVITY])
-        return np.concatenate([x[7:10], qdot, acc])
-
-    k1 = f(x)
-    k2 = f(x + 0.5 * dt * k1)
-    k3 = f(x + 0.5 * dt * k2)
-    k4 = f(x + dt * k3)
-    out = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    out[3:7] /= math.sqrt(float(out[3:7] @ out[3:7]))
-    return out

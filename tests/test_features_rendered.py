@@ -1,8 +1,8 @@
 """Feature tracks on frames rendered along a reference lap of the flat track (400×300)."""
 
 import numpy as np
+from helpers import HoverPolicy
 
-from bulletrace.bench import HoverPolicy
 from bulletrace.camera import CameraConfig
 from bulletrace.collect import lap_dir
 from bulletrace.rollout import RolloutConfig, rollout

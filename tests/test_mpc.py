@@ -13,34 +13,20 @@ import warnings
 import numpy as np
 import pytest
 
+from bulletrace.bench import SinusoidReference, benchmark_mpc
 from bulletrace.config import ConfigError, from_mapping
-from bulletrace.control import mpc
-from bulletrace.control.mpc import MPCConfig, MPCExpert, MPCResult, _SinusoidReference
-from bulletrace.geometry import quat_mul, quat_to_rot
+from bulletrace.control.mpc import MPCConfig, MPCExpert, MPCResult, codegen
+from bulletrace.control.mpc.model import simulate
+from bulletrace.geometry import quat_to_rot
 
 SIM_DT = 0.002  # s, 500 Hz
 RATE_TAU = 0.03  # s
 
 
-def _plant_derivative(x: np.ndarray, cmd: np.ndarray, tau: float, gain: float = 1.0) -> np.ndarray:
-    q, v, w = x[3:7], x[7:10], x[10:13]
-    q_dot = 0.5 * quat_mul(q, np.concatenate([[0.0], w]))
-    acc = quat_to_rot(q)[:, 2] * gain * cmd[0] - np.array([0.0, 0.0, 9.81])
-    w_dot = (cmd[1:] - w) / tau
-    return np.concatenate([v, q_dot, acc, w_dot])
-
-
 def _plant_step(x: np.ndarray, cmd: np.ndarray, duration: float, tau: float = RATE_TAU,
                 gain: float = 1.0) -> np.ndarray:
     """Advance the plant; ``gain`` scales the thrust actually produced (model error)."""
-    for _ in range(int(round(duration / SIM_DT))):
-        k1 = _plant_derivative(x, cmd, tau, gain)
-        k2 = _plant_derivative(x + 0.5 * SIM_DT * k1, cmd, tau, gain)
-        k3 = _plant_derivative(x + 0.5 * SIM_DT * k2, cmd, tau, gain)
-        k4 = _plant_derivative(x + SIM_DT * k3, cmd, tau, gain)
-        x = x + SIM_DT / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        x[3:7] /= np.linalg.norm(x[3:7])
-    return x
+    return simulate(x, cmd, duration, SIM_DT, rate_tau=tau, thrust_gain=gain)
 
 
 def _ref_state(ref, t: float) -> np.ndarray:
@@ -79,7 +65,7 @@ def _assert_within_limits(commands: np.ndarray, cfg: MPCConfig) -> None:
 
 def test_reference_helper_is_flat():
     """The test reference's attitude, thrust and rates agree with its own kinematics."""
-    ref = _SinusoidReference.figure_eight(10.0, 0.92)
+    ref = SinusoidReference.figure_eight(10.0, 0.92)
     t, h = np.linspace(0.0, 7.0, 50), 1e-5
     s = ref.sample(t)
     R = quat_to_rot(s.q)
@@ -91,7 +77,7 @@ def test_reference_helper_is_flat():
 
 def test_hover_converges_from_1m_offset(expert):
     expert.reset()
-    ref = _SinusoidReference.hover((0.0, 0.0, 2.0))
+    ref = SinusoidReference.hover((0.0, 0.0, 2.0))
     x0 = _ref_state(ref, 0.0)
     x0[:3] += np.array([0.6, -0.6, 0.53])  # 1.0 m away
     t, err, cmds, results, x = _closed_loop(expert, ref, x0, 5.0)
@@ -105,7 +91,7 @@ def test_hover_converges_from_1m_offset(expert):
 def test_tracks_aggressive_circle(expert):
     """Radius 8 m at 10 m/s: 12.5 m/s² centripetal, c ≈ 15.9 m/s²; start 0.3 m off."""
     expert.reset()
-    ref = _SinusoidReference.circle(8.0, 10.0)
+    ref = SinusoidReference.circle(8.0, 10.0)
     x0 = _ref_state(ref, 0.0)
     x0[:3] += np.array([0.0, 0.3, 0.0])
     t, err, cmds, results, _ = _closed_loop(expert, ref, x0, 7.0)
@@ -119,7 +105,7 @@ def test_tracks_aggressive_circle(expert):
 def test_tracks_figure_eight_with_model_error(expert):
     """Up to 13 m/s, 18 m/s², ωz 5.4 rad/s; the plant lags 60 ms and makes 5 % less thrust."""
     expert.reset()
-    ref = _SinusoidReference.figure_eight(10.0, 0.92)
+    ref = SinusoidReference.figure_eight(10.0, 0.92)
     t, err, cmds, results, _ = _closed_loop(expert, ref, _ref_state(ref, 0.0), 8.0, tau=0.06,
                                             gain=0.95)
     late = err[t >= 1.0]
@@ -132,7 +118,7 @@ def test_tracks_figure_eight_with_model_error(expert):
 def test_commands_respect_limits_when_reference_is_infeasible(expert):
     """Radius 4 m at 10 m/s needs c ≈ 27 m/s² > 21.7: commands saturate, never exceed."""
     expert.reset()
-    ref = _SinusoidReference.circle(4.0, 10.0)
+    ref = SinusoidReference.circle(4.0, 10.0)
     t, err, cmds, results, _ = _closed_loop(expert, ref, _ref_state(ref, 0.0), 3.0)
     cfg = expert.config
     _assert_within_limits(cmds, cfg)
@@ -145,7 +131,7 @@ def test_commands_respect_limits_when_reference_is_infeasible(expert):
 @pytest.mark.parametrize("bad", ["nan_state", "overflow_state", "nan_reference"])
 def test_failure_returns_shifted_previous_input(expert, bad):
     expert.reset()
-    ref = _SinusoidReference.circle(8.0, 10.0)
+    ref = SinusoidReference.circle(8.0, 10.0)
     x = _ref_state(ref, 0.0)
     first = expert(0.0, x, ref)
     assert first.success and first.failures == 0
@@ -182,7 +168,7 @@ def test_failure_returns_shifted_previous_input(expert, bad):
 
 def test_failure_before_any_plan_commands_hover(expert):
     expert.reset()
-    ref = _SinusoidReference.hover((0.0, 0.0, 2.0))
+    ref = SinusoidReference.hover((0.0, 0.0, 2.0))
     r = expert(0.0, np.full(13, np.nan), ref)
     assert not r.success and r.failures == 1
     np.testing.assert_allclose(r.command, [9.81, 0.0, 0.0, 0.0])
@@ -191,7 +177,7 @@ def test_failure_before_any_plan_commands_hover(expert):
 def test_warm_start(expert):
     """The cold call iterates; a repeat from the same state needs one step and agrees."""
     expert.reset()
-    ref = _SinusoidReference.circle(8.0, 10.0)
+    ref = SinusoidReference.circle(8.0, 10.0)
     x = _ref_state(ref, 0.0)
     x[:3] += 0.2
     cold = expert(0.0, x, ref)
@@ -209,7 +195,7 @@ def test_warm_start(expert):
 
 
 def test_quaternion_sign_does_not_matter(expert):
-    ref = _SinusoidReference.circle(8.0, 10.0)
+    ref = SinusoidReference.circle(8.0, 10.0)
     x = _ref_state(ref, 0.3)
     x[:3] += 0.1
     expert.reset()
@@ -222,7 +208,7 @@ def test_quaternion_sign_does_not_matter(expert):
 
 
 def test_hpipm_and_daqp_agree(expert):
-    ref = _SinusoidReference.figure_eight(10.0, 0.92)
+    ref = SinusoidReference.figure_eight(10.0, 0.92)
     x = _ref_state(ref, 1.0)
     x[:3] += np.array([0.3, -0.2, 0.1])
     expert.reset()
@@ -233,7 +219,7 @@ def test_hpipm_and_daqp_agree(expert):
     np.testing.assert_allclose(a.predicted_states, b.predicted_states, atol=1e-4)
 
 
-HAVE_COMPILER = mpc._find_compiler() is not None
+HAVE_COMPILER = codegen._find_compiler() is not None
 
 
 def test_compiled_exactly_when_a_compiler_exists(expert):
@@ -248,12 +234,12 @@ def test_compiled_exactly_when_a_compiler_exists(expert):
 def test_interpreted_fallback_matches_default(expert, monkeypatch):
     """Without a compiler the expert warns, runs interpreted and commands what the default
     expert (compiled where this machine has a compiler) commands."""
-    ref = _SinusoidReference.circle(8.0, 10.0)
+    ref = SinusoidReference.circle(8.0, 10.0)
     x = _ref_state(ref, 0.0)
     x[:3] += 0.2
     expert.reset()
     a = expert(0.0, x, ref)
-    monkeypatch.setattr(mpc, "_find_compiler", lambda: None)
+    monkeypatch.setattr(codegen, "_find_compiler", lambda: None)
     with pytest.warns(RuntimeWarning, match="no C compiler"):
         slow = MPCExpert(expert.config)
     assert not slow.compiled
@@ -291,7 +277,7 @@ def test_config_from_mapping_validates():
 
 
 def test_benchmark_runs():
-    out = mpc.benchmark_mpc(n=20, warmup=2)
+    out = benchmark_mpc(n=20, warmup=2)
     assert out["n"] == 20 and out["failures"] == 0
     assert out["compiled"] == HAVE_COMPILER
     assert out["max_position_error_m"] < 0.5
@@ -300,7 +286,7 @@ def test_benchmark_runs():
 def test_pickles_for_worker_processes(expert):
     import pickle
 
-    ref = _SinusoidReference.circle(8.0, 10.0)
+    ref = SinusoidReference.circle(8.0, 10.0)
     x = _ref_state(ref, 0.0)
     expert.reset()
     a = expert(0.0, x, ref)

@@ -4,8 +4,8 @@ import math
 
 import numpy as np
 import pytest
+from helpers import HoverPolicy
 
-from bulletrace.bench import HoverPolicy
 from bulletrace.camera import CameraConfig
 from bulletrace.control.pilot import Waypoint, WaypointPilot
 from bulletrace.rollout import RolloutConfig, rollout

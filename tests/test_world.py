@@ -6,10 +6,11 @@ import numpy as np
 import pytest
 
 from bulletrace.camera import CameraConfig
+from bulletrace.control.mpc.model import simulate
 from bulletrace.geometry import GRAVITY, quat_from_yaw, quat_integrate
 from bulletrace.quadrotor import QuadrotorConfig
 from bulletrace.track import load_track
-from bulletrace.world import QuadState, World, WorldConfig, simplified_model_step
+from bulletrace.world import QuadState, World, WorldConfig
 
 
 def make_world(camera: CameraConfig | None = None, **quad) -> World:
@@ -78,14 +79,14 @@ def test_pybullet_flight_agrees_with_simplified_model():
     with make_world(motor_tau=1e-4, rate_gain=(300.0, 300.0, 120.0)) as w:
         x0 = QuadState.hover([0.0, 0.0, 5.0], yaw=0.3, v=(2.0, 0.0, 0.0))
         w.reset(x0)
-        x = np.concatenate([x0.p, x0.q, x0.v])
+        x = x0.as_array()
         dt = w.dt
         for k in range(1000):  # 2 s, command changes smoothly
             t = k * dt
             u = np.array([GRAVITY + 2.0 * math.sin(2.0 * t), 0.8 * math.sin(3.0 * t),
                           0.6 * math.cos(2.5 * t) - 0.6, 0.3 * math.sin(1.5 * t)])
             w.step(u)
-            x = simplified_model_step(x, u, dt)
+            x = simulate(x, u, dt, dt, rate_tau=0.0)
         err = np.linalg.norm(w.state().p - x[:3])
         assert w.collision is None
         assert err < 0.05, err
