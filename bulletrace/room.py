@@ -17,17 +17,14 @@ import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
 import pybullet as pb
 
+from bulletrace.camera_model import CameraModel
 from bulletrace.textures import load_texture_rgb, texture_file
 from bulletrace.track import Track
-
-if TYPE_CHECKING:
-    from bulletrace.camera import CameraModel
 
 # PyBullet maps a texture onto a GEOM_BOX as an atlas: each face shows one quarter-by-quarter
 # block of the image. Per face (by its outward normal): (u0, v0) of its block as fractions of
