@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from bulletrace.race import race_gates, segment_crossing
 from bulletrace.track import Track
 from bulletrace.trajectory.lap import ReferenceLap
 from bulletrace.trajectory.params import Limits
@@ -78,31 +79,34 @@ def frame_clearance(track: Track, p: np.ndarray) -> np.ndarray:
 
 
 def gate_crossings(lap: ReferenceLap, track: Track, rate_hz: float = 500.0) -> tuple[np.ndarray, np.ndarray]:
-    """Crossing times (k,) s and crossing points in the gate frames (k, 3) m, gates in order.
+    """Crossing times (k,) s and crossing points in the gate frames (k, 3) m (x = 0), gates in order.
 
-    The rule of :class:`bulletrace.race.RaceMonitor`: gate-frame x goes from < 0 to ≥ 0
-    with |y|, |z| < size/2, and only the next gate in order counts. Stops at the first
-    gate not passed (then k < N_gates). Uses linear interpolation between samples.
+    The rule of :class:`bulletrace.race.RaceMonitor` (:func:`bulletrace.race.segment_crossing`)
+    applied to the straight segments between samples at ``rate_hz``: gate-frame x goes from
+    < 0 to ≥ 0 with |y|, |z| < size/2 at the crossing, and only the next gate in order
+    counts. Stops at the first gate not passed (then k < N_gates).
     """
     t = lap.sample_times(rate_hz)
     p = lap.sample(t).p
+    gates = race_gates(track)
     times, points = [], []
     start = 0
-    for i in range(track.n_gates):
-        local = track.to_gate_frame(i, p)
-        x = local[:, 0]
+    for gate in gates:
+        (gx, gy, gz), (nx, ny, nz), _, _ = gate
+        # The rule's plane test, vectorised with the same arithmetic, picks the candidate segments.
+        x = (p[:, 0] - gx) * nx + (p[:, 1] - gy) * ny + (p[:, 2] - gz) * nz
         found = False
         for k in np.nonzero((x[start:-1] < 0) & (x[start + 1:] >= 0))[0] + start:
-            s = -x[k] / (x[k + 1] - x[k])
-            pt = local[k] + s * (local[k + 1] - local[k])
-            if abs(pt[1]) < track.sizes[i] / 2 and abs(pt[2]) < track.sizes[i] / 2:
+            hit = segment_crossing(gate, p[k], p[k + 1])
+            if hit is not None:
+                s, lateral, up = hit
                 times.append(t[k] + s * (t[k + 1] - t[k]))
-                points.append(pt)
+                points.append((0.0, lateral, up))
                 start, found = k + 1, True
                 break
         if not found:
             break
-    return np.asarray(times), np.asarray(points).reshape(-1, 3)
+    return np.asarray(times), np.asarray(points, dtype=float).reshape(-1, 3)
 
 
 def check_geometry(lap: ReferenceLap, track: Track, limits: Limits = Limits(),
