@@ -228,11 +228,6 @@ def from_mapping(cls: type[T], data: dict[str, Any], source: str = "<mapping>", 
     return obj
 
 
-def load_config(cls: type[T], path: str | Path) -> T:
-    """Load dataclass ``cls`` from the YAML file at ``path``."""
-    return from_mapping(cls, load_yaml(path), str(path))
-
-
 def to_mapping(obj: Any) -> Any:
     """Dataclass (nested) to plain YAML-friendly Python objects."""
     if dataclasses.is_dataclass(obj):

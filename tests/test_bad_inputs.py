@@ -21,7 +21,7 @@ import pytest
 import torch
 import yaml
 
-from bulletrace.config import ConfigError, load_config, load_yaml
+from bulletrace.config import ConfigError, from_mapping, load_yaml
 from bulletrace.envs import RaceEnv
 from bulletrace.geometry import GRAVITY, quat_from_yaw
 from bulletrace.quadrotor import QuadrotorConfig
@@ -292,7 +292,8 @@ def test_duplicate_keys_are_refused_by_every_config_file(tmp_path):
     # load_yaml is shared by every config file, e.g. a WorldConfig.
     p = tmp_path / "world.yaml"
     p.write_text("physics_hz: 500\nquadrotor:\n  mass: 1.0\n  mass: 2.0\ncamera: null\n")
-    err = expect(ConfigError, lambda: load_config(WorldConfig, p), r"world\.yaml: field 'quadrotor\.mass'",
+    err = expect(ConfigError, lambda: from_mapping(WorldConfig, load_yaml(p), str(p)),
+                 r"world\.yaml: field 'quadrotor\.mass'",
                  r"duplicate key 'mass' at line 4 column 3, first at line 3 column 3\)$")
     assert err.field == "quadrotor.mass"
 
@@ -441,7 +442,7 @@ def test_bad_quadrotor_config_is_refused_before_the_world_is_built(kwargs, field
 def test_singular_quadrotor_in_a_yaml_file_names_file_and_field(tmp_path):
     p = tmp_path / "quad.yaml"
     p.write_text("quadrotor:\n  yaw_torque_coeff: 0\ncamera: null\n")
-    expect(ConfigError, lambda: load_config(WorldConfig, p), re.escape(str(p)),
+    expect(ConfigError, lambda: from_mapping(WorldConfig, load_yaml(p), str(p)), re.escape(str(p)),
            r"field 'quadrotor\.yaw_torque_coeff': expected a coefficient > 0 m")
 
 
