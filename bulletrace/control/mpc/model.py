@@ -21,22 +21,27 @@ from bulletrace.control.mpc.config import NU, NX, MPCConfig
 from bulletrace.geometry import GRAVITY
 
 
-def _dynamics(x: ca.SX, u: ca.SX) -> ca.SX:
-    q, v = x[3:7], x[7:10]
-    c, w = u[0], u[1:4]
+def model_rates(q, c, w) -> tuple[tuple, tuple]:
+    """(q̇, v̇) of the model as 4- and 3-tuples, from q (w, x, y, z), c (m/s²) and ω (rad/s body).
+
+    The model's one definition: the arithmetic works on CasADi symbols (the MPC) and on
+    floats (:func:`simulate`) alike.
+    """
     qw, qx, qy, qz = q[0], q[1], q[2], q[3]
-    q_dot = 0.5 * ca.vertcat(
-        -qx * w[0] - qy * w[1] - qz * w[2],
-        qw * w[0] + qy * w[2] - qz * w[1],
-        qw * w[1] - qx * w[2] + qz * w[0],
-        qw * w[2] + qx * w[1] - qy * w[0],
-    )
-    v_dot = ca.vertcat(
-        2 * (qx * qz + qw * qy) * c,
-        2 * (qy * qz - qw * qx) * c,
-        (1 - 2 * (qx * qx + qy * qy)) * c - GRAVITY,
-    )
-    return ca.vertcat(v, q_dot, v_dot)
+    q_dot = (0.5 * (-qx * w[0] - qy * w[1] - qz * w[2]),
+             0.5 * (qw * w[0] + qy * w[2] - qz * w[1]),
+             0.5 * (qw * w[1] - qx * w[2] + qz * w[0]),
+             0.5 * (qw * w[2] + qx * w[1] - qy * w[0]))
+    v_dot = (2 * (qx * qz + qw * qy) * c,
+             2 * (qy * qz - qw * qx) * c,
+             (1 - 2 * (qx * qx + qy * qy)) * c - GRAVITY)
+    return q_dot, v_dot
+
+
+def _dynamics(x: ca.SX, u: ca.SX) -> ca.SX:
+    """ẋ = f(x, u) of the 10-state model, symbolic."""
+    q_dot, v_dot = model_rates(x[3:7], u[0], u[1:4])
+    return ca.vertcat(x[7:10], *q_dot, *v_dot)
 
 
 def _rk4_substep() -> ca.Function:
@@ -74,15 +79,10 @@ def _build_functions(config: MPCConfig) -> dict[str, ca.Function]:
 
 def _derivative(x: np.ndarray, command: np.ndarray, rate_tau: float, thrust_gain: float) -> np.ndarray:
     """d/dt of the 13-state (p, q, v, ω) under ``command`` = (c, ω_cmd); ω̇ = (ω_cmd - ω) / τ."""
-    q, v, w = x[3:7], x[7:10], x[10:13]
-    qw, qx, qy, qz = q
-    q_dot = 0.5 * np.array([-qx * w[0] - qy * w[1] - qz * w[2],
-                            qw * w[0] + qy * w[2] - qz * w[1],
-                            qw * w[1] - qx * w[2] + qz * w[0],
-                            qw * w[2] + qx * w[1] - qy * w[0]])
-    zb = np.array([2 * (qx * qz + qw * qy), 2 * (qy * qz - qw * qx), 1 - 2 * (qx * qx + qy * qy)])
+    w = x[10:13]
+    q_dot, v_dot = model_rates(x[3:7], thrust_gain * command[0], w)
     w_dot = (command[1:] - w) / rate_tau if rate_tau > 0 else np.zeros(3)
-    return np.concatenate([v, q_dot, zb * (thrust_gain * command[0]) - [0, 0, GRAVITY], w_dot])
+    return np.concatenate([x[7:10], q_dot, v_dot, w_dot])
 
 
 def simulate(state: np.ndarray, command: np.ndarray, duration: float, dt: float = 0.002,
