@@ -189,6 +189,40 @@ class SinusoidReference:
                            thrust=c)
 
 
+def simulate_model(state: np.ndarray, command: np.ndarray, duration: float, dt: float = 0.002,
+                   rate_tau: float = 0.03, thrust_gain: float = 1.0) -> np.ndarray:
+    """Hold ``command`` for ``duration`` s: RK4 steps of ``dt`` s of the MPC's model
+    (:func:`bulletrace.control.mpc.model.model_rates`) as a plant.
+
+    ``state`` (13,) = (p m world, q wxyz, v m/s world, ω rad/s body), returned advanced;
+    ``command`` (4,) = (c m/s², ω_cmd rad/s body). The body rates follow the command with
+    a first-order lag of ``rate_tau`` s (0: ω = ω_cmd at once, the MPC's own model); the
+    thrust produced is ``thrust_gain`` · c (a model error). q is renormalised every step.
+    """
+    from bulletrace.control.mpc.model import model_rates  # CasADi loads only when this runs
+
+    command = np.asarray(command, dtype=float)
+    c = thrust_gain * command[0]
+
+    def f(x: np.ndarray) -> np.ndarray:
+        w = x[10:13]
+        q_dot, v_dot = model_rates(x[3:7], c, w)
+        w_dot = (command[1:] - w) / rate_tau if rate_tau > 0 else np.zeros(3)
+        return np.concatenate([x[7:10], q_dot, v_dot, w_dot])
+
+    x = np.array(state, dtype=float)
+    if rate_tau <= 0:
+        x[10:13] = command[1:]
+    for _ in range(int(round(duration / dt))):
+        k1 = f(x)
+        k2 = f(x + 0.5 * dt * k1)
+        k3 = f(x + 0.5 * dt * k2)
+        k4 = f(x + dt * k3)
+        x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        x[3:7] /= math.sqrt(float(x[3:7] @ x[3:7]))
+    return x
+
+
 def benchmark_mpc(n: int = 500, config: MPCConfig | None = None, warmup: int = 5) -> dict[str, Any]:
     """Time ``n`` closed-loop solves along an aggressive figure-eight.
 
@@ -199,8 +233,6 @@ def benchmark_mpc(n: int = 500, config: MPCConfig | None = None, warmup: int = 5
     failure count and the mean/max position error (m).
     """
     from bulletrace.control.mpc import MPCExpert
-    from bulletrace.control.mpc.model import simulate
-
     expert = MPCExpert(config)
     cfg = expert.config
     ref = SinusoidReference.figure_eight(10.0, 0.92)
@@ -214,7 +246,7 @@ def benchmark_mpc(n: int = 500, config: MPCConfig | None = None, warmup: int = 5
         if i >= warmup:
             times.append(res.solve_time_s)
             errors.append(float(np.linalg.norm(x[:3] - ref.sample(t).p[0])))
-        x = simulate(x, res.command, period, dt=0.005)
+        x = simulate_model(x, res.command, period, dt=0.005)
         t += period
     ms = np.asarray(times) * 1e3
     return dict(median_ms=float(np.median(ms)), p99_ms=float(np.percentile(ms, 99)),

@@ -13,10 +13,9 @@ import warnings
 import numpy as np
 import pytest
 
-from bulletrace.bench import SinusoidReference, benchmark_mpc
+from bulletrace.bench import SinusoidReference, benchmark_mpc, simulate_model
 from bulletrace.config import ConfigError, from_mapping
 from bulletrace.control.mpc import MPCConfig, MPCExpert, MPCResult, codegen
-from bulletrace.control.mpc.model import simulate
 from bulletrace.geometry import quat_to_rot
 
 SIM_DT = 0.002  # s, 500 Hz
@@ -26,7 +25,7 @@ RATE_TAU = 0.03  # s
 def _plant_step(x: np.ndarray, cmd: np.ndarray, duration: float, tau: float = RATE_TAU,
                 gain: float = 1.0) -> np.ndarray:
     """Advance the plant; ``gain`` scales the thrust actually produced (model error)."""
-    return simulate(x, cmd, duration, SIM_DT, rate_tau=tau, thrust_gain=gain)
+    return simulate_model(x, cmd, duration, SIM_DT, rate_tau=tau, thrust_gain=gain)
 
 
 def _ref_state(ref, t: float) -> np.ndarray:

@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
+from bulletrace.bench import simulate_model
 from bulletrace.camera import CameraConfig
-from bulletrace.control.mpc.model import simulate
 from bulletrace.geometry import GRAVITY, quat_from_yaw, quat_integrate
 from bulletrace.quadrotor import QuadrotorConfig
 from bulletrace.track import load_track
@@ -86,7 +86,7 @@ def test_pybullet_flight_agrees_with_simplified_model():
             u = np.array([GRAVITY + 2.0 * math.sin(2.0 * t), 0.8 * math.sin(3.0 * t),
                           0.6 * math.cos(2.5 * t) - 0.6, 0.3 * math.sin(1.5 * t)])
             w.step(u)
-            x = simulate(x, u, dt, dt, rate_tau=0.0)
+            x = simulate_model(x, u, dt, dt, rate_tau=0.0)
         err = np.linalg.norm(w.state().p - x[:3])
         assert w.collision is None
         assert err < 0.05, err

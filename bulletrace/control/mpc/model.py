@@ -1,21 +1,19 @@
-"""The simplified quadrotor model of the MPC, discretised with RK4: symbolic (CasADi) and numeric (numpy).
+"""The simplified quadrotor model of the MPC and its RK4 discretisation (CasADi).
 
 State x = (p m world, q wxyz body->world, v m/s world), input u = (c m/s² mass-normalised
 collective thrust, ω rad/s body)::
 
     ṗ = v,   q̇ = ½ q ⊗ (0, ω),   v̇ = R(q) e3 c - g e3
 
-:func:`_build_functions` gives the MPC's per-interval linearisation (CasADi);
-:func:`simulate` integrates the same model in numpy, optionally with a first-order
-body-rate lag and a thrust error, as a plant for benchmarks and tests.
+:func:`model_rates` is the model's one definition, on CasADi symbols and on floats alike;
+:func:`_build_functions` gives the MPC's per-interval linearisation (CasADi). A numpy
+plant of the same model (with a body-rate lag and a thrust error) for benchmarks and
+tests is :func:`bulletrace.bench.simulate_model`.
 """
 
 from __future__ import annotations
 
-import math
-
 import casadi as ca
-import numpy as np
 
 from bulletrace.control.mpc.config import NU, NX, MPCConfig
 from bulletrace.geometry import GRAVITY
@@ -25,7 +23,7 @@ def model_rates(q, c, w) -> tuple[tuple, tuple]:
     """(q̇, v̇) of the model as 4- and 3-tuples, from q (w, x, y, z), c (m/s²) and ω (rad/s body).
 
     The model's one definition: the arithmetic works on CasADi symbols (the MPC) and on
-    floats (:func:`simulate`) alike.
+    floats (:func:`bulletrace.bench.simulate_model`) alike.
     """
     qw, qx, qy, qz = q[0], q[1], q[2], q[3]
     q_dot = (0.5 * (-qx * w[0] - qy * w[1] - qz * w[2]),
@@ -75,34 +73,3 @@ def _build_functions(config: MPCConfig) -> dict[str, ca.Function]:
     outs = interval.map(config.steps)(Xb, Ub)
     return {"mpc_lin": ca.Function("mpc_lin", [Xb, Ub], list(outs),
                                    ["Xb", "Ub"], ["A", "B", "b", "F"])}
-
-
-def _derivative(x: np.ndarray, command: np.ndarray, rate_tau: float, thrust_gain: float) -> np.ndarray:
-    """d/dt of the 13-state (p, q, v, ω) under ``command`` = (c, ω_cmd); ω̇ = (ω_cmd - ω) / τ."""
-    w = x[10:13]
-    q_dot, v_dot = model_rates(x[3:7], thrust_gain * command[0], w)
-    w_dot = (command[1:] - w) / rate_tau if rate_tau > 0 else np.zeros(3)
-    return np.concatenate([x[7:10], q_dot, v_dot, w_dot])
-
-
-def simulate(state: np.ndarray, command: np.ndarray, duration: float, dt: float = 0.002,
-             rate_tau: float = 0.03, thrust_gain: float = 1.0) -> np.ndarray:
-    """Hold ``command`` for ``duration`` s: RK4 steps of ``dt`` s of the model above.
-
-    ``state`` (13,) = (p m world, q wxyz, v m/s world, ω rad/s body), returned advanced;
-    ``command`` (4,) = (c m/s², ω_cmd rad/s body). The body rates follow the command with
-    a first-order lag of ``rate_tau`` s (0: ω = ω_cmd at once, the MPC's own model); the
-    thrust produced is ``thrust_gain`` · c (a model error). q is renormalised every step.
-    """
-    command = np.asarray(command, dtype=float)
-    x = np.array(state, dtype=float)
-    if rate_tau <= 0:
-        x[10:13] = command[1:]
-    for _ in range(int(round(duration / dt))):
-        k1 = _derivative(x, command, rate_tau, thrust_gain)
-        k2 = _derivative(x + 0.5 * dt * k1, command, rate_tau, thrust_gain)
-        k3 = _derivative(x + 0.5 * dt * k2, command, rate_tau, thrust_gain)
-        k4 = _derivative(x + dt * k3, command, rate_tau, thrust_gain)
-        x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        x[3:7] /= math.sqrt(float(x[3:7] @ x[3:7]))
-    return x
