@@ -19,7 +19,6 @@ from bulletrace.trajectory.lap import SampledLap
 _E3 = np.array([0.0, 0.0, 1.0])
 
 
-
 def read_manifest(path: str | Path) -> dict[str, Any]:
     """A lap set's manifest (``manifest.yaml`` or the folder holding it)."""
     p = Path(path)

@@ -15,7 +15,6 @@ _DEG = 7
 _NC = _DEG + 1
 
 
-
 def _derivative_pack(coeffs: np.ndarray) -> np.ndarray:
     """Coefficients of p, v, a, j side by side, (m, 8, 12), from position coefficients (m, 8, 3)."""
     packs = [coeffs]
@@ -38,7 +37,6 @@ def _eval_pack(breaks: np.ndarray, pack: np.ndarray, t: np.ndarray) -> np.ndarra
 
 # ---------------------------------------------------------------------------------------
 # Minimum snap (Hermite form: the unknowns are end derivatives)
-
 
 
 def _hermite_matrices() -> tuple[np.ndarray, np.ndarray]:

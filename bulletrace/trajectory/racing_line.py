@@ -19,7 +19,6 @@ from bulletrace.trajectory.params import LapParams, Limits
 _E3 = np.array([0.0, 0.0, 1.0])
 
 
-
 @dataclass
 class NominalPlan:
     """A track's optimised racing line, the base every lap's variation is added to.

@@ -117,7 +117,6 @@ class TrainConfig:
         return d
 
 
-
 # 'cpu': on the 2-core development machine (AMD EPYC, AVX-512, shared with other jobs), 2 threads,
 # channels-last, augmentation on, 150x200 trains at ~40 img/s idle and ~25 img/s in the full loop
 # with other jobs running (~10 img/s when both cores are busy elsewhere: then num_threads=1 is
