@@ -1,0 +1,105 @@
+"""Train a small PPO policy on the gymnasium env for a few minutes and plot its learning curve.
+
+    pip install -e '.[rl]'          # stable-baselines3 (uses the torch already installed)
+    python examples/ppo_race.py --steps 150000 --out runs/ppo
+
+The policy sees the env's Dict observation (state, the next gate in the body frame, progress)
+through Stable-Baselines3's MultiInputPolicy (its CombinedExtractor flattens each entry),
+with observations and rewards normalised (VecNormalize) and actions rescaled to [-1, 1]
+(the env's Box is in physical units: c m/s², body rates rad/s). The reward is the env's:
+metres of progress towards the next gate, +10 per gate, -10 on a crash. Writes
+``learning_curve.png`` and ``curve.json`` (episode return and gates per 10k steps) under --out.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+
+def make_env(seed: int):
+    import bulletrace.envs  # noqa: F401  (registers bulletrace/Race-v0)
+
+    def thunk():
+        env = gym.make("bulletrace/Race-v0", track="flat", max_episode_steps=600)  # 6 s at 100 Hz
+        env = gym.wrappers.RescaleAction(env, -1.0, 1.0)
+        env = gym.wrappers.RecordEpisodeStatistics(env)
+        env.reset(seed=seed)
+        return env
+
+    return thunk
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--steps", type=int, default=150_000, help="environment steps (100 Hz control)")
+    ap.add_argument("--envs", type=int, default=4, help="environments stepped together")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", default="runs/ppo")
+    args = ap.parse_args()
+    try:
+        from stable_baselines3 import PPO
+        from stable_baselines3.common.callbacks import BaseCallback
+        from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+    except ImportError:
+        raise SystemExit("ppo_race.py: needs stable-baselines3: pip install -e '.[rl]'") from None
+
+    class Curve(BaseCallback):
+        """Episode returns and gates passed, collected from RecordEpisodeStatistics' infos."""
+
+        def __init__(self):
+            super().__init__()
+            self.rows: list[tuple[int, float, int]] = []
+
+        def _on_step(self) -> bool:
+            for info in self.locals["infos"]:
+                if "episode" in info:
+                    self.rows.append((self.num_timesteps, float(info["episode"]["r"]), int(info.get("next_gate", 0))))
+            return True
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    venv = VecNormalize(DummyVecEnv([make_env(args.seed + i) for i in range(args.envs)]), gamma=0.99)
+    model = PPO("MultiInputPolicy", venv, n_steps=512, batch_size=256, learning_rate=3e-4, gamma=0.99,
+                ent_coef=0.0, seed=args.seed, verbose=0, device="cpu")
+    curve = Curve()
+    model.learn(total_timesteps=args.steps, callback=curve, progress_bar=False)
+    model.save(out / "ppo_race")
+    rows = np.array(curve.rows)
+    bins = np.arange(0, args.steps + 10_000, 10_000)
+    table = []
+    for lo, hi in zip(bins[:-1], bins[1:]):
+        sel = rows[(rows[:, 0] >= lo) & (rows[:, 0] < hi)] if len(rows) else rows
+        if len(sel):
+            table.append({"steps": int(hi), "episodes": len(sel), "mean_return": float(sel[:, 1].mean()),
+                          "mean_gates": float(sel[:, 2].mean())})
+    (out / "curve.json").write_text(json.dumps(table, indent=1))
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    ax.plot([r["steps"] for r in table], [r["mean_return"] for r in table], "o-", label="mean episode return")
+    ax2 = ax.twinx()
+    ax2.plot([r["steps"] for r in table], [r["mean_gates"] for r in table], "s--", color="tab:orange",
+             label="mean gates passed")
+    ax.set_xlabel("environment steps (100 Hz)")
+    ax.set_ylabel("return")
+    ax2.set_ylabel("gates passed")
+    ax.set_title("PPO on bulletrace/Race-v0 (flat)")
+    fig.legend(loc="lower right")
+    fig.tight_layout()
+    fig.savefig(out / "learning_curve.png", dpi=120)
+    for r in table:
+        print(f"{r['steps']:>8d} steps  {r['episodes']:4d} episodes  return {r['mean_return']:7.2f}  "
+              f"gates {r['mean_gates']:.2f}")
+    print(f"wrote {out / 'learning_curve.png'}, {out / 'curve.json'}")
+
+
+if __name__ == "__main__":
+    main()
