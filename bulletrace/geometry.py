@@ -123,3 +123,41 @@ def rot_y(a: float) -> np.ndarray:
 def rot_z(a: float) -> np.ndarray:
     c, s = math.cos(a), math.sin(a)
     return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]], dtype=float)
+
+
+def skew(v) -> np.ndarray:
+    """Cross-product matrix [v]× (3, 3), so that ``skew(a) @ b == np.cross(a, b)``."""
+    x, y, z = np.asarray(v, dtype=float)
+    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+
+
+def quat_exp(rotvec) -> np.ndarray:
+    """Unit quaternion (w, x, y, z) of the rotation vector ``rotvec`` (axis × angle, rad)."""
+    r = np.asarray(rotvec, dtype=float)
+    n = float(np.linalg.norm(r))
+    if n < 1e-12:
+        return quat_normalize(np.concatenate([[1.0], 0.5 * r]))
+    return np.concatenate([[math.cos(0.5 * n)], math.sin(0.5 * n) / n * r])
+
+
+def quat_log(q) -> np.ndarray:
+    """Rotation vector (3,) rad of unit quaternion ``q`` (w, x, y, z); the shorter way round."""
+    q = np.asarray(q, dtype=float)
+    if q[0] < 0:
+        q = -q
+    s = float(np.linalg.norm(q[1:]))
+    if s < 1e-12:
+        return 2.0 * q[1:]
+    return 2.0 * math.atan2(s, q[0]) / s * q[1:]
+
+
+def quat_conj(q) -> np.ndarray:
+    """Conjugate (inverse, for a unit quaternion) of ``q`` (w, x, y, z)."""
+    q = np.asarray(q, dtype=float)
+    return np.concatenate([q[..., :1], -q[..., 1:]], axis=-1)
+
+
+def attitude_error_deg(q_est, q_true) -> np.ndarray:
+    """Angle (deg) of the rotation between attitudes (…, 4) and (…, 4), in [0, 180]."""
+    d = np.abs(np.sum(np.asarray(q_est, dtype=float) * np.asarray(q_true, dtype=float), axis=-1))
+    return np.degrees(2.0 * np.arccos(np.clip(d, 0.0, 1.0)))
