@@ -47,7 +47,7 @@ import numpy as np
 from filterpy.kalman import KalmanFilter
 
 from bulletrace.config import ConfigError
-from bulletrace.geometry import quat_conj, quat_exp, quat_log, quat_mul, quat_normalize, quat_to_rot, skew
+from bulletrace.geometry import quat_conj, quat_exp, quat_log, quat_mul, quat_normalize, skew
 from bulletrace.sensors import (
     ACCEL_BIAS_INIT_STD,
     ACCEL_BIAS_RANDOM_WALK,
@@ -63,6 +63,24 @@ from bulletrace.sensors import (
 )
 
 _I3 = np.eye(3)
+
+
+def _rot(q: np.ndarray) -> np.ndarray:
+    """Rotation matrix of one unit quaternion (w, x, y, z); :func:`bulletrace.geometry.quat_to_rot`
+    for a single quaternion without the broadcasting overhead (it runs at every IMU sample)."""
+    w, x, y, z = q.tolist()
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+
+
+def _qmul_exp(q: np.ndarray, rotvec: np.ndarray) -> np.ndarray:
+    """q ⊗ Exp(rotvec), renormalised, for one quaternion (w, x, y, z) and rotation vector (rad)."""
+    bw, bx, by, bz = quat_exp(rotvec).tolist()
+    aw, ax, ay, az = q.tolist()
+    out = np.array([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+                    aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw])
+    return out / math.sqrt(float(out @ out))
 
 
 @dataclass
@@ -134,6 +152,7 @@ class ErrorStateEkf:
         self._h = np.zeros((6, 15))
         self._h[0:3, 0:3] = _I3
         self._h[3:6, 6:9] = _I3
+        self._q_dt, self._q_mat = -1.0, np.zeros((15, 15))
         self.kf = KalmanFilter(dim_x=15, dim_z=6)
         self.reset(0.0, np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]))
 
@@ -185,11 +204,11 @@ class ErrorStateEkf:
         dt = sample.dt
         f = sample.accel - self.bias_accel
         w = sample.gyro - self.bias_gyro
-        r = quat_to_rot(self.q)
+        r = _rot(self.q)
         a = r @ f + GRAVITY_WORLD
         self.p = self.p + self.v * dt + 0.5 * dt * dt * a
         self.v = self.v + a * dt
-        self.q = quat_normalize(quat_mul(self.q, quat_exp(w * dt)))
+        self.q = _qmul_exp(self.q, w * dt)
         self.omega = w
         F = np.eye(15)
         F[0:3, 3:6] = _I3 * dt
@@ -197,7 +216,9 @@ class ErrorStateEkf:
         F[3:6, 9:12] = -r * dt
         F[6:9, 6:9] = _I3 - skew(w) * dt
         F[6:9, 12:15] = -_I3 * dt
-        self.kf.predict(F=F, Q=np.diag(self._q_diag * dt))
+        if dt != self._q_dt:  # the discrete process noise, cached for the usual constant dt
+            self._q_dt, self._q_mat = dt, np.diag(self._q_diag * dt)
+        self.kf.predict(F=F, Q=self._q_mat)
         self.t = sample.t + dt
 
     def predict(self, sample: ImuSample) -> None:
@@ -218,7 +239,7 @@ class ErrorStateEkf:
         dx = self.kf.x.ravel()
         self.p = self.p + dx[0:3]
         self.v = self.v + dx[3:6]
-        self.q = quat_normalize(quat_mul(self.q, quat_exp(dx[6:9])))
+        self.q = _qmul_exp(self.q, dx[6:9])
         self.bias_accel = self.bias_accel + dx[9:12]
         self.bias_gyro = self.bias_gyro + dx[12:15]
         g = np.eye(15)
