@@ -165,3 +165,25 @@ def test_bad_estimator_config_names_the_field(field, value, expected):
     with pytest.raises(ConfigError) as e:
         from_mapping(EstimatorConfig, {field: value} if math.isfinite(value) else {field: "x"}, "est.yaml")
     assert e.value.field == field and "est.yaml" in str(e.value)
+
+
+def test_estimator_check_tool_prints_and_writes_json(tmp_path, capsys):
+    import importlib.util
+    import json
+    from pathlib import Path
+
+    from bulletrace import cli
+    from bulletrace.trajectory import LAPS_DIR
+
+    root = Path(__file__).resolve().parent.parent
+    spec = importlib.util.spec_from_file_location("tool_estimator_check", root / "tools" / "estimator_check.py")
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+    lines = (LAPS_DIR / "flat" / "test_00.csv").read_text().splitlines()
+    short = tmp_path / "short.csv"  # the first 1.5 s of a flat lap
+    short.write_text("\n".join(lines[:152]) + "\n")
+    out = tmp_path / "r.json"
+    assert cli.run(tool.main, tool.build_parser(), ["--laps", str(short), "--out", str(out)]) == 0
+    row = json.loads(out.read_text())["rows"][0]
+    assert row["lap"] == "short" and row["rms_position_m"] < 0.1 and row["rms_attitude_deg"] < 2.0
+    assert "pos m" in capsys.readouterr().out

@@ -1,0 +1,46 @@
+"""Draw a random race track (seeded): N gates along a loop or figure-eight, validated and lap-feasible.
+
+Writes the track file (the format of worlds/flat.yaml) and, with --train/--test, its reference laps.
+"""
+
+import dataclasses
+from pathlib import Path
+
+from bulletrace import cli
+from bulletrace.track_gen import TrackGenConfig, generate_track, load_track_gen_config, write_track
+
+
+def build_parser():
+    ap = cli.parser(__doc__)
+    ap.add_argument("--seed", type=cli.seed, default=0, help="track seed")
+    ap.add_argument("--config", type=cli.existing_file, default=None,
+                    help="generator settings YAML (fields of bulletrace.track_gen.TrackGenConfig)")
+    ap.add_argument("--gates", type=cli.positive_int, default=None, help="number of gates (overrides --config)")
+    ap.add_argument("--shape", choices=("loop", "figure_eight"), default=None, help="path shape (overrides --config)")
+    ap.add_argument("--name", default=None, help="track name (default random_<shape>_<seed>)")
+    ap.add_argument("--out", default=None, help="track YAML path (default runs/tracks/<name>.yaml)")
+    ap.add_argument("--train", type=cli.nonneg_int, default=0, help="training laps to write")
+    ap.add_argument("--test", type=cli.nonneg_int, default=0, help="test laps to write")
+    ap.add_argument("--laps-out", default=None, help="folder for the laps (default <out folder>/laps/<name>)")
+    return ap
+
+
+def main(args) -> None:
+    cfg = load_track_gen_config(args.config) if args.config else TrackGenConfig()
+    overrides = {k: v for k, v in (("n_gates", args.gates), ("shape", args.shape)) if v is not None}
+    cfg = dataclasses.replace(cfg, **overrides)
+    cfg.validate("command line" if overrides else (args.config or "<defaults>"))
+    gen = generate_track(cfg, args.seed, args.name)
+    out = Path(args.out) if args.out else Path("runs/tracks") / f"{gen.spec.name}.yaml"
+    laps_dir = Path(args.laps_out) if args.laps_out else out.parent / "laps" / gen.spec.name
+    write_track(gen, cfg, out, laps_dir, {"train": args.train, "test": args.test})
+    r = gen.report
+    print(f"{out}: {len(gen.spec.gates)} gates ({cfg.shape}), draw {gen.attempts} of at most {cfg.max_attempts}; "
+          f"feasibility lap {gen.lap.meta['lap_time']:.2f} s, thrust max {r.thrust_max:.2f} m/s², "
+          f"|ω| max {r.rate_norm_max:.2f} rad/s, frame clearance {r.min_frame_clearance:.2f} m")
+    if args.train or args.test:
+        print(f"laps: {laps_dir} ({args.train} train, {args.test} test)")
+
+
+if __name__ == "__main__":
+    cli.main_exit(main, build_parser())
