@@ -109,25 +109,48 @@ def test_rotating_body_keeps_attitude_error_small(trajectory):
     assert r["rms_rate_radps"] < 0.01  # bias-corrected gyro against the true body rate
 
 
-def _turn_position_rms(latency: float, use_capture_time: bool, seed: int = 3) -> float:
-    sensors = SensorConfig(pose=PoseSensorConfig(latency_s=latency))
+def _fly(trajectory, duration: float, sensors: SensorConfig, estimator: EstimatorConfig, seed: int,
+         use_capture_time: bool = True, offset=None):
+    """Sensors + filter along ``trajectory``; the filter starts ``offset`` = (δp m, δθ rad body, δv m/s)
+    off the truth. Returns times (N,) and position (m), attitude (deg), velocity (m/s) errors (N,)."""
     rng = np.random.default_rng(seed)
     suite = SensorSuite(sensors, rng)
     suite.reset(rng)
-    traj = Analytic(circle, 6.0)
+    traj = Analytic(trajectory, duration)
     t = traj.sample_times(sensors.imu.rate_hz)
     ref = traj.sample(t)
-    ekf = ErrorStateEkf(EstimatorConfig.matching(sensors))
-    ekf.reset(0.0, ref.p[0], ref.q[0], ref.v[0])
-    err = []
+    ekf = ErrorStateEkf(estimator)
+    dp, dth, dv = offset if offset is not None else (np.zeros(3), np.zeros(3), np.zeros(3))
+    ekf.reset(0.0, ref.p[0] + dp, quat_mul(ref.q[0], quat_exp(dth)), ref.v[0] + dv)
+    err = np.empty((len(t), 3))
     for k in range(len(t)):
         out = suite.step(t[k], ref.p[k], ref.q[k], ref.v[k], ref.omega[k], ref.a[k])
         for m in out.poses:
             ekf.update_pose(m if use_capture_time else dataclasses.replace(m, t=m.t_arrival))
-        if t[k] >= 1.0:
-            err.append(np.linalg.norm(ekf.p - ref.p[k]))
+        err[k] = (np.linalg.norm(ekf.p - ref.p[k]), float(attitude_error_deg(ekf.q, ref.q[k])),
+                  np.linalg.norm(ekf.v - ref.v[k]))
         ekf.predict(out.imu)
-    return float(np.sqrt(np.mean(np.square(err))))
+    return t, err
+
+
+def _turn_position_rms(latency: float, use_capture_time: bool, seed: int = 3) -> float:
+    sensors = SensorConfig(pose=PoseSensorConfig(latency_s=latency))
+    t, err = _fly(circle, 6.0, sensors, EstimatorConfig.matching(sensors), seed, use_capture_time)
+    return float(np.sqrt(np.mean(err[t >= 1.0, 0] ** 2)))
+
+
+def test_filter_recovers_from_a_wrong_initial_guess():
+    # Start 0.5 m, 10° and 1 m/s off (the initial covariance says so): within 2 s of the turn the
+    # errors are back to the level of a filter started at the truth.
+    sensors = SensorConfig()
+    est = EstimatorConfig.matching(sensors, init_position_std=0.5, init_attitude_std_deg=10.0, init_velocity_std=1.0)
+    offset = (np.array([0.3, -0.3, 0.25]), np.radians([6.0, -6.0, 5.0]), np.array([0.6, 0.5, -0.5]))
+    t, err = _fly(circle, 4.0, sensors, est, 4, offset=offset)
+    assert err[0, 0] > 0.45 and err[0, 1] > 9.0 and err[0, 2] > 0.9
+    late = t >= 2.0
+    assert np.sqrt(np.mean(err[late, 0] ** 2)) < 0.03
+    assert np.sqrt(np.mean(err[late, 1] ** 2)) < 0.5
+    assert np.sqrt(np.mean(err[late, 2] ** 2)) < 0.08
 
 
 def test_delayed_poses_are_fused_at_their_capture_time():

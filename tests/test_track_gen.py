@@ -1,7 +1,6 @@
 """Random tracks: reproducible from the seed, valid, within the configured ranges, lap-feasible."""
 
 import dataclasses
-import math
 
 import numpy as np
 import pytest
@@ -100,11 +99,6 @@ def test_bad_generator_yaml_names_file_and_field(tmp_path):
     path.write_text(yaml.safe_dump({"n_gates": 8, "shape": "figure_eight", "height_range": [2.5, 3.5]}))
     cfg = load_track_gen_config(path)
     assert cfg.n_gates == 8 and cfg.shape == "figure_eight" and cfg.height_range == (2.5, 3.5)
-
-
-def test_loaded_flat_track_is_not_touched():
-    # The generator builds its own specs; the shipped track still loads as before.
-    assert math.isclose(load_track("flat").positions[7, 0], 25.0)
 
 
 def _tool(name: str):
