@@ -3,7 +3,7 @@
 :func:`generate_track` (config, seed) draws, from ``numpy.random.default_rng(seed)``:
 
 - a path around the arena's centre — ``loop``: an ellipse; ``figure_eight``: the
-  lemniscate x = A sin θ, y = B sin θ cos θ — with semi-axes ``extent`` × (arena half size
+  lemniscate x = A sin θ, y = B sin 2θ — with semi-axes ``extent`` × (arena half size
   − ``wall_margin``), the extent uniform in ``extent_range`` and the direction of travel
   (clockwise or not) at random;
 - N gates at evenly spaced path parameters θ_i = 2π i / N + θ_0 with a uniform jitter of
