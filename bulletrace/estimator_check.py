@@ -49,12 +49,11 @@ def run_on_reference(lap: ReferenceLap, sensors: SensorConfig | None = None,
     clock = time.process_time
     for k in range(len(t)):
         out = suite.step(float(t[k]), ref.p[k], ref.q[k], ref.v[k], ref.omega[k], ref.a[k])
-        # The estimate compared at t[k] is the one before this step's sample is applied.
-        est[k] = ekf.state()
         for m in out.poses:
             c0 = clock()
             ekf.update_pose(m)
             cost_pose.append(clock() - c0)
+        # The estimate at t[k]: propagated to t[k], with the poses delivered by t[k] fused.
         est[k] = ekf.state()
         if out.imu is not None:
             c0 = clock()

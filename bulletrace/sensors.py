@@ -24,7 +24,8 @@ IMU model (per axis, sample interval Δt = 1 / ``rate_hz``):
   from b_0 ~ N(0, σ_b0²) per axis at every :meth:`Imu.reset` (the turn-on offset).
 
 Defaults from the TDK InvenSense ICM-42688-P data sheet (DS-000347; the IMU of many
-current racing flight controllers), low-noise mode, typical values:
+current racing flight controllers), low-noise mode, typical values (as quoted in the data
+sheet's feature list and tables; check them against the revision you rely on):
 
 ================================  =====================  ==========================================
 data sheet                        value                  here (SI)
@@ -35,7 +36,9 @@ accelerometer zero-g offset       ±20 mg (initial)       σ_b0 = 20e-3 × 9.806
 gyroscope zero-rate offset        ±0.5 °/s (initial)     σ_b0 = 0.5 × π/180 = 8.727e-3 rad/s
 ================================  =====================  ==========================================
 
-At 500 Hz these give discrete stds of 0.0153 m/s² and 1.09e-3 rad/s (0.063 °/s). The data
+The offset tolerances are taken as 1σ of the turn-on bias (an uncalibrated sensor; a flight
+controller's gyro calibration at boot leaves less). At 500 Hz the noise densities give
+discrete stds of 0.0153 m/s² and 1.09e-3 rad/s (0.063 °/s). The data
 sheet gives no bias instability / random walk; the defaults are typical consumer-MEMS
 values (assumed, not from the data sheet): gyro 1e-5 rad/s/√s (the bias wanders by
 6e-4 rad/s ≈ 0.034 °/s in an hour), accelerometer 1e-4 m/s²/√s (6e-3 m/s² in an hour).
