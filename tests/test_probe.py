@@ -1,0 +1,42 @@
+"""The position probe: its fit reads a known relation and not noise; the frames it renders."""
+
+import numpy as np
+import pytest
+
+from bulletrace.probe import ProbeConfig, fit_r2, probe_frames
+
+
+def test_fit_reads_a_known_relation_and_not_noise():
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(1500, 6)).astype(np.float32)
+    y = np.column_stack([x[:, 0] - 0.5 * x[:, 1], np.tanh(x[:, 2]), rng.normal(size=1500)]).astype(np.float32)
+    test, train = fit_r2(x[:1000], y[:1000], x[1000:], y[1000:], epochs=60)
+    assert test[0] > 0.95 and test[1] > 0.9  # the linear and the smooth nonlinear target
+    assert test[2] < 0.05  # pure noise: nothing to read, whatever the fit did on its own samples
+    assert train[0] > 0.95
+
+
+def test_probe_frames_offsets_in_the_body_frame(tmp_path):
+    cfg = ProbeConfig(frames_per_lap=3, laps_per_split=1, width=80, height=60, offset_m=0.5)
+    data = probe_frames("models/attention_net.pt", cfg, progress=False)
+    for split in ("train", "test"):
+        d = data[split]
+        assert d["encoder"].shape == (3, 475) and d["map"].shape == (3, 479) and d["context"].shape == (3, 12)
+        # A body-frame offset of a world offset within ±0.5 m per axis: norm at most 0.5·√3.
+        assert np.all(np.linalg.norm(d["offset"], axis=1) <= 0.5 * np.sqrt(3) + 1e-6)
+        r = d["context"][:, :9].reshape(-1, 3, 3)
+        np.testing.assert_allclose(r @ r.transpose(0, 2, 1), np.broadcast_to(np.eye(3), r.shape), atol=1e-5)
+        np.testing.assert_allclose(d["map"][:, :475].mean(axis=1), 1.0, rtol=1e-4)
+    assert not np.allclose(data["train"]["offset"], data["test"]["offset"])
+
+
+@pytest.mark.parametrize("bad", ["--frames-per-lap 0", "--offset -1"])
+def test_probe_tool_bad_arguments(bad):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent.parent
+    res = subprocess.run([sys.executable, str(root / "tools" / "probe_features.py"), *bad.split()],
+                         capture_output=True, text=True, cwd=root)
+    assert res.returncode == 2 and "expected" in res.stderr and "Traceback" not in res.stderr
