@@ -101,10 +101,11 @@ def fit_r2(x_train: np.ndarray, y_train: np.ndarray, x_test: np.ndarray, y_test:
     return r2(p_test, y_test), r2(p_train, y_train)
 
 
-def position_probe(attention: str, cfg: ProbeConfig = ProbeConfig(), track: str = "flat",
+def position_probe(attention: str, cfg: ProbeConfig | None = None, track: str = "flat",
                    progress: bool = True) -> dict[str, Any]:
     """R² of the body-frame offset per axis, on test laps (and the fit's on training laps), for
     the paper's encoder features, the map features (each with the context) and the context alone."""
+    cfg = cfg or ProbeConfig()
     data = probe_frames(attention, cfg, track, progress)
     tr, te = data["train"], data["test"]
     result: dict[str, Any] = {"config": cfg.__dict__, "frames": {k: len(v["offset"]) for k, v in data.items()},
