@@ -43,13 +43,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from importlib.resources import files
 from pathlib import Path
 
 import numpy as np
 
 from bulletrace.config import ConfigError, from_mapping, load_yaml
 
-WORLDS_DIR = Path(__file__).resolve().parent.parent / "worlds"
+# Tracks, URDFs and reference laps are package data (in a checkout, ./worlds links here).
+WORLDS_DIR = Path(str(files("bulletrace").joinpath("worlds"))).resolve()
 
 MAX_YAW_DEG = 360.0  # |yaw_deg| beyond one turn is taken as a mistake
 MAX_EXTENT = 1e4  # m, largest |coordinate| of the arena bounds

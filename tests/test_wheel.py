@@ -1,0 +1,40 @@
+"""A wheel built from the project carries the tracks, URDFs and laps, and works outside the checkout."""
+
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def test_wheel_has_the_worlds_and_loads_a_track_outside_the_checkout(tmp_path):
+    res = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q",
+                          "-w", str(tmp_path / "dist"), str(ROOT)], capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr[-2000:]
+    (wheel,) = (tmp_path / "dist").glob("bulletrace-*.whl")
+    names = set(zipfile.ZipFile(wheel).namelist())
+    for f in ("bulletrace/worlds/flat.yaml", "bulletrace/worlds/tight.yaml", "bulletrace/worlds/quadrotor.urdf",
+              "bulletrace/worlds/gate.urdf", "bulletrace/worlds/laps/flat/manifest.yaml",
+              "bulletrace/worlds/laps/README.md"):
+        assert f in names, f
+    assert sum(n.startswith("bulletrace/worlds/laps/flat/") and n.endswith(".csv") for n in names) == 36
+    assert not any(n.startswith(("tests/", "tools/", "runs/")) for n in names)
+    # Installed into a folder of its own and imported from an unrelated directory.
+    site = tmp_path / "site"
+    res = subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "-q", "--target", str(site),
+                          str(wheel)], capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr[-2000:]
+    code = ("import bulletrace, sys; from bulletrace.track import load_track; from bulletrace.collect import "
+            "select_laps, lap_dir; from bulletrace.trajectory import load_lap; from bulletrace.world import World\n"
+            "t = load_track('flat'); laps = select_laps('flat', ['test'])\n"
+            "lap = load_lap(lap_dir('flat') / 'test_00.csv', t)\n"
+            "w = World(t); w.close()\n"
+            "print(bulletrace.__file__, t.n_gates, len(laps), round(lap.lap_time, 2))")
+    work = tmp_path / "elsewhere"
+    work.mkdir()
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=work,
+                         env={"PYTHONPATH": str(site), "PATH": "/usr/bin:/bin"})
+    assert run.returncode == 0, run.stderr[-2000:]
+    where, n_gates, n_laps, lap_time = run.stdout.split()
+    assert where.startswith(str(site)) and n_gates == "10" and n_laps == "18" and 10.0 < float(lap_time) < 16.0
