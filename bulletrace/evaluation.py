@@ -128,6 +128,7 @@ def evaluate(checkpoint: str, cfg: EvalConfig, out_dir: str | Path, workers: int
         bar.set_postfix(gates=row["gates"], ok=row["success"])
     bar.close()
     rows = [ds.index[s.name] for s in specs]
+    write_paths(out / "paths.npz", ds, [r["episode"] for r in rows])
     result = summarise(rows, n_gates=_n_gates(cfg.track))
     result.update({"checkpoint": checkpoint, "config": to_mapping(cfg)})
     write_text_atomic(out / "results.json", json.dumps({"summary": result, "flights": rows}, indent=1,
@@ -156,6 +157,33 @@ def summarise(rows: list[dict[str, Any]], n_gates: int) -> dict[str, Any]:
                       "collisions": {c: sum(r["collision"] == c for r in sel)
                                      for c in sorted({str(r["collision"]) for r in sel if r["collision"]})}}
     return out
+
+
+PATHS_HZ = 10.0
+
+
+def write_paths(path: str | Path, ds: EpisodeDataset, names: list[str]) -> Path:
+    """The flown positions (world m, float32, ~10 Hz) of episodes ``names`` in one small file,
+    so reports draw flights without the episode files (which stay out of the repository)."""
+    from bulletrace.dataset import read_episode
+
+    paths = {}
+    for name in names:
+        ep, _ = read_episode(ds.path(name), frames=False)
+        step = max(1, int(round(float(ep.meta.get("record_hz") or 25.0) / PATHS_HZ)))
+        keep = np.r_[np.arange(0, len(ep.t), step), len(ep.t) - 1]  # and the last point (where it ended)
+        paths[name] = np.column_stack([ep.t[keep], ep.state[keep, :3]]).astype(np.float32)
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp.npz")
+    np.savez_compressed(tmp, **paths)
+    tmp.replace(path)
+    return path
+
+
+def load_paths(path: str | Path) -> dict[str, np.ndarray]:
+    """Episode name -> (N, 4) rows of (t s, x, y, z m) written by :func:`write_paths`."""
+    with np.load(path) as z:
+        return {k: z[k] for k in z.files}
 
 
 def load_results(out_dir: str | Path) -> dict[str, Any]:

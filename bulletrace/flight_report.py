@@ -51,14 +51,14 @@ def controller_overlay(episode: Episode, K: np.ndarray, n_gates: int, label: str
     return out
 
 
-def paths_plot(path: str | Path, track: Any, episodes: list[tuple[str, Episode]], reference: Any = None,
-               title: str = "") -> Path:
-    """Top-down PNG: the reference (grey, dashed) and each flown path (t ≥ network start)."""
+def paths_plot(path: str | Path, track: Any, episodes: list[tuple[str, Episode | np.ndarray]],
+               reference: Any = None, title: str = "") -> Path:
+    """Top-down PNG: the reference (grey) and each flown path (an Episode, or (N, 3) positions)."""
     from bulletrace.plots import top_down
 
     paths: dict[str, np.ndarray] = {}
     if reference is not None:
         paths["reference"] = reference.sample(reference.sample_times(50.0)).p
     for name, ep in episodes:
-        paths[name] = ep.state[:, :3]
+        paths[name] = ep.state[:, :3] if isinstance(ep, Episode) else np.asarray(ep)[:, :3]
     return top_down(path, track, paths, title=title)

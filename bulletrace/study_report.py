@@ -102,6 +102,7 @@ def _figures(root: Path, names: list[str]) -> dict[str, str]:
 def _flight_plots(root: Path, names: list[str]) -> dict[str, str]:
     from bulletrace.collect import lap_dir
     from bulletrace.dataset import read_episode
+    from bulletrace.evaluation import load_paths
     from bulletrace.flight_report import paths_plot
     from bulletrace.track import load_track
     from bulletrace.trajectory import load_lap
@@ -114,7 +115,11 @@ def _flight_plots(root: Path, names: list[str]) -> dict[str, str]:
             if not pick:
                 continue
             r = pick[0]
-            ep, _ = read_episode(root / f"eval_{n}" / "flights" / f"{r['episode']}.h5", frames=False)
+            h5 = root / f"eval_{n}" / "flights" / f"{r['episode']}.h5"
+            if h5.exists():
+                ep = read_episode(h5, frames=False)[0].state[:, :3]
+            else:  # a committed study keeps only the paths (paths.npz), not the episode files
+                ep = load_paths(root / f"eval_{n}" / "paths.npz")[r["episode"]][:, 1:]
             ref = load_lap(lap_dir("flat") / f"{r['lap']}.csv", tr)
             why = "" if r["success"] else f", {r['gates']}/10 gates, {r['collision'] or 'no collision'}"
             out[f"{n}_{label}"] = str(paths_plot(root / "report" / f"top_down_{n}_{label}.png", tr,
@@ -129,6 +134,13 @@ def write_report(root: str | Path, branches: list[str]) -> Path:
     names = ["expert"] + [b for b in branches if (root / f"eval_{b}" / "results.json").exists()]
     names = [n for n in names if (root / f"eval_{n}" / "results.json").exists()]
     evals = {n: root / f"eval_{n}" for n in names}
+    for folder in evals.values():  # evaluations flown before paths.npz existed
+        if not (folder / "paths.npz").exists() and (folder / "flights" / "index.json").exists():
+            from bulletrace.dataset import EpisodeDataset
+            from bulletrace.evaluation import write_paths
+
+            write_paths(folder / "paths.npz", EpisodeDataset(folder / "flights"),
+                        [r["episode"] for r in _rows(folder)])
     md = ["# bulletrace study report", ""]
     t1 = root / "attention" / "table1.md"
     if t1.exists():

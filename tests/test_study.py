@@ -81,3 +81,27 @@ def test_report_from_stored_results(tmp_path):
     # The tables alone, from the same files.
     assert "3/4" in success_table({"attention": tmp_path / "eval_attention"})
     assert "Table 3" in offline_tables({"attention": tmp_path / "eval_attention"})
+
+
+def test_report_from_paths_alone_without_episode_files(tmp_path):
+    """A committed study keeps paths.npz, not the episode files: the flight plots still come out."""
+    import shutil
+
+    from bulletrace.dataset import EpisodeDataset
+    from bulletrace.evaluation import load_paths, write_paths
+
+    _fake_eval(tmp_path, "attention", [("train", 10), ("test", 4)])
+    _fake_eval(tmp_path, "expert", [("train", 10)])
+    for n in ("attention", "expert"):
+        d = tmp_path / f"eval_{n}"
+        names = [r["episode"] for r in json.loads((d / "results.json").read_text())["flights"]]
+        write_paths(d / "paths.npz", EpisodeDataset(d / "flights"), names)
+        shutil.rmtree(d / "flights")
+    paths = load_paths(tmp_path / "eval_attention" / "paths.npz")
+    p = paths["train_00_r00"]
+    # 20 rows at 25 Hz kept every 2nd (~10 Hz) plus the last: t 0, 0.08, ... 0.72 and 0.76; x from -5 to 5.
+    np.testing.assert_allclose(p[:, 0], np.r_[np.arange(10) * 0.08, 0.76], atol=1e-6)
+    assert p[0, 1] == pytest.approx(-5.0) and p[-1, 1] == pytest.approx(5.0) and np.all(p[:, 3] == 2.0)
+    write_report(tmp_path, ["attention"])
+    for f in ("top_down_attention_success.png", "top_down_attention_failure.png", "top_down_expert_success.png"):
+        assert (tmp_path / "report" / f).stat().st_size > 5000, f
