@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import time
 from pathlib import Path
 
 import gymnasium as gym
@@ -32,6 +33,28 @@ def make_env(seed: int):
         return env
 
     return thunk
+
+
+def plot_curve(table: list[dict], path: Path) -> None:
+    """Mean episode return and gates passed per 10k steps."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.5, 3.6))
+    steps = [r["steps"] / 1000 for r in table]
+    a = ax.plot(steps, [r["mean_return"] for r in table], "o-", label="mean episode return")
+    ax2 = ax.twinx()
+    b = ax2.plot(steps, [r["mean_gates"] for r in table], "s--", color="tab:orange", label="mean gates passed")
+    ax.set_xlabel("environment steps (thousands, 100 Hz)")
+    ax.set_ylabel("return")
+    ax2.set_ylabel("gates passed")
+    ax.set_title("PPO on bulletrace/Race-v0 (flat), 6 s episodes")
+    ax.legend(a + b, [h.get_label() for h in a + b], loc="upper left", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
 
 
 def main() -> None:
@@ -67,7 +90,9 @@ def main() -> None:
     model = PPO("MultiInputPolicy", venv, n_steps=512, batch_size=256, learning_rate=3e-4, gamma=0.99,
                 ent_coef=0.0, seed=args.seed, verbose=0, device="cpu")
     curve = Curve()
+    t0 = time.perf_counter()
     model.learn(total_timesteps=args.steps, callback=curve, progress_bar=False)
+    minutes = (time.perf_counter() - t0) / 60
     model.save(out / "ppo_race")
     rows = np.array(curve.rows)
     bins = np.arange(0, args.steps + 10_000, 10_000)
@@ -78,27 +103,11 @@ def main() -> None:
             table.append({"steps": int(hi), "episodes": len(sel), "mean_return": float(sel[:, 1].mean()),
                           "mean_gates": float(sel[:, 2].mean())})
     (out / "curve.json").write_text(json.dumps(table, indent=1))
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6, 3.5))
-    ax.plot([r["steps"] for r in table], [r["mean_return"] for r in table], "o-", label="mean episode return")
-    ax2 = ax.twinx()
-    ax2.plot([r["steps"] for r in table], [r["mean_gates"] for r in table], "s--", color="tab:orange",
-             label="mean gates passed")
-    ax.set_xlabel("environment steps (100 Hz)")
-    ax.set_ylabel("return")
-    ax2.set_ylabel("gates passed")
-    ax.set_title("PPO on bulletrace/Race-v0 (flat)")
-    fig.legend(loc="lower right")
-    fig.tight_layout()
-    fig.savefig(out / "learning_curve.png", dpi=120)
+    plot_curve(table, out / "learning_curve.png")
     for r in table:
         print(f"{r['steps']:>8d} steps  {r['episodes']:4d} episodes  return {r['mean_return']:7.2f}  "
               f"gates {r['mean_gates']:.2f}")
-    print(f"wrote {out / 'learning_curve.png'}, {out / 'curve.json'}")
+    print(f"{args.steps} steps in {minutes:.1f} min; wrote {out / 'learning_curve.png'}, {out / 'curve.json'}")
 
 
 if __name__ == "__main__":
