@@ -7,6 +7,7 @@ import pytest
 import torch
 
 from bulletrace.camera import CameraConfig
+from bulletrace.config import ConfigError
 from bulletrace.control.controller import (
     CheckpointError,
     DDAController,
@@ -77,6 +78,44 @@ def test_history_rule_at_the_start_of_a_flight():
         h.push({"x": np.array([k])})
         expect = np.maximum(np.arange(k - 3, k + 1), 0)
         np.testing.assert_array_equal(h.window()["x"][:, 0], expect)
+
+
+def test_oracle_position_input_online_and_offline(tmp_path):
+    """position_input adds p - p_ref (world m) to the state features, online and in DAgger's data."""
+    s = np.concatenate([[5.0, -3.0, 2.0], quat_from_yaw(0.3), [1.0, 2.0, 3.0], [0.1, 0.2, 0.3]])
+    r = s.copy()
+    r[:3] = [4.5, -3.0, 2.25]
+    f = state_features(s, r, position=True)
+    assert f.shape == (33,)
+    np.testing.assert_allclose(f[30:], [0.5, 0.0, -0.25], atol=1e-7)
+    np.testing.assert_array_equal(f[:30], state_features(s, r))
+    with pytest.raises(ConfigError, match="position_input"):
+        DDAConfig(branch="none", position_input="yes").validate()
+    track = load_track("flat")
+    lap = load_lap("worlds/laps/flat/test_00.csv", track)
+    with World(track, WorldConfig()) as world:
+        ctrl = DDAController(DDANet(DDAConfig(branch="none", position_input=True)))
+        seen = []
+        act = ctrl.act
+
+        def spy(obs):
+            cmd = act(obs)
+            seen.append(ctrl.last_inputs["state"][-1].copy())
+            return cmd
+
+        ctrl.act = spy
+        ep = rollout(world, ctrl, lap, config=RolloutConfig(duration=0.4, record_hz=25.0, camera_hz=None),
+                     mixer=lambda t, pc, ec, obs: (np.array([9.81, 0, 0, 0]), False), rng=np.random.default_rng(0))
+    err = ep.state[:, :3] - ep.reference[:, :3]
+    np.testing.assert_allclose(np.array(seen)[:, 30:], err, atol=1e-6)
+    assert np.abs(err[-1]).max() > 0.05  # hovering while the reference flies on: a real error to see
+    data = DaggerData("none", 8, position=True)
+    ep.label_fresh[:] = True
+    ep.solve_ok[:] = True
+    ep.expert_command[:] = 0.0
+    data.add_episode(ep)
+    state, _, _ = data.batch(np.arange(len(ep.t)))
+    np.testing.assert_allclose(state[:, -1, 30:].numpy(), err, atol=1e-6)
 
 
 def test_online_and_offline_windows_are_the_same(tmp_path):

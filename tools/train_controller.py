@@ -27,6 +27,9 @@ def build_parser():
     ap.add_argument("--attention-features", choices=["encoder", "map"], default="encoder",
                     help="attention branch input: encoder (the paper's 475 layer2 features) or map "
                          "(the pooled predicted map and its soft-argmax, 479; ours)")
+    ap.add_argument("--position-input", action="store_true",
+                    help="the oracle ablation (ours): the state branch also sees the position error to the "
+                         "reference")
     ap.add_argument("--track", default="flat", help="track name under worlds/ or a YAML path")
     ap.add_argument("--seed", type=cli.seed, default=0, help="run seed")
     ap.add_argument("--workers", type=cli.positive_int, default=default_workers(), help="rollout worker processes")
@@ -44,6 +47,8 @@ def main(args) -> None:
         if args.branch != "attention":
             raise ValueError("--attention-features: only for --branch attention")
         extra["net"] = {"attention_features": args.attention_features, "attention_dim": 479}
+    if args.position_input:
+        extra.setdefault("net", {})["position_input"] = True
     cfg = preset_config(args.preset, args.branch, attention=args.attention, track=args.track, seed=args.seed,
                         **extra)
     out = args.out or f"runs/dagger_{args.branch}"

@@ -164,7 +164,8 @@ class DDAController:
         """This tick's entry of the history: ``state`` (30,) and the branch's visual input."""
         if obs.reference is None:
             raise ValueError("a DDA controller flies along a reference: the rollout needs one")
-        item = {"state": state_features(obs.state, reference_state(obs.reference, obs.t))}
+        item = {"state": state_features(obs.state, reference_state(obs.reference, obs.t),
+                                        self.config.position_input)}
         key = VISUAL_KEY.get(self.config.branch)
         if key is not None:
             if obs.front_end is None or key not in obs.front_end:

@@ -277,7 +277,8 @@ def train_dagger(cfg: DaggerConfig, out_dir: str | Path, workers: int = 1, progr
         save_controller(init, controller_checkpoint(DDANet(cfg.net), attention, {"round": -1}))
     current = out / "latest.pt" if log["rounds"] else init
     net = net_from_checkpoint(read_controller_checkpoint(current))
-    data = DaggerData(cfg.branch, cfg.net.history, val_laps=set(cfg.val_laps), drop_error_m=cfg.drop_error_m)
+    data = DaggerData(cfg.branch, cfg.net.history, val_laps=set(cfg.val_laps), drop_error_m=cfg.drop_error_m,
+                      position=cfg.net.position_input)
     for name in flights.names():  # what earlier rounds flew
         data.add_file(flights.path(name), flights.index[name])
     t_run, threads = time.perf_counter(), torch.get_num_threads()

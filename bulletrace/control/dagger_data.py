@@ -31,8 +31,10 @@ class DaggerData:
         drop_error_m: flights whose summary says ``used`` False are skipped (counted in ``dropped``).
     """
 
-    def __init__(self, branch: str, history: int, val_laps: set[str] = frozenset(), drop_error_m: float = 1.5):
+    def __init__(self, branch: str, history: int, val_laps: set[str] = frozenset(), drop_error_m: float = 1.5,
+                 position: bool = False):
         self.branch, self.history = branch, int(history)
+        self.position = bool(position)  # the oracle's p - p_ref in the state features
         self.key = VISUAL_KEY.get(branch)
         self.val_laps = set(val_laps)
         self.drop_error_m = drop_error_m
@@ -55,7 +57,7 @@ class DaggerData:
         n = len(ep.t)
         labels = ep.expert_command.astype(np.float32)
         ok = ep.label_fresh & ep.solve_ok & np.isfinite(labels).all(axis=1)
-        part = {"state": state_features(ep.state, ep.reference), "label": np.nan_to_num(labels),
+        part = {"state": state_features(ep.state, ep.reference, self.position), "label": np.nan_to_num(labels),
                 "ok": ok, "split": np.full(n, split == "val"),
                 "name": name if name is not None else f"{len(self._parts):08d}"}
         if self.key is not None:

@@ -53,7 +53,14 @@ class DDAConfig:
     ``body_rate_max`` (rad/s) clip the output command. ``attention_features``: what the
     attention front end computes, ``encoder`` (the paper's 475 layer2 features) or ``map``
     (the pooled predicted map and its soft-argmax, 479; set ``attention_dim`` to match).
+    ``position_input``: the state branch also gets the position error to the reference (world
+    m) — not the paper's controller: an oracle that shows what the rest of the pipeline can do
+    when position is known, so a visual branch's gap to it is what its perception lacks.
     """
+
+    @property
+    def state_dim(self) -> int:
+        return STATE_DIM + (3 if self.position_input else 0)
 
     branch: Branch = "attention"
     history: int = 8
@@ -65,6 +72,7 @@ class DDAConfig:
     body_rate_max: float = 6.0
     visual_dropout: float = 0.0  # dropout on the visual branch's 128/256 features in training (ours)
     attention_features: str = "encoder"  # the attention front end's mode (vision.attention_net.ATTENTION_FEATURES)
+    position_input: bool = False  # the oracle ablation (ours): the state branch also sees p - p_ref
 
     def validate(self, source: str = "<DDAConfig>", prefix: str = "") -> None:
         checks = [("branch", self.branch in BRANCHES, "one of " + ", ".join(BRANCHES)),
@@ -76,7 +84,8 @@ class DDAConfig:
                   ("thrust_range", 0 <= self.thrust_range[0] < self.thrust_range[1], "0 <= min < max m/s²"),
                   ("body_rate_max", self.body_rate_max > 0, "a positive rate in rad/s"),
                   ("visual_dropout", 0 <= self.visual_dropout < 1, "a probability in [0, 1)"),
-                  ("attention_features", self.attention_features in ("encoder", "map"), "'encoder' or 'map'")]
+                  ("attention_features", self.attention_features in ("encoder", "map"), "'encoder' or 'map'"),
+                  ("position_input", isinstance(self.position_input, bool), "true or false")]
         for name, ok, expected in checks:
             if not ok:
                 raise ConfigError(source, prefix + name, expected, getattr(self, name))
@@ -89,15 +98,17 @@ class DDAConfig:
 # --------------------------------------------------------------------------- inputs
 
 
-def state_features(state: np.ndarray, reference: np.ndarray) -> np.ndarray:
-    """(…, 30) float32: R (9), v, ω of ``state`` (…, 13) then of ``reference`` (…, 13)."""
+def state_features(state: np.ndarray, reference: np.ndarray, position: bool = False) -> np.ndarray:
+    """(…, 30) float32: R (9), v, ω of ``state`` (…, 13) then of ``reference`` (…, 13); with
+    ``position`` (…, 33): then p − p_ref (world m), the oracle's extra input."""
     state, reference = np.asarray(state, dtype=float), np.asarray(reference, dtype=float)
 
     def part(x):
         r = quat_to_rot(x[..., 3:7]).reshape(*x.shape[:-1], 9)
         return np.concatenate([r, x[..., 7:10], x[..., 10:13]], axis=-1)
 
-    return np.concatenate([part(state), part(reference)], axis=-1).astype(np.float32)
+    parts = [part(state), part(reference)] + ([state[..., :3] - reference[..., :3]] if position else [])
+    return np.concatenate(parts, axis=-1).astype(np.float32)
 
 
 def window_indices(k: int | np.ndarray, history: int) -> np.ndarray:
@@ -210,7 +221,7 @@ class DDANet(nn.Module):
         config.validate()
         self.config = config
         H = config.history
-        self.state_branch = TemporalBranch(STATE_DIM, H)
+        self.state_branch = TemporalBranch(config.state_dim, H)
         b = config.branch
         visual_out = 0
         if b == "tracks":
@@ -227,7 +238,7 @@ class DDANet(nn.Module):
         self.head = nn.Sequential(nn.Linear(128 + visual_out, 128), _act(), nn.Linear(128, 64), _act(),
                                   nn.Linear(64, 32), _act(), nn.Linear(32, OUT_DIM))
         vdim = {"tracks": 5, "attention": config.attention_dim, "image": 3, "none": 1}[b]
-        for name, dim in (("state", STATE_DIM), ("visual", vdim), ("out", OUT_DIM)):
+        for name, dim in (("state", config.state_dim), ("visual", vdim), ("out", OUT_DIM)):
             self.register_buffer(f"{name}_mean", torch.zeros(dim))
             self.register_buffer(f"{name}_std", torch.ones(dim))
         if b == "image":  # fixed pixel scaling: [0, 255] -> about [-1, 1]
