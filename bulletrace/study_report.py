@@ -26,9 +26,12 @@ DEVIATIONS = [
     ("PyBullet's TinyRenderer visuals (flat-shaded gates, procedural textures) instead of Flightmare/Unity",
      "fewer distractors and less texture for the feature tracker; domain gap to real images not studied"),
     ("No ImageNet weights: the attention encoder trains from scratch", "weaker, less general features"),
-    ("CPU preset: attention net at 150×200 for 4 epochs; DAgger 4 rounds of 10–12 flights (the paper: 5 × 30), "
-     "epochs capped; the image baseline sees 30×40 frames", "less data and smaller inputs: lower success "
-     "rates, most for the data-hungry image baseline"),
+    ("CPU preset: attention net at 150×200 for 4 epochs; DAgger 5 rounds of 30 flights as in the paper, "
+     "but 10 epochs per round over at most 12000 samples (tracks 6000, image 2000; the paper: 20 epochs over "
+     "all); the image baseline sees 30×40 frames", "less training: lower success rates, most for the "
+     "data-hungry image baseline"),
+    ("Visual branches get dropout 0.5 on their features in training (ours)", "less overfitting of the "
+     "training flights; without it the attention controller flew fewer gates (2.1 vs 4.2)"),
     ("The expert flies the first 0.5 s of each flight (the paper: 2 s), on the lap's straight-line lead-in",
      "the laps start at 17–19 m/s; 2 s back would start outside the arena. The network flies all ten gates"),
     ("The MPC labels each tick with a solve iterated to convergence for the visited state",
@@ -168,3 +171,26 @@ def write_report(root: str | Path, branches: list[str]) -> Path:
           "figures": figs, "deviations": [d for d, _ in DEVIATIONS]}
     (root / "report.json").write_text(json.dumps(js, indent=1, default=str))
     return root / "report.md"
+
+
+# What a study keeps in a repository: every file the report is rebuilt from, none of the episodes.
+_KEEP = {"eval": ("results.json", "offline.json", "paths.npz", "config.json"),
+         "dagger": ("log.json", "log.png", "config.json"),
+         "attention": ("table1.json", "table1.md", "examples.png")}
+
+
+def export_study(root: str | Path, dest: str | Path, branches: list[str]) -> Path:
+    """Copy the stored results of the study at ``root`` (small files only) to ``dest`` and
+    write the report there: ``tools/report.py --study dest`` rebuilds it from them alone."""
+    import shutil
+
+    root, dest = Path(root), Path(dest)
+    write_report(root, branches)  # adds paths.npz to evaluations that predate it
+    folders = [("attention", "attention")] + [(f"dagger_{b}", "dagger") for b in branches] + \
+              [(f"eval_{n}", "eval") for n in ["expert", *branches]]
+    for name, kind in folders:
+        for f in _KEEP[kind]:
+            if (root / name / f).exists():
+                (dest / name).mkdir(parents=True, exist_ok=True)
+                shutil.copyfile(root / name / f, dest / name / f)
+    return write_report(dest, branches)
