@@ -299,6 +299,20 @@ class Track:
     def start_velocity(self) -> np.ndarray:
         return np.array(self.spec.start.velocity, dtype=float)
 
+    def content_sha256(self) -> str:
+        """sha256 of what reference laps depend on, as loaded: every gate's position, yaw and
+        opening size, the frame width and the arena bounds (floats in canonical JSON). The
+        name, start, scenery and the file's formatting and comments do not count."""
+        import hashlib
+        import json
+
+        s = self.spec
+        content = {"gates": [{"position": [float(v) for v in g.position], "yaw_deg": float(g.yaw_deg),
+                              "size": float(g.size)} for g in s.gates],
+                   "frame_width": float(s.frame_width),
+                   "arena": {k: [float(v) for v in getattr(s.arena, k)] for k in ("x", "y", "z")}}
+        return hashlib.sha256(json.dumps(content, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
+
 
 def resolve_track_path(name_or_path: str | Path) -> Path:
     """A path as given, or the name of a track under ``worlds/`` (``flat`` -> ``worlds/flat.yaml``)."""

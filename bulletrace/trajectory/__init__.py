@@ -50,7 +50,9 @@ c      collective thrust along body z, mass-normalised         m/s²
 
 so that ``R(q) @ [0, 0, c] - [0, 0, 9.81] == a``. :func:`load_lap` reads this layout,
 also from a real pilot's log (missing v, a, ω, c columns are derived by finite
-differences). ``manifest.yaml`` next to the CSVs records each lap's seed, target and
+differences). ``manifest.yaml`` next to the CSVs (where: :func:`lap_dir`) records the track's
+content hash (``track_sha256``, :meth:`bulletrace.track.Track.content_sha256`: loading the
+laps for a track with other gates is an error), each lap's seed, target and
 achieved lap time, gate times, feasibility, and the nominal plan and parameters that
 regenerate the files: numerically equal within 1e-6 (absolute + relative), byte-identical only
 on the same CPU and BLAS build (:func:`regenerate_lap`, :func:`compare_lap_csv`).
@@ -90,7 +92,9 @@ from bulletrace.trajectory.lapfile import (
     REGENERATION_ATOL,
     REGENERATION_RTOL,
     LapCsvDifference,
+    check_laps_track,
     compare_lap_csv,
+    lap_dir,
     load_lap,
     read_manifest,
 )
@@ -98,6 +102,7 @@ from bulletrace.trajectory.lapsets import (
     LAP_TIME_DEFINITION,
     LAPS_DIR,
     RegenerateReport,
+    racing_line_length,
     regenerate,
     regenerate_lap,
     write_laps,
@@ -109,8 +114,9 @@ __all__ = [
     "CSV_COLUMNS", "CSV_FLOAT_FORMAT", "DEFAULT_RATE_HZ", "GENERATOR_VERSION", "LAPS_DIR", "LAP_TIME_DEFINITION",
     "PAPER_LAP_STATS", "REGENERATION_ATOL", "REGENERATION_RTOL", "FeasibilityReport", "FlatState", "GeneratedLap",
     "LapCsvDifference", "LapDraw", "LapParams", "Limits", "NominalPlan", "PolynomialLap", "ReferenceLap",
-    "RegenerateReport", "SampledLap", "check_feasibility", "check_geometry", "compare_lap_csv",
+    "RegenerateReport", "SampledLap", "check_feasibility", "check_geometry", "check_laps_track", "compare_lap_csv",
     "default_target_times", "draw_lap", "flat_to_attitude", "frame_clearance", "gate_crossings", "generate_laps",
-    "lap_seed", "load_lap", "make_lap", "nominal_plan", "quantile_matched_times", "read_manifest", "regenerate",
+    "lap_dir", "lap_seed", "load_lap", "make_lap", "nominal_plan", "quantile_matched_times", "racing_line_length",
+    "read_manifest", "regenerate",
     "regenerate_lap", "write_laps",
 ]

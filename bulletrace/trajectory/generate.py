@@ -111,13 +111,18 @@ def quantile_matched_times(median: float, low: float, high: float, n: int, gamma
 
 
 def default_target_times(track: Track, plan: NominalPlan, split_sizes: dict[str, int],
-                         headroom: float = 1.08) -> dict[str, np.ndarray]:
+                         headroom: float = 1.08, median: float | None = None) -> dict[str, np.ndarray]:
     """Target lap times (s) per split: the paper's statistics on the flat track; elsewhere
-    the same shape scaled so the fastest target is ``headroom`` × the racing line's fastest."""
+    the same shape scaled so the fastest target is ``headroom`` × the racing line's fastest.
+    With ``median`` (s): the paper's shape scaled so the training split's median is ``median``
+    (each split keeps its spread: min 0.92×, max 1.24× the training median)."""
     stats = {name: PAPER_LAP_STATS.get(name, PAPER_LAP_STATS["test"]) for name in split_sizes}
     out = {name: quantile_matched_times(s["median"], s["min"], s["max"], split_sizes[name])
            for name, s in stats.items()}
-    if track.name != "flat":
+    if median is not None:
+        k = median / PAPER_LAP_STATS["train"]["median"]
+        out = {name: np.round(v * k, 3) for name, v in out.items()}
+    elif track.name != "flat":
         fastest_paper = min(s["min"] for s in stats.values())
         k = headroom * plan.fastest_lap_time / fastest_paper
         out = {name: np.round(v * k, 3) for name, v in out.items()}

@@ -12,11 +12,34 @@ import numpy as np
 import yaml
 
 from bulletrace.geometry import GRAVITY, quat_normalize, sign_continuous_quats
-from bulletrace.track import Track
+from bulletrace.track import Track, resolve_track_path
 from bulletrace.trajectory.feasibility import gate_crossings
 from bulletrace.trajectory.lap import SampledLap
 
 _E3 = np.array([0.0, 0.0, 1.0])
+
+
+def lap_dir(track: str | Path, laps_dir: str | Path | None = None) -> Path:
+    """Where a track's reference laps live: ``laps_dir`` if given, else next to the track
+    file, ``<track file's folder>/laps/<track file's stem>/`` (``flat`` -> ``worlds/laps/flat``;
+    ``~/tracks/mine.yaml`` -> ``~/tracks/laps/mine``). The one rule every tool uses."""
+    if laps_dir is not None:
+        return Path(laps_dir)
+    path = resolve_track_path(track)
+    return path.parent / "laps" / path.stem
+
+
+def check_laps_track(manifest: dict[str, Any], manifest_path: str | Path, track: Track) -> None:
+    """Raise ValueError naming both files when the laps in ``manifest`` were made for a track
+    whose gates or arena differ from ``track``'s (:meth:`Track.content_sha256`). A manifest
+    without ``track_sha256`` (written before it was recorded) is not checked."""
+    made_for = manifest.get("track_sha256")
+    if made_for is None or made_for == track.content_sha256():
+        return
+    raise ValueError(
+        f"{manifest_path}: these laps were made for another track ({manifest.get('track_file')}, gates/arena "
+        f"sha256 {made_for[:12]}) than {track.source} (sha256 {track.content_sha256()[:12]}); make laps for "
+        f"it with: python tools/make_laps.py --track {track.source} (and pass their folder as --laps-dir)")
 
 
 def read_manifest(path: str | Path) -> dict[str, Any]:
@@ -93,7 +116,8 @@ def load_lap(path: str | Path, track: Track | None = None) -> SampledLap:
     Required columns: t, px, py, pz, qw, qx, qy, qz (any order, header row first);
     missing v, a (finite differences of p, v), ω (from q̇) and c ((a + g e3)·z_b) are
     derived. Gate times: crossings of ``track``'s gates if given, else the
-    ``manifest.yaml`` entry next to the file, else unknown (empty).
+    ``manifest.yaml`` entry next to the file, else unknown (empty). With ``track`` and a
+    manifest that records the track's hash, laps made for other gates are a ValueError.
     """
     path = Path(path)
     with path.open() as f:
@@ -128,7 +152,10 @@ def load_lap(path: str | Path, track: Track | None = None) -> SampledLap:
     gate_times = None
     manifest_path = path.parent / "manifest.yaml"
     if manifest_path.exists():
-        entry = next((e for e in read_manifest(manifest_path).get("laps", []) if e.get("file") == path.name), None)
+        manifest = read_manifest(manifest_path)
+        if track is not None:
+            check_laps_track(manifest, manifest_path, track)
+        entry = next((e for e in manifest.get("laps", []) if e.get("file") == path.name), None)
         if entry is not None:
             meta.update(entry)
             gate_times = np.asarray(entry.get("gate_times", []), dtype=float)

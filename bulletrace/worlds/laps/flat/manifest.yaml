@@ -2,6 +2,7 @@ generator: bulletrace.trajectory
 generator_version: '1'
 track: flat
 track_file: worlds/flat.yaml
+track_sha256: 07daba8b444b7ced257527301b65ae2a6f112309932234f33ffd0096d0ada0a4
 seed: 0
 splits: {train: 18, test: 18}
 lap_time_definition: t(cross last gate) - t(cross gate 0), s; the reference also has a lead-in before

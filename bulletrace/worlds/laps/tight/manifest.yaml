@@ -2,6 +2,7 @@ generator: bulletrace.trajectory
 generator_version: '1'
 track: tight
 track_file: worlds/tight.yaml
+track_sha256: 3e2f92d803b26ad38607794385ce43d4d6ae9cd64237e70eb20b5f97b21e4bea
 seed: 0
 splits: {train: 4, test: 4}
 lap_time_definition: t(cross last gate) - t(cross gate 0), s; the reference also has a lead-in before
