@@ -5,11 +5,18 @@ loop (``mode="expert"``) or replays them kinematically with the camera on
 (``mode="replay"``, the attention dataset), optionally adds the visual front ends
 (feature tracks, gaze, attention-map inputs) to each episode, and writes one file
 per episode into an :class:`bulletrace.dataset.EpisodeDataset`. Episodes already on
-disk are skipped, so an interrupted collection resumes where it stopped.
+disk are skipped, so an interrupted collection resumes where it stopped; the folder's
+``config.json`` records the settings (:func:`dataset_settings`), and a collection with
+other settings into the same folder is an error naming what differs.
+
+Laps come from :func:`bulletrace.trajectory.lap_dir` (next to the track file, or
+``laps_dir``) and must have been made for the track's gates (the manifest's hash).
 """
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
 import time
 from collections.abc import Iterable
@@ -21,14 +28,14 @@ import numpy as np
 from tqdm import tqdm
 
 from bulletrace.camera import CameraConfig
-from bulletrace.config import ConfigError
+from bulletrace.config import ConfigError, to_mapping
 from bulletrace.control.mpc import MPCConfig, MPCExpert
 from bulletrace.dataset import EpisodeDataset, write_episode
 from bulletrace.parallel import run_parallel
-from bulletrace.report import table
+from bulletrace.report import record_settings, table
 from bulletrace.rollout import Episode, RolloutConfig, reference_state, rollout
-from bulletrace.track import WORLDS_DIR, Track, load_track
-from bulletrace.trajectory import load_lap, read_manifest
+from bulletrace.track import Track, load_track
+from bulletrace.trajectory import check_laps_track, lap_dir, load_lap, read_manifest
 from bulletrace.vision.frontend import TracksFrontEnd
 from bulletrace.world import QuadState, World, WorldConfig
 
@@ -39,6 +46,7 @@ class CollectConfig:
 
     track: str = "flat"
     laps: list[str] = field(default_factory=list)
+    laps_dir: str | None = None  # the track's laps folder; None: next to the track file (lap_dir)
     repetitions: int = 1
     perturb_pos: float = 0.0  # m, uniform ± on each axis of the initial position
     perturb_vel: float = 0.0  # m/s, uniform ± on each axis of the initial velocity
@@ -80,25 +88,51 @@ class CollectConfig:
         return WorldConfig(physics_hz=self.physics_hz, quadrotor=QuadrotorConfig(motor_tau=self.motor_tau), camera=cam)
 
 
-def lap_dir(track: str) -> Path:
-    return WORLDS_DIR / "laps" / Path(track).stem
+__all__ = ["CollectConfig", "check_expert", "collect", "collected_rows", "dataset_settings", "episode_name",
+           "lap_dir", "perturbed_start", "select_laps", "summary_table"]
 
 
-def select_laps(track: str, wanted: Iterable[str] = ()) -> list[dict[str, Any]]:
-    """Manifest entries of the stored laps of ``track`` matching names or split names."""
-    d = lap_dir(track)
+def select_laps(track: str, wanted: Iterable[str] = (), laps_dir: str | Path | None = None) -> list[dict[str, Any]]:
+    """Manifest entries of the stored laps of ``track`` (in :func:`lap_dir`, or ``laps_dir``)
+    matching names or split names. The track file is validated first; laps made for other
+    gates are a ValueError naming both files."""
+    tr = load_track(track)
+    d = lap_dir(track, laps_dir)
     if not (d / "manifest.yaml").exists():
-        raise FileNotFoundError(f"no stored reference laps for track '{track}' in {d} "
-                                f"(make them with: python tools/make_laps.py --track {track})")
-    entries = read_manifest(d)["laps"]
+        make = f"python tools/make_laps.py --track {track}" + (f" --out {laps_dir}" if laps_dir is not None else "")
+        raise FileNotFoundError(f"no reference laps for track '{track}' in {d} (make them with: {make})")
+    manifest = read_manifest(d)
+    check_laps_track(manifest, d / "manifest.yaml", tr)
+    entries = manifest["laps"]
     wanted = list(wanted)
     if not wanted:
         return entries
     out = [e for e in entries if Path(e["file"]).stem in wanted or e["split"] in wanted]
     unknown = set(wanted) - {Path(e["file"]).stem for e in entries} - {e["split"] for e in entries}
     if unknown:
-        raise ValueError(f"unknown laps or splits for track '{track}': {sorted(unknown)}")
+        raise ValueError(f"unknown laps or splits for track '{track}': {sorted(unknown)} (laps in {d})")
     return out
+
+
+def lap_set_sha256(entries: Iterable[dict[str, Any]]) -> str:
+    """sha256 of a lap set's identity: each lap's file, seed, target and achieved lap time."""
+    key = [[e["file"], int(e["seed"]), float(e["target_lap_time"]), float(e["lap_time"])] for e in entries]
+    return hashlib.sha256(json.dumps(key).encode()).hexdigest()
+
+
+def dataset_settings(cfg: CollectConfig) -> dict[str, Any]:
+    """The settings a dataset folder's episodes were made with (``config.json``): every field of
+    ``cfg`` but the laps and repetitions asked for (a re-run may add or pick episodes) and the
+    track and laps folder as named (replaced by the track's content hash and the lap set's)."""
+    d = {k: v for k, v in to_mapping(cfg).items() if k not in ("laps", "repetitions", "track", "laps_dir")}
+    d["track_sha256"] = load_track(cfg.track).content_sha256()
+    d["lap_set_sha256"] = lap_set_sha256(select_laps(cfg.track, (), cfg.laps_dir))
+    return d
+
+
+def requested_episodes(cfg: CollectConfig, entries: Iterable[dict[str, Any]]) -> list[str]:
+    """The episode names ``cfg`` asks for: each selected lap × repetitions."""
+    return [episode_name(Path(e["file"]).stem, r) for e in entries for r in range(cfg.repetitions)]
 
 
 def episode_name(lap: str, rep: int) -> str:
@@ -148,7 +182,7 @@ def _collect_lap(task: dict[str, Any]) -> list[dict[str, Any]]:
     track = load_track(cfg.track)
     entry = task["entry"]
     lap_name = Path(entry["file"]).stem
-    reference = load_lap(lap_dir(cfg.track) / entry["file"], track)
+    reference = load_lap(lap_dir(cfg.track, cfg.laps_dir) / entry["file"], track)
     rows = []
     with World(track, cfg.world_config()) as world:
         expert = MPCExpert(cfg.mpc)
@@ -177,9 +211,14 @@ def _collect_lap(task: dict[str, Any]) -> list[dict[str, Any]]:
 
 
 def collect(cfg: CollectConfig, out: str | Path, workers: int = 1, progress: bool = True) -> list[dict[str, Any]]:
-    """Collect the episodes of ``cfg`` into ``out``; returns one summary row per new episode."""
+    """Collect the episodes of ``cfg`` into ``out``; returns one summary row per new episode.
+
+    ``out/config.json`` records :func:`dataset_settings`; a folder holding episodes made with
+    other settings is a ValueError naming the fields that differ (nothing is flown or written).
+    """
     cfg.validate()
-    entries = select_laps(cfg.track, cfg.laps)  # before any folder is made: a bad lap name writes nothing
+    entries = select_laps(cfg.track, cfg.laps, cfg.laps_dir)  # before any folder is made
+    record_settings(Path(out) / "config.json", dataset_settings(cfg), "episodes")
     ds = EpisodeDataset(out)
     tasks = []
     for entry in entries:
@@ -200,10 +239,17 @@ def collect(cfg: CollectConfig, out: str | Path, workers: int = 1, progress: boo
     return rows
 
 
+def collected_rows(cfg: CollectConfig, out: str | Path) -> list[dict[str, Any]]:
+    """The summary rows of exactly the episodes ``cfg`` asks for, from ``out``'s index (sorted)."""
+    index = EpisodeDataset(out).index
+    names = requested_episodes(cfg, select_laps(cfg.track, cfg.laps, cfg.laps_dir))
+    return [{"episode": n, **index[n]} for n in sorted(names) if n in index]
+
+
 def summary_table(rows: list[dict[str, Any]]) -> str:
     """The per-episode table and a totals line, for the terminal."""
     if not rows:
-        return "nothing new to collect (all episodes on disk)"
+        return "(no episodes)"
     rows = sorted(rows, key=lambda r: r["episode"])
     cols = ["episode", "gates", "collision", "lap_time", "mean_err_m", "max_err_m", "mpc_failures", "wall_s"]
     ok = sum(r["success"] for r in rows)
@@ -212,22 +258,33 @@ def summary_table(rows: list[dict[str, Any]]) -> str:
 
 def check_expert(out: str | Path, workers: int = 1, reps: int = 10, perturb_pos: float = 0.2,
                  perturb_vel: float = 0.5, laps: Iterable[str] = (), track: str = "flat",
-                 mean_limit: float = 0.3, max_limit: float = 1.0) -> dict[str, Any]:
+                 mean_limit: float = 0.3, max_limit: float = 1.0, laps_dir: str | Path | None = None,
+                 progress: bool = True) -> dict[str, Any]:
     """Fly every lap with the expert, unperturbed and ``reps`` times perturbed; judge the results.
 
     Criteria: every unperturbed lap passes all gates without collision with mean position
     error ≤ ``mean_limit`` and max ≤ ``max_limit`` (m); of the perturbed flights, the share
-    that passes all gates. Episodes go to ``out/nominal`` and ``out/perturbed`` (resumable).
+    that passes all gates. Episodes go to ``out/nominal`` and ``out/perturbed`` (resumable;
+    each folder records its settings, and other settings there are an error). The verdict
+    covers exactly the flights asked for (``laps`` × ``reps``), whatever else is on disk;
+    ``new_flights`` counts those flown by this call.
     """
     out = Path(out)
     laps = list(laps)
-    nominal_cfg = CollectConfig(track=track, laps=laps)
-    perturbed_cfg = CollectConfig(track=track, laps=laps, repetitions=reps, perturb_pos=perturb_pos,
+    ld = None if laps_dir is None else str(laps_dir)
+    nominal_cfg = CollectConfig(track=track, laps=laps, laps_dir=ld)
+    perturbed_cfg = CollectConfig(track=track, laps=laps, laps_dir=ld, repetitions=reps, perturb_pos=perturb_pos,
                                   perturb_vel=perturb_vel)
-    collect(nominal_cfg, out / "nominal", workers)
-    collect(perturbed_cfg, out / "perturbed", workers)
-    nominal = sorted(EpisodeDataset(out / "nominal").index.values(), key=lambda r: r["episode"])
-    perturbed = list(EpisodeDataset(out / "perturbed").index.values())
+    # Both folders' settings are checked (existing files first) before anything is flown or written.
+    folders = sorted([(out / "nominal", nominal_cfg), (out / "perturbed", perturbed_cfg)],
+                     key=lambda f: not (f[0] / "config.json").exists())
+    for folder, c in folders:
+        c.validate()
+        record_settings(folder / "config.json", dataset_settings(c), "episodes")
+    new = len(collect(nominal_cfg, out / "nominal", workers, progress))
+    new += len(collect(perturbed_cfg, out / "perturbed", workers, progress))
+    nominal = collected_rows(nominal_cfg, out / "nominal")
+    perturbed = collected_rows(perturbed_cfg, out / "perturbed")
     ok_nominal = [r for r in nominal if r.get("success") and r.get("mean_err_m", np.inf) <= mean_limit
                   and r.get("max_err_m", np.inf) <= max_limit]
     share = sum(bool(r.get("success")) for r in perturbed) / max(len(perturbed), 1)
@@ -240,6 +297,7 @@ def check_expert(out: str | Path, workers: int = 1, reps: int = 10, perturb_pos:
         "perturbed_worst_max_err_m": (float(max(r.get("max_err_m", np.inf) for r in perturbed))
                                       if perturbed else None),
         "mpc_failures": int(sum(r.get("mpc_failures", 0) for r in nominal + perturbed)),
+        "new_flights": new,
         "criteria": {"mean_limit_m": mean_limit, "max_limit_m": max_limit, "reps": reps,
                      "perturb_pos_m": perturb_pos, "perturb_vel_m_s": perturb_vel},
     }

@@ -44,6 +44,7 @@ class EvalConfig:
 
     track: str = "flat"
     laps: list[str] = field(default_factory=lambda: ["test"])
+    laps_dir: str | None = None  # the track's laps folder; None: next to the track file
     repetitions: int = 3
     perturb_pos: float = 0.2
     perturb_vel: float = 0.5
@@ -85,12 +86,21 @@ def flight_specs(cfg: EvalConfig) -> list[FlightSpec]:
     from bulletrace.collect import select_laps
 
     specs = []
-    for e in select_laps(cfg.track, cfg.laps):
+    for e in select_laps(cfg.track, cfg.laps, cfg.laps_dir):
         lap = Path(e["file"]).stem
         for rep in range(cfg.repetitions):
             seed = int(np.random.SeedSequence([cfg.seed, int(e["seed"]) % 2**32, rep]).generate_state(1)[0])
             specs.append(FlightSpec(name=f"{lap}_r{rep:02d}", lap=lap, split=e["split"], seed=seed, repetition=rep))
     return specs
+
+
+def settings_of(cfg: Any) -> dict[str, Any]:
+    """``to_mapping(cfg)`` without ``laps_dir`` when it is None (folders made before it existed
+    hold no such field, and None means the default laps)."""
+    d = to_mapping(cfg)
+    if d.get("laps_dir") is None:
+        d.pop("laps_dir", None)
+    return d
 
 
 def _checkpoint_id(checkpoint: str) -> str:
@@ -115,7 +125,7 @@ def evaluate(checkpoint: str, cfg: EvalConfig, out_dir: str | Path, workers: int
         read_controller_checkpoint(checkpoint)  # a bad file fails here, once, with its name
     specs = flight_specs(cfg)
     out = Path(out_dir)
-    record_settings(out / "config.json", {"checkpoint_sha": _checkpoint_id(checkpoint), "config": to_mapping(cfg)},
+    record_settings(out / "config.json", {"checkpoint_sha": _checkpoint_id(checkpoint), "config": settings_of(cfg)},
                     "an evaluation")
     ds = EpisodeDataset(out / "flights")
     todo = [s for s in specs if not ds.has(s.name)]
@@ -190,7 +200,7 @@ def offline_errors(checkpoint: str, cfg: EvalConfig, workers: int = 1, progress:
     from bulletrace.collect import select_laps
 
     specs = [FlightSpec(name=Path(e["file"]).stem, lap=Path(e["file"]).stem, split=e["split"], seed=cfg.seed)
-             for e in select_laps(cfg.track, cfg.laps)]
+             for e in select_laps(cfg.track, cfg.laps, cfg.laps_dir)]
     tasks = [{"config": cfg, "spec": s, "checkpoint": checkpoint} for s in specs]
     rows = list(tqdm(run_parallel(fly_offline, tasks, workers), total=len(tasks), desc="offline errors",
                      disable=not progress))

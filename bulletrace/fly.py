@@ -12,10 +12,12 @@ from bulletrace.evaluation import EvalConfig, evaluate, flights_table, summary_l
 def fly(checkpoint: str, out_dir: str | Path, track: str = "flat", laps: list[str] | None = None,
         split: str = "test", reps: int = 1, perturb_pos: float = 0.2, perturb_vel: float = 0.5, seed: int = 0,
         workers: int = 1, width: int = 400, height: int = 300, camera_hz: float = 15.0, video: bool = True,
-        offline: bool = False, progress: bool = True, echo: bool = True) -> dict[str, Any]:
+        offline: bool = False, progress: bool = True, echo: bool = True,
+        laps_dir: str | None = None) -> dict[str, Any]:
     """Evaluate ``checkpoint`` on ``laps`` (default: the first lap of ``split``) and write
     ``results.json``, ``fpv.mp4`` (first flight) and ``top_down.png`` under ``out_dir``;
-    with ``offline``, also the command errors against the flying MPC (``offline.json``)."""
+    with ``offline``, also the command errors against the flying MPC (``offline.json``).
+    ``laps_dir``: the track's laps folder (default next to the track file, :func:`lap_dir`)."""
     from bulletrace.collect import lap_dir, select_laps
     from bulletrace.dataset import EpisodeDataset, read_episode
     from bulletrace.flight_report import controller_overlay, paths_plot
@@ -24,8 +26,8 @@ def fly(checkpoint: str, out_dir: str | Path, track: str = "flat", laps: list[st
     from bulletrace.video import write_mp4
 
     if not laps:
-        laps = [Path(select_laps(track, [split])[0]["file"]).stem]
-    cfg = EvalConfig(track=track, laps=list(laps), repetitions=reps, perturb_pos=perturb_pos,
+        laps = [Path(select_laps(track, [split], laps_dir)[0]["file"]).stem]
+    cfg = EvalConfig(track=track, laps=list(laps), laps_dir=laps_dir, repetitions=reps, perturb_pos=perturb_pos,
                      perturb_vel=perturb_vel, seed=seed, width=width, height=height, camera_hz=camera_hz)
     out = Path(out_dir)
     summary = evaluate(checkpoint, cfg, out, workers=workers, video_flights=1 if video else 0, progress=progress)
@@ -37,7 +39,7 @@ def fly(checkpoint: str, out_dir: str | Path, track: str = "flat", laps: list[st
     first = rows[0]["episode"] if rows else None
     if first:
         ep0, _ = read_episode(ds.path(first))
-        reference = load_lap(lap_dir(track) / f"{rows[0]['lap']}.csv", tr)
+        reference = load_lap(lap_dir(track, laps_dir) / f"{rows[0]['lap']}.csv", tr)
         eps = [(r["episode"], read_episode(ds.path(r["episode"]), frames=False)[0]) for r in rows
                if r["lap"] == rows[0]["lap"]][:12]  # the flights of the plotted reference
         files["top_down"] = str(paths_plot(out / "top_down.png", tr, eps, reference,

@@ -105,12 +105,14 @@ def _plain(x: Any) -> bool:
 
 
 def reproduce(root: str | Path, preset: str = "cpu", models: str | Path | None = None, workers: int = 1,
-              branches: tuple[str, ...] = BRANCHES, progress: bool = True) -> list[dict[str, Any]]:
-    """Run (or resume) the whole study under ``root``; returns the per-stage summary rows."""
+              branches: tuple[str, ...] = BRANCHES, progress: bool = True,
+              laps_dir: str | None = None) -> list[dict[str, Any]]:
+    """Run (or resume) the whole study under ``root``; returns the per-stage summary rows.
+    ``laps_dir``: the flat track's laps folder (default the shipped laps)."""
     from bulletrace.collect import CollectConfig, collect
-    from bulletrace.config import to_mapping
     from bulletrace.control.dagger import preset_config, train_dagger
     from bulletrace.evaluation import EvalConfig, evaluate, offline_errors
+    from bulletrace.evaluation import settings_of as to_mapping  # without laps_dir when None: same stage hashes
     from bulletrace.study_report import write_report
     from bulletrace.vision.attention_train import evaluate_attention, plot_examples, save_results, train_attention
     from bulletrace.vision.attention_train import preset as att_preset
@@ -122,7 +124,8 @@ def reproduce(root: str | Path, preset: str = "cpu", models: str | Path | None =
     st = Stages(root)
     models = Path(models) if models else None
     data = root / "attention_data"
-    ccfg = CollectConfig(laps=p.replay_laps, mode="replay", camera=True, gaze=True, camera_hz=p.replay_camera_hz)
+    ccfg = CollectConfig(laps=p.replay_laps, laps_dir=laps_dir, mode="replay", camera=True, gaze=True,
+                         camera_hz=p.replay_camera_hz)
     st.run("attention_data", to_mapping(ccfg), lambda: len(collect(ccfg, data, workers=workers, progress=progress)),
            lambda n: f"{n} new replays")
 
@@ -152,7 +155,7 @@ def reproduce(root: str | Path, preset: str = "cpu", models: str | Path | None =
             ckpts[branch] = str(shipped)
             continue
         dcfg = preset_config(p.dagger_preset, branch, attention=str(att_ckpt) if branch == "attention" else None,
-                             **p.dagger_overrides)
+                             laps_dir=laps_dir, **p.dagger_overrides)
         out = root / f"dagger_{branch}"
         st.run(f"dagger_{branch}", to_mapping(dcfg),
                lambda dcfg=dcfg, out=out: train_dagger(dcfg, out, workers, progress)["wall_s"],
@@ -160,7 +163,7 @@ def reproduce(root: str | Path, preset: str = "cpu", models: str | Path | None =
         ckpts[branch] = str(out / "latest.pt")
 
     w, h = p.eval_size
-    ecfg = EvalConfig(laps=p.eval_laps, repetitions=p.eval_reps, width=w, height=h)
+    ecfg = EvalConfig(laps=p.eval_laps, laps_dir=laps_dir, repetitions=p.eval_reps, width=w, height=h)
     for name, ckpt in [("expert", "expert")] + list(ckpts.items()):
         out = root / f"eval_{name}"
 

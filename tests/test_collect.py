@@ -16,8 +16,8 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def test_collect_writes_episodes_with_expert_labels(tmp_path):
-    rows = collect(CollectConfig(laps=["train_01"], repetitions=2, perturb_pos=0.2, perturb_vel=0.5),
-                   tmp_path, workers=1, progress=False)
+    cfg = CollectConfig(laps=["train_01"], repetitions=2, perturb_pos=0.2, perturb_vel=0.5)
+    rows = collect(cfg, tmp_path, workers=1, progress=False)
     assert [r["episode"] for r in rows] == ["train_01_r00", "train_01_r01"]
     assert all(r["success"] for r in rows)
     ep, extras = read_episode(tmp_path / "train_01_r00.h5")
@@ -30,7 +30,7 @@ def test_collect_writes_episodes_with_expert_labels(tmp_path):
     ep1, _ = read_episode(tmp_path / "train_01_r01.h5")
     assert np.abs(ep.state[0, :3] - ep1.state[0, :3]).max() > 1e-3
     # A re-run has nothing left to do.
-    assert collect(CollectConfig(laps=["train_01"], repetitions=2), tmp_path, progress=False) == []
+    assert collect(cfg, tmp_path, progress=False) == []
 
 
 def test_replay_with_camera_features_and_gaze(tmp_path):

@@ -1,5 +1,9 @@
 """Fly reference laps (or replay them) and write an episode dataset; resumes where it stopped.
 
+The folder's config.json records the settings; a re-run into it with other settings is an
+error naming what differs. summary.json: the table of the episodes asked for (written when
+this run collected something).
+
 Examples:
   python tools/collect.py --out runs/expert                         # the MPC expert over all 36 laps
   python tools/collect.py --laps train_00 test_03 --reps 10 --perturb-pos 0.2 --perturb-vel 0.5
@@ -10,14 +14,17 @@ import json
 from pathlib import Path
 
 from bulletrace import cli
-from bulletrace.collect import CollectConfig, collect, summary_table
+from bulletrace.collect import CollectConfig, collect, collected_rows, summary_table
 from bulletrace.parallel import default_workers
+from bulletrace.report import write_text_atomic
 
 
 def build_parser():
     ap = cli.parser(__doc__)
     ap.add_argument("--out", default="runs/expert", help="dataset folder")
     ap.add_argument("--track", default="flat", help="track name under worlds/ or a YAML path")
+    ap.add_argument("--laps-dir", default=None,
+                    help="the track's laps folder (default <track dir>/laps/<track file stem>)")
     ap.add_argument("--laps", nargs="*", default=[], help="lap names (train_00 ...) or splits (train, test)")
     ap.add_argument("--reps", type=cli.positive_int, default=1, help="repetitions per lap")
     ap.add_argument("--perturb-pos", type=cli.nonneg_float, default=0.0, help="m, uniform ± initial position noise")
@@ -36,17 +43,23 @@ def build_parser():
 
 
 def main(args) -> None:
-    cfg = CollectConfig(track=args.track, laps=args.laps, repetitions=args.reps, perturb_pos=args.perturb_pos,
+    cfg = CollectConfig(track=args.track, laps=args.laps, laps_dir=args.laps_dir, repetitions=args.reps,
+                        perturb_pos=args.perturb_pos,
                         perturb_vel=args.perturb_vel, mode=args.mode, camera=args.camera or args.mode == "replay",
                         width=args.width, height=args.height, camera_hz=args.camera_hz, features=args.features,
                         gaze=args.gaze, keep_frames=not args.no_frames, seed=args.seed)
     with cli.output_dir(args.out):
-        rows = collect(cfg, args.out, workers=args.workers)
+        new = collect(cfg, args.out, workers=args.workers)
+    rows = collected_rows(cfg, args.out)
     print(summary_table(rows))
-    if rows:
-        summary = Path(args.out) / "summary.json"
-        summary.write_text(json.dumps(rows, indent=1, default=float))
-        print(f"dataset: {args.out}  (index.json, one .h5 per episode; this run's table in {summary})")
+    summary = Path(args.out) / "summary.json"
+    if new:
+        write_text_atomic(summary, json.dumps(rows, indent=1, default=float))
+        print(f"{len(new)} new, {len(rows) - len(new)} already on disk; dataset: {args.out}  "
+              f"(index.json, one .h5 per episode; the table of these {len(rows)} episodes in {summary})")
+    else:
+        print(f"nothing new: all {len(rows)} episodes asked for were on disk (with the same settings); "
+              f"{summary} left as it was")
 
 
 if __name__ == "__main__":

@@ -20,6 +20,8 @@ def build_parser():
     ap = cli.parser(__doc__)
     ap.add_argument("--ckpt", required=True, help="controller checkpoint (.pt), or 'expert' for the MPC")
     ap.add_argument("--track", default="flat", help="track name under worlds/ or a YAML path")
+    ap.add_argument("--laps-dir", default=None,
+                    help="the track's laps folder (default <track dir>/laps/<track file stem>)")
     ap.add_argument("--laps", nargs="*", default=None, help="lap names or splits (default: the first lap of --split)")
     ap.add_argument("--split", choices=["train", "test"], default="test", help="split used when --laps is not given")
     ap.add_argument("--reps", type=cli.positive_int, default=1, help="repetitions per lap")
@@ -50,7 +52,7 @@ def main(args) -> None:
         fly(args.ckpt, out, track=args.track, laps=args.laps, split=args.split, reps=args.reps,
             perturb_pos=args.perturb_pos, perturb_vel=args.perturb_vel, seed=args.seed, workers=args.workers,
             width=args.width, height=args.height, camera_hz=args.camera_hz, video=not args.no_video,
-            offline=args.offline)
+            offline=args.offline, laps_dir=args.laps_dir)
 
 
 if __name__ == "__main__":

@@ -22,6 +22,8 @@ def build_parser():
     ap.add_argument("--from", dest="models", default=None, help="folder of trained models to use (e.g. models/)")
     ap.add_argument("--branches", nargs="*", default=["attention", "tracks", "image", "none"],
                     choices=["attention", "tracks", "image", "none"], help="controllers to train and fly")
+    ap.add_argument("--laps-dir", default=None,
+                    help="the flat track's laps folder (default the shipped worlds/laps/flat)")
     ap.add_argument("--workers", type=cli.positive_int, default=default_workers(), help="worker processes")
     return ap
 
@@ -31,7 +33,7 @@ def main(args) -> None:
     from bulletrace.study import reproduce
 
     out = args.out or f"runs/study_{args.preset}"
-    rows = reproduce(out, args.preset, args.models, args.workers, tuple(args.branches))
+    rows = reproduce(out, args.preset, args.models, args.workers, tuple(args.branches), laps_dir=args.laps_dir)
     print(table(rows, ["stage", "wall_min", "key", "skipped"], digits=1))
     print(f"report: {out}/report.md")
 

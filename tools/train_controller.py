@@ -28,6 +28,8 @@ def build_parser():
                     help="attention branch input: encoder (the paper's 475 layer2 features) or map "
                          "(the pooled predicted map and its soft-argmax, 479; ours)")
     ap.add_argument("--track", default="flat", help="track name under worlds/ or a YAML path")
+    ap.add_argument("--laps-dir", default=None,
+                    help="the track's laps folder (default <track dir>/laps/<track file stem>)")
     ap.add_argument("--seed", type=cli.seed, default=0, help="run seed")
     ap.add_argument("--workers", type=cli.positive_int, default=default_workers(), help="rollout worker processes")
     ap.add_argument("--out", default=None, help="run folder (default runs/dagger_<branch>)")
@@ -44,6 +46,8 @@ def main(args) -> None:
         if args.branch != "attention":
             raise ValueError("--attention-features: only for --branch attention")
         extra["net"] = {"attention_features": args.attention_features, "attention_dim": 479}
+    if args.laps_dir is not None:
+        extra["laps_dir"] = args.laps_dir
     cfg = preset_config(args.preset, args.branch, attention=args.attention, track=args.track, seed=args.seed,
                         **extra)
     out = args.out or f"runs/dagger_{args.branch}"

@@ -65,6 +65,7 @@ class DaggerConfig:
 
     branch: str = "attention"
     track: str = "flat"
+    laps_dir: str | None = None  # the track's laps folder; None: next to the track file
     rollouts: list[int] = field(default_factory=lambda: [30] * 5)
     epochs: list[int] = field(default_factory=lambda: [20] * 5)
     threshold: float = 1.0
@@ -264,7 +265,7 @@ def train_dagger(cfg: DaggerConfig, out_dir: str | Path, workers: int = 1, progr
 
     cfg.validate()
     out = Path(out_dir)
-    laps = [e for e in select_laps(cfg.track, ["train"])]
+    laps = [e for e in select_laps(cfg.track, ["train"], cfg.laps_dir)]
     _check_config(out, cfg)
     flights = EpisodeDataset(out / "flights")
     log_path = out / "log.json"

@@ -173,13 +173,12 @@ class _WorkerCache:
             self.controllers[key] = load_controller(path, K, threads=1)
         return self.controllers[key]
 
-    def lap(self, world: World, track: str, lap: str) -> Any:
-        from bulletrace.collect import lap_dir
-        from bulletrace.trajectory import load_lap
+    def lap(self, world: World, track: str, lap: str, laps_dir: str | None = None) -> Any:
+        from bulletrace.trajectory import lap_dir, load_lap
 
-        key = (track, lap)
+        key = (track, lap, laps_dir)
         if key not in self.laps:
-            self.laps[key] = load_lap(lap_dir(track) / f"{lap}.csv", world.track)
+            self.laps[key] = load_lap(lap_dir(track, laps_dir) / f"{lap}.csv", world.track)
         return self.laps[key]
 
 
@@ -219,7 +218,7 @@ def fly_dagger(task: dict[str, Any]) -> dict[str, Any]:
     world = c.world(cfg.track, cfg.width, cfg.height, camera=cfg.branch != "none")
     ctrl = c.controller(task["checkpoint"], c.K(world))
     expert = c.expert(ctrl.rate_hz, cfg.label_iterations)
-    reference = c.lap(world, cfg.track, spec.lap)
+    reference = c.lap(world, cfg.track, spec.lap, cfg.laps_dir)
     rng = np.random.default_rng(spec.seed)
     t_start, x0 = flight_start(reference, cfg.expert_lead_s, cfg.perturb_pos, cfg.perturb_vel, rng)
     mixer = DaggerMixer(reference.t0, cfg.round_threshold(r), cfg.round_noise_p(r),
@@ -250,7 +249,7 @@ def fly_eval(task: dict[str, Any]) -> dict[str, Any]:
     expert_flies = task["checkpoint"] == "expert"
     looks = bool(task.get("keep_frames")) or (not expert_flies and c.branch(task["checkpoint"]) != "none")
     world = c.world(cfg.track, cfg.width, cfg.height, camera=looks)
-    reference = c.lap(world, cfg.track, spec.lap)
+    reference = c.lap(world, cfg.track, spec.lap, cfg.laps_dir)
     rng = np.random.default_rng(spec.seed)
     t_start, x0 = flight_start(reference, cfg.lead_s, cfg.perturb_pos, cfg.perturb_vel, rng)
     rc = RolloutConfig(record_hz=25.0, camera_hz=cfg.camera_hz, keep_frames=bool(task.get("keep_frames")),
@@ -279,7 +278,7 @@ def fly_offline(task: dict[str, Any]) -> dict[str, Any]:
     cfg, spec = task["config"], task["spec"]
     c = _cache()
     world = c.world(cfg.track, cfg.width, cfg.height, camera=c.branch(task["checkpoint"]) != "none")
-    reference = c.lap(world, cfg.track, spec.lap)
+    reference = c.lap(world, cfg.track, spec.lap, cfg.laps_dir)
     ctrl = c.controller(task["checkpoint"], c.K(world))
     expert = c.expert(ctrl.rate_hz, 1)
     rng = np.random.default_rng(spec.seed)
