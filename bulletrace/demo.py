@@ -69,7 +69,8 @@ def overlay_frames(episode: Episode, world: World, track: Track, rng: np.random.
 
 
 def run_demo(out_dir: str | Path = "runs/demo", track: str = "flat", lap: str = "train_00", pilot: str = "expert",
-             width: int = 400, height: int = 300, camera_hz: float = 15.0, seed: int = 0) -> dict:
+             width: int = 400, height: int = 300, camera_hz: float = 15.0, seed: int = 0,
+             laps_dir: str | None = None) -> dict:
     """Fly the demo and write ``fpv.mp4``, ``top_down.png``, ``tracking_error.png``, ``summary.json``.
 
     ``pilot="expert"``: the MPC expert flies reference lap ``lap`` of ``track``; ``"scripted"``:
@@ -86,7 +87,7 @@ def run_demo(out_dir: str | Path = "runs/demo", track: str = "flat", lap: str = 
     reference = None
     with World(tr, WorldConfig(camera=CameraConfig(width=width, height=height))) as world:
         if pilot == "expert":
-            reference = load_lap(lap_dir(track) / f"{lap}.csv", tr)
+            reference = load_lap(lap_dir(track, laps_dir) / f"{lap}.csv", tr)
             ep = rollout(world, MPCExpert(), reference=reference, config=RolloutConfig(camera_hz=camera_hz),
                          front_end=TracksFrontEnd(world.camera.K), rng=np.random.default_rng(seed))
         elif pilot == "scripted":

@@ -45,8 +45,9 @@ def _label(checkpoint: str) -> str:
 
 def run_versus(checkpoint: str, out_dir: str | Path = "runs/demo", track: str = "flat", lap: str = "test_00",
                width: int = 400, height: int = 300, camera_hz: float = 15.0, seed: int = 0,
-               progress: bool = True) -> dict[str, Any]:
-    """Fly ``checkpoint`` and the expert on ``lap``; write ``versus.mp4``, ``top_down.png`` and
+               progress: bool = True, laps_dir: str | None = None) -> dict[str, Any]:
+    """Fly ``checkpoint`` and the expert on ``lap`` (of ``laps_dir``, default next to the track file);
+    write ``versus.mp4``, ``top_down.png`` and
     ``summary.json`` under ``out_dir`` (the flights under ``controller/`` and ``expert/``)."""
     from bulletrace.camera import CameraConfig, CameraModel
     from bulletrace.collect import lap_dir
@@ -58,7 +59,7 @@ def run_versus(checkpoint: str, out_dir: str | Path = "runs/demo", track: str = 
 
     out = Path(out_dir)
     cfg = EvalConfig(track=track, laps=[lap], repetitions=1, perturb_pos=0.0, perturb_vel=0.0, seed=seed,
-                     width=width, height=height, camera_hz=camera_hz)
+                     laps_dir=laps_dir, width=width, height=height, camera_hz=camera_hz)
     tr = load_track(track)
     K = CameraModel(CameraConfig(width=width, height=height)).K
     flights, rows = {}, []
@@ -74,7 +75,7 @@ def run_versus(checkpoint: str, out_dir: str | Path = "runs/demo", track: str = 
     (c_name, (c_ep, _)), (e_name, (e_ep, _)) = flights.items()
     frames = side_by_side(controller_overlay(c_ep, K, tr.n_gates, c_name),
                           controller_overlay(e_ep, K, tr.n_gates, e_name))
-    reference = load_lap(lap_dir(track) / f"{lap}.csv", tr)
+    reference = load_lap(lap_dir(track, laps_dir) / f"{lap}.csv", tr)
     files = {"video": str(write_mp4(out / "versus.mp4", frames, camera_hz)),
              "top_down": str(paths_plot(out / "top_down.png", tr, [(c_name, c_ep), (e_name, e_ep)], reference,
                                         title=f"{c_name} vs MPC expert on {tr.name}, lap {lap}"))}

@@ -20,6 +20,8 @@ def build_parser():
     ap = cli.parser(__doc__)
     ap.add_argument("--out", default="runs/demo", help="output folder")
     ap.add_argument("--track", default="flat", help="track name under worlds/ or a YAML path")
+    ap.add_argument("--laps-dir", default=None,
+                    help="the track's laps folder (default <track dir>/laps/<track file stem>)")
     ap.add_argument("--lap", default=None, help="reference lap (default: test_00 for versus, train_00 else)")
     ap.add_argument("--pilot", choices=["versus", "expert", "scripted"], default="versus",
                     help="versus: --ckpt and the expert side by side; expert or scripted: one flight")
@@ -36,11 +38,12 @@ def main(args) -> None:
         from bulletrace.versus import run_versus, versus_table
 
         s = run_versus(args.ckpt, args.out, args.track, args.lap or "test_00", args.width, args.height,
-                       args.camera_hz)
+                       args.camera_hz, laps_dir=args.laps_dir)
         print(versus_table(s))
         print(f"wrote {', '.join(s['files'].values())}")
         return
-    s = run_demo(args.out, args.track, args.lap or "train_00", args.pilot, args.width, args.height, args.camera_hz)
+    s = run_demo(args.out, args.track, args.lap or "train_00", args.pilot, args.width, args.height, args.camera_hz,
+                 laps_dir=args.laps_dir)
     print(json.dumps(s, indent=2, default=float))
     lap_time = f"{s['lap_time_s']:.2f} s" if s["lap_time_s"] else "-"
     print(f"gates passed: {s['gates_passed']}/{s['n_gates']}, collision: {s['collision'] or 'none'}, "
