@@ -31,6 +31,8 @@ def build_parser():
                     help="the oracle ablation (ours): the state branch also sees the position error to the "
                          "reference")
     ap.add_argument("--track", default="flat", help="track name under worlds/ or a YAML path")
+    ap.add_argument("--laps-dir", default=None,
+                    help="the track's laps folder (default <track dir>/laps/<track file stem>)")
     ap.add_argument("--seed", type=cli.seed, default=0, help="run seed")
     ap.add_argument("--workers", type=cli.positive_int, default=default_workers(), help="rollout worker processes")
     ap.add_argument("--out", default=None, help="run folder (default runs/dagger_<branch>)")
@@ -49,6 +51,8 @@ def main(args) -> None:
         extra["net"] = {"attention_features": args.attention_features, "attention_dim": 479}
     if args.position_input:
         extra.setdefault("net", {})["position_input"] = True
+    if args.laps_dir is not None:
+        extra["laps_dir"] = args.laps_dir
     cfg = preset_config(args.preset, args.branch, attention=args.attention, track=args.track, seed=args.seed,
                         **extra)
     out = args.out or f"runs/dagger_{args.branch}"
