@@ -26,7 +26,11 @@ PAPER_OFFLINE = {
              "attention": {"mse": (1.21, 0.31, 0.96, 0.10), "l1": (0.86, 0.43, 0.75, 0.21)}},
 }
 NAMES = {"attention": "Attention prediction", "tracks": "Feature tracks", "image": "RGB images",
-         "none": "Blind (state + reference)", "expert": "MPC expert"}
+         "none": "Blind (state + reference)", "expert": "MPC expert",
+         # Variants (ours, docs/study "Variants"): not the paper's controllers.
+         "attention_takeover": "Attention, takeover DAgger (ours)",
+         "attention_map": "Attention map + soft-argmax, takeover DAgger (ours)",
+         "oracle": "Oracle: blind + position error (ours)"}
 
 
 def _paper_rate(branch: str, split: str) -> str:

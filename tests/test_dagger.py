@@ -108,8 +108,8 @@ def test_mixer_position_takeover_and_release():
 def test_noise_schedule_and_draws():
     cfg = preset_config("cpu", "none")
     assert [cfg.round_noise_p(r) for r in range(5)] == pytest.approx([0.05, 0.1, 0.2, 0.3, 0.3])
-    assert [cfg.round_threshold(r) for r in range(4)] == pytest.approx([1.0, 3.0, 5.0, 7.0])
-    assert (cfg.takeover_m, cfg.release_m) == (0.5, 0.25)
+    assert [cfg.round_threshold(r) for r in range(4)] == pytest.approx([1.0, 1.5, 2.0, 2.5])
+    assert cfg.takeover_m == 0.0  # the paper's rule: no position takeover
     m = _mixer(threshold=100.0, noise_p=0.2, seed=3)
     expert = np.array([10.0, 0.0, 0.0, 0.0])
     out = [m(2.0, expert + 0.01, expert) for _ in range(20000)]

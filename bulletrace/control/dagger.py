@@ -150,12 +150,12 @@ PRESETS: dict[str, dict[str, Any]] = {
     # Visual branches get dropout 0.5 on their features (not in the paper): without it the attention
     # controller fitted its training flights (loss 0.09 vs 0.61 on held-out laps) and flew worse than
     # the blind one (2.1 vs 4.7 gates).
-    # The network's command threshold grows by 2 per round (1, 3, 5, 7, 9: from round 2 on it
-    # rarely binds) and the expert takes over at 0.5 m from the reference until back within
-    # 0.25 m (not in the paper): with the paper's rule alone the DAgger flights stayed within
-    # ~0.1 m (std) of the reference, while alone the network drifted ~1 m, into states it never saw.
+    # The paper's mixing rule. Tried and not kept (docs/study, "Variants"): the expert taking over at
+    # 0.5 m from the reference (takeover_m 0.5, release_m 0.25, threshold +2 per round) let the DAgger
+    # flights drift (rounds 1-4: mean error 0.2-0.4 m, max up to 1.9 m, against 0.08-0.2 m and 0.5 m;
+    # 9-16 of 30 flights per round crashed and were dropped), yet the attention controller then flew
+    # fewer gates alone (2.7 / 2.4 train / test vs 4.2 / 3.9).
     "cpu": {"rollouts": [30] * 5, "epochs": [10] * 5, "max_samples_per_epoch": 12000,
-            "threshold_step": 2.0, "takeover_m": 0.5, "release_m": 0.25,
             "net": {"image_size": [60, 80], "visual_dropout": 0.5},
             "per_branch": {"none": {"net": {"visual_dropout": 0.0}}, "tracks": {"max_samples_per_epoch": 6000},
                            "image": {"max_samples_per_epoch": 2000, "net": {"image_size": [30, 40]}}}},
