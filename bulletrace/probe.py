@@ -19,7 +19,9 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-FEATURES = ("encoder", "map", "context")
+FEATURES = ("encoder", "map", "moments", "context")
+"""Feature sets scored: the paper's 475 encoder features, the pooled map (479), only the map's
+soft-argmax (centroid and spread, 4), the context alone (each but the last with the context)."""
 
 
 @dataclass
@@ -73,27 +75,40 @@ def probe_frames(attention: str, cfg: ProbeConfig, track: str = "flat",
 
 
 def fit_r2(x_train: np.ndarray, y_train: np.ndarray, x_test: np.ndarray, y_test: np.ndarray,
-           epochs: int = 200, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+           epochs: int = 200, seed: int = 0, holdout: float = 0.2) -> tuple[np.ndarray, np.ndarray]:
     """(test R², train R²) per output of a 2×128 MLP (Adam 1e-3, weight decay 1e-4, batch 128)
-    fitted to standardised inputs."""
+    fitted to standardised inputs; the weights kept are those of the epoch with the lowest
+    error on the last ``holdout`` of the training rows (early stopping: few samples, many inputs)."""
+    import copy
+
     g = torch.Generator().manual_seed(seed)
     mu, sd = x_train.mean(0), x_train.std(0) + 1e-6
     a = torch.tensor((x_train - mu) / sd, dtype=torch.float32)
     b = torch.tensor((x_test - mu) / sd, dtype=torch.float32)
     ya = torch.tensor(y_train, dtype=torch.float32)
+    n_fit = len(a) - int(round(holdout * len(a))) if holdout > 0 else len(a)
     torch.manual_seed(seed)
     net = torch.nn.Sequential(torch.nn.Linear(a.shape[1], 128), torch.nn.ReLU(), torch.nn.Linear(128, 128),
                               torch.nn.ReLU(), torch.nn.Linear(128, y_train.shape[1]))
     opt = torch.optim.Adam(net.parameters(), 1e-3, weight_decay=1e-4)
+    best, best_state = np.inf, copy.deepcopy(net.state_dict())
     for _ in range(epochs):
-        perm = torch.randperm(len(a), generator=g)
-        for j in range(0, len(a), 128):
+        perm = torch.randperm(n_fit, generator=g)
+        for j in range(0, n_fit, 128):
             idx = perm[j:j + 128]
             opt.zero_grad()
             torch.nn.functional.mse_loss(net(a[idx]), ya[idx]).backward()
             opt.step()
+        if n_fit < len(a):
+            with torch.no_grad():
+                err = float(torch.nn.functional.mse_loss(net(a[n_fit:]), ya[n_fit:]))
+            if err < best:
+                best, best_state = err, copy.deepcopy(net.state_dict())
+    if n_fit < len(a):
+        net.load_state_dict(best_state)
     with torch.no_grad():
-        p_test, p_train = net(b).numpy(), net(a).numpy()
+        p_test, p_train = net(b).numpy(), net(a[:n_fit]).numpy()
+    y_train = y_train[:n_fit]
 
     def r2(p, y):
         return 1 - ((p - y) ** 2).mean(0) / y.var(0)
@@ -107,6 +122,8 @@ def position_probe(attention: str, cfg: ProbeConfig | None = None, track: str = 
     the paper's encoder features, the map features (each with the context) and the context alone."""
     cfg = cfg or ProbeConfig()
     data = probe_frames(attention, cfg, track, progress)
+    for d in data.values():
+        d["moments"] = d["map"][:, -4:]
     tr, te = data["train"], data["test"]
     result: dict[str, Any] = {"config": cfg.__dict__, "frames": {k: len(v["offset"]) for k, v in data.items()},
                               "features": {}}
