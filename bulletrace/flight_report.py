@@ -27,7 +27,7 @@ def controller_overlay(episode: Episode, K: np.ndarray, n_gates: int, label: str
     for k, (t, frame) in enumerate(zip(episode.frame_t, episode.frames)):
         f = frame.copy()
         if "attention" in fe:  # the 19×25 feature grid, stretched to its own range
-            a = fe["attention"][k].reshape(19, 25).astype(np.float32)
+            a = fe["attention"][k][:475].reshape(19, 25).astype(np.float32)  # "map" features: + 4 moments
             f = draw_attention(f, a - a.min(), color=(255, 40, 40), alpha=0.5)
         if "tracks" in fe:
             for x, y, vx, vy, _ in fe["tracks"][k]:

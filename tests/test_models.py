@@ -14,7 +14,7 @@ from bulletrace.models import shipped
 from bulletrace.vision.attention_net import AttentionEncoder
 
 MODELS = Path(__file__).resolve().parent.parent / "models"
-EXPECTED = {"attention_net", "attention", "tracks", "image", "none"}
+EXPECTED = {"attention_net", "attention", "tracks", "image", "none", "oracle"}
 
 
 def test_the_shipped_set_is_complete_and_small():
@@ -48,3 +48,23 @@ def test_attention_network_gives_475_features():
     frames = np.random.default_rng(0).integers(0, 255, (2, 300, 400, 3), dtype=np.uint8)
     f = enc(frames)
     assert f.shape == (2, 475) and np.isfinite(f).all() and f.std() > 0
+
+
+def test_the_oracle_flies_a_test_lap_through_all_gates(tmp_path):
+    """The shipped oracle (blind + position error) in closed loop on a held-out lap: the DDA network,
+    DAgger's training and the evaluation protocol work end to end when position is known. (The
+    attention controller does not fly the lap yet: see docs/study, README "Results".)"""
+    from bulletrace.evaluation import EvalConfig, evaluate
+
+    ctrl = load_controller(MODELS / "oracle.pt")
+    assert ctrl.config.branch == "none" and ctrl.config.position_input and ctrl.front_end is None
+    cfg = EvalConfig(laps=["test_05"], repetitions=1, perturb_pos=0.2, perturb_vel=0.5, seed=0)
+    s = evaluate(str(MODELS / "oracle.pt"), cfg, tmp_path / "eval", progress=False)
+    assert s["test"]["successes"] == 1 and s["test"]["gates_mean"] == 10
+    # Its lap time is the reference's within 0.3 s (11.05-14.91 s on the test laps).
+    from bulletrace.collect import lap_dir
+    from bulletrace.track import load_track
+    from bulletrace.trajectory import load_lap
+
+    ref = load_lap(lap_dir("flat") / "test_05.csv", load_track("flat"))
+    assert abs(s["test"]["lap_time_median"] - ref.lap_time) < 0.3
