@@ -17,6 +17,9 @@ import numpy as np
 
 from bulletrace.results import NAMES, PAPER_SUCCESS, offline_tables, success_table, training_table
 
+SHORT = {"attention_takeover": "Attention (takeover)", "attention_map": "Attention map (takeover)",
+         "oracle": "Oracle (+ position)"}  # bar labels of the variants
+
 DEVIATIONS = [
     ("Reference laps are generated (minimum snap through the gates, the paper's lap-time statistics), "
      "not the pilots' flights", "smoother, more regular laps than human ones: likely easier to imitate"),
@@ -70,11 +73,12 @@ def _figures(root: Path, names: list[str]) -> dict[str, str]:
             if paper:
                 ax.plot(i, 100 * (paper[0] / paper[1] if paper[1] else paper[0]), "r_", ms=22, mew=2,
                         label="paper" if i == 1 else None)
-        ax.set_xticks(range(len(names)), [NAMES.get(n, n).split(" (")[0] for n in names], rotation=20, fontsize=8)
+        ax.set_xticks(range(len(names)), [SHORT.get(n, NAMES.get(n, n).split(" (")[0]) for n in names], rotation=30,
+                      ha="right", fontsize=8)
         ax.set(title=f"{split} laps: success (95 % Wilson)", ylim=(0, 105))
         ax.grid(axis="y", alpha=0.3)
     axes[0].set_ylabel("success rate [%]")
-    axes[0].legend(loc="upper right", fontsize=8)
+    axes[0].legend(loc="center right", fontsize=8)
     figs["success"] = str(_save(fig, root / "report" / "success.png"))
 
     laps = sorted({r["lap"] for n in names for r in data[n]}, key=lambda s: (s.split("_")[0] != "train", s))
@@ -131,6 +135,23 @@ def _flight_plots(root: Path, names: list[str]) -> dict[str, str]:
     return out
 
 
+PROBE_NAMES = {"encoder": "encoder features (the paper's 475) + context",
+               "map": "pooled attention map + soft-argmax (479) + context",
+               "moments": "soft-argmax of the map only (4) + context", "context": "context alone (no image)"}
+
+
+def probe_table(probe: dict[str, Any]) -> str:
+    """Markdown table of :func:`bulletrace.probe.position_probe`'s result."""
+    cfg = probe["config"]
+    rows = ["| features | R² x (forward) | R² y (left) | R² z (up) |", "|---|---|---|---|"]
+    for k, v in probe["features"].items():
+        rows.append(f"| {PROBE_NAMES.get(k, k)} | " + " | ".join(f"{x:.2f}" for x in v["test_r2"]) + " |")
+    return ("\n".join(rows) + f"\n\nThe camera at reference poses displaced by up to ±{cfg['offset_m']} m per axis, "
+            f"{cfg['frames_per_lap']} frames per lap; an MLP fitted on the 18 training laps predicts the body-frame "
+            "offset, scored on the 18 test laps (R² 1: read exactly; 0: no better than the mean). Context = the "
+            "reference's attitude and velocity, which the controller also has (`tools/probe_features.py`).")
+
+
 def write_report(root: str | Path, branches: list[str]) -> Path:
     """Write ``report.md`` and ``report.json`` under ``root`` from its stored results."""
     root = Path(root)
@@ -158,6 +179,10 @@ def write_report(root: str | Path, branches: list[str]) -> Path:
     runs = {b: root / f"dagger_{b}" for b in branches if (root / f"dagger_{b}" / "log.json").exists()}
     if runs:
         md += ["## Training (DAgger)", "", training_table(runs), ""]
+    probe = root / "probe" / "probe.json"
+    if probe.exists():
+        md += ["## Position probe: what the visual features say about where the drone is", "",
+               probe_table(json.loads(probe.read_text())), ""]
     md += ["## Deviations from the paper", ""] + [f"- {d} — *likely effect:* {e}" for d, e in DEVIATIONS]
     md += ["", "## Flights", ""] + [f"![{k}]({Path(v).relative_to(root)})" for k, v in figs.items()
                                     if k.endswith(("_success", "_failure"))]
@@ -168,13 +193,15 @@ def write_report(root: str | Path, branches: list[str]) -> Path:
           "table1": json.loads((root / "attention" / "table1.json").read_text())
           if (root / "attention" / "table1.json").exists() else None,
           "training": {b: json.loads((p / "log.json").read_text()) for b, p in runs.items()},
+          "probe": json.loads(probe.read_text()) if probe.exists() else None,
           "figures": figs, "deviations": [d for d, _ in DEVIATIONS]}
     (root / "report.json").write_text(json.dumps(js, indent=1, default=str))
     return root / "report.md"
 
 
 # What a study keeps in a repository: every file the report is rebuilt from, none of the episodes.
-_KEEP = {"eval": ("results.json", "offline.json", "paths.npz", "config.json"),
+_KEEP = {"probe": ("probe.json",),
+         "eval": ("results.json", "offline.json", "paths.npz", "config.json"),
          "dagger": ("log.json", "log.png", "config.json"),
          "attention": ("table1.json", "table1.md", "examples.png")}
 
@@ -186,7 +213,7 @@ def export_study(root: str | Path, dest: str | Path, branches: list[str]) -> Pat
 
     root, dest = Path(root), Path(dest)
     write_report(root, branches)  # adds paths.npz to evaluations that predate it
-    folders = [("attention", "attention")] + [(f"dagger_{b}", "dagger") for b in branches] + \
+    folders = [("attention", "attention"), ("probe", "probe")] + [(f"dagger_{b}", "dagger") for b in branches] + \
               [(f"eval_{n}", "eval") for n in ["expert", *branches]]
     for name, kind in folders:
         for f in _KEEP[kind]:
