@@ -105,3 +105,24 @@ def test_report_from_paths_alone_without_episode_files(tmp_path):
     write_report(tmp_path, ["attention"])
     for f in ("top_down_attention_success.png", "top_down_attention_failure.png", "top_down_expert_success.png"):
         assert (tmp_path / "report" / f).stat().st_size > 5000, f
+
+
+def test_readme_results_are_the_committed_study():
+    """The README's closed-loop table is docs/study's, row for row, and the study's report.json holds
+    the same counts (tools/report.py rebuilds both from docs/study's stored results)."""
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent.parent
+    study = root / "docs" / "study"
+    names = ["expert", "attention", "tracks", "image", "none", "attention_takeover", "attention_map", "oracle"]
+    table = success_table({n: study / f"eval_{n}" for n in names})
+    readme = (root / "README.md").read_text()
+    for row in table.splitlines():
+        assert row in readme, row
+    js = json.loads((study / "report.json").read_text())
+    for n in names:
+        for split in ("train", "test"):
+            rows = [r for r in json.loads((study / f"eval_{n}" / "results.json").read_text())["flights"]
+                    if r["split"] == split]
+            assert js["success"][n][split]["successes"] == sum(r["success"] for r in rows)
+            assert js["success"][n][split]["flights"] == len(rows) == 54
