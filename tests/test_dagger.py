@@ -298,3 +298,16 @@ def test_versus_demo_on_the_tiny_controller(tiny_run, tmp_path):
     assert (tmp_path / "demo" / "top_down.png").stat().st_size > 1000
     assert "MPC expert" in versus_table(s)
     assert json.loads((tmp_path / "demo" / "summary.json").read_text())["lap"] == "test_03"
+
+
+def test_flight_start_outside_the_arena_is_a_clear_error():
+    from bulletrace.control.rollouts import flight_start
+    from bulletrace.track import ArenaSpec
+
+    track = load_track("flat")
+    lap = load_lap(ROOT / "worlds/laps/flat/test_00.csv", track)
+    t0, x0 = flight_start(lap, 0.5, 0.0, 0.0, np.random.default_rng(0), track.arena)
+    assert t0 == pytest.approx(lap.t0 - 0.5) and track.arena.contains(x0.p)
+    small = ArenaSpec(x=(-2.0, 2.0), y=(-2.0, 2.0), z=(0.0, 8.0))
+    with pytest.raises(ValueError, match=r"start 0.5 s before the lap .* outside the arena x \[-2.0, 2.0\]"):
+        flight_start(lap, 0.5, 0.0, 0.0, np.random.default_rng(0), small)

@@ -118,13 +118,25 @@ class HandOver:
 
 
 def flight_start(reference: Any, lead_s: float, perturb_pos: float, perturb_vel: float,
-                 rng: np.random.Generator) -> tuple[float, QuadState]:
+                 rng: np.random.Generator, arena: Any = None) -> tuple[float, QuadState]:
     """(start time, start state): ``lead_s`` before the lap's start on the reference, perturbed
-    uniformly by ±``perturb_pos`` m and ±``perturb_vel`` m/s on each axis."""
+    uniformly by ±``perturb_pos`` m and ±``perturb_vel`` m/s on each axis.
+
+    With ``arena`` (the track's ``ArenaSpec``), a start outside it is a ValueError that says why
+    (the lead-in runs back along gate 0's approach, ``3 m + lead_s × entry speed``) instead of a
+    flight that ends at once with ``collision: arena``.
+    """
     from bulletrace.collect import perturbed_start
 
     t_start = float(reference.t0) - lead_s
-    return t_start, perturbed_start(reference, rng, perturb_pos, perturb_vel, t_start)
+    x0 = perturbed_start(reference, rng, perturb_pos, perturb_vel, t_start)
+    if arena is not None:
+        p = np.asarray(x0.p, dtype=float)
+        if not arena.contains(p):
+            raise ValueError(f"the flight's start {lead_s:g} s before the lap (at {np.round(p, 2).tolist()} m) is "
+                             f"outside the arena x {list(arena.x)}, y {list(arena.y)}, z {list(arena.z)}: move gate 0 "
+                             "further inside along its approach")
+    return t_start, x0
 
 
 class _WorkerCache:
@@ -220,7 +232,8 @@ def fly_dagger(task: dict[str, Any]) -> dict[str, Any]:
     expert = c.expert(ctrl.rate_hz, cfg.label_iterations)
     reference = c.lap(world, cfg.track, spec.lap, cfg.laps_dir)
     rng = np.random.default_rng(spec.seed)
-    t_start, x0 = flight_start(reference, cfg.expert_lead_s, cfg.perturb_pos, cfg.perturb_vel, rng)
+    t_start, x0 = flight_start(reference, cfg.expert_lead_s, cfg.perturb_pos, cfg.perturb_vel, rng,
+                               world.track.arena)
     mixer = DaggerMixer(reference.t0, cfg.round_threshold(r), cfg.round_noise_p(r),
                         np.array([cfg.noise_c] + [cfg.noise_omega] * 3), rng,
                         expert.config.u_min, expert.config.u_max, cfg.takeover_m, cfg.release_m)
@@ -251,7 +264,7 @@ def fly_eval(task: dict[str, Any]) -> dict[str, Any]:
     world = c.world(cfg.track, cfg.width, cfg.height, camera=looks)
     reference = c.lap(world, cfg.track, spec.lap, cfg.laps_dir)
     rng = np.random.default_rng(spec.seed)
-    t_start, x0 = flight_start(reference, cfg.lead_s, cfg.perturb_pos, cfg.perturb_vel, rng)
+    t_start, x0 = flight_start(reference, cfg.lead_s, cfg.perturb_pos, cfg.perturb_vel, rng, world.track.arena)
     rc = RolloutConfig(record_hz=25.0, camera_hz=cfg.camera_hz, keep_frames=bool(task.get("keep_frames")),
                        extra_time=cfg.extra_time)
     if task["checkpoint"] == "expert":
@@ -282,7 +295,7 @@ def fly_offline(task: dict[str, Any]) -> dict[str, Any]:
     ctrl = c.controller(task["checkpoint"], c.K(world))
     expert = c.expert(ctrl.rate_hz, 1)
     rng = np.random.default_rng(spec.seed)
-    t_start, x0 = flight_start(reference, cfg.lead_s, 0.0, 0.0, rng)
+    t_start, x0 = flight_start(reference, cfg.lead_s, 0.0, 0.0, rng, world.track.arena)
     rc = RolloutConfig(record_hz=ctrl.rate_hz, camera_hz=cfg.camera_hz, keep_frames=False)
     ep = rollout(world, ctrl, reference, expert=expert, initial_state=x0, t0=t_start, config=rc,
                  mixer=lambda t, pc, ec, obs: (ec, True), rng=rng)
