@@ -6,23 +6,18 @@ process) so figures compare with the targets in the issues.
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pybullet as pb
 
+from bulletrace.bench_mpc import bench_mpc
 from bulletrace.camera import CameraConfig
-from bulletrace.geometry import GRAVITY, rot_to_quat
+from bulletrace.geometry import GRAVITY
 from bulletrace.rollout import Observation, RolloutConfig, rollout
 from bulletrace.track import load_track
 from bulletrace.world import QuadState, World, WorldConfig
-
-if TYPE_CHECKING:
-    from bulletrace.control.mpc import MPCConfig
 
 
 class _HoverPolicy:
@@ -110,158 +105,6 @@ def bench_realtime(seconds: float = 10.0) -> dict:
     return out
 
 
-# ------------------------------------------------------------------ MPC solve times
-
-
-@dataclass
-class FlatSample:
-    """States of a :class:`SinusoidReference` at times t (N,): the fields of :class:`bulletrace.trajectory.FlatState`
-    but the jerk (units and frames as there)."""
-
-    t: np.ndarray
-    p: np.ndarray
-    q: np.ndarray
-    v: np.ndarray
-    a: np.ndarray
-    omega: np.ndarray
-    thrust: np.ndarray
-
-
-class SinusoidReference:
-    """Flat reference p_i(t) = c_i + a_i sin(w_i t + φ_i), heading along the velocity.
-
-    Attitude, thrust and body rates by differential flatness: c = |p̈ - g|, body z along
-    p̈ - g, heading ψ along the horizontal velocity, ω from the jerk and ψ̇ (Faessler
-    et al. 2018). Used by :func:`benchmark_mpc` and the MPC tests; the real laps live in
-    :mod:`bulletrace.trajectory`. Units: m, s, rad; world frame z up.
-    """
-
-    def __init__(self, center, amplitude, freq, phase, yaw_fixed: float | None = None):
-        self.c = np.asarray(center, dtype=float)
-        self.a = np.asarray(amplitude, dtype=float)
-        self.w = np.asarray(freq, dtype=float)
-        self.phi = np.asarray(phase, dtype=float)
-        self.yaw_fixed = yaw_fixed
-
-    @classmethod
-    def circle(cls, radius: float, speed: float, height: float = 2.0) -> SinusoidReference:
-        w = speed / radius
-        return cls((0, 0, height), (radius, radius, 0), (w, w, 0), (math.pi / 2, 0, 0))
-
-    @classmethod
-    def figure_eight(cls, size: float, w: float, height: float = 2.0) -> SinusoidReference:
-        return cls((0, 0, height), (size, size / 2, 0), (w, 2 * w, 0), (0, 0, 0))
-
-    @classmethod
-    def hover(cls, position, yaw: float = 0.0) -> SinusoidReference:
-        return cls(position, (0, 0, 0), (0, 0, 0), (0, 0, 0), yaw_fixed=yaw)
-
-    def sample(self, t) -> FlatSample:
-        t = np.atleast_1d(np.asarray(t, dtype=float))
-        arg = self.w * t[:, None] + self.phi
-        sn, cs = np.sin(arg), np.cos(arg)
-        p = self.c + self.a * sn
-        v = self.a * self.w * cs
-        acc = -self.a * self.w**2 * sn
-        jerk = -self.a * self.w**3 * cs
-        thrust_vec = acc + np.array([0.0, 0.0, GRAVITY])
-        c = np.linalg.norm(thrust_vec, axis=1)
-        zb = thrust_vec / c[:, None]
-        if self.yaw_fixed is not None:
-            yaw, yaw_rate = np.full(len(t), self.yaw_fixed), np.zeros(len(t))
-        else:
-            yaw = np.arctan2(v[:, 1], v[:, 0])
-            yaw_rate = (v[:, 0] * acc[:, 1] - v[:, 1] * acc[:, 0]) / np.maximum(
-                v[:, 0] ** 2 + v[:, 1] ** 2, 1e-9)
-        zero = np.zeros(len(t))
-        xc = np.stack([np.cos(yaw), np.sin(yaw), zero], axis=1)
-        yc = np.stack([-np.sin(yaw), np.cos(yaw), zero], axis=1)
-        # Faessler et al. 2018: x_B ∝ y_C × z_B, y_B = z_B × x_B, and the matching rates.
-        xb = np.cross(yc, zb)
-        n_ycz = np.linalg.norm(xb, axis=1)
-        xb /= n_ycz[:, None]
-        yb = np.cross(zb, xb)
-        wx = -np.einsum("ij,ij->i", yb, jerk) / c
-        wy = np.einsum("ij,ij->i", xb, jerk) / c
-        wz = (yaw_rate * np.einsum("ij,ij->i", xc, xb) + wy * np.einsum("ij,ij->i", yc, zb)) / n_ycz
-        q = rot_to_quat(np.stack([xb, yb, zb], axis=2))
-        return FlatSample(t=t, p=p, q=q, v=v, a=acc, omega=np.stack([wx, wy, wz], axis=1),
-                           thrust=c)
-
-
-def simulate_model(state: np.ndarray, command: np.ndarray, duration: float, dt: float = 0.002,
-                   rate_tau: float = 0.03, thrust_gain: float = 1.0) -> np.ndarray:
-    """Hold ``command`` for ``duration`` s: RK4 steps of ``dt`` s of the MPC's model
-    (:func:`bulletrace.control.mpc.model.model_rates`) as a plant.
-
-    ``state`` (13,) = (p m world, q wxyz, v m/s world, ω rad/s body), returned advanced;
-    ``command`` (4,) = (c m/s², ω_cmd rad/s body). The body rates follow the command with
-    a first-order lag of ``rate_tau`` s (0: ω = ω_cmd at once, the MPC's own model); the
-    thrust produced is ``thrust_gain`` · c (a model error). q is renormalised every step.
-    """
-    from bulletrace.control.mpc.model import model_rates  # CasADi loads only when this runs
-
-    command = np.asarray(command, dtype=float)
-    c = thrust_gain * command[0]
-
-    def f(x: np.ndarray) -> np.ndarray:
-        w = x[10:13]
-        q_dot, v_dot = model_rates(x[3:7], c, w)
-        w_dot = (command[1:] - w) / rate_tau if rate_tau > 0 else np.zeros(3)
-        return np.concatenate([x[7:10], q_dot, v_dot, w_dot])
-
-    x = np.array(state, dtype=float)
-    if rate_tau <= 0:
-        x[10:13] = command[1:]
-    for _ in range(int(round(duration / dt))):
-        k1 = f(x)
-        k2 = f(x + 0.5 * dt * k1)
-        k3 = f(x + 0.5 * dt * k2)
-        k4 = f(x + dt * k3)
-        x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        x[3:7] /= math.sqrt(float(x[3:7] @ x[3:7]))
-    return x
-
-
-def benchmark_mpc(n: int = 500, config: MPCConfig | None = None, warmup: int = 5) -> dict[str, Any]:
-    """Time ``n`` closed-loop solves along an aggressive figure-eight.
-
-    The reference is a figure-eight 20 m × 10 m flown at up to 13 m/s with up to
-    ~18 m/s² horizontal acceleration (c up to ~20.5 m/s²). Between solves the model is
-    simulated for 1/rate_hz s with a 30 ms body-rate lag. Only ``solve`` is timed
-    (wall clock, this process, one thread). Returns median/p99/mean/max in ms, the
-    failure count and the mean/max position error (m).
-    """
-    from bulletrace.control.mpc import MPCExpert
-    expert = MPCExpert(config)
-    cfg = expert.config
-    ref = SinusoidReference.figure_eight(10.0, 0.92)
-    s0 = ref.sample(0.0)
-    x = np.concatenate([s0.p[0], s0.q[0], s0.v[0], s0.omega[0]])
-    period = 1.0 / cfg.rate_hz
-    times, errors = [], []
-    t = 0.0
-    for i in range(n + warmup):
-        res = expert.solve(t, x, ref)
-        if i >= warmup:
-            times.append(res.solve_time_s)
-            errors.append(float(np.linalg.norm(x[:3] - ref.sample(t).p[0])))
-        x = simulate_model(x, res.command, period, dt=0.005)
-        t += period
-    ms = np.asarray(times) * 1e3
-    return dict(median_ms=float(np.median(ms)), p99_ms=float(np.percentile(ms, 99)),
-                mean_ms=float(ms.mean()), max_ms=float(ms.max()), n=int(n),
-                failures=int(expert.failures), solver=cfg.solver, compiled=expert.compiled,
-                mean_position_error_m=float(np.mean(errors)),
-                max_position_error_m=float(np.max(errors)))
-
-
-def bench_mpc(n: int = 500) -> dict:
-    """MPC expert solve times along an aggressive figure-eight (see :func:`benchmark_mpc`)."""
-    r = benchmark_mpc(n)
-    return {f"mpc_{k}": v for k, v in r.items()}
-
-
 def bench_expert_flight(lap: str = "train_00") -> dict:
     """Real-time factor of the MPC expert flying a reference lap, camera off and at 15 Hz (400×300).
 
@@ -323,7 +166,8 @@ def bench_attention(frames: int = 20, steps: int = 6) -> dict:
     """Attention encoder: ms per 400×300 frame for the 475 features (one thread); training img/s."""
     import torch
 
-    from bulletrace.vision.attention_net import AttentionEncoder, AttentionNet, AttentionNetConfig, kl_loss
+    from bulletrace.vision.attention_encoder import AttentionEncoder
+    from bulletrace.vision.attention_net import AttentionNet, AttentionNetConfig, kl_loss
 
     threads = torch.get_num_threads()
     out = {}

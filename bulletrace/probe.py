@@ -47,7 +47,8 @@ def probe_frames(attention: str, cfg: ProbeConfig, track: str = "flat",
     from bulletrace.rollout import reference_state
     from bulletrace.track import load_track
     from bulletrace.trajectory import load_lap
-    from bulletrace.vision.attention_net import AttentionEncoder, model_from_checkpoint
+    from bulletrace.vision.attention_encoder import AttentionEncoder
+    from bulletrace.vision.attention_net import model_from_checkpoint
     from bulletrace.world import World, WorldConfig
 
     rng = np.random.default_rng(cfg.seed)

@@ -9,9 +9,9 @@ import torch
 
 from bulletrace.dataset import write_episode
 from bulletrace.rollout import Episode
+from bulletrace.vision.attention_encoder import AttentionEncoder
 from bulletrace.vision.attention_maps import attention_maps_for_frames, scale_gaze_px
 from bulletrace.vision.attention_net import (
-    AttentionEncoder,
     AttentionNet,
     AttentionNetConfig,
     kl_loss,
@@ -412,7 +412,7 @@ def test_evaluation_baselines_and_outputs(tiny_data, tmp_path):
 
 def test_pooled_map_features_centroid_and_spread():
     """A map with all its mass on two pixels: pooled values, centroid and spread by hand."""
-    from bulletrace.vision.attention_net import pooled_map_features
+    from bulletrace.vision.attention_encoder import pooled_map_features
 
     maps = torch.zeros(1, 1, 38, 50, dtype=torch.float64)
     # Pooled 2x2 to 19x25: cells (row 4, col 5) and (row 4, col 15) get half the mass each.
@@ -428,7 +428,7 @@ def test_pooled_map_features_centroid_and_spread():
 
 
 def test_map_features_mode_of_the_encoder():
-    from bulletrace.vision.attention_net import pooled_map_features
+    from bulletrace.vision.attention_encoder import pooled_map_features
 
     g = torch.Generator().manual_seed(0)
     net = AttentionNet(AttentionNetConfig(input_size=(120, 160)), generator=g)

@@ -35,8 +35,8 @@ from bulletrace.track import (
     frames_overlap,
     load_track,
 )
+from bulletrace.vision.attention_encoder import AttentionEncoder
 from bulletrace.vision.attention_net import (
-    AttentionEncoder,
     AttentionNet,
     AttentionNetConfig,
     CheckpointError,

@@ -11,7 +11,7 @@ import torch
 from bulletrace.camera import CameraConfig, CameraModel
 from bulletrace.control.controller import load_controller
 from bulletrace.models import shipped
-from bulletrace.vision.attention_net import AttentionEncoder
+from bulletrace.vision.attention_encoder import AttentionEncoder
 
 MODELS = Path(__file__).resolve().parent.parent / "models"
 EXPECTED = {"attention_net", "attention", "tracks", "image", "none", "oracle"}

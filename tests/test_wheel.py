@@ -9,8 +9,15 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def test_wheel_has_the_worlds_and_loads_a_track_outside_the_checkout(tmp_path):
+    import shutil
+
+    # Built from a copy: setuptools builds in the source folder (build/, *.egg-info).
+    src = tmp_path / "src"
+    shutil.copytree(ROOT / "bulletrace", src / "bulletrace", ignore=shutil.ignore_patterns("__pycache__"))
+    for f in ("setup.cfg", "pyproject.toml", "README.md"):
+        shutil.copyfile(ROOT / f, src / f)
     res = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q",
-                          "-w", str(tmp_path / "dist"), str(ROOT)], capture_output=True, text=True)
+                          "-w", str(tmp_path / "dist"), str(src)], capture_output=True, text=True)
     assert res.returncode == 0, res.stderr[-2000:]
     (wheel,) = (tmp_path / "dist").glob("bulletrace-*.whl")
     names = set(zipfile.ZipFile(wheel).namelist())

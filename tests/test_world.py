@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from bulletrace.bench import simulate_model
+from bulletrace.bench_mpc import simulate_model
 from bulletrace.camera import CameraConfig
 from bulletrace.geometry import GRAVITY, quat_from_yaw, quat_integrate
 from bulletrace.quadrotor import QuadrotorConfig

@@ -15,7 +15,8 @@ from tqdm import tqdm
 
 from bulletrace.vision import metrics
 from bulletrace.vision.attention_data import AttentionDataset, scan_episodes
-from bulletrace.vision.attention_net import AttentionEncoder, AttentionNet, load_checkpoint, model_from_checkpoint
+from bulletrace.vision.attention_encoder import AttentionEncoder
+from bulletrace.vision.attention_net import AttentionNet, load_checkpoint, model_from_checkpoint
 
 Predictor = Callable[[np.ndarray], np.ndarray]
 

@@ -56,7 +56,7 @@ class AttentionFrontEnd:
 
     @classmethod
     def from_checkpoint(cls, checkpoint: str | Path | dict[str, Any], features: str = "encoder") -> AttentionFrontEnd:
-        from bulletrace.vision.attention_net import AttentionEncoder
+        from bulletrace.vision.attention_encoder import AttentionEncoder
 
         return cls(AttentionEncoder.from_checkpoint(checkpoint, features=features))
 
