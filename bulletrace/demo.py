@@ -88,7 +88,8 @@ def run_demo(out_dir: str | Path = "runs/demo", track: str = "flat", lap: str = 
     with World(tr, WorldConfig(camera=CameraConfig(width=width, height=height))) as world:
         if pilot == "expert":
             reference = load_lap(lap_dir(track, laps_dir) / f"{lap}.csv", tr)
-            ep = rollout(world, MPCExpert(), reference=reference, config=RolloutConfig(camera_hz=camera_hz),
+            ep = rollout(world, MPCExpert(), reference=reference,
+                         config=RolloutConfig(camera_hz=camera_hz, extra_time=1.0, finish_hold_s=1.0),
                          front_end=TracksFrontEnd(world.camera.K), rng=np.random.default_rng(seed))
         elif pilot == "scripted":
             start = QuadState.hover(tr.start_position, tr.start_yaw)

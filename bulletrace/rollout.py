@@ -38,6 +38,9 @@ class RolloutConfig:
     keep_frames: bool = True  # store frames in the episode (else only pass them to the policy)
     stop_on_done: bool = True  # stop at a collision or when the lap is complete
     extra_time: float = 0.0  # s flown after the reference ends (evaluation can use it)
+    # s flown on after the lap is complete (a video that shows the finish); the episode's events
+    # are those at the finish (a crash after it is recorded as ``collision_after_finish``).
+    finish_hold_s: float = 0.0
     # Replay the reference kinematically instead of flying: the drone is placed on the
     # reference pose at every tick (how the paper rendered the pilots' laps for the
     # attention dataset). The policy still runs (its commands are recorded).
@@ -53,6 +56,8 @@ class RolloutConfig:
                                  "(the physics rate)")
         if self.duration is not None and not self.duration > 0:
             raise ValueError(f"rollout: duration = {self.duration!r}: expected a positive time in s")
+        if not 0 <= self.finish_hold_s <= 10:
+            raise ValueError(f"rollout: finish_hold_s = {self.finish_hold_s!r}: expected a time in [0, 10] s")
 
 
 def reference_state(reference: Any, t: float) -> np.ndarray:
@@ -153,6 +158,7 @@ def rollout(world: World, policy: Policy, reference: Any = None, expert: Policy 
         ticks = schedule[name]
         return nxt[name] < len(ticks) and ticks[nxt[name]] == step
 
+    finish: tuple[float, dict] | None = None  # (time, events) when the lap was completed
     while step <= n_total:
         t = world.t
         state = None
@@ -202,13 +208,18 @@ def rollout(world: World, policy: Policy, reference: Any = None, expert: Policy 
             info = world.teleport(QuadState.from_array(reference_state(reference, t_next)), t_next)
         else:
             info = world.step(cmd, target - step)
-        if info.collision is not None or (cfg.stop_on_done and info.done):
+        if finish is None and info.lap_complete and info.collision is None:
+            finish = (world.t, info.as_dict())
+        held = finish is not None and world.t < finish[0] + cfg.finish_hold_s - 1e-9
+        if info.collision is not None or (cfg.stop_on_done and info.done and not held):
             # Where the flight ended (between ticks: no fresh label).
             record(world.t, -2, world.state(), cmd, pol_cmd, exp_cmd, expert_acting)
             break
         # A completed lap stops world.step early: carry on from where it stopped.
         step = int(round((world.t - t0) * hz))
     events = info.as_dict()
+    if finish is not None and events.get("collision") is not None:  # a crash while holding after the finish
+        events = {**finish[1], "collision_after_finish": events["collision"]}
     events.pop("gates_passed", None)
     for who, p in (("policy", policy), ("expert", expert)):
         failures = getattr(p, "failures", None)

@@ -195,3 +195,24 @@ def test_policy_cannot_edit_the_recorded_frame(world):
     with pytest.raises(ValueError, match="read-only"):
         rollout(world, Scribbler(), initial_state=QuadState.hover([10.0, 0.0, 3.0]),
                 config=RolloutConfig(duration=0.2, camera_hz=15.0))
+
+
+def test_finish_hold_flies_on_after_the_lap_with_the_finish_events(world):
+    """A kinematic replay of a lap: by default it stops at the finish; with finish_hold_s it goes on
+    that long, and the events (gates, lap time) stay those of the finish."""
+    from bulletrace.collect import lap_dir
+    from bulletrace.trajectory import load_lap
+
+    lap = load_lap(lap_dir("flat") / "train_00.csv", world.track)
+    pol = HoverPolicy()
+    base = dict(record_hz=25.0, camera_hz=None, kinematic=True, extra_time=1.0)
+    plain = rollout(world, pol, lap, config=RolloutConfig(**base))
+    held = rollout(world, pol, lap, config=RolloutConfig(**base, finish_hold_s=0.5))
+    assert plain.success and held.success
+    t_finish = plain.t[-1]
+    assert plain.events["gate_times"][-1] <= t_finish + 1e-9
+    assert held.t[-1] == pytest.approx(t_finish + 0.5, abs=0.05)
+    assert held.events["gate_times"] == plain.events["gate_times"]
+    assert held.events["lap_time"] == pytest.approx(plain.events["lap_time"])
+    with pytest.raises(ValueError, match="finish_hold_s"):
+        rollout(world, pol, lap, config=RolloutConfig(**base, finish_hold_s=-1.0))

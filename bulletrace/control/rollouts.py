@@ -265,8 +265,10 @@ def fly_eval(task: dict[str, Any]) -> dict[str, Any]:
     reference = c.lap(world, cfg.track, spec.lap, cfg.laps_dir)
     rng = np.random.default_rng(spec.seed)
     t_start, x0 = flight_start(reference, cfg.lead_s, cfg.perturb_pos, cfg.perturb_vel, rng, world.track.arena)
-    rc = RolloutConfig(record_hz=25.0, camera_hz=cfg.camera_hz, keep_frames=bool(task.get("keep_frames")),
-                       extra_time=cfg.extra_time)
+    video = bool(task.get("keep_frames"))
+    # A video flight flies on for 1 s after the finish (its events stay those at the finish).
+    rc = RolloutConfig(record_hz=25.0, camera_hz=cfg.camera_hz, keep_frames=video, extra_time=cfg.extra_time,
+                       finish_hold_s=min(1.0, cfg.extra_time) if video else 0.0)
     if task["checkpoint"] == "expert":
         from bulletrace.control.mpc import MPCConfig, MPCExpert
 

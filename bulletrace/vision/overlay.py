@@ -47,5 +47,7 @@ def draw_gaze(frame: np.ndarray, px: np.ndarray, color: tuple[int, int, int] = (
     """Copy of RGB ``frame`` with a gaze point (2,) in px drawn as a ring (nothing if NaN)."""
     out = frame.copy()
     if np.all(np.isfinite(px)):
-        cv2.circle(out, (int(round(px[0])), int(round(px[1]))), 7, color, 2, cv2.LINE_AA)
+        centre = (int(round(px[0])), int(round(px[1])))
+        cv2.circle(out, centre, 7, (20, 20, 20), 4, cv2.LINE_AA)  # a dark rim: legible on sky and on wall
+        cv2.circle(out, centre, 7, color, 2, cv2.LINE_AA)
     return out
