@@ -53,12 +53,21 @@ def controller_overlay(episode: Episode, K: np.ndarray, n_gates: int, label: str
 
 def paths_plot(path: str | Path, track: Any, episodes: list[tuple[str, Episode | np.ndarray]],
                reference: Any = None, title: str = "") -> Path:
-    """Top-down PNG: the reference (grey) and each flown path (an Episode, or (N, 3) positions)."""
+    """Top-down PNG: the reference (grey) and each flown path: an Episode, (N, 3) positions or (N, 4)
+    rows of (t, x, y, z) as :func:`bulletrace.evaluation.write_paths` stores them."""
     from bulletrace.plots import top_down
 
     paths: dict[str, np.ndarray] = {}
     if reference is not None:
-        paths["reference"] = reference.sample(reference.sample_times(50.0)).p
+        ref = reference.sample(reference.sample_times(50.0)).p
+        starts = [float(ep.t[0]) if isinstance(ep, Episode) else float(np.asarray(ep)[0, 0])
+                  for _, ep in episodes if isinstance(ep, Episode) or np.asarray(ep).shape[1] == 4]
+        lead = float(reference.t0) - min(starts) if starts else 0.0
+        if lead > 1e-6:  # flights start on the lap's straight-line lead-in: draw it, so distances line up
+            s0 = reference.sample(np.array([float(reference.t0)]))
+            back = np.linspace(lead, 0.0, max(2, int(round(lead * 50.0))), endpoint=False)
+            ref = np.vstack([s0.p[0] - back[:, None] * s0.v[0], ref])
+        paths["reference"] = ref
     for name, ep in episodes:
-        paths[name] = ep.state[:, :3] if isinstance(ep, Episode) else np.asarray(ep)[:, :3]
+        paths[name] = ep.state[:, :3] if isinstance(ep, Episode) else np.asarray(ep)[:, -3:]
     return top_down(path, track, paths, title=title)

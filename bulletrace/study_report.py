@@ -124,9 +124,10 @@ def _flight_plots(root: Path, names: list[str]) -> dict[str, str]:
             r = pick[0]
             h5 = root / f"eval_{n}" / "flights" / f"{r['episode']}.h5"
             if h5.exists():
-                ep = read_episode(h5, frames=False)[0].state[:, :3]
+                e = read_episode(h5, frames=False)[0]
+                ep = np.column_stack([e.t, e.state[:, :3]])
             else:  # a committed study keeps only the paths (paths.npz), not the episode files
-                ep = load_paths(root / f"eval_{n}" / "paths.npz")[r["episode"]][:, 1:]
+                ep = load_paths(root / f"eval_{n}" / "paths.npz")[r["episode"]]
             ref = load_lap(lap_dir("flat") / f"{r['lap']}.csv", tr)
             why = "" if r["success"] else f", {r['gates']}/10 gates, {r['collision'] or 'no collision'}"
             out[f"{n}_{label}"] = str(paths_plot(root / "report" / f"top_down_{n}_{label}.png", tr,
