@@ -124,3 +124,22 @@ def test_make_track_tool_writes_a_loadable_track(tmp_path, capsys):
     assert cli.run(tool.main, tool.build_parser(), ["--gates", "2", "--out", str(tmp_path / "u.yaml")]) == 2
     assert "n_gates" in capsys.readouterr().err
     assert not (tmp_path / "u.yaml").exists()
+
+
+def test_make_track_tool_puts_laps_where_every_tool_looks(tmp_path):
+    """tools/make_track.py --out DIR/mine.yaml writes the laps to DIR/laps/mine (the one rule), whatever
+    the track's name, and the lap tools find them from the track file alone."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from bulletrace.collect import select_laps
+
+    root = Path(__file__).resolve().parent.parent
+    out = tmp_path / "mine.yaml"
+    res = subprocess.run([sys.executable, str(root / "tools" / "make_track.py"), "--seed", "1", "--gates", "6",
+                          "--name", "other_name", "--out", str(out), "--train", "1"],
+                         capture_output=True, text=True, cwd=tmp_path)
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert (tmp_path / "laps" / "mine" / "train_00.csv").exists() and not (tmp_path / "laps" / "other_name").exists()
+    assert [Path(e["file"]).stem for e in select_laps(str(out), ["train"])] == ["train_00"]

@@ -21,18 +21,20 @@ def build_parser():
     ap.add_argument("--out", default=None, help="track YAML path (default runs/tracks/<name>.yaml)")
     ap.add_argument("--train", type=cli.nonneg_int, default=0, help="training laps to write")
     ap.add_argument("--test", type=cli.nonneg_int, default=0, help="test laps to write")
-    ap.add_argument("--laps-out", default=None, help="folder for the laps (default <out folder>/laps/<name>)")
+    ap.add_argument("--laps-out", default=None, help="folder for the laps (default: where every tool looks, <out folder>/laps/<out file stem>)")
     return ap
 
 
 def main(args) -> None:
+    from bulletrace.trajectory import lap_dir
+
     cfg = load_track_gen_config(args.config) if args.config else TrackGenConfig()
     overrides = {k: v for k, v in (("n_gates", args.gates), ("shape", args.shape)) if v is not None}
     cfg = dataclasses.replace(cfg, **overrides)
     cfg.validate("command line" if overrides else (args.config or "<defaults>"))
     gen = generate_track(cfg, args.seed, args.name)
     out = Path(args.out) if args.out else Path("runs/tracks") / f"{gen.spec.name}.yaml"
-    laps_dir = Path(args.laps_out) if args.laps_out else out.parent / "laps" / gen.spec.name
+    laps_dir = Path(args.laps_out) if args.laps_out else lap_dir(out)  # the one rule (trajectory.lap_dir)
     write_track(gen, cfg, out, laps_dir, {"train": args.train, "test": args.test})
     r = gen.report
     print(f"{out}: {len(gen.spec.gates)} gates ({cfg.shape}), draw {gen.attempts} of at most {cfg.max_attempts}; "
