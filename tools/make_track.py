@@ -21,7 +21,8 @@ def build_parser():
     ap.add_argument("--out", default=None, help="track YAML path (default runs/tracks/<name>.yaml)")
     ap.add_argument("--train", type=cli.nonneg_int, default=0, help="training laps to write")
     ap.add_argument("--test", type=cli.nonneg_int, default=0, help="test laps to write")
-    ap.add_argument("--laps-out", default=None, help="folder for the laps (default: where every tool looks, <out folder>/laps/<out file stem>)")
+    ap.add_argument("--laps-out", default=None,
+                    help="folder for the laps (default: where every tool looks, <out folder>/laps/<out file stem>)")
     return ap
 
 
