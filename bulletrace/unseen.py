@@ -1,0 +1,65 @@
+"""Flights on tracks no one trained on: random tracks (``bulletrace.track_gen``), one held-out
+lap each, flown by the MPC expert (or a controller) under the evaluation protocol.
+
+``fly_random_tracks(out, n=50)`` draws tracks from seeds ``seed .. seed + n - 1``, writes each
+track file and its laps under ``out/tracks/`` (the laps where every tool looks for them),
+evaluates every one (``out/eval/<track>/``, resumable: done flights are not flown again) and
+writes ``out/results.json``: per track gates and success, and the success rate over the tracks
+with its 95 % Wilson interval. The folder records its settings; other settings are refused.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from tqdm import tqdm
+
+from bulletrace.evaluation import EvalConfig, evaluate, wilson_interval
+from bulletrace.report import record_settings, write_text_atomic
+
+
+def fly_random_tracks(out_dir: str | Path, n: int = 50, seed: int = 0, checkpoint: str = "expert",
+                      shape: str = "loop", gates: int = 10, reps: int = 1, workers: int = 1,
+                      progress: bool = True) -> dict[str, Any]:
+    """Fly ``checkpoint`` on one test lap of each of ``n`` random tracks; returns the summary."""
+    from bulletrace.control.controller import read_controller_checkpoint
+    from bulletrace.track_gen import TrackGenConfig, generate_track, write_track
+    from bulletrace.trajectory import lap_dir
+
+    if n < 1 or reps < 1:
+        raise ValueError(f"n = {n}, reps = {reps}: expected at least one track and one repetition")
+    if checkpoint != "expert":
+        read_controller_checkpoint(checkpoint)
+    cfg = TrackGenConfig(n_gates=gates, shape=shape)
+    cfg.validate()
+    out = Path(out_dir)
+    record_settings(out / "config.json", {"n": n, "seed": seed, "shape": shape, "gates": gates, "reps": reps,
+                                          "checkpoint": checkpoint}, "a random-track run")
+    rows = []
+    for i in tqdm(range(n), desc="random tracks", unit="track", disable=not progress):
+        name = f"random_{shape}_{seed + i}"
+        path = out / "tracks" / f"{name}.yaml"
+        if not (lap_dir(path) / "manifest.yaml").exists():
+            try:
+                gen = generate_track(cfg, seed + i, name)
+            except RuntimeError as e:  # no feasible draw within cfg.max_attempts
+                rows.append({"track": name, "seed": seed + i, "generated": False, "reason": str(e)[:200]})
+                continue
+            write_track(gen, cfg, path, lap_dir(path), {"test": 1})
+        s = evaluate(checkpoint, EvalConfig(track=str(path), laps=["test"], repetitions=reps, seed=seed + i),
+                     out / "eval" / name, workers=workers, progress=False)
+        res = json.loads((out / "eval" / name / "results.json").read_text())["flights"]
+        rows.append({"track": name, "seed": seed + i, "generated": True, "flights": len(res),
+                     "successes": s["all"]["successes"], "gates_mean": s["all"]["gates_mean"], "n_gates": gates,
+                     "collisions": s["all"]["collisions"], "lap_time_median": s["all"]["lap_time_median"]})
+    flown = [r for r in rows if r["generated"]]
+    k, m = sum(r["successes"] for r in flown), sum(r["flights"] for r in flown)
+    lo, hi = wilson_interval(k, m)
+    summary = {"checkpoint": checkpoint, "tracks": n, "generated": len(flown), "flights": m, "successes": k,
+               "success_rate": k / m if m else None, "ci95": [lo, hi],
+               "gates_fraction": (sum(r["gates_mean"] * r["flights"] for r in flown) / (m * gates)) if m else None}
+    write_text_atomic(out / "results.json", json.dumps({"summary": summary, "tracks": rows}, indent=1,
+                                                       default=float))
+    return summary
