@@ -173,7 +173,7 @@ class RaceEnv(gym.Env):
 
                 t0 = float(self.reference.t0)
                 x = QuadState.from_array(reference_state(self.reference, t0))
-                state = QuadState(x.p + dp, x.q, x.v + dv, x.w)
+                state = QuadState(x.p + dp, x.q, x.v + dv, x.omega)
             else:
                 state = QuadState(tr.start_position + dp, quat_from_yaw(tr.start_yaw), tr.start_velocity + dv,
                                   np.zeros(3))
@@ -201,7 +201,7 @@ class RaceEnv(gym.Env):
         s = self.world.state()
         # Progress towards the gate that was next before the step (its centre, then the new next gate).
         d_old = float(np.linalg.norm(self.track.positions[gate_before] - s.p))
-        reward = self._dist - d_old + self.gate_bonus * len(info.gates_passed)
+        reward = self._dist - d_old + self.gate_bonus * len(info.new_gates)
         self._dist = self._gate_distance(s)
         if info.collision:
             reward -= self.crash_penalty

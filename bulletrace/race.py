@@ -20,7 +20,7 @@ class StepInfo:
 
     t: float
     next_gate: int
-    gates_passed: list[int] = field(default_factory=list)  # passed during this call
+    new_gates: list[int] = field(default_factory=list)  # indices of the gates passed during this call
     gate_times: list[float] = field(default_factory=list)  # crossing time of every gate so far
     collision: str | None = None  # "gate", "floor", "obstacle" or "arena"
     lap_complete: bool = False
@@ -32,7 +32,7 @@ class StepInfo:
         return self.collision is not None or self.lap_complete
 
     def as_dict(self) -> dict:
-        return {"t": self.t, "next_gate": self.next_gate, "gates_passed": list(self.gates_passed),
+        return {"t": self.t, "next_gate": self.next_gate, "new_gates": list(self.new_gates),
                 "n_gates_passed": len(self.gate_times), "gate_times": list(self.gate_times),
                 "collision": self.collision, "lap_complete": self.lap_complete, "lap_time": self.lap_time}
 

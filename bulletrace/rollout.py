@@ -220,7 +220,7 @@ def rollout(world: World, policy: Policy, reference: Any = None, expert: Policy 
     events = info.as_dict()
     if finish is not None and events.get("collision") is not None:  # a crash while holding after the finish
         events = {**finish[1], "collision_after_finish": events["collision"]}
-    events.pop("gates_passed", None)
+    events.pop("new_gates", None)
     for who, p in (("policy", policy), ("expert", expert)):
         failures = getattr(p, "failures", None)
         if failures is not None:

@@ -44,16 +44,16 @@ class WorldConfig:
 
 @dataclass
 class QuadState:
-    """Rigid-body state: p (world, m), q (w, x, y, z) body->world, v (world, m/s), w (body, rad/s)."""
+    """Rigid-body state: p (world, m), q (w, x, y, z) body->world, v (world, m/s), omega (body, rad/s)."""
 
     p: np.ndarray
     q: np.ndarray
     v: np.ndarray
-    w: np.ndarray
+    omega: np.ndarray
 
     def as_array(self) -> np.ndarray:
         """(13,) = p, q, v, ω."""
-        return np.concatenate([self.p, self.q, self.v, self.w])
+        return np.concatenate([self.p, self.q, self.v, self.omega])
 
     @classmethod
     def from_array(cls, x: np.ndarray, what: str = "state") -> QuadState:
@@ -72,7 +72,7 @@ class QuadState:
 
 
 _STATE_FIELDS = (("p", 3, "a position in m"), ("q", 4, "a quaternion (w, x, y, z)"),
-                 ("v", 3, "a velocity in m/s"), ("w", 3, "a body rate in rad/s"))
+                 ("v", 3, "a velocity in m/s"), ("omega", 3, "a body rate in rad/s"))
 
 
 def _first_bad(a: np.ndarray) -> int:
@@ -183,7 +183,7 @@ class World:
         r = quat_to_rot(state.q)
         pb.resetBasePositionAndOrientation(self.quad, state.p.tolist(), quat_to_pybullet(state.q),
                                            physicsClientId=self.client)
-        pb.resetBaseVelocity(self.quad, state.v.tolist(), (r @ state.w).tolist(), physicsClientId=self.client)
+        pb.resetBaseVelocity(self.quad, state.v.tolist(), (r @ state.omega).tolist(), physicsClientId=self.client)
         self.controller.reset(hover=True)
         self.race.reset()
         self.t = t
@@ -282,14 +282,14 @@ class World:
         r = quat_to_rot(state.q)
         pb.resetBasePositionAndOrientation(self.quad, state.p.tolist(), quat_to_pybullet(state.q),
                                            physicsClientId=self.client)
-        pb.resetBaseVelocity(self.quad, state.v.tolist(), (r @ state.w).tolist(), physicsClientId=self.client)
+        pb.resetBaseVelocity(self.quad, state.v.tolist(), (r @ state.omega).tolist(), physicsClientId=self.client)
         gate = self.race.update(pos, state.p.tolist(), self.t, t)
         self.t = t
         return self.info([] if gate is None else [gate])
 
     def info(self, passed: list[int] | None = None) -> StepInfo:
         """Events so far; ``passed`` lists gates passed by the current call."""
-        return StepInfo(t=self.t, next_gate=self.race.next_gate, gates_passed=list(passed or []),
+        return StepInfo(t=self.t, next_gate=self.race.next_gate, new_gates=list(passed or []),
                         gate_times=list(self.race.gate_times), collision=self.collision,
                         lap_complete=self.race.lap_complete, lap_time=self.race.lap_time)
 

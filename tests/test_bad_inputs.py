@@ -504,8 +504,8 @@ STATE_CASES = [
     (hover_with(q=[1.0, 0.0, 0.0]), 0.0, r"^state\.q: expected 4 numbers \(a quaternion \(w, x, y, z\)\), "
                                          r"got shape \(3,\)$"),
     (hover_with(v=[0.0, -INF, 0.0]), 0.0, r"^state\.v\[1\]: expected a finite number, got -inf$"),
-    (hover_with(w=[0.0, 0.0, NAN]), 0.0, r"^state\.w\[2\]: expected a finite number, got nan$"),
-    (hover_with(w="spin"), 0.0, r"^state\.w: expected 3 numbers \(a body rate in rad/s\), got 'spin'$"),
+    (hover_with(omega=[0.0, 0.0, NAN]), 0.0, r"^state\.omega\[2\]: expected a finite number, got nan$"),
+    (hover_with(omega="spin"), 0.0, r"^state\.omega: expected 3 numbers \(a body rate in rad/s\), got 'spin'$"),
     (QuadState.hover([10.0, 0.0, 2.0]), NAN, r"^t: expected a finite time in s, got nan$"),
     (QuadState.hover([10.0, 0.0, 2.0]), INF, r"^t: expected a finite time in s, got inf$"),
 ]

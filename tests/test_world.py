@@ -47,7 +47,7 @@ def rate_step_t90(tau: float, gain: float, target: float = 3.0) -> tuple[float, 
         t90 = None
         for k in range(1, 200):
             w.step([GRAVITY, target, 0, 0])
-            if w.state().w[0] >= 0.9 * target:
+            if w.state().omega[0] >= 0.9 * target:
                 t90 = k * w.dt
                 break
     # Independent prediction: J ω̇ = τ_act, τ_act lags τ_cmd = J K (ω_d − ω) with time constant tau.
@@ -96,7 +96,7 @@ def test_rates_are_clipped_to_max_rate():
     with make_world(motor_tau=0.0) as w:
         w.reset(QuadState.hover([10.0, 0.0, 4.0]))
         w.step([GRAVITY, 0, 0, 20.0], n_steps=250)
-        assert abs(w.state().w[2]) <= 6.0 + 0.05
+        assert abs(w.state().omega[2]) <= 6.0 + 0.05
 
 
 def fly_straight(w: World, p0, direction_yaw: float, speed: float, seconds: float):
@@ -113,7 +113,7 @@ def test_flying_through_gate_opening_counts_it():
         n = w.track.normals[0]
         info = fly_straight(w, g - 3.0 * n + [0, 0, 0.6], yaw, 5.0, 1.0)
         assert info.collision is None
-        assert info.gates_passed == [0]
+        assert info.new_gates == [0]
         assert info.next_gate == 1
         assert info.gate_times[0] == pytest.approx(0.6, abs=0.01)
 
@@ -125,7 +125,7 @@ def test_clipping_gate_frame_is_a_collision():
         # Aim at the side bar: 1.35 m off-centre along the gate's lateral axis.
         info = fly_straight(w, g - 3.0 * n + 1.35 * lat, w.track.yaws[0], 5.0, 1.5)
         assert info.collision == "gate"
-        assert info.gates_passed == []
+        assert info.new_gates == []
         assert info.done
         t = w.t
         again = w.step([GRAVITY, 0, 0, 0], 10)
@@ -136,7 +136,7 @@ def test_passing_gate_out_of_order_does_not_count():
     with make_world(motor_tau=0.0) as w:
         g, n = w.track.positions[2], w.track.normals[2]
         info = fly_straight(w, g - 3.0 * n, w.track.yaws[2], 5.0, 1.0)
-        assert info.collision is None and info.gates_passed == [] and info.next_gate == 0
+        assert info.collision is None and info.new_gates == [] and info.next_gate == 0
 
 
 def test_leaving_the_arena_ends_the_episode():
@@ -176,7 +176,7 @@ def test_lap_completes_after_last_gate():
 def test_reset_restores_state_exactly():
     with make_world() as w:
         s0 = QuadState.hover([1.0, 2.0, 3.0], yaw=0.5, v=(1.0, 0.0, 0.0))
-        s0.w = np.array([0.1, -0.2, 0.3])
+        s0.omega = np.array([0.1, -0.2, 0.3])
         s = w.reset(s0)
         np.testing.assert_allclose(s.as_array(), s0.as_array(), atol=1e-9)
 
