@@ -138,7 +138,8 @@ def evaluate(checkpoint: str, cfg: EvalConfig, out_dir: str | Path, workers: int
         bar.set_postfix(gates=row["gates"], ok=row["success"])
     bar.close()
     rows = [ds.index[s.name] for s in specs]
-    write_paths(out / "paths.npz", ds, [r["episode"] for r in rows])
+    if tasks or not (out / "paths.npz").exists():  # a re-run that flew nothing leaves it as it is
+        write_paths(out / "paths.npz", ds, [r["episode"] for r in rows])
     result = summarise(rows, n_gates=_n_gates(cfg.track))
     result.update({"checkpoint": checkpoint, "config": to_mapping(cfg)})
     write_text_atomic(out / "results.json", json.dumps({"summary": result, "flights": rows}, indent=1,

@@ -59,15 +59,12 @@ def paths_plot(path: str | Path, track: Any, episodes: list[tuple[str, Episode |
 
     paths: dict[str, np.ndarray] = {}
     if reference is not None:
-        ref = reference.sample(reference.sample_times(50.0)).p
+        times = reference.sample_times(50.0)
         starts = [float(ep.t[0]) if isinstance(ep, Episode) else float(np.asarray(ep)[0, 0])
                   for _, ep in episodes if isinstance(ep, Episode) or np.asarray(ep).shape[1] == 4]
-        lead = float(reference.t0) - min(starts) if starts else 0.0
-        if lead > 1e-6:  # flights start on the lap's straight-line lead-in: draw it, so distances line up
-            s0 = reference.sample(np.array([float(reference.t0)]))
-            back = np.linspace(lead, 0.0, max(2, int(round(lead * 50.0))), endpoint=False)
-            ref = np.vstack([s0.p[0] - back[:, None] * s0.v[0], ref])
-        paths["reference"] = ref
+        if starts and min(starts) < times[0]:  # flights start on the lap's lead-in: draw it, so distances line up
+            times = np.r_[np.arange(min(starts), times[0], 0.02), times]
+        paths["reference"] = reference.sample(times).p  # the lap's own straight-line continuation before t0
     for name, ep in episodes:
         paths[name] = ep.state[:, :3] if isinstance(ep, Episode) else np.asarray(ep)[:, -3:]
     return top_down(path, track, paths, title=title)

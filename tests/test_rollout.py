@@ -216,3 +216,21 @@ def test_finish_hold_flies_on_after_the_lap_with_the_finish_events(world):
     assert held.events["lap_time"] == pytest.approx(plain.events["lap_time"])
     with pytest.raises(ValueError, match="finish_hold_s"):
         rollout(world, pol, lap, config=RolloutConfig(**base, finish_hold_s=-1.0))
+
+
+def test_a_crash_while_holding_after_the_finish_keeps_the_finish_events(world):
+    """The expert flies test_00, then on along the lap's straight lead-out into the arena's wall
+    (about 1.2 s after the finish): the flight still counts as a success with its lap time, and
+    the crash is recorded apart."""
+    from bulletrace.collect import lap_dir
+    from bulletrace.control.mpc import MPCExpert
+    from bulletrace.trajectory import load_lap
+
+    lap = load_lap(lap_dir("flat") / "test_00.csv", world.track)
+    expert = MPCExpert()
+    ep = rollout(world, expert, lap, expert=expert,
+                 config=RolloutConfig(record_hz=25.0, camera_hz=None, extra_time=3.0, finish_hold_s=3.0))
+    assert ep.events["collision_after_finish"] == "arena" and ep.events["collision"] is None
+    assert ep.success and len(ep.events["gate_times"]) == 10
+    assert ep.events["lap_time"] == pytest.approx(lap.lap_time, abs=0.3)
+    assert ep.t[-1] - ep.events["gate_times"][-1] > 0.5  # it flew on after the last gate

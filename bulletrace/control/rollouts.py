@@ -29,7 +29,7 @@ import numpy as np
 
 from bulletrace.camera import CameraConfig
 from bulletrace.dataset import write_episode
-from bulletrace.rollout import RolloutConfig, rollout
+from bulletrace.rollout import RolloutConfig, reference_state, rollout
 from bulletrace.types import Observation
 from bulletrace.world import QuadState, World, WorldConfig
 
@@ -74,8 +74,6 @@ class DaggerMixer:
     def _position_error(self, t: float, obs: Observation | None) -> float:
         if obs is None or obs.reference is None:
             raise ValueError("a position takeover needs the tick's observation with its reference")
-        from bulletrace.rollout import reference_state
-
         return float(np.linalg.norm(np.asarray(obs.state[:3]) - reference_state(obs.reference, t)[:3]))
 
     def __call__(self, t: float, policy_cmd: np.ndarray, expert_cmd: np.ndarray | None,
@@ -147,6 +145,7 @@ class _WorkerCache:
         self.experts: dict[tuple, Any] = {}
         self.controllers: dict[tuple, Any] = {}
         self.laps: dict[tuple, Any] = {}
+        self.branches: dict[tuple, str] = {}
 
     def world(self, track: str, width: int, height: int, camera: bool = True) -> World:
         """The worker's world; without a camera where nothing looks (the blind branch, the expert)."""
@@ -159,9 +158,14 @@ class _WorkerCache:
         return self.worlds[key]
 
     def branch(self, path: str) -> str:
+        """The checkpoint's branch, read once per file version (not once per flight)."""
         from bulletrace.control.controller import read_controller_checkpoint
 
-        return read_controller_checkpoint(path)["_config"].branch
+        p = Path(path)
+        key = (str(p.resolve()), p.stat().st_mtime_ns, p.stat().st_size)
+        if key not in self.branches:
+            self.branches[key] = read_controller_checkpoint(path)["_config"].branch
+        return self.branches[key]
 
     @staticmethod
     def K(world: World) -> np.ndarray:
