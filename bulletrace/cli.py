@@ -95,6 +95,61 @@ positive_float = _checked(float, lambda v: v > 0, "a finite number > 0", "positi
 fraction = _checked(float, lambda v: 0 < v <= 1, "a fraction in (0, 1]", "fraction")
 
 
+# --- options shared by the tools, generated from the config dataclasses' fields -------------
+
+#: flag, argument type and help of each config field a tool exposes (defaults come from the config).
+FIELD_OPTIONS: dict[str, tuple[str, Callable[[str], Any] | None, str]] = {
+    "track": ("--track", None, "track name under worlds/ or a YAML path"),
+    "laps_dir": ("--laps-dir", None, "the track's laps folder (default <track dir>/laps/<track file stem>)"),
+    "repetitions": ("--reps", positive_int, "repetitions per lap"),
+    "perturb_pos": ("--perturb-pos", nonneg_float, "m, uniform ± start position noise on each axis"),
+    "perturb_vel": ("--perturb-vel", nonneg_float, "m/s, uniform ± start velocity noise on each axis"),
+    "width": ("--width", positive_int, "camera image width, px"),
+    "height": ("--height", positive_int, "camera image height, px"),
+    "camera_hz": ("--camera-hz", positive_float, "camera rate, Hz"),
+    "seed": ("--seed", seed, "seed (every flight derives its own from it)"),
+}
+
+
+def add_config_options(ap: argparse.ArgumentParser, config: Any, fields: list[str],
+                       help: dict[str, str] | None = None) -> None:
+    """Add one option per field of the dataclass instance ``config`` (its value is the default;
+    the flag, type and help are :data:`FIELD_OPTIONS`', ``help`` overrides the help). The parsed
+    value lands under the field's own name: read them back with :func:`config_values`."""
+    for name in fields:
+        flag, kind, text = FIELD_OPTIONS[name]
+        opts: dict[str, Any] = {"dest": name, "default": getattr(config, name), "help": (help or {}).get(name, text),
+                                "metavar": flag[2:].upper().replace("-", "_")}
+        if kind is not None:
+            opts["type"] = kind
+        ap.add_argument(flag, **opts)
+
+
+def config_values(args: argparse.Namespace, fields: list[str]) -> dict[str, Any]:
+    """``{field: value}`` of the options :func:`add_config_options` added."""
+    return {name: getattr(args, name) for name in fields}
+
+
+def add_backend_options(ap: argparse.ArgumentParser, workers_help: str = "parallel workers") -> None:
+    """``--workers``, ``--backend process|ray`` and ``--ray-address`` (see :mod:`bulletrace.parallel`)."""
+    from bulletrace.parallel import BACKENDS, default_workers
+
+    ap.add_argument("--workers", type=positive_int, default=default_workers(),
+                    help=f"{workers_help} (process backend: local processes; a local Ray: its CPUs)")
+    ap.add_argument("--backend", choices=BACKENDS, default="process",
+                    help="where flights run: local worker processes, or Ray tasks (pip install 'bulletrace[ray]')")
+    ap.add_argument("--ray-address", default=None,
+                    help="with --backend ray: 'auto' or host:port of a running cluster (default: start a local "
+                         "Ray for this run, bound to 127.0.0.1)")
+
+
+def backend(args: argparse.Namespace) -> Any:
+    """The :class:`bulletrace.parallel.Backend` of :func:`add_backend_options`' options."""
+    from bulletrace.parallel import Backend
+
+    return Backend(args.backend, args.workers, args.ray_address)
+
+
 def existing_file(text: str) -> str:
     if not Path(text).is_file():
         raise argparse.ArgumentTypeError(f"no such file: {text}")

@@ -29,14 +29,15 @@ from tqdm import tqdm
 
 from bulletrace.camera import CameraConfig
 from bulletrace.config import ConfigError, to_mapping
-from bulletrace.control.mpc import MPCConfig, MPCExpert
-from bulletrace.dataset import EpisodeDataset, write_episode
-from bulletrace.parallel import run_parallel
+from bulletrace.control.mpc import MPCConfig
+from bulletrace.dataset import EpisodeDataset
+from bulletrace.parallel import Backend, run_parallel
 from bulletrace.report import record_settings, table
 from bulletrace.rollout import Episode, RolloutConfig, reference_state, rollout
 from bulletrace.track import Track, load_track
-from bulletrace.trajectory import check_laps_track, lap_dir, load_lap, read_manifest
+from bulletrace.trajectory import check_laps_track, lap_dir, read_manifest
 from bulletrace.vision.frontend import TracksFrontEnd
+from bulletrace.workers import episode_result, flight_assets, worker_cache, write_result
 from bulletrace.world import QuadState, World, WorldConfig
 
 
@@ -176,65 +177,58 @@ def front_end_extras(cfg: CollectConfig, world: World, track: Track, ep: Episode
     return extras
 
 
-def _collect_lap(task: dict[str, Any]) -> list[dict[str, Any]]:
-    """Worker: fly one lap's repetitions, write each episode file, return their table rows."""
+def _collect_flight(task: dict[str, Any], shared: dict[str, Any]) -> dict[str, Any]:
+    """Worker: fly (or replay) one repetition of one lap; returns the episode for the driver to write."""
     cfg: CollectConfig = task["config"]
-    track = load_track(cfg.track)
-    entry = task["entry"]
+    entry, rep = task["entry"], task["rep"]
     lap_name = Path(entry["file"]).stem
-    reference = load_lap(lap_dir(cfg.track, cfg.laps_dir) / entry["file"], track)
-    rows = []
-    with World(track, cfg.world_config()) as world:
-        expert = MPCExpert(cfg.mpc)
-        for rep in task["reps"]:
-            name = episode_name(lap_name, rep)
-            rng = np.random.default_rng([cfg.seed, int(entry["seed"]) % (2**32), rep])
-            start = perturbed_start(reference, rng, cfg.perturb_pos, cfg.perturb_vel)
-            if cfg.mode == "replay":
-                start = None
-            rc = RolloutConfig(camera_hz=cfg.camera_hz if cfg.camera else None, keep_frames=cfg.keep_frames,
-                               kinematic=cfg.mode == "replay")
-            front = TracksFrontEnd(world.camera.K) if cfg.features else None
-            t = time.perf_counter()
-            ep = rollout(world, expert, reference=reference, expert=expert, initial_state=start, config=rc,
-                         front_end=front, rng=rng)
-            ep.meta.update({"lap": lap_name, "split": entry["split"], "repetition": rep, "mode": cfg.mode,
-                            "seed": cfg.seed, "lap_seed": entry["seed"]})
-            extras = front_end_extras(cfg, world, track, ep, reference, rng)
-            extras["split"] = entry["split"]
-            extras["lap"] = lap_name
-            wall = time.perf_counter() - t
-            row = summarise(name, ep, wall)
-            write_episode(Path(task["root"]) / f"{name}.h5", ep, extras, summary=row)
-            rows.append(row)
-    return rows
+    track, reference = shared["track"], shared["laps"][lap_name]
+    c = worker_cache()
+    world = c.world(track, cfg.world_config())
+    expert = c.expert(cfg.mpc)
+    name = episode_name(lap_name, rep)
+    rng = np.random.default_rng([cfg.seed, int(entry["seed"]) % (2**32), rep])
+    start = perturbed_start(reference, rng, cfg.perturb_pos, cfg.perturb_vel)
+    if cfg.mode == "replay":
+        start = None
+    rc = RolloutConfig(camera_hz=cfg.camera_hz if cfg.camera else None, keep_frames=cfg.keep_frames,
+                       kinematic=cfg.mode == "replay")
+    front = TracksFrontEnd(world.camera.K) if cfg.features else None
+    t = time.perf_counter()
+    ep = rollout(world, expert, reference=reference, expert=expert, initial_state=start, config=rc,
+                 front_end=front, rng=rng)
+    ep.meta.update({"lap": lap_name, "split": entry["split"], "repetition": rep, "mode": cfg.mode,
+                    "seed": cfg.seed, "lap_seed": entry["seed"]})
+    extras = front_end_extras(cfg, world, track, ep, reference, rng)
+    extras["split"] = entry["split"]
+    extras["lap"] = lap_name
+    row = summarise(name, ep, time.perf_counter() - t)
+    return episode_result(name, ep, row, extras)
 
 
-def collect(cfg: CollectConfig, out: str | Path, workers: int = 1, progress: bool = True) -> list[dict[str, Any]]:
+def collect(cfg: CollectConfig, out: str | Path, workers: int | Backend = 1, progress: bool = True
+            ) -> list[dict[str, Any]]:
     """Collect the episodes of ``cfg`` into ``out``; returns one summary row per new episode.
 
     ``out/config.json`` records :func:`dataset_settings`; a folder holding episodes made with
     other settings is a ValueError naming the fields that differ (nothing is flown or written).
+    ``workers``: a number of local processes or a :class:`~bulletrace.parallel.Backend`; one
+    task per episode, written here (by the driver) as it arrives.
     """
     cfg.validate()
     entries = select_laps(cfg.track, cfg.laps, cfg.laps_dir)  # before any folder is made
     record_settings(Path(out) / "config.json", dataset_settings(cfg), "episodes")
     ds = EpisodeDataset(out)
-    tasks = []
-    for entry in entries:
-        lap_name = Path(entry["file"]).stem
-        reps = [r for r in range(cfg.repetitions) if not ds.has(episode_name(lap_name, r))]
-        if reps:
-            tasks.append({"config": cfg, "entry": entry, "reps": reps, "root": str(ds.root)})
-    n = sum(len(t["reps"]) for t in tasks)
+    tasks = [{"config": cfg, "entry": entry, "rep": r} for entry in entries for r in range(cfg.repetitions)
+             if not ds.has(episode_name(Path(entry["file"]).stem, r))]
     rows: list[dict[str, Any]] = []
-    bar = tqdm(total=n, desc=f"collect {cfg.mode}", unit="ep", disable=not progress)
-    for lap_rows in run_parallel(_collect_lap, tasks, workers):
-        for row in lap_rows:
-            ds.record(row["episode"], row)
-            rows.append(row)
-            bar.update(1)
-            bar.set_postfix(gates=row["gates"], err=f"{row['mean_err_m']:.2f}")
+    shared = flight_assets(cfg.track, cfg.laps_dir, [Path(t["entry"]["file"]).stem for t in tasks]) if tasks else None
+    bar = tqdm(total=len(tasks), desc=f"collect {cfg.mode}", unit="ep", disable=not progress)
+    for result in run_parallel(_collect_flight, tasks, workers, shared):
+        row = write_result(ds, result)
+        rows.append(row)
+        bar.update(1)
+        bar.set_postfix(gates=row["gates"], err=f"{row['mean_err_m']:.2f}")
     bar.close()
     return rows
 
@@ -256,7 +250,7 @@ def summary_table(rows: list[dict[str, Any]]) -> str:
     return table(rows, cols) + f"\n{ok}/{len(rows)} episodes passed all gates without collision"
 
 
-def check_expert(out: str | Path, workers: int = 1, reps: int = 10, perturb_pos: float = 0.2,
+def check_expert(out: str | Path, workers: int | Backend = 1, reps: int = 10, perturb_pos: float = 0.2,
                  perturb_vel: float = 0.5, laps: Iterable[str] = (), track: str = "flat",
                  mean_limit: float = 0.3, max_limit: float = 1.0, laps_dir: str | Path | None = None,
                  progress: bool = True) -> dict[str, Any]:

@@ -3,7 +3,7 @@
 Layout of ``<root>/``::
 
     index.json              one entry per complete episode (name, summary), rebuilt from the files
-    <name>.h5               one episode (below); written as ``.<name>.h5.tmp`` and renamed when complete
+    <name>.h5               one episode (below); written as ``.<name>.h5.<host>-<pid>.tmp``, renamed when complete
 
 Episode file (every array of :class:`bulletrace.types.Episode`, same names)::
 
@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import json
 import os
+import socket
 import warnings
 from collections.abc import Iterator
 from pathlib import Path
@@ -47,6 +48,16 @@ class CorruptEpisodeError(ValueError):
     def __init__(self, path: str | Path, why: str):
         self.path = str(path)
         super().__init__(f"{path}: not a readable bulletrace episode file ({why})")
+
+
+def _host() -> str:
+    """This machine's name as it appears in temporary file names (no dots or dashes)."""
+    return socket.gethostname().replace(".", "_").replace("-", "_") or "host"
+
+
+def _owner() -> str:
+    """``<host>-<pid>``: who writes a temporary file (see EpisodeDataset._remove_stale_tmp)."""
+    return f"{_host()}-{os.getpid()}"
 
 
 def _json_default(o: Any):
@@ -88,7 +99,7 @@ def write_episode(path: str | Path, episode: Episode, extras: dict[str, Any] | N
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp = path.with_name(f".{path.name}.{_owner()}.tmp")
     with h5py.File(tmp, "w") as f:
         for name in ARRAYS + ARRAYS_V2:
             f.create_dataset(name, data=getattr(episode, name))
@@ -164,14 +175,20 @@ class EpisodeDataset:
         self._load_index()
 
     def _remove_stale_tmp(self) -> None:
-        """Delete temporary files left by writers that are gone (e.g. killed with kill -9)."""
+        """Delete temporary files left by writers of *this host* that are gone (e.g. killed with
+        kill -9). A file owned by another host is left alone: on shared storage its writer may
+        be alive (in bulletrace only the driver writes, but a folder may be shared by drivers)."""
+        host = _host()
         for p in self.root.glob(".*.tmp"):
+            owner = p.name.rsplit(".", 2)[-2]
+            owner_host, _, pid_text = owner.rpartition("-")
+            if owner_host not in ("", host) or not pid_text.isdigit():
+                continue
             try:
-                pid = int(p.name.rsplit(".", 2)[-2])
-                os.kill(pid, 0)  # still running: a concurrent writer, leave it
+                os.kill(int(pid_text), 0)  # still running: a concurrent writer, leave it
             except ProcessLookupError:
                 p.unlink(missing_ok=True)
-            except (ValueError, PermissionError):
+            except PermissionError:
                 pass
 
     def _load_index(self) -> None:
@@ -219,7 +236,7 @@ class EpisodeDataset:
         self._save_index()
 
     def _save_index(self) -> None:
-        tmp = self.index_path.with_name(f".index.json.{os.getpid()}.tmp")
+        tmp = self.index_path.with_name(f".index.json.{_owner()}.tmp")
         tmp.write_text(json.dumps(self.index, indent=1, sort_keys=True, default=_json_default))
         os.replace(tmp, self.index_path)
 

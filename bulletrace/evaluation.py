@@ -30,8 +30,9 @@ from tqdm import tqdm
 from bulletrace.config import ConfigError, to_mapping
 from bulletrace.control.rollouts import FlightSpec, fly_eval, fly_offline
 from bulletrace.dataset import EpisodeDataset
-from bulletrace.parallel import run_parallel
+from bulletrace.parallel import Backend, run_parallel
 from bulletrace.report import record_settings, table, write_text_atomic
+from bulletrace.workers import flight_assets, write_result
 
 COMMANDS = ("throttle", "roll_rate", "pitch_rate", "yaw_rate")
 
@@ -111,7 +112,7 @@ def _checkpoint_id(checkpoint: str) -> str:
     return hashlib.sha256(Path(checkpoint).read_bytes()).hexdigest()[:16]
 
 
-def evaluate(checkpoint: str, cfg: EvalConfig, out_dir: str | Path, workers: int = 1, video_flights: int = 0,
+def evaluate(checkpoint: str, cfg: EvalConfig, out_dir: str | Path, workers: int | Backend = 1, video_flights: int = 0,
              progress: bool = True) -> dict[str, Any]:
     """Fly ``checkpoint`` (a controller .pt or ``"expert"``) on every flight of ``cfg``.
 
@@ -129,11 +130,12 @@ def evaluate(checkpoint: str, cfg: EvalConfig, out_dir: str | Path, workers: int
                     "an evaluation")
     ds = EpisodeDataset(out / "flights")
     todo = [s for s in specs if not ds.has(s.name)]
-    tasks = [{"config": cfg, "spec": s, "checkpoint": checkpoint, "root": str(ds.root),
-              "keep_frames": specs.index(s) < video_flights} for s in todo]
+    tasks = [{"config": cfg, "spec": s, "checkpoint": checkpoint, "keep_frames": specs.index(s) < video_flights}
+             for s in todo]
+    shared = flight_assets(cfg.track, cfg.laps_dir, [s.lap for s in todo], checkpoint) if todo else None
     bar = tqdm(total=len(tasks), desc=f"evaluate {Path(checkpoint).stem}", unit="flight", disable=not progress)
-    for row in run_parallel(fly_eval, tasks, workers):
-        ds.record(row["episode"], row)
+    for result in run_parallel(fly_eval, tasks, workers, shared):
+        row = write_result(ds, result)
         bar.update(1)
         bar.set_postfix(gates=row["gates"], ok=row["success"])
     bar.close()
@@ -224,14 +226,16 @@ def summary_lines(summary: dict[str, Any]) -> list[str]:
     return lines
 
 
-def offline_errors(checkpoint: str, cfg: EvalConfig, workers: int = 1, progress: bool = True) -> dict[str, Any]:
+def offline_errors(checkpoint: str, cfg: EvalConfig, workers: int | Backend = 1, progress: bool = True
+                   ) -> dict[str, Any]:
     """MSE and L1 per command of the network against the flying MPC, per split (one flight per lap)."""
     from bulletrace.collect import select_laps
 
     specs = [FlightSpec(name=Path(e["file"]).stem, lap=Path(e["file"]).stem, split=e["split"], seed=cfg.seed)
              for e in select_laps(cfg.track, cfg.laps, cfg.laps_dir)]
     tasks = [{"config": cfg, "spec": s, "checkpoint": checkpoint} for s in specs]
-    rows = list(tqdm(run_parallel(fly_offline, tasks, workers), total=len(tasks), desc="offline errors",
+    shared = flight_assets(cfg.track, cfg.laps_dir, [s.lap for s in specs], checkpoint)
+    rows = list(tqdm(run_parallel(fly_offline, tasks, workers, shared), total=len(tasks), desc="offline errors",
                      disable=not progress))
     out: dict[str, Any] = {}
     for split in sorted({r["split"] for r in rows}):

@@ -1,18 +1,44 @@
-"""Running independent work items (episodes, laps) in worker processes.
+"""Running independent work items (one flight each) on local worker processes or on Ray.
 
-Each item runs in a fresh ``spawn``-ed process pool (PyBullet clients, CasADi
-functions and torch do not survive a fork reliably); with ``workers <= 1`` items
-run in this process, which keeps tracebacks and profiling simple. Results are
-yielded as they complete, so callers can record progress (and resume later).
+Backends (:class:`Backend`):
+
+- ``process``: a ``spawn``-ed process pool on this machine (PyBullet clients, CasADi
+  functions and torch do not survive a fork reliably); ``workers <= 1`` runs the items in
+  this process, which keeps tracebacks and profiling simple.
+- ``ray``: one Ray task per item, on a running Ray (``ray.init`` already called), on a
+  cluster (``address="auto"`` or ``"host:port"``), or on a local instance started for this
+  process (``address=None``: ``workers`` CPUs, bound to 127.0.0.1, no dashboard; shut down
+  when the process exits).
+
+Data flow, the same for both: an item is a small picklable dict; ``shared`` (the track,
+the reference laps, the policy checkpoint's bytes) travels once per worker, through the
+pool's initializer or Ray's object store, and the worker function is called as
+``fn(item, shared)``. Workers *return* their results (an episode and its row) and only the
+driver writes files, so a cluster needs no shared storage and no process but the driver
+ever owns a temporary file.
+
+Failures: a worker that dies (killed, out of memory) costs the items it was running; they
+are run again, up to ``retries`` more times (Ray: the task's ``max_retries``; process: the
+pool is rebuilt and every unfinished item resubmitted). An item that still fails is left
+out and reported by :class:`WorkerDied`, raised after every other result has been yielded
+(callers record results as they arrive, so a re-run flies only what is missing). An
+exception raised *by* ``fn`` (a bad file, a bug) is not retried: it propagates at once.
 """
 
 from __future__ import annotations
 
+import atexit
+import hashlib
 import multiprocessing as mp
 import os
 from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
+
+BACKENDS = ("process", "ray")
 
 
 def default_workers() -> int:
@@ -20,16 +46,171 @@ def default_workers() -> int:
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
 
 
-def run_parallel(fn: Callable[[Any], Any], items: Sequence[Any], workers: int = 1) -> Iterator[Any]:
-    """Yield ``fn(item)`` for every item, in completion order (input order when ``workers <= 1``).
+@dataclass(frozen=True)
+class Backend:
+    """Where items run: ``kind`` process or ray, ``workers`` (process: pool size; local Ray:
+    its CPUs), ``address`` (ray only: None = a local instance, ``"auto"``, ``"host:port"``),
+    ``retries`` (re-runs of an item whose worker died)."""
 
-    ``fn`` must be a module-level function and items picklable when ``workers > 1``.
+    kind: str = "process"
+    workers: int = 1
+    address: str | None = None
+    retries: int = 2
+
+    def __post_init__(self):
+        if self.kind not in BACKENDS:
+            raise ValueError(f"backend {self.kind!r}: expected one of {', '.join(BACKENDS)}")
+        if self.workers < 1:
+            raise ValueError(f"workers {self.workers}: expected an integer >= 1")
+        if self.retries < 0:
+            raise ValueError(f"retries {self.retries}: expected an integer >= 0")
+        if self.address is not None and self.kind != "ray":
+            raise ValueError("--ray-address is only for --backend ray")
+
+
+def as_backend(workers: int | Backend) -> Backend:
+    """``workers`` as a :class:`Backend` (an int means the process backend with that many workers)."""
+    return workers if isinstance(workers, Backend) else Backend("process", max(1, int(workers)))
+
+
+@dataclass(frozen=True)
+class Blob:
+    """A file's bytes that travel to workers (a checkpoint): ``name`` (for messages), ``data``, ``sha256``."""
+
+    name: str
+    data: bytes
+    sha256: str
+
+    @classmethod
+    def from_path(cls, path: str | Path) -> Blob:
+        data = Path(path).read_bytes()
+        return cls(str(path), data, hashlib.sha256(data).hexdigest())
+
+
+class WorkerDied(RuntimeError):
+    """Items whose worker died on every try; ``failed`` lists them (their index and the cause)."""
+
+    def __init__(self, failed: list[tuple[int, str]], total: int):
+        self.failed = failed
+        super().__init__(f"{len(failed)} of {total} items failed: their worker died on every try "
+                         f"(items {[i for i, _ in failed]}; last cause: {failed[-1][1]}); every other result was "
+                         "kept, and a re-run runs only what is missing")
+
+
+def run_parallel(fn: Callable[[Any, Any], Any], items: Sequence[Any], workers: int | Backend = 1,
+                 shared: Any = None) -> Iterator[Any]:
+    """Yield ``fn(item, shared)`` for every item, in completion order (input order in-process).
+
+    ``fn`` must be a module-level function, items and ``shared`` picklable, unless the items
+    run in this process (process backend with one worker, or a single item).
     """
-    if workers <= 1 or len(items) <= 1:
-        for item in items:
-            yield fn(item)
+    backend = as_backend(workers)
+    if not items:
         return
-    with ProcessPoolExecutor(max_workers=min(workers, len(items)), mp_context=mp.get_context("spawn")) as pool:
-        futures = [pool.submit(fn, item) for item in items]
-        for fut in as_completed(futures):
-            yield fut.result()
+    if backend.kind == "ray":
+        yield from _run_ray(fn, items, backend, shared)
+    elif backend.workers <= 1 or len(items) <= 1:
+        for item in items:
+            yield fn(item, shared)
+    else:
+        yield from _run_pool(fn, items, backend, shared)
+
+
+# --- process backend ------------------------------------------------------------------------
+
+_SHARED: Any = None  # a pool worker's copy of ``shared`` (set once by the initializer)
+
+
+def _init_worker(shared: Any) -> None:
+    global _SHARED
+    _SHARED = shared
+
+
+def _call_pooled(fn: Callable[[Any, Any], Any], item: Any) -> Any:
+    return fn(item, _SHARED)
+
+
+def _run_pool(fn, items, backend: Backend, shared) -> Iterator[Any]:
+    tries = [0] * len(items)
+    pending = list(range(len(items)))
+    failed: list[tuple[int, str]] = []
+    while pending:
+        done: set[int] = set()
+        with ProcessPoolExecutor(max_workers=min(backend.workers, len(pending)), mp_context=mp.get_context("spawn"),
+                                 initializer=_init_worker, initargs=(shared,)) as pool:
+            futures = {pool.submit(_call_pooled, fn, items[i]): i for i in pending}
+            waiting = set(futures)
+            cause = ""
+            while waiting:
+                finished, waiting = wait(waiting, return_when=FIRST_COMPLETED)
+                for fut in finished:
+                    try:
+                        result = fut.result()
+                    except BrokenProcessPool as e:  # a worker died: every unfinished item is run again
+                        cause = str(e) or "a worker process died"
+                        continue
+                    done.add(futures[fut])
+                    yield result
+        rest = [i for i in pending if i not in done]
+        for i in rest:
+            tries[i] += 1
+        failed += [(i, cause) for i in rest if tries[i] > backend.retries]
+        pending = [i for i in rest if tries[i] <= backend.retries]
+    if failed:
+        raise WorkerDied(failed, len(items))
+
+
+# --- ray backend ----------------------------------------------------------------------------
+
+_RAY_REMOTE: dict[int, Any] = {}
+
+
+def ray_session(backend: Backend) -> Any:
+    """The ``ray`` module, initialised: an existing session is used as it is; otherwise Ray is
+    started (or joined, with an address) for this process and shut down when it exits."""
+    try:
+        import ray
+    except ImportError:
+        raise ValueError("--backend ray needs Ray: pip install 'bulletrace[ray]' (or pip install ray)") from None
+    if not ray.is_initialized():
+        opts: dict[str, Any] = {"log_to_driver": False, "configure_logging": False}
+        if backend.address is None:  # a local instance, for this process only
+            opts.update(num_cpus=backend.workers, include_dashboard=False, _node_ip_address="127.0.0.1",
+                        object_store_memory=int(os.environ.get("BULLETRACE_RAY_STORE_BYTES", 1 << 30)))
+        else:
+            opts["address"] = backend.address
+        try:
+            ray.init(**opts)
+        except ConnectionError as e:
+            raise ValueError(f"--ray-address {backend.address}: no Ray cluster there ({e})") from None
+        atexit.register(ray.shutdown)
+    return ray
+
+
+def _ray_task(fn: Callable[[Any, Any], Any], item: Any, shared: Any) -> Any:
+    return fn(item, shared)
+
+
+def _run_ray(fn, items, backend: Backend, shared) -> Iterator[Any]:
+    ray = ray_session(backend)
+    if backend.retries not in _RAY_REMOTE:
+        # max_retries: re-run a task whose worker process died; an exception from fn is not retried.
+        _RAY_REMOTE[backend.retries] = ray.remote(num_cpus=1, max_retries=backend.retries)(_ray_task)
+    task = _RAY_REMOTE[backend.retries]
+    shared_ref = ray.put(shared)  # once, into the object store; every task reads the same copy
+    refs = {task.remote(fn, item, shared_ref): i for i, item in enumerate(items)}
+    waiting, failed = list(refs), []
+    while waiting:
+        finished, waiting = ray.wait(waiting, num_returns=1)
+        for ref in finished:
+            try:
+                result = ray.get(ref)
+            except ray.exceptions.RayTaskError as e:  # fn raised: the original exception, at once
+                raise e.as_instanceof_cause() from None
+            except (ray.exceptions.WorkerCrashedError, ray.exceptions.NodeDiedError,
+                    ray.exceptions.OutOfMemoryError) as e:
+                failed.append((refs[ref], f"{type(e).__name__}: {str(e).splitlines()[0][:200]}"))
+                continue
+            yield result
+    if failed:
+        raise WorkerDied(sorted(failed), len(items))

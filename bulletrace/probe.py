@@ -38,7 +38,7 @@ class ProbeConfig:
 
 
 def probe_frames(attention: str, cfg: ProbeConfig, track: str = "flat",
-                 progress: bool = True) -> dict[str, dict[str, np.ndarray]]:
+                 progress: bool = True, laps_dir: str | None = None) -> dict[str, dict[str, np.ndarray]]:
     """Per split: ``encoder`` (N, 475), ``map`` (N, 479) features, ``context`` (N, 12) = the
     reference's rotation matrix and velocity, ``offset`` (N, 3) body-frame offsets (m)."""
     from bulletrace.camera import CameraConfig
@@ -61,7 +61,7 @@ def probe_frames(attention: str, cfg: ProbeConfig, track: str = "flat",
             rows: dict[str, list] = {"encoder": [], "map": [], "context": [], "offset": []}
             laps = [f"{split}_{i:02d}" for i in range(cfg.laps_per_split)]
             for lap_name in tqdm(laps, desc=f"probe {split} laps", disable=not progress):
-                lap = load_lap(lap_dir(track) / f"{lap_name}.csv", tr)
+                lap = load_lap(lap_dir(track, laps_dir) / f"{lap_name}.csv", tr)
                 for t in rng.uniform(lap.t0, lap.t_end, cfg.frames_per_lap):
                     x = reference_state(lap, float(t))
                     d = rng.uniform(-cfg.offset_m, cfg.offset_m, 3)
@@ -118,11 +118,11 @@ def fit_r2(x_train: np.ndarray, y_train: np.ndarray, x_test: np.ndarray, y_test:
 
 
 def position_probe(attention: str, cfg: ProbeConfig | None = None, track: str = "flat",
-                   progress: bool = True) -> dict[str, Any]:
+                   progress: bool = True, laps_dir: str | None = None) -> dict[str, Any]:
     """R² of the body-frame offset per axis, on test laps (and the fit's on training laps), for
     the paper's encoder features, the map features (each with the context) and the context alone."""
     cfg = cfg or ProbeConfig()
-    data = probe_frames(attention, cfg, track, progress)
+    data = probe_frames(attention, cfg, track, progress, laps_dir)
     for d in data.values():
         d["moments"] = d["map"][:, -4:]
     tr, te = data["train"], data["test"]

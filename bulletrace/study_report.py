@@ -117,6 +117,9 @@ def _flight_plots(root: Path, names: list[str]) -> dict[str, str]:
     tr, out = load_track("flat"), {}
     for n in names:
         rows = _rows(root / f"eval_{n}")
+        # the laps the evaluation flew (its recorded laps_dir; None: the shipped laps)
+        laps = lap_dir("flat", json.loads((root / f"eval_{n}" / "results.json").read_text())["summary"]
+                       .get("config", {}).get("laps_dir"))
         for label, pick in (("success", [r for r in rows if r["success"]]), ("failure", [r for r in rows
                                                                                         if not r["success"]])):
             if not pick:
@@ -128,7 +131,7 @@ def _flight_plots(root: Path, names: list[str]) -> dict[str, str]:
                 ep = np.column_stack([e.t, e.state[:, :3]])
             else:  # a committed study keeps only the paths (paths.npz), not the episode files
                 ep = load_paths(root / f"eval_{n}" / "paths.npz")[r["episode"]]
-            ref = load_lap(lap_dir("flat") / f"{r['lap']}.csv", tr)
+            ref = load_lap(laps / f"{r['lap']}.csv", tr)
             why = "" if r["success"] else f", {r['gates']}/10 gates, {r['collision'] or 'no collision'}"
             out[f"{n}_{label}"] = str(paths_plot(root / "report" / f"top_down_{n}_{label}.png", tr,
                                                  [(r["episode"], ep)], ref, title=f"{NAMES.get(n, n)}: "

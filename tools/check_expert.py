@@ -10,34 +10,31 @@ import json
 from pathlib import Path
 
 from bulletrace import cli
-from bulletrace.collect import check_expert, summary_table
-from bulletrace.parallel import default_workers
+from bulletrace.collect import CollectConfig, check_expert, summary_table
 from bulletrace.report import write_text_atomic
 
 
 def build_parser():
     ap = cli.parser(__doc__)
     ap.add_argument("--out", default="runs/expert_check", help="folder for the episodes and report.json")
-    ap.add_argument("--track", default="flat", help="track name under worlds/ or a YAML path")
-    ap.add_argument("--laps-dir", default=None,
-                    help="the track's laps folder (default <track dir>/laps/<track file stem>)")
     ap.add_argument("--laps", nargs="*", default=[], help="lap names or splits; empty = all")
-    ap.add_argument("--reps", type=cli.positive_int, default=10, help="perturbed repetitions per lap")
-    ap.add_argument("--perturb-pos", type=cli.nonneg_float, default=0.2, help="m, uniform ± start position noise")
-    ap.add_argument("--perturb-vel", type=cli.nonneg_float, default=0.5, help="m/s, uniform ± start velocity noise")
-    ap.add_argument("--workers", type=cli.positive_int, default=default_workers(), help="worker processes")
+    # check_expert's own defaults: 10 perturbed flights per lap from ±0.2 m, ±0.5 m/s starts
+    cli.add_config_options(ap, CollectConfig(repetitions=10, perturb_pos=0.2, perturb_vel=0.5),
+                           ["track", "laps_dir", "repetitions", "perturb_pos", "perturb_vel"],
+                           help={"repetitions": "perturbed repetitions per lap"})
+    cli.add_backend_options(ap)
     return ap
 
 
 def main(args) -> None:
     with cli.output_dir(args.out):
-        r = check_expert(args.out, args.workers, args.reps, args.perturb_pos, args.perturb_vel, args.laps,
-                         args.track, laps_dir=args.laps_dir)
+        r = check_expert(args.out, cli.backend(args), args.repetitions, args.perturb_pos, args.perturb_vel,
+                         args.laps, args.track, laps_dir=args.laps_dir)
     print(summary_table(r["nominal_rows"]))
     print(f"\nunperturbed: {r['nominal_pass']}/{r['nominal_total']} laps through all gates with mean error "
           f"<= {r['criteria']['mean_limit_m']} m and max <= {r['criteria']['max_limit_m']} m "
           f"(mean of means {r['nominal_mean_err_m']:.3f} m, worst max {r['nominal_worst_max_err_m']:.3f} m)")
-    print(f"perturbed (±{args.perturb_pos} m, ±{args.perturb_vel} m/s, {args.reps} reps): "
+    print(f"perturbed (±{args.perturb_pos} m, ±{args.perturb_vel} m/s, {args.repetitions} reps): "
           f"{100 * r['perturbed_success']:.1f}% of {r['perturbed_total']} flights passed all gates "
           f"(worst max error {r['perturbed_worst_max_err_m']:.3f} m); MPC failures: {r['mpc_failures']}")
     report = Path(args.out) / "report.json"

@@ -15,41 +15,32 @@ from pathlib import Path
 
 from bulletrace import cli
 from bulletrace.collect import CollectConfig, collect, collected_rows, summary_table
-from bulletrace.parallel import default_workers
 from bulletrace.report import write_text_atomic
 
 
 def build_parser():
     ap = cli.parser(__doc__)
     ap.add_argument("--out", default="runs/expert", help="dataset folder")
-    ap.add_argument("--track", default="flat", help="track name under worlds/ or a YAML path")
-    ap.add_argument("--laps-dir", default=None,
-                    help="the track's laps folder (default <track dir>/laps/<track file stem>)")
     ap.add_argument("--laps", nargs="*", default=[], help="lap names (train_00 ...) or splits (train, test)")
-    ap.add_argument("--reps", type=cli.positive_int, default=1, help="repetitions per lap")
-    ap.add_argument("--perturb-pos", type=cli.nonneg_float, default=0.0, help="m, uniform ± initial position noise")
-    ap.add_argument("--perturb-vel", type=cli.nonneg_float, default=0.0, help="m/s, uniform ± initial velocity noise")
+    cli.add_config_options(ap, CollectConfig(), FIELDS)
     ap.add_argument("--mode", choices=["expert", "replay"], default="expert", help="fly the expert or replay the laps")
     ap.add_argument("--camera", action="store_true", help="render FPV frames")
-    ap.add_argument("--width", type=cli.positive_int, default=400, help="image width, px")
-    ap.add_argument("--height", type=cli.positive_int, default=300, help="image height, px")
-    ap.add_argument("--camera-hz", type=cli.positive_float, default=15.0, help="camera rate, Hz")
     ap.add_argument("--features", action="store_true", help="run the feature tracker on every frame")
     ap.add_argument("--gaze", action="store_true", help="add modelled gaze (rebuilds attention maps)")
     ap.add_argument("--no-frames", action="store_true", help="do not store frames")
-    ap.add_argument("--seed", type=cli.seed, default=0, help="collection seed")
-    ap.add_argument("--workers", type=cli.positive_int, default=default_workers(), help="worker processes")
+    cli.add_backend_options(ap)
     return ap
 
 
+FIELDS = ["track", "laps_dir", "repetitions", "perturb_pos", "perturb_vel", "width", "height", "camera_hz", "seed"]
+
+
 def main(args) -> None:
-    cfg = CollectConfig(track=args.track, laps=args.laps, laps_dir=args.laps_dir, repetitions=args.reps,
-                        perturb_pos=args.perturb_pos,
-                        perturb_vel=args.perturb_vel, mode=args.mode, camera=args.camera or args.mode == "replay",
-                        width=args.width, height=args.height, camera_hz=args.camera_hz, features=args.features,
-                        gaze=args.gaze, keep_frames=not args.no_frames, seed=args.seed)
+    cfg = CollectConfig(laps=args.laps, mode=args.mode, camera=args.camera or args.mode == "replay",
+                        features=args.features, gaze=args.gaze, keep_frames=not args.no_frames,
+                        **cli.config_values(args, FIELDS))
     with cli.output_dir(args.out):
-        new = collect(cfg, args.out, workers=args.workers)
+        new = collect(cfg, args.out, workers=cli.backend(args))
     rows = collected_rows(cfg, args.out)
     print(summary_table(rows))
     summary = Path(args.out) / "summary.json"

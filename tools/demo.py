@@ -12,6 +12,7 @@ from pathlib import Path
 
 from bulletrace import cli
 from bulletrace.demo import run_demo
+from bulletrace.evaluation import EvalConfig
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -19,17 +20,13 @@ ROOT = Path(__file__).resolve().parent.parent
 def build_parser():
     ap = cli.parser(__doc__)
     ap.add_argument("--out", default="runs/demo", help="output folder")
-    ap.add_argument("--track", default="flat", help="track name under worlds/ or a YAML path")
-    ap.add_argument("--laps-dir", default=None,
-                    help="the track's laps folder (default <track dir>/laps/<track file stem>)")
+    cli.add_config_options(ap, EvalConfig(), ["track", "laps_dir"])
     ap.add_argument("--lap", default=None, help="reference lap (default: test_00 for versus, train_00 else)")
     ap.add_argument("--pilot", choices=["versus", "expert", "scripted"], default="versus",
                     help="versus: --ckpt and the expert side by side; expert or scripted: one flight")
     ap.add_argument("--ckpt", type=cli.existing_file, default=str(ROOT / "models" / "attention.pt"),
                     help="controller checkpoint of the versus demo")
-    ap.add_argument("--width", type=cli.positive_int, default=400, help="image width, px")
-    ap.add_argument("--height", type=cli.positive_int, default=300, help="image height, px")
-    ap.add_argument("--camera-hz", type=cli.positive_float, default=15.0, help="camera rate, Hz")
+    cli.add_config_options(ap, EvalConfig(), ["width", "height", "camera_hz"])
     return ap
 
 

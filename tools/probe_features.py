@@ -22,6 +22,9 @@ def build_parser():
     ap.add_argument("--laps", type=cli.positive_int, default=18, help="laps per split (train fits, test scores)")
     ap.add_argument("--offset", type=cli.positive_float, default=0.8, help="offset range per axis, ± m")
     ap.add_argument("--seed", type=cli.seed, default=0, help="seed of the poses and offsets")
+    ap.add_argument("--track", default="flat", help="track name under worlds/ or a YAML path")
+    ap.add_argument("--laps-dir", default=None,
+                    help="the track's laps folder (default <track dir>/laps/<track file stem>)")
     ap.add_argument("--out", default="runs/probe", help="output folder")
     return ap
 
@@ -33,7 +36,7 @@ def main(args) -> None:
     cfg = ProbeConfig(frames_per_lap=args.frames_per_lap, offset_m=args.offset, laps_per_split=args.laps,
                       seed=args.seed)
     with cli.output_dir(args.out) as out:
-        res = position_probe(args.attention, cfg)
+        res = position_probe(args.attention, cfg, track=args.track, laps_dir=args.laps_dir)
         Path(out).mkdir(parents=True, exist_ok=True)
         (Path(out) / "probe.json").write_text(json.dumps(res, indent=1))
     rows = [{"features": k, "R² x (fwd)": v["test_r2"][0], "R² y (left)": v["test_r2"][1],

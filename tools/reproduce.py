@@ -12,7 +12,6 @@ Examples:
 """
 
 from bulletrace import cli
-from bulletrace.parallel import default_workers
 
 
 def build_parser():
@@ -24,7 +23,7 @@ def build_parser():
                     choices=["attention", "tracks", "image", "none"], help="controllers to train and fly")
     ap.add_argument("--laps-dir", default=None,
                     help="the flat track's laps folder (default the shipped worlds/laps/flat)")
-    ap.add_argument("--workers", type=cli.positive_int, default=default_workers(), help="worker processes")
+    cli.add_backend_options(ap)
     return ap
 
 
@@ -33,7 +32,7 @@ def main(args) -> None:
     from bulletrace.study import reproduce
 
     out = args.out or f"runs/study_{args.preset}"
-    rows = reproduce(out, args.preset, args.models, args.workers, tuple(args.branches), laps_dir=args.laps_dir)
+    rows = reproduce(out, args.preset, args.models, cli.backend(args), tuple(args.branches), laps_dir=args.laps_dir)
     print(table(rows, ["stage", "wall_min", "key", "skipped"], digits=1))
     print(f"report: {out}/report.md")
 

@@ -14,7 +14,7 @@ Examples:
 """
 
 from bulletrace import cli
-from bulletrace.parallel import default_workers
+from bulletrace.control.dagger import DaggerConfig
 
 
 def build_parser():
@@ -30,11 +30,8 @@ def build_parser():
     ap.add_argument("--position-input", action="store_true",
                     help="the oracle ablation (ours): the state branch also sees the position error to the "
                          "reference")
-    ap.add_argument("--track", default="flat", help="track name under worlds/ or a YAML path")
-    ap.add_argument("--laps-dir", default=None,
-                    help="the track's laps folder (default <track dir>/laps/<track file stem>)")
-    ap.add_argument("--seed", type=cli.seed, default=0, help="run seed")
-    ap.add_argument("--workers", type=cli.positive_int, default=default_workers(), help="rollout worker processes")
+    cli.add_config_options(ap, DaggerConfig(), ["track", "laps_dir", "seed"])
+    cli.add_backend_options(ap, "DAgger rollout workers")
     ap.add_argument("--out", default=None, help="run folder (default runs/dagger_<branch>)")
     return ap
 
@@ -57,7 +54,7 @@ def main(args) -> None:
                         **extra)
     out = args.out or f"runs/dagger_{args.branch}"
     with cli.output_dir(out):
-        log = train_dagger(cfg, out, workers=args.workers)
+        log = train_dagger(cfg, out, workers=cli.backend(args))
     rows = [{k: v for k, v in r.items() if k != "epochs"} for r in log["rounds"]]
     from bulletrace.report import table
 

@@ -86,17 +86,22 @@ def save_controller(path: str | Path, ckpt: dict[str, Any]) -> Path:
     return path
 
 
-def read_controller_checkpoint(path: str | Path | dict[str, Any]) -> dict[str, Any]:
+def read_controller_checkpoint(path: str | Path | dict[str, Any] | Any) -> dict[str, Any]:
     """Read and check a controller checkpoint; :class:`CheckpointError` names the file and what is wrong."""
+    from bulletrace.parallel import Blob
+
     if isinstance(path, dict):
         ckpt, where = path, "<checkpoint>"
     else:
-        where = str(path)
-        p = Path(path)
-        if not p.is_file():
+        where = str(path.name if isinstance(path, Blob) else path)
+        if isinstance(path, Blob):  # a checkpoint's bytes, sent to a worker
+            data = path.data
+        elif not Path(path).is_file():
             raise CheckpointError(f"{where}: no such file (expected a controller checkpoint .pt)")
+        else:
+            data = Path(path).read_bytes()
         try:
-            ckpt = torch.load(io.BytesIO(p.read_bytes()), map_location="cpu", weights_only=True)
+            ckpt = torch.load(io.BytesIO(data), map_location="cpu", weights_only=True)
         except Exception as e:  # torch raises many types for damaged or foreign files
             raise CheckpointError(f"{where}: not a readable controller checkpoint "
                                   f"({type(e).__name__}: {str(e).splitlines()[0][:160] if str(e) else ''})") from None
@@ -186,7 +191,7 @@ class DDAController:
             return self.net.command(state, visual)[0].double().numpy()
 
 
-def load_controller(path: str | Path | dict[str, Any], camera_K: np.ndarray | None = None,
+def load_controller(path: str | Path | dict[str, Any] | Any, camera_K: np.ndarray | None = None,
                     threads: int | None = None) -> DDAController:
     """A :class:`DDAController` from a checkpoint alone (its front end included).
 

@@ -50,8 +50,9 @@ from bulletrace.control.dagger_data import DaggerData
 from bulletrace.control.dda import DDAConfig, DDANet
 from bulletrace.control.rollouts import FlightSpec, fly_dagger
 from bulletrace.dataset import EpisodeDataset
-from bulletrace.parallel import run_parallel
+from bulletrace.parallel import Backend, run_parallel
 from bulletrace.report import record_settings
+from bulletrace.workers import flight_assets, write_result
 
 
 @dataclass
@@ -252,7 +253,7 @@ def evaluate_loss(net: DDANet, data: DaggerData, idx: np.ndarray, batch: int = 2
     return total / len(idx)
 
 
-def train_dagger(cfg: DaggerConfig, out_dir: str | Path, workers: int = 1, progress: bool = True
+def train_dagger(cfg: DaggerConfig, out_dir: str | Path, workers: int | Backend = 1, progress: bool = True
                  ) -> dict[str, Any]:
     """Run (or resume) DAgger into ``out_dir``; returns the per-round log.
 
@@ -287,11 +288,11 @@ def train_dagger(cfg: DaggerConfig, out_dir: str | Path, workers: int = 1, progr
         t0 = time.perf_counter()
         # 1. Fly (missing flights only: a resumed round keeps what it flew).
         specs = [s for s in _flight_specs(cfg, r, laps) if not flights.has(s.name)]
-        tasks = [{"config": cfg, "spec": s, "checkpoint": str(current), "round": r, "root": str(flights.root)}
-                 for s in specs]
+        tasks = [{"config": cfg, "spec": s, "round": r} for s in specs]
+        shared = flight_assets(cfg.track, cfg.laps_dir, [s.lap for s in specs], str(current)) if specs else None
         bar = tqdm(total=len(tasks), desc=f"round {r} flights", unit="flight", disable=not progress)
-        for row in run_parallel(fly_dagger, tasks, workers):
-            flights.record(row["episode"], row)
+        for result in run_parallel(fly_dagger, tasks, workers, shared):
+            row = write_result(flights, result)
             data.add_file(flights.path(row["episode"]), row)
             bar.update(1)
             bar.set_postfix(gates=row["gates"], net=f"{row['network_share']:.2f}")

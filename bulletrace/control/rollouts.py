@@ -15,23 +15,23 @@ acts when, and with which start:
   alone flies.
 
 Workers keep one world, one expert and one controller per process between flights
-(``_WorkerCache``: building them costs more than a short flight).
+(:class:`bulletrace.workers.WorkerCache`) and return each episode to the driver, which writes it.
 """
 
 from __future__ import annotations
 
 import os
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from bulletrace.camera import CameraConfig
-from bulletrace.dataset import write_episode
+from bulletrace.control.mpc import MPCConfig
 from bulletrace.rollout import RolloutConfig, reference_state, rollout
 from bulletrace.types import Observation
-from bulletrace.world import QuadState, World, WorldConfig
+from bulletrace.workers import episode_result, worker_cache
+from bulletrace.world import QuadState, WorldConfig
 
 
 @dataclass
@@ -137,80 +137,6 @@ def flight_start(reference: Any, lead_s: float, perturb_pos: float, perturb_vel:
     return t_start, x0
 
 
-class _WorkerCache:
-    """Per-process world, experts and controllers, reused between flights."""
-
-    def __init__(self):
-        self.worlds: dict[tuple, World] = {}
-        self.experts: dict[tuple, Any] = {}
-        self.controllers: dict[tuple, Any] = {}
-        self.laps: dict[tuple, Any] = {}
-        self.branches: dict[tuple, str] = {}
-
-    def world(self, track: str, width: int, height: int, camera: bool = True) -> World:
-        """The worker's world; without a camera where nothing looks (the blind branch, the expert)."""
-        key = (track, width, height, camera)
-        if key not in self.worlds:
-            from bulletrace.track import load_track
-
-            cam = CameraConfig(width=width, height=height) if camera else None
-            self.worlds[key] = World(load_track(track), WorldConfig(camera=cam))
-        return self.worlds[key]
-
-    def branch(self, path: str) -> str:
-        """The checkpoint's branch, read once per file version (not once per flight)."""
-        from bulletrace.control.controller import read_controller_checkpoint
-
-        p = Path(path)
-        key = (str(p.resolve()), p.stat().st_mtime_ns, p.stat().st_size)
-        if key not in self.branches:
-            self.branches[key] = read_controller_checkpoint(path)["_config"].branch
-        return self.branches[key]
-
-    @staticmethod
-    def K(world: World) -> np.ndarray:
-        return world.camera.K if world.camera is not None else np.eye(3)
-
-    def expert(self, rate_hz: float, iterations: int) -> Any:
-        from bulletrace.control.mpc import MPCConfig, MPCExpert
-
-        key = (rate_hz, iterations)
-        if key not in self.experts:
-            self.experts[key] = MPCExpert(MPCConfig(rate_hz=rate_hz, sqp_iterations=iterations))
-        return self.experts[key]
-
-    def controller(self, path: str, K: np.ndarray) -> Any:
-        from bulletrace.control.controller import load_controller
-
-        p = Path(path)
-        key = (str(p.resolve()), p.stat().st_mtime_ns, p.stat().st_size)
-        if key not in self.controllers:
-            self.controllers.clear()  # one network at a time: DAgger replaces it every round
-            self.controllers[key] = load_controller(path, K, threads=1)
-        return self.controllers[key]
-
-    def lap(self, world: World, track: str, lap: str, laps_dir: str | None = None) -> Any:
-        from bulletrace.trajectory import lap_dir, load_lap
-
-        key = (track, lap, laps_dir)
-        if key not in self.laps:
-            self.laps[key] = load_lap(lap_dir(track, laps_dir) / f"{lap}.csv", world.track)
-        return self.laps[key]
-
-
-_CACHE: _WorkerCache | None = None
-
-
-def _cache() -> _WorkerCache:
-    global _CACHE
-    if _CACHE is None:
-        import torch
-
-        torch.set_num_threads(1)  # one worker per core
-        _CACHE = _WorkerCache()
-    return _CACHE
-
-
 def flight_row(ep, spec: FlightSpec, t_network: float) -> dict[str, Any]:
     """The summary of one controller flight; gates count from ``t_network`` (out of all the track's)."""
     gate_times = np.asarray(ep.events.get("gate_times", []), dtype=float)
@@ -227,14 +153,14 @@ def flight_row(ep, spec: FlightSpec, t_network: float) -> dict[str, Any]:
             "flight_s": float(ep.t[-1] - ep.t[0])}
 
 
-def fly_dagger(task: dict[str, Any]) -> dict[str, Any]:
-    """Worker: one DAgger flight; writes its episode file and returns its index row."""
+def fly_dagger(task: dict[str, Any], shared: dict[str, Any]) -> dict[str, Any]:
+    """Worker: one DAgger flight with the round's checkpoint (``shared``: :func:`flight_assets`)."""
     cfg, spec, r = task["config"], task["spec"], task["round"]
-    c = _cache()
-    world = c.world(cfg.track, cfg.width, cfg.height, camera=cfg.branch != "none")
-    ctrl = c.controller(task["checkpoint"], c.K(world))
-    expert = c.expert(ctrl.rate_hz, cfg.label_iterations)
-    reference = c.lap(world, cfg.track, spec.lap, cfg.laps_dir)
+    c = worker_cache()
+    world = c.world(shared["track"], _world_config(cfg.width, cfg.height, camera=cfg.branch != "none"))
+    ctrl = c.controller(shared["checkpoint"], c.K(world))
+    expert = c.expert(MPCConfig(rate_hz=ctrl.rate_hz, sqp_iterations=cfg.label_iterations))
+    reference = shared["laps"][spec.lap]
     rng = np.random.default_rng(spec.seed)
     t_start, x0 = flight_start(reference, cfg.expert_lead_s, cfg.perturb_pos, cfg.perturb_vel, rng,
                                world.track.arena)
@@ -251,55 +177,57 @@ def fly_dagger(task: dict[str, Any]) -> dict[str, Any]:
     row.update({"round": r, "used": bool(row["collision"] is None and (row["mean_err_m"] or 0) <= cfg.drop_error_m),
                 "labels": int(np.sum(ep.label_fresh & ep.solve_ok)), "takeovers": mixer.takeovers,
                 "label_failures": int(np.sum(ep.label_fresh & ~ep.solve_ok))})
-    write_episode(Path(task["root"]) / f"{spec.name}.h5", ep, summary=row)
-    return row
+    return episode_result(spec.name, ep, row)
 
 
-def fly_eval(task: dict[str, Any]) -> dict[str, Any]:
-    """Worker: one evaluation flight of a controller checkpoint or of the expert (``"expert"``).
+def _world_config(width: int, height: int, camera: bool) -> WorldConfig:
+    """The world of a controller flight; without a camera where nothing looks (the blind branch, the expert)."""
+    return WorldConfig(camera=CameraConfig(width=width, height=height) if camera else None)
 
-    Writes the episode (frames, and the image and attention front-end outputs, only when
-    ``task['keep_frames']``) and returns its row.
+
+def fly_eval(task: dict[str, Any], shared: dict[str, Any]) -> dict[str, Any]:
+    """Worker: one evaluation flight of the controller in ``shared["checkpoint"]``, or of the
+    MPC expert when that is None.
+
+    Keeps the frames (and the image and attention front-end outputs) only when
+    ``task['keep_frames']``; returns the episode and its row for the driver to write.
     """
     cfg, spec = task["config"], task["spec"]
-    c = _cache()
-    expert_flies = task["checkpoint"] == "expert"
-    looks = bool(task.get("keep_frames")) or (not expert_flies and c.branch(task["checkpoint"]) != "none")
-    world = c.world(cfg.track, cfg.width, cfg.height, camera=looks)
-    reference = c.lap(world, cfg.track, spec.lap, cfg.laps_dir)
+    c = worker_cache()
+    blob = shared["checkpoint"]
+    video = bool(task.get("keep_frames"))
+    looks = video or (blob is not None and c.branch(blob) != "none")
+    world = c.world(shared["track"], _world_config(cfg.width, cfg.height, camera=looks))
+    reference = shared["laps"][spec.lap]
     rng = np.random.default_rng(spec.seed)
     t_start, x0 = flight_start(reference, cfg.lead_s, cfg.perturb_pos, cfg.perturb_vel, rng, world.track.arena)
-    video = bool(task.get("keep_frames"))
     # A video flight flies on for 1 s after the finish (its events stay those at the finish).
     rc = RolloutConfig(record_hz=25.0, camera_hz=cfg.camera_hz, keep_frames=video, extra_time=cfg.extra_time,
                        finish_hold_s=min(1.0, cfg.extra_time) if video else 0.0)
-    if task["checkpoint"] == "expert":
-        from bulletrace.control.mpc import MPCConfig, MPCExpert
-
-        policy = MPCExpert(MPCConfig())
+    if blob is None:
+        policy = c.expert(MPCConfig())
         ep = rollout(world, policy, reference, expert=policy, initial_state=x0, t0=t_start, config=rc, rng=rng)
     else:
-        ctrl = c.controller(task["checkpoint"], c.K(world))
-        policy = HandOver(c.expert(ctrl.rate_hz, 1), ctrl, reference.t0)
+        ctrl = c.controller(blob, c.K(world))
+        policy = HandOver(c.expert(MPCConfig(rate_hz=ctrl.rate_hz, sqp_iterations=1)), ctrl, reference.t0)
         ep = rollout(world, policy, reference, initial_state=x0, t0=t_start, config=rc, rng=rng)
-    if not task.get("keep_frames"):  # the bulky outputs only travel with a video's frames
+    if not video:  # the bulky outputs only travel with a video's frames
         ep.front_end = {k: v for k, v in ep.front_end.items() if k not in ("image", "attention")}
     ep.meta.update({"lap": spec.lap, "split": spec.split, "seed": spec.seed, "kind": "evaluation",
                     "checkpoint": task["checkpoint"], "t_network": float(reference.t0)})
-    row = flight_row(ep, spec, float(reference.t0))
-    write_episode(Path(task["root"]) / f"{spec.name}.h5", ep, summary=row)
-    return row
+    return episode_result(spec.name, ep, flight_row(ep, spec, float(reference.t0)))
 
 
-def fly_offline(task: dict[str, Any]) -> dict[str, Any]:
+def fly_offline(task: dict[str, Any], shared: dict[str, Any]) -> dict[str, Any]:
     """Worker: the MPC flies a lap while the controller computes its command at every tick
     (it never acts); returns per-command squared and absolute errors against the MPC."""
     cfg, spec = task["config"], task["spec"]
-    c = _cache()
-    world = c.world(cfg.track, cfg.width, cfg.height, camera=c.branch(task["checkpoint"]) != "none")
-    reference = c.lap(world, cfg.track, spec.lap, cfg.laps_dir)
-    ctrl = c.controller(task["checkpoint"], c.K(world))
-    expert = c.expert(ctrl.rate_hz, 1)
+    c = worker_cache()
+    blob = shared["checkpoint"]
+    world = c.world(shared["track"], _world_config(cfg.width, cfg.height, camera=c.branch(blob) != "none"))
+    reference = shared["laps"][spec.lap]
+    ctrl = c.controller(blob, c.K(world))
+    expert = c.expert(MPCConfig(rate_hz=ctrl.rate_hz, sqp_iterations=1))
     rng = np.random.default_rng(spec.seed)
     t_start, x0 = flight_start(reference, cfg.lead_s, 0.0, 0.0, rng, world.track.arena)
     rc = RolloutConfig(record_hz=ctrl.rate_hz, camera_hz=cfg.camera_hz, keep_frames=False)
