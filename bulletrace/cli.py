@@ -108,7 +108,10 @@ FIELD_OPTIONS: dict[str, tuple[str, Callable[[str], Any] | None, str]] = {
     "height": ("--height", positive_int, "camera image height, px"),
     "camera_hz": ("--camera-hz", positive_float, "camera rate, Hz"),
     "seed": ("--seed", seed, "seed (every flight derives its own from it)"),
+    "state_source": ("--state-source", None, "what the policy and the expert fly on: the simulator's ground_truth, "
+                                             "or the estimate of the on-board EKF (simulated IMU + pose sensor)"),
 }
+CHOICES: dict[str, tuple[str, ...]] = {"state_source": ("ground_truth", "estimate")}
 
 
 def add_config_options(ap: argparse.ArgumentParser, config: Any, fields: list[str],
@@ -122,6 +125,8 @@ def add_config_options(ap: argparse.ArgumentParser, config: Any, fields: list[st
                                 "metavar": flag[2:].upper().replace("-", "_")}
         if kind is not None:
             opts["type"] = kind
+        if name in CHOICES:
+            opts["choices"], opts["metavar"] = CHOICES[name], "{" + ",".join(CHOICES[name]) + "}"
         ap.add_argument(flag, **opts)
 
 

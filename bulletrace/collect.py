@@ -33,7 +33,7 @@ from bulletrace.control.mpc import MPCConfig
 from bulletrace.dataset import EpisodeDataset
 from bulletrace.parallel import Backend, run_parallel
 from bulletrace.report import record_settings, table
-from bulletrace.rollout import Episode, RolloutConfig, reference_state, rollout
+from bulletrace.rollout import STATE_SOURCES, Episode, RolloutConfig, reference_state, rollout
 from bulletrace.track import Track, load_track
 from bulletrace.trajectory import check_laps_track, lap_dir, read_manifest
 from bulletrace.vision.frontend import TracksFrontEnd
@@ -63,6 +63,7 @@ class CollectConfig:
     keep_frames: bool = True
     seed: int = 0
     mpc: MPCConfig = field(default_factory=MPCConfig)
+    state_source: str = "ground_truth"  # or "estimate": the expert flies on the EKF's estimate
 
     def validate(self, source: str = "<CollectConfig>", prefix: str = "") -> None:
         if self.repetitions < 1:
@@ -76,6 +77,9 @@ class CollectConfig:
                 raise ConfigError(source, prefix + name, "a finite value in [0, 10]", v)
         if not 0 <= self.seed < 2**32:
             raise ConfigError(source, prefix + "seed", "a seed in [0, 2**32)", self.seed)
+        if self.state_source not in STATE_SOURCES or (self.mode == "replay" and self.state_source != "ground_truth"):
+            raise ConfigError(source, prefix + "state_source", f"one of {', '.join(STATE_SOURCES)} (a replay: "
+                              "ground_truth)", self.state_source)
         if not 0 < self.camera_hz <= self.physics_hz:
             raise ConfigError(source, prefix + "camera_hz", "a rate in (0, physics_hz]", self.camera_hz)
         self.world_config().validate(source, prefix)
@@ -126,6 +130,8 @@ def dataset_settings(cfg: CollectConfig) -> dict[str, Any]:
     ``cfg`` but the laps and repetitions asked for (a re-run may add or pick episodes) and the
     track and laps folder as named (replaced by the track's content hash and the lap set's)."""
     d = {k: v for k, v in to_mapping(cfg).items() if k not in ("laps", "repetitions", "track", "laps_dir")}
+    if d.get("state_source") == "ground_truth":  # folders made before the field existed flew on it
+        d.pop("state_source")
     d["track_sha256"] = load_track(cfg.track).content_sha256()
     d["lap_set_sha256"] = lap_set_sha256(select_laps(cfg.track, (), cfg.laps_dir))
     return d
@@ -192,7 +198,7 @@ def _collect_flight(task: dict[str, Any], shared: dict[str, Any]) -> dict[str, A
     if cfg.mode == "replay":
         start = None
     rc = RolloutConfig(camera_hz=cfg.camera_hz if cfg.camera else None, keep_frames=cfg.keep_frames,
-                       kinematic=cfg.mode == "replay")
+                       kinematic=cfg.mode == "replay", state_source=cfg.state_source)
     front = TracksFrontEnd(world.camera.K) if cfg.features else None
     t = time.perf_counter()
     ep = rollout(world, expert, reference=reference, expert=expert, initial_state=start, config=rc,
@@ -253,8 +259,9 @@ def summary_table(rows: list[dict[str, Any]]) -> str:
 def check_expert(out: str | Path, workers: int | Backend = 1, reps: int = 10, perturb_pos: float = 0.2,
                  perturb_vel: float = 0.5, laps: Iterable[str] = (), track: str = "flat",
                  mean_limit: float = 0.3, max_limit: float = 1.0, laps_dir: str | Path | None = None,
-                 progress: bool = True) -> dict[str, Any]:
+                 progress: bool = True, state_source: str = "ground_truth") -> dict[str, Any]:
     """Fly every lap with the expert, unperturbed and ``reps`` times perturbed; judge the results.
+    ``state_source``: the expert flies on the true state or on the EKF's estimate.
 
     Criteria: every unperturbed lap passes all gates without collision with mean position
     error ≤ ``mean_limit`` and max ≤ ``max_limit`` (m); of the perturbed flights, the share
@@ -266,9 +273,9 @@ def check_expert(out: str | Path, workers: int | Backend = 1, reps: int = 10, pe
     out = Path(out)
     laps = list(laps)
     ld = None if laps_dir is None else str(laps_dir)
-    nominal_cfg = CollectConfig(track=track, laps=laps, laps_dir=ld)
+    nominal_cfg = CollectConfig(track=track, laps=laps, laps_dir=ld, state_source=state_source)
     perturbed_cfg = CollectConfig(track=track, laps=laps, laps_dir=ld, repetitions=reps, perturb_pos=perturb_pos,
-                                  perturb_vel=perturb_vel)
+                                  perturb_vel=perturb_vel, state_source=state_source)
     # Both folders' settings are checked (existing files first) before anything is flown or written.
     folders = sorted([(out / "nominal", nominal_cfg), (out / "perturbed", perturbed_cfg)],
                      key=lambda f: not (f[0] / "config.json").exists())
@@ -292,6 +299,7 @@ def check_expert(out: str | Path, workers: int | Backend = 1, reps: int = 10, pe
                                       if perturbed else None),
         "mpc_failures": int(sum(r.get("mpc_failures", 0) for r in nominal + perturbed)),
         "new_flights": new,
+        "state_source": state_source,
         "criteria": {"mean_limit_m": mean_limit, "max_limit_m": max_limit, "reps": reps,
                      "perturb_pos_m": perturb_pos, "perturb_vel_m_s": perturb_vel},
     }

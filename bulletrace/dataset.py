@@ -11,6 +11,7 @@ Episode file (every array of :class:`bulletrace.types.Episode`, same names)::
     /policy_command (N,4) /expert_acting (N,) /label_fresh (N,) /solve_ok (N,) /frame_t (F,)
     /frames (F,H,W,3) uint8, chunked per frame (absent when frames were not kept)
     /front_end/<name> (F, ...) per-frame front-end outputs (tracks, attention features, small images)
+    /estimate (N,13)        the drone's own state estimate (only for flights on ``state_source: estimate``)
     /extras/<name>/...      optional per-consumer data (gaze, ...), arrays or groups
     attrs: events (JSON), meta (JSON), summary (JSON), format_version
 
@@ -103,6 +104,8 @@ def write_episode(path: str | Path, episode: Episode, extras: dict[str, Any] | N
     with h5py.File(tmp, "w") as f:
         for name in ARRAYS + ARRAYS_V2:
             f.create_dataset(name, data=getattr(episode, name))
+        if episode.estimate is not None:
+            f.create_dataset("estimate", data=episode.estimate)
         if episode.front_end:
             g = f.create_group("front_end")
             for key, arr in episode.front_end.items():
@@ -141,8 +144,9 @@ def read_episode(path: str | Path, frames: bool = True) -> tuple[Episode, dict[s
             front = {k: v[()] for k, v in f["front_end"].items()} if "front_end" in f else {}
             fr = f["frames"][()] if frames and "frames" in f else None
             extras = _read_group(f["extras"]) if "extras" in f else {}
+            est = f["estimate"][()] if "estimate" in f else None
             ep = Episode(**arrays, frames=fr, events=json.loads(f.attrs["events"]),
-                         meta=json.loads(f.attrs["meta"]), front_end=front)
+                         meta=json.loads(f.attrs["meta"]), front_end=front, estimate=est)
     except CorruptEpisodeError:
         raise
     except (OSError, KeyError, ValueError, TypeError) as e:  # h5py reports damage as OSError/KeyError

@@ -277,3 +277,56 @@ class ErrorStateEkf:
         for m in readings.poses:
             self.update_pose(m)
         return self.state()
+
+
+class OnboardEstimator:
+    """The drone's own estimate of its state during a flight (``state_source: estimate``).
+
+    The sensor suite senses the *true* state at every physics step (accelerometer input: the
+    finite difference of the true velocity over the step), the EKF fuses it; the estimate at
+    time t has the poses delivered by t fused and the IMU samples before t propagated. The
+    filter starts at the true initial pose and velocity (the drone knows its start), with
+    zero bias estimates and the configured initial covariance; the sensors' biases are
+    drawn from the flight's generator.
+    """
+
+    def __init__(self, sensors: SensorConfig | None = None, estimator: EstimatorConfig | None = None):
+        from bulletrace.sensors import SensorSuite
+
+        self.sensors = sensors or SensorConfig()
+        self.sensors.validate()
+        self.config = estimator or EstimatorConfig.matching(self.sensors)
+        self.config.validate()
+        self.suite = SensorSuite(self.sensors, np.random.default_rng(0))
+        self.ekf = ErrorStateEkf(self.config)
+        self._v_prev = np.zeros(3)
+        self._t_prev: float | None = None
+        self._est = np.full(13, np.nan)
+
+    def reset(self, t: float, state: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """Start a flight at time ``t`` (s) from the true ``state`` (13,); returns the estimate at t."""
+        state = np.asarray(state, dtype=float)
+        self.suite.reset(rng, t)
+        self.ekf.reset(t, state[0:3], state[3:7], state[7:10])
+        self._t_prev, self._v_prev = None, state[7:10].copy()
+        return self.observe(t, state)
+
+    def observe(self, t: float, state: np.ndarray) -> np.ndarray:
+        """Sense the true ``state`` (13,) at physics time ``t``; returns the estimate (13,) at t."""
+        p, q, v, w = state[0:3], state[3:7], state[7:10], state[10:13]
+        dt = t - self._t_prev if self._t_prev is not None else 0.0
+        a_world = (v - self._v_prev) / dt if dt > 0 else np.zeros(3)
+        self._t_prev, self._v_prev = t, v.copy()
+        out = self.suite.step(t, p, q, v, w, a_world)
+        for m in out.poses:
+            self.ekf.update_pose(m)
+        est = self.ekf.state()
+        if out.imu is not None:
+            self.ekf.predict(out.imu)
+            est[10:13] = self.ekf.omega  # ω at t: this sample, bias-corrected
+        self._est = est
+        return est
+
+    def state(self) -> np.ndarray:
+        """The latest estimate (13,) = p (m, world), q (w, x, y, z), v (m/s, world), ω (rad/s, body)."""
+        return self._est.copy()

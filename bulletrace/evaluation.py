@@ -32,6 +32,7 @@ from bulletrace.control.rollouts import FlightSpec, fly_eval, fly_offline
 from bulletrace.dataset import EpisodeDataset
 from bulletrace.parallel import Backend, run_parallel
 from bulletrace.report import record_settings, table, write_text_atomic
+from bulletrace.rollout import STATE_SOURCES
 from bulletrace.workers import flight_assets, write_result
 
 COMMANDS = ("throttle", "roll_rate", "pitch_rate", "yaw_rate")
@@ -55,6 +56,7 @@ class EvalConfig:
     camera_hz: float = 15.0
     lead_s: float = 0.5
     extra_time: float = 1.0
+    state_source: str = "ground_truth"  # or "estimate": the controller (and the lead's expert) fly on the EKF
 
     def validate(self, source: str = "<EvalConfig>", prefix: str = "") -> None:
         checks = [("repetitions", self.repetitions >= 1, "an integer >= 1"),
@@ -63,7 +65,8 @@ class EvalConfig:
                   ("seed", 0 <= self.seed < 2**32, "a seed in [0, 2**32)"),
                   ("camera_hz", 0 < self.camera_hz <= 100, "a rate in (0, 100] Hz"),
                   ("lead_s", 0 <= self.lead_s <= 3, "a lead in [0, 3] s"),
-                  ("extra_time", 0 <= self.extra_time <= 10, "a time in [0, 10] s")]
+                  ("extra_time", 0 <= self.extra_time <= 10, "a time in [0, 10] s"),
+                  ("state_source", self.state_source in STATE_SOURCES, f"one of {', '.join(STATE_SOURCES)}")]
         for name, ok, expected in checks:
             if not ok:
                 raise ConfigError(source, prefix + name, expected, getattr(self, name))
@@ -97,10 +100,13 @@ def flight_specs(cfg: EvalConfig) -> list[FlightSpec]:
 
 def settings_of(cfg: Any) -> dict[str, Any]:
     """``to_mapping(cfg)`` without ``laps_dir`` when it is None (folders made before it existed
-    hold no such field, and None means the default laps)."""
+    hold no such field, and None means the default laps) and without ``state_source`` when it is
+    ``ground_truth``."""
     d = to_mapping(cfg)
     if d.get("laps_dir") is None:
         d.pop("laps_dir", None)
+    if d.get("state_source") == "ground_truth":  # likewise: the default, and what older folders flew on
+        d.pop("state_source")
     return d
 
 

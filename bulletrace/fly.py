@@ -13,11 +13,12 @@ def fly(checkpoint: str, out_dir: str | Path, track: str = "flat", laps: list[st
         split: str = "test", reps: int = 1, perturb_pos: float = 0.2, perturb_vel: float = 0.5, seed: int = 0,
         workers: int = 1, width: int = 400, height: int = 300, camera_hz: float = 15.0, video: bool = True,
         offline: bool = False, progress: bool = True, echo: bool = True,
-        laps_dir: str | None = None) -> dict[str, Any]:
+        laps_dir: str | None = None, state_source: str = "ground_truth") -> dict[str, Any]:
     """Evaluate ``checkpoint`` on ``laps`` (default: the first lap of ``split``) and write
     ``results.json``, ``fpv.mp4`` (first flight) and ``top_down.png`` under ``out_dir``;
     with ``offline``, also the command errors against the flying MPC (``offline.json``).
-    ``laps_dir``: the track's laps folder (default next to the track file, :func:`lap_dir`)."""
+    ``laps_dir``: the track's laps folder (default next to the track file, :func:`lap_dir`);
+    ``state_source``: what the controller flies on, ``ground_truth`` or ``estimate`` (the EKF)."""
     from bulletrace.collect import lap_dir, select_laps
     from bulletrace.dataset import EpisodeDataset, read_episode
     from bulletrace.flight_report import controller_overlay, paths_plot
@@ -28,7 +29,8 @@ def fly(checkpoint: str, out_dir: str | Path, track: str = "flat", laps: list[st
     if not laps:
         laps = [Path(select_laps(track, [split], laps_dir)[0]["file"]).stem]
     cfg = EvalConfig(track=track, laps=list(laps), laps_dir=laps_dir, repetitions=reps, perturb_pos=perturb_pos,
-                     perturb_vel=perturb_vel, seed=seed, width=width, height=height, camera_hz=camera_hz)
+                     perturb_vel=perturb_vel, seed=seed, width=width, height=height, camera_hz=camera_hz,
+                     state_source=state_source)
     out = Path(out_dir)
     summary = evaluate(checkpoint, cfg, out, workers=workers, video_flights=1 if video else 0, progress=progress)
     ds = EpisodeDataset(out / "flights")

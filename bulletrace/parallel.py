@@ -5,10 +5,10 @@ Backends (:class:`Backend`):
 - ``process``: a ``spawn``-ed process pool on this machine (PyBullet clients, CasADi
   functions and torch do not survive a fork reliably); ``workers <= 1`` runs the items in
   this process, which keeps tracebacks and profiling simple.
-- ``ray``: one Ray task per item, on a running Ray (``ray.init`` already called), on a
-  cluster (``address="auto"`` or ``"host:port"``), or on a local instance started for this
-  process (``address=None``: ``workers`` CPUs, bound to 127.0.0.1, no dashboard; shut down
-  when the process exits).
+- ``ray``: one Ray task per item, at most ``workers`` in flight, on a running Ray
+  (``ray.init`` already called), on a cluster (``address="auto"`` or ``"host:port"``), or on
+  a local instance started for this process (``address=None``: ``workers`` CPUs, bound to
+  127.0.0.1, no dashboard; shut down when the process exits).
 
 Data flow, the same for both: an item is a small picklable dict; ``shared`` (the track,
 the reference laps, the policy checkpoint's bytes) travels once per worker, through the
@@ -198,9 +198,15 @@ def _run_ray(fn, items, backend: Backend, shared) -> Iterator[Any]:
         _RAY_REMOTE[backend.retries] = ray.remote(num_cpus=1, max_retries=backend.retries)(_ray_task)
     task = _RAY_REMOTE[backend.retries]
     shared_ref = ray.put(shared)  # once, into the object store; every task reads the same copy
-    refs = {task.remote(fn, item, shared_ref): i for i, item in enumerate(items)}
-    waiting, failed = list(refs), []
-    while waiting:
+    # At most ``workers`` tasks in flight: on a cluster (or a Ray started with more CPUs) this
+    # is the job's share; the next item is submitted as one finishes.
+    queue, refs, waiting, failed = list(enumerate(items)), {}, [], []
+    while queue or waiting:
+        while queue and len(waiting) < backend.workers:
+            i, item = queue.pop(0)
+            ref = task.remote(fn, item, shared_ref)
+            refs[ref] = i
+            waiting.append(ref)
         finished, waiting = ray.wait(waiting, num_returns=1)
         for ref in finished:
             try:

@@ -24,8 +24,10 @@ import numpy as np
 from bulletrace.types import Episode, FrontEnd, Mixer, Observation, Policy
 from bulletrace.world import QuadState, World
 
-__all__ = ["Episode", "FrontEnd", "Mixer", "Observation", "Policy", "RolloutConfig", "reference_state",
-           "rollout"]
+__all__ = ["Episode", "FrontEnd", "Mixer", "Observation", "Policy", "RolloutConfig", "STATE_SOURCES",
+           "reference_state", "rollout"]
+
+STATE_SOURCES = ("ground_truth", "estimate")
 
 
 @dataclass
@@ -45,6 +47,12 @@ class RolloutConfig:
     # reference pose at every tick (how the paper rendered the pilots' laps for the
     # attention dataset). The policy still runs (its commands are recorded).
     kinematic: bool = False
+    # What the policy and the expert see as the state: the simulator's ``ground_truth``, or the
+    # drone's own ``estimate`` (simulated IMU + pose sensor fused by the EKF at every physics
+    # step, bulletrace.estimation.OnboardEstimator; ``sensors`` None: the defaults). The
+    # episode records both (``state`` true, ``estimate`` estimated).
+    state_source: str = "ground_truth"
+    sensors: Any = None
 
     def validate(self, physics_hz: float, rates: dict[str, float | None]) -> None:
         """Every rate must be positive and at most the physics rate; raises ValueError."""
@@ -56,6 +64,11 @@ class RolloutConfig:
                                  "(the physics rate)")
         if self.duration is not None and not self.duration > 0:
             raise ValueError(f"rollout: duration = {self.duration!r}: expected a positive time in s")
+        if self.state_source not in STATE_SOURCES:
+            raise ValueError(f"rollout: state_source = {self.state_source!r}: expected one of "
+                             f"{', '.join(STATE_SOURCES)}")
+        if self.state_source == "estimate" and self.kinematic:
+            raise ValueError("rollout: a kinematic replay has no sensors: state_source must be ground_truth")
         if not 0 <= self.finish_hold_s <= 10:
             raise ValueError(f"rollout: finish_hold_s = {self.finish_hold_s!r}: expected a time in [0, 10] s")
 
@@ -132,9 +145,17 @@ def rollout(world: World, policy: Policy, reference: Any = None, expert: Policy 
         expert.reset()
     if front_end is not None:
         front_end.reset(rng if rng is not None else np.random.default_rng(0))
+    estimator = None
+    if cfg.state_source == "estimate":
+        from bulletrace.estimation import OnboardEstimator
+
+        estimator = OnboardEstimator(cfg.sensors)
+        sensor_rng = np.random.default_rng((rng if rng is not None else np.random.default_rng(0)).integers(2**63))
+        estimator.reset(world.t, world.state().as_array(), sensor_rng)
 
     rec: dict[str, list] = {k: [] for k in ("t", "state", "reference", "command", "expert_command",
-                                            "policy_command", "expert_acting", "label_fresh", "solve_ok")}
+                                            "policy_command", "expert_acting", "label_fresh", "solve_ok",
+                                            "estimate")}
     frames, frame_t, fe_out = [], [], []
     image, image_t, new_image, fe = None, None, False, None
     nan4 = np.full(4, np.nan)
@@ -153,6 +174,8 @@ def rollout(world: World, policy: Policy, reference: Any = None, expert: Policy 
         rec["expert_acting"].append(bool(expert_acting))
         rec["label_fresh"].append(fresh_step == step)
         rec["solve_ok"].append(bool(exp_ok))
+        if estimator is not None:
+            rec["estimate"].append(estimator.state())
 
     def due(name: str, step: int) -> bool:
         ticks = schedule[name]
@@ -180,7 +203,8 @@ def rollout(world: World, policy: Policy, reference: Any = None, expert: Policy 
         act_policy, act_expert = due("policy", step), due("expert", step)
         if act_policy or act_expert:
             state = state or world.state()
-            obs = Observation(t, state.as_array(), reference, image, image_t, new_image, fe, cmd.copy())
+            seen = estimator.state() if estimator is not None else state.as_array()
+            obs = Observation(t, seen, reference, image, image_t, new_image, fe, cmd.copy())
             if act_policy:
                 pol_cmd = np.asarray(policy.act(obs), dtype=float)
                 new_image = False
@@ -206,8 +230,14 @@ def rollout(world: World, policy: Policy, reference: Any = None, expert: Policy 
         if cfg.kinematic:
             t_next = t0 + target / hz
             info = world.teleport(QuadState.from_array(reference_state(reference, t_next)), t_next)
-        else:
+        elif estimator is None:
             info = world.step(cmd, target - step)
+        else:  # one physics step at a time: the sensors sample every one
+            for _ in range(target - step):
+                info = world.step(cmd, 1)
+                estimator.observe(world.t, world.state().as_array())
+                if info.collision is not None or info.lap_complete:
+                    break
         if finish is None and info.lap_complete and info.collision is None:
             finish = (world.t, info.as_dict())
         held = finish is not None and world.t < finish[0] + cfg.finish_hold_s - 1e-9
@@ -233,7 +263,7 @@ def rollout(world: World, policy: Policy, reference: Any = None, expert: Policy 
         policy_command=arr["policy_command"].reshape(-1, 4), expert_acting=arr["expert_acting"].astype(bool),
         label_fresh=arr["label_fresh"].astype(bool), solve_ok=arr["solve_ok"].astype(bool) & (expert is not None),
         frame_t=np.array(frame_t), frames=np.stack(frames) if frames else None, events=events,
-        front_end=front,
+        front_end=front, estimate=arr["estimate"].reshape(-1, 13) if estimator is not None else None,
         meta={"physics_hz": hz, "record_hz": cfg.record_hz, "camera_hz": cfg.camera_hz if use_camera else None,
               "t0": t0, "duration": duration, "track": world.track.name,
-              "front_end": front_end.name if front_end is not None else None})
+              "front_end": front_end.name if front_end is not None else None, "state_source": cfg.state_source})

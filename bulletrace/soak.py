@@ -3,8 +3,9 @@
 :func:`soak` flies many short episodes, each in a world of its own (a new PyBullet client
 and renderer, FPV frames rendered, a DDA controller's torch forward passes every tick),
 closes everything after each, and samples the resident set size (RSS) of the process that
-flies them: this process, or one Ray worker. Growth is measured from the end of a warm-up
-(caches, allocator pools and lazily loaded code settle in the first episodes) to the end.
+flies them: this process, or one Ray worker. Growth is measured from just after a warm-up
+(caches, allocator pools and lazily loaded code settle in the first episodes) to the end,
+as the change of the median over the first and over the last quarter of the samples.
 
 :func:`bench_backends` flies the same evaluation flights with the process backend and with
 Ray at 1 and 2 workers: throughput (flights/s), the speed-up from 1 to 2 Ray workers and
@@ -52,8 +53,10 @@ def soak_loop(episodes: int, checkpoint: str, warmup: int = 50, every: int = 10,
     reference = load_lap(lap_dir(track) / f"{lap}.csv", tr)
     x0 = reference_state(reference, reference.t0)
     start = QuadState(p=x0[:3], q=x0[3:7], v=x0[7:10], omega=x0[10:13])
+    from tqdm import tqdm
+
     samples, t0 = [], time.perf_counter()
-    for i in range(episodes):
+    for i in tqdm(range(episodes), desc=f"soak (pid {os.getpid()})", unit="ep", mininterval=5):
         with World(tr, WorldConfig(camera=CameraConfig(width=160, height=120))) as world:
             ctrl = load_controller(checkpoint, world.camera.K, threads=1)
             rc = RolloutConfig(record_hz=25.0, camera_hz=15.0, keep_frames=True, duration=seconds)
@@ -64,11 +67,15 @@ def soak_loop(episodes: int, checkpoint: str, warmup: int = 50, every: int = 10,
         if (i + 1) % every == 0 or i == 0:
             gc.collect()
             samples.append((i + 1, rss_mib()))
-    base = next((r for n, r in samples if n >= warmup), samples[0][1])
-    end = samples[-1][1]
+    # RSS moves by tens of MiB between samples (allocator pools, the renderer's buffers), so the
+    # growth compares medians: the first quarter of the samples after the warm-up, the last quarter.
+    after = [r for n, r in samples if n >= warmup] or [r for _, r in samples]
+    k = max(1, len(after) // 4)
+    base, end = float(np.median(after[:k])), float(np.median(after[-k:]))
     return {"episodes": episodes, "pid": os.getpid(), "warmup": warmup, "seconds_per_episode": seconds,
             "rss_mib": samples, "rss_after_warmup_mib": base, "rss_end_mib": end,
-            "growth": (end - base) / base, "wall_s": time.perf_counter() - t0}
+            "growth": (end - base) / base, "rss_max_mib": max(r for _, r in samples),
+            "wall_s": time.perf_counter() - t0}
 
 
 def soak(episodes: int = 500, checkpoint: str | Path = "models/oracle.pt", modes: tuple[str, ...] = ("process", "ray"),

@@ -100,7 +100,9 @@ class Episode:
     came from a successful solve (False for a fallback or without an expert).
     ``frame_t`` (F,) camera times (recorded even when frames are not kept); ``frames``
     (F, H, W, 3) uint8 or None; ``front_end`` name -> (F, ...) per-frame front-end
-    outputs. ``events``: gate times, collision, lap time, solver failures.
+    outputs. ``events``: gate times, collision, lap time, solver failures. ``estimate``
+    (N, 13): the drone's own state estimate at each row when the policy flew on it
+    (``state_source: estimate``; ``state`` stays the true state), else None.
     """
 
     t: np.ndarray
@@ -117,6 +119,7 @@ class Episode:
     label_fresh: np.ndarray | None = None
     solve_ok: np.ndarray | None = None
     front_end: dict[str, np.ndarray] = field(default_factory=dict)
+    estimate: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         n = len(self.t)

@@ -20,7 +20,7 @@ def build_parser():
     ap.add_argument("--laps", nargs="*", default=[], help="lap names or splits; empty = all")
     # check_expert's own defaults: 10 perturbed flights per lap from ±0.2 m, ±0.5 m/s starts
     cli.add_config_options(ap, CollectConfig(repetitions=10, perturb_pos=0.2, perturb_vel=0.5),
-                           ["track", "laps_dir", "repetitions", "perturb_pos", "perturb_vel"],
+                           ["track", "laps_dir", "repetitions", "perturb_pos", "perturb_vel", "state_source"],
                            help={"repetitions": "perturbed repetitions per lap"})
     cli.add_backend_options(ap)
     return ap
@@ -29,7 +29,7 @@ def build_parser():
 def main(args) -> None:
     with cli.output_dir(args.out):
         r = check_expert(args.out, cli.backend(args), args.repetitions, args.perturb_pos, args.perturb_vel,
-                         args.laps, args.track, laps_dir=args.laps_dir)
+                         args.laps, args.track, laps_dir=args.laps_dir, state_source=args.state_source)
     print(summary_table(r["nominal_rows"]))
     print(f"\nunperturbed: {r['nominal_pass']}/{r['nominal_total']} laps through all gates with mean error "
           f"<= {r['criteria']['mean_limit_m']} m and max <= {r['criteria']['max_limit_m']} m "

@@ -32,7 +32,8 @@ def build_parser():
     return ap
 
 
-FIELDS = ["track", "laps_dir", "repetitions", "perturb_pos", "perturb_vel", "width", "height", "camera_hz", "seed"]
+FIELDS = ["track", "laps_dir", "repetitions", "perturb_pos", "perturb_vel", "width", "height", "camera_hz", "seed",
+          "state_source"]
 
 
 def main(args) -> None:

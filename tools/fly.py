@@ -15,7 +15,8 @@ Examples:
 from bulletrace import cli
 from bulletrace.evaluation import EvalConfig
 
-FIELDS = ["track", "laps_dir", "repetitions", "perturb_pos", "perturb_vel", "seed", "width", "height", "camera_hz"]
+FIELDS = ["track", "laps_dir", "repetitions", "perturb_pos", "perturb_vel", "seed", "width", "height", "camera_hz",
+          "state_source"]
 
 
 def build_parser():
@@ -45,7 +46,7 @@ def main(args) -> None:
         fly(args.ckpt, out, track=args.track, laps=args.laps, split=args.split, reps=args.repetitions,
             perturb_pos=args.perturb_pos, perturb_vel=args.perturb_vel, seed=args.seed, workers=cli.backend(args),
             width=args.width, height=args.height, camera_hz=args.camera_hz, video=not args.no_video,
-            offline=args.offline, laps_dir=args.laps_dir)
+            offline=args.offline, laps_dir=args.laps_dir, state_source=args.state_source)
 
 
 if __name__ == "__main__":

@@ -2,7 +2,8 @@
 
 Each episode builds a world (a PyBullet client and its renderer), renders FPV frames, runs
 the controller's network every tick and closes it all. RSS is sampled every --every episodes;
-growth counts from the end of the warm-up to the last episode (target: <= 5 %). Writes the
+growth: the median of the last quarter of the samples against that of the first quarter after
+the warm-up (target: <= 5 %). Writes the
 samples and the verdict as JSON (--out) and prints a table.
 
 Example:
@@ -35,7 +36,8 @@ def main(args) -> None:
         raise ValueError(f"--warmup {args.warmup}: expected fewer than --episodes ({args.episodes})")
     res = soak(args.episodes, args.ckpt, tuple(args.modes), warmup=args.warmup, every=args.every)
     rows = [{"mode": m, "episodes": r["episodes"], "RSS after warm-up MiB": r["rss_after_warmup_mib"],
-             "RSS end MiB": r["rss_end_mib"], "growth %": 100 * r["growth"], "wall s": r["wall_s"],
+             "RSS end MiB": r["rss_end_mib"], "RSS max MiB": r["rss_max_mib"],
+             "growth %": 100 * r["growth"], "wall s": r["wall_s"],
              "ok (<= 5 %)": r["growth"] <= 0.05} for m, r in res.items()]
     print(table(rows, digits=1))
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)

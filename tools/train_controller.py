@@ -30,7 +30,7 @@ def build_parser():
     ap.add_argument("--position-input", action="store_true",
                     help="the oracle ablation (ours): the state branch also sees the position error to the "
                          "reference")
-    cli.add_config_options(ap, DaggerConfig(), ["track", "laps_dir", "seed"])
+    cli.add_config_options(ap, DaggerConfig(), ["track", "laps_dir", "seed", "state_source"])
     cli.add_backend_options(ap, "DAgger rollout workers")
     ap.add_argument("--out", default=None, help="run folder (default runs/dagger_<branch>)")
     return ap
@@ -50,6 +50,8 @@ def main(args) -> None:
         extra.setdefault("net", {})["position_input"] = True
     if args.laps_dir is not None:
         extra["laps_dir"] = args.laps_dir
+    if args.state_source != "ground_truth":
+        extra["state_source"] = args.state_source
     cfg = preset_config(args.preset, args.branch, attention=args.attention, track=args.track, seed=args.seed,
                         **extra)
     out = args.out or f"runs/dagger_{args.branch}"

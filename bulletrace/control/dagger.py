@@ -95,6 +95,7 @@ class DaggerConfig:
     attention: str | None = None
     net: DDAConfig = field(default_factory=DDAConfig)
     seed: int = 0
+    state_source: str = "ground_truth"  # or "estimate": network and expert fly (and the network learns) on the EKF
 
     def validate(self, source: str = "<DaggerConfig>", prefix: str = "") -> None:
         def bad(name, expected):
@@ -127,6 +128,8 @@ class DaggerConfig:
             bad("label_iterations", "at least 1")
         if not 0 <= self.seed < 2**32:
             bad("seed", "a seed in [0, 2**32)")
+        if self.state_source not in ("ground_truth", "estimate"):
+            bad("state_source", "ground_truth or estimate")
         if self.net.branch != self.branch:
             bad("net", f"a network config whose branch is {self.branch!r}")
         if self.branch == "attention" and not self.attention:

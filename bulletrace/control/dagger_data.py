@@ -57,7 +57,8 @@ class DaggerData:
         n = len(ep.t)
         labels = ep.expert_command.astype(np.float32)
         ok = ep.label_fresh & ep.solve_ok & np.isfinite(labels).all(axis=1)
-        part = {"state": state_features(ep.state, ep.reference, self.position), "label": np.nan_to_num(labels),
+        seen = ep.estimate if ep.estimate is not None else ep.state  # what the network saw in flight
+        part = {"state": state_features(seen, ep.reference, self.position), "label": np.nan_to_num(labels),
                 "ok": ok, "split": np.full(n, split == "val"),
                 "name": name if name is not None else f"{len(self._parts):08d}"}
         if self.key is not None:

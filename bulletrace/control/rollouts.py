@@ -168,7 +168,8 @@ def fly_dagger(task: dict[str, Any], shared: dict[str, Any]) -> dict[str, Any]:
                         np.array([cfg.noise_c] + [cfg.noise_omega] * 3), rng,
                         expert.config.u_min, expert.config.u_max, cfg.takeover_m, cfg.release_m)
     rc = RolloutConfig(record_hz=ctrl.rate_hz, camera_hz=cfg.camera_hz, keep_frames=False,
-                       duration=cfg.expert_lead_s + cfg.flight_s if cfg.flight_s > 0 else None)
+                       duration=cfg.expert_lead_s + cfg.flight_s if cfg.flight_s > 0 else None,
+                       state_source=cfg.state_source)
     ep = rollout(world, ctrl, reference, expert=expert, initial_state=x0, t0=t_start, config=rc, mixer=mixer, rng=rng)
     ep.meta.update({"lap": spec.lap, "split": spec.split, "round": r, "seed": spec.seed, "kind": "dagger",
                     "t_network": float(reference.t0), "noisy_ticks": mixer.noisy_ticks,
@@ -203,7 +204,7 @@ def fly_eval(task: dict[str, Any], shared: dict[str, Any]) -> dict[str, Any]:
     t_start, x0 = flight_start(reference, cfg.lead_s, cfg.perturb_pos, cfg.perturb_vel, rng, world.track.arena)
     # A video flight flies on for 1 s after the finish (its events stay those at the finish).
     rc = RolloutConfig(record_hz=25.0, camera_hz=cfg.camera_hz, keep_frames=video, extra_time=cfg.extra_time,
-                       finish_hold_s=min(1.0, cfg.extra_time) if video else 0.0)
+                       finish_hold_s=min(1.0, cfg.extra_time) if video else 0.0, state_source=cfg.state_source)
     if blob is None:
         policy = c.expert(MPCConfig())
         ep = rollout(world, policy, reference, expert=policy, initial_state=x0, t0=t_start, config=rc, rng=rng)
