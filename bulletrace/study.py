@@ -45,6 +45,8 @@ class StudyPreset:
     eval_reps: int = 10
     eval_size: tuple[int, int] = (400, 300)
     table1_stride: int = 2
+    unseen_tracks: int = 20  # the generalisation stage's random tracks (0: no such stage)
+    generalisation_laps: list[str] = field(default_factory=lambda: ["test"])
 
 
 PRESETS: dict[str, StudyPreset] = {
@@ -52,7 +54,8 @@ PRESETS: dict[str, StudyPreset] = {
                          attention_overrides={"epochs": 1, "frame_stride": 2, "input_size": (60, 80),
                                               "val_fraction": 0.0, "batch_size": 8},
                          dagger_preset="tiny", eval_laps=["train_02", "test_01"], eval_reps=1,
-                         eval_size=(160, 120), table1_stride=4),
+                         eval_size=(160, 120), table1_stride=4, unseen_tracks=1,
+                         generalisation_laps=["test_01"]),
     "cpu": StudyPreset(),
     "paper": StudyPreset(attention_preset="paper", dagger_preset="paper"),
 }
@@ -176,6 +179,16 @@ def reproduce(root: str | Path, preset: str = "cpu", models: str | Path | None =
 
         st.run(f"eval_{name}", {"checkpoint": ckpt, "config": to_mapping(ecfg)}, run_eval,
                lambda r: ", ".join(f"{k} {100 * v:.0f} %" for k, v in r.items()) if isinstance(r, dict) else "")
+    if p.unseen_tracks:
+        from bulletrace.generalisation import generalisation
+
+        controllers = {"expert": "expert", **ckpts}
+        st.run("generalisation", {"controllers": controllers, "n_tracks": p.unseen_tracks,
+                                  "laps": p.generalisation_laps, "size": [w, h]},
+               lambda: generalisation(root / "generalisation", controllers, p.unseen_tracks, 0, workers, progress,
+                                      p.generalisation_laps, (w, h)),
+               lambda r: ", ".join(f"{k} unseen {100 * (c['unseen']['gates_fraction'] or 0):.0f} % gates"
+                                   for k, c in r["controllers"].items()))
     report = write_report(root, list(ckpts))
     st.summary.append({"stage": "report", "wall_min": 0.0, "key": str(report), "skipped": False})
     return st.summary

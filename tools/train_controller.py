@@ -31,6 +31,15 @@ def build_parser():
                     help="the oracle ablation (ours): the state branch also sees the position error to the "
                          "reference")
     cli.add_config_options(ap, DaggerConfig(), ["track", "laps_dir", "seed", "state_source"])
+    ap.add_argument("--takeover", type=cli.nonneg_float, default=0.0,
+                    help="m: the position takeover (ours; how models/oracle.pt was trained): the expert takes over "
+                         "beyond this error to the reference, until back within half of it, with the threshold "
+                         "widened by 2 per round; 0: the paper's mixing rule alone")
+    ap.add_argument("--random-tracks", type=cli.nonneg_int, default=0,
+                    help="also fly the training laps of this many random tracks (seeds from --random-seed, made "
+                         "under <out>/tracks with 2 training laps each; ours, issue 14's generalisation study)")
+    ap.add_argument("--random-seed", type=cli.seed, default=10000,
+                    help="first random-track seed (keep clear of the evaluation's, which start at 0)")
     cli.add_backend_options(ap, "DAgger rollout workers")
     ap.add_argument("--out", default=None, help="run folder (default runs/dagger_<branch>)")
     return ap
@@ -50,11 +59,23 @@ def main(args) -> None:
         extra.setdefault("net", {})["position_input"] = True
     if args.laps_dir is not None:
         extra["laps_dir"] = args.laps_dir
+    if args.takeover > 0:
+        extra.update(takeover_m=args.takeover, release_m=args.takeover / 2, threshold_step=2.0)
     if args.state_source != "ground_truth":
         extra["state_source"] = args.state_source
+    out = args.out or f"runs/dagger_{args.branch}"
+    if args.random_tracks:
+        from bulletrace.unseen import make_random_tracks
+
+        made = make_random_tracks(f"{out}/tracks", args.random_tracks, args.random_seed, splits={"train": 2})
+        extra["extra_tracks"] = [r["path"] for r in made if r["generated"]]
+        print(f"random tracks: {len(extra['extra_tracks'])} of {len(made)} seeds gave a feasible track "
+              f"(under {out}/tracks)")
+        if not extra["extra_tracks"]:
+            raise ValueError(f"--random-tracks {args.random_tracks}: no seed from {args.random_seed} gave a "
+                             "feasible track; try another --random-seed")
     cfg = preset_config(args.preset, args.branch, attention=args.attention, track=args.track, seed=args.seed,
                         **extra)
-    out = args.out or f"runs/dagger_{args.branch}"
     with cli.output_dir(out):
         log = train_dagger(cfg, out, workers=cli.backend(args))
     rows = [{k: v for k, v in r.items() if k != "epochs"} for r in log["rounds"]]

@@ -95,6 +95,9 @@ class DaggerConfig:
     attention: str | None = None
     net: DDAConfig = field(default_factory=DDAConfig)
     seed: int = 0
+    # Track files whose training laps join the track's own in every round (e.g. random tracks,
+    # tools/train_controller.py --random-tracks); their flights never go to validation.
+    extra_tracks: list[str] = field(default_factory=list)
     state_source: str = "ground_truth"  # or "estimate": network and expert fly (and the network learns) on the EKF
 
     def validate(self, source: str = "<DaggerConfig>", prefix: str = "") -> None:
@@ -130,6 +133,8 @@ class DaggerConfig:
             bad("seed", "a seed in [0, 2**32)")
         if self.state_source not in ("ground_truth", "estimate"):
             bad("state_source", "ground_truth or estimate")
+        if not isinstance(self.extra_tracks, list) or not all(isinstance(t, str) and t for t in self.extra_tracks):
+            bad("extra_tracks", "a list of track files")
         if self.net.branch != self.branch:
             bad("net", f"a network config whose branch is {self.branch!r}")
         if self.branch == "attention" and not self.attention:
@@ -194,13 +199,38 @@ def _check_config(out: Path, cfg: DaggerConfig) -> None:
 
 
 def _flight_specs(cfg: DaggerConfig, r: int, laps: list[dict[str, Any]]) -> list[FlightSpec]:
-    """The flights of round r: laps round-robin (offset per round), seeds per flight."""
+    """The flights of round r: laps round-robin (offset per round), seeds per flight. An entry
+    with a ``track`` key is a lap of one of ``cfg.extra_tracks``."""
     out = []
     for i in range(cfg.rollouts[r]):
         entry = laps[(i + sum(cfg.rollouts[:r])) % len(laps)]
         out.append(FlightSpec(name=f"r{r}_{i:03d}", lap=Path(entry["file"]).stem, split=entry["split"],
-                              seed=int(np.random.SeedSequence([cfg.seed, r, i]).generate_state(1)[0])))
+                              seed=int(np.random.SeedSequence([cfg.seed, r, i]).generate_state(1)[0]),
+                              track=entry.get("track")))
     return out
+
+
+def _training_laps(cfg: DaggerConfig) -> list[dict[str, Any]]:
+    """The training laps of the track and of every extra track, interleaved (so that a round
+    of fewer flights than laps still visits every track)."""
+    from bulletrace.collect import select_laps
+
+    own = list(select_laps(cfg.track, ["train"], cfg.laps_dir))
+    extra = [[{**e, "track": t} for e in select_laps(t, ["train"])] for t in cfg.extra_tracks]
+    if not extra:
+        return own
+    groups, out = [own] + extra, []
+    for k in range(max(len(g) for g in groups)):
+        out += [g[k] for g in groups if k < len(g)]
+    return out
+
+
+def _round_assets(cfg: DaggerConfig, specs: list[FlightSpec], checkpoint: str) -> dict[str, Any]:
+    """What the round's flights need: the own track's assets, and each extra track's under ``extra``."""
+    shared = flight_assets(cfg.track, cfg.laps_dir, [s.lap for s in specs if s.track is None], checkpoint)
+    shared["extra"] = {t: flight_assets(t, None, [s.lap for s in specs if s.track == t])
+                       for t in sorted({s.track for s in specs if s.track is not None})}
+    return shared
 
 
 def _train_epochs(net: DDANet, data: DaggerData, cfg: DaggerConfig, r: int, state_path: Path,
@@ -264,12 +294,11 @@ def train_dagger(cfg: DaggerConfig, out_dir: str | Path, workers: int | Backend 
     ``latest.pt`` (controller checkpoints), ``train_state.pt`` (resume point),
     ``log.json`` and ``log.png``.
     """
-    from bulletrace.collect import select_laps
     from bulletrace.vision.attention_net import load_checkpoint
 
     cfg.validate()
     out = Path(out_dir)
-    laps = [e for e in select_laps(cfg.track, ["train"], cfg.laps_dir)]
+    laps = _training_laps(cfg)
     _check_config(out, cfg)
     flights = EpisodeDataset(out / "flights")
     log_path = out / "log.json"
@@ -292,7 +321,7 @@ def train_dagger(cfg: DaggerConfig, out_dir: str | Path, workers: int | Backend 
         # 1. Fly (missing flights only: a resumed round keeps what it flew).
         specs = [s for s in _flight_specs(cfg, r, laps) if not flights.has(s.name)]
         tasks = [{"config": cfg, "spec": s, "round": r} for s in specs]
-        shared = flight_assets(cfg.track, cfg.laps_dir, [s.lap for s in specs], str(current)) if specs else None
+        shared = _round_assets(cfg, specs, str(current)) if specs else None
         bar = tqdm(total=len(tasks), desc=f"round {r} flights", unit="flight", disable=not progress)
         for result in run_parallel(fly_dagger, tasks, workers, shared):
             row = write_result(flights, result)

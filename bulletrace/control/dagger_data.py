@@ -47,7 +47,9 @@ class DaggerData:
             self.dropped += 1
             return
         ep, _ = read_episode(path, frames=False)
-        self.add_episode(ep, split="val" if row.get("lap") in self.val_laps else "train",
+        # Validation laps are the own track's (a flight on an extra track carries its ``track``).
+        val = row.get("lap") in self.val_laps and not row.get("track")
+        self.add_episode(ep, split="val" if val else "train",
                          name=str(row.get("episode", Path(path).stem)))
 
     def add_episode(self, ep: Episode, split: str = "train", name: str | None = None) -> None:

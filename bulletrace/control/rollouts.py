@@ -43,6 +43,7 @@ class FlightSpec:
     split: str
     seed: int
     repetition: int = 0
+    track: str | None = None  # a DAgger flight on one of DaggerConfig.extra_tracks (None: the config's track)
 
 
 class DaggerMixer:
@@ -157,6 +158,8 @@ def fly_dagger(task: dict[str, Any], shared: dict[str, Any]) -> dict[str, Any]:
     """Worker: one DAgger flight with the round's checkpoint (``shared``: :func:`flight_assets`)."""
     cfg, spec, r = task["config"], task["spec"], task["round"]
     c = worker_cache()
+    if spec.track is not None:  # a flight on another track: its own track and laps
+        shared = {**shared["extra"][spec.track], "checkpoint": shared["checkpoint"]}
     world = c.world(shared["track"], _world_config(cfg.width, cfg.height, camera=cfg.branch != "none"))
     ctrl = c.controller(shared["checkpoint"], c.K(world))
     expert = c.expert(MPCConfig(rate_hz=ctrl.rate_hz, sqp_iterations=cfg.label_iterations))
@@ -175,6 +178,9 @@ def fly_dagger(task: dict[str, Any], shared: dict[str, Any]) -> dict[str, Any]:
                     "t_network": float(reference.t0), "noisy_ticks": mixer.noisy_ticks,
                     "takeovers": mixer.takeovers})
     row = flight_row(ep, spec, float(reference.t0))
+    if spec.track is not None:
+        row["track"] = spec.track
+        ep.meta["track_file"] = spec.track
     row.update({"round": r, "used": bool(row["collision"] is None and (row["mean_err_m"] or 0) <= cfg.drop_error_m),
                 "labels": int(np.sum(ep.label_fresh & ep.solve_ok)), "takeovers": mixer.takeovers,
                 "label_failures": int(np.sum(ep.label_fresh & ~ep.solve_ok))})
