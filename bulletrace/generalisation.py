@@ -56,7 +56,7 @@ def generalisation(root: str | Path, controllers: dict[str, str], n_tracks: int 
         gt = _flat(ckpt, root / "flat_ground_truth" / name, "ground_truth", workers, laps, size)
         est = _flat(ckpt, root / "flat_estimate" / name, "estimate", workers, laps, size)
         u = fly_random_tracks(root / "unseen" / name, n_tracks, seed, ckpt, workers=workers, progress=False,
-                              size=size)
+                              size=size, tracks_dir=root / "tracks")  # the same tracks for every controller
         rows[name] = {"checkpoint": ckpt, "flat_ground_truth": gt, "flat_estimate": est,
                       "unseen": _cell(u["successes"], u["flights"], u["gates_fraction"]),
                       "unseen_tracks": u["generated"]}

@@ -49,8 +49,10 @@ def make_random_tracks(folder: str | Path, n: int, seed: int, shape: str = "loop
 
 def fly_random_tracks(out_dir: str | Path, n: int = 50, seed: int = 0, checkpoint: str = "expert",
                       shape: str = "loop", gates: int = 10, reps: int = 1, workers: int | Any = 1,
-                      progress: bool = True, size: tuple[int, int] = (400, 300)) -> dict[str, Any]:
-    """Fly ``checkpoint`` on one test lap of each of ``n`` random tracks; returns the summary."""
+                      progress: bool = True, size: tuple[int, int] = (400, 300),
+                      tracks_dir: str | Path | None = None) -> dict[str, Any]:
+    """Fly ``checkpoint`` on one test lap of each of ``n`` random tracks; returns the summary.
+    ``tracks_dir``: where the tracks are made (default ``out/tracks``; runs may share one)."""
     from bulletrace.control.controller import read_controller_checkpoint
 
     if n < 1 or reps < 1:
@@ -62,7 +64,7 @@ def fly_random_tracks(out_dir: str | Path, n: int = 50, seed: int = 0, checkpoin
                                           "checkpoint": checkpoint}, "a random-track run")
     rows = []
     for i in tqdm(range(n), desc="random tracks", unit="track", disable=not progress):
-        made = make_random_tracks(out / "tracks", 1, seed + i, shape, gates)[0]
+        made = make_random_tracks(Path(tracks_dir) if tracks_dir else out / "tracks", 1, seed + i, shape, gates)[0]
         name, path = made["track"], Path(made["path"])
         if not made["generated"]:
             rows.append({k: made[k] for k in ("track", "seed", "generated", "reason")})
