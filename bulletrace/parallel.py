@@ -136,8 +136,9 @@ def _run_pool(fn, items, backend: Backend, shared) -> Iterator[Any]:
     failed: list[tuple[int, str]] = []
     while pending:
         done: set[int] = set()
-        with ProcessPoolExecutor(max_workers=min(backend.workers, len(pending)), mp_context=mp.get_context("spawn"),
-                                 initializer=_init_worker, initargs=(shared,)) as pool:
+        pool = ProcessPoolExecutor(max_workers=min(backend.workers, len(pending)), mp_context=mp.get_context("spawn"),
+                                   initializer=_init_worker, initargs=(shared,))
+        try:
             futures = {pool.submit(_call_pooled, fn, items[i]): i for i in pending}
             waiting = set(futures)
             cause = ""
@@ -151,6 +152,8 @@ def _run_pool(fn, items, backend: Backend, shared) -> Iterator[Any]:
                         continue
                     done.add(futures[fut])
                     yield result
+        finally:  # also when the caller stops early (an error, Ctrl-C): queued items are not started
+            pool.shutdown(wait=True, cancel_futures=True)
         rest = [i for i in pending if i not in done]
         for i in rest:
             tries[i] += 1
@@ -201,22 +204,26 @@ def _run_ray(fn, items, backend: Backend, shared) -> Iterator[Any]:
     # At most ``workers`` tasks in flight: on a cluster (or a Ray started with more CPUs) this
     # is the job's share; the next item is submitted as one finishes.
     queue, refs, waiting, failed = list(enumerate(items)), {}, [], []
-    while queue or waiting:
-        while queue and len(waiting) < backend.workers:
-            i, item = queue.pop(0)
-            ref = task.remote(fn, item, shared_ref)
-            refs[ref] = i
-            waiting.append(ref)
-        finished, waiting = ray.wait(waiting, num_returns=1)
-        for ref in finished:
-            try:
-                result = ray.get(ref)
-            except ray.exceptions.RayTaskError as e:  # fn raised: the original exception, at once
-                raise e.as_instanceof_cause() from None
-            except (ray.exceptions.WorkerCrashedError, ray.exceptions.NodeDiedError,
-                    ray.exceptions.OutOfMemoryError) as e:
-                failed.append((refs[ref], f"{type(e).__name__}: {str(e).splitlines()[0][:200]}"))
-                continue
-            yield result
+    try:
+        while queue or waiting:
+            while queue and len(waiting) < backend.workers:
+                i, item = queue.pop(0)
+                ref = task.remote(fn, item, shared_ref)
+                refs[ref] = i
+                waiting.append(ref)
+            finished, waiting = ray.wait(waiting, num_returns=1)
+            for ref in finished:
+                try:
+                    result = ray.get(ref)
+                except ray.exceptions.RayTaskError as e:  # fn raised: the original exception, at once
+                    raise e.as_instanceof_cause() from None
+                except (ray.exceptions.WorkerCrashedError, ray.exceptions.NodeDiedError,
+                        ray.exceptions.OutOfMemoryError) as e:
+                    failed.append((refs[ref], f"{type(e).__name__}: {str(e).splitlines()[0][:200]}"))
+                    continue
+                yield result
+    finally:  # the caller stopped early (an error, Ctrl-C): the flights still running are cancelled
+        for ref in waiting:
+            ray.cancel(ref, force=True)
     if failed:
         raise WorkerDied(sorted(failed), len(items))

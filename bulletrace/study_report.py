@@ -187,6 +187,16 @@ def write_report(root: str | Path, branches: list[str]) -> Path:
     if probe.exists():
         md += ["## Position probe: what the visual features say about where the drone is", "",
                probe_table(json.loads(probe.read_text())), ""]
+    gen = root / "generalisation" / "generalisation.json"
+    if gen.exists():
+        from bulletrace.generalisation import generalisation_table
+
+        g = json.loads(gen.read_text())
+        md += ["## Generalisation (ours): unseen random tracks and the on-board estimate", "",
+               f"Success [95 % Wilson] and share of gates passed: one flight per flat test lap on ground truth and "
+               f"on the EKF's estimate (same seeds), and one test lap on each of {g['n_tracks']} random tracks "
+               f"(seeds from {g['seed']}) no controller trained on.", "",
+               generalisation_table(g, NAMES), ""]
     md += ["## Deviations from the paper", ""] + [f"- {d} — *likely effect:* {e}" for d, e in DEVIATIONS]
     md += ["", "## Flights", ""] + [f"![{k}]({Path(v).relative_to(root)})" for k, v in figs.items()
                                     if k.endswith(("_success", "_failure"))]
@@ -198,13 +208,14 @@ def write_report(root: str | Path, branches: list[str]) -> Path:
           if (root / "attention" / "table1.json").exists() else None,
           "training": {b: json.loads((p / "log.json").read_text()) for b, p in runs.items()},
           "probe": json.loads(probe.read_text()) if probe.exists() else None,
+          "generalisation": json.loads(gen.read_text()) if gen.exists() else None,
           "figures": figs, "deviations": [d for d, _ in DEVIATIONS]}
     (root / "report.json").write_text(json.dumps(js, indent=1, default=str))
     return root / "report.md"
 
 
 # What a study keeps in a repository: every file the report is rebuilt from, none of the episodes.
-_KEEP = {"probe": ("probe.json",),
+_KEEP = {"probe": ("probe.json",), "generalisation": ("generalisation.json", "generalisation.md"),
          "eval": ("results.json", "offline.json", "paths.npz", "config.json"),
          "dagger": ("log.json", "log.png", "config.json"),
          "attention": ("table1.json", "table1.md", "examples.png")}
@@ -217,7 +228,8 @@ def export_study(root: str | Path, dest: str | Path, branches: list[str]) -> Pat
 
     root, dest = Path(root), Path(dest)
     write_report(root, branches)  # adds paths.npz to evaluations that predate it
-    folders = [("attention", "attention"), ("probe", "probe")] + [(f"dagger_{b}", "dagger") for b in branches] + \
+    folders = [("attention", "attention"), ("probe", "probe"), ("generalisation", "generalisation")] + \
+              [(f"dagger_{b}", "dagger") for b in branches] + \
               [(f"eval_{n}", "eval") for n in ["expert", *branches]]
     for name, kind in folders:
         for f in _KEEP[kind]:

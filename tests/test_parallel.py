@@ -167,3 +167,13 @@ def test_backend_arguments_are_checked():
         Backend("dask", 2)
     with pytest.raises(ValueError, match="only for --backend ray"):
         Backend("process", 2, address="auto")
+
+
+@pytest.mark.parametrize("kind", ["process", "ray"])
+def test_results_and_errors_of_the_function_itself(kind, local_ray):
+    """operator.truediv(item, shared): importable everywhere, so it also runs on Ray workers."""
+    import operator
+
+    assert sorted(run_parallel(operator.truediv, [1, 2, 3, 4], Backend(kind, 2), shared=2)) == [0.5, 1.0, 1.5, 2.0]
+    with pytest.raises(ZeroDivisionError):  # raised by fn: not retried, propagated as itself
+        list(run_parallel(operator.truediv, [1, 2, 3, 4], Backend(kind, 2), shared=0))
