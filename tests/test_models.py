@@ -14,7 +14,7 @@ from bulletrace.models import shipped
 from bulletrace.vision.attention_encoder import AttentionEncoder
 
 MODELS = Path(__file__).resolve().parent.parent / "models"
-EXPECTED = {"attention_net", "attention", "tracks", "image", "none", "oracle"}
+EXPECTED = {"attention_net", "attention", "tracks", "image", "none", "oracle", "oracle_mixed"}
 
 
 def test_the_shipped_set_is_complete_and_small():
@@ -68,3 +68,13 @@ def test_the_oracle_flies_a_test_lap_through_all_gates(tmp_path):
 
     ref = load_lap(lap_dir("flat") / "test_05.csv", load_track("flat"))
     assert abs(s["test"]["lap_time_median"] - ref.lap_time) < 0.3
+
+
+def test_the_mixed_track_oracle_flies_an_unseen_random_track(tmp_path):
+    """oracle_mixed.pt (trained on the flat laps and random tracks from seed 10000) on the unseen
+    random track of seed 7, under the evaluation protocol. (oracle.pt, trained on the flat track
+    alone, passed 2 of its 10 gates in the generalisation study.)"""
+    from bulletrace.unseen import fly_random_tracks
+
+    s = fly_random_tracks(tmp_path, n=1, seed=7, checkpoint=str(MODELS / "oracle_mixed.pt"), progress=False)
+    assert s["generated"] == 1 and s["successes"] == 1 and s["gates_fraction"] == 1.0
