@@ -30,7 +30,9 @@ NAMES = {"attention": "Attention prediction", "tracks": "Feature tracks", "image
          # Variants (ours, docs/study "Variants"): not the paper's controllers.
          "attention_takeover": "Attention, takeover DAgger (ours)",
          "attention_map": "Attention map + soft-argmax, takeover DAgger (ours)",
-         "oracle": "Oracle: blind + position error (ours)"}
+         "oracle": "Oracle: blind + position error (ours)",
+         "oracle_mixed": "Oracle trained on flat + 19 random tracks (ours)",
+         "attention_mixed": "Attention trained on flat + 19 random tracks"}
 
 
 def _paper_rate(branch: str, split: str) -> str:
