@@ -78,6 +78,6 @@ def generalisation_table(result: dict[str, Any], names: dict[str, str] | None = 
     """Markdown: per controller, success [95 % Wilson] and gates passed in each condition."""
     rows = [{"controller": (names or {}).get(k, k), "flat, ground truth": _fmt(r["flat_ground_truth"]),
              "flat, estimated state": _fmt(r["flat_estimate"]),
-             f"{r['unseen_tracks']} unseen random tracks": _fmt(r["unseen"])}
+             f"{r['unseen_tracks']} unseen random track{'s' * (r['unseen_tracks'] != 1)}": _fmt(r["unseen"])}
             for k, r in result["controllers"].items()]
     return table(rows, markdown=True)

@@ -194,7 +194,8 @@ def write_report(root: str | Path, branches: list[str]) -> Path:
         g = json.loads(gen.read_text())
         md += ["## Generalisation (ours): unseen random tracks and the on-board estimate", "",
                f"Success [95 % Wilson] and share of gates passed: one flight per flat test lap on ground truth and "
-               f"on the EKF's estimate (same seeds), and one test lap on each of {g['n_tracks']} random tracks "
+               f"on the EKF's estimate (same seeds), and one test lap on each of {g['n_tracks']} random "
+               f"track{'s' * (g['n_tracks'] != 1)} "
                f"(seeds from {g['seed']}) no controller trained on.", "",
                generalisation_table(g, NAMES), ""]
     md += ["## Deviations from the paper", ""] + [f"- {d} — *likely effect:* {e}" for d, e in DEVIATIONS]

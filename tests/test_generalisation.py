@@ -48,7 +48,7 @@ def test_generalisation_study_on_the_expert(random_track, tmp_path):
     assert r["unseen"]["flights"] == r["unseen_tracks"] == 1 and r["unseen"]["ci95"][1] > 0
     assert json.loads((folder / "generalisation.json").read_text()) == json.loads(json.dumps(res))
     text = generalisation_table(res)
-    assert "1/1 = 100 %" in text and "unseen random tracks" in text
+    assert "1/1 = 100 %" in text and "1 unseen random track " in text
     # the estimate flight is the ground-truth flight's, on the EKF: same seed, same start
     gt, _ = read_episode(next((folder / "flat_ground_truth" / "expert" / "flights").glob("*.h5")), frames=False)
     est, _ = read_episode(next((folder / "flat_estimate" / "expert" / "flights").glob("*.h5")), frames=False)
