@@ -63,7 +63,44 @@ def generalisation(root: str | Path, controllers: dict[str, str], n_tracks: int 
     result = {"n_tracks": n_tracks, "seed": seed, "controllers": rows}
     write_text_atomic(root / "generalisation.json", json.dumps(result, indent=1, default=float))
     write_text_atomic(root / "generalisation.md", generalisation_table(result) + "\n")
+    plot_generalisation(result, root / "generalisation.png")
     return result
+
+
+CONDITIONS = (("flat_ground_truth", "flat, ground truth"), ("flat_estimate", "flat, estimated state"),
+              ("unseen", "unseen random tracks"))
+
+
+def plot_generalisation(result: dict[str, Any], path: str | Path, names: dict[str, str] | None = None) -> Path:
+    """Grouped bars per controller: success rate (with its 95 % Wilson interval) and share of
+    gates passed (dots) in each condition."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    ctrl = list(result["controllers"])
+    x, w = np.arange(len(ctrl)), 0.26
+    fig, ax = plt.subplots(figsize=(max(6.0, 1.3 * len(ctrl)), 3.6))
+    for j, (key, label) in enumerate(CONDITIONS):
+        cells = [result["controllers"][c][key] for c in ctrl]
+        rate = np.array([c["success_rate"] or 0.0 for c in cells])
+        lo = rate - np.array([c["ci95"][0] for c in cells])
+        hi = np.array([c["ci95"][1] for c in cells]) - rate
+        pos = x + (j - 1) * w
+        ax.bar(pos, rate, w, yerr=[lo, hi], capsize=2, label=f"{label}: success", color=f"C{j}", alpha=0.8)
+        ax.plot(pos, [c["gates_fraction"] or 0.0 for c in cells], "o", color="k", ms=3,
+                label="share of gates passed" if j == 0 else None)
+    ax.set_xticks(x, [(names or {}).get(c, c) for c in ctrl], rotation=20, ha="right", fontsize=8)
+    ax.set_ylim(0, 1.05)
+    ax.set_ylabel("success rate / gates")
+    ax.legend(fontsize=7, loc="upper right")
+    ax.set_title(f"Generalisation: {result['n_tracks']} unseen random tracks, estimated state", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return Path(path)
 
 
 def _fmt(c: dict[str, Any]) -> str:

@@ -18,7 +18,8 @@ import numpy as np
 from bulletrace.results import NAMES, PAPER_SUCCESS, offline_tables, success_table, training_table
 
 SHORT = {"attention_takeover": "Attention (takeover)", "attention_map": "Attention map (takeover)",
-         "oracle": "Oracle (+ position)"}  # bar labels of the variants
+         "oracle": "Oracle (+ position)", "oracle_mixed": "Oracle, mixed tracks",
+         "attention_mixed": "Attention, mixed tracks"}  # bar labels of the variants
 
 DEVIATIONS = [
     ("Reference laps are generated (minimum snap through the gates, the paper's lap-time statistics), "
@@ -198,6 +199,12 @@ def write_report(root: str | Path, branches: list[str]) -> Path:
                f"track{'s' * (g['n_tracks'] != 1)} "
                f"(seeds from {g['seed']}) no controller trained on.", "",
                generalisation_table(g, NAMES), ""]
+        from bulletrace.generalisation import plot_generalisation
+
+        (root / "report").mkdir(exist_ok=True)
+        plot_generalisation(g, root / "report" / "generalisation.png",
+                            {k: SHORT.get(k, NAMES.get(k, k).split(" (")[0]) for k in g["controllers"]})
+        md += ["![generalisation](report/generalisation.png)", ""]
     md += ["## Deviations from the paper", ""] + [f"- {d} — *likely effect:* {e}" for d, e in DEVIATIONS]
     md += ["", "## Flights", ""] + [f"![{k}]({Path(v).relative_to(root)})" for k, v in figs.items()
                                     if k.endswith(("_success", "_failure"))]
