@@ -3,16 +3,20 @@ number of workers, a worker killed with SIGKILL costs at most its flights (they 
 again), an item that kills its worker every time is reported, and stale temporary files are
 cleaned only where their writer is known to be gone.
 
-Ray runs on a local instance started here (2 CPUs, 127.0.0.1, no dashboard), shut down at the
-end; faulthandler ends the test process if this module hangs for 10 minutes.
+The Ray checks run in a process of their own (tests/ray_checks.py: a local Ray with 2 CPUs on
+127.0.0.1, no dashboard, shut down at the end, killed if it takes over 10 minutes), so that Ray's
+start, worker kills and shutdown cannot touch the pytest process.
 """
 
-import faulthandler
+import json
 import multiprocessing as mp
 import os
 import signal
+import subprocess
+import sys
 import threading
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -28,20 +32,6 @@ ORACLE = str(ROOT / "models" / "oracle.pt")  # blind + position: flies without a
 EVAL = EvalConfig(laps=["test_00", "test_01", "test_02", "test_03"], repetitions=2)  # 8 flights
 ARRAYS = ("t", "state", "reference", "command", "policy_command", "expert_command", "expert_acting",
           "label_fresh", "solve_ok", "frame_t")
-
-
-@pytest.fixture(scope="module")
-def local_ray():
-    import ray
-
-    faulthandler.dump_traceback_later(600, exit=True)  # bounded in time, whatever happens below
-    ray.init(num_cpus=2, include_dashboard=False, _node_ip_address="127.0.0.1", log_to_driver=False,
-             configure_logging=False, object_store_memory=256 * 1024 * 1024)
-    try:
-        yield ray
-    finally:
-        ray.shutdown()
-        faulthandler.cancel_dump_traceback_later()
 
 
 @pytest.fixture(scope="module")
@@ -65,26 +55,19 @@ def assert_same_episodes(a: Path, b: Path) -> int:
     return len(names)
 
 
-def test_evaluation_is_the_same_on_every_backend(reference_flights, local_ray, tmp_path):
-    for label, backend in (("process2", Backend("process", 2)), ("ray2", Backend("ray", 2))):
-        evaluate(ORACLE, EVAL, tmp_path / label, workers=backend, progress=False)
-        assert assert_same_episodes(reference_flights, tmp_path / label / "flights") == 8
+def test_evaluation_is_the_same_with_two_processes(reference_flights, tmp_path):
+    evaluate(ORACLE, EVAL, tmp_path / "p2", workers=Backend("process", 2), progress=False)
+    assert assert_same_episodes(reference_flights, tmp_path / "p2" / "flights") == 8
 
 
-def test_collection_is_the_same_on_every_backend(local_ray, tmp_path):
-    """The MPC expert from perturbed starts (its warm start is reset per flight, whatever ran before)."""
-    cfg = CollectConfig(laps=["train_01"], repetitions=3, perturb_pos=0.2, perturb_vel=0.5, seed=4)
-    collect(cfg, tmp_path / "one", workers=1, progress=False)
-    collect(cfg, tmp_path / "ray", workers=Backend("ray", 2), progress=False)
-    assert assert_same_episodes(tmp_path / "one", tmp_path / "ray") == 3
-
-
-def _kill_when_busy(out: Path, find_pids, log: list) -> threading.Thread:
-    """SIGKILL one worker as soon as a first flight is on disk and a worker is running one."""
+@contextmanager
+def kill_when_busy(out: Path, find_pids, log: list):
+    """While the block runs: SIGKILL one worker as soon as a first flight is on disk and a worker
+    is running one (once). The watcher stops with the block."""
+    stop = threading.Event()
 
     def watch():
-        deadline = time.monotonic() + 120
-        while time.monotonic() < deadline:
+        while not stop.is_set():
             if list(out.glob("*.h5")):
                 pids = find_pids()
                 if pids:
@@ -95,10 +78,14 @@ def _kill_when_busy(out: Path, find_pids, log: list) -> threading.Thread:
 
     th = threading.Thread(target=watch, daemon=True)
     th.start()
-    return th
+    try:
+        yield
+    finally:
+        stop.set()
+        th.join(timeout=5)
 
 
-def _ray_task_pids() -> list[int]:
+def ray_task_pids() -> list[int]:
     """Ray workers running a task (their process title is ray::<function>)."""
     pids = []
     for d in Path("/proc").iterdir():
@@ -111,20 +98,35 @@ def _ray_task_pids() -> list[int]:
     return pids
 
 
-@pytest.mark.parametrize("kind", ["process", "ray"])
-def test_killed_worker_costs_only_its_flight(kind, reference_flights, local_ray, tmp_path):
-    if kind == "ray":
-        find = _ray_task_pids
-    else:
-        def find():
-            return [p.pid for p in mp.active_children()]
+def test_killed_pool_worker_costs_only_its_flight(reference_flights, tmp_path):
     killed: list[int] = []
     out = tmp_path / "eval"
-    th = _kill_when_busy(out / "flights", find, killed)
-    evaluate(ORACLE, EVAL, out, workers=Backend(kind, 2), progress=False)
-    th.join(timeout=5)
+    with kill_when_busy(out / "flights", lambda: [p.pid for p in mp.active_children()], killed):
+        evaluate(ORACLE, EVAL, out, workers=Backend("process", 2), progress=False)
     assert killed, "no worker was killed: the test did not test anything"
     assert assert_same_episodes(reference_flights, out / "flights") == 8  # every flight, as without the kill
+
+
+def test_ray_backend(reference_flights, tmp_path):
+    """Bit-identical evaluation and collection with 2 Ray workers, a killed Ray worker costing
+    nothing, the function's own error propagated (tests/ray_checks.py, in its own process)."""
+    res = subprocess.run([sys.executable, str(Path(__file__).with_name("ray_checks.py")), str(reference_flights),
+                          str(tmp_path)], capture_output=True, text=True, timeout=600, cwd=ROOT)
+    assert res.returncode == 0, res.stderr[-3000:]
+    out = json.loads(res.stdout.strip().splitlines()[-1])
+    assert out["same_evaluation"] == 8 and out["same_collection"] == 3
+    assert out["killed"], "no Ray worker was killed: the check did not test anything"
+    assert out["same_after_kill"] == 8
+    assert out["results"] == [0.5, 1.0, 1.5, 2.0] and out["error"] == "ZeroDivisionError"
+    assert "division by zero" in out["error_message"]
+
+
+def test_collection_is_the_same_with_two_processes(tmp_path):
+    """The MPC expert from perturbed starts (its warm start is reset per flight, whatever ran before)."""
+    cfg = CollectConfig(laps=["train_01"], repetitions=3, perturb_pos=0.2, perturb_vel=0.5, seed=4)
+    collect(cfg, tmp_path / "one", workers=1, progress=False)
+    collect(cfg, tmp_path / "two", workers=Backend("process", 2), progress=False)
+    assert assert_same_episodes(tmp_path / "one", tmp_path / "two") == 3
 
 
 def _die_on(item: int, shared: int) -> int:
@@ -169,11 +171,10 @@ def test_backend_arguments_are_checked():
         Backend("process", 2, address="auto")
 
 
-@pytest.mark.parametrize("kind", ["process", "ray"])
-def test_results_and_errors_of_the_function_itself(kind, local_ray):
-    """operator.truediv(item, shared): importable everywhere, so it also runs on Ray workers."""
+def test_results_and_errors_of_the_function_itself():
+    """operator.truediv(item, shared): importable everywhere (tests/ray_checks.py runs it on Ray too)."""
     import operator
 
-    assert sorted(run_parallel(operator.truediv, [1, 2, 3, 4], Backend(kind, 2), shared=2)) == [0.5, 1.0, 1.5, 2.0]
+    assert sorted(run_parallel(operator.truediv, [1, 2, 3, 4], Backend("process", 2), shared=2)) == [0.5, 1, 1.5, 2]
     with pytest.raises(ZeroDivisionError):  # raised by fn: not retried, propagated as itself
-        list(run_parallel(operator.truediv, [1, 2, 3, 4], Backend(kind, 2), shared=0))
+        list(run_parallel(operator.truediv, [1, 2, 3, 4], Backend("process", 2), shared=0))

@@ -1,0 +1,55 @@
+"""The Ray backend's checks, run by tests/test_parallel.py in a process of their own (so that
+Ray's start, worker kills and shutdown cannot touch the pytest process).
+
+Usage: python tests/ray_checks.py REFERENCE_FLIGHTS_DIR WORK_DIR  -> prints one JSON line.
+
+Starts a local Ray (2 CPUs, 127.0.0.1, no dashboard), then: the 8 evaluation flights with 2 Ray
+workers; a perturbed MPC collection with 2 Ray workers; the same 8 flights while one running
+Ray worker is killed with SIGKILL; the function's own error propagating. Shuts Ray down.
+"""
+
+import json
+import operator
+import sys
+from pathlib import Path
+
+import ray
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from test_parallel import EVAL, ORACLE, assert_same_episodes, kill_when_busy, ray_task_pids  # noqa: E402
+
+from bulletrace.collect import CollectConfig, collect  # noqa: E402
+from bulletrace.evaluation import evaluate  # noqa: E402
+from bulletrace.parallel import Backend, run_parallel  # noqa: E402
+
+
+def main(reference: Path, work: Path) -> dict:
+    out: dict = {}
+    ray.init(num_cpus=2, include_dashboard=False, _node_ip_address="127.0.0.1", log_to_driver=False,
+             configure_logging=False, object_store_memory=256 * 1024 * 1024)
+    try:
+        ray2 = Backend("ray", 2)
+        evaluate(ORACLE, EVAL, work / "eval", workers=ray2, progress=False)
+        out["same_evaluation"] = assert_same_episodes(reference, work / "eval" / "flights")
+        cfg = CollectConfig(laps=["train_01"], repetitions=3, perturb_pos=0.2, perturb_vel=0.5, seed=4)
+        collect(cfg, work / "collect_one", workers=1, progress=False)
+        collect(cfg, work / "collect_ray", workers=ray2, progress=False)
+        out["same_collection"] = assert_same_episodes(work / "collect_one", work / "collect_ray")
+        killed: list[int] = []
+        with kill_when_busy(work / "killed" / "flights", ray_task_pids, killed):
+            evaluate(ORACLE, EVAL, work / "killed", workers=ray2, progress=False)
+        out["killed"] = killed
+        out["same_after_kill"] = assert_same_episodes(reference, work / "killed" / "flights")
+        out["results"] = sorted(run_parallel(operator.truediv, [1, 2, 3, 4], ray2, shared=2))
+        try:
+            list(run_parallel(operator.truediv, [1, 2, 3, 4], ray2, shared=0))
+            out["error"] = None
+        except ZeroDivisionError as e:  # raised by the function: not retried, an instance of its own type
+            out["error"], out["error_message"] = "ZeroDivisionError", str(e)[-300:]
+    finally:
+        ray.shutdown()
+    return out
+
+
+if __name__ == "__main__":
+    print(json.dumps(main(Path(sys.argv[1]), Path(sys.argv[2]))))
