@@ -111,7 +111,7 @@ FIELD_OPTIONS: dict[str, tuple[str, Callable[[str], Any] | None, str]] = {
     "state_source": ("--state-source", None, "what the policy and the expert fly on: the simulator's ground_truth, "
                                              "or the estimate of the on-board EKF (simulated IMU + pose sensor)"),
 }
-CHOICES: dict[str, tuple[str, ...]] = {"state_source": ("ground_truth", "estimate")}
+CHOICES: dict[str, tuple[str, ...]] = {"state_source": ("ground_truth", "estimate")}  # = rollout.STATE_SOURCES
 
 
 def add_config_options(ap: argparse.ArgumentParser, config: Any, fields: list[str],

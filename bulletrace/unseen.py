@@ -17,6 +17,7 @@ from typing import Any
 from tqdm import tqdm
 
 from bulletrace.evaluation import EvalConfig, evaluate, wilson_interval
+from bulletrace.parallel import Backend
 from bulletrace.report import record_settings, write_text_atomic
 
 
@@ -48,7 +49,7 @@ def make_random_tracks(folder: str | Path, n: int, seed: int, shape: str = "loop
 
 
 def fly_random_tracks(out_dir: str | Path, n: int = 50, seed: int = 0, checkpoint: str = "expert",
-                      shape: str = "loop", gates: int = 10, reps: int = 1, workers: int | Any = 1,
+                      shape: str = "loop", gates: int = 10, reps: int = 1, workers: int | Backend = 1,
                       progress: bool = True, size: tuple[int, int] = (400, 300),
                       tracks_dir: str | Path | None = None) -> dict[str, Any]:
     """Fly ``checkpoint`` on one test lap of each of ``n`` random tracks; returns the summary.

@@ -109,3 +109,10 @@ def test_bad_state_source_is_refused_by_name():
         CollectConfig(mode="replay", camera=True, state_source="estimate").validate()
     with pytest.raises(ConfigError, match="state_source"):
         EvalConfig(state_source="truth").validate()
+
+
+def test_cli_choices_are_the_rollouts_state_sources():
+    from bulletrace.cli import CHOICES
+    from bulletrace.rollout import STATE_SOURCES
+
+    assert CHOICES["state_source"] == STATE_SOURCES

@@ -52,6 +52,7 @@ from bulletrace.control.rollouts import FlightSpec, fly_dagger
 from bulletrace.dataset import EpisodeDataset
 from bulletrace.parallel import Backend, run_parallel
 from bulletrace.report import record_settings
+from bulletrace.rollout import STATE_SOURCES
 from bulletrace.workers import flight_assets, write_result
 
 
@@ -131,8 +132,8 @@ class DaggerConfig:
             bad("label_iterations", "at least 1")
         if not 0 <= self.seed < 2**32:
             bad("seed", "a seed in [0, 2**32)")
-        if self.state_source not in ("ground_truth", "estimate"):
-            bad("state_source", "ground_truth or estimate")
+        if self.state_source not in STATE_SOURCES:
+            bad("state_source", f"one of {', '.join(STATE_SOURCES)}")
         if not isinstance(self.extra_tracks, list) or not all(isinstance(t, str) and t for t in self.extra_tracks):
             bad("extra_tracks", "a list of track files")
         if self.net.branch != self.branch:

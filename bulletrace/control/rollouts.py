@@ -237,7 +237,8 @@ def fly_offline(task: dict[str, Any], shared: dict[str, Any]) -> dict[str, Any]:
     expert = c.expert(MPCConfig(rate_hz=ctrl.rate_hz, sqp_iterations=1))
     rng = np.random.default_rng(spec.seed)
     t_start, x0 = flight_start(reference, cfg.lead_s, 0.0, 0.0, rng, world.track.arena)
-    rc = RolloutConfig(record_hz=ctrl.rate_hz, camera_hz=cfg.camera_hz, keep_frames=False)
+    rc = RolloutConfig(record_hz=ctrl.rate_hz, camera_hz=cfg.camera_hz, keep_frames=False,
+                       state_source=cfg.state_source)
     ep = rollout(world, ctrl, reference, expert=expert, initial_state=x0, t0=t_start, config=rc,
                  mixer=lambda t, pc, ec, obs: (ec, True), rng=rng)
     rows = ep.label_fresh & ep.solve_ok & (ep.t >= reference.t0 - 1e-9)
