@@ -143,9 +143,20 @@ def add_backend_options(ap: argparse.ArgumentParser, workers_help: str = "parall
                     help=f"{workers_help} (process backend: local processes; a local Ray: its CPUs)")
     ap.add_argument("--backend", choices=BACKENDS, default="process",
                     help="where flights run: local worker processes, or Ray tasks (pip install 'bulletrace[ray]')")
-    ap.add_argument("--ray-address", default=None,
+    ap.add_argument("--ray-address", type=ray_address, default=None,
                     help="with --backend ray: 'auto' or host:port of a running cluster (default: start a local "
-                         "Ray for this run, bound to 127.0.0.1)")
+                         "Ray for this run, every socket on 127.0.0.1; Ray has no authentication: see docs/ray.md)")
+
+
+def ray_address(text: str) -> str:
+    """``auto`` or ``host:port`` (see :func:`bulletrace.parallel.parse_ray_address`)."""
+    from bulletrace.parallel import parse_ray_address
+
+    try:
+        parse_ray_address(text)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e).split(": ", 1)[-1]) from None
+    return text
 
 
 def backend(args: argparse.Namespace) -> Any:

@@ -33,8 +33,19 @@ class ConfigError(ValueError):
         self.source, self.field, self.expected = source, field, expected
         msg = f"{source}: field '{field}': expected {expected}"
         if got is not dataclasses.MISSING:
-            msg += f", got {got!r}"
+            msg += f", got {short_repr(got)}"
         super().__init__(msg)
+
+
+def short_repr(value: Any, limit: int = 120) -> str:
+    """``repr(value)`` cut to ``limit`` characters (a message never repeats a huge value)."""
+    if isinstance(value, (list, tuple, dict, str, bytes)) and len(value) > 4 * limit:
+        value = value[: 4 * limit] if not isinstance(value, dict) else dict(list(value.items())[:limit])
+    try:
+        text = repr(value)
+    except RecursionError:
+        text = f"<a {type(value).__name__} that refers to itself>"
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 class DuplicateKeyError(yaml.constructor.ConstructorError):
@@ -45,11 +56,58 @@ class DuplicateKeyError(yaml.constructor.ConstructorError):
         super().__init__("while constructing a mapping", first, f"found duplicate key {key!r}", again)
 
 
+#: Largest number of YAML nodes a document may expand to (aliases counted as copies of what
+#: they refer to). A track or manifest has a few thousand; an "alias bomb" (a few lines of
+#: nested aliases that expand to billions of nodes) is refused before anything walks it.
+MAX_YAML_NODES = 200_000
+
+
+class YamlTooLargeError(yaml.YAMLError):
+    """A YAML document whose aliases expand beyond :data:`MAX_YAML_NODES` nodes, or refer to themselves."""
+
+
+def expanded_size(root: yaml.Node | None, limit: int = MAX_YAML_NODES) -> int:
+    """Nodes ``root`` expands to when every alias is replaced by a copy of its target.
+
+    Shared nodes are sized once (memoised), so the count costs the document's own size;
+    raises :class:`YamlTooLargeError` beyond ``limit`` or on a node that contains itself.
+    """
+    sizes: dict[int, int] = {}
+    busy: set[int] = set()
+
+    def size(node: yaml.Node) -> int:  # depth is bounded by PyYAML's own nesting
+        key = id(node)
+        if key in sizes:
+            return sizes[key]
+        if key in busy:
+            raise YamlTooLargeError("an alias refers to a node that contains it (a recursive document)")
+        busy.add(key)
+        n = 1
+        if isinstance(node, yaml.SequenceNode):
+            n += sum(size(v) for v in node.value)
+        elif isinstance(node, yaml.MappingNode):
+            n += sum(size(k) + size(v) for k, v in node.value)
+        busy.discard(key)
+        if n > limit:
+            raise YamlTooLargeError(f"the document expands to more than {limit} nodes (aliases of aliases: "
+                                    "an 'alias bomb'?)")
+        sizes[key] = n
+        return n
+
+    return 0 if root is None else size(root)
+
+
 class UniqueKeyLoader(yaml.SafeLoader):
-    """``yaml.SafeLoader`` that refuses a mapping with a repeated key (:class:`DuplicateKeyError`).
+    """``yaml.SafeLoader`` that refuses a mapping with a repeated key (:class:`DuplicateKeyError`)
+    and a document that expands beyond :data:`MAX_YAML_NODES` nodes (:class:`YamlTooLargeError`).
 
     Keys brought in by a merge (``<<: *anchor``) may still be overridden, as YAML intends.
     """
+
+    def get_single_data(self) -> Any:
+        node = self.get_single_node()
+        expanded_size(node)
+        return None if node is None else self.construct_document(node)
 
     def construct_mapping(self, node: yaml.Node, deep: bool = False) -> dict[Any, Any]:
         if isinstance(node, yaml.MappingNode):
@@ -92,20 +150,24 @@ def _key_path(text: str, mark: yaml.Mark) -> str | None:
     return None
 
 
-def load_yaml(path: str | Path) -> dict[str, Any]:
-    """Read a YAML file whose top level is a mapping.
+def load_yaml(path: str | Path, top: type = dict) -> Any:
+    """Read a YAML file whose top level is a mapping (or ``top``).
 
-    The file must be UTF-8 text (a byte-order mark is allowed) and name every key of a
-    mapping once; anything else is a :class:`ConfigError` naming the file.
+    The file must be a regular file of at most :data:`bulletrace.files.MAX_TEXT_BYTES`, UTF-8
+    text (a byte-order mark is allowed), expand to at most :data:`MAX_YAML_NODES` nodes and
+    name every key of a mapping once; anything else is a :class:`ConfigError` naming the file.
     """
+    from bulletrace.files import MAX_TEXT_BYTES, UnsafeFileError, read_bytes
+
     path = Path(path)
     src = str(path)
     try:
-        raw = path.read_bytes()
+        raw = read_bytes(path, "a YAML file", MAX_TEXT_BYTES)
     except FileNotFoundError:
         raise ConfigError(src, "<file>", "an existing YAML file") from None
-    except (OSError, ValueError) as e:  # a directory, no permission, a NUL in the name, ...
-        raise ConfigError(src, "<file>", f"a readable YAML file ({type(e).__name__}: {e})") from None
+    except UnsafeFileError as e:  # a directory, a FIFO or device, too large, no permission, ...
+        raise ConfigError(src, "<file>", f"a readable YAML file of sane size ({str(e).split(': ', 1)[-1]})") \
+            from None
     try:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as e:
@@ -122,6 +184,8 @@ def load_yaml(path: str | Path) -> dict[str, Any]:
         raise ConfigError(src, where, f"each key once per mapping (duplicate key {e.key!r} at line "
                                       f"{e.again.line + 1} column {e.again.column + 1}, first at line "
                                       f"{e.first.line + 1} column {e.first.column + 1})") from None
+    except YamlTooLargeError as e:
+        raise ConfigError(src, "<file>", f"a YAML document of sane size ({e})") from None
     except yaml.reader.ReaderError as e:
         line = text[:e.position].count("\n") + 1
         raise ConfigError(src, "<file>", f"a UTF-8 text file without control characters (character "
@@ -133,8 +197,9 @@ def load_yaml(path: str | Path) -> dict[str, Any]:
     finally:
         if loader is not None:
             loader.dispose()
-    if not isinstance(data, dict):
-        raise ConfigError(src, "<top level>", "a mapping", type(data).__name__)
+    if not isinstance(data, top):
+        raise ConfigError(src, "<top level>", "a mapping" if top is dict else f"a {top.__name__}",
+                          type(data).__name__)
     return data
 
 

@@ -7,8 +7,13 @@ Backends (:class:`Backend`):
   this process, which keeps tracebacks and profiling simple.
 - ``ray``: one Ray task per item, at most ``workers`` in flight, on a running Ray
   (``ray.init`` already called), on a cluster (``address="auto"`` or ``"host:port"``), or on
-  a local instance started for this process (``address=None``: ``workers`` CPUs, bound to
-  127.0.0.1, no dashboard; shut down when the process exits).
+  a local instance started for this process (``address=None``: ``workers`` CPUs, no
+  dashboard, every socket on loopback — checked after the start, see :func:`ray_session`;
+  shut down when the process exits).
+
+Ray has no authentication of its own: whoever reaches a Ray node's ports can run code on
+it. So a local Ray never listens beyond 127.0.0.1, and a cluster is used only when the user
+names its address (docs/ray.md: keep one on a trusted, firewalled network).
 
 Data flow, the same for both: an item is a small picklable dict; ``shared`` (the track,
 the reference laps, the policy checkpoint's bytes) travels once per worker, through the
@@ -29,8 +34,11 @@ from __future__ import annotations
 
 import atexit
 import hashlib
+import ipaddress
 import multiprocessing as mp
 import os
+import socket
+import sys
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
@@ -66,6 +74,49 @@ class Backend:
             raise ValueError(f"retries {self.retries}: expected an integer >= 0")
         if self.address is not None and self.kind != "ray":
             raise ValueError("--ray-address is only for --backend ray")
+        if self.address is not None:
+            parse_ray_address(self.address)
+
+
+#: Seconds to wait for a cluster's head to accept a connection before giving up.
+RAY_CONNECT_TIMEOUT_S = 10.0
+
+
+def parse_ray_address(text: str) -> tuple[str, int] | None:
+    """``"auto"`` (None: the cluster this machine's ``ray start`` recorded) or ``host:port`` as
+    (host, port); ValueError with one line otherwise. IPv6 hosts are written ``[addr]:port``."""
+    if text == "auto":
+        return None
+    host, sep, port_text = text.rpartition(":")
+    host = host[1:-1] if host.startswith("[") and host.endswith("]") else host
+    if not sep or not host or not port_text.isdigit() or not 1 <= int(port_text) <= 65535:
+        raise ValueError(f"--ray-address {text!r}: expected 'auto' or HOST:PORT with a port in 1..65535")
+    if any(c.isspace() for c in host) or "/" in host or len(host) > 253:
+        raise ValueError(f"--ray-address {text!r}: {host!r} is not a host name or IP address")
+    return host, int(port_text)
+
+
+def is_loopback(host: str) -> bool:
+    """True for 127.0.0.0/8, ::1 and IPv4-mapped loopback (``::ffff:127.0.0.1``)."""
+    try:
+        ip = ipaddress.ip_address(host.split("%", 1)[0])
+    except ValueError:
+        return host == "localhost"
+    mapped = getattr(ip, "ipv4_mapped", None)
+    return bool(ip.is_loopback or (mapped is not None and mapped.is_loopback))
+
+
+def _reachable(host: str, port: int, timeout: float) -> None:
+    """Raise ValueError unless a TCP connection to host:port opens within ``timeout`` s."""
+    try:
+        with socket.create_connection((host, port), timeout=timeout):
+            pass
+    except socket.gaierror as e:
+        raise ValueError(f"--ray-address {host}:{port}: cannot resolve {host!r} ({e.strerror})") from None
+    except OSError as e:
+        why = "timed out" if isinstance(e, TimeoutError) else (e.strerror or type(e).__name__)
+        raise ValueError(f"--ray-address {host}:{port}: no Ray head answers there within {timeout:g} s ({why})") \
+            from None
 
 
 def as_backend(workers: int | Backend) -> Backend:
@@ -168,16 +219,40 @@ def _run_pool(fn, items, backend: Backend, shared) -> Iterator[Any]:
 _RAY_REMOTE: dict[int, Any] = {}
 
 
+# Ray on Linux replaces 127.0.0.1 by the machine's routable address (its
+# ``resolve_ip_for_localhost``) and then listens on every interface, unless clustering is off
+# (the switch Ray reads at import, and the module constant it reads afterwards).
+_RAY_LOCAL_ENV = "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"
+
+
 def ray_session(backend: Backend) -> Any:
     """The ``ray`` module, initialised: an existing session is used as it is; otherwise Ray is
-    started (or joined, with an address) for this process and shut down when it exits."""
+    started (or joined, with an address) for this process and shut down when it exits.
+
+    A local instance (``backend.address`` None) is started with clustering off, so that its
+    node address is 127.0.0.1 and every server binds there; after the start the node address
+    is checked, and a Ray that would be reachable from the network is shut down again
+    (RuntimeError). An address is parsed, and a ``host:port`` must accept a TCP connection
+    within :data:`RAY_CONNECT_TIMEOUT_S` (Ray itself would retry for minutes).
+    """
+    local = backend.address is None
+    if not local and not ("ray" in sys.modules and sys.modules["ray"].is_initialized()):
+        target = parse_ray_address(backend.address)  # before Ray is imported: a bad address costs nothing
+        if target is not None:
+            _reachable(*target, RAY_CONNECT_TIMEOUT_S)
+    if local and "ray" not in sys.modules:
+        os.environ[_RAY_LOCAL_ENV] = "0"  # read by Ray at import, and by the processes it starts
     try:
         import ray
     except ImportError:
         raise ValueError("--backend ray needs Ray: pip install 'bulletrace[ray]' (or pip install ray)") from None
     if not ray.is_initialized():
         opts: dict[str, Any] = {"log_to_driver": False, "configure_logging": False}
-        if backend.address is None:  # a local instance, for this process only
+        if local:  # a local instance, for this process only, on loopback
+            from ray._private import ray_constants
+
+            os.environ[_RAY_LOCAL_ENV] = "0"
+            ray_constants.ENABLE_RAY_CLUSTER = False
             opts.update(num_cpus=backend.workers, include_dashboard=False, _node_ip_address="127.0.0.1",
                         object_store_memory=int(os.environ.get("BULLETRACE_RAY_STORE_BYTES", 1 << 30)))
         else:
@@ -185,8 +260,16 @@ def ray_session(backend: Backend) -> Any:
         try:
             ray.init(**opts)
         except ConnectionError as e:
-            raise ValueError(f"--ray-address {backend.address}: no Ray cluster there ({e})") from None
+            raise ValueError(f"--ray-address {backend.address}: no Ray cluster there "
+                             f"({str(e).splitlines()[0][:200]})") from None
         atexit.register(ray.shutdown)
+        if local:
+            node_ip = ray.util.get_node_ip_address()
+            if not is_loopback(node_ip):
+                ray.shutdown()
+                raise RuntimeError(f"the local Ray came up on {node_ip}, not on loopback, and was shut down: "
+                                   "Ray has no authentication, so bulletrace does not run one reachable from the "
+                                   "network (start a cluster yourself and pass --ray-address; see docs/ray.md)")
     return ray
 
 

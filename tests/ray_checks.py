@@ -3,7 +3,9 @@ Ray's start, worker kills and shutdown cannot touch the pytest process).
 
 Usage: python tests/ray_checks.py REFERENCE_FLIGHTS_DIR WORK_DIR  -> prints one JSON line.
 
-Starts a local Ray (2 CPUs, 127.0.0.1, no dashboard), then: the 8 evaluation flights with 2 Ray
+Starts the project's local Ray (``parallel.ray_session``: 2 CPUs, no dashboard) and lists every
+listening socket of the Ray processes (this process and all its descendants: GCS, raylet,
+agents, workers) with psutil, after the workers have started; then: the 8 evaluation flights with 2 Ray
 workers; a perturbed MPC collection with 2 Ray workers; the same 8 flights while one running
 Ray worker is killed with SIGKILL; the function's own error propagating. Shuts Ray down.
 """
@@ -13,22 +15,40 @@ import operator
 import sys
 from pathlib import Path
 
-import ray
+import psutil
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from test_parallel import EVAL, ORACLE, assert_same_episodes, kill_when_busy, ray_task_pids  # noqa: E402
 
 from bulletrace.collect import CollectConfig, collect  # noqa: E402
 from bulletrace.evaluation import evaluate  # noqa: E402
-from bulletrace.parallel import Backend, run_parallel  # noqa: E402
+from bulletrace.parallel import Backend, is_loopback, ray_session, run_parallel  # noqa: E402
+
+
+def listening_sockets() -> list[list]:
+    """[process name, ip, port] of every listening TCP/UDP socket of this process and its descendants."""
+    me = psutil.Process()
+    found = []
+    for proc in [me, *me.children(recursive=True)]:
+        try:
+            name = proc.name()
+            for c in proc.net_connections(kind="inet"):
+                if c.status == psutil.CONN_LISTEN or (c.type == 2 and not c.raddr):  # TCP listen, bound UDP
+                    found.append([name, c.laddr.ip, c.laddr.port])
+        except (psutil.NoSuchProcess, psutil.AccessDenied):
+            continue
+    return sorted(found)
 
 
 def main(reference: Path, work: Path) -> dict:
     out: dict = {}
-    ray.init(num_cpus=2, include_dashboard=False, _node_ip_address="127.0.0.1", log_to_driver=False,
-             configure_logging=False, object_store_memory=256 * 1024 * 1024)
+    ray2 = Backend("ray", 2)
+    ray = ray_session(ray2)
     try:
-        ray2 = Backend("ray", 2)
+        out["node_ip"] = ray.util.get_node_ip_address()
+        sorted(run_parallel(operator.truediv, [1, 2, 3, 4], ray2, shared=2))  # the workers are up
+        out["listening"] = listening_sockets()
+        out["all_loopback"] = bool(out["listening"]) and all(is_loopback(ip) for _, ip, _ in out["listening"])
         evaluate(ORACLE, EVAL, work / "eval", workers=ray2, progress=False)
         out["same_evaluation"] = assert_same_episodes(reference, work / "eval" / "flights")
         cfg = CollectConfig(laps=["train_01"], repetitions=3, perturb_pos=0.2, perturb_vel=0.5, seed=4)

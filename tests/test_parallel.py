@@ -25,7 +25,7 @@ import pytest
 from bulletrace.collect import CollectConfig, collect
 from bulletrace.dataset import EpisodeDataset, read_episode
 from bulletrace.evaluation import EvalConfig, evaluate
-from bulletrace.parallel import Backend, WorkerDied, run_parallel
+from bulletrace.parallel import Backend, WorkerDied, is_loopback, parse_ray_address, ray_session, run_parallel
 
 ROOT = Path(__file__).resolve().parent.parent
 ORACLE = str(ROOT / "models" / "oracle.pt")  # blind + position: flies without a camera (~1 s a flight)
@@ -107,6 +107,30 @@ def test_killed_pool_worker_costs_only_its_flight(reference_flights, tmp_path):
     assert assert_same_episodes(reference_flights, out / "flights") == 8  # every flight, as without the kill
 
 
+def test_loopback_and_ray_address_rules():
+    assert all(is_loopback(h) for h in ("127.0.0.1", "127.3.0.1", "::1", "::ffff:127.0.0.1", "localhost"))
+    assert not any(is_loopback(h) for h in ("0.0.0.0", "::", "192.0.2.2", "10.0.0.1", "::ffff:10.0.0.1", "example"))
+    assert parse_ray_address("auto") is None
+    assert parse_ray_address("head.lan:6379") == ("head.lan", 6379)
+    assert parse_ray_address("[::1]:6379") == ("::1", 6379)
+    for bad in ("notahost:99999", "host", ":6379", "host:0", "host:x", "a b:1", ""):
+        with pytest.raises(ValueError, match="--ray-address"):
+            parse_ray_address(bad)
+    with pytest.raises(ValueError, match="--ray-address"):
+        Backend("ray", 1, "notahost:99999")
+
+
+def test_ray_address_nobody_answers_is_one_line_at_once():
+    """A closed loopback port: refused in well under Ray's own minutes of retries, before Ray starts."""
+    import socket
+
+    with socket.socket() as s:  # a port that was free a moment ago, now closed
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    with pytest.raises(ValueError, match=f"--ray-address 127.0.0.1:{port}: no Ray head answers"):
+        ray_session(Backend("ray", 1, f"127.0.0.1:{port}"))
+
+
 def test_ray_backend(reference_flights, tmp_path):
     """Bit-identical evaluation and collection with 2 Ray workers, a killed Ray worker costing
     nothing, the function's own error propagated (tests/ray_checks.py, in its own process)."""
@@ -114,6 +138,12 @@ def test_ray_backend(reference_flights, tmp_path):
                           str(tmp_path)], capture_output=True, text=True, timeout=600, cwd=ROOT)
     assert res.returncode == 0, res.stderr[-3000:]
     out = json.loads(res.stdout.strip().splitlines()[-1])
+    # Nothing exposed: the node address and every listening socket of every Ray process are loopback,
+    # and the list holds Ray's own servers (so the check saw them).
+    assert is_loopback(out["node_ip"]), out["node_ip"]
+    names = {name for name, _, _ in out["listening"]}
+    assert {"gcs_server", "raylet"} <= names, out["listening"]
+    assert out["all_loopback"], [s for s in out["listening"] if not is_loopback(s[1])]
     assert out["same_evaluation"] == 8 and out["same_collection"] == 3
     assert out["killed"], "no Ray worker was killed: the check did not test anything"
     assert out["same_after_kill"] == 8

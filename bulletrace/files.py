@@ -1,0 +1,169 @@
+"""Reading and writing files safely: one atomic writer, bounded reads of regular files only,
+checksums, and names that cannot leave their folder.
+
+Every file bulletrace reads from a user (tracks, laps, manifests, settings, checkpoints,
+episode files) goes through :func:`read_bytes`: it refuses what is not a regular file (a
+FIFO would block forever, a device never ends, a directory is a mistake) and anything
+larger than the limit for its kind, with one line naming the file. Every result file is
+written by :func:`write_bytes_atomic` / :func:`write_text_atomic`: a temporary name in the
+same folder, then a rename, so a kill leaves the old file or the new one, never a mix.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import re
+import socket
+import stat
+from pathlib import Path
+from typing import Any
+
+#: Largest text file read as configuration or settings (YAML, JSON, a manifest): 16 MiB.
+#: The shipped tracks are ~1 KB and a 36-lap manifest ~40 KB; a larger file is a mistake.
+MAX_TEXT_BYTES = 16 << 20
+#: Largest lap CSV: 64 MiB (a 100 Hz lap of an hour is ~60 MB; the shipped laps are ~200 KB).
+MAX_LAP_BYTES = 64 << 20
+#: Largest checkpoint read into memory: 2 GiB (the shipped ones are 0.5-5 MB; a ResNet-18
+#: controller at the paper's size is ~50 MB).
+MAX_CHECKPOINT_BYTES = 2 << 30
+
+_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+-]*")
+
+
+class UnsafeFileError(ValueError):
+    """A path that is not a readable regular file of sane size, or a name that would leave its folder."""
+
+
+def check_regular_file(path: str | Path, what: str, max_bytes: int) -> int:
+    """Raise :class:`UnsafeFileError` (or FileNotFoundError) unless ``path`` is a regular file of
+    at most ``max_bytes``; returns its size. ``what`` names the file's role in the message."""
+    p = Path(path)
+    try:
+        st = p.stat()
+    except FileNotFoundError:
+        raise FileNotFoundError(f"{p}: no such file (expected {what})") from None
+    except OSError as e:  # a NUL in the name, a name too long, a loop of links, no permission
+        raise UnsafeFileError(f"{p}: cannot be read ({e.strerror or type(e).__name__}; expected {what})") from None
+    except ValueError as e:
+        raise UnsafeFileError(f"{p}: not a usable path ({e}; expected {what})") from None
+    if stat.S_ISDIR(st.st_mode):
+        raise UnsafeFileError(f"{p}: is a directory (expected {what})")
+    if not stat.S_ISREG(st.st_mode):
+        kind = ("a FIFO" if stat.S_ISFIFO(st.st_mode) else "a device" if stat.S_ISCHR(st.st_mode) or
+                stat.S_ISBLK(st.st_mode) else "a socket" if stat.S_ISSOCK(st.st_mode) else "not a regular file")
+        raise UnsafeFileError(f"{p}: is {kind}, not a regular file (expected {what})")
+    if st.st_size > max_bytes:
+        raise UnsafeFileError(f"{p}: {st.st_size} bytes, more than the {max_bytes} allowed for {what}")
+    return int(st.st_size)
+
+
+def read_bytes(path: str | Path, what: str, max_bytes: int = MAX_TEXT_BYTES) -> bytes:
+    """The bytes of a regular file of at most ``max_bytes`` (see :func:`check_regular_file`)."""
+    check_regular_file(path, what, max_bytes)
+    try:
+        with open(path, "rb") as f:
+            data = f.read(max_bytes + 1)
+    except OSError as e:
+        raise UnsafeFileError(f"{path}: cannot be read ({e.strerror or e}; expected {what})") from None
+    if len(data) > max_bytes:  # grew since the check
+        raise UnsafeFileError(f"{path}: more than the {max_bytes} bytes allowed for {what}")
+    return data
+
+
+def read_text(path: str | Path, what: str, max_bytes: int = MAX_TEXT_BYTES) -> str:
+    """A regular UTF-8 text file (a byte-order mark is allowed) as a string."""
+    data = read_bytes(path, what, max_bytes)
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as e:
+        raise UnsafeFileError(f"{path}: not UTF-8 text at byte {e.start} (expected {what})") from None
+
+
+def read_json(path: str | Path, what: str, expect: type | tuple[type, ...] = dict) -> Any:
+    """A JSON file whose top level is of type ``expect``; one line naming the file otherwise."""
+    text = read_text(path, what)
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise ValueError(f"{path}: not valid JSON ({e.msg} at line {e.lineno} column {e.colno}; expected {what})") \
+            from None
+    if not isinstance(data, expect):
+        names = " or ".join(t.__name__ for t in (expect if isinstance(expect, tuple) else (expect,)))
+        raise ValueError(f"{path}: top level is a {type(data).__name__}, expected a {names} ({what})")
+    return data
+
+
+def host_tag() -> str:
+    """This machine's name as it appears in temporary file names (no dots or dashes)."""
+    return socket.gethostname().replace(".", "_").replace("-", "_") or "host"
+
+
+def tmp_path(path: Path) -> Path:
+    """The temporary name a writer of ``path`` uses: ``.<name>.<host>-<pid>.tmp`` beside it."""
+    return path.with_name(f".{path.name}.{host_tag()}-{os.getpid()}.tmp")
+
+
+def write_bytes_atomic(path: str | Path, data: bytes, fsync: bool = False) -> Path:
+    """Write ``data`` under a temporary name and rename it into place (optionally synced first)."""
+    path = Path(path)
+    tmp = tmp_path(path)
+    try:
+        with open(tmp, "wb") as f:
+            f.write(data)
+            if fsync:
+                f.flush()
+                os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return path
+
+
+def write_text_atomic(path: str | Path, text: str, fsync: bool = False) -> Path:
+    """Write a text file atomically: a kill leaves the old file or the new, never a mix."""
+    return write_bytes_atomic(path, text.encode(), fsync)
+
+
+def sha256_hex(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+def safe_name(name: str, what: str) -> str:
+    """``name`` if it is a plain file or folder name (letters, digits, ``_ . + -``; not starting
+    with a dot, no separator, no ``..``); else :class:`UnsafeFileError`: it would leave its folder."""
+    if not isinstance(name, str) or not _NAME.fullmatch(name) or ".." in name or len(name) > 128:
+        raise UnsafeFileError(f"{what} {name!r}: expected a plain name (letters, digits, '_', '.', '+', '-'; "
+                              "no '/' or '..', at most 128 characters)")
+    return name
+
+
+def check_output_path(text: str, kind: str = "folder") -> Path:
+    """``text`` as an output path that can be made, checked before any work is done.
+
+    ``kind`` ``folder``: an existing directory or a path that can be created (not an existing
+    file); ``file``: not an existing directory, its folder existing or creatable. Empty strings,
+    NUL bytes and unwritable parents are refused. Raises ValueError with one line.
+    """
+    if not text or not text.strip():
+        raise ValueError(f"expected a {kind} path, got an empty string")
+    if "\0" in text:
+        raise ValueError(f"{text!r}: a path may not contain a NUL byte")
+    p = Path(text)
+    if p.exists() or p.is_symlink():
+        if kind == "folder" and not p.is_dir():
+            raise ValueError(f"{p}: exists and is not a folder (expected an output folder)")
+        if kind == "file" and p.is_dir():
+            raise ValueError(f"{p}: is a folder (expected an output file)")
+        if kind == "file" and not p.is_file():
+            raise ValueError(f"{p}: exists and is not a regular file (expected an output file)")
+    parent = p if (kind == "folder" and p.is_dir()) else p.parent
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise ValueError(f"{p}: {parent} is not a folder (expected an output {kind})")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise ValueError(f"{p}: {parent} is not writable (expected an output {kind})")
+    return p
