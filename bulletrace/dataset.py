@@ -13,20 +13,24 @@ Episode file (every array of :class:`bulletrace.types.Episode`, same names)::
     /front_end/<name> (F, ...) per-frame front-end outputs (tracks, attention features, small images)
     /estimate (N,13)        the drone's own state estimate (only for flights on ``state_source: estimate``)
     /extras/<name>/...      optional per-consumer data (gaze, ...), arrays or groups
-    attrs: events (JSON), meta (JSON), summary (JSON), format_version
+    attrs: events (JSON), meta (JSON), summary (JSON), format_version, attrs_sha256
+    every dataset: attr sha256 (of its dtype, shape and bytes; :mod:`bulletrace.checksum`)
 
 Writes are atomic: an interrupted collection leaves at most a ``.tmp`` file, which is
 ignored and overwritten; a re-run skips episodes whose file is complete (see
-:func:`is_complete`). A corrupt episode file (truncated, damaged) is reported with its path
-and dropped from the index when the dataset is opened, so the next collection flies it again.
-Format 1 files (before ``label_fresh``/``solve_ok``/``front_end``) are still read.
+:func:`is_complete`). Reading checks every checksum of what it reads, the arrays' shapes
+(one leading length per clock, 13 state columns, 4 command columns) and that times, states
+and estimates are finite. A file that fails any check (truncated, damaged, edited) is a
+:class:`CorruptEpisodeError` naming it; when a dataset is opened or resumed every file is
+checked in full, and a bad one is reported with its path and dropped from the index, so the
+next collection flies it again. Format 1 and 2 files (before the checksums) are still read,
+with the shape and value checks only.
 """
 
 from __future__ import annotations
 
 import json
 import os
-import socket
 import warnings
 from collections.abc import Iterator
 from pathlib import Path
@@ -35,10 +39,14 @@ from typing import Any
 import h5py
 import numpy as np
 
+from bulletrace.checksum import content_sha256
+from bulletrace.files import host_tag, read_json
 from bulletrace.types import Episode
 
-FORMAT_VERSION = 2
-READABLE_VERSIONS = (1, 2)
+FORMAT_VERSION = 3
+READABLE_VERSIONS = (1, 2, 3)
+CHECKSUMMED_VERSION = 3  # from this format on, every dataset and the JSON attributes carry a sha256
+JSON_ATTRS = ("events", "meta", "summary")
 ARRAYS = ("t", "state", "reference", "command", "expert_command", "policy_command", "expert_acting", "frame_t")
 ARRAYS_V2 = ("label_fresh", "solve_ok")
 
@@ -53,7 +61,7 @@ class CorruptEpisodeError(ValueError):
 
 def _host() -> str:
     """This machine's name as it appears in temporary file names (no dots or dashes)."""
-    return socket.gethostname().replace(".", "_").replace("-", "_") or "host"
+    return host_tag()
 
 
 def _owner() -> str:
@@ -69,27 +77,55 @@ def _json_default(o: Any):
     raise TypeError(f"not JSON serialisable: {type(o).__name__}")
 
 
+def _dataset(group: h5py.Group, key: str, arr: Any, **kw: Any) -> None:
+    """Create dataset ``key`` holding ``arr``, with the sha256 of its content as an attribute."""
+    if isinstance(arr, str):
+        group.create_dataset(key, data=arr, dtype=h5py.string_dtype(), **kw)
+        digest = content_sha256(arr)
+    else:
+        arr = np.asarray(arr)
+        group.create_dataset(key, data=arr, **kw)
+        digest = content_sha256(arr)
+    group[key].attrs["sha256"] = digest
+
+
+def _read_dataset(ds: h5py.Dataset, checked: bool) -> Any:
+    """A dataset's value; with ``checked``, ValueError unless it matches its stored sha256."""
+    val = ds[()]
+    if isinstance(val, bytes):
+        val = val.decode()
+    if checked:
+        stored = ds.attrs.get("sha256")
+        if stored is None:
+            raise ValueError(f"{ds.name}: no checksum")
+        if isinstance(stored, bytes):
+            stored = stored.decode()
+        if content_sha256(val) != stored:
+            raise ValueError(f"{ds.name}: its content does not match its sha256 (damaged data)")
+    return val
+
+
 def _write_extras(group: h5py.Group, extras: dict[str, Any]) -> None:
     for key, value in extras.items():
         if isinstance(value, dict):
             _write_extras(group.create_group(key), value)
         elif isinstance(value, str):
-            group.create_dataset(key, data=value, dtype=h5py.string_dtype())
+            _dataset(group, key, value)
         else:
             arr = np.asarray(value)
             kw = {"compression": "lzf", "chunks": True} if arr.ndim >= 1 and arr.size > 1024 else {}
-            group.create_dataset(key, data=arr, **kw)
+            _dataset(group, key, arr, **kw)
 
 
-def _read_group(group: h5py.Group) -> dict[str, Any]:
+def _read_group(group: h5py.Group, checked: bool) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for k, v in group.items():
-        if isinstance(v, h5py.Group):
-            out[k] = _read_group(v)
-        else:
-            val = v[()]
-            out[k] = val.decode() if isinstance(val, bytes) else val
+        out[k] = _read_group(v, checked) if isinstance(v, h5py.Group) else _read_dataset(v, checked)
     return out
+
+
+def _attrs_sha256(texts: dict[str, str]) -> str:
+    return content_sha256({k: texts.get(k, "") for k in JSON_ATTRS})
 
 
 def write_episode(path: str | Path, episode: Episode, extras: dict[str, Any] | None = None,
@@ -103,23 +139,26 @@ def write_episode(path: str | Path, episode: Episode, extras: dict[str, Any] | N
     tmp = path.with_name(f".{path.name}.{_owner()}.tmp")
     with h5py.File(tmp, "w") as f:
         for name in ARRAYS + ARRAYS_V2:
-            f.create_dataset(name, data=getattr(episode, name))
+            _dataset(f, name, getattr(episode, name))
         if episode.estimate is not None:
-            f.create_dataset("estimate", data=episode.estimate)
+            _dataset(f, "estimate", episode.estimate)
         if episode.front_end:
             g = f.create_group("front_end")
             for key, arr in episode.front_end.items():
                 arr = np.asarray(arr)
                 kw = {"compression": "lzf", "chunks": True} if arr.ndim >= 1 and arr.size > 1024 else {}
-                g.create_dataset(key, data=arr, **kw)
+                _dataset(g, key, arr, **kw)
         if episode.frames is not None and len(episode.frames):
             fr = episode.frames
-            f.create_dataset("frames", data=fr, chunks=(1, *fr.shape[1:]), compression="lzf")
+            _dataset(f, "frames", fr, chunks=(1, *fr.shape[1:]), compression="lzf")
         if extras:
             _write_extras(f.create_group("extras"), extras)
-        f.attrs["events"] = json.dumps(episode.events, default=_json_default)
-        f.attrs["meta"] = json.dumps(episode.meta, default=_json_default)
-        f.attrs["summary"] = json.dumps(summary or {}, default=_json_default)
+        texts = {"events": json.dumps(episode.events, default=_json_default),
+                 "meta": json.dumps(episode.meta, default=_json_default),
+                 "summary": json.dumps(summary or {}, default=_json_default)}
+        for key, text in texts.items():
+            f.attrs[key] = text
+        f.attrs["attrs_sha256"] = _attrs_sha256(texts)
         f.attrs["format_version"] = FORMAT_VERSION
     with open(tmp, "rb+") as fh:
         os.fsync(fh.fileno())
@@ -127,10 +166,56 @@ def write_episode(path: str | Path, episode: Episode, extras: dict[str, Any] | N
     return path
 
 
+def _attr_text(f: h5py.File, key: str) -> str:
+    v = f.attrs.get(key, "")
+    return v.decode() if isinstance(v, bytes) else str(v)
+
+
+def _json_attr(f: h5py.File, key: str) -> dict[str, Any]:
+    try:
+        value = json.loads(_attr_text(f, key) or "{}")
+    except json.JSONDecodeError as e:
+        raise ValueError(f"attribute {key!r} is not valid JSON ({e.msg})") from None
+    if not isinstance(value, dict):
+        raise ValueError(f"attribute {key!r} is a JSON {type(value).__name__}, expected an object")
+    return value
+
+
+def _check_shapes(ep: Episode) -> None:
+    """ValueError unless the arrays have the documented shapes and finite times and states."""
+    n = len(ep.t)
+    want = {"t": (n,), "state": (n, 13), "reference": (n, 13), "command": (n, 4), "expert_command": (n, 4),
+            "policy_command": (n, 4), "expert_acting": (n,), "label_fresh": (n,), "solve_ok": (n,)}
+    if ep.estimate is not None:
+        want["estimate"] = (n, 13)
+    for name, shape in want.items():
+        got = np.shape(getattr(ep, name))
+        if got != shape:
+            raise ValueError(f"{name} has shape {got}, expected {shape}")
+    for name in ("t", "state", "estimate"):
+        arr = getattr(ep, name)
+        if arr is not None and not np.isfinite(arr).all():
+            rows = np.flatnonzero(~np.isfinite(np.reshape(arr, (n, -1))).all(axis=1))
+            raise ValueError(f"{name} holds NaN or inf (rows {rows[:5].tolist()})")
+    if n > 1 and np.any(np.diff(ep.t) < 0):
+        raise ValueError("t is not non-decreasing")
+    nf = len(ep.frame_t)
+    if np.ndim(ep.frame_t) != 1 or not np.isfinite(ep.frame_t).all():
+        raise ValueError(f"frame_t has shape {np.shape(ep.frame_t)} or non-finite values, expected ({nf},) finite")
+    if ep.frames is not None and (ep.frames.dtype != np.uint8 or ep.frames.ndim != 4 or ep.frames.shape[0] != nf
+                                  or ep.frames.shape[3] != 3):
+        raise ValueError(f"frames have shape {ep.frames.shape} {ep.frames.dtype}, expected ({nf}, H, W, 3) uint8")
+    for key, arr in ep.front_end.items():
+        if np.ndim(arr) < 1 or len(arr) != nf:
+            raise ValueError(f"front_end/{key} has shape {np.shape(arr)}, expected ({nf}, ...) (one row per frame)")
+
+
 def read_episode(path: str | Path, frames: bool = True) -> tuple[Episode, dict[str, Any]]:
     """Read an episode file; returns the episode and its extras (nested dict of arrays).
 
-    Raises :class:`CorruptEpisodeError` (naming the path) when the file cannot be read.
+    Every checksum of what is read is checked (format 3), and the shapes and values (see the
+    module docstring). Raises :class:`CorruptEpisodeError` (naming the path) when the file
+    cannot be read or fails a check.
     """
     try:
         with h5py.File(path, "r") as f:
@@ -138,33 +223,43 @@ def read_episode(path: str | Path, frames: bool = True) -> tuple[Episode, dict[s
             if version not in READABLE_VERSIONS:
                 raise CorruptEpisodeError(path, f"episode format {version}, this bulletrace reads "
                                                 f"{', '.join(map(str, READABLE_VERSIONS))}")
-            arrays = {name: f[name][()] for name in ARRAYS}
+            checked = version >= CHECKSUMMED_VERSION
+            if checked:
+                texts = {k: _attr_text(f, k) for k in JSON_ATTRS}
+                if _attr_text(f, "attrs_sha256") != _attrs_sha256(texts):
+                    raise ValueError("its events/meta/summary attributes do not match attrs_sha256 (damaged)")
+            arrays = {name: _read_dataset(f[name], checked) for name in ARRAYS}
             if version >= 2:
-                arrays.update({name: f[name][()].astype(bool) for name in ARRAYS_V2})
-            front = {k: v[()] for k, v in f["front_end"].items()} if "front_end" in f else {}
-            fr = f["frames"][()] if frames and "frames" in f else None
-            extras = _read_group(f["extras"]) if "extras" in f else {}
-            est = f["estimate"][()] if "estimate" in f else None
-            ep = Episode(**arrays, frames=fr, events=json.loads(f.attrs["events"]),
-                         meta=json.loads(f.attrs["meta"]), front_end=front, estimate=est)
+                arrays.update({name: _read_dataset(f[name], checked).astype(bool) for name in ARRAYS_V2})
+            front = ({k: _read_dataset(v, checked) for k, v in f["front_end"].items()} if "front_end" in f else {})
+            fr = _read_dataset(f["frames"], checked) if frames and "frames" in f else None
+            extras = _read_group(f["extras"], checked) if "extras" in f else {}
+            est = _read_dataset(f["estimate"], checked) if "estimate" in f else None
+            ep = Episode(**arrays, frames=fr, events=_json_attr(f, "events"), meta=_json_attr(f, "meta"),
+                         front_end=front, estimate=est)
+            _check_shapes(ep)
     except CorruptEpisodeError:
         raise
-    except (OSError, KeyError, ValueError, TypeError) as e:  # h5py reports damage as OSError/KeyError
+    except (OSError, KeyError, ValueError, TypeError, AttributeError) as e:  # h5py reports damage as OSError/KeyError
         raise CorruptEpisodeError(path, f"{type(e).__name__}: {e}") from None
     ep.expert_acting = ep.expert_acting.astype(bool)
     return ep, extras
 
 
-def is_complete(path: str | Path) -> bool:
-    """True when ``path`` is a readable episode file (renamed into place after a full write)."""
+def check_episode(path: str | Path) -> str | None:
+    """None when ``path`` is a complete, undamaged episode file (every array read and checked),
+    else why not (one line)."""
     try:
-        with h5py.File(path, "r") as f:
-            version = int(f.attrs.get("format_version", -1))
-            needed = ARRAYS + (ARRAYS_V2 if version >= 2 else ())
-            return (version in READABLE_VERSIONS and all(n in f for n in needed)
-                    and all(k in f.attrs for k in ("events", "meta")))
-    except (OSError, KeyError, ValueError):
-        return False
+        read_episode(path, frames=True)
+    except CorruptEpisodeError as e:
+        return str(e)
+    return None
+
+
+def is_complete(path: str | Path) -> bool:
+    """True when ``path`` is a readable episode file (renamed into place after a full write)
+    whose every checksum, shape and value passes :func:`read_episode`'s checks."""
+    return check_episode(path) is None
 
 
 class EpisodeDataset:
@@ -197,24 +292,29 @@ class EpisodeDataset:
 
     def _load_index(self) -> None:
         if self.index_path.exists():
-            try:
-                self.index = json.loads(self.index_path.read_text())
-            except (json.JSONDecodeError, UnicodeDecodeError):
+            try:  # the index is rebuilt from the files, so a damaged one costs nothing but a warning
+                self.index = read_json(self.index_path, "an episode index (index.json)")
+                if not all(isinstance(v, dict) for v in self.index.values()):
+                    raise ValueError(f"{self.index_path}: entries are not objects")
+            except ValueError as e:
+                warnings.warn(f"{e}; rebuilt from the episode files", RuntimeWarning, stacklevel=3)
                 self.index = {}
         # The files are the truth: drop entries without a readable file (reported: the next
         # collection flies them again), add complete files the index missed (a stop between
         # the rename and the index update).
-        self.corrupt = sorted(str(p) for p in self.root.glob("*.h5") if not is_complete(p))
+        why = {str(p): check_episode(p) for p in sorted(self.root.glob("*.h5"))}
+        self.corrupt = sorted(p for p, w in why.items() if w is not None)
         if self.corrupt:
             warnings.warn(f"{self.root}: {len(self.corrupt)} corrupt episode file(s) dropped from the index "
-                          f"(they are flown again by the next collection): {', '.join(self.corrupt)}",
-                          RuntimeWarning, stacklevel=3)
+                          f"(they are flown again by the next collection): "
+                          f"{'; '.join(str(why[p]) for p in self.corrupt[:5])}"
+                          f"{' ...' if len(self.corrupt) > 5 else ''}", RuntimeWarning, stacklevel=3)
         bad = {Path(p).stem for p in self.corrupt}
         self.index = {k: v for k, v in self.index.items() if (self.root / f"{k}.h5").exists() and k not in bad}
         for p in sorted(self.root.glob("*.h5")):
             if p.stem not in self.index and p.stem not in bad:
                 with h5py.File(p, "r") as f:
-                    summary = json.loads(f.attrs.get("summary", "{}")) or json.loads(f.attrs["events"])
+                    summary = _json_attr(f, "summary") or _json_attr(f, "events")
                 self.index[p.stem] = {**summary, "recovered": True}
         if bad:
             self._save_index()
@@ -223,7 +323,9 @@ class EpisodeDataset:
         return self.root / f"{name}.h5"
 
     def has(self, name: str) -> bool:
-        return self.path(name).exists() and is_complete(self.path(name))
+        """True when the episode is in the index (its file was checked in full when the dataset
+        was opened, or written by this object) and its file is still there."""
+        return name in self.index and self.path(name).exists()
 
     def add(self, name: str, episode: Episode, summary: dict | None = None, extras: dict | None = None) -> Path:
         """Write one episode and record it in the index (both atomically)."""
@@ -234,8 +336,9 @@ class EpisodeDataset:
 
     def record(self, name: str, summary: dict | None = None) -> None:
         """Record an episode file written elsewhere (e.g. by a worker) in the index."""
-        if not self.has(name):
-            raise FileNotFoundError(f"{self.path(name)}: no complete episode file to record")
+        why = check_episode(self.path(name)) if self.path(name).exists() else "no such file"
+        if why is not None:
+            raise FileNotFoundError(f"{self.path(name)}: no complete episode file to record ({why})")
         self.index[name] = summary or {}
         self._save_index()
 

@@ -14,10 +14,8 @@ import subprocess
 from pathlib import Path
 from typing import Any
 
-import torch
-
 from bulletrace.control.controller import read_controller_checkpoint, save_controller, slim_attention_checkpoint
-from bulletrace.vision.attention_net import load_checkpoint
+from bulletrace.vision.attention_net import load_checkpoint, save_checkpoint
 
 
 def _git_version() -> str:
@@ -49,7 +47,7 @@ def ship(out_dir: str | Path, attention: str | Path | None, controllers: dict[st
     if attention is not None:
         ck = load_checkpoint(attention)
         slim = slim_attention_checkpoint(ck)
-        torch.save(slim, out / "attention_net.pt")
+        save_checkpoint(out / "attention_net.pt", slim)
         hist = ck.get("history") or []
         cards += ["## attention_net.pt", "",
                   "- **What**: attention prediction network (ResNet-18 conv1..layer2 encoder from scratch, the paper's "

@@ -10,10 +10,13 @@ first window is the first step repeated (the rule of :func:`window_indices`). It
 
 A controller checkpoint (``torch.save`` of a plain dict, read with ``weights_only=True``)::
 
-    kind "bulletrace.dda_controller", format 1, config (DDAConfig), state_dict (weights and
+    kind "bulletrace.dda_controller", format 2, config (DDAConfig), state_dict (weights and
     normalisation), attention (the attention network it needs, embedded: model_config and
-    state_dict) with attention_sha256, versions (bulletrace, torch), info (training record)
+    state_dict) with attention_sha256, versions (bulletrace, torch), info (training record),
+    sha256 (:func:`controller_sha256`: every field above, weights and config included)
 
+Reading checks the checksum (a damaged file that still unpickles is refused, naming it) and
+refuses non-finite weights. Format 1 (no ``sha256``) is still read, with a warning.
 :func:`load_controller` rebuilds the policy from that file alone.
 """
 
@@ -21,6 +24,7 @@ from __future__ import annotations
 
 import hashlib
 import io
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -33,7 +37,8 @@ from bulletrace.rollout import reference_state
 from bulletrace.types import Observation
 
 CONTROLLER_KIND = "bulletrace.dda_controller"
-CONTROLLER_FORMAT = 1
+CONTROLLER_FORMAT = 2
+READABLE_FORMATS = (1, 2)  # 1: before the checkpoint's own sha256
 
 
 class CheckpointError(ValueError):
@@ -49,7 +54,7 @@ def _versions() -> dict[str, str]:
 def slim_attention_checkpoint(ckpt: dict[str, Any]) -> dict[str, Any]:
     """What the encoder needs of an attention-net checkpoint (no optimiser, no history)."""
     keep = ("kind", "format_version", "bulletrace_version", "model_config", "input_size", "mean", "std",
-            "state_dict")
+            "state_dict", "sha256")
     return {k: ckpt[k] for k in keep if k in ckpt}
 
 
@@ -70,24 +75,41 @@ def controller_checkpoint(net: DDANet, attention: dict[str, Any] | None = None,
     if net.config.branch == "attention" and attention is None:
         raise ValueError("an attention controller's checkpoint must carry its attention network")
     att = slim_attention_checkpoint(attention) if attention is not None else None
-    return {"kind": CONTROLLER_KIND, "format_version": CONTROLLER_FORMAT, "config": net.config.to_dict(),
+    ckpt = {"kind": CONTROLLER_KIND, "format_version": CONTROLLER_FORMAT, "config": net.config.to_dict(),
             "state_dict": {k: v.detach().cpu().contiguous() for k, v in net.state_dict().items()},
             "attention": att, "attention_sha256": attention_hash(att) if att is not None else None,
             "versions": _versions(), "info": dict(info or {})}
+    ckpt["sha256"] = controller_sha256(ckpt)
+    return ckpt
+
+
+def controller_sha256(ckpt: dict[str, Any]) -> str:
+    """SHA-256 of a controller checkpoint's content: every field but ``sha256`` itself and the
+    reader's own ``_``-prefixed notes (see :func:`bulletrace.checksum.content_sha256`)."""
+    from bulletrace.checksum import content_sha256
+
+    return content_sha256({k: v for k, v in ckpt.items() if k != "sha256" and not str(k).startswith("_")})
 
 
 def save_controller(path: str | Path, ckpt: dict[str, Any]) -> Path:
-    """Write a checkpoint dict atomically (temporary name, then rename)."""
+    """Write a checkpoint dict atomically (temporary name, then rename); its ``sha256`` is
+    (re)computed, so a dict changed after :func:`controller_checkpoint` is saved consistently."""
+    from bulletrace.files import write_bytes_atomic
+
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    torch.save(ckpt, tmp)
-    tmp.replace(path)
-    return path
+    ckpt = {k: v for k, v in ckpt.items() if not str(k).startswith("_")}
+    ckpt["format_version"] = CONTROLLER_FORMAT
+    ckpt["sha256"] = controller_sha256(ckpt)
+    buf = io.BytesIO()
+    torch.save(ckpt, buf)
+    return write_bytes_atomic(path, buf.getvalue())
 
 
 def read_controller_checkpoint(path: str | Path | dict[str, Any] | Any) -> dict[str, Any]:
     """Read and check a controller checkpoint; :class:`CheckpointError` names the file and what is wrong."""
+    from bulletrace.checksum import non_finite
+    from bulletrace.files import MAX_CHECKPOINT_BYTES, UnsafeFileError, read_bytes
     from bulletrace.parallel import Blob
 
     if isinstance(path, dict):
@@ -96,10 +118,13 @@ def read_controller_checkpoint(path: str | Path | dict[str, Any] | Any) -> dict[
         where = str(path.name if isinstance(path, Blob) else path)
         if isinstance(path, Blob):  # a checkpoint's bytes, sent to a worker
             data = path.data
-        elif not Path(path).is_file():
+        elif not Path(path).exists():
             raise CheckpointError(f"{where}: no such file (expected a controller checkpoint .pt)")
         else:
-            data = Path(path).read_bytes()
+            try:
+                data = read_bytes(path, "a controller checkpoint .pt", MAX_CHECKPOINT_BYTES)
+            except UnsafeFileError as e:
+                raise CheckpointError(str(e)) from None
         try:
             ckpt = torch.load(io.BytesIO(data), map_location="cpu", weights_only=True)
         except Exception as e:  # torch raises many types for damaged or foreign files
@@ -111,12 +136,35 @@ def read_controller_checkpoint(path: str | Path | dict[str, Any] | Any) -> dict[
     if kind != CONTROLLER_KIND:
         hint = " (an attention network: pass it as the attention checkpoint)" if kind == "attention_net" else ""
         raise CheckpointError(f"{where}: checkpoint kind is {kind!r}, expected {CONTROLLER_KIND!r}{hint}")
-    if ckpt.get("format_version") != CONTROLLER_FORMAT:
-        raise CheckpointError(f"{where}: controller checkpoint format {ckpt.get('format_version')!r}, "
-                              f"this bulletrace reads {CONTROLLER_FORMAT}")
+    fmt = ckpt.get("format_version")
+    if fmt not in READABLE_FORMATS or isinstance(fmt, bool):
+        raise CheckpointError(f"{where}: controller checkpoint format {fmt!r}, "
+                              f"this bulletrace reads {', '.join(map(str, READABLE_FORMATS))}")
     for key in ("config", "state_dict"):
         if key not in ckpt:
             raise CheckpointError(f"{where}: controller checkpoint lacks the {key!r} field")
+    sd = ckpt["state_dict"]
+    if not isinstance(sd, dict) or not all(isinstance(k, str) and isinstance(v, torch.Tensor) for k, v in sd.items()):
+        raise CheckpointError(f"{where}: its 'state_dict' is not a dict of parameter names to tensors")
+    if fmt >= 2:
+        stored = ckpt.get("sha256")
+        if not isinstance(stored, str):
+            raise CheckpointError(f"{where}: controller checkpoint lacks its 'sha256' checksum (damaged file)")
+        try:
+            actual = controller_sha256(ckpt)
+        except TypeError as e:
+            raise CheckpointError(f"{where}: not a controller checkpoint ({e})") from None
+        if actual != stored:
+            raise CheckpointError(f"{where}: damaged file: the checkpoint's content does not match its sha256 "
+                                  f"(stored {stored[:12]}, computed {actual[:12]})")
+    else:
+        warnings.warn(f"{where}: a format-1 controller checkpoint carries no checksum, so damage cannot be "
+                      "detected; re-save it (bulletrace.control.controller.save_controller) to add one",
+                      RuntimeWarning, stacklevel=2)
+    bad = non_finite(sd)
+    if bad:
+        raise CheckpointError(f"{where}: non-finite weights (NaN or inf) in {', '.join(bad[:5])}"
+                              f"{' ...' if len(bad) > 5 else ''}")
     try:
         cfg = from_mapping(DDAConfig, ckpt["config"], where, "config.")
     except ConfigError as e:
@@ -126,6 +174,13 @@ def read_controller_checkpoint(path: str | Path | dict[str, Any] | Any) -> dict[
         if not isinstance(att, dict) or "state_dict" not in att:
             raise CheckpointError(f"{where}: an attention controller without its attention network "
                                   "(field 'attention')")
+        att_sd = att["state_dict"]
+        if not isinstance(att_sd, dict) or not all(isinstance(v, torch.Tensor) for v in att_sd.values()):
+            raise CheckpointError(f"{where}: its attention network's state_dict is not a dict of tensors")
+        bad = non_finite(att_sd)
+        if bad:
+            raise CheckpointError(f"{where}: non-finite weights (NaN or inf) in the attention network: "
+                                  f"{', '.join(bad[:5])}")
         if ckpt.get("attention_sha256") != attention_hash(att):
             raise CheckpointError(f"{where}: the embedded attention network does not match attention_sha256 "
                                   "(damaged file)")

@@ -20,6 +20,7 @@ from __future__ import annotations
 import dataclasses
 import os
 import pickle
+import warnings
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,6 +31,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from bulletrace.checksum import non_finite
 from bulletrace.config import ConfigError, from_mapping
 from bulletrace.vision.resnet import (
     IMAGENET_MEAN,
@@ -250,8 +252,9 @@ def _bulletrace_version() -> str:
 
 
 def make_checkpoint(model: AttentionNet, **fields: Any) -> dict[str, Any]:
-    """The checkpoint dict of ``model``: kind, format, version, model config, state dict, plus ``fields``."""
-    return {
+    """The checkpoint dict of ``model``: kind, format, version, model config, state dict, plus
+    ``fields``, and ``sha256`` (:func:`weights_sha256`), checked by :func:`load_checkpoint`."""
+    ckpt = {
         "kind": CHECKPOINT_KIND,
         "format_version": CHECKPOINT_FORMAT,
         "bulletrace_version": _bulletrace_version(),
@@ -262,6 +265,33 @@ def make_checkpoint(model: AttentionNet, **fields: Any) -> dict[str, Any]:
         "state_dict": {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()},
         **fields,
     }
+    ckpt["sha256"] = weights_sha256(ckpt)
+    return ckpt
+
+
+#: The fields an attention checkpoint's ``sha256`` covers: what rebuilds the network.
+HASHED_FIELDS = ("kind", "model_config", "input_size", "mean", "std", "state_dict")
+
+
+def weights_sha256(ckpt: dict[str, Any]) -> str:
+    """SHA-256 of an attention checkpoint's network: its config, input normalisation and weights
+    (:data:`HASHED_FIELDS`; training history and optimiser state are not covered)."""
+    from bulletrace.checksum import content_sha256
+
+    return content_sha256({k: ckpt[k] for k in HASHED_FIELDS if k in ckpt})
+
+
+def save_checkpoint(path: str | Path, ckpt: dict[str, Any]) -> Path:
+    """Write an attention checkpoint atomically, with its ``sha256`` (re)computed."""
+    import io
+
+    from bulletrace.files import write_bytes_atomic
+
+    ckpt = dict(ckpt)
+    ckpt["sha256"] = weights_sha256(ckpt)
+    buf = io.BytesIO()
+    torch.save(ckpt, buf)
+    return write_bytes_atomic(path, buf.getvalue())
 
 
 class CheckpointError(ValueError):
@@ -292,20 +322,25 @@ CHECKPOINT_EXPECTED = "a bulletrace attention checkpoint (.pt)"
 
 
 def _read_checkpoint_file(path: Path) -> Any:
+    import io
+
+    from bulletrace.files import MAX_CHECKPOINT_BYTES, UnsafeFileError, read_bytes
+
     where = str(path)
     if not path.exists():
         raise CheckpointNotFoundError(where, "no such file")
     if path.is_dir():
         raise CheckpointError(where, "it is a directory")
     try:
-        size = path.stat().st_size
-    except OSError as e:
-        raise CheckpointError(where, f"it cannot be read ({e})") from e
+        data = read_bytes(path, "an attention checkpoint", MAX_CHECKPOINT_BYTES)
+    except UnsafeFileError as e:
+        raise CheckpointError(where, str(e).split(": ", 1)[-1]) from None
+    size = len(data)
     if size == 0:
         raise CheckpointError(where, "the file is empty")
     try:
         # weights_only: tensors and plain Python types only, never arbitrary pickled code.
-        return torch.load(path, map_location="cpu", weights_only=True)
+        return torch.load(io.BytesIO(data), map_location="cpu", weights_only=True)
     except MemoryError:
         raise
     except OSError as e:
@@ -362,6 +397,23 @@ def load_checkpoint(path_or_dict: str | Path | dict[str, Any]) -> dict[str, Any]
     sd = ckpt["state_dict"]
     if not isinstance(sd, dict) or not all(isinstance(k, str) and isinstance(v, torch.Tensor) for k, v in sd.items()):
         raise CheckpointError(where, "its 'state_dict' is not a dict of parameter names to tensors")
+    stored = ckpt.get("sha256")
+    if stored is None:
+        warnings.warn(f"{where}: an attention checkpoint without a checksum (written before bulletrace stored "
+                      "one), so damage cannot be detected; re-save it with save_checkpoint to add one",
+                      RuntimeWarning, stacklevel=2)
+    else:
+        try:
+            actual = weights_sha256(ckpt)
+        except TypeError as e:
+            raise CheckpointError(where, f"it holds a field that is not a checkpoint value ({e})") from None
+        if actual != stored:
+            raise CheckpointError(where, f"it is damaged: its network does not match its sha256 (stored "
+                                         f"{str(stored)[:12]}, computed {actual[:12]})")
+    bad = non_finite(sd)
+    if bad:
+        raise CheckpointError(where, f"it has non-finite weights (NaN or inf) in {', '.join(bad[:5])}"
+                                     f"{' ...' if len(bad) > 5 else ''}")
     return ckpt
 
 

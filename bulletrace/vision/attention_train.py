@@ -17,7 +17,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import os
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -45,6 +44,7 @@ from bulletrace.vision.attention_net import (
     load_checkpoint,
     make_checkpoint,
     normalise,
+    save_checkpoint,
 )
 
 __all__ = [
@@ -152,9 +152,7 @@ def _memory_format(channels_last: bool) -> torch.memory_format:
 
 
 def _save_atomic(obj: dict[str, Any], path: Path) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    torch.save(obj, tmp)
-    os.replace(tmp, path)
+    save_checkpoint(path, obj)
 
 
 def _epoch_order(n: int, seed: int, epoch: int) -> torch.Tensor:
