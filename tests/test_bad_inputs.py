@@ -43,6 +43,7 @@ from bulletrace.vision.attention_net import (
     load_checkpoint,
     make_checkpoint,
     model_from_checkpoint,
+    weights_sha256,
 )
 from bulletrace.world import QuadState, World, WorldConfig
 
@@ -694,10 +695,12 @@ def test_checkpoint_errors_for_model_dicts_and_directories(tmp_path, good_checkp
     expect(CheckpointError, lambda: load_checkpoint(tmp_path), "^" + re.escape(str(tmp_path)) + ": " + EXPECT
            + r"; it is a directory$")
     bad_size = {**good_checkpoint, "model_config": {**good_checkpoint["model_config"], "input_size": [0, 80]}}
+    bad_size["sha256"] = weights_sha256(bad_size)  # a consistent file with a bad config, not a damaged one
     torch.save(bad_size, tmp_path / "zero.pt")
     expect(ConfigError, lambda: model_from_checkpoint(tmp_path / "zero.pt"),
            re.escape(str(tmp_path / "zero.pt")) + r": field 'model_config\.input_size': expected two positive sizes")
     shapes = {**good_checkpoint, "state_dict": {**good_checkpoint["state_dict"], "head.weight": torch.zeros(2, 2)}}
+    shapes["sha256"] = weights_sha256(shapes)
     expect(CheckpointError, lambda: model_from_checkpoint(shapes), r"^<checkpoint>: " + EXPECT
            + r"; its state dict shapes do not fit AttentionNet: head\.weight")
 

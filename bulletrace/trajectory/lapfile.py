@@ -4,13 +4,15 @@ from __future__ import annotations
 
 import io
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
+from bulletrace.config import ConfigError, load_yaml
+from bulletrace.files import MAX_LAP_BYTES, read_text
 from bulletrace.geometry import GRAVITY, quat_normalize, sign_continuous_quats
 from bulletrace.track import Track, resolve_track_path
 from bulletrace.trajectory.feasibility import gate_crossings
@@ -42,11 +44,77 @@ def check_laps_track(manifest: dict[str, Any], manifest_path: str | Path, track:
         f"it with: python tools/make_laps.py --track {track.source} (and pass their folder as --laps-dir)")
 
 
+# Limits on what a lap file may hold. A lap outside them is a damaged or foreign file, not a
+# lap a 1 kg racing quadrotor can fly (the shipped laps reach 20.5 m/s, 5 m/s^2 besides
+# gravity, 12 rad/s, a collective thrust of 19.5 m/s^2).
+MAX_LAP_SPEED = 60.0  # m/s, |v| and |dp/dt| between rows: above any racing quadrotor's top speed
+MAX_LAP_ACCEL = 200.0  # m/s^2, |a|: 20 g
+MAX_LAP_RATE = 50.0  # rad/s, |omega|: 8 turns a second
+MAX_LAP_THRUST = 200.0  # m/s^2, collective thrust c: 20 g (>= 0: rotors do not push down)
+MAX_LAP_EXTENT = 1e4  # m, |p| without a track (= the arena bound limit of track files)
+MAX_LAP_DURATION = 3600.0  # s
+QUAT_NORM_TOL = 1e-3  # |‖q‖ − 1|: the CSV keeps 9 digits (the shipped laps: < 1e-9)
+MAX_LAP_RATE_HZ = 10_000.0  # Hz, manifest rate_hz
+ARENA_TOL = 0.5  # m, how far a lap may reach beyond its track's arena box (laps keep 1 m inside)
+
+
+def _finite(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def validate_manifest(data: Any, source: str) -> dict[str, Any]:
+    """Check the fields of a lap set's manifest that the readers use; returns ``data``.
+
+    ``laps``: a non-empty list of entries, each with a plain ``file`` name ending ``.csv``
+    (listed once), a ``split`` name, an integer ``seed``, finite positive ``lap_time`` /
+    ``target_lap_time`` / ``duration`` (≤ :data:`MAX_LAP_DURATION`) and increasing finite
+    ``gate_times`` within the duration; ``rate_hz`` in (0, :data:`MAX_LAP_RATE_HZ`];
+    ``track_sha256`` (optional) 64 hex digits. Raises :class:`ConfigError` naming the file and field.
+    """
+    if not isinstance(data, dict):
+        raise ConfigError(source, "<top level>", "a mapping (a lap set's manifest)", type(data).__name__)
+    rate = data.get("rate_hz", 100.0)
+    if not _finite(rate) or not 0 < rate <= MAX_LAP_RATE_HZ:
+        raise ConfigError(source, "rate_hz", f"a sample rate in (0, {MAX_LAP_RATE_HZ:g}] Hz", rate)
+    sha = data.get("track_sha256")
+    if sha is not None and not (isinstance(sha, str) and re.fullmatch(r"[0-9a-f]{64}", sha) and sha.strip("0")):
+        raise ConfigError(source, "track_sha256", "64 hex digits (the track's content hash), not all zero", sha)
+    laps = data.get("laps")
+    if not isinstance(laps, list) or not laps:
+        raise ConfigError(source, "laps", "a non-empty list of lap entries", laps)
+    seen: dict[str, int] = {}
+    for i, e in enumerate(laps):
+        f = f"laps[{i}]"
+        if not isinstance(e, dict):
+            raise ConfigError(source, f, "a mapping (file, split, seed, lap_time, duration, gate_times)", e)
+        name = e.get("file")
+        if not isinstance(name, str) or not name.endswith(".csv") or not re.fullmatch(r"[A-Za-z0-9][\w.+-]*", name) \
+                or ".." in name:
+            raise ConfigError(source, f"{f}.file", "a plain file name ending .csv (no folder, no '..')", name)
+        if name in seen:
+            raise ConfigError(source, f"{f}.file", f"each lap listed once ({name} is also laps[{seen[name]}])", name)
+        seen[name] = i
+        if not isinstance(e.get("split"), str) or not re.fullmatch(r"[A-Za-z0-9_-]+", e["split"]):
+            raise ConfigError(source, f"{f}.split", "a split name (letters, digits, _ -)", e.get("split"))
+        if not isinstance(e.get("seed"), int) or isinstance(e.get("seed"), bool) or e["seed"] < 0:
+            raise ConfigError(source, f"{f}.seed", "an integer >= 0", e.get("seed"))
+        for key in ("lap_time", "target_lap_time", "duration"):
+            v = e.get(key)
+            if not _finite(v) or not 0 < v <= MAX_LAP_DURATION:
+                raise ConfigError(source, f"{f}.{key}", f"a time in (0, {MAX_LAP_DURATION:g}] s", v)
+        gt = e.get("gate_times", [])
+        if not isinstance(gt, list) or not all(_finite(x) for x in gt) or any(b <= a for a, b in zip(gt, gt[1:])) \
+                or any(not 0 <= x <= e["duration"] for x in gt):
+            raise ConfigError(source, f"{f}.gate_times", "increasing finite times within [0, duration] s", gt)
+    return data
+
+
 def read_manifest(path: str | Path) -> dict[str, Any]:
-    """A lap set's manifest (``manifest.yaml`` or the folder holding it)."""
+    """A lap set's manifest (``manifest.yaml`` or the folder holding it), validated
+    (:func:`validate_manifest`); read as every YAML file is (:func:`bulletrace.config.load_yaml`)."""
     p = Path(path)
-    loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
-    return yaml.load((p / "manifest.yaml" if p.is_dir() else p).read_text(), Loader=loader)
+    p = p / "manifest.yaml" if p.is_dir() else p
+    return validate_manifest(load_yaml(p, top=object), str(p))
 
 
 # Regenerated laps equal the stored ones to within |a - b| <= atol + rtol |b| (b = stored),
@@ -120,13 +188,15 @@ def load_lap(path: str | Path, track: Track | None = None) -> SampledLap:
     manifest that records the track's hash, laps made for other gates are a ValueError.
     """
     path = Path(path)
-    with path.open() as f:
-        header = [h.strip() for h in f.readline().split(",")]
-    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    header, data = _read_lap_table(path)
     col = {name: i for i, name in enumerate(header)}
     missing = [c for c in ("t", "px", "py", "pz", "qw", "qx", "qy", "qz") if c not in col]
     if missing:
-        raise ValueError(f"{path}: missing columns {missing} (have {header})")
+        raise ValueError(f"{path}: missing columns {missing} (have {header[:20]})")
+    manifest_path = path.parent / "manifest.yaml"
+    manifest = read_manifest(manifest_path) if manifest_path.exists() else None
+    entry = (next((e for e in manifest["laps"] if e["file"] == path.name), None) if manifest is not None else None)
+    check_lap_values(path, header, data, track, entry, manifest.get("rate_hz", 100.0) if manifest else None)
     get = lambda names: data[:, [col[n] for n in names]]
     has = lambda names: all(n in col for n in names)
     t = data[:, col["t"]]
@@ -150,12 +220,9 @@ def load_lap(path: str | Path, track: Track | None = None) -> SampledLap:
         thrust = np.sum((a + GRAVITY * _E3) * zb, axis=1)
     meta: dict[str, Any] = {"source": str(path)}
     gate_times = None
-    manifest_path = path.parent / "manifest.yaml"
-    if manifest_path.exists():
-        manifest = read_manifest(manifest_path)
+    if manifest is not None:
         if track is not None:
             check_laps_track(manifest, manifest_path, track)
-        entry = next((e for e in manifest.get("laps", []) if e.get("file") == path.name), None)
         if entry is not None:
             meta.update(entry)
             gate_times = np.asarray(entry.get("gate_times", []), dtype=float)
@@ -163,3 +230,83 @@ def load_lap(path: str | Path, track: Track | None = None) -> SampledLap:
     if track is not None:
         lap.gate_times = gate_crossings(lap, track)[0]
     return lap
+
+
+def _read_lap_table(path: Path) -> tuple[list[str], np.ndarray]:
+    """Header and (rows, columns) floats of a lap CSV; ValueError naming the file."""
+    text = read_text(path, "a lap CSV", MAX_LAP_BYTES)
+    first, _, body = text.partition("\n")
+    header = [h.strip() for h in first.split(",")]
+    if len(set(header)) != len(header):
+        raise ValueError(f"{path}: a column is named twice in the header {header[:20]}")
+    try:
+        data = np.loadtxt(io.StringIO(body), delimiter=",", ndmin=2)
+    except ValueError as e:
+        raise ValueError(f"{path}: not a lap CSV of numbers ({str(e).splitlines()[0][:160]})") from None
+    if data.shape[0] < 2:
+        raise ValueError(f"{path}: {data.shape[0]} data rows, expected a lap (at least 2 rows after the header)")
+    if data.shape[1] != len(header):
+        raise ValueError(f"{path}: {data.shape[1]} values per row, the header names {len(header)} columns")
+    return header, data
+
+
+def check_lap_values(path: str | Path, header: list[str], data: np.ndarray, track: Track | None = None,
+                     entry: dict[str, Any] | None = None, rate_hz: float | None = None) -> None:
+    """ValueError naming the file, row and column unless every value of a lap table is finite and in
+    range (see the ``MAX_LAP_*`` limits), quaternions are unit, time increases, the position is
+    continuous and, with a manifest ``entry``, the table ends at its ``duration`` with the rows
+    that ``rate_hz`` gives; with ``track``, the lap stays within its arena (± :data:`ARENA_TOL`)."""
+    col = {name: i for i, name in enumerate(header)}
+    bad = np.argwhere(~np.isfinite(data))
+    if len(bad):
+        r, c = bad[0]
+        raise ValueError(f"{path}: row {r + 2} column {header[c]}: {data[r, c]!r}, expected a finite number")
+
+    def limit(names: tuple[str, ...], bound: float, what: str) -> None:
+        if not all(n in col for n in names):
+            return
+        norm = np.linalg.norm(data[:, [col[n] for n in names]], axis=1)
+        r = int(np.argmax(norm))
+        if norm[r] > bound:
+            raise ValueError(f"{path}: row {r + 2}: |{','.join(names)}| = {norm[r]:.4g}, expected {what} <= {bound:g}")
+
+    t = data[:, col["t"]]
+    if t[0] < 0 or np.any(np.diff(t) <= 0):
+        r = 0 if t[0] < 0 else int(np.argmax(np.diff(t) <= 0)) + 1
+        raise ValueError(f"{path}: row {r + 2} column t: {t[r]!r}, expected times from >= 0 that increase")
+    if t[-1] > MAX_LAP_DURATION:
+        raise ValueError(f"{path}: lap of {t[-1]:.4g} s, expected at most {MAX_LAP_DURATION:g} s")
+    limit(("px", "py", "pz"), MAX_LAP_EXTENT, "a position (m)")
+    limit(("vx", "vy", "vz"), MAX_LAP_SPEED, "a speed (m/s)")
+    limit(("ax", "ay", "az"), MAX_LAP_ACCEL, "an acceleration (m/s^2)")
+    limit(("wx", "wy", "wz"), MAX_LAP_RATE, "a body rate (rad/s)")
+    qn = np.linalg.norm(data[:, [col[n] for n in ("qw", "qx", "qy", "qz")]], axis=1)
+    r = int(np.argmax(np.abs(qn - 1)))
+    if abs(qn[r] - 1) > QUAT_NORM_TOL:
+        raise ValueError(f"{path}: row {r + 2}: quaternion norm {qn[r]:.6g}, expected a unit quaternion "
+                         f"(|norm - 1| <= {QUAT_NORM_TOL:g})")
+    if "c" in col:
+        c = data[:, col["c"]]
+        r = int(np.argmax((c < 0) | (c > MAX_LAP_THRUST)))
+        if not 0 <= c[r] <= MAX_LAP_THRUST:
+            raise ValueError(f"{path}: row {r + 2} column c: {c[r]:.4g}, expected a thrust in "
+                             f"[0, {MAX_LAP_THRUST:g}] m/s^2")
+    p = data[:, [col[n] for n in ("px", "py", "pz")]]
+    step = np.linalg.norm(np.diff(p, axis=0), axis=1) / np.diff(t)
+    r = int(np.argmax(step))
+    if step[r] > MAX_LAP_SPEED:
+        raise ValueError(f"{path}: rows {r + 2}-{r + 3}: the position jumps {step[r] * (t[r + 1] - t[r]):.4g} m in "
+                         f"{t[r + 1] - t[r]:.4g} s, expected a continuous lap (<= {MAX_LAP_SPEED:g} m/s)")
+    if track is not None:
+        lo, hi = track.spec.arena.low - ARENA_TOL, track.spec.arena.high + ARENA_TOL
+        out = np.flatnonzero(((p < lo) | (p > hi)).any(axis=1))
+        if len(out):
+            raise ValueError(f"{path}: row {out[0] + 2}: position {np.round(p[out[0]], 3).tolist()} lies outside "
+                             f"the arena of {track.source}")
+    if entry is not None:
+        duration, rate = float(entry["duration"]), float(rate_hz or 100.0)
+        rows = math.floor(duration * rate + 1e-6)
+        if abs(t[-1] - duration) > 1e-5 + 1e-6 * duration or not rows + 1 <= len(t) <= rows + 2:
+            raise ValueError(f"{path}: {len(t)} rows ending at t = {t[-1]:.6g} s, expected the manifest's lap: "
+                             f"{rows + 1}-{rows + 2} rows at {rate:g} Hz ending at its duration {duration:g} s "
+                             "(a truncated or foreign file?)")
