@@ -15,6 +15,10 @@ import numpy as np
 from bulletrace.config import ConfigError
 from bulletrace.geometry import quat_to_rot
 
+# Image sides: below 8 px nothing is left to see; above 2048 px a TinyRenderer frame takes
+# seconds and 12 MB (the networks read 400×300 at most, the paper's camera is 800×600).
+MIN_IMAGE_SIDE, MAX_IMAGE_SIDE = 8, 2048
+
 
 @dataclass
 class CameraConfig:
@@ -36,8 +40,9 @@ class CameraConfig:
     room: Literal["warp", "pybullet"] = "warp"
 
     def validate(self, source: str, prefix: str) -> None:
-        if self.width < 8 or self.height < 8:
-            raise ConfigError(source, prefix + "width/height", "at least 8 px", (self.width, self.height))
+        if not (MIN_IMAGE_SIDE <= self.width <= MAX_IMAGE_SIDE and MIN_IMAGE_SIDE <= self.height <= MAX_IMAGE_SIDE):
+            raise ConfigError(source, prefix + "width/height",
+                              f"image sides in [{MIN_IMAGE_SIDE}, {MAX_IMAGE_SIDE}] px", (self.width, self.height))
         if not 1.0 < self.hfov_deg < 179.0:
             raise ConfigError(source, prefix + "hfov_deg", "a field of view in (1, 179) degrees", self.hfov_deg)
         if not 0 < self.near < self.far:

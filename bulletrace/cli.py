@@ -19,6 +19,9 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+from bulletrace.camera_model import MAX_IMAGE_SIDE, MIN_IMAGE_SIDE
+from bulletrace.limits import MAX_CAMERA_HZ, MAX_PERTURB_POS, MAX_PERTURB_VEL, MAX_REPETITIONS, STATE_SOURCES
+
 USER_ERRORS = (ValueError, FileNotFoundError, IsADirectoryError, NotADirectoryError, PermissionError)
 
 
@@ -93,6 +96,13 @@ seed = _checked(int, lambda v: 0 <= v < 2**32, "a seed in [0, 2**32)", "seed")
 nonneg_float = _checked(float, lambda v: v >= 0, "a finite number >= 0", "nonneg_float")
 positive_float = _checked(float, lambda v: v > 0, "a finite number > 0", "positive_float")
 fraction = _checked(float, lambda v: 0 < v <= 1, "a fraction in (0, 1]", "fraction")
+image_side = _checked(int, lambda v: MIN_IMAGE_SIDE <= v <= MAX_IMAGE_SIDE,
+                      f"an image side in [{MIN_IMAGE_SIDE}, {MAX_IMAGE_SIDE}] px", "image_side")
+
+
+def bounded_int(low: int, high: int, name: str) -> Callable[[str], int]:
+    """An integer argument in [low, high] (the limits of :mod:`bulletrace.limits`)."""
+    return _checked(int, lambda v: low <= v <= high, f"an integer in [{low}, {high}]", name)
 
 
 # --- options shared by the tools, generated from the config dataclasses' fields -------------
@@ -101,17 +111,23 @@ fraction = _checked(float, lambda v: 0 < v <= 1, "a fraction in (0, 1]", "fracti
 FIELD_OPTIONS: dict[str, tuple[str, Callable[[str], Any] | None, str]] = {
     "track": ("--track", None, "track name under worlds/ or a YAML path"),
     "laps_dir": ("--laps-dir", None, "the track's laps folder (default <track dir>/laps/<track file stem>)"),
-    "repetitions": ("--reps", positive_int, "repetitions per lap"),
-    "perturb_pos": ("--perturb-pos", nonneg_float, "m, uniform ± start position noise on each axis"),
-    "perturb_vel": ("--perturb-vel", nonneg_float, "m/s, uniform ± start velocity noise on each axis"),
-    "width": ("--width", positive_int, "camera image width, px"),
-    "height": ("--height", positive_int, "camera image height, px"),
-    "camera_hz": ("--camera-hz", positive_float, "camera rate, Hz"),
+    "repetitions": ("--reps", _checked(int, lambda v: 1 <= v <= MAX_REPETITIONS,
+                                       f"an integer in [1, {MAX_REPETITIONS}]", "repetitions"), "repetitions per lap"),
+    "perturb_pos": ("--perturb-pos", _checked(float, lambda v: 0 <= v <= MAX_PERTURB_POS,
+                                              f"a value in [0, {MAX_PERTURB_POS:g}] m", "perturb_pos"),
+                    "m, uniform ± start position noise on each axis"),
+    "perturb_vel": ("--perturb-vel", _checked(float, lambda v: 0 <= v <= MAX_PERTURB_VEL,
+                                              f"a value in [0, {MAX_PERTURB_VEL:g}] m/s", "perturb_vel"),
+                    "m/s, uniform ± start velocity noise on each axis"),
+    "width": ("--width", image_side, "camera image width, px"),
+    "height": ("--height", image_side, "camera image height, px"),
+    "camera_hz": ("--camera-hz", _checked(float, lambda v: 0 < v <= MAX_CAMERA_HZ,
+                                          f"a rate in (0, {MAX_CAMERA_HZ:g}] Hz", "camera_hz"), "camera rate, Hz"),
     "seed": ("--seed", seed, "seed (every flight derives its own from it)"),
     "state_source": ("--state-source", None, "what the policy and the expert fly on: the simulator's ground_truth, "
                                              "or the estimate of the on-board EKF (simulated IMU + pose sensor)"),
 }
-CHOICES: dict[str, tuple[str, ...]] = {"state_source": ("ground_truth", "estimate")}  # = rollout.STATE_SOURCES
+CHOICES: dict[str, tuple[str, ...]] = {"state_source": STATE_SOURCES}
 
 
 def add_config_options(ap: argparse.ArgumentParser, config: Any, fields: list[str],
@@ -155,7 +171,7 @@ def ray_address(text: str) -> str:
     try:
         parse_ray_address(text)
     except ValueError as e:
-        raise argparse.ArgumentTypeError(str(e).split(": ", 1)[-1]) from None
+        raise argparse.ArgumentTypeError(str(e).removeprefix("--ray-address ")) from None
     return text
 
 
@@ -167,9 +183,56 @@ def backend(args: argparse.Namespace) -> Any:
 
 
 def existing_file(text: str) -> str:
-    if not Path(text).is_file():
-        raise argparse.ArgumentTypeError(f"no such file: {text}")
+    """A path to an existing regular file (a folder, FIFO or device is refused)."""
+    if not text or not Path(text).is_file():
+        raise argparse.ArgumentTypeError(f"no such file: {text!r}" if not Path(text).exists() or not text
+                                         else f"{text}: not a regular file")
     return text
+
+
+def existing_dir(text: str) -> str:
+    """A path to an existing folder."""
+    if not text or not Path(text).is_dir():
+        raise argparse.ArgumentTypeError(f"no such folder: {text!r}" if not text or not Path(text).exists()
+                                         else f"{text}: not a folder")
+    return text
+
+
+def out_dir(text: str) -> str:
+    """An output folder that exists or can be made (not a file, not '', its parent writable),
+    checked when the options are parsed, before any work."""
+    from bulletrace.files import check_output_path
+
+    try:
+        check_output_path(text, "folder")
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+    return text
+
+
+def out_file(text: str) -> str:
+    """An output file path whose folder exists or can be made (not a folder, not '')."""
+    from bulletrace.files import check_output_path
+
+    try:
+        check_output_path(text, "file")
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+    return text
+
+
+def plain_name(what: str) -> Callable[[str], str]:
+    """An argument type for a file or lap name that cannot leave its folder (see files.safe_name)."""
+    def parse(text: str) -> str:
+        from bulletrace.files import UnsafeFileError, safe_name
+
+        try:
+            return safe_name(text, what)
+        except UnsafeFileError as e:
+            raise argparse.ArgumentTypeError(str(e)) from None
+
+    parse.__name__ = "plain_name"
+    return parse
 
 
 @contextmanager
@@ -177,13 +240,24 @@ def output_dir(path: str | Path) -> Iterator[Path]:
     """Yield ``path``; if the block fails and the folder was made for it, remove what is left
     unless it holds results (any file other than an index, a summary or a temporary file)."""
     path = Path(path)
-    existed = path.exists()
+    top = None  # the highest folder of ``path`` that does not exist yet
+    for p in [path, *path.parents]:
+        if p.exists() or p.is_symlink():
+            break
+        top = p
     try:
         yield path
     except BaseException:
-        if not existed and path.is_dir():
+        if top is not None and path.is_dir():
             disposable = {"index.json", "summary.json", "config.json"}
             files = [p for p in path.rglob("*") if p.is_file()]
             if all(p.name in disposable or p.name.endswith(".tmp") for p in files):
                 shutil.rmtree(path, ignore_errors=True)
+                for p in path.parents:  # the empty folders made above it
+                    if p == top.parent:
+                        break
+                    try:
+                        p.rmdir()
+                    except OSError:
+                        break
         raise

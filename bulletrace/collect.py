@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
 import time
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -31,6 +30,7 @@ from bulletrace.camera import CameraConfig
 from bulletrace.config import ConfigError, to_mapping
 from bulletrace.control.mpc import MPCConfig
 from bulletrace.dataset import EpisodeDataset
+from bulletrace.limits import check_flight_settings
 from bulletrace.parallel import Backend, run_parallel
 from bulletrace.report import record_settings, table
 from bulletrace.rollout import STATE_SOURCES, Episode, RolloutConfig, reference_state, rollout
@@ -66,22 +66,13 @@ class CollectConfig:
     state_source: str = "ground_truth"  # or "estimate": the expert flies on the EKF's estimate
 
     def validate(self, source: str = "<CollectConfig>", prefix: str = "") -> None:
-        if self.repetitions < 1:
-            raise ConfigError(source, prefix + "repetitions", "an integer >= 1", self.repetitions)
+        check_flight_settings(self, source, prefix)
         if (self.features or self.gaze or self.mode == "replay") and not self.camera:
             raise ConfigError(source, prefix + "camera", "true when features, gaze or replay are asked for",
                               self.camera)
-        for name in ("perturb_pos", "perturb_vel"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and 0 <= v <= 10.0):
-                raise ConfigError(source, prefix + name, "a finite value in [0, 10]", v)
-        if not 0 <= self.seed < 2**32:
-            raise ConfigError(source, prefix + "seed", "a seed in [0, 2**32)", self.seed)
         if self.state_source not in STATE_SOURCES or (self.mode == "replay" and self.state_source != "ground_truth"):
             raise ConfigError(source, prefix + "state_source", f"one of {', '.join(STATE_SOURCES)} (a replay: "
                               "ground_truth)", self.state_source)
-        if not 0 < self.camera_hz <= self.physics_hz:
-            raise ConfigError(source, prefix + "camera_hz", "a rate in (0, physics_hz]", self.camera_hz)
         self.world_config().validate(source, prefix)
         self.mpc.validate(source, prefix + "mpc.")
 

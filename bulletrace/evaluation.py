@@ -30,9 +30,9 @@ from tqdm import tqdm
 from bulletrace.config import ConfigError, to_mapping
 from bulletrace.control.rollouts import FlightSpec, fly_eval, fly_offline
 from bulletrace.dataset import EpisodeDataset
+from bulletrace.limits import check_flight_settings
 from bulletrace.parallel import Backend, run_parallel
 from bulletrace.report import record_settings, table, write_text_atomic
-from bulletrace.rollout import STATE_SOURCES
 from bulletrace.workers import flight_assets, write_result
 
 COMMANDS = ("throttle", "roll_rate", "pitch_rate", "yaw_rate")
@@ -59,14 +59,9 @@ class EvalConfig:
     state_source: str = "ground_truth"  # or "estimate": the controller (and the lead's expert) fly on the EKF
 
     def validate(self, source: str = "<EvalConfig>", prefix: str = "") -> None:
-        checks = [("repetitions", self.repetitions >= 1, "an integer >= 1"),
-                  ("perturb_pos", 0 <= self.perturb_pos <= 10, "a value in [0, 10] m"),
-                  ("perturb_vel", 0 <= self.perturb_vel <= 10, "a value in [0, 10] m/s"),
-                  ("seed", 0 <= self.seed < 2**32, "a seed in [0, 2**32)"),
-                  ("camera_hz", 0 < self.camera_hz <= 100, "a rate in (0, 100] Hz"),
-                  ("lead_s", 0 <= self.lead_s <= 3, "a lead in [0, 3] s"),
-                  ("extra_time", 0 <= self.extra_time <= 10, "a time in [0, 10] s"),
-                  ("state_source", self.state_source in STATE_SOURCES, f"one of {', '.join(STATE_SOURCES)}")]
+        check_flight_settings(self, source, prefix)
+        checks = [("lead_s", 0 <= self.lead_s <= 3, "a lead in [0, 3] s"),
+                  ("extra_time", 0 <= self.extra_time <= 10, "a time in [0, 10] s")]
         for name, ok, expected in checks:
             if not ok:
                 raise ConfigError(source, prefix + name, expected, getattr(self, name))

@@ -27,6 +27,22 @@ import numpy as np
 
 from bulletrace.config import ConfigError
 
+GRAVITY_M_S2 = 9.81
+# Plausible ranges for a racing quadrotor (the defaults are the paper's 1 kg drone). Outside
+# them the rate controller's gains, the motor model and the MPC's limits stop meaning
+# anything (a 1e-9 kg body or a 1e9 s motor lag integrate to nonsense, not to a crash).
+LIMITS: dict[str, tuple[float, float, str]] = {
+    "mass": (0.05, 20.0, "kg"),  # tiny whoop ... heavy-lift
+    "arm_length": (0.02, 1.0, "m"),
+    "inertia": (1e-6, 1.0, "kg m²"),  # each principal moment
+    "max_thrust": (0.1, 2000.0, "N"),
+    "max_rate": (0.1, 50.0, "rad/s"),  # 50 rad/s = 8 turns a second
+    "motor_tau": (0.0, 0.5, "s"),  # rotor lag: 10-50 ms real, 0 = ideal
+    "yaw_torque_coeff": (1e-4, 0.2, "m"),
+    "rate_gain": (0.1, 1000.0, "1/s"),
+    "linear_drag": (0.0, 100.0, "N/(m/s)"),
+}
+
 
 @dataclass
 class QuadrotorConfig:
@@ -78,6 +94,14 @@ class QuadrotorConfig:
         if not self.max_thrust > 9.81 * self.mass:
             raise ConfigError(source, prefix + "max_thrust", f"more than the weight ({9.81 * self.mass:.2f} N)",
                               self.max_thrust)
+        for name, (lo, hi, unit) in LIMITS.items():
+            v = getattr(self, name)
+            if not all(lo <= x <= hi for x in (v if isinstance(v, (tuple, list)) else (v,))):
+                raise ConfigError(source, prefix + name, f"{'values' if isinstance(v, (tuple, list)) else 'a value'} "
+                                  f"in [{lo:g}, {hi:g}] {unit} (a racing quadrotor; see quadrotor.LIMITS)", v)
+        if not self.max_thrust / (self.mass * GRAVITY_M_S2) <= 20:
+            raise ConfigError(source, prefix + "max_thrust", f"a thrust-to-weight ratio of at most 20 (a racing "
+                              f"quadrotor reaches 5-12; {self.max_thrust:g} N for {self.mass:g} kg)", self.max_thrust)
 
     @property
     def max_collective(self) -> float:

@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
-import os
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
+
+from bulletrace.files import write_text_atomic
+
+__all__ = ["record_settings", "settings_diff", "table", "write_text_atomic"]
 
 
 def settings_diff(old: dict[str, Any], new: dict[str, Any], limit: int = 4) -> str:
@@ -23,9 +26,11 @@ def record_settings(path: str | Path, settings: dict[str, Any], what: str,
     """
     import json
 
+    from bulletrace.files import read_json
+
     path = Path(path)
     if path.exists():
-        old = {**(defaults or {}), **json.loads(path.read_text())}
+        old = {**(defaults or {}), **read_json(path, f"the settings of a folder holding {what}")}
         diff = settings_diff(old, settings)
         if diff:
             raise ValueError(f"{path.parent}: holds {what} with other settings ({diff}); "
@@ -33,15 +38,6 @@ def record_settings(path: str | Path, settings: dict[str, Any], what: str,
     else:
         path.parent.mkdir(parents=True, exist_ok=True)
         write_text_atomic(path, json.dumps(settings, indent=1))
-
-
-def write_text_atomic(path: str | Path, text: str) -> Path:
-    """Write a result file under a temporary name and rename it: a kill leaves the old file or the new."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
-    return path
 
 
 def _fmt(v: Any, digits: int) -> str:

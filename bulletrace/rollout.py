@@ -27,7 +27,7 @@ from bulletrace.world import QuadState, World
 __all__ = ["Episode", "FrontEnd", "Mixer", "Observation", "Policy", "RolloutConfig", "STATE_SOURCES",
            "reference_state", "rollout"]
 
-STATE_SOURCES = ("ground_truth", "estimate")
+from bulletrace.limits import STATE_SOURCES  # noqa: E402  (one list, with the other flight limits)
 
 
 @dataclass

@@ -157,6 +157,37 @@ def probe_table(probe: dict[str, Any]) -> str:
             "reference's attitude and velocity, which the controller also has (`tools/probe_features.py`).")
 
 
+#: The order of a report's rows: the paper's four controllers, then ours.
+BRANCH_ORDER = ("attention", "tracks", "image", "none", "attention_takeover", "attention_map", "oracle")
+
+
+def study_branches(root: str | Path) -> list[str]:
+    """The controllers a study folder holds results of (an ``eval_<name>`` or ``dagger_<name>``
+    folder; the expert is always its first row), in :data:`BRANCH_ORDER`, then by name."""
+    root = Path(root)
+    found = {p.name.split("_", 1)[1] for p in root.glob("eval_*") if p.is_dir()} | \
+            {p.name.split("_", 1)[1] for p in root.glob("dagger_*") if p.is_dir()}
+    found.discard("expert")
+    return [b for b in BRANCH_ORDER if b in found] + sorted(found - set(BRANCH_ORDER))
+
+
+def check_study(root: str | Path, branches: list[str] | None) -> list[str]:
+    """The branches to report on: ``branches`` (each must be in the study) or all the study holds.
+    ValueError (one line) for a folder with no results or a branch it does not hold."""
+    root = Path(root)
+    held = study_branches(root)
+    has_any = held or (root / "eval_expert" / "results.json").exists() or (root / "attention" / "table1.json").exists()
+    if not has_any:
+        raise ValueError(f"--study {root}: holds no study results (no eval_*/, dagger_*/ or attention/table1.json; "
+                         "a folder written by tools/reproduce.py or exported with --export)")
+    if branches is None:
+        return held
+    unknown = [b for b in branches if b not in held]
+    if unknown:
+        raise ValueError(f"--branches {' '.join(unknown)}: not in {root} (it holds: {', '.join(held) or 'none'})")
+    return list(branches)
+
+
 def write_report(root: str | Path, branches: list[str]) -> Path:
     """Write ``report.md`` and ``report.json`` under ``root`` from its stored results."""
     root = Path(root)
@@ -229,12 +260,20 @@ _KEEP = {"probe": ("probe.json",), "generalisation": ("generalisation.json", "ge
          "attention": ("table1.json", "table1.md", "examples.png")}
 
 
-def export_study(root: str | Path, dest: str | Path, branches: list[str]) -> Path:
+def export_study(root: str | Path, dest: str | Path, branches: list[str], force: bool = False) -> Path:
     """Copy the stored results of the study at ``root`` (small files only) to ``dest`` and
-    write the report there: ``tools/report.py --study dest`` rebuilds it from them alone."""
+    write the report there: ``tools/report.py --study dest`` rebuilds it from them alone.
+
+    A ``dest`` that exists and holds anything is refused unless ``force`` (an export replaces
+    the report and the results it copies, so rows the new study lacks would be lost)."""
     import shutil
 
     root, dest = Path(root), Path(dest)
+    if dest.resolve() == root.resolve():
+        raise ValueError(f"--export {dest}: is the study folder itself")
+    if dest.exists() and (not dest.is_dir() or any(dest.iterdir())) and not force:
+        raise ValueError(f"--export {dest}: exists and is not empty; its report and results would be replaced "
+                         "(pass --force to do so, or export to a new folder)")
     write_report(root, branches)  # adds paths.npz to evaluations that predate it
     folders = [("attention", "attention"), ("probe", "probe"), ("generalisation", "generalisation")] + \
               [(f"dagger_{b}", "dagger") for b in branches] + \

@@ -61,6 +61,10 @@ MAX_START_SPEED = 100.0  # m/s
 # from the centre, the body 0.03 m below it.
 DRONE_RADIUS = 0.24  # m, bounding sphere
 DRONE_HALF_HEIGHT = 0.03  # m
+# An opening the drone's bounding sphere fits through, with a little room; and no larger than
+# a gate anyone builds (a 100 m "gate" is a mistake in units).
+MIN_GATE_SIZE, MAX_GATE_SIZE = 2 * DRONE_RADIUS + 0.02, 20.0  # m
+MAX_GATES = 100  # each gate is a PyBullet body, a segment of the minimum-snap solve and an MPC stage
 
 
 def _check_yaw(source: str, field: str, yaw_deg: float) -> None:
@@ -124,6 +128,9 @@ class GateSpec:
     def validate(self, source: str, prefix: str) -> None:
         if not self.size > 0:
             raise ConfigError(source, prefix + "size", "a positive opening size in metres", self.size)
+        if not MIN_GATE_SIZE <= self.size <= MAX_GATE_SIZE:
+            raise ConfigError(source, prefix + "size", f"an opening in [{MIN_GATE_SIZE:g}, {MAX_GATE_SIZE:g}] m (the "
+                              f"drone is {2 * DRONE_RADIUS:g} m across)", self.size)
         _check_yaw(source, prefix + "yaw_deg", self.yaw_deg)
 
 
@@ -198,6 +205,8 @@ class TrackSpec:
     def validate(self, source: str, prefix: str) -> None:
         if not self.gates:
             raise ConfigError(source, prefix + "gates", "at least one gate", self.gates)
+        if len(self.gates) > MAX_GATES:
+            raise ConfigError(source, prefix + "gates", f"at most {MAX_GATES} gates ({len(self.gates)} given)")
         if not self.frame_width > 0:
             raise ConfigError(source, prefix + "frame_width", "a positive width in metres", self.frame_width)
         for i, g in enumerate(self.gates):

@@ -38,7 +38,7 @@ import numpy as np
 import yaml
 
 from bulletrace.config import ConfigError, from_mapping, load_yaml, to_mapping
-from bulletrace.track import ArenaSpec, GateSpec, SceneryConfig, StartSpec, Track, TrackSpec, load_track
+from bulletrace.track import MAX_GATES, ArenaSpec, GateSpec, SceneryConfig, StartSpec, Track, TrackSpec, load_track
 from bulletrace.trajectory import (
     FeasibilityReport,
     LapParams,
@@ -53,7 +53,6 @@ from bulletrace.trajectory import (
 )
 
 ROUND_DIGITS = 3  # decimals of written positions (mm); yaw (deg) and sizes (m) get 2
-MAX_GATES = 100
 START_BEHIND = 5.0  # m behind gate 0
 START_HEIGHT = 0.6  # m above the floor
 DEFAULT_LIMITS = Limits()

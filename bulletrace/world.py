@@ -35,8 +35,9 @@ class WorldConfig:
     camera: CameraConfig | None = field(default_factory=CameraConfig)
 
     def validate(self, source: str, prefix: str) -> None:
-        if not (self.physics_hz >= 100 and math.isfinite(self.physics_hz)):
-            raise ConfigError(source, prefix + "physics_hz", "a finite physics rate >= 100 Hz", self.physics_hz)
+        if not (MIN_PHYSICS_HZ <= self.physics_hz <= MAX_PHYSICS_HZ):
+            raise ConfigError(source, prefix + "physics_hz", f"a physics rate in [{MIN_PHYSICS_HZ:g}, "
+                              f"{MAX_PHYSICS_HZ:g}] Hz", self.physics_hz)
         self.quadrotor.validate(source, prefix + "quadrotor.")
         if self.camera is not None:
             self.camera.validate(source, prefix + "camera.")
@@ -108,13 +109,22 @@ def checked_state(state: QuadState, what: str = "state") -> QuadState:
     return QuadState(**out)
 
 
+# A simulation clock beyond ~10^6 s loses the physics step: at 1e6 s a double resolves
+# 1.2e-10 s, fine for 2 ms steps; at 1e308 s adding 2 ms changes nothing and time stops.
+MAX_SIM_TIME = 1e6  # s
+# Physics steps one step() call may hold a command for: 10^6 is 33 min at 500 Hz; a flight
+# is a loop of short calls, and a call of 10^12 steps would run for months.
+MAX_STEPS_PER_CALL = 1_000_000
+MIN_PHYSICS_HZ, MAX_PHYSICS_HZ = 100.0, 10_000.0  # the rate controller and motor model need >= 100 Hz
+
+
 def _checked_time(t, what: str = "t") -> float:
     try:
         t = float(t)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise ValueError(f"{what}: expected a finite time in s, got {t!r}") from None
-    if not math.isfinite(t):
-        raise ValueError(f"{what}: expected a finite time in s, got {t}")
+    if not math.isfinite(t) or abs(t) > MAX_SIM_TIME:
+        raise ValueError(f"{what}: expected a finite time within ±{MAX_SIM_TIME:g} s (the clock's resolution), got {t}")
     return t
 
 
@@ -219,8 +229,9 @@ class World:
         if not np.isfinite(cmd).all():
             i = _first_bad(cmd)
             raise ValueError(f"command[{i}]: expected a finite number, got {cmd[i]}")
-        if not (isinstance(n_steps, (int, np.integer)) and not isinstance(n_steps, bool) and n_steps >= 0):
-            raise ValueError(f"n_steps: expected an integer >= 0, got {n_steps!r}")
+        if not (isinstance(n_steps, (int, np.integer)) and not isinstance(n_steps, bool)
+                and 0 <= n_steps <= MAX_STEPS_PER_CALL):
+            raise ValueError(f"n_steps: expected an integer in [0, {MAX_STEPS_PER_CALL}], got {n_steps!r}")
         passed: list[int] = []
         if self.collision is not None:
             return self.info(passed)

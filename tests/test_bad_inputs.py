@@ -484,10 +484,11 @@ def test_bad_command_is_a_value_error_and_leaves_the_world_as_it_was(world, comm
     assert world.t == t and world.collision is None
 
 
-@pytest.mark.parametrize("n_steps", [-1, 2.5, "10"])
+@pytest.mark.parametrize("n_steps", [-1, 2.5, "10", 10**12, 1_000_001])
 def test_bad_n_steps_is_a_value_error(world, n_steps):
     world.reset(QuadState.hover([10.0, 0.0, 2.0]))
-    expect(ValueError, lambda: world.step([GRAVITY, 0, 0, 0], n_steps), r"^n_steps: expected an integer >= 0")
+    expect(ValueError, lambda: world.step([GRAVITY, 0, 0, 0], n_steps),
+           r"^n_steps: expected an integer in \[0, 1000000\]")
 
 
 def hover_with(**changes) -> QuadState:
@@ -507,8 +508,9 @@ STATE_CASES = [
     (hover_with(v=[0.0, -INF, 0.0]), 0.0, r"^state\.v\[1\]: expected a finite number, got -inf$"),
     (hover_with(omega=[0.0, 0.0, NAN]), 0.0, r"^state\.omega\[2\]: expected a finite number, got nan$"),
     (hover_with(omega="spin"), 0.0, r"^state\.omega: expected 3 numbers \(a body rate in rad/s\), got 'spin'$"),
-    (QuadState.hover([10.0, 0.0, 2.0]), NAN, r"^t: expected a finite time in s, got nan$"),
-    (QuadState.hover([10.0, 0.0, 2.0]), INF, r"^t: expected a finite time in s, got inf$"),
+    (QuadState.hover([10.0, 0.0, 2.0]), NAN, r"^t: expected a finite time within ±1e\+06 s .*, got nan$"),
+    (QuadState.hover([10.0, 0.0, 2.0]), INF, r"^t: expected a finite time within ±1e\+06 s .*, got inf$"),
+    (QuadState.hover([10.0, 0.0, 2.0]), 1e308, r"^t: expected a finite time within ±1e\+06 s .*, got 1e\+308$"),
 ]
 
 

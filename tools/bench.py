@@ -12,7 +12,7 @@ from bulletrace.bench import BENCHMARKS
 def build_parser():
     ap = cli.parser(__doc__)
     ap.add_argument("--only", nargs="*", choices=sorted(BENCHMARKS), help="run only these benchmarks")
-    ap.add_argument("--out", help="also write the JSON to this file")
+    ap.add_argument("--out", type=cli.out_file, help="also write the JSON to this file")
     ap.add_argument("--all-cores", action="store_true", help="do not pin the process to one core")
     return ap
 

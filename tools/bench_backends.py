@@ -17,8 +17,8 @@ def build_parser():
     ap = cli.parser(__doc__)
     ap.add_argument("--ckpt", type=cli.existing_file, default="models/oracle.pt", help="controller checkpoint")
     ap.add_argument("--laps", type=cli.positive_int, default=18, help="test laps flown (at most 18)")
-    ap.add_argument("--reps", type=cli.positive_int, default=2, help="flights per lap")
-    ap.add_argument("--out", default=None, help="also write the JSON to this file")
+    ap.add_argument("--reps", type=cli.FIELD_OPTIONS["repetitions"][1], default=2, help="flights per lap")
+    ap.add_argument("--out", type=cli.out_file, default=None, help="also write the JSON to this file")
     return ap
 
 

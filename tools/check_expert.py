@@ -16,7 +16,8 @@ from bulletrace.report import write_text_atomic
 
 def build_parser():
     ap = cli.parser(__doc__)
-    ap.add_argument("--out", default="runs/expert_check", help="folder for the episodes and report.json")
+    ap.add_argument("--out", type=cli.out_dir, default="runs/expert_check",
+                    help="folder for the episodes and report.json")
     ap.add_argument("--laps", nargs="*", default=[], help="lap names or splits; empty = all")
     # check_expert's own defaults: 10 perturbed flights per lap from ±0.2 m, ±0.5 m/s starts
     cli.add_config_options(ap, CollectConfig(repetitions=10, perturb_pos=0.2, perturb_vel=0.5),

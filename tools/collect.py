@@ -20,7 +20,7 @@ from bulletrace.report import write_text_atomic
 
 def build_parser():
     ap = cli.parser(__doc__)
-    ap.add_argument("--out", default="runs/expert", help="dataset folder")
+    ap.add_argument("--out", type=cli.out_dir, default="runs/expert", help="dataset folder")
     ap.add_argument("--laps", nargs="*", default=[], help="lap names (train_00 ...) or splits (train, test)")
     cli.add_config_options(ap, CollectConfig(), FIELDS)
     ap.add_argument("--mode", choices=["expert", "replay"], default="expert", help="fly the expert or replay the laps")

@@ -19,9 +19,10 @@ ROOT = Path(__file__).resolve().parent.parent
 
 def build_parser():
     ap = cli.parser(__doc__)
-    ap.add_argument("--out", default="runs/demo", help="output folder")
+    ap.add_argument("--out", type=cli.out_dir, default="runs/demo", help="output folder")
     cli.add_config_options(ap, EvalConfig(), ["track", "laps_dir"])
-    ap.add_argument("--lap", default=None, help="reference lap (default: test_00 for versus, train_00 else)")
+    ap.add_argument("--lap", type=cli.plain_name("--lap"), default=None,
+                    help="reference lap (default: test_00 for versus, train_00 else)")
     ap.add_argument("--pilot", choices=["versus", "expert", "scripted"], default="versus",
                     help="versus: --ckpt and the expert side by side; expert or scripted: one flight")
     ap.add_argument("--ckpt", type=cli.existing_file, default=str(ROOT / "models" / "attention.pt"),
@@ -31,6 +32,11 @@ def build_parser():
 
 
 def main(args) -> None:
+    with cli.output_dir(args.out):
+        _main(args)
+
+
+def _main(args) -> None:
     if args.pilot == "versus":
         from bulletrace.versus import run_versus, versus_table
 

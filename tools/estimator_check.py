@@ -23,7 +23,7 @@ def build_parser():
                     help="sensor config YAML ({imu: {...}, pose: {...}}); default: the built-in defaults")
     ap.add_argument("--seed", type=cli.seed, default=0, help="sensor noise seed of the first lap (+i for lap i)")
     ap.add_argument("--settle", type=cli.nonneg_float, default=0.0, help="s at the start left out of the RMS")
-    ap.add_argument("--out", default="runs/estimator_check.json", help="JSON report")
+    ap.add_argument("--out", type=cli.out_file, default="runs/estimator_check.json", help="JSON report")
     return ap
 
 

@@ -11,7 +11,7 @@ def build_parser():
     ap = cli.parser(__doc__)
     ap.add_argument("--ckpt", type=cli.existing_file, default="runs/attention/best.pt", help="attention checkpoint")
     ap.add_argument("--data", default="runs/attention_data", help="episode dataset with the test laps")
-    ap.add_argument("--out", default=None, help="output folder (default: the checkpoint's folder)")
+    ap.add_argument("--out", type=cli.out_dir, default=None, help="output folder (default: the checkpoint's folder)")
     ap.add_argument("--stride", type=cli.positive_int, default=1, help="evaluate every k-th test frame")
     ap.add_argument("--device", choices=["cpu", "cuda"], default="cpu", help="torch device")
     ap.add_argument("--examples", type=cli.positive_int, default=8, help="frames in the example figure")

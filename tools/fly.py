@@ -29,7 +29,8 @@ def build_parser():
     ap.add_argument("--no-video", action="store_true", help="skip fpv.mp4")
     ap.add_argument("--offline", action="store_true",
                     help="also the command errors against the flying MPC (Tables 2-3), one flight per lap")
-    ap.add_argument("--out", default=None, help="output folder (default runs/fly/<checkpoint folder>_<name>)")
+    ap.add_argument("--out", type=cli.out_dir, default=None,
+                    help="output folder (default runs/fly/<checkpoint folder>_<name>)")
     return ap
 
 

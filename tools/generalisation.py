@@ -13,15 +13,17 @@ Examples:
 from pathlib import Path
 
 from bulletrace import cli
+from bulletrace.limits import MAX_RANDOM_TRACKS
 
 
 def build_parser():
     ap = cli.parser(__doc__)
     ap.add_argument("--ckpt", nargs="+", required=True,
                     help="controllers: 'expert', checkpoint paths (named by file stem) or NAME=PATH")
-    ap.add_argument("--tracks", type=cli.positive_int, default=20, help="unseen random tracks")
+    ap.add_argument("--tracks", type=cli.bounded_int(1, MAX_RANDOM_TRACKS, "tracks"), default=20,
+                    help="unseen random tracks")
     ap.add_argument("--seed", type=cli.seed, default=0, help="first random-track seed")
-    ap.add_argument("--out", default="runs/generalisation", help="output folder")
+    ap.add_argument("--out", type=cli.out_dir, default="runs/generalisation", help="output folder")
     cli.add_backend_options(ap)
     return ap
 

@@ -14,12 +14,14 @@ Examples:
 
 from bulletrace import cli
 from bulletrace.trajectory import regenerate
+from bulletrace.trajectory.lapsets import MAX_LAPS_PER_SPLIT
 
 
 def build_parser():
     ap = cli.parser(__doc__)
     ap.add_argument("--track", default="flat", help="track name under worlds/ or a YAML path")
-    ap.add_argument("--out", default=None, help="output folder (default <track dir>/laps/<track file stem>)")
+    ap.add_argument("--out", type=cli.out_dir, default=None,
+                    help="output folder (default <track dir>/laps/<track file stem>)")
     ap.add_argument("--seed", type=cli.seed, default=0, help="generation seed")
     speed = ap.add_mutually_exclusive_group()
     speed.add_argument("--lap-time", type=cli.positive_float, default=None,
@@ -29,8 +31,10 @@ def build_parser():
     speed.add_argument("--speed", type=cli.positive_float, default=None,
                        help="m/s, mean speed along the racing line at the median lap time (instead of --lap-time)")
     ap.add_argument("--replan", action="store_true", help="re-optimise the racing line instead of reusing it")
-    ap.add_argument("--train", type=cli.nonneg_int, default=18, help="number of training laps")
-    ap.add_argument("--test", type=cli.nonneg_int, default=18, help="number of test laps")
+    ap.add_argument("--train", type=cli.bounded_int(0, MAX_LAPS_PER_SPLIT, "train"), default=18,
+                    help="number of training laps")
+    ap.add_argument("--test", type=cli.bounded_int(0, MAX_LAPS_PER_SPLIT, "test"), default=18,
+                    help="number of test laps")
     ap.add_argument("--force", action="store_true",
                     help="replace existing laps made with other settings (or the shipped laps)")
     return ap

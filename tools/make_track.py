@@ -8,6 +8,7 @@ from pathlib import Path
 
 from bulletrace import cli
 from bulletrace.track_gen import TrackGenConfig, generate_track, load_track_gen_config, write_track
+from bulletrace.trajectory.lapsets import MAX_LAPS_PER_SPLIT
 
 
 def build_parser():
@@ -17,11 +18,14 @@ def build_parser():
                     help="generator settings YAML (fields of bulletrace.track_gen.TrackGenConfig)")
     ap.add_argument("--gates", type=cli.positive_int, default=None, help="number of gates (overrides --config)")
     ap.add_argument("--shape", choices=("loop", "figure_eight"), default=None, help="path shape (overrides --config)")
-    ap.add_argument("--name", default=None, help="track name (default random_<shape>_<seed>)")
-    ap.add_argument("--out", default=None, help="track YAML path (default runs/tracks/<name>.yaml)")
-    ap.add_argument("--train", type=cli.nonneg_int, default=0, help="training laps to write")
-    ap.add_argument("--test", type=cli.nonneg_int, default=0, help="test laps to write")
-    ap.add_argument("--laps-out", default=None,
+    ap.add_argument("--name", type=cli.plain_name("--name"), default=None,
+                    help="track name (default random_<shape>_<seed>)")
+    ap.add_argument("--out", type=cli.out_file, default=None, help="track YAML path (default runs/tracks/<name>.yaml)")
+    ap.add_argument("--force", action="store_true", help="overwrite an existing track file at --out")
+    ap.add_argument("--train", type=cli.bounded_int(0, MAX_LAPS_PER_SPLIT, "train"), default=0,
+                    help="training laps to write")
+    ap.add_argument("--test", type=cli.bounded_int(0, MAX_LAPS_PER_SPLIT, "test"), default=0, help="test laps to write")
+    ap.add_argument("--laps-out", type=cli.out_dir, default=None,
                     help="folder for the laps (default: where every tool looks, <out folder>/laps/<out file stem>)")
     return ap
 
@@ -35,6 +39,8 @@ def main(args) -> None:
     cfg.validate("command line" if overrides else (args.config or "<defaults>"))
     gen = generate_track(cfg, args.seed, args.name)
     out = Path(args.out) if args.out else Path("runs/tracks") / f"{gen.spec.name}.yaml"
+    if out.exists() and not args.force:
+        raise ValueError(f"{out}: exists; pass --force to overwrite it, or another --out")
     laps_dir = Path(args.laps_out) if args.laps_out else lap_dir(out)  # the one rule (trajectory.lap_dir)
     write_track(gen, cfg, out, laps_dir, {"train": args.train, "test": args.test})
     r = gen.report

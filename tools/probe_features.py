@@ -25,7 +25,7 @@ def build_parser():
     ap.add_argument("--track", default="flat", help="track name under worlds/ or a YAML path")
     ap.add_argument("--laps-dir", default=None,
                     help="the track's laps folder (default <track dir>/laps/<track file stem>)")
-    ap.add_argument("--out", default="runs/probe", help="output folder")
+    ap.add_argument("--out", type=cli.out_dir, default="runs/probe", help="output folder")
     return ap
 
 

@@ -9,18 +9,19 @@ Example:
 """
 
 from bulletrace import cli
+from bulletrace.limits import MAX_RANDOM_TRACKS
 
 
 def build_parser():
     ap = cli.parser(__doc__)
-    ap.add_argument("--n", type=cli.positive_int, default=50, help="random tracks")
+    ap.add_argument("--n", type=cli.bounded_int(1, MAX_RANDOM_TRACKS, "n"), default=50, help="random tracks")
     ap.add_argument("--seed", type=cli.seed, default=0, help="first track seed")
     ap.add_argument("--ckpt", default="expert", help="'expert' or a controller checkpoint")
     ap.add_argument("--shape", choices=["loop", "figure_eight"], default="loop", help="track shape")
     ap.add_argument("--gates", type=cli.positive_int, default=10, help="gates per track")
-    ap.add_argument("--reps", type=cli.positive_int, default=1, help="flights per track")
+    ap.add_argument("--reps", type=cli.FIELD_OPTIONS["repetitions"][1], default=1, help="flights per track")
     ap.add_argument("--workers", type=cli.positive_int, default=1, help="worker processes per track")
-    ap.add_argument("--out", default="runs/random_tracks", help="output folder")
+    ap.add_argument("--out", type=cli.out_dir, default="runs/random_tracks", help="output folder")
     return ap
 
 

@@ -3,7 +3,10 @@
 Examples:
   python tools/report.py --study runs/study_cpu
   python tools/report.py --study docs/study                            # the committed CPU-preset study
-  python tools/report.py --study runs/study_cpu --export docs/study    # keep its small results there
+  python tools/report.py --study runs/study_cpu --export runs/kept     # keep its small results there
+
+--branches defaults to every controller the study holds; naming one it does not hold is an error.
+--export refuses a folder that is not empty unless --force (its rows would be replaced).
 """
 
 from bulletrace import cli
@@ -11,25 +14,25 @@ from bulletrace import cli
 
 def build_parser():
     ap = cli.parser(__doc__)
-    ap.add_argument("--study", required=True, help="study folder written by tools/reproduce.py")
-    ap.add_argument("--branches", nargs="*", default=["attention", "tracks", "image", "none"],
-                    help="controllers to include")
-    ap.add_argument("--export", default=None,
+    ap.add_argument("--study", type=cli.existing_dir, required=True, help="study folder written by tools/reproduce.py")
+    ap.add_argument("--branches", nargs="+", default=None,
+                    help="controllers to include (default: all the study holds)")
+    ap.add_argument("--export", type=cli.out_dir, default=None,
                     help="also copy the stored results (no episode files) to this folder and write the report there")
+    ap.add_argument("--force", action="store_true", help="let --export replace a folder that is not empty")
     return ap
 
 
 def main(args) -> None:
     from pathlib import Path
 
-    from bulletrace.study_report import export_study, write_report
+    from bulletrace.study_report import check_study, export_study, write_report
 
-    if not Path(args.study).is_dir():
-        raise FileNotFoundError(f"--study {args.study}: no such folder")
+    branches = check_study(Path(args.study), args.branches)
     if args.export:
-        print(f"wrote {export_study(args.study, args.export, args.branches)}")
+        print(f"wrote {export_study(args.study, args.export, branches, force=args.force)}")
     else:
-        print(f"wrote {write_report(args.study, args.branches)}")
+        print(f"wrote {write_report(args.study, branches)}")
 
 
 if __name__ == "__main__":

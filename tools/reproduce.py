@@ -17,8 +17,9 @@ from bulletrace import cli
 def build_parser():
     ap = cli.parser(__doc__)
     ap.add_argument("--preset", choices=["smoke", "cpu", "paper"], default="cpu", help="study size")
-    ap.add_argument("--out", default=None, help="study folder (default runs/study_<preset>)")
-    ap.add_argument("--from", dest="models", default=None, help="folder of trained models to use (e.g. models/)")
+    ap.add_argument("--out", type=cli.out_dir, default=None, help="study folder (default runs/study_<preset>)")
+    ap.add_argument("--from", dest="models", type=cli.existing_dir, default=None,
+                    help="folder of trained models to use (e.g. models/)")
     ap.add_argument("--branches", nargs="*", default=["attention", "tracks", "image", "none"],
                     choices=["attention", "tracks", "image", "none"], help="controllers to train and fly")
     ap.add_argument("--laps-dir", default=None,
@@ -32,7 +33,9 @@ def main(args) -> None:
     from bulletrace.study import reproduce
 
     out = args.out or f"runs/study_{args.preset}"
-    rows = reproduce(out, args.preset, args.models, cli.backend(args), tuple(args.branches), laps_dir=args.laps_dir)
+    with cli.output_dir(out):
+        rows = reproduce(out, args.preset, args.models, cli.backend(args), tuple(args.branches),
+                         laps_dir=args.laps_dir)
     print(table(rows, ["stage", "wall_min", "key", "skipped"], digits=1))
     print(f"report: {out}/report.md")
 

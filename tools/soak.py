@@ -24,7 +24,7 @@ def build_parser():
     ap.add_argument("--ckpt", type=cli.existing_file, default="models/oracle.pt", help="controller checkpoint")
     ap.add_argument("--modes", nargs="+", choices=["process", "ray"], default=["process", "ray"],
                     help="where the episodes run")
-    ap.add_argument("--out", default="runs/soak.json", help="JSON report")
+    ap.add_argument("--out", type=cli.out_file, default="runs/soak.json", help="JSON report")
     return ap
 
 

@@ -17,7 +17,7 @@ from bulletrace.vision.attention_train import PRESETS, preset, train_attention
 def build_parser():
     ap = cli.parser(__doc__)
     ap.add_argument("--data", default="runs/attention_data", help="episode dataset folder")
-    ap.add_argument("--out", default="runs/attention", help="checkpoint folder")
+    ap.add_argument("--out", type=cli.out_dir, default="runs/attention", help="checkpoint folder")
     ap.add_argument("--preset", choices=sorted(PRESETS), default="cpu", help="training preset")
     ap.add_argument("--epochs", type=cli.positive_int, help="override the preset's epochs")
     ap.add_argument("--batch-size", type=cli.positive_int, help="override the preset's batch size")

@@ -15,6 +15,7 @@ Examples:
 
 from bulletrace import cli
 from bulletrace.control.dagger import DaggerConfig
+from bulletrace.limits import MAX_RANDOM_TRACKS
 
 
 def build_parser():
@@ -35,13 +36,13 @@ def build_parser():
                     help="m: the position takeover (ours; how models/oracle.pt was trained): the expert takes over "
                          "beyond this error to the reference, until back within half of it, with the threshold "
                          "widened by 2 per round; 0: the paper's mixing rule alone")
-    ap.add_argument("--random-tracks", type=cli.nonneg_int, default=0,
+    ap.add_argument("--random-tracks", type=cli.bounded_int(0, MAX_RANDOM_TRACKS, "random_tracks"), default=0,
                     help="also fly the training laps of this many random tracks (seeds from --random-seed, made "
                          "under <out>/tracks with 2 training laps each; ours, issue 14's generalisation study)")
     ap.add_argument("--random-seed", type=cli.seed, default=10000,
                     help="first random-track seed (keep clear of the evaluation's, which start at 0)")
     cli.add_backend_options(ap, "DAgger rollout workers")
-    ap.add_argument("--out", default=None, help="run folder (default runs/dagger_<branch>)")
+    ap.add_argument("--out", type=cli.out_dir, default=None, help="run folder (default runs/dagger_<branch>)")
     return ap
 
 

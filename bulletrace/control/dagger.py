@@ -50,6 +50,7 @@ from bulletrace.control.dagger_data import DaggerData
 from bulletrace.control.dda import DDAConfig, DDANet
 from bulletrace.control.rollouts import FlightSpec, fly_dagger
 from bulletrace.dataset import EpisodeDataset
+from bulletrace.limits import check_flight_settings
 from bulletrace.parallel import Backend, run_parallel
 from bulletrace.report import record_settings
 from bulletrace.rollout import STATE_SOURCES
@@ -111,8 +112,8 @@ class DaggerConfig:
             bad("rollouts", "at least 1 flight per round")
         if any(n < 0 for n in self.epochs):
             bad("epochs", "non-negative epochs per round")
-        for name in ("threshold", "threshold_step", "noise_c", "noise_omega", "expert_lead_s", "perturb_pos",
-                     "perturb_vel", "flight_s"):
+        check_flight_settings(self, source, prefix)
+        for name in ("threshold", "threshold_step", "noise_c", "noise_omega", "expert_lead_s", "flight_s"):
             if not 0 <= getattr(self, name) <= 1e3:
                 bad(name, "a value in [0, 1000]")
         for name in ("noise_p", "noise_p_max"):

@@ -177,6 +177,34 @@ def _check_overwrite(out: Path, settings: dict[str, Any], replan: bool, force: b
                          "(use another --out, or --force to replace them)")
 
 
+#: Laps per split make_laps writes (the study uses 18; each lap is a ~0.2 MB CSV and seconds of work).
+MAX_LAPS_PER_SPLIT = 1000
+
+
+def quick_target_check(track: Track, limits: Limits, lap_time: float | None, speed: float | None) -> None:
+    """Refuse, before any planning, what no racing line can make feasible: a track of one gate,
+    a ``speed`` outside [limits' minimum, :data:`~bulletrace.trajectory.lapfile.MAX_LAP_SPEED`],
+    a ``lap_time`` shorter than the gates' straight-line path at that top speed or longer than
+    twice it at the minimum speed. (:func:`target_median` checks against the planned line later.)"""
+    from bulletrace.trajectory.lapfile import MAX_LAP_SPEED
+
+    if track.n_gates < 2:
+        raise ValueError(f"{track.source}: {track.n_gates} gate; a lap needs at least 2 gates (gate 0 to the last)")
+    if lap_time is not None and speed is not None:
+        raise ValueError("--lap-time and --speed: give one of them, not both")
+    centres = np.array([g.position for g in track.spec.gates], dtype=float)
+    straight = float(np.linalg.norm(np.diff(centres, axis=0), axis=1).sum())
+    if speed is not None and not limits.min_horizontal_speed <= speed <= MAX_LAP_SPEED:
+        raise ValueError(f"--speed {speed:g} m/s: expected a mean speed in [{limits.min_horizontal_speed:g}, "
+                         f"{MAX_LAP_SPEED:g}] m/s")
+    if lap_time is not None:
+        lo, hi = straight / MAX_LAP_SPEED, 2 * straight / limits.min_horizontal_speed
+        if not lo <= lap_time <= hi:
+            raise ValueError(f"--lap-time {lap_time:g} s: no lap of {track.source} can take that long or short "
+                             f"(its gates are {straight:.1f} m apart in a straight line: expected a time in "
+                             f"[{lo:.2f}, {hi:.1f}] s)")
+
+
 def target_median(track: Track, plan: NominalPlan, length: float, limits: Limits,
                   lap_time: float | None, speed: float | None) -> tuple[float | None, dict[str, float] | None]:
     """The training split's median target lap time (s) for ``lap_time`` or ``speed``, validated."""
@@ -223,6 +251,10 @@ def regenerate(track_name: str = "flat", out_dir: str | Path | None = None, seed
     split_sizes = dict(split_sizes or {"train": 18, "test": 18})
     if not any(split_sizes.values()):
         raise ValueError("no laps asked for: give --train and/or --test a number >= 1")
+    for split, n in split_sizes.items():
+        if not 0 <= n <= MAX_LAPS_PER_SPLIT:
+            raise ValueError(f"--{split} {n}: expected at most {MAX_LAPS_PER_SPLIT} laps per split")
+    quick_target_check(track, limits, lap_time, speed)
     out = lap_dir(track_name, out_dir)
     target_hint = ({"median_lap_time_s": float(lap_time)} if lap_time is not None and speed is None else
                    {"mean_speed_m_s": float(speed)} if speed is not None and lap_time is None else None)
@@ -239,7 +271,11 @@ def regenerate(track_name: str = "flat", out_dir: str | Path | None = None, seed
                 and plan_old.track_name == track.name and len(plan_old.gate_offsets) == track.n_gates):
             plan = plan_old
     if plan is None:
-        plan = nominal_plan(track, params, limits)
+        try:
+            plan = nominal_plan(track, params, limits)
+        except (RuntimeError, np.linalg.LinAlgError, FloatingPointError) as e:
+            raise ValueError(f"{track.source}: no racing line can be planned through its gates "
+                             f"({type(e).__name__}: {str(e).splitlines()[0][:160]})") from None
     length = racing_line_length(track, plan, params, limits)
     median, target = target_median(track, plan, length, limits, lap_time, speed)
     targets = default_target_times(track, plan, split_sizes, median=median)
