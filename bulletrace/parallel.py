@@ -172,9 +172,30 @@ def run_parallel(fn: Callable[[Any, Any], Any], items: Sequence[Any], workers: i
 _SHARED: Any = None  # a pool worker's copy of ``shared`` (set once by the initializer)
 
 
-def _init_worker(shared: Any) -> None:
+#: Seconds between a pool worker's checks that its driver is still alive.
+ORPHAN_CHECK_S = 0.5
+
+
+def _exit_when_orphaned(parent: int) -> None:
+    """Ends this worker process once its parent (the driver) is gone: a driver killed with
+    kill -9 cannot shut its pool down, and its workers would otherwise run on unseen."""
+    import threading
+    import time
+
+    def watch() -> None:
+        while True:
+            time.sleep(ORPHAN_CHECK_S)
+            if os.getppid() != parent:  # re-parented: the driver died
+                os._exit(1)
+
+    threading.Thread(target=watch, name="bulletrace-orphan-watch", daemon=True).start()
+
+
+def _init_worker(shared: Any, parent: int | None = None) -> None:
     global _SHARED
     _SHARED = shared
+    if parent is not None:
+        _exit_when_orphaned(parent)
 
 
 def _call_pooled(fn: Callable[[Any, Any], Any], item: Any) -> Any:
@@ -188,7 +209,7 @@ def _run_pool(fn, items, backend: Backend, shared) -> Iterator[Any]:
     while pending:
         done: set[int] = set()
         pool = ProcessPoolExecutor(max_workers=min(backend.workers, len(pending)), mp_context=mp.get_context("spawn"),
-                                   initializer=_init_worker, initargs=(shared,))
+                                   initializer=_init_worker, initargs=(shared, os.getpid()))
         try:
             futures = {pool.submit(_call_pooled, fn, items[i]): i for i in pending}
             waiting = set(futures)

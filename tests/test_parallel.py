@@ -107,6 +107,51 @@ def test_killed_pool_worker_costs_only_its_flight(reference_flights, tmp_path):
     assert assert_same_episodes(reference_flights, out / "flights") == 8  # every flight, as without the kill
 
 
+_ORPHAN_DRIVER = """
+import signal
+from bulletrace.parallel import Backend, run_parallel
+# each item waits 120 s for a signal that never comes (a builtin: importable by every worker)
+for _ in run_parallel(signal.sigtimedwait, [[signal.SIGUSR2]] * 4, Backend({kind!r}, 2), shared=120.0):
+    pass
+"""
+
+
+@pytest.mark.parametrize("kind", ["process", "ray"])
+def test_workers_end_when_their_driver_is_killed(kind):
+    """kill -9 of a driver leaves no process behind: each pool worker watches its parent; a local
+    Ray's reaper ends its GCS, raylet and workers, and its agents follow their raylet (~1 min)."""
+    import psutil
+
+    if kind == "ray":
+        pytest.importorskip("ray")
+    driver = subprocess.Popen([sys.executable, "-c", _ORPHAN_DRIVER.format(kind=kind)], cwd=ROOT,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    busy = "spawn_main" if kind == "process" else "ray::_ray_task"
+    spawned: list = []
+    try:
+        proc, deadline = psutil.Process(driver.pid), time.monotonic() + 180
+        while time.monotonic() < deadline:  # both workers started and inside their item
+            time.sleep(0.5)
+            spawned = proc.children(recursive=True)
+            names = [" ".join(c.cmdline()) for c in spawned if c.is_running()]
+            if sum(busy in n for n in names) >= 2:
+                break
+        else:
+            pytest.fail(f"the driver's {kind} workers did not start")
+        time.sleep(1.0)
+        driver.kill()
+        driver.wait()
+        _, alive = psutil.wait_procs(spawned, timeout=150)
+        assert not alive, f"{[(p.pid, p.name()) for p in alive]} outlived their driver"
+    finally:
+        driver.kill()
+        for p in spawned:  # a failed run's orphans
+            try:
+                p.kill()
+            except psutil.NoSuchProcess:
+                pass
+
+
 def test_loopback_and_ray_address_rules():
     assert all(is_loopback(h) for h in ("127.0.0.1", "127.3.0.1", "::1", "::ffff:127.0.0.1", "localhost"))
     assert not any(is_loopback(h) for h in ("0.0.0.0", "::", "192.0.2.2", "10.0.0.1", "::ffff:10.0.0.1", "example"))
