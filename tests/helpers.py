@@ -18,3 +18,15 @@ class HoverPolicy:
 
     def act(self, obs) -> np.ndarray:
         return np.array([GRAVITY, 0.0, 0.0, 0.0])
+
+
+def tool(name: str):
+    """The module of ``tools/<name>.py`` (its ``build_parser`` and ``main``), loaded from the checkout."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parent.parent / "tools" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(f"tool_{name}", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod

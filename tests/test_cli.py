@@ -124,3 +124,76 @@ def test_debug_shows_the_traceback():
                           "/tmp/bulletrace_never_written", "--debug"], capture_output=True, text=True, cwd=ROOT)
     assert res.returncode == 2 and "Traceback" in res.stderr and "unknown laps" in res.stderr
     assert not Path("/tmp/bulletrace_never_written").exists()
+
+
+@pytest.mark.parametrize("tool,args", [
+    ("collect", []), ("fly", ["--ckpt", "expert"]), ("train_controller", ["--branch", "none"]), ("demo", []),
+    ("make_laps", []), ("check_expert", []), ("generalisation", ["--ckpt", "expert"]), ("reproduce", []),
+    ("train_attention", []), ("random_tracks", []), ("probe_features", []),
+])
+def test_out_that_is_a_file_or_empty_is_refused_before_any_work(tool, args, tmp_path, capsys):
+    """An existing file as --out, or '' (which would write into the current folder), is refused
+    when the options are parsed; the file is left as it was."""
+    mod = _tool(tool)
+    existing = tmp_path / "results.txt"
+    existing.write_text("keep me")
+    for out, message in ((existing, "exists and is not a folder"), ("", "expected a folder path, got an empty string")):
+        with pytest.raises(SystemExit) as e:
+            cli.run(mod.main, mod.build_parser(), [*args, "--out", str(out)])
+        err = capsys.readouterr().err.strip()
+        assert e.value.code == 2 and len(err.splitlines()) == 1 and message in err, err
+    assert existing.read_text() == "keep me"
+
+
+def test_out_below_a_file_is_refused(tmp_path, capsys):
+    (tmp_path / "f").write_text("")
+    mod = _tool("collect")
+    with pytest.raises(SystemExit):
+        cli.run(mod.main, mod.build_parser(), ["--out", str(tmp_path / "f" / "x")])
+    assert "f is not a folder (expected an output folder)" in capsys.readouterr().err
+
+
+def test_out_in_an_unwritable_folder_is_refused(tmp_path, capsys):
+    import os
+
+    if os.geteuid() == 0:
+        pytest.skip("root may write anywhere")
+    locked = tmp_path / "locked"
+    locked.mkdir(mode=0o500)
+    mod = _tool("collect")
+    with pytest.raises(SystemExit):
+        cli.run(mod.main, mod.build_parser(), ["--out", str(locked / "x")])
+    assert "is not writable" in capsys.readouterr().err
+
+
+def test_make_track_does_not_overwrite_a_track_without_force(tmp_path, capsys):
+    mod = _tool("make_track")
+    out = tmp_path / "mine.yaml"
+    out.write_text("name: mine\n")
+    code = cli.run(mod.main, mod.build_parser(), ["--out", str(out)])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and "exists; pass --force to overwrite it" in err and out.read_text() == "name: mine\n"
+    with pytest.raises(SystemExit):  # a folder as the track file
+        cli.run(mod.main, mod.build_parser(), ["--out", str(tmp_path)])
+    assert "is a folder (expected an output file)" in capsys.readouterr().err
+
+
+def test_report_refuses_unknown_branches_empty_studies_and_foreign_folders(tmp_path, capsys):
+    mod = _tool("report")
+    study = ROOT / "docs" / "study"
+    cases = [(["--study", str(study), "--branches", "bogus"], "--branches bogus: not in"),
+             (["--study", str(tmp_path)], "holds no study results"),
+             (["--study", str(tmp_path / "nope")], "--study: no such folder"),
+             (["--study", str(study), "--export", str(study)], "is the study folder itself")]
+    keep = tmp_path / "kept"
+    keep.mkdir()
+    (keep / "notes.md").write_text("mine")
+    cases.append((["--study", str(study), "--export", str(keep)], "exists and is not empty"))
+    for argv, message in cases:
+        try:
+            code = cli.run(mod.main, mod.build_parser(), argv)
+        except SystemExit as e:
+            code = e.code
+        err = capsys.readouterr().err.strip()
+        assert code == 2 and len(err.splitlines()) == 1 and message in err, (argv, err)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["kept"] and (keep / "notes.md").read_text() == "mine"

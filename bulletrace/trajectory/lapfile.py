@@ -239,6 +239,8 @@ def _read_lap_table(path: Path) -> tuple[list[str], np.ndarray]:
     header = [h.strip() for h in first.split(",")]
     if len(set(header)) != len(header):
         raise ValueError(f"{path}: a column is named twice in the header {header[:20]}")
+    if not body.strip():
+        raise ValueError(f"{path}: 0 data rows, expected a lap (at least 2 rows after the header)")
     try:
         data = np.loadtxt(io.StringIO(body), delimiter=",", ndmin=2)
     except ValueError as e:
@@ -260,20 +262,22 @@ def check_lap_values(path: str | Path, header: list[str], data: np.ndarray, trac
     bad = np.argwhere(~np.isfinite(data))
     if len(bad):
         r, c = bad[0]
-        raise ValueError(f"{path}: row {r + 2} column {header[c]}: {data[r, c]!r}, expected a finite number")
+        raise ValueError(f"{path}: row {r + 2} column {header[c]}: {float(data[r, c])!r}, expected a finite number")
 
     def limit(names: tuple[str, ...], bound: float, what: str) -> None:
-        if not all(n in col for n in names):
+        present = [n for n in names if n in col]
+        if not present:
             return
-        norm = np.linalg.norm(data[:, [col[n] for n in names]], axis=1)
-        r = int(np.argmax(norm))
-        if norm[r] > bound:
-            raise ValueError(f"{path}: row {r + 2}: |{','.join(names)}| = {norm[r]:.4g}, expected {what} <= {bound:g}")
+        part = np.abs(data[:, [col[n] for n in present]])
+        r, k = np.unravel_index(int(np.argmax(part)), part.shape)
+        if part[r, k] > bound:
+            raise ValueError(f"{path}: row {r + 2} column {present[k]}: {float(data[r, col[present[k]]]):.4g}, "
+                             f"expected {what} within ±{bound:g}")
 
     t = data[:, col["t"]]
     if t[0] < 0 or np.any(np.diff(t) <= 0):
         r = 0 if t[0] < 0 else int(np.argmax(np.diff(t) <= 0)) + 1
-        raise ValueError(f"{path}: row {r + 2} column t: {t[r]!r}, expected times from >= 0 that increase")
+        raise ValueError(f"{path}: row {r + 2} column t: {float(t[r])!r}, expected times from >= 0 that increase")
     if t[-1] > MAX_LAP_DURATION:
         raise ValueError(f"{path}: lap of {t[-1]:.4g} s, expected at most {MAX_LAP_DURATION:g} s")
     limit(("px", "py", "pz"), MAX_LAP_EXTENT, "a position (m)")
