@@ -22,6 +22,8 @@ class ChecksumMismatch(ValueError):
 def _feed(h: Any, obj: Any) -> None:
     if isinstance(obj, (np.ndarray, np.generic)):  # first: np.float64 is also a float
         _feed_array(h, np.asarray(obj))
+    elif isinstance(obj, bytes):
+        h.update(f"bytes:{len(obj)}:".encode() + obj)
     elif obj is None or isinstance(obj, (bool, int, str)):
         h.update(f"{type(obj).__name__}:{obj!r};".encode())
     elif isinstance(obj, float):

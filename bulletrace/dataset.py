@@ -80,8 +80,9 @@ def _json_default(o: Any):
 def _dataset(group: h5py.Group, key: str, arr: Any, **kw: Any) -> None:
     """Create dataset ``key`` holding ``arr``, with the sha256 of its content as an attribute."""
     if isinstance(arr, str):
+        arr = str(arr)  # np.str_ too
         group.create_dataset(key, data=arr, dtype=h5py.string_dtype(), **kw)
-        digest = content_sha256(arr)
+        digest = content_sha256(arr.encode())  # h5py reads a string back as its UTF-8 bytes
     else:
         arr = np.asarray(arr)
         group.create_dataset(key, data=arr, **kw)
@@ -92,9 +93,7 @@ def _dataset(group: h5py.Group, key: str, arr: Any, **kw: Any) -> None:
 def _read_dataset(ds: h5py.Dataset, checked: bool) -> Any:
     """A dataset's value; with ``checked``, ValueError unless it matches its stored sha256."""
     val = ds[()]
-    if isinstance(val, bytes):
-        val = val.decode()
-    if checked:
+    if checked:  # on the value as stored, before any decoding
         stored = ds.attrs.get("sha256")
         if stored is None:
             raise ValueError(f"{ds.name}: no checksum")
@@ -102,7 +101,7 @@ def _read_dataset(ds: h5py.Dataset, checked: bool) -> Any:
             stored = stored.decode()
         if content_sha256(val) != stored:
             raise ValueError(f"{ds.name}: its content does not match its sha256 (damaged data)")
-    return val
+    return val.decode() if isinstance(val, bytes) else val
 
 
 def _write_extras(group: h5py.Group, extras: dict[str, Any]) -> None:

@@ -18,6 +18,7 @@ from bulletrace.vision.attention_net import (
     make_checkpoint,
     model_from_checkpoint,
     preprocess,
+    weights_sha256,
 )
 from bulletrace.vision.attention_train import (
     AttentionDataset,
@@ -226,19 +227,25 @@ def test_encoder_rejects_wrong_checkpoints(tmp_path):
     with pytest.raises(ValueError, match="dda"):
         AttentionEncoder.from_checkpoint({**good, "kind": "dda"})
     bad_shape = {**good, "state_dict": {**good["state_dict"], "head.weight": torch.zeros(1, 32, 5, 5)}}
+    bad_shape["sha256"] = weights_sha256(bad_shape)  # consistent, so the shape check is what refuses it
     with pytest.raises(ValueError, match="head.weight"):
         AttentionEncoder.from_checkpoint(bad_shape)
     missing = {**good, "state_dict": {k: v for k, v in good["state_dict"].items() if not k.startswith("dec1")}}
+    missing["sha256"] = weights_sha256(missing)
     with pytest.raises(ValueError, match="dec1"):
         AttentionEncoder.from_checkpoint(missing)
     with pytest.raises(FileNotFoundError):
         AttentionEncoder.from_checkpoint(tmp_path / "nope.pt")
     from bulletrace.config import ConfigError
 
+    def consistent(ck):  # re-checksummed, so the config check under test is what refuses it
+        return {**ck, "sha256": weights_sha256(ck)}
+
     with pytest.raises(ConfigError, match="model_config.width"):
-        AttentionEncoder.from_checkpoint({**good, "model_config": {**good["model_config"], "width": 3}})
+        AttentionEncoder.from_checkpoint(consistent({**good, "model_config": {**good["model_config"], "width": 3}}))
     with pytest.raises(ConfigError, match="model_config.input_size"):
-        AttentionEncoder.from_checkpoint({**good, "model_config": {**good["model_config"], "input_size": "big"}})
+        AttentionEncoder.from_checkpoint(consistent({**good, "model_config": {**good["model_config"],
+                                                                              "input_size": "big"}}))
 
 
 # --------------------------------------------------------------------------- data

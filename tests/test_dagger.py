@@ -260,7 +260,7 @@ def test_fly_tool_on_the_tiny_controller(tiny_run, tmp_path):
     # A user's mistakes: one line, exit 2, nothing left behind.
     for args, msg in ((["--ckpt", str(tmp_path / "nope.pt")], "no such file"),
                       (["--ckpt", str(ROOT / "README.md")], "not a readable controller checkpoint"),
-                      (["--ckpt", "expert", "--reps", "0"], "--reps: expected an integer >= 1")):
+                      (["--ckpt", "expert", "--reps", "0"], "--reps: expected an integer in [1, 1000]")):
         bad = subprocess.run([sys.executable, str(ROOT / "tools" / "fly.py"), *args, "--out", str(tmp_path / "bad")],
                              capture_output=True, text=True, cwd=ROOT)
         assert bad.returncode == 2 and msg in bad.stderr and "Traceback" not in bad.stderr, (args, bad.stderr)

@@ -12,6 +12,7 @@ from bulletrace.control.controller import (
     CheckpointError,
     DDAController,
     controller_checkpoint,
+    controller_sha256,
     load_controller,
     save_controller,
 )
@@ -180,14 +181,17 @@ def test_bad_checkpoints_are_refused_by_name(tmp_path, attention_ckpt):
         "tampered.pt": {**good, "attention": {**good["attention"], "state_dict": {
             k: v + 1 for k, v in good["attention"]["state_dict"].items()}}},
         "wrong_shapes.pt": {**good, "config": {**good["config"], "history": 4}},
+        "stale_checksum.pt": {**good, "info": {"note": "edited after saving"}},
     }
+    for name in ("bad_branch.pt", "no_attention.pt", "tampered.pt", "wrong_shapes.pt"):  # consistent files:
+        cases[name]["sha256"] = controller_sha256(cases[name])  # what refuses them is the check under test
     messages = {
         "missing.pt": "no such file", "empty.pt": "not a readable controller checkpoint",
         "random.pt": "not a readable controller checkpoint", "text.pt": "not a readable controller checkpoint",
         "foreign.pt": "kind is None", "attention.pt": "kind is 'attention_net'.*attention checkpoint",
         "no_config.pt": "lacks the 'config' field", "bad_branch.pt": "config.branch",
         "no_attention.pt": "without its attention network", "tampered.pt": "does not match attention_sha256",
-        "wrong_shapes.pt": "weights do not fit",
+        "wrong_shapes.pt": "weights do not fit", "stale_checksum.pt": "damaged file: the checkpoint's content",
     }
     for name, content in cases.items():
         p = tmp_path / name
