@@ -3,7 +3,7 @@
 Each limit is where a value stops being an experiment and becomes a mistake (a typo, a unit
 error, an exponent too many); the reason is beside it. :func:`check_flight_settings` checks
 the fields a config has, so collection, evaluation and DAgger refuse the same values with
-the same message, and the command-line options (:mod:`bulletrace.cli`) use the same bounds
+the same message, and the command-line options (:mod:`bulletrace.apps.cli`) use the same bounds
 when they are parsed, before any work.
 """
 
@@ -12,7 +12,6 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from bulletrace.camera_model import MAX_IMAGE_SIDE, MIN_IMAGE_SIDE
 from bulletrace.config import ConfigError
 
 #: Flights per lap: the study flies 3; 1000 × 36 laps is ~10 CPU-days with the camera.
@@ -25,6 +24,9 @@ MAX_PERTURB_VEL = 10.0
 #: Hz: the paper's camera runs at 15 Hz, a racing FPV camera at most 60-120 Hz; the physics
 #: rate bounds it too (a frame needs a physics step).
 MAX_CAMERA_HZ = 100.0
+#: px, camera image sides: below 8 px nothing is left to see; above 2048 px a TinyRenderer frame
+#: takes seconds and 12 MB (the networks read 400×300 at most, the paper's camera is 800×600).
+MIN_IMAGE_SIDE, MAX_IMAGE_SIDE = 8, 2048
 #: Random tracks one job draws (each is a track file, its laps and a planning run of seconds).
 MAX_RANDOM_TRACKS = 1000
 SEED_LIMIT = 2**32  # numpy's SeedSequence entropy words

@@ -1,6 +1,6 @@
 """The types every flight shares: what a policy sees, what it is, what a flight records.
 
-The rollout loop (:mod:`bulletrace.rollout`), the controllers (:mod:`bulletrace.control`),
+The rollout loop (:mod:`bulletrace.flights.rollout`), the controllers (:mod:`bulletrace.control`),
 the MPC expert, the front ends (:mod:`bulletrace.vision.frontend`) and the episode files
 (:mod:`bulletrace.dataset`) import these, and nothing else from each other, to talk.
 """
@@ -83,7 +83,7 @@ Mixer = Callable[[float, np.ndarray, "np.ndarray | None", "Observation"], "tuple
 """(t, policy_command, expert_command, observation) -> (command to execute, expert_acting).
 
 The observation is the tick's (its state and reference let a mixer hand over on the
-position error, see :class:`bulletrace.control.rollouts.DaggerMixer`)."""
+position error, see :class:`bulletrace.flights.policy_flights.DaggerMixer`)."""
 
 
 @dataclass

@@ -23,7 +23,7 @@ import numpy as np
 
 
 def make_env(seed: int):
-    import bulletrace.envs  # noqa: F401  (registers bulletrace/Race-v0)
+    import bulletrace.flights.envs  # noqa: F401  (registers bulletrace/Race-v0)
 
     def thunk():
         env = gym.make("bulletrace/Race-v0", track="flat", max_episode_steps=600)  # 6 s at 100 Hz

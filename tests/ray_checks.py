@@ -20,8 +20,8 @@ import psutil
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from test_parallel import EVAL, ORACLE, assert_same_episodes, kill_when_busy, ray_task_pids  # noqa: E402
 
-from bulletrace.collect import CollectConfig, collect  # noqa: E402
-from bulletrace.evaluation import evaluate  # noqa: E402
+from bulletrace.evaluation.protocol import evaluate  # noqa: E402
+from bulletrace.flights.collect import CollectConfig, collect  # noqa: E402
 from bulletrace.parallel import Backend, is_loopback, ray_session, run_parallel  # noqa: E402
 
 

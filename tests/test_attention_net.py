@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from bulletrace.dataset import write_episode
-from bulletrace.rollout import Episode
+from bulletrace.flights.rollout import Episode
 from bulletrace.vision.attention_encoder import AttentionEncoder
 from bulletrace.vision.attention_maps import attention_maps_for_frames, scale_gaze_px
 from bulletrace.vision.attention_net import (

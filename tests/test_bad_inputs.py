@@ -22,11 +22,11 @@ import torch
 import yaml
 
 from bulletrace.config import ConfigError, from_mapping, load_yaml
-from bulletrace.envs import RaceEnv
+from bulletrace.flights.envs import RaceEnv
 from bulletrace.geometry import GRAVITY, quat_from_yaw
-from bulletrace.quadrotor import QuadrotorConfig
-from bulletrace.scenery import gate_urdf, gate_urdf_file
-from bulletrace.track import (
+from bulletrace.sim.quadrotor import QuadrotorConfig
+from bulletrace.sim.scenery import gate_urdf, gate_urdf_file
+from bulletrace.sim.track import (
     DRONE_RADIUS,
     WORLDS_DIR,
     GateSpec,
@@ -35,6 +35,7 @@ from bulletrace.track import (
     frames_overlap,
     load_track,
 )
+from bulletrace.sim.world import QuadState, World, WorldConfig
 from bulletrace.vision.attention_encoder import AttentionEncoder
 from bulletrace.vision.attention_net import (
     AttentionNet,
@@ -45,7 +46,6 @@ from bulletrace.vision.attention_net import (
     model_from_checkpoint,
     weights_sha256,
 )
-from bulletrace.world import QuadState, World, WorldConfig
 
 
 def expect(exc_type: type[BaseException], fn, *patterns: str) -> BaseException:

@@ -7,10 +7,10 @@ import numpy as np
 import pybullet as pb
 import pytest
 
-from bulletrace.camera import CameraConfig, intrinsics
 from bulletrace.geometry import quat_from_axis_angle, quat_from_yaw, quat_mul, rot_to_quat
-from bulletrace.track import load_track
-from bulletrace.world import QuadState, World, WorldConfig
+from bulletrace.sim.camera import CameraConfig, intrinsics
+from bulletrace.sim.track import load_track
+from bulletrace.sim.world import QuadState, World, WorldConfig
 
 
 @pytest.fixture(scope="module")
@@ -181,7 +181,7 @@ def _gate_mask(img: np.ndarray, near: np.ndarray) -> np.ndarray:
 def test_opengl_without_egl_falls_back_to_tinyrenderer(monkeypatch):
     """Where the EGL plugin cannot be loaded, renderer="opengl" warns and renders exactly what
     renderer="tiny" renders (the same renderer in the same process, painted room included)."""
-    import bulletrace.world as world_mod
+    import bulletrace.sim.world as world_mod
 
     track = load_track("flat")
     track.spec.scenery.props = 0
@@ -236,8 +236,7 @@ def test_painted_room_matches_tinyrenderer(cfg):
     """The warped floor and walls equal TinyRenderer's own drawing of them, up to seam pixels."""
     from dataclasses import replace
 
-    from bulletrace.collect import lap_dir
-    from bulletrace.trajectory import load_lap
+    from bulletrace.trajectory import lap_dir, load_lap
 
     track = load_track("flat")
     ref = load_lap(lap_dir("flat") / "train_03.csv", track)

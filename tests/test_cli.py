@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from bulletrace import cli
+from bulletrace.apps import cli
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -9,8 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
-from bulletrace.collect import CollectConfig, collect
 from bulletrace.dataset import EpisodeDataset, read_episode
+from bulletrace.flights.collect import CollectConfig, collect
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -16,14 +16,14 @@ import numpy as np
 import pytest
 
 from bulletrace.config import ConfigError
-from bulletrace.control.dagger import preset_config, train_dagger
 from bulletrace.control.mpc import MPCConfig, MPCExpert
-from bulletrace.control.rollouts import DaggerMixer, flight_start
-from bulletrace.evaluation import wilson_interval
-from bulletrace.rollout import RolloutConfig, rollout
-from bulletrace.track import load_track
+from bulletrace.evaluation.protocol import wilson_interval
+from bulletrace.flights.policy_flights import DaggerMixer, flight_start
+from bulletrace.flights.rollout import RolloutConfig, rollout
+from bulletrace.learning.dagger import preset_config, train_dagger
+from bulletrace.sim.track import load_track
+from bulletrace.sim.world import World, WorldConfig
 from bulletrace.trajectory import load_lap
-from bulletrace.world import World, WorldConfig
 
 ROOT = Path(__file__).resolve().parent.parent
 U_MIN, U_MAX = np.array([0.5, -6, -6, -6.0]), np.array([21.7, 6, 6, 6.0])
@@ -269,7 +269,7 @@ def test_fly_tool_on_the_tiny_controller(tiny_run, tmp_path):
 
 
 def test_side_by_side_holds_the_shorter_video_dimmed():
-    from bulletrace.versus import side_by_side
+    from bulletrace.apps.versus import side_by_side
 
     left = [np.full((4, 6, 3), 200, np.uint8)] * 3
     right = [np.full((5, 2, 3), 100, np.uint8)] * 5
@@ -285,7 +285,7 @@ def test_versus_demo_on_the_tiny_controller(tiny_run, tmp_path):
     """The demo flies the controller and the expert on one lap and shows both."""
     import cv2
 
-    from bulletrace.versus import run_versus, versus_table
+    from bulletrace.apps.versus import run_versus, versus_table
 
     out, _ = tiny_run
     s = run_versus(str(out / "latest.pt"), tmp_path / "demo", lap="test_03", width=160, height=120,
@@ -301,8 +301,8 @@ def test_versus_demo_on_the_tiny_controller(tiny_run, tmp_path):
 
 
 def test_flight_start_outside_the_arena_is_a_clear_error():
-    from bulletrace.control.rollouts import flight_start
-    from bulletrace.track import ArenaSpec
+    from bulletrace.flights.policy_flights import flight_start
+    from bulletrace.sim.track import ArenaSpec
 
     track = load_track("flat")
     lap = load_lap(ROOT / "worlds/laps/flat/test_00.csv", track)

@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 import torch
 
-from bulletrace.camera import CameraConfig
 from bulletrace.config import ConfigError
 from bulletrace.control.controller import (
     CheckpointError,
@@ -16,15 +15,16 @@ from bulletrace.control.controller import (
     load_controller,
     save_controller,
 )
-from bulletrace.control.dagger_data import DaggerData
 from bulletrace.control.dda import BRANCHES, DDAConfig, DDANet, History, state_features, window_indices
+from bulletrace.flights.rollout import RolloutConfig, rollout
 from bulletrace.geometry import quat_from_yaw
-from bulletrace.rollout import RolloutConfig, rollout
-from bulletrace.track import load_track
+from bulletrace.learning.dagger_data import DaggerData
+from bulletrace.sim.camera import CameraConfig
+from bulletrace.sim.track import load_track
+from bulletrace.sim.world import World, WorldConfig
 from bulletrace.trajectory import load_lap
 from bulletrace.vision.attention_net import AttentionNet, AttentionNetConfig, make_checkpoint
 from bulletrace.vision.frontend import TracksFrontEnd
-from bulletrace.world import World, WorldConfig
 
 
 def _visual(branch, B, H, gen):

@@ -4,8 +4,8 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-import bulletrace.envs  # noqa: F401  (registers the id)
-from bulletrace.envs import ENV_ID
+import bulletrace.flights.envs  # noqa: F401  (registers the id)
+from bulletrace.flights.envs import ENV_ID
 
 
 def run_episode(env, seed: int, steps: int = 30):
@@ -69,7 +69,7 @@ def test_registration_limit_render_and_check_env():
 def test_gate_observation_and_progress_reward():
     """The drone 5 m in front of gate 0 on its axis, facing it: the gate is 5 m ahead (x forward) and
     points away; flying at it at 10 m/s for one step earns the distance covered."""
-    import bulletrace.envs as envs
+    import bulletrace.flights.envs as envs
 
     env = envs.RaceEnv("flat", start_noise_pos=0.0, start_noise_vel=0.0)
     tr = env.track
@@ -98,7 +98,7 @@ def test_gate_observation_and_progress_reward():
 
 
 def test_reference_lap_observation():
-    from bulletrace.rollout import reference_state
+    from bulletrace.trajectory import reference_state
 
     env = gym.make(ENV_ID, lap="train_00", start_noise_pos=0.0, start_noise_vel=0.0)
     obs, _ = env.reset(seed=0)

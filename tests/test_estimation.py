@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from bulletrace.config import ConfigError, from_mapping
-from bulletrace.estimation import ErrorStateEkf, EstimatorConfig
-from bulletrace.estimator_check import run_on_reference
+from bulletrace.evaluation.estimator_check import run_on_reference
 from bulletrace.geometry import GRAVITY, attitude_error_deg, quat_exp, quat_mul, quat_to_rot, rot_to_quat
-from bulletrace.sensors import PoseSensorConfig, SensorConfig, SensorSuite
+from bulletrace.sim.estimation import ErrorStateEkf, EstimatorConfig
+from bulletrace.sim.sensors import PoseSensorConfig, SensorConfig, SensorSuite
 
 
 class Analytic:
@@ -195,7 +195,7 @@ def test_estimator_check_tool_prints_and_writes_json(tmp_path, capsys):
     import json
     from pathlib import Path
 
-    from bulletrace import cli
+    from bulletrace.apps import cli
     from bulletrace.trajectory import LAPS_DIR
 
     root = Path(__file__).resolve().parent.parent

@@ -4,12 +4,12 @@
 import numpy as np
 import pytest
 
-from bulletrace.collect import lap_dir, perturbed_start
 from bulletrace.control.mpc import MPCExpert
-from bulletrace.rollout import RolloutConfig, rollout
-from bulletrace.track import load_track
-from bulletrace.trajectory import check_feasibility, load_lap
-from bulletrace.world import World, WorldConfig
+from bulletrace.flights.laps import perturbed_start
+from bulletrace.flights.rollout import RolloutConfig, rollout
+from bulletrace.sim.track import load_track
+from bulletrace.sim.world import World, WorldConfig
+from bulletrace.trajectory import check_feasibility, lap_dir, load_lap
 
 
 def fly(track_name: str, lap: str, rng=None):

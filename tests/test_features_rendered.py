@@ -3,13 +3,12 @@
 import numpy as np
 from helpers import HoverPolicy
 
-from bulletrace.camera import CameraConfig
-from bulletrace.collect import lap_dir
-from bulletrace.rollout import RolloutConfig, rollout
-from bulletrace.track import load_track
-from bulletrace.trajectory import load_lap
+from bulletrace.flights.rollout import RolloutConfig, rollout
+from bulletrace.sim.camera import CameraConfig
+from bulletrace.sim.track import load_track
+from bulletrace.sim.world import World, WorldConfig
+from bulletrace.trajectory import lap_dir, load_lap
 from bulletrace.vision.features import FeatureTracker, sample_tracks
-from bulletrace.world import World, WorldConfig
 
 
 def test_enough_features_along_a_lap():

@@ -3,10 +3,9 @@
 import numpy as np
 import pytest
 
-from bulletrace.camera import CameraConfig, CameraModel
-from bulletrace.collect import lap_dir
-from bulletrace.track import load_track
-from bulletrace.trajectory import load_lap
+from bulletrace.sim.camera import CameraConfig, CameraModel
+from bulletrace.sim.track import load_track
+from bulletrace.trajectory import lap_dir, load_lap
 from bulletrace.vision.gaze import GazeConfig, load_gaze_log, model_gaze
 
 

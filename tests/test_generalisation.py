@@ -6,13 +6,11 @@ import json
 import numpy as np
 import pytest
 
-from bulletrace.control.dagger import preset_config, train_dagger
 from bulletrace.dataset import read_episode
-from bulletrace.generalisation import generalisation, generalisation_table
-from bulletrace.rollout import reference_state
-from bulletrace.track import load_track
-from bulletrace.trajectory import lap_dir, load_lap
-from bulletrace.unseen import make_random_tracks
+from bulletrace.evaluation.generalisation import generalisation, generalisation_table, make_random_tracks
+from bulletrace.learning.dagger import preset_config, train_dagger
+from bulletrace.sim.track import load_track
+from bulletrace.trajectory import lap_dir, load_lap, reference_state
 
 
 @pytest.fixture(scope="module")

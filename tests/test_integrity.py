@@ -26,8 +26,8 @@ from bulletrace.control.controller import (
     save_controller,
 )
 from bulletrace.dataset import CorruptEpisodeError, EpisodeDataset, read_episode, write_episode
-from bulletrace.report import record_settings
-from bulletrace.track import WORLDS_DIR, load_track
+from bulletrace.sim.track import WORLDS_DIR, load_track
+from bulletrace.tables import record_settings
 from bulletrace.trajectory import load_lap, read_manifest
 from bulletrace.types import Episode
 from bulletrace.vision.attention_net import CheckpointError as AttentionCheckpointError
@@ -102,7 +102,7 @@ def test_a_format_1_checkpoint_still_loads_with_a_warning(tmp_path):
 def test_a_damaged_checkpoint_is_one_line_in_fly(tmp_path, capsys):
     from helpers import tool
 
-    from bulletrace import cli
+    from bulletrace.apps import cli
 
     bad = tmp_path / "oracle.pt"
     shutil.copyfile(MODELS / "oracle.pt", bad)

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 import torch
 
-from bulletrace.camera import CameraConfig, CameraModel
 from bulletrace.control.controller import load_controller
-from bulletrace.models import shipped
+from bulletrace.sim.camera import CameraConfig, CameraModel
+from bulletrace.study.model_cards import shipped
 from bulletrace.vision.attention_encoder import AttentionEncoder
 
 MODELS = Path(__file__).resolve().parent.parent / "models"
@@ -54,7 +54,7 @@ def test_the_oracle_flies_a_test_lap_through_all_gates(tmp_path):
     """The shipped oracle (blind + position error) in closed loop on a held-out lap: the DDA network,
     DAgger's training and the evaluation protocol work end to end when position is known. (The
     attention controller does not fly the lap yet: see docs/study, README "Results".)"""
-    from bulletrace.evaluation import EvalConfig, evaluate
+    from bulletrace.evaluation.protocol import EvalConfig, evaluate
 
     ctrl = load_controller(MODELS / "oracle.pt")
     assert ctrl.config.branch == "none" and ctrl.config.position_input and ctrl.front_end is None
@@ -62,9 +62,8 @@ def test_the_oracle_flies_a_test_lap_through_all_gates(tmp_path):
     s = evaluate(str(MODELS / "oracle.pt"), cfg, tmp_path / "eval", progress=False)
     assert s["test"]["successes"] == 1 and s["test"]["gates_mean"] == 10
     # Its lap time is the reference's within 0.3 s (11.05-14.91 s on the test laps).
-    from bulletrace.collect import lap_dir
-    from bulletrace.track import load_track
-    from bulletrace.trajectory import load_lap
+    from bulletrace.sim.track import load_track
+    from bulletrace.trajectory import lap_dir, load_lap
 
     ref = load_lap(lap_dir("flat") / "test_05.csv", load_track("flat"))
     assert abs(s["test"]["lap_time_median"] - ref.lap_time) < 0.3
@@ -74,7 +73,7 @@ def test_the_mixed_track_oracle_flies_an_unseen_random_track(tmp_path):
     """oracle_mixed.pt (trained on the flat laps and random tracks from seed 10000) on the unseen
     random track of seed 7, under the evaluation protocol. (oracle.pt, trained on the flat track
     alone, passed 2 of its 10 gates in the generalisation study.)"""
-    from bulletrace.unseen import fly_random_tracks
+    from bulletrace.evaluation.generalisation import fly_random_tracks
 
     s = fly_random_tracks(tmp_path, n=1, seed=7, checkpoint=str(MODELS / "oracle_mixed.pt"), progress=False)
     assert s["generated"] == 1 and s["successes"] == 1 and s["gates_fraction"] == 1.0

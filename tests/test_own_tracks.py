@@ -7,9 +7,10 @@ from pathlib import Path
 import pytest
 import yaml
 
-from bulletrace import cli
-from bulletrace.collect import CollectConfig, check_expert, collect, collected_rows, select_laps
-from bulletrace.track import WORLDS_DIR, load_track
+from bulletrace.apps import cli
+from bulletrace.flights.collect import CollectConfig, check_expert, collect, collected_rows
+from bulletrace.flights.laps import select_laps
+from bulletrace.sim.track import WORLDS_DIR, load_track
 from bulletrace.trajectory import lap_dir, load_lap, read_manifest, regenerate
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -22,9 +22,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bulletrace.collect import CollectConfig, collect
 from bulletrace.dataset import EpisodeDataset, read_episode
-from bulletrace.evaluation import EvalConfig, evaluate
+from bulletrace.evaluation.protocol import EvalConfig, evaluate
+from bulletrace.flights.collect import CollectConfig, collect
 from bulletrace.parallel import Backend, WorkerDied, is_loopback, parse_ray_address, ray_session, run_parallel
 
 ROOT = Path(__file__).resolve().parent.parent

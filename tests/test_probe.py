@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from bulletrace.probe import ProbeConfig, fit_r2, probe_frames
+from bulletrace.evaluation.probe import ProbeConfig, fit_r2, probe_frames
 
 
 def test_fit_reads_a_known_relation_and_not_noise():

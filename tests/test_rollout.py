@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 from helpers import HoverPolicy
 
-from bulletrace.camera import CameraConfig
 from bulletrace.control.pilot import Waypoint, WaypointPilot
-from bulletrace.rollout import RolloutConfig, rollout
-from bulletrace.track import load_track
-from bulletrace.world import QuadState, World, WorldConfig
+from bulletrace.flights.rollout import RolloutConfig, rollout
+from bulletrace.sim.camera import CameraConfig
+from bulletrace.sim.track import load_track
+from bulletrace.sim.world import QuadState, World, WorldConfig
 
 
 class CountingPolicy(HoverPolicy):
@@ -200,8 +200,7 @@ def test_policy_cannot_edit_the_recorded_frame(world):
 def test_finish_hold_flies_on_after_the_lap_with_the_finish_events(world):
     """A kinematic replay of a lap: by default it stops at the finish; with finish_hold_s it goes on
     that long, and the events (gates, lap time) stay those of the finish."""
-    from bulletrace.collect import lap_dir
-    from bulletrace.trajectory import load_lap
+    from bulletrace.trajectory import lap_dir, load_lap
 
     lap = load_lap(lap_dir("flat") / "train_00.csv", world.track)
     pol = HoverPolicy()
@@ -222,9 +221,8 @@ def test_a_crash_while_holding_after_the_finish_keeps_the_finish_events(world):
     """The expert flies test_00, then on along the lap's straight lead-out into the arena's wall
     (about 1.2 s after the finish): the flight still counts as a success with its lap time, and
     the crash is recorded apart."""
-    from bulletrace.collect import lap_dir
     from bulletrace.control.mpc import MPCExpert
-    from bulletrace.trajectory import load_lap
+    from bulletrace.trajectory import lap_dir, load_lap
 
     lap = load_lap(lap_dir("flat") / "test_00.csv", world.track)
     expert = MPCExpert()

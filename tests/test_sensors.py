@@ -9,7 +9,7 @@ import yaml
 
 from bulletrace.config import ConfigError, from_mapping
 from bulletrace.geometry import GRAVITY, quat_conj, quat_from_axis_angle, quat_log, quat_mul, quat_to_rot
-from bulletrace.sensors import (
+from bulletrace.sim.sensors import (
     ACCEL_NOISE_DENSITY,
     GYRO_NOISE_DENSITY,
     Imu,

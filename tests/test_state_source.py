@@ -5,15 +5,15 @@ ground-truth flights are as before, and bad settings are refused by name."""
 import numpy as np
 import pytest
 
-from bulletrace.collect import CollectConfig
 from bulletrace.config import ConfigError
 from bulletrace.control.mpc import MPCConfig, MPCExpert
 from bulletrace.dataset import read_episode, write_episode
-from bulletrace.evaluation import EvalConfig
+from bulletrace.evaluation.protocol import EvalConfig
+from bulletrace.flights.collect import CollectConfig
+from bulletrace.flights.rollout import RolloutConfig, rollout
 from bulletrace.geometry import attitude_error_deg
-from bulletrace.rollout import RolloutConfig, rollout
+from bulletrace.sim.world import World, WorldConfig
 from bulletrace.trajectory import lap_dir, load_lap
-from bulletrace.world import World, WorldConfig
 
 
 class Seeing:
@@ -87,8 +87,8 @@ def test_estimate_round_trips_through_the_episode_file(flights, tmp_path):
 
 
 def test_dagger_learns_from_what_the_network_saw(flights):
-    from bulletrace.control.dagger_data import DaggerData
     from bulletrace.control.dda import state_features
+    from bulletrace.learning.dagger_data import DaggerData
 
     ep, _ = flights["estimate"]
     data = DaggerData("none", history=1)
@@ -112,7 +112,7 @@ def test_bad_state_source_is_refused_by_name():
 
 
 def test_cli_choices_are_the_rollouts_state_sources():
-    from bulletrace.cli import CHOICES
-    from bulletrace.rollout import STATE_SOURCES
+    from bulletrace.apps.cli import CHOICES
+    from bulletrace.flights.rollout import STATE_SOURCES
 
     assert CHOICES["state_source"] == STATE_SOURCES

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from bulletrace.dataset import write_episode
-from bulletrace.results import offline_tables, success_table
-from bulletrace.study import Stages
-from bulletrace.study_report import write_report
+from bulletrace.study.pipeline import Stages
+from bulletrace.study.report import write_report
+from bulletrace.study.results import offline_tables, success_table
 from bulletrace.types import Episode
 
 
@@ -31,7 +31,7 @@ def test_stage_runs_once_per_settings_and_refuses_others(tmp_path):
 
 def _fake_eval(root, name, outcomes, offline=None):
     """An evaluation folder as tools/fly.py leaves it: results.json and episode files."""
-    from bulletrace.evaluation import summarise
+    from bulletrace.evaluation.protocol import summarise
 
     d = root / f"eval_{name}"
     (d / "flights").mkdir(parents=True)
@@ -88,7 +88,7 @@ def test_report_from_paths_alone_without_episode_files(tmp_path):
     import shutil
 
     from bulletrace.dataset import EpisodeDataset
-    from bulletrace.evaluation import load_paths, write_paths
+    from bulletrace.evaluation.protocol import load_paths, write_paths
 
     _fake_eval(tmp_path, "attention", [("train", 10), ("test", 4)])
     _fake_eval(tmp_path, "expert", [("train", 10)])

@@ -5,8 +5,8 @@ import pytest
 import yaml
 
 from bulletrace.config import ConfigError
-from bulletrace.scenery import gate_urdf
-from bulletrace.track import WORLDS_DIR, load_track
+from bulletrace.sim.scenery import gate_urdf
+from bulletrace.sim.track import WORLDS_DIR, load_track
 
 
 def write(tmp_path, data) -> str:

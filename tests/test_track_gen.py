@@ -7,9 +7,9 @@ import pytest
 import yaml
 
 from bulletrace.config import ConfigError
-from bulletrace.track import load_track
-from bulletrace.track_gen import TrackGenConfig, generate_track, load_track_gen_config, write_track
+from bulletrace.sim.track import load_track
 from bulletrace.trajectory import check_feasibility, load_lap
+from bulletrace.trajectory.track_gen import TrackGenConfig, generate_track, load_track_gen_config, write_track
 
 # Short settings: 6 gates and a brief racing-line optimisation keep each track to ~1-2 s.
 FAST = TrackGenConfig(n_gates=6, plan_max_iter=4)
@@ -113,7 +113,7 @@ def _tool(name: str):
 
 
 def test_make_track_tool_writes_a_loadable_track(tmp_path, capsys):
-    from bulletrace import cli
+    from bulletrace.apps import cli
 
     tool = _tool("make_track")
     cfg = tmp_path / "gen.yaml"
@@ -133,7 +133,7 @@ def test_make_track_tool_puts_laps_where_every_tool_looks(tmp_path):
     import sys
     from pathlib import Path
 
-    from bulletrace.collect import select_laps
+    from bulletrace.flights.laps import select_laps
 
     root = Path(__file__).resolve().parent.parent
     out = tmp_path / "mine.yaml"

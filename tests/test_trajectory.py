@@ -7,7 +7,7 @@ import pytest
 
 from bulletrace import trajectory as tj
 from bulletrace.geometry import GRAVITY, quat_to_rot, yaw_of
-from bulletrace.track import WORLDS_DIR, load_track
+from bulletrace.sim.track import WORLDS_DIR, load_track
 from bulletrace.trajectory.lapsets import _manifest_setup
 
 FLAT_DIR = tj.LAPS_DIR / "flat"

@@ -32,8 +32,8 @@ def test_wheel_has_the_worlds_and_loads_a_track_outside_the_checkout(tmp_path):
     res = subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "-q", "--target", str(site),
                           str(wheel)], capture_output=True, text=True)
     assert res.returncode == 0, res.stderr[-2000:]
-    code = ("import bulletrace, sys; from bulletrace.track import load_track; from bulletrace.collect import "
-            "select_laps, lap_dir; from bulletrace.trajectory import load_lap; from bulletrace.world import World\n"
+    code = ("import bulletrace, sys; from bulletrace.sim.track import load_track; from bulletrace.flights.laps import "
+            "select_laps; from bulletrace.trajectory import lap_dir, load_lap; from bulletrace.sim.world import World\n"
             "t = load_track('flat'); laps = select_laps('flat', ['test'])\n"
             "lap = load_lap(lap_dir('flat') / 'test_00.csv', t)\n"
             "w = World(t); w.close()\n"

@@ -5,12 +5,12 @@ import math
 import numpy as np
 import pytest
 
-from bulletrace.bench_mpc import simulate_model
-from bulletrace.camera import CameraConfig
+from bulletrace.apps.bench_mpc import simulate_model
 from bulletrace.geometry import GRAVITY, quat_from_yaw, quat_integrate
-from bulletrace.quadrotor import QuadrotorConfig
-from bulletrace.track import load_track
-from bulletrace.world import QuadState, World, WorldConfig
+from bulletrace.sim.camera import CameraConfig
+from bulletrace.sim.quadrotor import QuadrotorConfig
+from bulletrace.sim.track import load_track
+from bulletrace.sim.world import QuadState, World, WorldConfig
 
 
 def make_world(camera: CameraConfig | None = None, **quad) -> World:

@@ -5,8 +5,8 @@ import os
 import platform
 import sys
 
-from bulletrace import cli
-from bulletrace.bench import BENCHMARKS
+from bulletrace.apps import cli
+from bulletrace.apps.bench import BENCHMARKS
 
 
 def build_parser():

@@ -10,7 +10,7 @@ Example:
 
 import json
 
-from bulletrace import cli
+from bulletrace.apps import cli
 
 
 def build_parser():
@@ -23,7 +23,7 @@ def build_parser():
 
 
 def main(args) -> None:
-    from bulletrace.soak import bench_backends
+    from bulletrace.apps.soak import bench_backends
 
     if args.laps > 18:
         raise ValueError(f"--laps {args.laps}: the flat track has 18 test laps")

@@ -9,9 +9,9 @@ flew something (or when it is missing).
 import json
 from pathlib import Path
 
-from bulletrace import cli
-from bulletrace.collect import CollectConfig, check_expert, summary_table
-from bulletrace.report import write_text_atomic
+from bulletrace.apps import cli
+from bulletrace.flights.collect import CollectConfig, check_expert, summary_table
+from bulletrace.tables import write_text_atomic
 
 
 def build_parser():

@@ -13,9 +13,9 @@ Examples:
 import json
 from pathlib import Path
 
-from bulletrace import cli
-from bulletrace.collect import CollectConfig, collect, collected_rows, summary_table
-from bulletrace.report import write_text_atomic
+from bulletrace.apps import cli
+from bulletrace.flights.collect import CollectConfig, collect, collected_rows, summary_table
+from bulletrace.tables import write_text_atomic
 
 
 def build_parser():

@@ -10,9 +10,9 @@ tracking_error.png).
 import json
 from pathlib import Path
 
-from bulletrace import cli
-from bulletrace.demo import run_demo
-from bulletrace.evaluation import EvalConfig
+from bulletrace.apps import cli
+from bulletrace.apps.demo import run_demo
+from bulletrace.evaluation.protocol import EvalConfig
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -38,7 +38,7 @@ def main(args) -> None:
 
 def _main(args) -> None:
     if args.pilot == "versus":
-        from bulletrace.versus import run_versus, versus_table
+        from bulletrace.apps.versus import run_versus, versus_table
 
         s = run_versus(args.ckpt, args.out, args.track, args.lap or "test_00", args.width, args.height,
                        args.camera_hz, laps_dir=args.laps_dir)

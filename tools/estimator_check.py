@@ -7,11 +7,11 @@ update on one core (process time; run with OMP_NUM_THREADS=1), and writes the re
 import json
 from pathlib import Path
 
-from bulletrace import cli
+from bulletrace.apps import cli
 from bulletrace.config import from_mapping
-from bulletrace.estimation import EstimatorConfig
-from bulletrace.estimator_check import check_laps, table
-from bulletrace.sensors import SensorConfig, load_sensor_config
+from bulletrace.evaluation.estimator_check import check_laps, table
+from bulletrace.sim.estimation import EstimatorConfig
+from bulletrace.sim.sensors import SensorConfig, load_sensor_config
 from bulletrace.trajectory import LAPS_DIR
 
 

@@ -3,7 +3,7 @@ shuffled baselines; KL, CC, NSS, SIM, AUC-Judd) as Markdown + JSON, and a Fig-4-
 
 from pathlib import Path
 
-from bulletrace import cli
+from bulletrace.apps import cli
 from bulletrace.vision.attention_eval import evaluate_attention, format_table, plot_examples, save_results
 
 

@@ -12,8 +12,8 @@ Examples:
   python tools/fly.py --ckpt expert --laps train_03
 """
 
-from bulletrace import cli
-from bulletrace.evaluation import EvalConfig
+from bulletrace.apps import cli
+from bulletrace.evaluation.protocol import EvalConfig
 
 FIELDS = ["track", "laps_dir", "repetitions", "perturb_pos", "perturb_vel", "seed", "width", "height", "camera_hz",
           "state_source"]
@@ -37,7 +37,7 @@ def build_parser():
 def main(args) -> None:
     from pathlib import Path
 
-    from bulletrace.fly import fly
+    from bulletrace.apps.fly import fly
 
     ckpt = Path(args.ckpt)
     out = args.out or str(Path("runs/fly") / ("expert" if args.ckpt == "expert" else f"{ckpt.parent.name}_{ckpt.stem}"))

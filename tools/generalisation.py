@@ -12,7 +12,7 @@ Examples:
 
 from pathlib import Path
 
-from bulletrace import cli
+from bulletrace.apps import cli
 from bulletrace.limits import MAX_RANDOM_TRACKS
 
 
@@ -29,7 +29,7 @@ def build_parser():
 
 
 def main(args) -> None:
-    from bulletrace.generalisation import generalisation, generalisation_table
+    from bulletrace.evaluation.generalisation import generalisation, generalisation_table
 
     controllers = {}
     for item in args.ckpt:

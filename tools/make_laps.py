@@ -12,7 +12,7 @@ Examples:
   python tools/make_laps.py --track flat --out runs/laps/flat      # regenerate the shipped laps elsewhere
 """
 
-from bulletrace import cli
+from bulletrace.apps import cli
 from bulletrace.trajectory import regenerate
 from bulletrace.trajectory.lapsets import MAX_LAPS_PER_SPLIT
 

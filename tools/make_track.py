@@ -6,16 +6,16 @@ Writes the track file (the format of worlds/flat.yaml) and, with --train/--test,
 import dataclasses
 from pathlib import Path
 
-from bulletrace import cli
-from bulletrace.track_gen import TrackGenConfig, generate_track, load_track_gen_config, write_track
+from bulletrace.apps import cli
 from bulletrace.trajectory.lapsets import MAX_LAPS_PER_SPLIT
+from bulletrace.trajectory.track_gen import TrackGenConfig, generate_track, load_track_gen_config, write_track
 
 
 def build_parser():
     ap = cli.parser(__doc__)
     ap.add_argument("--seed", type=cli.seed, default=0, help="track seed")
     ap.add_argument("--config", type=cli.existing_file, default=None,
-                    help="generator settings YAML (fields of bulletrace.track_gen.TrackGenConfig)")
+                    help="generator settings YAML (fields of bulletrace.trajectory.track_gen.TrackGenConfig)")
     ap.add_argument("--gates", type=cli.positive_int, default=None, help="number of gates (overrides --config)")
     ap.add_argument("--shape", choices=("loop", "figure_eight"), default=None, help="path shape (overrides --config)")
     ap.add_argument("--name", type=cli.plain_name("--name"), default=None,

@@ -2,7 +2,7 @@
 
 Renders reference poses displaced by up to ±--offset m, fits an MLP from features + the
 reference's attitude and velocity to the body-frame offset on the training laps, and reports
-R² per axis on the test laps (see bulletrace/probe.py). Writes probe.json under --out.
+R² per axis on the test laps (see bulletrace/evaluation/probe.py). Writes probe.json under --out.
 
 Example:
   python tools/probe_features.py --attention models/attention_net.pt --frames-per-lap 100
@@ -11,7 +11,7 @@ Example:
 import json
 from pathlib import Path
 
-from bulletrace import cli
+from bulletrace.apps import cli
 
 
 def build_parser():
@@ -30,8 +30,8 @@ def build_parser():
 
 
 def main(args) -> None:
-    from bulletrace.probe import ProbeConfig, position_probe
-    from bulletrace.report import table
+    from bulletrace.evaluation.probe import ProbeConfig, position_probe
+    from bulletrace.tables import table
 
     cfg = ProbeConfig(frames_per_lap=args.frames_per_lap, offset_m=args.offset, laps_per_split=args.laps,
                       seed=args.seed)

@@ -1,6 +1,6 @@
 """Fly the MPC expert (or a controller) on random tracks no one trained on: one test lap each.
 
-Draws tracks from seeds --seed .. --seed + n - 1 (bulletrace/track_gen.py), writes them and
+Draws tracks from seeds --seed .. --seed + n - 1 (bulletrace/trajectory/track_gen.py), writes them and
 their laps under --out/tracks/, evaluates each (resumable) and writes --out/results.json with
 the success rate over the tracks and its 95 % Wilson interval.
 
@@ -8,7 +8,7 @@ Example:
   python tools/random_tracks.py --n 50 --out runs/random_tracks
 """
 
-from bulletrace import cli
+from bulletrace.apps import cli
 from bulletrace.limits import MAX_RANDOM_TRACKS
 
 
@@ -26,7 +26,7 @@ def build_parser():
 
 
 def main(args) -> None:
-    from bulletrace.unseen import fly_random_tracks
+    from bulletrace.evaluation.generalisation import fly_random_tracks
 
     with cli.output_dir(args.out):
         s = fly_random_tracks(args.out, args.n, args.seed, args.ckpt, args.shape, args.gates, args.reps,

@@ -9,7 +9,7 @@ Examples:
 --export refuses a folder that is not empty unless --force (its rows would be replaced).
 """
 
-from bulletrace import cli
+from bulletrace.apps import cli
 
 
 def build_parser():
@@ -26,7 +26,7 @@ def build_parser():
 def main(args) -> None:
     from pathlib import Path
 
-    from bulletrace.study_report import check_study, export_study, write_report
+    from bulletrace.study.report import check_study, export_study, write_report
 
     branches = check_study(Path(args.study), args.branches)
     if args.export:

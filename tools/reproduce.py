@@ -11,7 +11,7 @@ Examples:
   python tools/reproduce.py --preset cpu --from models/ --workers 2
 """
 
-from bulletrace import cli
+from bulletrace.apps import cli
 
 
 def build_parser():
@@ -29,8 +29,8 @@ def build_parser():
 
 
 def main(args) -> None:
-    from bulletrace.report import table
-    from bulletrace.study import reproduce
+    from bulletrace.study.pipeline import reproduce
+    from bulletrace.tables import table
 
     out = args.out or f"runs/study_{args.preset}"
     with cli.output_dir(out):

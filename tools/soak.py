@@ -13,7 +13,7 @@ Example:
 import json
 from pathlib import Path
 
-from bulletrace import cli
+from bulletrace.apps import cli
 
 
 def build_parser():
@@ -29,8 +29,8 @@ def build_parser():
 
 
 def main(args) -> None:
-    from bulletrace.report import table, write_text_atomic
-    from bulletrace.soak import soak
+    from bulletrace.apps.soak import soak
+    from bulletrace.tables import table, write_text_atomic
 
     if args.warmup >= args.episodes:
         raise ValueError(f"--warmup {args.warmup}: expected fewer than --episodes ({args.episodes})")

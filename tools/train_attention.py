@@ -10,7 +10,7 @@ Checkpoints (last.pt, best.pt) and history.json go to --out; --resume continues 
 
 import json
 
-from bulletrace import cli
+from bulletrace.apps import cli
 from bulletrace.vision.attention_train import PRESETS, preset, train_attention
 
 

@@ -13,8 +13,8 @@ Examples:
   python tools/fly.py --ckpt runs/dagger_tracks/latest.pt
 """
 
-from bulletrace import cli
-from bulletrace.control.dagger import DaggerConfig
+from bulletrace.apps import cli
+from bulletrace.learning.dagger import DaggerConfig
 from bulletrace.limits import MAX_RANDOM_TRACKS
 
 
@@ -49,7 +49,7 @@ def build_parser():
 def main(args) -> None:
     import json
 
-    from bulletrace.control.dagger import preset_config, train_dagger
+    from bulletrace.learning.dagger import preset_config, train_dagger
 
     extra = {}
     if args.attention_features != "encoder":
@@ -66,7 +66,7 @@ def main(args) -> None:
         extra["state_source"] = args.state_source
     out = args.out or f"runs/dagger_{args.branch}"
     if args.random_tracks:
-        from bulletrace.unseen import make_random_tracks
+        from bulletrace.evaluation.generalisation import make_random_tracks
 
         made = make_random_tracks(f"{out}/tracks", args.random_tracks, args.random_seed, splits={"train": 2})
         extra["extra_tracks"] = [r["path"] for r in made if r["generated"]]
@@ -80,7 +80,7 @@ def main(args) -> None:
     with cli.output_dir(out):
         log = train_dagger(cfg, out, workers=cli.backend(args))
     rows = [{k: v for k, v in r.items() if k != "epochs"} for r in log["rounds"]]
-    from bulletrace.report import table
+    from bulletrace.tables import table
 
     print(table(rows, ["round", "rollouts", "dropped", "network_share", "gates_mean", "success", "samples_train",
                        "train_loss", "val_loss", "fly_s", "train_s"]))

@@ -33,7 +33,7 @@ import torch
 
 from bulletrace.config import ConfigError, from_mapping
 from bulletrace.control.dda import VISUAL_KEY, DDAConfig, DDANet, History, state_features
-from bulletrace.rollout import reference_state
+from bulletrace.trajectory import reference_state
 from bulletrace.types import Observation
 
 CONTROLLER_KIND = "bulletrace.dda_controller"

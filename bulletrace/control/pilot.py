@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from bulletrace.geometry import GRAVITY, quat_to_rot
-from bulletrace.rollout import Observation
+from bulletrace.types import Observation
 
 
 @dataclass
@@ -55,7 +55,7 @@ def attitude_command(p, q, v, a_des, yaw_des: float, k_att: float = 8.0, max_rat
 
 
 class WaypointPilot:
-    """Flies through a list of :class:`Waypoint` in order (a :class:`bulletrace.rollout.Policy`)."""
+    """Flies through a list of :class:`Waypoint` in order (a :class:`bulletrace.flights.rollout.Policy`)."""
 
     def __init__(self, waypoints: list[Waypoint], rate_hz: float = 100.0, kp: float = 4.0, kd: float = 3.0,
                  max_speed: float = 4.0):

@@ -1,4 +1,6 @@
-"""Pilot-like reference laps: minimum-snap polynomials through the gates, differential flatness.
+"""Pilot-like reference laps: minimum-snap polynomials through the gates, differential flatness;
+their CSV files and manifests, and seeded random tracks that such laps can fly (track_gen).
+Imports sim (tracks) and the root only; control, flights and everything above import it.
 
 A reference lap is a flying lap through a track's gates in order. Its position p(t)
 (world frame, m) is a piecewise degree-7 polynomial, continuous up to jerk, that
@@ -23,7 +25,7 @@ the optimised line (a more precise pilot; ``skill_scale`` < 1 records it); when 
 the optimised line cannot fly the target, the lap is slowed to its fastest feasible
 time (bisection on the global time scale) and the achieved time is recorded.
 
-**Lap time** (used everywhere here, as in :mod:`bulletrace.race`): the time from
+**Lap time** (used everywhere here, as in :mod:`bulletrace.sim.race`): the time from
 crossing gate 0 to crossing the last gate, ``lap_time = gate_times[-1] - gate_times[0]``.
 **Flying start / finish**: the reference starts ``lead_in`` (default 3 m) before gate 0
 on the straight line through gate 0's crossing point along its crossing direction, at
@@ -51,7 +53,7 @@ c      collective thrust along body z, mass-normalised         m/s²
 so that ``R(q) @ [0, 0, c] - [0, 0, 9.81] == a``. :func:`load_lap` reads this layout,
 also from a real pilot's log (missing v, a, ω, c columns are derived by finite
 differences). ``manifest.yaml`` next to the CSVs (where: :func:`lap_dir`) records the track's
-content hash (``track_sha256``, :meth:`bulletrace.track.Track.content_sha256`: loading the
+content hash (``track_sha256``, :meth:`bulletrace.sim.track.Track.content_sha256`: loading the
 laps for a track with other gates is an error), each lap's seed, target and
 achieved lap time, gate times, feasibility, and the nominal plan and parameters that
 regenerate the files: numerically equal within 1e-6 (absolute + relative), byte-identical only
@@ -87,6 +89,7 @@ from bulletrace.trajectory.lap import (
     PolynomialLap,
     ReferenceLap,
     SampledLap,
+    reference_state,
 )
 from bulletrace.trajectory.lapfile import (
     REGENERATION_ATOL,
@@ -117,6 +120,6 @@ __all__ = [
     "RegenerateReport", "SampledLap", "check_feasibility", "check_geometry", "check_laps_track", "compare_lap_csv",
     "default_target_times", "draw_lap", "flat_to_attitude", "frame_clearance", "gate_crossings", "generate_laps",
     "lap_dir", "lap_seed", "load_lap", "make_lap", "nominal_plan", "quantile_matched_times", "racing_line_length",
-    "read_manifest", "regenerate",
+    "read_manifest", "reference_state", "regenerate",
     "regenerate_lap", "write_laps",
 ]

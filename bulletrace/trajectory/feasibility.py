@@ -9,8 +9,8 @@ from typing import Any
 
 import numpy as np
 
-from bulletrace.race import race_gates, segment_crossing
-from bulletrace.track import Track
+from bulletrace.sim.race import race_gates, segment_crossing
+from bulletrace.sim.track import Track
 from bulletrace.trajectory.lap import ReferenceLap
 from bulletrace.trajectory.params import Limits
 
@@ -81,7 +81,7 @@ def frame_clearance(track: Track, p: np.ndarray) -> np.ndarray:
 def gate_crossings(lap: ReferenceLap, track: Track, rate_hz: float = 500.0) -> tuple[np.ndarray, np.ndarray]:
     """Crossing times (k,) s and crossing points in the gate frames (k, 3) m (x = 0), gates in order.
 
-    The rule of :class:`bulletrace.race.RaceMonitor` (:func:`bulletrace.race.segment_crossing`)
+    The rule of :class:`bulletrace.sim.race.RaceMonitor` (:func:`bulletrace.sim.race.segment_crossing`)
     applied to the straight segments between samples at ``rate_hz``: gate-frame x goes from
     < 0 to ≥ 0 with |y|, |z| < size/2 at the crossing, and only the next gate in order
     counts. Stops at the first gate not passed (then k < N_gates).

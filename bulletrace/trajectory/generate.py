@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from bulletrace.track import Track, load_track
+from bulletrace.sim.track import Track, load_track
 from bulletrace.trajectory.feasibility import FeasibilityReport, check_feasibility, check_geometry
 from bulletrace.trajectory.lap import PolynomialLap
 from bulletrace.trajectory.params import LapParams, Limits

@@ -9,6 +9,7 @@ import io
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -191,3 +192,9 @@ class SampledLap(ReferenceLap):
         q = lin[:, 12:16] / np.linalg.norm(lin[:, 12:16], axis=1, keepdims=True)
         return FlatState(t=t, p=p, v=v, a=lin[:, 6:9], j=lin[:, 9:12], q=q,
                          omega=lin[:, 16:19], thrust=lin[:, 19])
+
+
+def reference_state(reference: Any, t: float) -> np.ndarray:
+    """(13,) reference state (p, q, v, ω) at time t from an object with ``sample(t)``."""
+    s = reference.sample(np.array([t]))
+    return np.concatenate([s.p[0], s.q[0], s.v[0], s.omega[0]])

@@ -14,7 +14,7 @@ import numpy as np
 from bulletrace.config import ConfigError, load_yaml
 from bulletrace.files import MAX_LAP_BYTES, read_text
 from bulletrace.geometry import GRAVITY, quat_normalize, sign_continuous_quats
-from bulletrace.track import Track, resolve_track_path
+from bulletrace.sim.track import Track, resolve_track_path
 from bulletrace.trajectory.feasibility import gate_crossings
 from bulletrace.trajectory.lap import SampledLap
 

@@ -13,8 +13,8 @@ from typing import Any
 import numpy as np
 import yaml
 
-from bulletrace.report import settings_diff, write_text_atomic
-from bulletrace.track import WORLDS_DIR, Track, load_track
+from bulletrace.sim.track import WORLDS_DIR, Track, load_track
+from bulletrace.tables import settings_diff, write_text_atomic
 from bulletrace.trajectory.generate import (
     GENERATOR_VERSION,
     GeneratedLap,

@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from bulletrace.track import Track
+from bulletrace.sim.track import Track
 from bulletrace.trajectory.feasibility import check_geometry
 from bulletrace.trajectory.flatness import flat_to_attitude
 from bulletrace.trajectory.lap import PolynomialLap

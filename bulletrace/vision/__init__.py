@@ -1,0 +1,4 @@
+"""Visual front ends: VINS-Mono-style feature tracks, the pilot gaze model and attention maps, the
+attention network (data, training, evaluation), what the rollout runs on every frame, overlays.
+Imports sim and the root (the episode dataset included); control and above import it.
+"""

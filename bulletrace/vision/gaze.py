@@ -5,7 +5,7 @@ its reference on human-piloted drone racing (Pfeiffer et al. 2021) describe: pil
 fixate the upcoming gate, keep it fixated while flying towards it, and move their
 gaze to the next gate shortly before passing the current one. Output: gaze points in
 pixels at 60 Hz (the eye tracker's rate in the paper's dataset) in the FPV image of a
-:class:`bulletrace.camera.CameraModel`.
+:class:`bulletrace.sim.camera.CameraModel`.
 
 The model, per lap (every random draw from the generator passed in):
 
@@ -34,8 +34,8 @@ from pathlib import Path
 
 import numpy as np
 
-from bulletrace.camera import CameraModel
-from bulletrace.track import Track
+from bulletrace.sim.camera import CameraModel
+from bulletrace.sim.track import Track
 
 GAZE_RATE_HZ = 60.0
 

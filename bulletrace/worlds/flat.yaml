@@ -1,5 +1,5 @@
 # The flat figure-eight of Pfeiffer et al. 2022 (gate poses from the authors' track file).
-# Format: see bulletrace/track.py. Yaw = direction of flight through the gate.
+# Format: see bulletrace/sim/track.py. Yaw = direction of flight through the gate.
 name: flat
 gates:
   - {position: [-1.3, 1.3, 2.1], yaw_deg: 135}

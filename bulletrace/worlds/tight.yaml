@@ -1,5 +1,5 @@
 # A tight, three-dimensional track for testing generalisation (not from the paper).
-# Format: see bulletrace/track.py. Yaw = direction of flight through the gate.
+# Format: see bulletrace/sim/track.py. Yaw = direction of flight through the gate.
 # Seven gates: a climbing left turn over a high hairpin (4 m), a descending S-bend
 # through a low, small gate (2.0 m opening at 1.5 m) and a right turn to finish.
 name: tight

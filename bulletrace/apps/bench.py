@@ -1,0 +1,296 @@
+"""Speed benchmarks behind ``tools/bench.py``; every figure is measured, none asserted.
+
+Each benchmark returns a flat dict of numbers. Run on one core (the tool pins the
+process) so figures compare with the targets in the issues.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+
+import numpy as np
+import pybullet as pb
+
+from bulletrace.apps.bench_mpc import bench_mpc
+from bulletrace.flights.rollout import Observation, RolloutConfig, rollout
+from bulletrace.geometry import GRAVITY
+from bulletrace.sim.camera import CameraConfig
+from bulletrace.sim.track import load_track
+from bulletrace.sim.world import QuadState, World, WorldConfig
+
+
+class _HoverPolicy:
+    """Constant hover command (a :class:`bulletrace.flights.rollout.Policy`)."""
+
+    def __init__(self, rate_hz: float = 100.0):
+        self.rate_hz = rate_hz
+
+    def reset(self) -> None:
+        pass
+
+    def act(self, obs: Observation) -> np.ndarray:
+        return np.array([GRAVITY, 0.0, 0.0, 0.0])
+
+
+def _poses(track) -> list[QuadState]:
+    """Camera poses around the track, facing each gate from 5 m before it."""
+    return [QuadState.hover(track.positions[i] - 5.0 * track.normals[i], float(track.yaws[i]))
+            for i in range(track.n_gates)]
+
+
+def bench_physics(seconds: float = 20.0) -> dict:
+    """Physics + rate-control steps per second (hover, camera off)."""
+    with World("flat", WorldConfig(camera=None)) as w:
+        w.reset(QuadState.hover([10.0, 0.0, 2.0]))
+        n = int(seconds * w.cfg.physics_hz)
+        t = time.perf_counter()
+        for _ in range(n // 50):
+            w.step([GRAVITY, 0.0, 0.0, 0.0], 50)
+        el = time.perf_counter() - t
+    return {"physics_steps_per_s": n / el, "physics_hz": w.cfg.physics_hz}
+
+
+def bench_camera(sizes=((400, 300), (800, 600)), frames: int = 30) -> dict:
+    """FPV frames/s beside a raw getCameraImage of the same PyBullet scene, matrices, size and flags.
+
+    For each room mode (see :class:`bulletrace.sim.camera.CameraConfig`): with ``warp`` (the
+    default) PyBullet holds no floor or walls, so the overhead includes painting them; the
+    ``room_warp_speedup`` compares the two modes' full frames.
+    """
+    out = {}
+    for width, height in sizes:
+        key = f"{width}x{height}"
+        for room in ("warp", "pybullet"):
+            with World("flat", WorldConfig(camera=CameraConfig(width=width, height=height, room=room))) as w:
+                cam = w.camera
+                poses = _poses(w.track)
+                mats = [cam.view_matrix(s.p, s.q) for s in poses]
+                cam.render(poses[0].p, poses[0].q)  # warm-up
+                # Interleave the two so load changes hit both alike.
+                t_cam = t_raw = 0.0
+                for k in range(frames):
+                    s = poses[k % len(poses)]
+                    t = time.perf_counter()
+                    cam.render(s.p, s.q)
+                    t_cam += time.perf_counter() - t
+                    t = time.perf_counter()
+                    pb.getCameraImage(width, height, mats[k % len(poses)], cam._proj, renderer=pb.ER_TINY_RENDERER,
+                                      flags=pb.ER_NO_SEGMENTATION_MASK, shadow=0, physicsClientId=w.client)
+                    t_raw += time.perf_counter() - t
+            suffix = "" if room == "warp" else "_room_pybullet"
+            out[f"camera_fps_{key}{suffix}"] = frames / t_cam
+            out[f"raw_getCameraImage_fps_{key}{suffix}"] = frames / t_raw
+            out[f"camera_overhead_{key}{suffix}"] = t_cam / t_raw - 1.0
+        out[f"room_warp_speedup_{key}"] = out[f"camera_fps_{key}"] / out[f"camera_fps_{key}_room_pybullet"]
+    return out
+
+
+def bench_realtime(seconds: float = 10.0) -> dict:
+    """Real-time factor of a hover flight through the rollout loop, camera off and at 15 Hz (400×300).
+
+    The camera runs in both room modes (painted by default, and drawn by TinyRenderer).
+    """
+    out = {}
+    for label, cam in (("no_camera", None), ("camera_15hz_400x300", CameraConfig()),
+                       ("camera_15hz_400x300_room_pybullet", CameraConfig(room="pybullet"))):
+        tr = load_track("flat")
+        with World(tr, WorldConfig(camera=cam)) as w:
+            start = QuadState.hover(tr.positions[0] - 5.0 * tr.normals[0], float(tr.yaws[0]))
+            t = time.perf_counter()
+            ep = rollout(w, _HoverPolicy(), initial_state=start,
+                         config=RolloutConfig(duration=seconds, camera_hz=15.0 if cam else None))
+            el = time.perf_counter() - t
+        out[f"realtime_factor_{label}"] = (ep.t[-1] - ep.t[0]) / el
+    return out
+
+
+def bench_expert_flight(lap: str = "train_00") -> dict:
+    """Real-time factor of the MPC expert flying a reference lap, camera off and at 15 Hz (400×300).
+
+    The camera runs in both room modes (painted by default, and drawn by TinyRenderer).
+    """
+    from bulletrace.control.mpc import MPCExpert
+    from bulletrace.trajectory import lap_dir, load_lap
+
+    tr = load_track("flat")
+    ref = load_lap(lap_dir("flat") / f"{lap}.csv", tr)
+    out = {}
+    for label, cam in (("no_camera", None), ("camera_15hz_400x300", CameraConfig()),
+                       ("camera_15hz_400x300_room_pybullet", CameraConfig(room="pybullet"))):
+        with World(tr, WorldConfig(camera=cam)) as w:
+            expert = MPCExpert()
+            t = time.perf_counter()
+            ep = rollout(w, expert, reference=ref, config=RolloutConfig(camera_hz=15.0 if cam else None))
+            el = time.perf_counter() - t
+        out[f"expert_realtime_factor_{label}"] = (ep.t[-1] - ep.t[0]) / el
+        out[f"expert_gates_{label}"] = ep.gates_passed
+    return out
+
+
+def bench_vision(frames: int = 60) -> dict:
+    """Feature tracker ms per 400×300 frame along a lap, and one 400×300 attention map (25 samples)."""
+    from bulletrace.trajectory import lap_dir, load_lap
+    from bulletrace.vision.attention_maps import attention_map
+    from bulletrace.vision.features import FeatureTracker
+
+    tr = load_track("flat")
+    ref = load_lap(lap_dir("flat") / "train_00.csv", tr)
+    with World(tr, WorldConfig(camera=CameraConfig())) as w:
+        ts = ref.t0 + np.arange(frames) / 15.0
+        s = ref.sample(ts)
+        images = [w.camera.render(s.p[k], s.q[k]) for k in range(frames)]
+        tracker = FeatureTracker(w.camera.K)
+    times, counts = [], []
+    for t, img in zip(ts, images):
+        t0 = time.perf_counter()
+        res = tracker.track(img, float(t))
+        times.append(time.perf_counter() - t0)
+        counts.append(len(res.ids))
+    rng = np.random.default_rng(0)
+    gaze = np.column_stack([rng.uniform(100, 300, 25), rng.uniform(80, 220, 25)])
+    map_times = []
+    for _ in range(200):
+        t0 = time.perf_counter()
+        attention_map(gaze, (300, 400))
+        map_times.append(time.perf_counter() - t0)
+    return {"tracker_ms_per_frame_400x300_median": 1e3 * float(np.median(times)),
+            "tracker_ms_per_frame_400x300_p90": 1e3 * float(np.percentile(times, 90)),
+            "tracker_features_median": float(np.median(counts)),
+            "attention_map_ms_400x300_median": 1e3 * float(np.median(map_times))}
+
+
+def bench_attention(frames: int = 20, steps: int = 6) -> dict:
+    """Attention encoder: ms per 400×300 frame for the 475 features (one thread); training img/s."""
+    import torch
+
+    from bulletrace.vision.attention_encoder import AttentionEncoder
+    from bulletrace.vision.attention_net import AttentionNet, AttentionNetConfig, kl_loss
+
+    threads = torch.get_num_threads()
+    out = {}
+    try:
+        torch.set_num_threads(1)
+        rng = np.random.default_rng(0)
+        batch = rng.integers(0, 255, (1, 300, 400, 3), dtype=np.uint8)
+        for size in ((300, 400), (150, 200)):
+            enc = AttentionEncoder(AttentionNet(AttentionNetConfig(input_size=size)).eval())
+            enc(batch)
+            times = []
+            for _ in range(frames):
+                t = time.perf_counter()
+                enc(batch)
+                times.append(time.perf_counter() - t)
+            out[f"encoder_ms_per_frame_input_{size[0]}x{size[1]}"] = 1e3 * float(np.median(times))
+        torch.set_num_threads(max(threads, 1))
+        for size, bs in (((150, 200), 32), ((300, 400), 8)):
+            net = AttentionNet(AttentionNetConfig(input_size=size)).to(memory_format=torch.channels_last)
+            opt = torch.optim.Adam(net.parameters(), lr=2e-4)
+            x = torch.rand(bs, 3, *size).contiguous(memory_format=torch.channels_last)
+            target = torch.softmax(torch.randn(bs, size[0] * size[1]), 1).view(bs, 1, *size)
+            for k in range(steps + 1):
+                if k == 1:
+                    t = time.perf_counter()
+                opt.zero_grad()
+                kl_loss(net(x), target).backward()
+                opt.step()
+            out[f"train_img_per_s_{size[0]}x{size[1]}_{threads}threads"] = steps * bs / (time.perf_counter() - t)
+    finally:
+        torch.set_num_threads(threads)
+    return out
+
+
+def _controller(branch: str, K: np.ndarray, attention_ckpt: str | None = None):
+    """A DDA controller of ``branch`` with the CPU preset's sizes (weights untrained: speed only).
+
+    The attention branch uses ``attention_ckpt`` (default ``runs/attention/best.pt`` if it
+    exists), else a freshly initialised attention network at the CPU preset's 150×200 input.
+    """
+    from pathlib import Path
+
+    import torch
+
+    from bulletrace.control.controller import DDAController
+    from bulletrace.control.dda import DDAConfig, DDANet
+    from bulletrace.vision.attention_net import AttentionNet, AttentionNetConfig, make_checkpoint
+    from bulletrace.vision.frontend import make_front_end
+
+    torch.manual_seed(0)
+    att = None
+    if branch == "attention":
+        path = attention_ckpt or "runs/attention/best.pt"
+        att = path if Path(path).exists() else make_checkpoint(AttentionNet(AttentionNetConfig(input_size=(150, 200))))
+    net = DDANet(DDAConfig(branch=branch, image_size=(60, 80)))
+    return DDAController(net, make_front_end(branch, K, att, (60, 80)))
+
+
+def bench_controllers(ticks: int = 60, lap: str = "test_00") -> dict:
+    """Per control tick, for each branch: its front end on a fresh 400×300 frame plus the network
+    (the worst tick: one with a new frame), median ms; frames rendered along a lap."""
+    import torch
+
+    from bulletrace.trajectory import lap_dir, load_lap
+    from bulletrace.types import Observation
+
+    torch.set_num_threads(1)
+    out: dict = {}
+    with World("flat", WorldConfig(camera=CameraConfig(width=400, height=300))) as w:
+        ref = load_lap(lap_dir("flat") / f"{lap}.csv", w.track)
+        times = np.linspace(ref.t0, ref.t_end, ticks)
+        states = [QuadState.from_array(np.concatenate([s.p[0], s.q[0], s.v[0], s.omega[0]]))
+                  for s in (ref.sample(np.array([t])) for t in times)]
+        frames = [w.render(s) for s in states]
+        for branch in ("none", "tracks", "image", "attention"):
+            ctrl = _controller(branch, w.camera.K)
+            fe = ctrl.front_end
+            if fe is not None:
+                fe.reset(np.random.default_rng(0))
+            ctrl.reset()
+            dt = []
+            for t, s, f in zip(times, states, frames):
+                t0 = time.perf_counter()
+                fo = fe(f, float(t)) if fe is not None else None
+                ctrl.act(Observation(float(t), s.as_array(), ref, f, float(t), True, fo))
+                dt.append(time.perf_counter() - t0)
+            dt = np.array(dt[5:]) * 1e3
+            out[f"{branch}_tick_ms_median"] = float(np.median(dt))
+            out[f"{branch}_tick_ms_p90"] = float(np.percentile(dt, 90))
+    out["targets_ms"] = {"none": 1.0, "tracks": 8.0, "image": 15.0, "attention": 20.0}
+    return out
+
+
+def bench_controller_flight(lap: str = "test_00", branch: str = "attention") -> dict:
+    """A closed-loop flight of a DDA controller with the camera (400×300, 15 Hz): simulated
+    seconds per wall second (the expert flies the 0.5 s lead-in, as in the evaluation)."""
+    import torch
+
+    from bulletrace.control.mpc import MPCConfig, MPCExpert
+    from bulletrace.flights.policy_flights import HandOver, flight_start
+    from bulletrace.trajectory import lap_dir, load_lap
+
+    torch.set_num_threads(1)
+    with World("flat", WorldConfig(camera=CameraConfig(width=400, height=300))) as w:
+        ref = load_lap(lap_dir("flat") / f"{lap}.csv", w.track)
+        ctrl = _controller(branch, w.camera.K)
+        policy = HandOver(MPCExpert(MPCConfig(rate_hz=25.0)), ctrl, ref.t0)
+        t_start, x0 = flight_start(ref, 0.5, 0.0, 0.0, np.random.default_rng(0))
+        t = time.perf_counter()
+        ep = rollout(w, policy, ref, initial_state=x0, t0=t_start,
+                     config=RolloutConfig(record_hz=25.0, camera_hz=15.0, keep_frames=False))
+        wall = time.perf_counter() - t
+    sim = float(ep.t[-1] - ep.t[0])
+    return {"branch": branch, "sim_s": sim, "wall_s": wall, "realtime_factor": sim / wall, "target": 1.5,
+            "note": "untrained weights: the flight may end early at a collision; the rate is what is measured"}
+
+
+BENCHMARKS: dict[str, Callable[[], dict]] = {
+    "physics": bench_physics,
+    "camera": bench_camera,
+    "realtime": bench_realtime,
+    "mpc": bench_mpc,
+    "expert_flight": bench_expert_flight,
+    "vision": bench_vision,
+    "attention": bench_attention,
+    "controllers": bench_controllers,
+    "controller_flight": bench_controller_flight,
+}

@@ -1,0 +1,270 @@
+"""What every command-line tool shares: argument types checked at parse time, one clear
+line for a user's mistake (exit 2; ``--debug`` shows the traceback), and output folders
+that are not left behind empty when a run fails.
+
+A tool builds its parser with :func:`parser` and runs its ``main(args)`` through
+:func:`run`. Errors that are a user's to fix — a bad file or field (:class:`ConfigError`),
+a bad value (``ValueError``), a missing file — print ``<tool>: error: <message>``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import shutil
+import sys
+import traceback
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+from bulletrace.limits import (
+    MAX_CAMERA_HZ,
+    MAX_IMAGE_SIDE,
+    MAX_PERTURB_POS,
+    MAX_PERTURB_VEL,
+    MAX_REPETITIONS,
+    MIN_IMAGE_SIDE,
+    STATE_SOURCES,
+)
+
+USER_ERRORS = (ValueError, FileNotFoundError, IsADirectoryError, NotADirectoryError, PermissionError)
+
+
+class _Formatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
+    """Help shows each option's default and keeps the description's line breaks."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line, not the whole usage block
+        self.exit(2, f"{self.prog}: error: {message}  (see --help)\n")
+
+
+def parser(doc: str | None, prog: str | None = None) -> argparse.ArgumentParser:
+    """An ArgumentParser with the tool's docstring as description and ``--debug``."""
+    ap = _Parser(prog=prog, description=doc, formatter_class=_Formatter)
+    ap.add_argument("--debug", action="store_true", help="show the full traceback of an error")
+    return ap
+
+
+def run(main: Callable[[argparse.Namespace], Any], ap: argparse.ArgumentParser,
+        argv: list[str] | None = None) -> int:
+    """Parse ``argv``, call ``main(args)``; a user error prints one line and returns 2."""
+    args = ap.parse_args(argv)
+    try:
+        main(args)
+    except KeyboardInterrupt:
+        print(f"{ap.prog}: interrupted", file=sys.stderr)
+        return 130
+    except USER_ERRORS as e:
+        if args.debug:
+            traceback.print_exc()
+        msg = str(e) if not isinstance(e, OSError) or not e.filename else f"{e.filename}: {e.strerror}"
+        print(f"{ap.prog}: error: {msg}" + ("" if args.debug else "  (--debug for the traceback)"),
+              file=sys.stderr)
+        return 2
+    return 0
+
+
+def main_exit(main: Callable[[argparse.Namespace], Any], ap: argparse.ArgumentParser) -> None:
+    """``sys.exit(run(main, ap))``: the last line of every tool."""
+    sys.exit(run(main, ap))
+
+
+# --- argument types (argparse turns their ArgumentTypeError into "argument --x: ...", exit 2)
+
+
+def _number(text: str, kind: type) -> float | int:
+    try:
+        v = kind(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected {'an integer' if kind is int else 'a number'}, "
+                                         f"got {text!r}") from None
+    if isinstance(v, float) and not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
+    return v
+
+
+def _checked(kind: type, ok: Callable[[Any], bool], expected: str, name: str) -> Callable[[str], Any]:
+    def parse(text: str):
+        v = _number(text, kind)
+        if not ok(v):
+            raise argparse.ArgumentTypeError(f"expected {expected}, got {text}")
+        return v
+
+    parse.__name__ = name  # argparse names the type in some messages
+    return parse
+
+
+positive_int = _checked(int, lambda v: v >= 1, "an integer >= 1", "positive_int")
+nonneg_int = _checked(int, lambda v: v >= 0, "an integer >= 0", "nonneg_int")
+seed = _checked(int, lambda v: 0 <= v < 2**32, "a seed in [0, 2**32)", "seed")
+nonneg_float = _checked(float, lambda v: v >= 0, "a finite number >= 0", "nonneg_float")
+positive_float = _checked(float, lambda v: v > 0, "a finite number > 0", "positive_float")
+fraction = _checked(float, lambda v: 0 < v <= 1, "a fraction in (0, 1]", "fraction")
+image_side = _checked(int, lambda v: MIN_IMAGE_SIDE <= v <= MAX_IMAGE_SIDE,
+                      f"an image side in [{MIN_IMAGE_SIDE}, {MAX_IMAGE_SIDE}] px", "image_side")
+
+
+def bounded_int(low: int, high: int, name: str) -> Callable[[str], int]:
+    """An integer argument in [low, high] (the limits of :mod:`bulletrace.limits`)."""
+    return _checked(int, lambda v: low <= v <= high, f"an integer in [{low}, {high}]", name)
+
+
+# --- options shared by the tools, generated from the config dataclasses' fields -------------
+
+#: flag, argument type and help of each config field a tool exposes (defaults come from the config).
+FIELD_OPTIONS: dict[str, tuple[str, Callable[[str], Any] | None, str]] = {
+    "track": ("--track", None, "track name under worlds/ or a YAML path"),
+    "laps_dir": ("--laps-dir", None, "the track's laps folder (default <track dir>/laps/<track file stem>)"),
+    "repetitions": ("--reps", _checked(int, lambda v: 1 <= v <= MAX_REPETITIONS,
+                                       f"an integer in [1, {MAX_REPETITIONS}]", "repetitions"), "repetitions per lap"),
+    "perturb_pos": ("--perturb-pos", _checked(float, lambda v: 0 <= v <= MAX_PERTURB_POS,
+                                              f"a value in [0, {MAX_PERTURB_POS:g}] m", "perturb_pos"),
+                    "m, uniform ± start position noise on each axis"),
+    "perturb_vel": ("--perturb-vel", _checked(float, lambda v: 0 <= v <= MAX_PERTURB_VEL,
+                                              f"a value in [0, {MAX_PERTURB_VEL:g}] m/s", "perturb_vel"),
+                    "m/s, uniform ± start velocity noise on each axis"),
+    "width": ("--width", image_side, "camera image width, px"),
+    "height": ("--height", image_side, "camera image height, px"),
+    "camera_hz": ("--camera-hz", _checked(float, lambda v: 0 < v <= MAX_CAMERA_HZ,
+                                          f"a rate in (0, {MAX_CAMERA_HZ:g}] Hz", "camera_hz"), "camera rate, Hz"),
+    "seed": ("--seed", seed, "seed (every flight derives its own from it)"),
+    "state_source": ("--state-source", None, "what the policy and the expert fly on: the simulator's ground_truth, "
+                                             "or the estimate of the on-board EKF (simulated IMU + pose sensor)"),
+}
+CHOICES: dict[str, tuple[str, ...]] = {"state_source": STATE_SOURCES}
+
+
+def add_config_options(ap: argparse.ArgumentParser, config: Any, fields: list[str],
+                       help: dict[str, str] | None = None) -> None:
+    """Add one option per field of the dataclass instance ``config`` (its value is the default;
+    the flag, type and help are :data:`FIELD_OPTIONS`', ``help`` overrides the help). The parsed
+    value lands under the field's own name: read them back with :func:`config_values`."""
+    for name in fields:
+        flag, kind, text = FIELD_OPTIONS[name]
+        opts: dict[str, Any] = {"dest": name, "default": getattr(config, name), "help": (help or {}).get(name, text),
+                                "metavar": flag[2:].upper().replace("-", "_")}
+        if kind is not None:
+            opts["type"] = kind
+        if name in CHOICES:
+            opts["choices"], opts["metavar"] = CHOICES[name], "{" + ",".join(CHOICES[name]) + "}"
+        ap.add_argument(flag, **opts)
+
+
+def config_values(args: argparse.Namespace, fields: list[str]) -> dict[str, Any]:
+    """``{field: value}`` of the options :func:`add_config_options` added."""
+    return {name: getattr(args, name) for name in fields}
+
+
+def add_backend_options(ap: argparse.ArgumentParser, workers_help: str = "parallel workers") -> None:
+    """``--workers``, ``--backend process|ray`` and ``--ray-address`` (see :mod:`bulletrace.parallel`)."""
+    from bulletrace.parallel import BACKENDS, default_workers
+
+    ap.add_argument("--workers", type=positive_int, default=default_workers(),
+                    help=f"{workers_help} (process backend: local processes; a local Ray: its CPUs)")
+    ap.add_argument("--backend", choices=BACKENDS, default="process",
+                    help="where flights run: local worker processes, or Ray tasks (pip install 'bulletrace[ray]')")
+    ap.add_argument("--ray-address", type=ray_address, default=None,
+                    help="with --backend ray: 'auto' or host:port of a running cluster (default: start a local "
+                         "Ray for this run, every socket on 127.0.0.1; Ray has no authentication: see docs/ray.md)")
+
+
+def ray_address(text: str) -> str:
+    """``auto`` or ``host:port`` (see :func:`bulletrace.parallel.parse_ray_address`)."""
+    from bulletrace.parallel import parse_ray_address
+
+    try:
+        parse_ray_address(text)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e).removeprefix("--ray-address ")) from None
+    return text
+
+
+def backend(args: argparse.Namespace) -> Any:
+    """The :class:`bulletrace.parallel.Backend` of :func:`add_backend_options`' options."""
+    from bulletrace.parallel import Backend
+
+    return Backend(args.backend, args.workers, args.ray_address)
+
+
+def existing_file(text: str) -> str:
+    """A path to an existing regular file (a folder, FIFO or device is refused)."""
+    if not text or not Path(text).is_file():
+        raise argparse.ArgumentTypeError(f"no such file: {text!r}" if not Path(text).exists() or not text
+                                         else f"{text}: not a regular file")
+    return text
+
+
+def existing_dir(text: str) -> str:
+    """A path to an existing folder."""
+    if not text or not Path(text).is_dir():
+        raise argparse.ArgumentTypeError(f"no such folder: {text!r}" if not text or not Path(text).exists()
+                                         else f"{text}: not a folder")
+    return text
+
+
+def out_dir(text: str) -> str:
+    """An output folder that exists or can be made (not a file, not '', its parent writable),
+    checked when the options are parsed, before any work."""
+    from bulletrace.files import check_output_path
+
+    try:
+        check_output_path(text, "folder")
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+    return text
+
+
+def out_file(text: str) -> str:
+    """An output file path whose folder exists or can be made (not a folder, not '')."""
+    from bulletrace.files import check_output_path
+
+    try:
+        check_output_path(text, "file")
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+    return text
+
+
+def plain_name(what: str) -> Callable[[str], str]:
+    """An argument type for a file or lap name that cannot leave its folder (see files.safe_name)."""
+    def parse(text: str) -> str:
+        from bulletrace.files import UnsafeFileError, safe_name
+
+        try:
+            return safe_name(text, what)
+        except UnsafeFileError as e:
+            raise argparse.ArgumentTypeError(str(e)) from None
+
+    parse.__name__ = "plain_name"
+    return parse
+
+
+@contextmanager
+def output_dir(path: str | Path) -> Iterator[Path]:
+    """Yield ``path``; if the block fails and the folder was made for it, remove what is left
+    unless it holds results (any file other than an index, a summary or a temporary file)."""
+    path = Path(path)
+    top = None  # the highest folder of ``path`` that does not exist yet
+    for p in [path, *path.parents]:
+        if p.exists() or p.is_symlink():
+            break
+        top = p
+    try:
+        yield path
+    except BaseException:
+        if top is not None and path.is_dir():
+            disposable = {"index.json", "summary.json", "config.json"}
+            files = [p for p in path.rglob("*") if p.is_file()]
+            if all(p.name in disposable or p.name.endswith(".tmp") for p in files):
+                shutil.rmtree(path, ignore_errors=True)
+                for p in path.parents:  # the empty folders made above it
+                    if p == top.parent:
+                        break
+                    try:
+                        p.rmdir()
+                    except OSError:
+                        break
+        raise

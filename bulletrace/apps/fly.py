@@ -1,0 +1,72 @@
+"""``tools/fly.py``: fly a controller (or the expert), print the flights, write video and plot."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from bulletrace.evaluation.protocol import EvalConfig, evaluate, flights_table, summary_lines
+
+
+def fly(checkpoint: str, out_dir: str | Path, track: str = "flat", laps: list[str] | None = None,
+        split: str = "test", reps: int = 1, perturb_pos: float = 0.2, perturb_vel: float = 0.5, seed: int = 0,
+        workers: int = 1, width: int = 400, height: int = 300, camera_hz: float = 15.0, video: bool = True,
+        offline: bool = False, progress: bool = True, echo: bool = True,
+        laps_dir: str | None = None, state_source: str = "ground_truth") -> dict[str, Any]:
+    """Evaluate ``checkpoint`` on ``laps`` (default: the first lap of ``split``) and write
+    ``results.json``, ``fpv.mp4`` (first flight) and ``top_down.png`` under ``out_dir``;
+    with ``offline``, also the command errors against the flying MPC (``offline.json``).
+    ``laps_dir``: the track's laps folder (default next to the track file, :func:`lap_dir`);
+    ``state_source``: what the controller flies on, ``ground_truth`` or ``estimate`` (the EKF)."""
+    from bulletrace.dataset import EpisodeDataset, read_episode
+    from bulletrace.flights.laps import select_laps
+    from bulletrace.sim.track import load_track
+    from bulletrace.trajectory import lap_dir, load_lap
+    from bulletrace.viz.flight_plots import controller_overlay, paths_plot
+    from bulletrace.viz.video import write_mp4
+
+    if not laps:
+        laps = [Path(select_laps(track, [split], laps_dir)[0]["file"]).stem]
+    cfg = EvalConfig(track=track, laps=list(laps), laps_dir=laps_dir, repetitions=reps, perturb_pos=perturb_pos,
+                     perturb_vel=perturb_vel, seed=seed, width=width, height=height, camera_hz=camera_hz,
+                     state_source=state_source)
+    out = Path(out_dir)
+    summary = evaluate(checkpoint, cfg, out, workers=workers, video_flights=1 if video else 0, progress=progress)
+    ds = EpisodeDataset(out / "flights")
+    rows = json.loads((out / "results.json").read_text())["flights"]  # in flight order: the first kept frames
+    tr = load_track(track)
+    files = {"results": str(out / "results.json")}
+    name = "MPC expert" if checkpoint == "expert" else f"{Path(checkpoint).parent.name}/{Path(checkpoint).stem}"
+    first = rows[0]["episode"] if rows else None
+    if first:
+        ep0, _ = read_episode(ds.path(first))
+        reference = load_lap(lap_dir(track, laps_dir) / f"{rows[0]['lap']}.csv", tr)
+        eps = [(r["episode"], read_episode(ds.path(r["episode"]), frames=False)[0]) for r in rows
+               if r["lap"] == rows[0]["lap"]][:12]  # the flights of the plotted reference
+        files["top_down"] = str(paths_plot(out / "top_down.png", tr, eps, reference,
+                                           title=f"{name} on {tr.name}: {len(eps)} flight(s) of "
+                                                 f"{rows[0]['lap']}"))
+        if video and ep0.frames is not None:
+            from bulletrace.sim.camera import CameraConfig, CameraModel
+
+            K = CameraModel(CameraConfig(width=width, height=height)).K
+            files["fpv"] = str(write_mp4(out / "fpv.mp4", controller_overlay(ep0, K, tr.n_gates, name), camera_hz))
+    if offline and checkpoint != "expert":
+        from bulletrace.evaluation.protocol import offline_errors
+
+        errs = offline_errors(checkpoint, cfg, workers=workers, progress=progress)
+        (out / "offline.json").write_text(json.dumps(errs, indent=1))
+        files["offline"] = str(out / "offline.json")
+        summary["offline"] = errs
+        if echo:
+            for split, e in errs.items():
+                print(f"offline ({split}, {e['ticks']} ticks): MSE " + ", ".join(f"{k} {v:.3f}" for k, v in
+                                                                                e["mse"].items())
+                      + " | L1 " + ", ".join(f"{k} {v:.3f}" for k, v in e["l1"].items()))
+    summary["files"] = files
+    if echo:
+        print(flights_table(rows, tr.n_gates))
+        print("\n".join(summary_lines(summary)))
+        print("wrote " + ", ".join(files.values()))
+    return summary

@@ -1,0 +1,137 @@
+"""How much a front end's features say about where the drone is: a position probe.
+
+The controllers see no position (DESIGN, "Controller inputs"): to correct a drift they must
+read it from their visual features. This probe measures that directly. Along reference laps
+it places the camera at the reference pose displaced by a uniform offset (±``offset_m`` on
+each axis), renders the frame, computes the front end's features, and fits a small MLP that
+predicts the offset (in the body frame: x forward, y left, z up) from the features and the
+reference's attitude and velocity (the context the controller has too). The fit uses the
+training laps; the score is R² per axis on the test laps (1 = the offset is read exactly,
+0 = no better than its mean). ``context`` alone (no image) is the floor.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+FEATURES = ("encoder", "map", "moments", "context")
+"""Feature sets scored: the paper's 475 encoder features, the pooled map (479), only the map's
+soft-argmax (centroid and spread, 4), the context alone (each but the last with the context)."""
+
+
+@dataclass
+class ProbeConfig:
+    """Frames per lap, offset range (m), laps per split, image size (px), fit settings."""
+
+    frames_per_lap: int = 100
+    offset_m: float = 0.8
+    laps_per_split: int = 18
+    width: int = 400
+    height: int = 300
+    epochs: int = 200
+    seed: int = 0
+
+
+def probe_frames(attention: str, cfg: ProbeConfig, track: str = "flat",
+                 progress: bool = True, laps_dir: str | None = None) -> dict[str, dict[str, np.ndarray]]:
+    """Per split: ``encoder`` (N, 475), ``map`` (N, 479) features, ``context`` (N, 12) = the
+    reference's rotation matrix and velocity, ``offset`` (N, 3) body-frame offsets (m)."""
+    from bulletrace.geometry import quat_to_rot
+    from bulletrace.sim.camera import CameraConfig
+    from bulletrace.sim.track import load_track
+    from bulletrace.sim.world import World, WorldConfig
+    from bulletrace.trajectory import lap_dir, load_lap, reference_state
+    from bulletrace.vision.attention_encoder import AttentionEncoder
+    from bulletrace.vision.attention_net import model_from_checkpoint
+
+    rng = np.random.default_rng(cfg.seed)
+    tr = load_track(track)
+    model = model_from_checkpoint(attention)
+    encoders = {mode: AttentionEncoder(model, features=mode) for mode in ("encoder", "map")}
+    out: dict[str, dict[str, list]] = {}
+    with World(tr, WorldConfig(camera=CameraConfig(width=cfg.width, height=cfg.height))) as world:
+        for split in ("train", "test"):
+            rows: dict[str, list] = {"encoder": [], "map": [], "context": [], "offset": []}
+            laps = [f"{split}_{i:02d}" for i in range(cfg.laps_per_split)]
+            for lap_name in tqdm(laps, desc=f"probe {split} laps", disable=not progress):
+                lap = load_lap(lap_dir(track, laps_dir) / f"{lap_name}.csv", tr)
+                for t in rng.uniform(lap.t0, lap.t_end, cfg.frames_per_lap):
+                    x = reference_state(lap, float(t))
+                    d = rng.uniform(-cfg.offset_m, cfg.offset_m, 3)
+                    frame = world.camera.render(x[:3] + d, x[3:7])
+                    r_wb = quat_to_rot(x[3:7])
+                    for mode, enc in encoders.items():
+                        rows[mode].append(enc(frame[None])[0])
+                    rows["context"].append(np.concatenate([r_wb.ravel(), x[7:10]]))
+                    rows["offset"].append(r_wb.T @ d)
+            out[split] = {k: np.asarray(v, dtype=np.float32) for k, v in rows.items()}
+    return out
+
+
+def fit_r2(x_train: np.ndarray, y_train: np.ndarray, x_test: np.ndarray, y_test: np.ndarray,
+           epochs: int = 200, seed: int = 0, holdout: float = 0.2) -> tuple[np.ndarray, np.ndarray]:
+    """(test R², train R²) per output of a 2×128 MLP (Adam 1e-3, weight decay 1e-4, batch 128)
+    fitted to standardised inputs; the weights kept are those of the epoch with the lowest
+    error on the last ``holdout`` of the training rows (early stopping: few samples, many inputs)."""
+    import copy
+
+    g = torch.Generator().manual_seed(seed)
+    mu, sd = x_train.mean(0), x_train.std(0) + 1e-6
+    a = torch.tensor((x_train - mu) / sd, dtype=torch.float32)
+    b = torch.tensor((x_test - mu) / sd, dtype=torch.float32)
+    ya = torch.tensor(y_train, dtype=torch.float32)
+    n_fit = len(a) - int(round(holdout * len(a))) if holdout > 0 else len(a)
+    torch.manual_seed(seed)
+    net = torch.nn.Sequential(torch.nn.Linear(a.shape[1], 128), torch.nn.ReLU(), torch.nn.Linear(128, 128),
+                              torch.nn.ReLU(), torch.nn.Linear(128, y_train.shape[1]))
+    opt = torch.optim.Adam(net.parameters(), 1e-3, weight_decay=1e-4)
+    best, best_state = np.inf, copy.deepcopy(net.state_dict())
+    for _ in range(epochs):
+        perm = torch.randperm(n_fit, generator=g)
+        for j in range(0, n_fit, 128):
+            idx = perm[j:j + 128]
+            opt.zero_grad()
+            torch.nn.functional.mse_loss(net(a[idx]), ya[idx]).backward()
+            opt.step()
+        if n_fit < len(a):
+            with torch.no_grad():
+                err = float(torch.nn.functional.mse_loss(net(a[n_fit:]), ya[n_fit:]))
+            if err < best:
+                best, best_state = err, copy.deepcopy(net.state_dict())
+    if n_fit < len(a):
+        net.load_state_dict(best_state)
+    with torch.no_grad():
+        p_test, p_train = net(b).numpy(), net(a[:n_fit]).numpy()
+    y_train = y_train[:n_fit]
+
+    def r2(p, y):
+        return 1 - ((p - y) ** 2).mean(0) / y.var(0)
+
+    return r2(p_test, y_test), r2(p_train, y_train)
+
+
+def position_probe(attention: str, cfg: ProbeConfig | None = None, track: str = "flat",
+                   progress: bool = True, laps_dir: str | None = None) -> dict[str, Any]:
+    """R² of the body-frame offset per axis, on test laps (and the fit's on training laps), for
+    the paper's encoder features, the map features (each with the context) and the context alone."""
+    cfg = cfg or ProbeConfig()
+    data = probe_frames(attention, cfg, track, progress, laps_dir)
+    for d in data.values():
+        d["moments"] = d["map"][:, -4:]
+    tr, te = data["train"], data["test"]
+    result: dict[str, Any] = {"config": cfg.__dict__, "frames": {k: len(v["offset"]) for k, v in data.items()},
+                              "features": {}}
+    for name in FEATURES:
+        if name == "context":
+            xa, xb = tr["context"], te["context"]
+        else:
+            xa, xb = np.hstack([tr[name], tr["context"]]), np.hstack([te[name], te["context"]])
+        test, train = fit_r2(xa, tr["offset"], xb, te["offset"], cfg.epochs, cfg.seed)
+        result["features"][name] = {"test_r2": [round(float(v), 3) for v in test],
+                                    "train_r2": [round(float(v), 3) for v in train]}
+    return result

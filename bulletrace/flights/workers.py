@@ -1,0 +1,108 @@
+"""What a flight worker needs and keeps: the assets that travel to it, and its cache.
+
+The driver gathers a job's :func:`flight_assets` once: the track, the reference laps the
+job flies (loaded, not paths) and the policy checkpoint's bytes (:class:`~bulletrace.parallel.Blob`).
+They reach every worker as ``shared`` (see :mod:`bulletrace.parallel`), so a worker on
+another machine reads no file of the driver's.
+
+A worker process keeps one world per (track, world settings), experts and the current
+controller between flights (:class:`WorkerCache`; building them costs more than a short
+flight). Everything a flight draws comes from its own seed, and every policy is reset at
+the start of a flight, so what ran before in the same worker does not change it.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from bulletrace.parallel import Blob
+from bulletrace.sim.world import World, WorldConfig
+
+
+def flight_assets(track: str, laps_dir: str | None, laps: list[str], checkpoint: str | None = None
+                  ) -> dict[str, Any]:
+    """``{"track": Track, "laps": {name: SampledLap}, "checkpoint": Blob | None}`` for a job."""
+    from bulletrace.sim.track import load_track
+    from bulletrace.trajectory import lap_dir, load_lap
+
+    tr = load_track(track)
+    folder = lap_dir(track, laps_dir)
+    return {"track": tr, "laps": {name: load_lap(folder / f"{name}.csv", tr) for name in sorted(set(laps))},
+            "checkpoint": Blob.from_path(checkpoint) if checkpoint not in (None, "expert") else None}
+
+
+class WorkerCache:
+    """One worker process's worlds, experts and controller, reused between flights."""
+
+    def __init__(self):
+        self.worlds: dict[tuple, World] = {}
+        self.experts: dict[str, Any] = {}
+        self.controllers: dict[str, Any] = {}
+        self.branches: dict[str, str] = {}
+
+    def world(self, track: Any, config: WorldConfig) -> World:
+        """The worker's world for ``track`` (a Track) built with ``config``."""
+        key = (track.content_sha256(), track.spec.name, repr(config))
+        if key not in self.worlds:
+            self.worlds[key] = World(track, config)
+        return self.worlds[key]
+
+    def branch(self, blob: Blob) -> str:
+        """The checkpoint's branch, read once per checkpoint (not once per flight)."""
+        from bulletrace.control.controller import read_controller_checkpoint
+
+        if blob.sha256 not in self.branches:
+            self.branches[blob.sha256] = read_controller_checkpoint(blob)["_config"].branch
+        return self.branches[blob.sha256]
+
+    @staticmethod
+    def K(world: World) -> np.ndarray:
+        return world.camera.K if world.camera is not None else np.eye(3)
+
+    def expert(self, config: Any) -> Any:
+        """An MPC expert with ``config`` (an MPCConfig); reset by every rollout that uses it."""
+        from bulletrace.control.mpc import MPCExpert
+
+        key = repr(config)
+        if key not in self.experts:
+            self.experts[key] = MPCExpert(config)
+        return self.experts[key]
+
+    def controller(self, blob: Blob, K: np.ndarray) -> Any:
+        from bulletrace.control.controller import load_controller
+
+        if blob.sha256 not in self.controllers:
+            self.controllers.clear()  # one network at a time: DAgger replaces it every round
+            self.controllers[blob.sha256] = load_controller(blob, K, threads=1)
+        return self.controllers[blob.sha256]
+
+
+_CACHE: WorkerCache | None = None
+
+
+def worker_cache() -> WorkerCache:
+    """This process's cache (made on first use, with torch on one thread: one worker per core)."""
+    global _CACHE
+    if _CACHE is None:
+        import torch
+
+        torch.set_num_threads(1)
+        _CACHE = WorkerCache()
+    return _CACHE
+
+
+def episode_result(name: str, episode: Any, row: dict[str, Any], extras: dict[str, Any] | None = None
+                   ) -> dict[str, Any]:
+    """What a worker returns for one flight; the driver writes it (:func:`write_result`)."""
+    return {"name": name, "episode": episode, "row": row, "extras": extras}
+
+
+def write_result(ds: Any, result: dict[str, Any]) -> dict[str, Any]:
+    """Write a worker's episode into the dataset ``ds`` (atomically, with its index row); the row."""
+    ds.add(result["name"], result["episode"], summary=result["row"], extras=result["extras"])
+    return result["row"]
+
+
+__all__ = ["WorkerCache", "episode_result", "flight_assets", "worker_cache", "write_result"]

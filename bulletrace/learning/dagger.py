@@ -1,0 +1,390 @@
+"""DAgger: train a DDA controller by imitation of the MPC expert on the states it visits.
+
+Read :func:`train_dagger` top to bottom; a round is
+
+1. **Fly.** ``rollouts`` flights of the current network (round 0: the initial one) on the
+   training laps, in worker processes (:func:`bulletrace.flights.policy_flights.fly_dagger`): the expert flies the
+   first ``expert_lead_s`` seconds (the flight starts that long before the lap's start, on
+   the reference's straight-line continuation), then the network's command is executed
+   while it is within ``threshold`` of the expert's on every axis (|Δc| m/s², |Δω| rad/s),
+   else the expert's; with probability ``noise_p`` per tick the expert's command plus
+   uniform noise is executed instead. The MPC labels every network tick with a solve for the
+   state actually visited, iterated to convergence (up to ``label_iterations`` SQP steps: with
+   the real-time single step, labels 0.5 m off the expert's plan were up to 12 m/s² from a
+   converged solve), ``label_fresh`` and ``solve_ok`` per row. The expert tracks the
+   time-indexed reference, as the network's reference input is time-indexed too: a network
+   that lags gets labels that catch up.
+2. **Aggregate.** Each flight is an episode file holding the front-end outputs (tracks,
+   attention features or small frames), never full frames. Flights with a collision or a
+   mean position error above ``drop_error_m`` are kept on disk but left out of the data.
+3. **Train** ``epochs`` epochs over all the data so far: MSE on the normalised command,
+   Adam, gradient values clipped, validation on held-out training laps.
+4. **Grow** the threshold by ``threshold_step`` and the noise probability ×``noise_growth``
+   (capped at ``noise_p_max``); write ``round_<r>.pt``, ``latest.pt`` and the log.
+
+Everything is resumable: a run killed (even with kill -9) and started again with the same
+configuration keeps the flights on disk, flies the missing ones and continues training
+from the last finished epoch. A different configuration in the same folder is an error.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from bulletrace.config import ConfigError, from_mapping, to_mapping
+from bulletrace.control.controller import (
+    controller_checkpoint,
+    net_from_checkpoint,
+    read_controller_checkpoint,
+    save_controller,
+)
+from bulletrace.control.dda import DDAConfig, DDANet
+from bulletrace.dataset import EpisodeDataset
+from bulletrace.flights.policy_flights import FlightSpec, fly_dagger
+from bulletrace.flights.rollout import STATE_SOURCES
+from bulletrace.flights.workers import flight_assets, write_result
+from bulletrace.learning.dagger_data import DaggerData
+from bulletrace.limits import check_flight_settings
+from bulletrace.parallel import Backend, run_parallel
+from bulletrace.tables import record_settings
+
+
+@dataclass
+class DaggerConfig:
+    """A DAgger run. Times in s, thresholds in m/s² (c) and rad/s (ω), noise the same units.
+
+    ``rollouts`` / ``epochs``: per round (a list, one entry per round). ``val_laps``: training
+    laps whose flights are only used for validation. ``attention``: the attention checkpoint
+    the ``attention`` branch needs. ``label_iterations``: SQP iterations of each label solve.
+    """
+
+    branch: str = "attention"
+    track: str = "flat"
+    laps_dir: str | None = None  # the track's laps folder; None: next to the track file
+    rollouts: list[int] = field(default_factory=lambda: [30] * 5)
+    epochs: list[int] = field(default_factory=lambda: [20] * 5)
+    threshold: float = 1.0
+    threshold_step: float = 0.5
+    noise_p: float = 0.05
+    noise_growth: float = 2.0
+    noise_p_max: float = 0.3
+    noise_c: float = 6.0
+    noise_omega: float = 3.5
+    expert_lead_s: float = 0.5  # the laps start at 17-19 m/s: 0.5 s back stays >= 0.9 m inside the arena
+    flight_s: float = 0.0  # s flown after the lead; 0: to the end of the lap
+    drop_error_m: float = 1.5
+    takeover_m: float = 0.0  # 0: the paper's command threshold alone; else see DaggerMixer
+    release_m: float = 0.0
+    perturb_pos: float = 0.2
+    perturb_vel: float = 0.5
+    val_laps: list[str] = field(default_factory=lambda: ["train_15", "train_16", "train_17"])
+    lr: float = 3e-4
+    batch_size: int = 32
+    grad_clip: float = 0.2
+    max_samples_per_epoch: int = 0  # 0: every sample each epoch; else a random subset of this size
+    width: int = 400
+    height: int = 300
+    camera_hz: float = 15.0
+    label_iterations: int = 10  # SQP iterations per label (stops at convergence, MPCConfig.sqp_tol)
+    attention: str | None = None
+    net: DDAConfig = field(default_factory=DDAConfig)
+    seed: int = 0
+    # Track files whose training laps join the track's own in every round (e.g. random tracks,
+    # tools/train_controller.py --random-tracks); their flights never go to validation.
+    extra_tracks: list[str] = field(default_factory=list)
+    state_source: str = "ground_truth"  # or "estimate": network and expert fly (and the network learns) on the EKF
+
+    def validate(self, source: str = "<DaggerConfig>", prefix: str = "") -> None:
+        def bad(name, expected):
+            raise ConfigError(source, prefix + name, expected, getattr(self, name))
+
+        if not self.rollouts or len(self.rollouts) != len(self.epochs):
+            bad("epochs", f"one entry per round, as rollouts ({len(self.rollouts)} rounds)")
+        if any(n < 1 for n in self.rollouts):
+            bad("rollouts", "at least 1 flight per round")
+        if any(n < 0 for n in self.epochs):
+            bad("epochs", "non-negative epochs per round")
+        check_flight_settings(self, source, prefix)
+        for name in ("threshold", "threshold_step", "noise_c", "noise_omega", "expert_lead_s", "flight_s"):
+            if not 0 <= getattr(self, name) <= 1e3:
+                bad(name, "a value in [0, 1000]")
+        for name in ("noise_p", "noise_p_max"):
+            if not 0 <= getattr(self, name) <= 1:
+                bad(name, "a probability in [0, 1]")
+        if not self.noise_growth >= 1:
+            bad("noise_growth", "a factor >= 1")
+        if not 0 <= self.takeover_m <= 100:
+            bad("takeover_m", "0 (off) or a position error in m up to 100")
+        if self.takeover_m > 0 and not 0 <= self.release_m < self.takeover_m:
+            bad("release_m", f"a position error in m in [0, takeover_m = {self.takeover_m})")
+        if not self.drop_error_m > 0:
+            bad("drop_error_m", "a positive error in m")
+        if not (0 < self.lr < 1 and self.batch_size >= 1 and self.grad_clip > 0):
+            bad("lr", "lr in (0, 1), batch_size >= 1, grad_clip > 0")
+        if self.label_iterations < 1:
+            bad("label_iterations", "at least 1")
+        if not 0 <= self.seed < 2**32:
+            bad("seed", "a seed in [0, 2**32)")
+        if self.state_source not in STATE_SOURCES:
+            bad("state_source", f"one of {', '.join(STATE_SOURCES)}")
+        if not isinstance(self.extra_tracks, list) or not all(isinstance(t, str) and t for t in self.extra_tracks):
+            bad("extra_tracks", "a list of track files")
+        if self.net.branch != self.branch:
+            bad("net", f"a network config whose branch is {self.branch!r}")
+        if self.branch == "attention" and not self.attention:
+            bad("attention", "the path of an attention checkpoint (the attention branch needs one)")
+        self.net.validate(source, prefix + "net.")
+
+    def round_threshold(self, r: int) -> float:
+        return self.threshold + self.threshold_step * r
+
+    def round_noise_p(self, r: int) -> float:
+        return min(self.noise_p * self.noise_growth ** r, self.noise_p_max)
+
+
+PRESETS: dict[str, dict[str, Any]] = {
+    # The paper's schedule at full resolution (a GPU machine for the image branch).
+    "paper": {"rollouts": [30] * 5, "epochs": [20] * 5, "width": 400, "height": 300,
+              "net": {"image_size": [300, 400]}},
+    # This 2-core machine, <= 30 min per controller: the paper's rounds and flights, epochs capped
+    # (10 per round, at most 12000 samples each). Per batch of 32 on one core the tracks branch's
+    # PointNet costs ~75 ms and the image branch ~0.2 s at 30×40 (~0.8 s at 60×80), so they see
+    # fewer samples per epoch; the image branch trains on 30×40 frames.
+    # Visual branches get dropout 0.5 on their features (not in the paper): without it the attention
+    # controller fitted its training flights (loss 0.09 vs 0.61 on held-out laps) and flew worse than
+    # the blind one (2.1 vs 4.7 gates).
+    # The paper's mixing rule. Tried and not kept (docs/study, "Variants"): the expert taking over at
+    # 0.5 m from the reference (takeover_m 0.5, release_m 0.25, threshold +2 per round) let the DAgger
+    # flights drift (rounds 1-4: mean error 0.2-0.4 m, max up to 1.9 m, against 0.08-0.2 m and 0.5 m;
+    # 9-16 of 30 flights per round crashed and were dropped), yet the attention controller then flew
+    # fewer gates alone (2.7 / 2.4 train / test vs 4.2 / 3.9).
+    "cpu": {"rollouts": [30] * 5, "epochs": [10] * 5, "max_samples_per_epoch": 12000,
+            "net": {"image_size": [60, 80], "visual_dropout": 0.5},
+            "per_branch": {"none": {"net": {"visual_dropout": 0.0}}, "tracks": {"max_samples_per_epoch": 6000},
+                           "image": {"max_samples_per_epoch": 2000, "net": {"image_size": [30, 40]}}}},
+    # Tests and smoke runs: one round of two short flights.
+    "tiny": {"rollouts": [2], "epochs": [1], "width": 160, "height": 120, "camera_hz": 10.0,
+             "label_iterations": 3, "flight_s": 3.0, "val_laps": [], "net": {"image_size": [24, 32]}},
+}
+
+
+def preset_config(preset: str, branch: str, **overrides: Any) -> DaggerConfig:
+    """The DaggerConfig of ``preset`` for ``branch`` with fields replaced by ``overrides``."""
+    if preset not in PRESETS:
+        raise ValueError(f"unknown preset {preset!r}: expected one of {', '.join(PRESETS)}")
+    d = json.loads(json.dumps(PRESETS[preset]))
+    special = d.pop("per_branch", {}).get(branch, {})
+    net = {**d.pop("net", {}), **special.pop("net", {}), **overrides.pop("net", {}), "branch": branch}
+    d.update(special)
+    d.update(overrides)
+    d["branch"], d["net"] = branch, net
+    return from_mapping(DaggerConfig, d, f"preset '{preset}'")
+
+
+# --------------------------------------------------------------------------- the run
+
+
+def _check_config(out: Path, cfg: DaggerConfig) -> None:
+    """Write the run's config, or refuse a folder made with another one (saying what differs)."""
+    path = out / "config.json"
+    # A field the folder's file predates counts as its default.
+    defaults = {k: v for k, v in to_mapping(DaggerConfig()).items() if k not in ("branch", "net")}
+    record_settings(path, to_mapping(cfg), "a DAgger run", defaults)
+
+
+def _flight_specs(cfg: DaggerConfig, r: int, laps: list[dict[str, Any]]) -> list[FlightSpec]:
+    """The flights of round r: laps round-robin (offset per round), seeds per flight. An entry
+    with a ``track`` key is a lap of one of ``cfg.extra_tracks``."""
+    out = []
+    for i in range(cfg.rollouts[r]):
+        entry = laps[(i + sum(cfg.rollouts[:r])) % len(laps)]
+        out.append(FlightSpec(name=f"r{r}_{i:03d}", lap=Path(entry["file"]).stem, split=entry["split"],
+                              seed=int(np.random.SeedSequence([cfg.seed, r, i]).generate_state(1)[0]),
+                              track=entry.get("track")))
+    return out
+
+
+def _training_laps(cfg: DaggerConfig) -> list[dict[str, Any]]:
+    """The training laps of the track and of every extra track, interleaved (so that a round
+    of fewer flights than laps still visits every track)."""
+    from bulletrace.flights.laps import select_laps
+
+    own = list(select_laps(cfg.track, ["train"], cfg.laps_dir))
+    extra = [[{**e, "track": t} for e in select_laps(t, ["train"])] for t in cfg.extra_tracks]
+    if not extra:
+        return own
+    groups, out = [own] + extra, []
+    for k in range(max(len(g) for g in groups)):
+        out += [g[k] for g in groups if k < len(g)]
+    return out
+
+
+def _round_assets(cfg: DaggerConfig, specs: list[FlightSpec], checkpoint: str) -> dict[str, Any]:
+    """What the round's flights need: the own track's assets, and each extra track's under ``extra``."""
+    shared = flight_assets(cfg.track, cfg.laps_dir, [s.lap for s in specs if s.track is None], checkpoint)
+    shared["extra"] = {t: flight_assets(t, None, [s.lap for s in specs if s.track == t])
+                       for t in sorted({s.track for s in specs if s.track is not None})}
+    return shared
+
+
+def _train_epochs(net: DDANet, data: DaggerData, cfg: DaggerConfig, r: int, state_path: Path,
+                  progress: bool) -> dict[str, Any]:
+    """Train round r's epochs (resuming from ``state_path``); returns the round's loss record."""
+    opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
+    start, history = 0, []
+    if state_path.exists():
+        st = torch.load(state_path, map_location="cpu", weights_only=True)
+        if st["round"] == r:
+            net.load_state_dict(st["net"])
+            opt.load_state_dict(st["opt"])
+            start, history = int(st["epoch"]), list(st["history"])
+    train_idx, val_idx = data.samples(split="train"), data.samples(split="val")
+    for epoch in range(start, cfg.epochs[r]):
+        rng = np.random.default_rng([cfg.seed, r, epoch])
+        order = rng.permutation(train_idx)
+        if cfg.max_samples_per_epoch and len(order) > cfg.max_samples_per_epoch:
+            order = order[: cfg.max_samples_per_epoch]
+        net.train()
+        total, n = 0.0, 0
+        batches = range(0, len(order), cfg.batch_size)
+        for b in tqdm(batches, desc=f"round {r} epoch {epoch + 1}/{cfg.epochs[r]}", leave=False,
+                      disable=not progress):
+            state, visual, label = data.batch(order[b:b + cfg.batch_size])
+            pred = net(state, visual)
+            loss = torch.mean((pred - (label - net.out_mean) / net.out_std) ** 2)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            torch.nn.utils.clip_grad_value_(net.parameters(), cfg.grad_clip)
+            opt.step()
+            total += float(loss.detach()) * len(label)
+            n += len(label)
+        history.append({"epoch": epoch + 1, "train_loss": total / max(n, 1),
+                        "val_loss": evaluate_loss(net, data, val_idx)})
+        torch.save({"round": r, "epoch": epoch + 1, "net": net.state_dict(), "opt": opt.state_dict(),
+                    "history": history}, state_path.with_suffix(".tmp"))
+        state_path.with_suffix(".tmp").replace(state_path)
+    return {"epochs": history, "train_loss": history[-1]["train_loss"] if history else None,
+            "val_loss": history[-1]["val_loss"] if history else None}
+
+
+@torch.no_grad()
+def evaluate_loss(net: DDANet, data: DaggerData, idx: np.ndarray, batch: int = 256) -> float | None:
+    """Mean squared error of the normalised command over samples ``idx`` (None when empty)."""
+    if len(idx) == 0:
+        return None
+    net.eval()
+    total = 0.0
+    for b in range(0, len(idx), batch):
+        state, visual, label = data.batch(idx[b:b + batch])
+        total += float(torch.sum((net(state, visual) - (label - net.out_mean) / net.out_std) ** 2)) / 4
+    return total / len(idx)
+
+
+def train_dagger(cfg: DaggerConfig, out_dir: str | Path, workers: int | Backend = 1, progress: bool = True
+                 ) -> dict[str, Any]:
+    """Run (or resume) DAgger into ``out_dir``; returns the per-round log.
+
+    Writes ``config.json``, ``flights/`` (episode files and index), ``round_<r>.pt`` and
+    ``latest.pt`` (controller checkpoints), ``train_state.pt`` (resume point),
+    ``log.json`` and ``log.png``.
+    """
+    from bulletrace.vision.attention_net import load_checkpoint
+
+    cfg.validate()
+    out = Path(out_dir)
+    laps = _training_laps(cfg)
+    _check_config(out, cfg)
+    flights = EpisodeDataset(out / "flights")
+    log_path = out / "log.json"
+    log = json.loads(log_path.read_text()) if log_path.exists() else {"rounds": []}
+    attention = load_checkpoint(cfg.attention) if cfg.branch == "attention" else None
+
+    init = out / "init.pt"
+    torch.manual_seed(cfg.seed)
+    if not init.exists():
+        save_controller(init, controller_checkpoint(DDANet(cfg.net), attention, {"round": -1}))
+    current = out / "latest.pt" if log["rounds"] else init
+    net = net_from_checkpoint(read_controller_checkpoint(current))
+    data = DaggerData(cfg.branch, cfg.net.history, val_laps=set(cfg.val_laps), drop_error_m=cfg.drop_error_m,
+                      position=cfg.net.position_input)
+    for name in flights.names():  # what earlier rounds flew
+        data.add_file(flights.path(name), flights.index[name])
+    t_run, threads = time.perf_counter(), torch.get_num_threads()
+    for r in range(len(log["rounds"]), len(cfg.rollouts)):
+        t0 = time.perf_counter()
+        # 1. Fly (missing flights only: a resumed round keeps what it flew).
+        specs = [s for s in _flight_specs(cfg, r, laps) if not flights.has(s.name)]
+        tasks = [{"config": cfg, "spec": s, "round": r} for s in specs]
+        shared = _round_assets(cfg, specs, str(current)) if specs else None
+        bar = tqdm(total=len(tasks), desc=f"round {r} flights", unit="flight", disable=not progress)
+        for result in run_parallel(fly_dagger, tasks, workers, shared):
+            row = write_result(flights, result)
+            data.add_file(flights.path(row["episode"]), row)
+            bar.update(1)
+            bar.set_postfix(gates=row["gates"], net=f"{row['network_share']:.2f}")
+        bar.close()
+        torch.set_num_threads(threads)  # in-process flights set one thread per worker
+        rows = [flights.index[s.name] for s in _flight_specs(cfg, r, laps)]
+        # 2. Normalisation from the first round's data, then fixed.
+        if r == 0 and not (out / "train_state.pt").exists():
+            net.fit_normalisation(*data.normalisation_arrays())
+        # 3. Train.
+        t_train = time.perf_counter()
+        losses = _train_epochs(net, data, cfg, r, out / "train_state.pt", progress)
+        # 4. Record the round.
+        entry = {"round": r, "rollouts": len(rows), "dropped": int(sum(not x["used"] for x in rows)),
+                 "threshold": cfg.round_threshold(r), "noise_p": cfg.round_noise_p(r),
+                 "network_share": float(np.mean([x["network_share"] for x in rows])),
+                 "gates_mean": float(np.mean([x["gates"] for x in rows])),
+                 "success": int(sum(bool(x["success"]) for x in rows)),
+                 "samples_train": int(len(data.samples("train"))), "samples_val": int(len(data.samples("val"))),
+                 "train_loss": losses["train_loss"], "val_loss": losses["val_loss"], "epochs": losses["epochs"],
+                 "fly_s": t_train - t0, "train_s": time.perf_counter() - t_train}
+        ckpt = controller_checkpoint(net, attention, {"round": r, "config": to_mapping(cfg), "log": entry})
+        save_controller(out / f"round_{r}.pt", ckpt)
+        save_controller(out / "latest.pt", ckpt)
+        current = out / "latest.pt"
+        log["rounds"].append(entry)
+        log["wall_s"] = log.get("wall_s", 0.0) + time.perf_counter() - t_run
+        t_run = time.perf_counter()
+        tmp = log_path.with_suffix(".tmp")
+        tmp.write_text(json.dumps(log, indent=1))
+        tmp.replace(log_path)
+        plot_log(log, out / "log.png")
+    return log
+
+
+def plot_log(log: dict[str, Any], path: str | Path) -> Path:
+    """Per-round network share, gates passed and losses as a PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from bulletrace.viz.plots import _save
+
+    rounds = log["rounds"]
+    r = [x["round"] for x in rounds]
+    fig, axes = plt.subplots(1, 3, figsize=(12, 3.4))
+    axes[0].plot(r, [x["network_share"] for x in rounds], "o-")
+    axes[0].set(title="ticks flown by the network", xlabel="round", ylim=(0, 1.02))
+    axes[1].plot(r, [x["gates_mean"] for x in rounds], "o-", color="tab:green")
+    axes[1].set(title="gates passed per flight (mean)", xlabel="round", ylim=(0, 10.5))
+    ep = [(x["round"] + (e["epoch"] / max(len(x["epochs"]), 1)), e) for x in rounds for e in x["epochs"]]
+    axes[2].plot([a for a, _ in ep], [e["train_loss"] for _, e in ep], label="train")
+    if any(e["val_loss"] is not None for _, e in ep):
+        axes[2].plot([a for a, e in ep if e["val_loss"] is not None],
+                     [e["val_loss"] for _, e in ep if e["val_loss"] is not None], label="validation")
+    axes[2].set(title="MSE (normalised command)", xlabel="round", yscale="log")
+    axes[2].legend()
+    fig.tight_layout()
+    return _save(fig, path)
+

@@ -1,0 +1,70 @@
+"""What a person looks at after flying a controller: the FPV video with the controller's
+front end drawn on it, and the flown paths over the reference from above."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from bulletrace.types import Episode
+
+
+def controller_overlay(episode: Episode, K: np.ndarray, n_gates: int, label: str = "") -> list[np.ndarray]:
+    """FPV frames of ``episode`` with its front-end outputs: the 40 sampled feature tracks
+    (dots and velocity arrows), the attention features as a heat map (19×25, red), or the
+    image baseline's input as an inset; and a HUD (time, speed, gates, who flies)."""
+    from bulletrace.vision.overlay import draw_attention
+    from bulletrace.viz.video import hud
+
+    if episode.frames is None:
+        raise ValueError("this episode kept no frames: fly it with keep_frames to make a video")
+    fe, out = episode.front_end, []
+    t_net = float(episode.meta.get("t_network", episode.t[0]))
+    fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
+    for k, (t, frame) in enumerate(zip(episode.frame_t, episode.frames)):
+        f = frame.copy()
+        if "attention" in fe:  # the 19×25 feature grid, stretched to its own range
+            a = fe["attention"][k][:475].reshape(19, 25).astype(np.float32)  # "map" features: + 4 moments
+            f = draw_attention(f, a - a.min(), color=(255, 40, 40), alpha=0.5)
+        if "tracks" in fe:
+            for x, y, vx, vy, _ in fe["tracks"][k]:
+                u, v = fx * x + cx, fy * y + cy
+                cv2.arrowedLine(f, (int(u), int(v)), (int(u + 0.1 * fx * vx), int(v + 0.1 * fy * vy)),
+                                (40, 255, 40), 1, cv2.LINE_AA, tipLength=0.3)
+                cv2.circle(f, (int(u), int(v)), 2, (40, 255, 40), -1, cv2.LINE_AA)
+        if "image" in fe:  # the network's input as an inset, at most a third of the frame
+            ih, iw = fe["image"].shape[1:3]
+            scale = max(1, min(f.shape[0] // (3 * ih), f.shape[1] // (3 * iw)))
+            small = cv2.resize(fe["image"][k], (iw * scale, ih * scale), interpolation=cv2.INTER_NEAREST)
+            small = small[: f.shape[0] // 3, : f.shape[1] // 3]
+            h, w = small.shape[:2]
+            f[-h - 4:-4, -w - 4:-4] = small
+        i = min(np.searchsorted(episode.t, t), len(episode.t) - 1)
+        passed = sum(1 for tg in episode.events.get("gate_times", []) if t_net - 1e-9 <= tg <= t)
+        who = "expert (lead-in)" if t < t_net - 1e-9 else (label or "network")
+        f = hud(f, [f"t {t - t_net:+5.2f} s  v {np.linalg.norm(episode.state[i, 7:10]):4.1f} m/s",
+                    f"gates {passed}/{n_gates}  {who}"])
+        out.append(f)
+    return out
+
+
+def paths_plot(path: str | Path, track: Any, episodes: list[tuple[str, Episode | np.ndarray]],
+               reference: Any = None, title: str = "") -> Path:
+    """Top-down PNG: the reference (grey) and each flown path: an Episode, (N, 3) positions or (N, 4)
+    rows of (t, x, y, z) as :func:`bulletrace.evaluation.protocol.write_paths` stores them."""
+    from bulletrace.viz.plots import top_down
+
+    paths: dict[str, np.ndarray] = {}
+    if reference is not None:
+        times = reference.sample_times(50.0)
+        starts = [float(ep.t[0]) if isinstance(ep, Episode) else float(np.asarray(ep)[0, 0])
+                  for _, ep in episodes if isinstance(ep, Episode) or np.asarray(ep).shape[1] == 4]
+        if starts and min(starts) < times[0]:  # flights start on the lap's lead-in: draw it, so distances line up
+            times = np.r_[np.arange(min(starts), times[0], 0.02), times]
+        paths["reference"] = reference.sample(times).p  # the lap's own straight-line continuation before t0
+    for name, ep in episodes:
+        paths[name] = ep.state[:, :3] if isinstance(ep, Episode) else np.asarray(ep)[:, -3:]
+    return top_down(path, track, paths, title=title)

@@ -1,0 +1,91 @@
+"""Figures a person looks at: the track from above with flown paths, tracking errors."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from bulletrace.sim.track import Track  # noqa: E402
+
+
+def _save(fig, path: str | Path) -> Path:
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def draw_track(ax, track: Track) -> None:
+    """Gates as bars across their opening with an arrow along the flight direction, numbered
+    on the side away from the track's centre (the four crossing gates keep their labels apart)."""
+    centre = track.positions[:, :2].mean(axis=0)
+    for i in range(track.n_gates):
+        g, lat, n = track.positions[i], track.laterals[i], track.normals[i]
+        h = track.sizes[i] / 2 + track.frame_width
+        a, b = g - h * lat, g + h * lat
+        ax.plot([a[0], b[0]], [a[1], b[1]], color="tab:orange", lw=3, solid_capstyle="butt", zorder=2)
+        ax.arrow(g[0], g[1], 1.2 * n[0], 1.2 * n[1], head_width=0.5, color="k", lw=0.8, length_includes_head=True,
+                 zorder=3)
+        side = lat[:2] if np.dot(g[:2] + lat[:2] - centre, g[:2] - centre) >= np.dot(
+            g[:2] - lat[:2] - centre, g[:2] - centre) else -lat[:2]
+        ax.annotate(str(i), g[:2] + 2.2 * side, ha="center", va="center", fontsize=8, fontweight="bold",
+                    color="tab:brown")
+    lo, hi = track.arena.low, track.arena.high
+    ax.add_patch(plt.Rectangle(lo[:2], *(hi - lo)[:2], fill=False, ls="--", color="grey", lw=1))
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+
+
+def top_down(path: str | Path, track: Track, paths: dict[str, np.ndarray], title: str = "") -> Path:
+    """Write a PNG of the track from above (and the altitude along each path below it) with named
+    (N, 3) position paths. Paths named like "reference" are thin grey dashes under the flown ones;
+    each flown path starts at a circle and ends at a cross."""
+    fig, (ax, az) = plt.subplots(2, 1, figsize=(10, 7.5), dpi=120, gridspec_kw={"height_ratios": [3, 1]})
+    draw_track(ax, track)
+    colours = iter(plt.rcParams["axes.prop_cycle"].by_key()["color"])
+    for name, p in paths.items():
+        p = np.asarray(p)
+        p = p[np.isfinite(p[:, 0])]
+        if not len(p):
+            continue
+        dist = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(p[:, :2], axis=0), axis=1))])
+        if "ref" in name.lower():
+            ax.plot(p[:, 0], p[:, 1], lw=1.0, ls="--", color="0.55", label=name, zorder=1)
+            if p.shape[1] > 2:
+                az.plot(dist, p[:, 2], lw=1.0, ls="--", color="0.55", label=name)
+            continue
+        c = next(colours, None)
+        ax.plot(p[:, 0], p[:, 1], lw=1.6, label=name, color=c, zorder=4)
+        ax.plot(*p[0, :2], "o", color=c, ms=6, zorder=5)
+        ax.plot(*p[-1, :2], "x", color=c, ms=7, mew=2, zorder=5)
+        if p.shape[1] > 2:
+            az.plot(dist, p[:, 2], lw=1.4, color=c)
+    if paths:
+        ax.legend(loc="upper right", fontsize=8)
+    az.axhline(track.positions[:, 2].mean(), color="tab:orange", lw=0.8, alpha=0.6)
+    az.set(xlabel="distance along the path [m]", ylabel="z [m]", title="altitude (orange: mean gate height)")
+    az.grid(alpha=0.3)
+    ax.set_title(title)
+    return _save(fig, path)
+
+
+def tracking_error(path: str | Path, t: np.ndarray, error: np.ndarray, gate_times=(), title: str = "") -> Path:
+    """Write a PNG of position error (m) over time (s), gate crossings marked."""
+    fig, ax = plt.subplots(figsize=(8, 3), dpi=120)
+    ax.plot(t, error, lw=1.2)
+    for i, tg in enumerate(gate_times):
+        ax.axvline(tg, color="tab:orange", lw=0.8, alpha=0.7)
+        ax.text(tg, ax.get_ylim()[1] * 0.95, str(i), fontsize=7, ha="center")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("|p - p_ref| [m]")
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    return _save(fig, path)
