@@ -27,3 +27,13 @@ def _import_pybullet_quietly() -> None:
 
 
 _import_pybullet_quietly()
+
+
+def version() -> str:
+    """The installed bulletrace's version ("unknown" when run from a source tree without an install)."""
+    try:
+        from importlib.metadata import version as _dist_version
+
+        return _dist_version("bulletrace")
+    except Exception:  # not installed
+        return "unknown"

@@ -13,6 +13,9 @@ from typing import Any, Protocol
 
 import numpy as np
 
+#: The paper's four visual branches (front end + controller), in the order of its tables: the one list.
+BRANCHES: tuple[str, ...] = ("attention", "tracks", "image", "none")
+
 
 class Reference(Protocol):
     """A reference lap: ``sample(times)`` returns an object with arrays ``t, p, q, v, a,

@@ -12,6 +12,7 @@ Examples:
 """
 
 from bulletrace.apps import cli
+from bulletrace.types import BRANCHES
 
 
 def build_parser():
@@ -20,8 +21,8 @@ def build_parser():
     ap.add_argument("--out", type=cli.out_dir, default=None, help="study folder (default runs/study_<preset>)")
     ap.add_argument("--from", dest="models", type=cli.existing_dir, default=None,
                     help="folder of trained models to use (e.g. models/)")
-    ap.add_argument("--branches", nargs="*", default=["attention", "tracks", "image", "none"],
-                    choices=["attention", "tracks", "image", "none"], help="controllers to train and fly")
+    ap.add_argument("--branches", nargs="*", default=list(BRANCHES), choices=BRANCHES,
+                    help="controllers to train and fly")
     ap.add_argument("--laps-dir", default=None,
                     help="the flat track's laps folder (default the shipped worlds/laps/flat)")
     cli.add_backend_options(ap)

@@ -46,9 +46,9 @@ class CheckpointError(ValueError):
 
 
 def _versions() -> dict[str, str]:
-    from bulletrace.vision.attention_net import _bulletrace_version
+    from bulletrace import version
 
-    return {"bulletrace": _bulletrace_version(), "torch": str(torch.__version__)}
+    return {"bulletrace": version(), "torch": str(torch.__version__)}
 
 
 def slim_attention_checkpoint(ckpt: dict[str, Any]) -> dict[str, Any]:

@@ -33,9 +33,10 @@ from torch import nn
 
 from bulletrace.config import ConfigError
 from bulletrace.geometry import quat_to_rot
+from bulletrace.types import BRANCHES
 
 Branch = Literal["tracks", "attention", "image", "none"]
-BRANCHES: tuple[str, ...] = ("tracks", "attention", "image", "none")
+
 STATE_DIM = 30
 OUT_DIM = 4
 VISUAL_KEY = {"tracks": "tracks", "attention": "attention", "image": "image"}

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -80,6 +80,171 @@ def _ticks(rate: float | None, physics_hz: float, n_steps: int) -> list[int]:
     return [int(math.floor(k * period + 0.5)) for k in range(int(math.floor(n_steps / period + 1e-9)) + 1)]
 
 
+class _Schedule:
+    """The physics steps at which each component (camera, policy, expert, record) is due."""
+
+    def __init__(self, rates: dict[str, float | None], physics_hz: float, n_total: int):
+        self.ticks = {name: _ticks(rate, physics_hz, n_total) for name, rate in rates.items()}
+        self.next = {name: 0 for name in rates}
+        self.n_total = n_total
+
+    def due(self, name: str, step: int) -> bool:
+        ticks, k = self.ticks[name], self.next[name]
+        return k < len(ticks) and ticks[k] == step
+
+    def done(self, name: str) -> None:
+        self.next[name] += 1
+
+    def next_step(self) -> int:
+        """The next physics step at which anything is due (or the end of the flight)."""
+        upcoming = [t[self.next[k]] for k, t in self.ticks.items() if self.next[k] < len(t)]
+        return min([self.n_total] + upcoming)
+
+
+@dataclass
+class _Held:
+    """What the loop holds between ticks: the latest frame and front-end output, and the
+    executed, policy's and expert's commands with the expert's bookkeeping."""
+
+    image: np.ndarray | None = None
+    image_t: float | None = None
+    new_image: bool = False
+    front_end: dict[str, np.ndarray] | None = None
+    cmd: np.ndarray = field(default_factory=lambda: np.array([9.81, 0.0, 0.0, 0.0]))  # hover until the first tick
+    policy_cmd: np.ndarray = field(default_factory=lambda: np.array([9.81, 0.0, 0.0, 0.0]))
+    expert_cmd: np.ndarray = field(default_factory=lambda: np.full(4, np.nan))
+    expert_acting: bool = False
+    expert_ok: bool = False
+    fresh_step: int = -1  # the step of the expert's latest label
+
+
+class _Recorder:
+    """The episode's rows (at ``record_hz`` and where the flight ends) and frames, as flown."""
+
+    ROWS = ("t", "state", "reference", "command", "expert_command", "policy_command", "expert_acting",
+            "label_fresh", "solve_ok", "estimate")
+
+    def __init__(self, reference: Any, estimator: Any, keep_frames: bool):
+        self.reference, self.estimator, self.keep_frames = reference, estimator, keep_frames
+        self.rows: dict[str, list] = {k: [] for k in self.ROWS}
+        self.frames: list[np.ndarray] = []
+        self.frame_t: list[float] = []
+        self.front_end: list[dict[str, np.ndarray]] = []
+
+    def row(self, t: float, step: int, state: QuadState, held: _Held) -> None:
+        r = self.rows
+        r["t"].append(t)
+        r["state"].append(state.as_array())
+        r["reference"].append(reference_state(self.reference, t) if self.reference is not None
+                              else np.full(13, np.nan))
+        r["command"].append(np.array(held.cmd, dtype=float))
+        r["expert_command"].append(held.expert_cmd.copy())
+        r["policy_command"].append(held.policy_cmd.copy())
+        r["expert_acting"].append(bool(held.expert_acting))
+        r["label_fresh"].append(held.fresh_step == step)
+        r["solve_ok"].append(bool(held.expert_ok))
+        if self.estimator is not None:
+            r["estimate"].append(self.estimator.state())
+
+    def frame(self, t: float, image: np.ndarray, front_end: dict[str, np.ndarray] | None) -> None:
+        self.frame_t.append(t)
+        if self.keep_frames:
+            self.frames.append(image)
+        if front_end is not None:
+            self.front_end.append(front_end)
+
+    def episode(self, events: dict[str, Any], labelled: bool, meta: dict[str, Any]) -> Episode:
+        arr = {k: np.array(v) for k, v in self.rows.items()}
+        fe = self.front_end
+        return Episode(
+            t=arr["t"], state=arr["state"].reshape(-1, 13), reference=arr["reference"].reshape(-1, 13),
+            command=arr["command"].reshape(-1, 4), expert_command=arr["expert_command"].reshape(-1, 4),
+            policy_command=arr["policy_command"].reshape(-1, 4), expert_acting=arr["expert_acting"].astype(bool),
+            label_fresh=arr["label_fresh"].astype(bool), solve_ok=arr["solve_ok"].astype(bool) & labelled,
+            frame_t=np.array(self.frame_t), frames=np.stack(self.frames) if self.frames else None, events=events,
+            front_end={k: np.stack([o[k] for o in fe]) for k in fe[0]} if fe else {},
+            estimate=arr["estimate"].reshape(-1, 13) if self.estimator is not None else None, meta=meta)
+
+
+def _start_estimator(cfg: RolloutConfig, world: World, rng: np.random.Generator | None) -> Any:
+    """The on-board EKF for ``state_source: estimate`` (None on ground truth), started at the true state."""
+    if cfg.state_source != "estimate":
+        return None
+    from bulletrace.sim.estimation import OnboardEstimator
+
+    estimator = OnboardEstimator(cfg.sensors)
+    sensor_rng = np.random.default_rng((rng if rng is not None else np.random.default_rng(0)).integers(2**63))
+    estimator.reset(world.t, world.state().as_array(), sensor_rng)
+    return estimator
+
+
+def _capture_frame(world: World, t: float, held: _Held, front_end: FrontEnd | None, recorder: _Recorder,
+                   on_frame: Callable[[float, np.ndarray], None] | None) -> QuadState:
+    """Render the FPV frame, run the front end on it, record both; returns the state it was taken at."""
+    state = world.state()
+    image = world.camera.render(state.p, state.q)
+    image.flags.writeable = False  # shared by the policy and the episode: nobody edits it
+    held.image, held.image_t, held.new_image = image, t, True
+    if front_end is not None:
+        held.front_end = {k: np.asarray(v) for k, v in front_end(image, t).items()}
+        for v in held.front_end.values():
+            v.flags.writeable = False
+    recorder.frame(t, image, held.front_end if front_end is not None else None)
+    if on_frame is not None:
+        on_frame(t, image)
+    return state
+
+
+def _act(t: float, step: int, seen: np.ndarray, reference: Any, held: _Held, policy: Policy,
+         expert: Policy | None, mixer: Mixer | None, act_policy: bool, act_expert: bool) -> None:
+    """The policy's and/or the expert's tick on what they see (``seen``: the true or estimated
+    state), and the mixer's choice of the executed command."""
+    obs = Observation(t, seen, reference, held.image, held.image_t, held.new_image, held.front_end, held.cmd.copy())
+    if act_policy:
+        held.policy_cmd = np.asarray(policy.act(obs), dtype=float)
+        held.new_image = False
+    if act_expert:
+        # The expert flying itself (expert is policy) is asked once per tick.
+        held.expert_cmd = (held.policy_cmd.copy() if expert is policy
+                           else np.asarray(expert.act(obs), dtype=float))  # type: ignore[union-attr]
+        held.expert_ok = bool(getattr(expert, "last_success", True))
+        held.fresh_step = step
+    if mixer is not None:
+        cmd, held.expert_acting = mixer(t, held.policy_cmd, held.expert_cmd if expert is not None else None, obs)
+        held.cmd = np.asarray(cmd, dtype=float)
+    else:
+        held.cmd, held.expert_acting = held.policy_cmd, policy is expert
+
+
+def _advance(world: World, cfg: RolloutConfig, cmd: np.ndarray, steps: int, t_next: float, reference: Any,
+             estimator: Any) -> Any:
+    """Move the world ``steps`` physics steps: replayed, flown, or flown one step at a time while
+    the sensors sample every step. Returns the world's StepInfo."""
+    if cfg.kinematic:
+        return world.teleport(QuadState.from_array(reference_state(reference, t_next)), t_next)
+    if estimator is None:
+        return world.step(cmd, steps)
+    info = world.info()
+    for _ in range(steps):
+        info = world.step(cmd, 1)
+        estimator.observe(world.t, world.state().as_array())
+        if info.collision is not None or info.lap_complete:
+            break
+    return info
+
+
+def _final_events(info: Any, finish: tuple[float, dict] | None, policy: Policy, expert: Policy | None) -> dict:
+    events = info.as_dict()
+    if finish is not None and events.get("collision") is not None:  # a crash while holding after the finish
+        events = {**finish[1], "collision_after_finish": events["collision"]}
+    events.pop("new_gates", None)
+    for who, p in (("policy", policy), ("expert", expert)):
+        failures = getattr(p, "failures", None)
+        if failures is not None:
+            events[f"{who}_failures"] = int(failures)
+    return events
+
+
 def rollout(world: World, policy: Policy, reference: Any = None, expert: Policy | None = None,
             initial_state: QuadState | None = None, t0: float | None = None,
             config: RolloutConfig | None = None, mixer: Mixer | None = None,
@@ -126,137 +291,46 @@ def rollout(world: World, policy: Policy, reference: Any = None, expert: Policy 
     if front_end is not None and not use_camera:
         raise ValueError(f"front end '{front_end.name}' needs the camera: give the world a CameraConfig "
                          "and the rollout a camera_hz")
-    schedule = {
-        "camera": _ticks(cfg.camera_hz if use_camera else None, hz, n_total),
-        "policy": _ticks(policy.rate_hz, hz, n_total),
-        "expert": _ticks(expert.rate_hz, hz, n_total) if expert is not None else [],  # same as policy's if same
-        "record": _ticks(cfg.record_hz, hz, n_total),
-    }
-    nxt = {k: 0 for k in schedule}
+    schedule = _Schedule({"camera": cfg.camera_hz if use_camera else None, "policy": policy.rate_hz,
+                          "expert": expert.rate_hz if expert is not None else None, "record": cfg.record_hz},
+                         hz, n_total)
     policy.reset()
     if expert is not None and expert is not policy:
         expert.reset()
     if front_end is not None:
         front_end.reset(rng if rng is not None else np.random.default_rng(0))
-    estimator = None
-    if cfg.state_source == "estimate":
-        from bulletrace.sim.estimation import OnboardEstimator
-
-        estimator = OnboardEstimator(cfg.sensors)
-        sensor_rng = np.random.default_rng((rng if rng is not None else np.random.default_rng(0)).integers(2**63))
-        estimator.reset(world.t, world.state().as_array(), sensor_rng)
-
-    rec: dict[str, list] = {k: [] for k in ("t", "state", "reference", "command", "expert_command",
-                                            "policy_command", "expert_acting", "label_fresh", "solve_ok",
-                                            "estimate")}
-    frames, frame_t, fe_out = [], [], []
-    image, image_t, new_image, fe = None, None, False, None
-    nan4 = np.full(4, np.nan)
-    cmd = np.array([9.81, 0.0, 0.0, 0.0])
-    pol_cmd, exp_cmd, expert_acting = cmd.copy(), nan4.copy(), False
-    exp_ok, fresh_step = False, -1
-    step, info = 0, world.info()
-
-    def record(t, step, state, cmd, pol_cmd, exp_cmd, expert_acting):
-        rec["t"].append(t)
-        rec["state"].append(state.as_array())
-        rec["reference"].append(reference_state(reference, t) if reference is not None else np.full(13, np.nan))
-        rec["command"].append(np.array(cmd, dtype=float))
-        rec["expert_command"].append(exp_cmd.copy())
-        rec["policy_command"].append(pol_cmd.copy())
-        rec["expert_acting"].append(bool(expert_acting))
-        rec["label_fresh"].append(fresh_step == step)
-        rec["solve_ok"].append(bool(exp_ok))
-        if estimator is not None:
-            rec["estimate"].append(estimator.state())
-
-    def due(name: str, step: int) -> bool:
-        ticks = schedule[name]
-        return nxt[name] < len(ticks) and ticks[nxt[name]] == step
-
+    estimator = _start_estimator(cfg, world, rng)
+    recorder, held = _Recorder(reference, estimator, cfg.keep_frames), _Held()
     finish: tuple[float, dict] | None = None  # (time, events) when the lap was completed
+    step, info = 0, world.info()
     while step <= n_total:
-        t = world.t
-        state = None
-        if due("camera", step):
-            state = world.state()
-            image, image_t, new_image = world.camera.render(state.p, state.q), t, True
-            image.flags.writeable = False  # shared by the policy and the episode: nobody edits it
-            frame_t.append(t)
-            if cfg.keep_frames:
-                frames.append(image)
-            if front_end is not None:
-                fe = {k: np.asarray(v) for k, v in front_end(image, t).items()}
-                for v in fe.values():
-                    v.flags.writeable = False
-                fe_out.append(fe)
-            if on_frame is not None:
-                on_frame(t, image)
-            nxt["camera"] += 1
-        act_policy, act_expert = due("policy", step), due("expert", step)
+        t, state = world.t, None
+        if schedule.due("camera", step):
+            state = _capture_frame(world, t, held, front_end, recorder, on_frame)
+            schedule.done("camera")
+        act_policy, act_expert = schedule.due("policy", step), schedule.due("expert", step)
         if act_policy or act_expert:
             state = state or world.state()
             seen = estimator.state() if estimator is not None else state.as_array()
-            obs = Observation(t, seen, reference, image, image_t, new_image, fe, cmd.copy())
-            if act_policy:
-                pol_cmd = np.asarray(policy.act(obs), dtype=float)
-                new_image = False
-                nxt["policy"] += 1
-            if act_expert:
-                # The expert flying itself (expert is policy) is asked once per tick.
-                exp_cmd = pol_cmd.copy() if expert is policy else np.asarray(expert.act(obs), dtype=float)
-                exp_ok = bool(getattr(expert, "last_success", True))
-                fresh_step = step
-                nxt["expert"] += 1
-            if mixer is not None:
-                cmd, expert_acting = mixer(t, pol_cmd, exp_cmd if expert is not None else None, obs)
-                cmd = np.asarray(cmd, dtype=float)
-            else:
-                cmd, expert_acting = pol_cmd, policy is expert
-        if due("record", step):
-            record(t, step, state or world.state(), cmd, pol_cmd, exp_cmd, expert_acting)
-            nxt["record"] += 1
+            _act(t, step, seen, reference, held, policy, expert, mixer, act_policy, act_expert)
+            for name, acted in (("policy", act_policy), ("expert", act_expert)):
+                if acted:
+                    schedule.done(name)
+        if schedule.due("record", step):
+            recorder.row(t, step, state or world.state(), held)
+            schedule.done("record")
         if step == n_total:
             break
-        upcoming = [schedule[k][nxt[k]] for k in schedule if nxt[k] < len(schedule[k])]
-        target = min([n_total] + upcoming)
-        if cfg.kinematic:
-            t_next = t0 + target / hz
-            info = world.teleport(QuadState.from_array(reference_state(reference, t_next)), t_next)
-        elif estimator is None:
-            info = world.step(cmd, target - step)
-        else:  # one physics step at a time: the sensors sample every one
-            for _ in range(target - step):
-                info = world.step(cmd, 1)
-                estimator.observe(world.t, world.state().as_array())
-                if info.collision is not None or info.lap_complete:
-                    break
+        target = schedule.next_step()
+        info = _advance(world, cfg, held.cmd, target - step, t0 + target / hz, reference, estimator)
         if finish is None and info.lap_complete and info.collision is None:
             finish = (world.t, info.as_dict())
-        held = finish is not None and world.t < finish[0] + cfg.finish_hold_s - 1e-9
-        if info.collision is not None or (cfg.stop_on_done and info.done and not held):
-            # Where the flight ended (between ticks: no fresh label).
-            record(world.t, -2, world.state(), cmd, pol_cmd, exp_cmd, expert_acting)
+        held_on = finish is not None and world.t < finish[0] + cfg.finish_hold_s - 1e-9
+        if info.collision is not None or (cfg.stop_on_done and info.done and not held_on):
+            recorder.row(world.t, -2, world.state(), held)  # where the flight ended (between ticks: no fresh label)
             break
-        # A completed lap stops world.step early: carry on from where it stopped.
-        step = int(round((world.t - t0) * hz))
-    events = info.as_dict()
-    if finish is not None and events.get("collision") is not None:  # a crash while holding after the finish
-        events = {**finish[1], "collision_after_finish": events["collision"]}
-    events.pop("new_gates", None)
-    for who, p in (("policy", policy), ("expert", expert)):
-        failures = getattr(p, "failures", None)
-        if failures is not None:
-            events[f"{who}_failures"] = int(failures)
-    arr = {k: np.array(v) for k, v in rec.items()}
-    front = {k: np.stack([o[k] for o in fe_out]) for k in fe_out[0]} if fe_out else {}
-    return Episode(
-        t=arr["t"], state=arr["state"].reshape(-1, 13), reference=arr["reference"].reshape(-1, 13),
-        command=arr["command"].reshape(-1, 4), expert_command=arr["expert_command"].reshape(-1, 4),
-        policy_command=arr["policy_command"].reshape(-1, 4), expert_acting=arr["expert_acting"].astype(bool),
-        label_fresh=arr["label_fresh"].astype(bool), solve_ok=arr["solve_ok"].astype(bool) & (expert is not None),
-        frame_t=np.array(frame_t), frames=np.stack(frames) if frames else None, events=events,
-        front_end=front, estimate=arr["estimate"].reshape(-1, 13) if estimator is not None else None,
-        meta={"physics_hz": hz, "record_hz": cfg.record_hz, "camera_hz": cfg.camera_hz if use_camera else None,
-              "t0": t0, "duration": duration, "track": world.track.name,
-              "front_end": front_end.name if front_end is not None else None, "state_source": cfg.state_source})
+        step = int(round((world.t - t0) * hz))  # a completed lap stops world.step early: carry on from there
+    meta = {"physics_hz": hz, "record_hz": cfg.record_hz, "camera_hz": cfg.camera_hz if use_camera else None,
+            "t0": t0, "duration": duration, "track": world.track.name,
+            "front_end": front_end.name if front_end is not None else None, "state_source": cfg.state_source}
+    return recorder.episode(_final_events(info, finish, policy, expert), expert is not None, meta)

@@ -154,18 +154,8 @@ PRESETS: dict[str, dict[str, Any]] = {
     # The paper's schedule at full resolution (a GPU machine for the image branch).
     "paper": {"rollouts": [30] * 5, "epochs": [20] * 5, "width": 400, "height": 300,
               "net": {"image_size": [300, 400]}},
-    # This 2-core machine, <= 30 min per controller: the paper's rounds and flights, epochs capped
-    # (10 per round, at most 12000 samples each). Per batch of 32 on one core the tracks branch's
-    # PointNet costs ~75 ms and the image branch ~0.2 s at 30×40 (~0.8 s at 60×80), so they see
-    # fewer samples per epoch; the image branch trains on 30×40 frames.
-    # Visual branches get dropout 0.5 on their features (not in the paper): without it the attention
-    # controller fitted its training flights (loss 0.09 vs 0.61 on held-out laps) and flew worse than
-    # the blind one (2.1 vs 4.7 gates).
-    # The paper's mixing rule. Tried and not kept (docs/study, "Variants"): the expert taking over at
-    # 0.5 m from the reference (takeover_m 0.5, release_m 0.25, threshold +2 per round) let the DAgger
-    # flights drift (rounds 1-4: mean error 0.2-0.4 m, max up to 1.9 m, against 0.08-0.2 m and 0.5 m;
-    # 9-16 of 30 flights per round crashed and were dropped), yet the attention controller then flew
-    # fewer gates alone (2.7 / 2.4 train / test vs 4.2 / 3.9).
+    # This 2-core machine: the paper's rounds and flights, epochs and samples per epoch capped, the
+    # image branch at 30×40, dropout 0.5 on visual features. Why each: docs/experiments.md.
     "cpu": {"rollouts": [30] * 5, "epochs": [10] * 5, "max_samples_per_epoch": 12000,
             "net": {"image_size": [60, 80], "visual_dropout": 0.5},
             "per_branch": {"none": {"net": {"visual_dropout": 0.0}}, "tracks": {"max_samples_per_epoch": 6000},
@@ -369,7 +359,7 @@ def plot_log(log: dict[str, Any], path: str | Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from bulletrace.viz.plots import _save
+    from bulletrace.viz.plots import save_figure
 
     rounds = log["rounds"]
     r = [x["round"] for x in rounds]
@@ -386,5 +376,5 @@ def plot_log(log: dict[str, Any], path: str | Path) -> Path:
     axes[2].set(title="MSE (normalised command)", xlabel="round", yscale="log")
     axes[2].legend()
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)
 

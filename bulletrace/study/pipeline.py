@@ -27,8 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from bulletrace.tables import settings_diff, write_text_atomic
-
-BRANCHES = ("attention", "tracks", "image", "none")
+from bulletrace.types import BRANCHES
 
 
 @dataclass

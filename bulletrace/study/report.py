@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from bulletrace.study.results import NAMES, PAPER_SUCCESS, offline_tables, success_table, training_table
+from bulletrace.types import BRANCHES
 
 SHORT = {"attention_takeover": "Attention (takeover)", "attention_map": "Attention map (takeover)",
          "oracle": "Oracle (+ position)", "oracle_mixed": "Oracle, mixed tracks",
@@ -53,7 +54,7 @@ def _figures(root: Path, names: list[str]) -> dict[str, str]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from bulletrace.viz.plots import _save
+    from bulletrace.viz.plots import save_figure
 
     figs: dict[str, str] = {}
     data = {n: _rows(root / f"eval_{n}") for n in names}
@@ -80,7 +81,7 @@ def _figures(root: Path, names: list[str]) -> dict[str, str]:
         ax.grid(axis="y", alpha=0.3)
     axes[0].set_ylabel("success rate [%]")
     axes[0].legend(loc="center right", fontsize=8)
-    figs["success"] = str(_save(fig, root / "report" / "success.png"))
+    figs["success"] = str(save_figure(fig, root / "report" / "success.png"))
 
     laps = sorted({r["lap"] for n in names for r in data[n]}, key=lambda s: (s.split("_")[0] != "train", s))
     grid = np.full((len(names), len(laps)), np.nan)
@@ -95,7 +96,7 @@ def _figures(root: Path, names: list[str]) -> dict[str, str]:
     ax.set_yticks(range(len(names)), [NAMES.get(n, n) for n in names], fontsize=8)
     fig.colorbar(im, ax=ax, label="success rate")
     ax.set_title("success per lap and controller")
-    figs["heatmap"] = str(_save(fig, root / "report" / "success_heatmap.png"))
+    figs["heatmap"] = str(save_figure(fig, root / "report" / "success_heatmap.png"))
 
     fig, ax = plt.subplots(figsize=(8, 3.5))
     bins = np.arange(12) - 0.5
@@ -103,7 +104,7 @@ def _figures(root: Path, names: list[str]) -> dict[str, str]:
         ax.hist([r["gates"] for r in data[n]], bins=bins, histtype="step", lw=1.5, label=NAMES.get(n, n))
     ax.set(xlabel="gates passed (of 10)", ylabel="flights", title="gates passed per flight")
     ax.legend(fontsize=8)
-    figs["gates"] = str(_save(fig, root / "report" / "gates_passed.png"))
+    figs["gates"] = str(save_figure(fig, root / "report" / "gates_passed.png"))
     return figs
 
 
@@ -157,7 +158,7 @@ def probe_table(probe: dict[str, Any]) -> str:
 
 
 #: The order of a report's rows: the paper's four controllers, then ours.
-BRANCH_ORDER = ("attention", "tracks", "image", "none", "attention_takeover", "attention_map", "oracle")
+BRANCH_ORDER = (*BRANCHES, "attention_takeover", "attention_map", "oracle")
 
 
 def study_branches(root: str | Path) -> list[str]:

@@ -31,6 +31,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from bulletrace import version
 from bulletrace.checksum import non_finite
 from bulletrace.config import ConfigError, from_mapping
 from bulletrace.vision.resnet import (
@@ -242,22 +243,13 @@ class AttentionNet(nn.Module):
                                     ignore_prefixes=("layer3.", "layer4.", "fc."))
 
 
-def _bulletrace_version() -> str:
-    try:
-        from importlib.metadata import version
-
-        return version("bulletrace")
-    except Exception:  # not installed (running from a source tree)
-        return "unknown"
-
-
 def make_checkpoint(model: AttentionNet, **fields: Any) -> dict[str, Any]:
     """The checkpoint dict of ``model``: kind, format, version, model config, state dict, plus
     ``fields``, and ``sha256`` (:func:`weights_sha256`), checked by :func:`load_checkpoint`."""
     ckpt = {
         "kind": CHECKPOINT_KIND,
         "format_version": CHECKPOINT_FORMAT,
-        "bulletrace_version": _bulletrace_version(),
+        "bulletrace_version": version(),
         "model_config": model.config.to_dict(),
         "input_size": list(model.config.input_size),
         "mean": list(model.config.mean),

@@ -112,4 +112,6 @@ def make_front_end(branch: str, K: np.ndarray, attention: Any = None,
         if isinstance(attention, (str, Path, dict)):
             return AttentionFrontEnd.from_checkpoint(attention, attention_features)
         return AttentionFrontEnd(attention)
-    raise ValueError(f"unknown branch {branch!r}: expected tracks, attention, image or none")
+    from bulletrace.types import BRANCHES
+
+    raise ValueError(f"unknown branch {branch!r}: expected one of {', '.join(BRANCHES)}")

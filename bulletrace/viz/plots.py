@@ -13,7 +13,7 @@ import numpy as np  # noqa: E402
 from bulletrace.sim.track import Track  # noqa: E402
 
 
-def _save(fig, path: str | Path) -> Path:
+def save_figure(fig, path: str | Path) -> Path:
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -74,7 +74,7 @@ def top_down(path: str | Path, track: Track, paths: dict[str, np.ndarray], title
     az.set(xlabel="distance along the path [m]", ylabel="z [m]", title="altitude (orange: mean gate height)")
     az.grid(alpha=0.3)
     ax.set_title(title)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def tracking_error(path: str | Path, t: np.ndarray, error: np.ndarray, gate_times=(), title: str = "") -> Path:
@@ -88,4 +88,4 @@ def tracking_error(path: str | Path, t: np.ndarray, error: np.ndarray, gate_time
     ax.set_ylabel("|p - p_ref| [m]")
     ax.set_title(title)
     ax.grid(alpha=0.3)
-    return _save(fig, path)
+    return save_figure(fig, path)

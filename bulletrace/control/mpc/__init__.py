@@ -47,7 +47,8 @@ generation and its cache), :mod:`~.qp` (the two QP back ends), :mod:`~.expert` (
 
 from __future__ import annotations
 
-from bulletrace.control.mpc.config import NU, NX, MPCConfig, MPCResult, Reference
+from bulletrace.control.mpc.config import NU, NX, MPCConfig, MPCResult
 from bulletrace.control.mpc.expert import MPCExpert
+from bulletrace.types import Reference
 
 __all__ = ["NU", "NX", "MPCConfig", "MPCExpert", "MPCResult", "Reference"]

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Literal, Protocol
+from typing import Literal
 
 import numpy as np
 
@@ -119,9 +119,3 @@ class MPCResult:
     failures: int
     sqp_iterations: int = 0
     qp_iterations: int = 0
-
-
-class Reference(Protocol):
-    """Anything with ``sample(t) -> obj`` with arrays ``p, q, v, omega, thrust``."""
-
-    def sample(self, t: np.ndarray) -> Any: ...

@@ -10,10 +10,11 @@ from typing import Any
 import numpy as np
 
 from bulletrace.control.mpc.codegen import _Buffered, _compile
-from bulletrace.control.mpc.config import NU, NX, MPCConfig, MPCResult, Reference
+from bulletrace.control.mpc.config import NU, NX, MPCConfig, MPCResult
 from bulletrace.control.mpc.model import _build_functions
 from bulletrace.control.mpc.qp import CondensedQP, SparseQP
 from bulletrace.geometry import GRAVITY, sign_continuous_quats
+from bulletrace.types import Reference
 
 
 @dataclass
