@@ -1,10 +1,11 @@
-# make test  : set up .venv (when missing or out of date) and run the whole test suite
+# make test  : set up .venv (when missing or out of date), ruff, and the whole test suite
+# make test-fast : the unit tests only (under a minute), for the inner loop
 # make demo  : set up .venv and fly the demo; results under runs/demo/
 PY ?= python3
 VENV ?= .venv
 STAMP := $(VENV)/.installed
 
-.PHONY: test demo bench lint clean
+.PHONY: test test-fast demo bench lint clean
 
 # constraints.txt pins the tested versions of what results depend on (see that file);
 # changing it reinstalls, and tests/test_environment.py checks the installed versions.
@@ -15,7 +16,11 @@ $(STAMP): setup.cfg pyproject.toml constraints.txt
 	touch $(STAMP)
 
 test: $(STAMP)
+	$(VENV)/bin/ruff check bulletrace tools tests examples
 	$(VENV)/bin/python -m pytest -q
+
+test-fast: $(STAMP)
+	$(VENV)/bin/python -m pytest -q -m unit
 
 demo: $(STAMP)
 	$(VENV)/bin/python tools/demo.py
