@@ -14,6 +14,8 @@ from bulletrace.vision.attention_maps import (
     scale_gaze_px,
 )
 
+pytestmark = pytest.mark.unit  # make test-fast
+
 # Tolerances against the direct evaluation below: the module stores float32 (relative
 # rounding 6e-8) and cuts each Gaussian off 6 standard deviations from its sample, where it
 # is exp(-18) = 1.5e-8 of its peak (so absolute differences up to ~1.5e-8 of the map's peak,

@@ -47,6 +47,8 @@ from bulletrace.vision.attention_net import (
     weights_sha256,
 )
 
+pytestmark = pytest.mark.unit  # make test-fast
+
 
 def expect(exc_type: type[BaseException], fn, *patterns: str) -> BaseException:
     """Call ``fn``; it must raise ``exc_type`` (nothing else) with a message matching every pattern."""

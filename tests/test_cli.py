@@ -11,6 +11,8 @@ import pytest
 
 from bulletrace.apps import cli
 
+pytestmark = pytest.mark.unit  # make test-fast
+
 ROOT = Path(__file__).resolve().parent.parent
 
 

@@ -14,6 +14,8 @@ import pytest
 from bulletrace.dataset import CorruptEpisodeError, EpisodeDataset, read_episode, write_episode
 from bulletrace.types import Episode
 
+pytestmark = pytest.mark.unit  # make test-fast
+
 
 def fake_episode(n=50, frames=3, seed=0) -> Episode:
     rng = np.random.default_rng(seed)

@@ -26,6 +26,8 @@ from bulletrace.trajectory import load_lap
 from bulletrace.vision.attention_net import AttentionNet, AttentionNetConfig, make_checkpoint
 from bulletrace.vision.frontend import TracksFrontEnd
 
+pytestmark = pytest.mark.unit  # make test-fast
+
 
 def _visual(branch, B, H, gen):
     return {"tracks": torch.randn(B, H, 40, 5, generator=gen), "attention": torch.randn(B, H, 475, generator=gen),

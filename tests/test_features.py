@@ -14,6 +14,8 @@ from bulletrace.vision.features import (
     sample_tracks,
 )
 
+pytestmark = pytest.mark.unit  # make test-fast
+
 W, H = 400, 300
 RATE_HZ = 15.0
 F_PX = (W / 2) / np.tan(np.radians(40.0))  # 80 deg horizontal FOV

@@ -8,6 +8,8 @@ from bulletrace.sim.track import load_track
 from bulletrace.trajectory import lap_dir, load_lap
 from bulletrace.vision.gaze import GazeConfig, load_gaze_log, model_gaze
 
+pytestmark = pytest.mark.unit  # make test-fast
+
 
 @pytest.fixture(scope="module")
 def setup():

@@ -33,6 +33,8 @@ from bulletrace.types import Episode
 from bulletrace.vision.attention_net import CheckpointError as AttentionCheckpointError
 from bulletrace.vision.attention_net import load_checkpoint
 
+pytestmark = pytest.mark.unit  # make test-fast
+
 MODELS = Path(__file__).resolve().parent.parent / "models"
 LAPS = WORLDS_DIR / "laps" / "flat"
 

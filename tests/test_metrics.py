@@ -12,6 +12,8 @@ import pytest
 
 from bulletrace.vision.metrics import auc_judd, auc_judd_curve, cc, kl_divergence, nss, sim
 
+pytestmark = pytest.mark.unit  # make test-fast
+
 EPS = 2.220446049250313e-16  # MATLAB eps = 2**-52, the MIT benchmark's KL regulariser
 
 

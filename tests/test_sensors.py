@@ -22,6 +22,8 @@ from bulletrace.sim.sensors import (
     specific_force,
 )
 
+pytestmark = pytest.mark.unit  # make test-fast
+
 LEVEL = np.array([1.0, 0.0, 0.0, 0.0])
 ZERO = np.zeros(3)
 

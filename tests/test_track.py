@@ -8,6 +8,8 @@ from bulletrace.config import ConfigError
 from bulletrace.sim.scenery import gate_urdf
 from bulletrace.sim.track import WORLDS_DIR, load_track
 
+pytestmark = pytest.mark.unit  # make test-fast
+
 
 def write(tmp_path, data) -> str:
     path = tmp_path / "bad.yaml"
