@@ -67,3 +67,12 @@ def test_bad_track_file_names_file_and_field(tmp_path, mutate, field, expected):
 def test_missing_file_is_a_config_error(tmp_path):
     with pytest.raises(ConfigError, match="existing YAML file"):
         load_track(str(tmp_path / "nope.yaml"))
+
+
+def test_next_gate_follows_the_race_record():
+    from bulletrace.sim.race import next_gate_at
+
+    times = [1.0, 2.0, 3.5]
+    got = next_gate_at(times, np.array([0.0, 1.0, 1.5, 3.4, 3.5, 9.0]), n_gates=3)
+    np.testing.assert_array_equal(got, [0, 1, 1, 2, 2, 2])  # a gate passed at t counts from t; the last stays
+    assert next_gate_at([], 5.0, 10) == 0
