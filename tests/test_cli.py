@@ -95,12 +95,14 @@ CASES = [
     ("train_controller", ["--branch", "none", "--random-tracks", "1000000000"],
      r"--random-tracks: expected an integer in \[0, 1000\]"),
     ("generalisation", ["--ckpt", "expert", "--tracks", "5000"], r"--tracks: expected an integer in \[1, 1000\]"),
+    ("teacher_probe", ["--data", "/etc/passwd"], "--data: /etc/passwd: exists and is not a folder"),
+    ("teacher_probe", ["--data", "/tmp", "--student", "/nonexistent.pt"], "--student: no such file"),
 ]
 
 OUT_OPTION = {"collect": "--out", "check_expert": "--out", "demo": "--out", "make_laps": "--out",
               "train_attention": "--out", "eval_attention": "--out", "train_controller": "--out", "fly": "--out",
               "bench": None, "make_track": None, "reproduce": "--out", "random_tracks": "--out",
-              "generalisation": "--out"}
+              "generalisation": "--out", "teacher_probe": None}
 
 
 @pytest.mark.parametrize("tool,args,message", CASES, ids=[f"{t}:{' '.join(a)}" for t, a, _ in CASES])

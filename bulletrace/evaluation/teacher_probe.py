@@ -8,13 +8,17 @@ perturbed starts), every labelled row gets two labels:
 - ``progress``: the MPC tracking the reference from the drone's *progress* along it, τ(p): the
   reference time whose position is nearest the drone's, searched forward from the previous τ
   (:func:`progress_times`). Its label depends on where the drone is relative to the path, not
-  on the clock.
+  on the clock;
+- ``nominal``: the MPC tracking, from the drone's progress along it, the lap set's optimised
+  racing line (:func:`bulletrace.trajectory.nominal_lap`): one line for every lap, fixed relative
+  to the gates, where the per-lap references carry each lap's own crossing offsets.
 
 Small MLPs (one step, no history) are fitted on the training laps' rows and scored on the test
 laps' (R² of the four normalised commands) from nested inputs: ``blind`` (the DDA state branch:
 R, v, ω of the drone and of the reference at the clock time), ``+gate`` (the next gate's centre
 in the body frame: what perception can deliver), ``+gate_noisy`` (that centre with 10 % of its
-range as noise), and ``+p_err`` (p − p_ref at the clock time: the oracle's input). A teacher
+range as noise), ``+p_err`` (p − p_ref at the clock time: the oracle's input) and ``+p_err_own``
+(p minus the position the teacher itself tracks: its own oracle). A teacher
 whose labels are predicted from ``+gate`` about as well as from ``+p_err`` is one a camera can
 learn from; one whose labels need ``p_err`` is not. No flight, minutes of CPU.
 """
@@ -33,10 +37,10 @@ from bulletrace.dataset import EpisodeDataset
 from bulletrace.geometry import quat_to_rot
 from bulletrace.sim.race import next_gate_at
 from bulletrace.sim.track import Track, load_track
-from bulletrace.trajectory import lap_dir, load_lap
+from bulletrace.trajectory import lap_dir, load_lap, nominal_lap
 
-INPUTS = ("blind", "+gate", "+gate_noisy", "+p_err")
-TEACHERS = ("time", "progress")
+INPUTS = ("blind", "+gate", "+gate_noisy", "+p_err", "+p_err_own")
+TEACHERS = ("time", "progress", "nominal")
 
 
 def progress_times(p: np.ndarray, t: np.ndarray, lap: Any, window: tuple[float, float] = (-0.3, 0.6),
@@ -59,7 +63,7 @@ def gate_centre_body(track: Track, gate: np.ndarray, p: np.ndarray, q: np.ndarra
     return np.einsum("nji,nj->ni", quat_to_rot(q), centres - p)
 
 
-def _rows(name: str, ep: Any, track: Track, laps: dict[str, Any], relabel: bool, rng: np.random.Generator
+def _rows(name: str, ep: Any, track: Track, laps: dict[Any, Any], relabel: bool, rng: np.random.Generator
           ) -> dict[str, np.ndarray] | None:
     """Inputs and labels of an episode's labelled rows (None when it has none)."""
     rows = np.flatnonzero(ep.label_fresh & ep.solve_ok)
@@ -71,13 +75,18 @@ def _rows(name: str, ep: Any, track: Track, laps: dict[str, Any], relabel: bool,
     centre = gate_centre_body(track, gate, state[:, :3], state[:, 3:7])
     noisy = centre + rng.normal(size=centre.shape) * 0.1 * np.linalg.norm(centre, axis=1, keepdims=True)
     blind = state_features(state, ref)
+    p_err = state[:, :3] - ref[:, :3]
     out = {"blind": blind, "+gate": np.hstack([blind, centre]), "+gate_noisy": np.hstack([blind, noisy]),
-           "+p_err": np.hstack([blind, state[:, :3] - ref[:, :3]]), "time": ep.expert_command[rows]}
+           "+p_err": np.hstack([blind, p_err]), "time": ep.expert_command[rows], "+p_err_own:time": p_err}
     if relabel:
-        expert = MPCExpert(MPCConfig())
-        taus = progress_times(state[:, :3], t, lap)
-        out["progress"] = np.array([expert(tau, s, lap).command for tau, s in zip(taus, state)])
-        out["tau_minus_t"] = taus - t
+        nominal = laps[("nominal", ep.meta["lap"])]
+        for teacher, line in (("progress", lap), ("nominal", nominal)):
+            expert = MPCExpert(MPCConfig())
+            taus = progress_times(state[:, :3], t, line)
+            out[teacher] = np.array([expert(tau, s, line).command for tau, s in zip(taus, state)])
+            out[f"+p_err_own:{teacher}"] = state[:, :3] - line.sample(taus).p
+            if teacher == "progress":
+                out["tau_minus_t"] = taus - t
     out["split"] = np.array([ep.meta["split"]] * len(rows))
     return out
 
@@ -120,13 +129,14 @@ def collect_rows(dataset: str | Path, track: str = "flat", seed: int = 0) -> dic
     """Every labelled row of the dataset's episodes, with both teachers' labels (relabelled here)."""
     tr = load_track(track)
     ds = EpisodeDataset(dataset)
-    laps: dict[str, Any] = {}
+    laps: dict[Any, Any] = {}  # lap name -> lap, ("nominal", lap name) -> the racing line at its lap time
     parts = []
     rng = np.random.default_rng(seed)
     for name, ep, _ in ds:
         lap_name = ep.meta["lap"]
         if lap_name not in laps:
             laps[lap_name] = load_lap(lap_dir(track) / f"{lap_name}.csv", tr)
+            laps[("nominal", lap_name)] = nominal_lap(lap_dir(track), tr, laps[lap_name].lap_time)
         r = _rows(name, ep, tr, laps, True, rng)
         if r is not None:
             parts.append(r)
@@ -168,8 +178,10 @@ def teacher_table(rows: dict[str, np.ndarray], seed: int = 0) -> dict[str, Any]:
                                                 "p95_abs": float(np.percentile(np.abs(rows["tau_minus_t"]), 95))},
                               "r2": {}}
     for teacher in TEACHERS:
-        result["r2"][teacher] = {inp: fit_r2(rows[inp][train], rows[teacher][train], rows[inp][test],
-                                             rows[teacher][test], seed) for inp in INPUTS}
+        inputs = {inp: rows[inp] for inp in INPUTS if inp != "+p_err_own"}
+        inputs["+p_err_own"] = np.hstack([rows["blind"], rows[f"+p_err_own:{teacher}"]])
+        result["r2"][teacher] = {inp: fit_r2(x[train], rows[teacher][train], x[test], rows[teacher][test], seed)
+                                 for inp, x in inputs.items()}
     return result
 
 

@@ -105,6 +105,7 @@ from bulletrace.trajectory.lapsets import (
     LAP_TIME_DEFINITION,
     LAPS_DIR,
     RegenerateReport,
+    nominal_lap,
     racing_line_length,
     regenerate,
     regenerate_lap,
@@ -119,7 +120,8 @@ __all__ = [
     "LapCsvDifference", "LapDraw", "LapParams", "Limits", "NominalPlan", "PolynomialLap", "ReferenceLap",
     "RegenerateReport", "SampledLap", "check_feasibility", "check_geometry", "check_laps_track", "compare_lap_csv",
     "default_target_times", "draw_lap", "flat_to_attitude", "frame_clearance", "gate_crossings", "generate_laps",
-    "lap_dir", "lap_seed", "load_lap", "make_lap", "nominal_plan", "quantile_matched_times", "racing_line_length",
+    "lap_dir", "lap_seed", "load_lap", "make_lap", "nominal_lap", "nominal_plan", "quantile_matched_times",
+    "racing_line_length",
     "read_manifest", "reference_state", "regenerate",
     "regenerate_lap", "write_laps",
 ]

@@ -76,6 +76,14 @@ def _manifest_setup(manifest: dict[str, Any]) -> tuple[LapParams, Limits, Nomina
     return LapParams(**pd), Limits(**manifest["limits"]), NominalPlan.from_dict(manifest["nominal_plan"])
 
 
+def nominal_lap(lap_dir: str | Path, track: Track, lap_time: float) -> Any:
+    """The lap set's optimised racing line (its ``nominal_plan``, without any lap's variation),
+    scaled in time to a ``lap_time`` (s, gate 0 to the last gate): the same line for every lap,
+    fixed relative to the gates."""
+    params, limits, plan = _manifest_setup(read_manifest(lap_dir))
+    return _plan_shape(track, params, limits, plan).lap(lap_time)
+
+
 def regenerate_lap(lap_dir: str | Path, name: str, track: Track | None = None) -> str:
     """Regenerate one stored lap's CSV text from its seed, target, and the manifest's
     plan and parameters (equal to the stored file within :func:`compare_lap_csv`'s tolerance;
