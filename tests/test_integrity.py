@@ -58,20 +58,16 @@ def test_shipped_controllers_carry_a_valid_checksum(name):
     assert ck["format_version"] == 2 and ck["sha256"] == controller_sha256(ck)
 
 
-def test_flipped_bytes_in_a_controller_are_refused_naming_the_file(tmp_path):
-    bad = tmp_path / "oracle.pt"
-    shutil.copyfile(MODELS / "oracle.pt", bad)
+@pytest.mark.parametrize("name,load,error,why", [
+    ("oracle.pt", read_controller_checkpoint, CheckpointError, r": (damaged file|not a readable)"),
+    ("attention_net.pt", load_checkpoint, AttentionCheckpointError, r": expected .*(damaged|cannot)"),
+])
+def test_flipped_bytes_in_a_checkpoint_are_refused_naming_the_file(tmp_path, name, load, error, why):
+    bad = tmp_path / name
+    shutil.copyfile(MODELS / name, bad)
     flip_bytes(bad)
-    with pytest.raises(CheckpointError, match=re.escape(str(bad)) + r": (damaged file|not a readable)"):
-        read_controller_checkpoint(bad)
-
-
-def test_flipped_bytes_in_the_attention_network_are_refused(tmp_path):
-    bad = tmp_path / "attention_net.pt"
-    shutil.copyfile(MODELS / "attention_net.pt", bad)
-    flip_bytes(bad)
-    with pytest.raises(AttentionCheckpointError, match=re.escape(str(bad)) + r": expected .*(damaged|cannot)"):
-        load_checkpoint(bad)
+    with pytest.raises(error, match=re.escape(str(bad)) + why):
+        load(bad)
 
 
 def test_a_changed_weight_with_intact_container_is_refused(tmp_path):

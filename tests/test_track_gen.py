@@ -5,6 +5,7 @@ import dataclasses
 import numpy as np
 import pytest
 import yaml
+from helpers import tool
 
 from bulletrace.config import ConfigError
 from bulletrace.sim.track import load_track
@@ -101,27 +102,19 @@ def test_bad_generator_yaml_names_file_and_field(tmp_path):
     assert cfg.n_gates == 8 and cfg.shape == "figure_eight" and cfg.height_range == (2.5, 3.5)
 
 
-def _tool(name: str):
-    import importlib.util
-    from pathlib import Path
-
-    path = Path(__file__).resolve().parent.parent / "tools" / f"{name}.py"
-    spec = importlib.util.spec_from_file_location(f"tool_{name}", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
 
 
 def test_make_track_tool_writes_a_loadable_track(tmp_path, capsys):
     from bulletrace.apps import cli
 
-    tool = _tool("make_track")
+    make_track = tool("make_track")
     cfg = tmp_path / "gen.yaml"
     cfg.write_text(yaml.safe_dump({"n_gates": 6, "plan_max_iter": 4}))
     out = tmp_path / "t.yaml"
-    assert cli.run(tool.main, tool.build_parser(), ["--seed", "3", "--config", str(cfg), "--out", str(out)]) == 0
+    argv = ["--seed", "3", "--config", str(cfg), "--out", str(out)]
+    assert cli.run(make_track.main, make_track.build_parser(), argv) == 0
     assert load_track(out).n_gates == 6
-    assert cli.run(tool.main, tool.build_parser(), ["--gates", "2", "--out", str(tmp_path / "u.yaml")]) == 2
+    assert cli.run(make_track.main, make_track.build_parser(), ["--gates", "2", "--out", str(tmp_path / "u.yaml")]) == 2
     assert "n_gates" in capsys.readouterr().err
     assert not (tmp_path / "u.yaml").exists()
 
