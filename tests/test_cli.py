@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from helpers import tool
+from helpers import tool as load_tool
 
 from bulletrace.apps import cli
 
@@ -104,7 +104,7 @@ OUT_OPTION = {"collect": "--out", "check_expert": "--out", "demo": "--out", "mak
 def test_user_mistake_gives_one_line(tool, args, message, tmp_path, capsys):
     import re
 
-    mod = tool(tool)
+    mod = load_tool(tool)
     out = tmp_path / "out"
     argv = list(args) + ([OUT_OPTION[tool], str(out)] if OUT_OPTION[tool] else [])
     try:
@@ -133,7 +133,7 @@ def test_debug_shows_the_traceback():
 def test_out_that_is_a_file_or_empty_is_refused_before_any_work(tool, args, tmp_path, capsys):
     """An existing file as --out, or '' (which would write into the current folder), is refused
     when the options are parsed; the file is left as it was."""
-    mod = tool(tool)
+    mod = load_tool(tool)
     existing = tmp_path / "results.txt"
     existing.write_text("keep me")
     for out, message in ((existing, "exists and is not a folder"), ("", "expected a folder path, got an empty string")):
@@ -146,7 +146,7 @@ def test_out_that_is_a_file_or_empty_is_refused_before_any_work(tool, args, tmp_
 
 def test_out_below_a_file_is_refused(tmp_path, capsys):
     (tmp_path / "f").write_text("")
-    mod = tool("collect")
+    mod = load_tool("collect")
     with pytest.raises(SystemExit):
         cli.run(mod.main, mod.build_parser(), ["--out", str(tmp_path / "f" / "x")])
     assert "f is not a folder (expected an output folder)" in capsys.readouterr().err
@@ -159,14 +159,14 @@ def test_out_in_an_unwritable_folder_is_refused(tmp_path, capsys):
         pytest.skip("root may write anywhere")
     locked = tmp_path / "locked"
     locked.mkdir(mode=0o500)
-    mod = tool("collect")
+    mod = load_tool("collect")
     with pytest.raises(SystemExit):
         cli.run(mod.main, mod.build_parser(), ["--out", str(locked / "x")])
     assert "is not writable" in capsys.readouterr().err
 
 
 def test_make_track_does_not_overwrite_a_track_without_force(tmp_path, capsys):
-    mod = tool("make_track")
+    mod = load_tool("make_track")
     out = tmp_path / "mine.yaml"
     out.write_text("name: mine\n")
     code = cli.run(mod.main, mod.build_parser(), ["--out", str(out)])
@@ -178,7 +178,7 @@ def test_make_track_does_not_overwrite_a_track_without_force(tmp_path, capsys):
 
 
 def test_report_refuses_unknown_branches_empty_studies_and_foreign_folders(tmp_path, capsys):
-    mod = tool("report")
+    mod = load_tool("report")
     study = ROOT / "docs" / "study"
     cases = [(["--study", str(study), "--branches", "bogus"], "--branches bogus: not in"),
              (["--study", str(tmp_path)], "holds no study results"),
