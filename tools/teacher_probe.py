@@ -25,7 +25,9 @@ def build_parser():
                     help="a controller checkpoint to fly first, the expert labelling and taking over beyond 1 m")
     ap.add_argument("--reps", type=cli.FIELD_OPTIONS["repetitions"][1], default=2, help="student flights per lap")
     ap.add_argument("--track", default="flat", help="the collection's track")
-    ap.add_argument("--seed", type=cli.seed, default=0, help="seed of the fits and the perception noise")
+    ap.add_argument("--seed", type=cli.seed, default=0, help="seed of the student flights and the perception noise")
+    ap.add_argument("--fit-seeds", type=cli.seed, nargs="+", default=[0, 1, 2],
+                    help="seeds of the MLP fits (the table gives their mean and range)")
     ap.add_argument("--out", type=cli.out_file, default=None, help="also write the result JSON here")
     return ap
 
@@ -36,7 +38,7 @@ def main(args) -> None:
 
     if args.student:
         student_states(args.data, args.student, args.track, args.reps, seed=args.seed)
-    result = teacher_table(collect_rows(args.data, args.track, args.seed), args.seed)
+    result = teacher_table(collect_rows(args.data, args.track, args.seed), tuple(args.fit_seeds))
     print(markdown(result))
     if args.out:
         write_text_atomic(args.out, json.dumps(result, indent=1))

@@ -170,28 +170,35 @@ def fit_r2(x_train: np.ndarray, y_train: np.ndarray, x_test: np.ndarray, y_test:
     return float(np.mean(r2))
 
 
-def teacher_table(rows: dict[str, np.ndarray], seed: int = 0) -> dict[str, Any]:
-    """R² on the test laps for every (teacher, input), and how far progress and clock drift apart."""
+def teacher_table(rows: dict[str, np.ndarray], seeds: tuple[int, ...] = (0,)) -> dict[str, Any]:
+    """R² on the test laps for every (teacher, input), the mean over fits with ``seeds`` (and each
+    fit's), and how far progress and clock drift apart."""
     train, test = rows["split"] == "train", rows["split"] == "test"
-    result: dict[str, Any] = {"rows": {"train": int(train.sum()), "test": int(test.sum())},
+    result: dict[str, Any] = {"rows": {"train": int(train.sum()), "test": int(test.sum())}, "seeds": list(seeds),
                               "tau_minus_t_s": {"median_abs": float(np.median(np.abs(rows["tau_minus_t"]))),
                                                 "p95_abs": float(np.percentile(np.abs(rows["tau_minus_t"]), 95))},
-                              "r2": {}}
+                              "r2": {}, "r2_per_seed": {}}
     for teacher in TEACHERS:
         inputs = {inp: rows[inp] for inp in INPUTS if inp != "+p_err_own"}
         inputs["+p_err_own"] = np.hstack([rows["blind"], rows[f"+p_err_own:{teacher}"]])
-        result["r2"][teacher] = {inp: fit_r2(x[train], rows[teacher][train], x[test], rows[teacher][test], seed)
-                                 for inp, x in inputs.items()}
+        per = {inp: [fit_r2(x[train], rows[teacher][train], x[test], rows[teacher][test], sd) for sd in seeds]
+               for inp, x in inputs.items()}
+        result["r2_per_seed"][teacher] = per
+        result["r2"][teacher] = {inp: float(np.mean(v)) for inp, v in per.items()}
     return result
 
 
 def markdown(result: dict[str, Any]) -> str:
+    """The R² table (mean over the fits' seeds; with several seeds, their range in brackets)."""
     lines = ["| teacher | " + " | ".join(INPUTS) + " |", "|---|" + "---|" * len(INPUTS)]
     for teacher, r in result["r2"].items():
-        lines.append(f"| {teacher} | " + " | ".join(f"{r[i]:.3f}" for i in INPUTS) + " |")
+        per = result.get("r2_per_seed", {}).get(teacher, {})
+        cells = [f"{r[i]:.3f}" + (f" [{min(per[i]):.3f}, {max(per[i]):.3f}]" if len(per.get(i, [])) > 1 else "")
+                 for i in INPUTS]
+        lines.append(f"| {teacher} | " + " | ".join(cells) + " |")
     d = result["tau_minus_t_s"]
     lines += ["", f"Rows: {result['rows']['train']} train, {result['rows']['test']} test; |τ − t|: median "
-              f"{d['median_abs']:.3f} s, 95th percentile {d['p95_abs']:.3f} s."]
+              f"{d['median_abs']:.3f} s, 95th percentile {d['p95_abs']:.3f} s; fit seeds {result.get('seeds', [0])}."]
     return "\n".join(lines)
 
 
