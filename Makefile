@@ -17,7 +17,7 @@ $(STAMP): setup.cfg pyproject.toml constraints.txt
 
 test: $(STAMP)
 	$(VENV)/bin/ruff check bulletrace tools tests examples
-	$(VENV)/bin/python -m pytest -q
+	$(VENV)/bin/python -m pytest -q -n 2
 
 test-fast: $(STAMP)
 	$(VENV)/bin/python -m pytest -q -m unit
