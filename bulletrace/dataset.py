@@ -40,7 +40,7 @@ import h5py
 import numpy as np
 
 from bulletrace.checksum import content_sha256
-from bulletrace.files import host_tag, read_json
+from bulletrace.files import host_tag, read_json, tmp_path, write_text_atomic
 from bulletrace.types import Episode
 
 FORMAT_VERSION = 3
@@ -57,16 +57,6 @@ class CorruptEpisodeError(ValueError):
     def __init__(self, path: str | Path, why: str):
         self.path = str(path)
         super().__init__(f"{path}: not a readable bulletrace episode file ({why})")
-
-
-def _host() -> str:
-    """This machine's name as it appears in temporary file names (no dots or dashes)."""
-    return host_tag()
-
-
-def _owner() -> str:
-    """``<host>-<pid>``: who writes a temporary file (see EpisodeDataset._remove_stale_tmp)."""
-    return f"{_host()}-{os.getpid()}"
 
 
 def _json_default(o: Any):
@@ -135,7 +125,7 @@ def write_episode(path: str | Path, episode: Episode, extras: dict[str, Any] | N
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{_owner()}.tmp")
+    tmp = tmp_path(path)  # .<name>.h5.<host>-<pid>.tmp (see EpisodeDataset._remove_stale_tmp)
     with h5py.File(tmp, "w") as f:
         for name in ARRAYS + ARRAYS_V2:
             _dataset(f, name, getattr(episode, name))
@@ -276,7 +266,7 @@ class EpisodeDataset:
         """Delete temporary files left by writers of *this host* that are gone (e.g. killed with
         kill -9). A file owned by another host is left alone: on shared storage its writer may
         be alive (in bulletrace only the driver writes, but a folder may be shared by drivers)."""
-        host = _host()
+        host = host_tag()
         for p in self.root.glob(".*.tmp"):
             owner = p.name.rsplit(".", 2)[-2]
             owner_host, _, pid_text = owner.rpartition("-")
@@ -342,9 +332,7 @@ class EpisodeDataset:
         self._save_index()
 
     def _save_index(self) -> None:
-        tmp = self.index_path.with_name(f".index.json.{_owner()}.tmp")
-        tmp.write_text(json.dumps(self.index, indent=1, sort_keys=True, default=_json_default))
-        os.replace(tmp, self.index_path)
+        write_text_atomic(self.index_path, json.dumps(self.index, indent=1, sort_keys=True, default=_json_default))
 
     def names(self) -> list[str]:
         return sorted(self.index)

@@ -11,7 +11,6 @@ same folder, then a rename, so a kill leaves the old file or the new one, never 
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import re
@@ -125,10 +124,6 @@ def write_bytes_atomic(path: str | Path, data: bytes, fsync: bool = False) -> Pa
 def write_text_atomic(path: str | Path, text: str, fsync: bool = False) -> Path:
     """Write a text file atomically: a kill leaves the old file or the new, never a mix."""
     return write_bytes_atomic(path, text.encode(), fsync)
-
-
-def sha256_hex(data: bytes) -> str:
-    return hashlib.sha256(data).hexdigest()
 
 
 def safe_name(name: str, what: str) -> str:

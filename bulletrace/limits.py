@@ -67,10 +67,3 @@ def check_flight_settings(cfg: Any, source: str, prefix: str = "") -> None:
     if physics_hz is not None and hasattr(cfg, "camera_hz") and not cfg.camera_hz <= physics_hz:
         raise ConfigError(source, prefix + "camera_hz", f"a rate <= physics_hz ({physics_hz:g} Hz)", cfg.camera_hz)
 
-
-def bounds(name: str) -> tuple[float, float]:
-    """(low, high) of a counted or sized flight setting, for the command-line parsers."""
-    return {"repetitions": (1, MAX_REPETITIONS), "width": (MIN_IMAGE_SIDE, MAX_IMAGE_SIDE),
-            "height": (MIN_IMAGE_SIDE, MAX_IMAGE_SIDE), "camera_hz": (0.0, MAX_CAMERA_HZ),
-            "perturb_pos": (0.0, MAX_PERTURB_POS), "perturb_vel": (0.0, MAX_PERTURB_VEL),
-            "random_tracks": (0, MAX_RANDOM_TRACKS)}[name]

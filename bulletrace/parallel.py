@@ -261,8 +261,6 @@ def ray_session(backend: Backend) -> Any:
         target = parse_ray_address(backend.address)  # before Ray is imported: a bad address costs nothing
         if target is not None:
             _reachable(*target, RAY_CONNECT_TIMEOUT_S)
-    if local and "ray" not in sys.modules:
-        os.environ[_RAY_LOCAL_ENV] = "0"  # read by Ray at import, and by the processes it starts
     try:
         import ray
     except ImportError:
@@ -272,8 +270,8 @@ def ray_session(backend: Backend) -> Any:
         if local:  # a local instance, for this process only, on loopback
             from ray._private import ray_constants
 
-            os.environ[_RAY_LOCAL_ENV] = "0"
-            ray_constants.ENABLE_RAY_CLUSTER = False
+            os.environ[_RAY_LOCAL_ENV] = "0"  # for the processes Ray starts (they read it at import)
+            ray_constants.ENABLE_RAY_CLUSTER = False  # for this one, which imported Ray already
             opts.update(num_cpus=backend.workers, include_dashboard=False, _node_ip_address="127.0.0.1",
                         object_store_memory=int(os.environ.get("BULLETRACE_RAY_STORE_BYTES", 1 << 30)))
         else:

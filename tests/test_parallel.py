@@ -165,7 +165,7 @@ def test_loopback_and_ray_address_rules():
         Backend("ray", 1, "notahost:99999")
 
 
-def test_ray_address_nobody_answers_is_one_line_at_once():
+def test_ray_address_nobody_answers_is_one_line():
     """A closed loopback port: refused in well under Ray's own minutes of retries, before Ray starts."""
     import socket
 

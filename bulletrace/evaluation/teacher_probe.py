@@ -63,8 +63,7 @@ def gate_centre_body(track: Track, gate: np.ndarray, p: np.ndarray, q: np.ndarra
     return np.einsum("nji,nj->ni", quat_to_rot(q), centres - p)
 
 
-def _rows(name: str, ep: Any, track: Track, laps: dict[Any, Any], relabel: bool, rng: np.random.Generator
-          ) -> dict[str, np.ndarray] | None:
+def _rows(ep: Any, track: Track, laps: dict[Any, Any], rng: np.random.Generator) -> dict[str, np.ndarray] | None:
     """Inputs and labels of an episode's labelled rows (None when it has none)."""
     rows = np.flatnonzero(ep.label_fresh & ep.solve_ok)
     if len(rows) < 5:
@@ -78,15 +77,13 @@ def _rows(name: str, ep: Any, track: Track, laps: dict[Any, Any], relabel: bool,
     p_err = state[:, :3] - ref[:, :3]
     out = {"blind": blind, "+gate": np.hstack([blind, centre]), "+gate_noisy": np.hstack([blind, noisy]),
            "+p_err": np.hstack([blind, p_err]), "time": ep.expert_command[rows], "+p_err_own:time": p_err}
-    if relabel:
-        nominal = laps[("nominal", ep.meta["lap"])]
-        for teacher, line in (("progress", lap), ("nominal", nominal)):
-            expert = MPCExpert(MPCConfig())
-            taus = progress_times(state[:, :3], t, line)
-            out[teacher] = np.array([expert(tau, s, line).command for tau, s in zip(taus, state)])
-            out[f"+p_err_own:{teacher}"] = state[:, :3] - line.sample(taus).p
-            if teacher == "progress":
-                out["tau_minus_t"] = taus - t
+    for teacher, line in (("progress", lap), ("nominal", laps[("nominal", ep.meta["lap"])])):
+        expert = MPCExpert(MPCConfig())
+        taus = progress_times(state[:, :3], t, line)
+        out[teacher] = np.array([expert(tau, s, line).command for tau, s in zip(taus, state)])
+        out[f"+p_err_own:{teacher}"] = state[:, :3] - line.sample(taus).p
+        if teacher == "progress":
+            out["tau_minus_t"] = taus - t
     out["split"] = np.array([ep.meta["split"]] * len(rows))
     return out
 
@@ -126,18 +123,18 @@ def student_states(out: str | Path, checkpoint: str | Path, track: str = "flat",
 
 
 def collect_rows(dataset: str | Path, track: str = "flat", seed: int = 0) -> dict[str, np.ndarray]:
-    """Every labelled row of the dataset's episodes, with both teachers' labels (relabelled here)."""
+    """Every labelled row of the dataset's episodes, with every teacher's label (relabelled here)."""
     tr = load_track(track)
     ds = EpisodeDataset(dataset)
     laps: dict[Any, Any] = {}  # lap name -> lap, ("nominal", lap name) -> the racing line at its lap time
     parts = []
     rng = np.random.default_rng(seed)
-    for name, ep, _ in ds:
+    for _, ep, _ in ds:
         lap_name = ep.meta["lap"]
         if lap_name not in laps:
             laps[lap_name] = load_lap(lap_dir(track) / f"{lap_name}.csv", tr)
             laps[("nominal", lap_name)] = nominal_lap(lap_dir(track), tr, laps[lap_name].lap_time)
-        r = _rows(name, ep, tr, laps, True, rng)
+        r = _rows(ep, tr, laps, rng)
         if r is not None:
             parts.append(r)
     if not parts:

@@ -198,8 +198,6 @@ def quick_target_check(track: Track, limits: Limits, lap_time: float | None, spe
 
     if track.n_gates < 2:
         raise ValueError(f"{track.source}: {track.n_gates} gate; a lap needs at least 2 gates (gate 0 to the last)")
-    if lap_time is not None and speed is not None:
-        raise ValueError("--lap-time and --speed: give one of them, not both")
     centres = np.array([g.position for g in track.spec.gates], dtype=float)
     straight = float(np.linalg.norm(np.diff(centres, axis=0), axis=1).sum())
     if speed is not None and not limits.min_horizontal_speed <= speed <= MAX_LAP_SPEED:
