@@ -37,7 +37,8 @@ class Observation:
     says whether it arrived since the previous tick. ``front_end`` holds the outputs
     of the flight's front end (see :class:`FrontEnd`) for that frame. ``executed`` is
     the command executed since the previous tick (the mixer may have picked the
-    expert's), (4,) = (c m/s², ωx, ωy, ωz rad/s).
+    expert's), (4,) = (c m/s², ωx, ωy, ωz rad/s). ``next_gate``: the race's next gate (only
+    the privileged ladder rungs read it, :mod:`bulletrace.control.privileged`).
     """
 
     t: float
@@ -48,6 +49,7 @@ class Observation:
     new_image: bool = False
     front_end: dict[str, np.ndarray] | None = None
     executed: np.ndarray | None = None
+    next_gate: int | None = None
 
 
 class Policy(Protocol):

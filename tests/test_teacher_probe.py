@@ -3,7 +3,9 @@
 import numpy as np
 import pytest
 
-from bulletrace.evaluation.teacher_probe import fit_r2, gate_centre_body, progress_times
+from bulletrace.control.privileged import gate_centre_body
+from bulletrace.control.teachers import progress_times
+from bulletrace.evaluation.teacher_probe import fit_r2
 from bulletrace.geometry import quat_from_yaw
 from bulletrace.sim.track import load_track
 from bulletrace.trajectory import lap_dir, load_lap

@@ -14,6 +14,8 @@ Examples:
 """
 
 from bulletrace.apps import cli
+from bulletrace.control.privileged import PRIVILEGED
+from bulletrace.control.teachers import TEACHERS
 from bulletrace.learning.dagger import DaggerConfig
 from bulletrace.limits import MAX_RANDOM_TRACKS
 
@@ -31,6 +33,12 @@ def build_parser():
     ap.add_argument("--position-input", action="store_true",
                     help="the oracle ablation (ours): the state branch also sees the position error to the "
                          "reference")
+    ap.add_argument("--privileged", choices=list(PRIVILEGED), default="none",
+                    help="a rung of the perception ladder (ours, state branch only): the next gate's simulated "
+                         "measurement (bulletrace/control/privileged.py); none: nothing")
+    ap.add_argument("--teacher", choices=list(TEACHERS), default="time",
+                    help="what the expert tracks when it labels: time (the paper's time-indexed reference) or "
+                         "line (ours: the racing line fixed to the gates, from the drone's progress)")
     cli.add_config_options(ap, DaggerConfig(), ["track", "laps_dir", "seed", "state_source"])
     ap.add_argument("--takeover", type=cli.nonneg_float, default=0.0,
                     help="m: the position takeover (ours; how models/oracle.pt was trained): the expert takes over "
@@ -58,6 +66,12 @@ def main(args) -> None:
         extra["net"] = {"attention_features": args.attention_features, "attention_dim": 479}
     if args.position_input:
         extra.setdefault("net", {})["position_input"] = True
+    if args.privileged != "none":
+        if args.branch != "none":
+            raise ValueError("--privileged: only for --branch none (a ladder rung is a state-only network)")
+        extra.setdefault("net", {})["privileged"] = args.privileged
+    if args.teacher != "time":
+        extra["teacher"] = args.teacher
     if args.laps_dir is not None:
         extra["laps_dir"] = args.laps_dir
     if args.takeover > 0:

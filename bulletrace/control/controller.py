@@ -33,6 +33,7 @@ import torch
 
 from bulletrace.config import ConfigError, from_mapping
 from bulletrace.control.dda import VISUAL_KEY, DDAConfig, DDANet, History, state_features
+from bulletrace.control.privileged import PrivilegedInput
 from bulletrace.trajectory import reference_state
 from bulletrace.types import Observation
 
@@ -216,16 +217,34 @@ class DDAController:
         self.history = History(net.config.history)
         self.threads = threads
         self.last_inputs: dict[str, np.ndarray] | None = None
+        kind = getattr(net.config, "privileged", "none")
+        self.privileged = PrivilegedInput(kind) if kind != "none" else None
+        self._seed_pending = True
+
+    def use_track(self, track: Any) -> None:
+        """The track a ladder rung measures its gates on (only rungs need it; others ignore it)."""
+        if self.privileged is not None:
+            self.privileged.track = track
 
     def reset(self) -> None:
         self.history.reset()
+        self._seed_pending = True  # a rung's noise is seeded from the flight's first state
+
+    def _state_inputs(self, obs: Observation) -> np.ndarray:
+        ref = reference_state(obs.reference, obs.t)
+        feats = state_features(obs.state, ref, self.config.position_input)
+        if self.privileged is None:
+            return feats
+        if self._seed_pending:
+            self.privileged.reset(int.from_bytes(np.asarray(obs.state, dtype=np.float64).tobytes()[:8], "little"))
+            self._seed_pending = False
+        return np.concatenate([feats, self.privileged(obs.state, ref, obs.next_gate)]).astype(np.float32)
 
     def step_inputs(self, obs: Observation) -> dict[str, np.ndarray]:
         """This tick's entry of the history: ``state`` (30,) and the branch's visual input."""
         if obs.reference is None:
             raise ValueError("a DDA controller flies along a reference: the rollout needs one")
-        item = {"state": state_features(obs.state, reference_state(obs.reference, obs.t),
-                                        self.config.position_input)}
+        item = {"state": self._state_inputs(obs)}
         key = VISUAL_KEY.get(self.config.branch)
         if key is not None:
             if obs.front_end is None or key not in obs.front_end:

@@ -32,6 +32,7 @@ import torch
 from torch import nn
 
 from bulletrace.config import ConfigError
+from bulletrace.control.privileged import PRIVILEGED, privileged_dim
 from bulletrace.geometry import quat_to_rot
 from bulletrace.types import BRANCHES
 
@@ -57,11 +58,13 @@ class DDAConfig:
     ``position_input``: the state branch also gets the position error to the reference (world
     m) — not the paper's controller: an oracle that shows what the rest of the pipeline can do
     when position is known, so a visual branch's gap to it is what its perception lacks.
+    ``privileged``: a rung of the perception ladder (:mod:`bulletrace.control.privileged`): the
+    state branch also gets a simulated measurement of the next gate (``none``: nothing).
     """
 
     @property
     def state_dim(self) -> int:
-        return STATE_DIM + (3 if self.position_input else 0)
+        return STATE_DIM + (3 if self.position_input else 0) + privileged_dim(self.privileged)
 
     branch: Branch = "attention"
     history: int = 8
@@ -74,6 +77,7 @@ class DDAConfig:
     visual_dropout: float = 0.0  # dropout on the visual branch's 128/256 features in training (ours)
     attention_features: str = "encoder"  # the attention front end's mode (vision.attention_net.ATTENTION_FEATURES)
     position_input: bool = False  # the oracle ablation (ours): the state branch also sees p - p_ref
+    privileged: str = "none"  # a ladder rung (ours): the next gate's simulated measurement, control.privileged
 
     def validate(self, source: str = "<DDAConfig>", prefix: str = "") -> None:
         checks = [("branch", self.branch in BRANCHES, "one of " + ", ".join(BRANCHES)),
@@ -86,7 +90,8 @@ class DDAConfig:
                   ("body_rate_max", self.body_rate_max > 0, "a positive rate in rad/s"),
                   ("visual_dropout", 0 <= self.visual_dropout < 1, "a probability in [0, 1)"),
                   ("attention_features", self.attention_features in ("encoder", "map"), "'encoder' or 'map'"),
-                  ("position_input", isinstance(self.position_input, bool), "true or false")]
+                  ("position_input", isinstance(self.position_input, bool), "true or false"),
+                  ("privileged", self.privileged in PRIVILEGED, "one of " + ", ".join(PRIVILEGED))]
         for name, ok, expected in checks:
             if not ok:
                 raise ConfigError(source, prefix + name, expected, getattr(self, name))

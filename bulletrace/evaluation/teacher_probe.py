@@ -7,7 +7,8 @@ perturbed starts), every labelled row gets two labels:
   ``expert_command``);
 - ``progress``: the MPC tracking the reference from the drone's *progress* along it, τ(p): the
   reference time whose position is nearest the drone's, searched forward from the previous τ
-  (:func:`progress_times`). Its label depends on where the drone is relative to the path, not
+  (:func:`bulletrace.control.teachers.progress_times`, the ``line`` teacher's search). Its label
+  depends on where the drone is relative to the path, not
   on the clock;
 - ``nominal``: the MPC tracking, from the drone's progress along it, the lap set's optimised
   racing line (:func:`bulletrace.trajectory.nominal_lap`): one line for every lap, fixed relative
@@ -33,34 +34,15 @@ import torch
 
 from bulletrace.control.dda import state_features
 from bulletrace.control.mpc import MPCConfig, MPCExpert
+from bulletrace.control.privileged import gate_centre_body
+from bulletrace.control.teachers import progress_times
 from bulletrace.dataset import EpisodeDataset
-from bulletrace.geometry import quat_to_rot
 from bulletrace.sim.race import next_gate_at
 from bulletrace.sim.track import Track, load_track
 from bulletrace.trajectory import lap_dir, load_lap, nominal_lap
 
 INPUTS = ("blind", "+gate", "+gate_noisy", "+p_err", "+p_err_own")
 TEACHERS = ("time", "progress", "nominal")
-
-
-def progress_times(p: np.ndarray, t: np.ndarray, lap: Any, window: tuple[float, float] = (-0.3, 0.6),
-                   step: float = 0.005) -> np.ndarray:
-    """τ (N,) s for positions ``p`` (N, 3) flown at clock times ``t``: the reference time within
-    ``window`` of the previous τ (starting at ``t[0]``) whose reference position is nearest."""
-    taus = np.empty(len(t))
-    tau = float(t[0])
-    for i, pi in enumerate(p):
-        cand = np.clip(tau + np.arange(window[0], window[1] + 1e-9, step), lap.t0, lap.t_end)
-        d = np.linalg.norm(lap.sample(cand).p - pi, axis=1)
-        tau = float(cand[int(np.argmin(d))])
-        taus[i] = tau
-    return taus
-
-
-def gate_centre_body(track: Track, gate: np.ndarray, p: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """(N, 3) the centre of gate ``gate[i]`` in the body frame of pose (p[i], q[i]), m."""
-    centres = np.array([track.spec.gates[int(g)].position for g in gate], dtype=float)
-    return np.einsum("nji,nj->ni", quat_to_rot(q), centres - p)
 
 
 def _rows(ep: Any, track: Track, laps: dict[Any, Any], rng: np.random.Generator) -> dict[str, np.ndarray] | None:
@@ -199,5 +181,5 @@ def markdown(result: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-__all__ = ["INPUTS", "TEACHERS", "collect_rows", "fit_r2", "gate_centre_body", "markdown", "progress_times",
+__all__ = ["INPUTS", "TEACHERS", "collect_rows", "fit_r2", "markdown",
            "student_states", "teacher_table"]

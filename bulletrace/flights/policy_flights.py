@@ -21,12 +21,14 @@ Workers keep one world, one expert and one controller per process between flight
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from bulletrace.control.mpc import MPCConfig
+from bulletrace.control.teachers import LineTeacher
 from bulletrace.flights.rollout import RolloutConfig, rollout
 from bulletrace.flights.workers import episode_result, worker_cache
 from bulletrace.sim.camera import CameraConfig
@@ -60,20 +62,26 @@ class DaggerMixer:
             tick's time) above which the expert takes over until the error is back below
             ``release_m``. With a wide ``threshold`` this lets the network fly on its own and
             drift, so its data hold the offsets it will meet alone, yet never far enough to crash.
+        error_fn: the takeover's error (m) for (t, observation); default |p − p_ref(t)|. The
+            ``line`` teacher measures it to the point it tracks (``LineTeacher.tracking_error``).
     """
 
     def __init__(self, t_network: float, threshold: float, noise_p: float, noise_scale: np.ndarray,
                  rng: np.random.Generator, u_min: np.ndarray, u_max: np.ndarray,
-                 takeover_m: float = 0.0, release_m: float = 0.0):
+                 takeover_m: float = 0.0, release_m: float = 0.0,
+                 error_fn: Callable[[float, Observation], float] | None = None):
         self.t_network, self.threshold, self.noise_p = float(t_network), float(threshold), float(noise_p)
         self.noise_scale = np.asarray(noise_scale, dtype=float)
         self.rng, self.u_min, self.u_max = rng, np.asarray(u_min, float), np.asarray(u_max, float)
         self.takeover_m, self.release_m = float(takeover_m), float(release_m)
+        self.error_fn = error_fn
         self.noisy_ticks = 0
         self.takeovers = 0
         self._taken_over = False
 
     def _position_error(self, t: float, obs: Observation | None) -> float:
+        if self.error_fn is not None and obs is not None:
+            return float(self.error_fn(t, obs))
         if obs is None or obs.reference is None:
             raise ValueError("a position takeover needs the tick's observation with its reference")
         return float(np.linalg.norm(np.asarray(obs.state[:3]) - reference_state(obs.reference, t)[:3]))
@@ -163,14 +171,20 @@ def fly_dagger(task: dict[str, Any], shared: dict[str, Any]) -> dict[str, Any]:
         shared = {**shared["extra"][spec.track], "checkpoint": shared["checkpoint"]}
     world = c.world(shared["track"], _world_config(cfg.width, cfg.height, camera=cfg.branch != "none"))
     ctrl = c.controller(shared["checkpoint"], c.K(world))
-    expert = c.expert(MPCConfig(rate_hz=ctrl.rate_hz, sqp_iterations=cfg.label_iterations))
+    ctrl.use_track(world.track)
+    mpc = c.expert(MPCConfig(rate_hz=ctrl.rate_hz, sqp_iterations=cfg.label_iterations))
     reference = shared["laps"][spec.lap]
+    expert: Any = mpc
+    error_fn = None
+    if getattr(cfg, "teacher", "time") == "line":
+        expert = LineTeacher(mpc, shared["lines"][spec.lap])
+        error_fn = lambda t, obs: expert.tracking_error(obs)  # noqa: E731
     rng = np.random.default_rng(spec.seed)
     t_start, x0 = flight_start(reference, cfg.expert_lead_s, cfg.perturb_pos, cfg.perturb_vel, rng,
                                world.track.arena)
     mixer = DaggerMixer(reference.t0, cfg.round_threshold(r), cfg.round_noise_p(r),
                         np.array([cfg.noise_c] + [cfg.noise_omega] * 3), rng,
-                        expert.config.u_min, expert.config.u_max, cfg.takeover_m, cfg.release_m)
+                        mpc.config.u_min, mpc.config.u_max, cfg.takeover_m, cfg.release_m, error_fn)
     rc = RolloutConfig(record_hz=ctrl.rate_hz, camera_hz=cfg.camera_hz, keep_frames=False,
                        duration=cfg.expert_lead_s + cfg.flight_s if cfg.flight_s > 0 else None,
                        state_source=cfg.state_source)
@@ -182,7 +196,11 @@ def fly_dagger(task: dict[str, Any], shared: dict[str, Any]) -> dict[str, Any]:
     if spec.track is not None:
         row["track"] = spec.track
         ep.meta["track_file"] = spec.track
-    row.update({"round": r, "used": bool(row["collision"] is None and (row["mean_err_m"] or 0) <= cfg.drop_error_m),
+    err = row["mean_err_m"] or 0
+    if isinstance(expert, LineTeacher):  # the line teacher's flights are judged by the error to its line
+        ep.meta["teacher"] = "line"
+        row["line_err_m"] = err = float(np.mean(expert.errors)) if expert.errors else 0.0
+    row.update({"round": r, "used": bool(row["collision"] is None and err <= cfg.drop_error_m),
                 "labels": int(np.sum(ep.label_fresh & ep.solve_ok)), "takeovers": mixer.takeovers,
                 "label_failures": int(np.sum(ep.label_fresh & ~ep.solve_ok))})
     return episode_result(spec.name, ep, row)
@@ -217,6 +235,7 @@ def fly_eval(task: dict[str, Any], shared: dict[str, Any]) -> dict[str, Any]:
         ep = rollout(world, policy, reference, expert=policy, initial_state=x0, t0=t_start, config=rc, rng=rng)
     else:
         ctrl = c.controller(blob, c.K(world))
+        ctrl.use_track(world.track)
         policy = HandOver(c.expert(MPCConfig(rate_hz=ctrl.rate_hz, sqp_iterations=1)), ctrl, reference.t0)
         ep = rollout(world, policy, reference, initial_state=x0, t0=t_start, config=rc, rng=rng)
     if not video:  # the bulky outputs only travel with a video's frames
@@ -235,6 +254,7 @@ def fly_offline(task: dict[str, Any], shared: dict[str, Any]) -> dict[str, Any]:
     world = c.world(shared["track"], _world_config(cfg.width, cfg.height, camera=c.branch(blob) != "none"))
     reference = shared["laps"][spec.lap]
     ctrl = c.controller(blob, c.K(world))
+    ctrl.use_track(world.track)
     expert = c.expert(MPCConfig(rate_hz=ctrl.rate_hz, sqp_iterations=1))
     rng = np.random.default_rng(spec.seed)
     t_start, x0 = flight_start(reference, cfg.lead_s, 0.0, 0.0, rng, world.track.arena)

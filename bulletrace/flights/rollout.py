@@ -196,10 +196,11 @@ def _capture_frame(world: World, t: float, held: _Held, front_end: FrontEnd | No
 
 
 def _act(t: float, step: int, seen: np.ndarray, reference: Any, held: _Held, policy: Policy,
-         expert: Policy | None, mixer: Mixer | None, act_policy: bool, act_expert: bool) -> None:
+         expert: Policy | None, mixer: Mixer | None, act_policy: bool, act_expert: bool, next_gate: int) -> None:
     """The policy's and/or the expert's tick on what they see (``seen``: the true or estimated
     state), and the mixer's choice of the executed command."""
-    obs = Observation(t, seen, reference, held.image, held.image_t, held.new_image, held.front_end, held.cmd.copy())
+    obs = Observation(t, seen, reference, held.image, held.image_t, held.new_image, held.front_end, held.cmd.copy(),
+                      next_gate)
     if act_policy:
         held.policy_cmd = np.asarray(policy.act(obs), dtype=float)
         held.new_image = False
@@ -312,7 +313,8 @@ def rollout(world: World, policy: Policy, reference: Any = None, expert: Policy 
         if act_policy or act_expert:
             state = state or world.state()
             seen = estimator.state() if estimator is not None else state.as_array()
-            _act(t, step, seen, reference, held, policy, expert, mixer, act_policy, act_expert)
+            _act(t, step, seen, reference, held, policy, expert, mixer, act_policy, act_expert,
+                 min(world.race.next_gate, world.track.n_gates - 1))
             for name, acted in (("policy", act_policy), ("expert", act_expert)):
                 if acted:
                     schedule.done(name)

@@ -21,16 +21,21 @@ from bulletrace.parallel import Blob
 from bulletrace.sim.world import World, WorldConfig
 
 
-def flight_assets(track: str, laps_dir: str | None, laps: list[str], checkpoint: str | None = None
-                  ) -> dict[str, Any]:
-    """``{"track": Track, "laps": {name: SampledLap}, "checkpoint": Blob | None}`` for a job."""
+def flight_assets(track: str, laps_dir: str | None, laps: list[str], checkpoint: str | None = None,
+                  lines: bool = False) -> dict[str, Any]:
+    """``{"track": Track, "laps": {name: SampledLap}, "checkpoint": Blob | None}`` for a job; with
+    ``lines`` also ``"lines"``: each lap's racing line (:func:`bulletrace.trajectory.nominal_lap`
+    at the lap's lap time), what the ``line`` teacher tracks."""
     from bulletrace.sim.track import load_track
-    from bulletrace.trajectory import lap_dir, load_lap
+    from bulletrace.trajectory import lap_dir, load_lap, nominal_lap
 
     tr = load_track(track)
     folder = lap_dir(track, laps_dir)
-    return {"track": tr, "laps": {name: load_lap(folder / f"{name}.csv", tr) for name in sorted(set(laps))},
-            "checkpoint": Blob.from_path(checkpoint) if checkpoint not in (None, "expert") else None}
+    assets = {"track": tr, "laps": {name: load_lap(folder / f"{name}.csv", tr) for name in sorted(set(laps))},
+              "checkpoint": Blob.from_path(checkpoint) if checkpoint not in (None, "expert") else None}
+    if lines:
+        assets["lines"] = {name: nominal_lap(folder, tr, lap.lap_time) for name, lap in assets["laps"].items()}
+    return assets
 
 
 class WorkerCache:

@@ -47,6 +47,7 @@ from bulletrace.control.controller import (
     save_controller,
 )
 from bulletrace.control.dda import DDAConfig, DDANet
+from bulletrace.control.teachers import TEACHERS
 from bulletrace.dataset import EpisodeDataset
 from bulletrace.flights.policy_flights import FlightSpec, fly_dagger
 from bulletrace.flights.rollout import STATE_SOURCES
@@ -101,6 +102,9 @@ class DaggerConfig:
     # tools/train_controller.py --random-tracks); their flights never go to validation.
     extra_tracks: list[str] = field(default_factory=list)
     state_source: str = "ground_truth"  # or "estimate": network and expert fly (and the network learns) on the EKF
+    # What the expert tracks when it labels (control.teachers): "time", the paper's time-indexed
+    # reference; "line" (ours), the racing line fixed to the gates, from the drone's progress.
+    teacher: str = "time"
 
     def validate(self, source: str = "<DaggerConfig>", prefix: str = "") -> None:
         def bad(name, expected):
@@ -137,6 +141,8 @@ class DaggerConfig:
             bad("state_source", f"one of {', '.join(STATE_SOURCES)}")
         if not isinstance(self.extra_tracks, list) or not all(isinstance(t, str) and t for t in self.extra_tracks):
             bad("extra_tracks", "a list of track files")
+        if self.teacher not in TEACHERS:
+            bad("teacher", f"one of {', '.join(TEACHERS)}")
         if self.net.branch != self.branch:
             bad("net", f"a network config whose branch is {self.branch!r}")
         if self.branch == "attention" and not self.attention:
@@ -187,7 +193,10 @@ def _check_config(out: Path, cfg: DaggerConfig) -> None:
     path = out / "config.json"
     # A field the folder's file predates counts as its default.
     defaults = {k: v for k, v in to_mapping(DaggerConfig()).items() if k not in ("branch", "net")}
-    record_settings(path, to_mapping(cfg), "a DAgger run", defaults)
+    settings = to_mapping(cfg)
+    if settings["net"].get("privileged") == "none":  # folders from before the ladder have no such field
+        settings["net"] = {k: v for k, v in settings["net"].items() if k != "privileged"}
+    record_settings(path, settings, "a DAgger run", defaults)
 
 
 def _flight_specs(cfg: DaggerConfig, r: int, laps: list[dict[str, Any]]) -> list[FlightSpec]:
@@ -219,10 +228,20 @@ def _training_laps(cfg: DaggerConfig) -> list[dict[str, Any]]:
 
 def _round_assets(cfg: DaggerConfig, specs: list[FlightSpec], checkpoint: str) -> dict[str, Any]:
     """What the round's flights need: the own track's assets, and each extra track's under ``extra``."""
-    shared = flight_assets(cfg.track, cfg.laps_dir, [s.lap for s in specs if s.track is None], checkpoint)
-    shared["extra"] = {t: flight_assets(t, None, [s.lap for s in specs if s.track == t])
+    lines = cfg.teacher == "line"
+    shared = flight_assets(cfg.track, cfg.laps_dir, [s.lap for s in specs if s.track is None], checkpoint, lines)
+    shared["extra"] = {t: flight_assets(t, None, [s.lap for s in specs if s.track == t], None, lines)
                        for t in sorted({s.track for s in specs if s.track is not None})}
     return shared
+
+
+def _rung_tracks(cfg: DaggerConfig) -> dict[str, Any]:
+    """The tracks a ladder rung's training rows are measured on ("" the own track; none without a rung)."""
+    if cfg.net.privileged == "none":
+        return {}
+    from bulletrace.sim.track import load_track
+
+    return {"": load_track(cfg.track), **{t: load_track(t) for t in cfg.extra_tracks}}
 
 
 def _train_epochs(net: DDANet, data: DaggerData, cfg: DaggerConfig, r: int, state_path: Path,
@@ -304,7 +323,7 @@ def train_dagger(cfg: DaggerConfig, out_dir: str | Path, workers: int | Backend 
     current = out / "latest.pt" if log["rounds"] else init
     net = net_from_checkpoint(read_controller_checkpoint(current))
     data = DaggerData(cfg.branch, cfg.net.history, val_laps=set(cfg.val_laps), drop_error_m=cfg.drop_error_m,
-                      position=cfg.net.position_input)
+                      position=cfg.net.position_input, privileged=cfg.net.privileged, tracks=_rung_tracks(cfg))
     for name in flights.names():  # what earlier rounds flew
         data.add_file(flights.path(name), flights.index[name])
     t_run, threads = time.perf_counter(), torch.get_num_threads()

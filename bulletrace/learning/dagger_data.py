@@ -17,7 +17,9 @@ import numpy as np
 import torch
 
 from bulletrace.control.dda import VISUAL_KEY, state_features
+from bulletrace.control.privileged import episode_rng, privileged_features
 from bulletrace.dataset import read_episode
+from bulletrace.sim.race import next_gate_at
 from bulletrace.types import Episode
 
 
@@ -32,9 +34,11 @@ class DaggerData:
     """
 
     def __init__(self, branch: str, history: int, val_laps: set[str] = frozenset(), drop_error_m: float = 1.5,
-                 position: bool = False):
+                 position: bool = False, privileged: str = "none", tracks: dict[str, Any] | None = None):
         self.branch, self.history = branch, int(history)
         self.position = bool(position)  # the oracle's p - p_ref in the state features
+        # A ladder rung's gate measurement (control.privileged), computed on the track each flight names.
+        self.privileged, self.tracks = privileged, dict(tracks or {})
         self.key = VISUAL_KEY.get(branch)
         self.val_laps = set(val_laps)
         self.drop_error_m = drop_error_m
@@ -60,7 +64,10 @@ class DaggerData:
         labels = ep.expert_command.astype(np.float32)
         ok = ep.label_fresh & ep.solve_ok & np.isfinite(labels).all(axis=1)
         seen = ep.estimate if ep.estimate is not None else ep.state  # what the network saw in flight
-        part = {"state": state_features(seen, ep.reference, self.position), "label": np.nan_to_num(labels),
+        state = state_features(seen, ep.reference, self.position)
+        if self.privileged != "none":
+            state = np.hstack([state, self._privileged(ep, seen, name)])
+        part = {"state": state, "label": np.nan_to_num(labels),
                 "ok": ok, "split": np.full(n, split == "val"),
                 "name": name if name is not None else f"{len(self._parts):08d}"}
         if self.key is not None:
@@ -71,6 +78,17 @@ class DaggerData:
             part["frame"] = np.maximum(ep.frame_index(ep.t), 0)
         self._parts.append(part)
         self._cat = None
+
+    def _privileged(self, ep: Episode, seen: np.ndarray, name: str | None) -> np.ndarray:
+        """The rung's values for every row, as the controller computes them live (same function)."""
+        key = ep.meta.get("track_file") or ep.meta.get("track")
+        track = self.tracks.get(key) if key in self.tracks else self.tracks.get("")
+        if track is None:
+            raise ValueError(f"the privileged input {self.privileged!r} needs the track of episode "
+                             f"{name or ep.meta.get('lap', '?')} ({key!r})")
+        gate = next_gate_at(ep.events.get("gate_times", []), ep.t, track.n_gates)
+        return privileged_features(self.privileged, track, gate, seen, ep.reference,
+                                   episode_rng(name or str(ep.meta.get("lap", ""))))
 
     def _data(self) -> dict[str, np.ndarray]:
         if self._cat is None:

@@ -1,0 +1,114 @@
+"""Privileged gate inputs for the state branch: the ladder that says what perception must deliver.
+
+Not the paper's controllers (ours, issue 19). A rung replaces a camera's front end by what a
+perfect — or realistically imperfect — detector of the *next gate* would report, computed from
+the simulator, so a state-only network trained on it says whether that information suffices to
+imitate a teacher. "Next gate" is the race's progress (:func:`bulletrace.sim.race.next_gate_at`
+on a recorded flight, ``World.race.next_gate`` live: the same count).
+
+Kinds (values appended to the 30 state features, per network step):
+
+- ``gate``: the next gate's centre in the body frame (3, m);
+- ``gate10`` / ``gate30``: that centre as a detector measures it: its range with Gaussian
+  noise of 10 % / 30 % (RMS, relative) and its direction 2° / 5° off (RMS angle) — a gate of
+  known size seen at distance gives the bearing far better than the range;
+- ``bearing`` / ``bearing3``: the unit vector to it in the body frame (3), exact / with 3° of
+  noise (RMS angle);
+- ``loc10`` / ``loc30``: p̂ − p_ref (3, world m) where p̂ = g − R ĉ is the position the known
+  map gives from the noisy centre ĉ (``gate10`` / ``gate30``), the gate's world centre g and
+  the attitude R: localisation against the track map, the oracle's input made from a gate
+  measurement instead of the true position.
+
+Noise is drawn per network step, independently (a detector's error without memory); the
+generator is the flight's (:meth:`PrivilegedInput.reset`) or, for training rows, one per episode.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from bulletrace.geometry import quat_to_rot
+from bulletrace.sim.track import Track
+
+PRIVILEGED: dict[str, int] = {"none": 0, "gate": 3, "gate10": 3, "gate30": 3, "bearing": 3, "bearing3": 3,
+                              "loc10": 3, "loc30": 3}
+"""Kind -> values per step (the kinds are described in the module docstring)."""
+
+# kind -> (relative range noise, bearing noise in degrees), both RMS
+_NOISE = {"gate10": (0.10, 2.0), "gate30": (0.30, 5.0), "loc10": (0.10, 2.0), "loc30": (0.30, 5.0)}
+
+
+def _tilt(b: np.ndarray, deg: float, rng: np.random.Generator) -> np.ndarray:
+    """Unit vectors ``b`` (N, 3) turned by a random small angle of ``deg`` RMS."""
+    out = b + rng.normal(size=b.shape) * (np.radians(deg) / np.sqrt(2.0))
+    return out / np.linalg.norm(out, axis=1, keepdims=True)
+
+
+def privileged_dim(kind: str) -> int:
+    """Values a rung adds to each step's state features; ValueError for an unknown kind."""
+    if kind not in PRIVILEGED:
+        raise ValueError(f"privileged input {kind!r}: expected one of {', '.join(PRIVILEGED)}")
+    return PRIVILEGED[kind]
+
+
+def gate_centre_body(track: Track, gate: np.ndarray, p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """(N, 3) the centre of gate ``gate[i]`` in the body frame of pose (p[i] world m, q[i] wxyz), m."""
+    gate, p, q = np.atleast_1d(gate), np.atleast_2d(p), np.atleast_2d(q)
+    centres = np.array([track.spec.gates[int(g)].position for g in gate], dtype=float)
+    return np.einsum("nji,nj->ni", quat_to_rot(q), centres - p)
+
+
+def privileged_features(kind: str, track: Track, gate: np.ndarray, state: np.ndarray, reference: np.ndarray,
+                        rng: np.random.Generator) -> np.ndarray:
+    """(N, privileged_dim(kind)) float32 for states (N, 13) whose next gate is ``gate`` (N,),
+    with the reference states (N, 13) at the same clock times; noise from ``rng``."""
+    state, reference = np.atleast_2d(np.asarray(state, float)), np.atleast_2d(np.asarray(reference, float))
+    n = len(state)
+    if privileged_dim(kind) == 0:
+        return np.zeros((n, 0), dtype=np.float32)
+    c = gate_centre_body(track, gate, state[:, :3], state[:, 3:7])
+    dist = np.linalg.norm(c, axis=1, keepdims=True)
+    bearing = c / np.maximum(dist, 1e-6)
+    if kind in _NOISE:
+        frac, deg = _NOISE[kind]
+        dist = dist * np.maximum(1.0 + frac * rng.normal(size=dist.shape), 0.05)
+        c = _tilt(bearing, deg, rng) * dist
+    if kind.startswith("gate"):
+        out = c
+    elif kind.startswith("bearing"):
+        out = _tilt(bearing, 3.0, rng) if kind == "bearing3" else bearing
+    else:  # loc*: the map's position from the (noisy) gate measurement, minus the reference's
+        g = np.array([track.spec.gates[int(i)].position for i in np.atleast_1d(gate)], dtype=float)
+        p_hat = g - np.einsum("nij,nj->ni", quat_to_rot(state[:, 3:7]), c)
+        out = p_hat - reference[:, :3]
+    return out.astype(np.float32)
+
+
+def episode_rng(name: str) -> np.random.Generator:
+    """The noise generator of a training episode's rows, from its name (stable across runs)."""
+    import hashlib
+
+    return np.random.default_rng(int.from_bytes(hashlib.sha256(name.encode()).digest()[:8], "little"))
+
+
+class PrivilegedInput:
+    """The live side: a controller's privileged values for one observation (needs the track).
+
+    ``reset(seed)`` starts a flight's noise; ``__call__(obs_state, reference_row, next_gate)``.
+    """
+
+    def __init__(self, kind: str, track: Track | None = None):
+        privileged_dim(kind)
+        self.kind, self.track = kind, track
+        self.rng = np.random.default_rng(0)
+
+    def reset(self, seed: Any = 0) -> None:
+        self.rng = np.random.default_rng(seed)
+
+    def __call__(self, state: np.ndarray, reference: np.ndarray, next_gate: int | None) -> np.ndarray:
+        if self.track is None or next_gate is None:
+            raise ValueError(f"the privileged input {self.kind!r} needs the track and the race's next gate "
+                             "(a controller trained on a ladder rung flies in the simulator only)")
+        return privileged_features(self.kind, self.track, np.array([next_gate]), state, reference, self.rng)[0]
