@@ -37,26 +37,35 @@ class ProbeConfig:
     seed: int = 0
 
 
-def probe_frames(attention: str, cfg: ProbeConfig, track: str = "flat",
+def probe_frames(attention: str | None, cfg: ProbeConfig, track: str = "flat",
                  progress: bool = True, laps_dir: str | None = None) -> dict[str, dict[str, np.ndarray]]:
     """Per split: ``encoder`` (N, 475), ``map`` (N, 479) features, ``context`` (N, 12) = the
-    reference's rotation matrix and velocity, ``offset`` (N, 3) body-frame offsets (m)."""
+    reference's rotation matrix and velocity, ``offset`` (N, 3) body-frame offsets (m); and the
+    gate targets: ``gate`` (N, 3) the next gate's centre in the body frame of the rendered pose
+    (m; next gate: the race's progress on the lap, :func:`bulletrace.sim.race.next_gate_at`),
+    ``visible`` (N,) whether that centre is in the image, ``pixels`` (N, 60, 80, 3) uint8 the frame
+    for GateNet (:mod:`bulletrace.vision.gate_net`)."""
+    from bulletrace.control.privileged import gate_centre_body
     from bulletrace.geometry import quat_to_rot
     from bulletrace.sim.camera import CameraConfig
+    from bulletrace.sim.race import next_gate_at
     from bulletrace.sim.track import load_track
     from bulletrace.sim.world import World, WorldConfig
     from bulletrace.trajectory import lap_dir, load_lap, reference_state
     from bulletrace.vision.attention_encoder import AttentionEncoder
     from bulletrace.vision.attention_net import model_from_checkpoint
+    from bulletrace.vision.gate_net import resize_frame
 
     rng = np.random.default_rng(cfg.seed)
     tr = load_track(track)
-    model = model_from_checkpoint(attention)
-    encoders = {mode: AttentionEncoder(model, features=mode) for mode in ("encoder", "map")}
+    # attention None: no attention features (the gate probe's GateNet and context only, much faster)
+    model = model_from_checkpoint(attention) if attention is not None else None
+    encoders = {mode: AttentionEncoder(model, features=mode) for mode in ("encoder", "map")} if model else {}
     out: dict[str, dict[str, list]] = {}
     with World(tr, WorldConfig(camera=CameraConfig(width=cfg.width, height=cfg.height))) as world:
         for split in ("train", "test"):
-            rows: dict[str, list] = {"encoder": [], "map": [], "context": [], "offset": []}
+            rows: dict[str, list] = {"encoder": [], "map": [], "context": [], "offset": [], "gate": [],
+                                     "visible": [], "pixels": []}
             laps = [f"{split}_{i:02d}" for i in range(cfg.laps_per_split)]
             for lap_name in tqdm(laps, desc=f"probe {split} laps", disable=not progress):
                 lap = load_lap(lap_dir(track, laps_dir) / f"{lap_name}.csv", tr)
@@ -69,7 +78,16 @@ def probe_frames(attention: str, cfg: ProbeConfig, track: str = "flat",
                         rows[mode].append(enc(frame[None])[0])
                     rows["context"].append(np.concatenate([r_wb.ravel(), x[7:10]]))
                     rows["offset"].append(r_wb.T @ d)
-            out[split] = {k: np.asarray(v, dtype=np.float32) for k, v in rows.items()}
+                    gate = next_gate_at(lap.gate_times, float(t), tr.n_gates)
+                    rows["gate"].append(gate_centre_body(tr, gate[None], (x[:3] + d)[None], x[3:7][None])[0])
+                    uv, front = world.camera.project(np.asarray(tr.spec.gates[int(gate)].position)[None],
+                                                     x[:3] + d, x[3:7])
+                    rows["visible"].append(bool(front[0] and world.camera.in_image(uv)[0]))
+                    rows["pixels"].append(resize_frame(frame))
+            out[split] = {k: np.asarray(v, dtype=np.float32) for k, v in rows.items()
+                          if k not in ("visible", "pixels") and (v or k not in ("encoder", "map"))}
+            out[split]["visible"] = np.asarray(rows["visible"], dtype=bool)
+            out[split]["pixels"] = np.asarray(rows["pixels"], dtype=np.uint8)
     return out
 
 
@@ -78,6 +96,18 @@ def fit_r2(x_train: np.ndarray, y_train: np.ndarray, x_test: np.ndarray, y_test:
     """(test R², train R²) per output of a 2×128 MLP (Adam 1e-3, weight decay 1e-4, batch 128)
     fitted to standardised inputs; the weights kept are those of the epoch with the lowest
     error on the last ``holdout`` of the training rows (early stopping: few samples, many inputs)."""
+    p_test, p_train, n_fit = fit_predict(x_train, y_train, x_test, epochs, seed, holdout)
+
+    def r2(p, y):
+        return 1 - ((p - y) ** 2).mean(0) / y.var(0)
+
+    return r2(p_test, y_test), r2(p_train, y_train[:n_fit])
+
+
+def fit_predict(x_train: np.ndarray, y_train: np.ndarray, x_test: np.ndarray, epochs: int = 200, seed: int = 0,
+                holdout: float = 0.2) -> tuple[np.ndarray, np.ndarray, int]:
+    """(test predictions, predictions on the fitted training rows, how many were fitted) of the
+    MLP :func:`fit_r2` describes."""
     import copy
 
     g = torch.Generator().manual_seed(seed)
@@ -106,23 +136,18 @@ def fit_r2(x_train: np.ndarray, y_train: np.ndarray, x_test: np.ndarray, y_test:
     if n_fit < len(a):
         net.load_state_dict(best_state)
     with torch.no_grad():
-        p_test, p_train = net(b).numpy(), net(a[:n_fit]).numpy()
-    y_train = y_train[:n_fit]
-
-    def r2(p, y):
-        return 1 - ((p - y) ** 2).mean(0) / y.var(0)
-
-    return r2(p_test, y_test), r2(p_train, y_train)
+        return net(b).numpy(), net(a[:n_fit]).numpy(), n_fit
 
 
 def position_probe(attention: str, cfg: ProbeConfig | None = None, track: str = "flat",
-                   progress: bool = True, laps_dir: str | None = None) -> dict[str, Any]:
+                   progress: bool = True, laps_dir: str | None = None,
+                   data: dict[str, dict[str, np.ndarray]] | None = None) -> dict[str, Any]:
     """R² of the body-frame offset per axis, on test laps (and the fit's on training laps), for
-    the paper's encoder features, the map features (each with the context) and the context alone."""
+    the paper's encoder features, the map features (each with the context) and the context alone
+    (``data``: :func:`probe_frames`'s, rendered here when None)."""
     cfg = cfg or ProbeConfig()
-    data = probe_frames(attention, cfg, track, progress, laps_dir)
-    for d in data.values():
-        d["moments"] = d["map"][:, -4:]
+    data = data if data is not None else probe_frames(attention, cfg, track, progress, laps_dir)
+    _add_moments(data)
     tr, te = data["train"], data["test"]
     result: dict[str, Any] = {"config": cfg.__dict__, "frames": {k: len(v["offset"]) for k, v in data.items()},
                               "features": {}}
@@ -134,4 +159,45 @@ def position_probe(attention: str, cfg: ProbeConfig | None = None, track: str = 
         test, train = fit_r2(xa, tr["offset"], xb, te["offset"], cfg.epochs, cfg.seed)
         result["features"][name] = {"test_r2": [round(float(v), 3) for v in test],
                                     "train_r2": [round(float(v), 3) for v in train]}
+    return result
+
+
+def _add_moments(data: dict[str, dict[str, np.ndarray]]) -> None:
+    for d in data.values():
+        if "map" in d:
+            d["moments"] = d["map"][:, -4:]  # the map's soft-argmax centroid and spread
+
+
+def gate_probe(data: dict[str, dict[str, np.ndarray]], cfg: ProbeConfig | None = None, cnn_epochs: int = 40,
+               progress: bool = True) -> dict[str, Any]:
+    """How well each feature set measures the next gate's centre (body frame), in the ladder's terms
+    (:func:`bulletrace.vision.gate_net.gate_errors`: relative range and bearing errors) on the test
+    laps, over all frames and over those where the gate is in view; ``cnn`` is GateNet trained on
+    the training frames' pixels (the ceiling). ``data``: :func:`probe_frames`'s."""
+    from bulletrace.sim.camera import CameraModel
+    from bulletrace.vision.gate_net import gate_errors, train_gate_net
+
+    cfg = cfg or ProbeConfig()
+    _add_moments(data)
+    tr, te = data["train"], data["test"]
+    cam = CameraModel()
+    result: dict[str, Any] = {"visible_share": {k: float(np.mean(v["visible"])) for k, v in data.items()},
+                              "features": {}}
+
+    def score(pred: np.ndarray) -> dict[str, Any]:
+        vis = te["visible"]
+        return {"all": gate_errors(pred, te["gate"]), "visible": gate_errors(pred[vis], te["gate"][vis])}
+
+    for name in [f for f in FEATURES if f in tr]:
+        xa = tr["context"] if name == "context" else np.hstack([tr[name], tr["context"]])
+        xb = te["context"] if name == "context" else np.hstack([te[name], te["context"]])
+        result["features"][name] = score(fit_predict(xa, tr["gate"], xb, cfg.epochs, cfg.seed)[0])
+    cam_t = (tr["gate"] - cam.mount) @ cam.R_body_cam  # body -> OpenCV camera frame
+    bar = tqdm(total=cnn_epochs, desc="GateNet", disable=not progress)
+    net, log = train_gate_net(tr["pixels"], cam_t, epochs=cnn_epochs, seed=cfg.seed,
+                              progress=lambda e: (bar.update(1), bar.set_postfix(val=f"{e['val_loss']:.4f}")))
+    bar.close()
+    pred = net.measure(te["pixels"]) @ cam.R_body_cam.T + cam.mount
+    result["features"]["cnn"] = {**score(pred), "best_val_loss": log["best_val_loss"]}
+    result["gate_net"] = net
     return result

@@ -1,0 +1,74 @@
+"""GateNet: its target encoding, its error terms, its checkpoint, and that it learns a known geometry."""
+
+import numpy as np
+import pytest
+import torch
+
+from bulletrace.vision.gate_net import (
+    GateNet,
+    decode_targets,
+    encode_targets,
+    gate_errors,
+    load_gate_net,
+    save_gate_net,
+    train_gate_net,
+)
+
+pytestmark = pytest.mark.unit
+
+
+def test_targets_round_trip():
+    c = np.array([[0.5, -0.2, 6.0], [-2.0, 1.0, 3.0], [0.0, 0.0, 12.0]])
+    np.testing.assert_allclose(decode_targets(encode_targets(c)), c, rtol=1e-5)
+
+
+def test_gate_errors_in_the_ladder_terms():
+    true = np.array([[0.0, 0.0, 10.0]] * 4)
+    tilt = np.radians(2.0)
+    pred = np.array([[0.0, 0.0, 11.0], [0.0, 0.0, 9.0], [10 * np.sin(tilt), 0.0, 10 * np.cos(tilt)],
+                     [0.0, 0.0, 10.0]])
+    e = gate_errors(pred, true)
+    assert e["range_rms"] == pytest.approx(np.sqrt(0.02 / 4), rel=1e-6)  # two of four 10 % off
+    assert e["bearing_rms_deg"] == pytest.approx(np.sqrt(4.0 / 4), rel=1e-4)  # one of four 2° off
+
+
+def test_checkpoint_round_trip_and_damage(tmp_path):
+    torch.manual_seed(0)
+    net = GateNet((30, 40))
+    path = save_gate_net(tmp_path / "g.pt", net, {"note": "test"})
+    again = load_gate_net(path)
+    x = torch.randint(0, 255, (2, 30, 40, 3), dtype=torch.uint8)
+    net.eval()
+    torch.testing.assert_close(again(x), net(x), atol=1e-6, rtol=1e-5)
+    ckpt = torch.load(path, weights_only=True)
+    ckpt["state_dict"]["head.4.bias"] += 1.0  # edited after saving
+    torch.save(ckpt, tmp_path / "bad.pt")
+    with pytest.raises(ValueError, match="does not match its sha256"):
+        load_gate_net(tmp_path / "bad.pt")
+    (tmp_path / "junk.pt").write_bytes(b"not a checkpoint")
+    with pytest.raises(ValueError, match="not a GateNet checkpoint"):
+        load_gate_net(tmp_path / "junk.pt")
+
+
+def _square_frames(n: int, rng: np.random.Generator):
+    """Frames (30×40) with a bright square whose pixel position is the centre's bearing and whose
+    size falls with its range (a pinhole camera of focal length 40 px, a 1.5 m gate)."""
+    f, h, w = 40.0, 30, 40
+    c = np.column_stack([rng.uniform(-1.5, 1.5, n), rng.uniform(-1.0, 1.0, n), rng.uniform(3.0, 9.0, n)])
+    frames = np.full((n, h, w, 3), 40, dtype=np.uint8)
+    for i, (x, y, z) in enumerate(c):
+        u, v, half = f * x / z + w / 2, f * y / z + h / 2, max(1.0, 0.5 * f * 1.5 / z)
+        frames[i, max(0, int(v - half)):int(v + half) + 1, max(0, int(u - half)):int(u + half) + 1] = 230
+    return frames, c
+
+
+@pytest.mark.integration
+def test_gate_net_learns_bearing_and_range_from_pixels():
+    rng = np.random.default_rng(0)
+    frames, c = _square_frames(1000, rng)
+    net, log = train_gate_net(frames[:800], c[:800], epochs=10, seed=0)
+    e = gate_errors(net.measure(frames[800:]), c[800:])
+    untrained = gate_errors(np.tile(c[:800].mean(0), (200, 1)), c[800:])
+    assert log["best_val_loss"] < log["epochs"][0]["val_loss"]
+    assert e["bearing_rms_deg"] < 0.5 * untrained["bearing_rms_deg"]
+    assert e["range_rms"] < 0.6 * untrained["range_rms"]
