@@ -129,3 +129,32 @@ def test_a_rung_sees_in_flight_what_its_training_rows_hold():
     n = min(len(seen), len(rows))
     assert n >= 50
     np.testing.assert_allclose(rows[:n], np.array(seen[:n]), atol=1e-4)
+
+
+def test_dead_reckoning_carries_the_estimate_while_the_gate_is_out_of_view():
+    """loc10v facing away from the gate: no measurement, the start point moved by v dt (exact for a
+    constant velocity); facing it: the noisy map position (within a few noise sigmas)."""
+    track = load_track("flat")
+    away = _before_gate(track, 0, 4.0, 20)
+    away[:, 3:7] = [0.0, 0.0, 0.0, 1.0]  # yawed 180° from +x... then check the gate is not in view
+    v = np.array([1.0, -0.5, 0.2])
+    t = np.arange(20) * 0.04
+    away[:, :3] = away[0, :3] + t[:, None] * v
+    away[:, 7:10] = v
+    ref = away.copy()
+    ref[:, :3] = away[0, :3]
+    from bulletrace.sim.camera_model import CameraModel
+
+    cam = CameraModel()
+    uv, front = cam.project(np.asarray(track.spec.gates[0].position)[None], away[0, :3], away[0, 3:7])
+    facing_away = not (front[0] and cam.in_image(uv)[0])
+    out = privileged_features("loc10v", track, np.zeros(20, int), away, ref, np.random.default_rng(0), t, {})
+    if facing_away:
+        np.testing.assert_allclose(out, t[:, None] * v, atol=1e-5)
+    toward = _before_gate(track, 0, 4.0, 20)
+    seen = privileged_features("loc10v", track, np.zeros(20, int), toward, toward, np.random.default_rng(0), t, {})
+    assert np.all(np.abs(seen) < 4 * 0.4 + 1e-6)  # 10 % of 4 m range, 2° of bearing
+    assert np.std(seen[:, 0]) > 0.05  # measured every tick, so noisy
+    with pytest.raises(ValueError, match="carries a state"):
+        privileged_features("loc10v", track, np.zeros(1, int), toward[:1], toward[:1], np.random.default_rng(0))
+    assert facing_away

@@ -238,7 +238,7 @@ class DDAController:
         if self._seed_pending:
             self.privileged.reset(int.from_bytes(np.asarray(obs.state, dtype=np.float64).tobytes()[:8], "little"))
             self._seed_pending = False
-        return np.concatenate([feats, self.privileged(obs.state, ref, obs.next_gate)]).astype(np.float32)
+        return np.concatenate([feats, self.privileged(obs.state, ref, obs.next_gate, obs.t)]).astype(np.float32)
 
     def step_inputs(self, obs: Observation) -> dict[str, np.ndarray]:
         """This tick's entry of the history: ``state`` (30,) and the branch's visual input."""

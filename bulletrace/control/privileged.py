@@ -17,7 +17,11 @@ Kinds (values appended to the 30 state features, per network step):
 - ``loc10`` / ``loc30``: p̂ − p_ref (3, world m) where p̂ = g − R ĉ is the position the known
   map gives from the noisy centre ĉ (``gate10`` / ``gate30``), the gate's world centre g and
   the attitude R: localisation against the track map, the oracle's input made from a gate
-  measurement instead of the true position.
+  measurement instead of the true position;
+- ``loc10v``: as ``loc10``, but measured only while the next gate's centre is in the camera
+  image (the default FPV camera); otherwise p̂ is carried on by the velocity the state branch
+  sees (p̂ += v dt), from the flight's start point when no gate was seen yet: what a detector
+  that sees only the image could deliver, with the simplest filter.
 
 Noise is drawn per network step, independently (a detector's error without memory); the
 generator is the flight's (:meth:`PrivilegedInput.reset`) or, for training rows, one per episode.
@@ -33,11 +37,13 @@ from bulletrace.geometry import quat_to_rot
 from bulletrace.sim.track import Track
 
 PRIVILEGED: dict[str, int] = {"none": 0, "gate": 3, "gate10": 3, "gate30": 3, "bearing": 3, "bearing3": 3,
-                              "loc10": 3, "loc30": 3}
+                              "loc10": 3, "loc30": 3, "loc10v": 3}
 """Kind -> values per step (the kinds are described in the module docstring)."""
 
 # kind -> (relative range noise, bearing noise in degrees), both RMS
-_NOISE = {"gate10": (0.10, 2.0), "gate30": (0.30, 5.0), "loc10": (0.10, 2.0), "loc30": (0.30, 5.0)}
+_NOISE = {"gate10": (0.10, 2.0), "gate30": (0.30, 5.0), "loc10": (0.10, 2.0), "loc30": (0.30, 5.0),
+          "loc10v": (0.10, 2.0)}
+SEQUENTIAL = ("loc10v",)  # kinds that carry a state from tick to tick (their rows are computed in order)
 
 
 def _tilt(b: np.ndarray, deg: float, rng: np.random.Generator) -> np.ndarray:
@@ -61,13 +67,20 @@ def gate_centre_body(track: Track, gate: np.ndarray, p: np.ndarray, q: np.ndarra
 
 
 def privileged_features(kind: str, track: Track, gate: np.ndarray, state: np.ndarray, reference: np.ndarray,
-                        rng: np.random.Generator) -> np.ndarray:
+                        rng: np.random.Generator, t: np.ndarray | None = None,
+                        carry: dict[str, Any] | None = None) -> np.ndarray:
     """(N, privileged_dim(kind)) float32 for states (N, 13) whose next gate is ``gate`` (N,),
-    with the reference states (N, 13) at the same clock times; noise from ``rng``."""
+    with the reference states (N, 13) at the same clock times; noise from ``rng``. A
+    :data:`SEQUENTIAL` kind needs the rows' times ``t`` (N,) s, in order, and ``carry`` (a dict
+    kept between calls of one flight; empty at its start)."""
     state, reference = np.atleast_2d(np.asarray(state, float)), np.atleast_2d(np.asarray(reference, float))
     n = len(state)
     if privileged_dim(kind) == 0:
         return np.zeros((n, 0), dtype=np.float32)
+    if kind in SEQUENTIAL:
+        if t is None or carry is None:
+            raise ValueError(f"the privileged input {kind!r} carries a state: pass the rows' times and a carry")
+        return _dead_reckoned(kind, track, np.atleast_1d(gate), state, reference, rng, np.atleast_1d(t), carry)
     c = gate_centre_body(track, gate, state[:, :3], state[:, 3:7])
     dist = np.linalg.norm(c, axis=1, keepdims=True)
     bearing = c / np.maximum(dist, 1e-6)
@@ -83,6 +96,29 @@ def privileged_features(kind: str, track: Track, gate: np.ndarray, state: np.nda
         g = np.array([track.spec.gates[int(i)].position for i in np.atleast_1d(gate)], dtype=float)
         p_hat = g - np.einsum("nij,nj->ni", quat_to_rot(state[:, 3:7]), c)
         out = p_hat - reference[:, :3]
+    return out.astype(np.float32)
+
+
+def _dead_reckoned(kind: str, track: Track, gate: np.ndarray, state: np.ndarray, reference: np.ndarray,
+                   rng: np.random.Generator, t: np.ndarray, carry: dict[str, Any]) -> np.ndarray:
+    """``loc10v``: the map's position from the noisy gate measurement while the gate is in view,
+    else the previous estimate moved by v dt; minus the reference position."""
+    from bulletrace.sim.camera_model import CameraModel
+
+    cam = carry.setdefault("camera", CameraModel())
+    measured = privileged_features("loc10", track, gate, state, reference, rng) + reference[:, :3]
+    out = np.empty((len(state), 3))
+    for i in range(len(state)):
+        g = np.asarray(track.spec.gates[int(gate[i])].position, dtype=float)[None]
+        uv, front = cam.project(g, state[i, :3], state[i, 3:7])
+        if front[0] and cam.in_image(uv)[0]:
+            p_hat = measured[i]
+        elif "p_hat" in carry:
+            p_hat = carry["p_hat"] + state[i, 7:10] * (t[i] - carry["t"])
+        else:  # nothing seen yet: the flight's known start
+            p_hat = state[i, :3]
+        carry["p_hat"], carry["t"] = p_hat, float(t[i])
+        out[i] = p_hat - reference[i, :3]
     return out.astype(np.float32)
 
 
@@ -102,13 +138,17 @@ class PrivilegedInput:
     def __init__(self, kind: str, track: Track | None = None):
         privileged_dim(kind)
         self.kind, self.track = kind, track
-        self.rng = np.random.default_rng(0)
+        self.reset(0)
 
     def reset(self, seed: Any = 0) -> None:
         self.rng = np.random.default_rng(seed)
+        self.carry: dict[str, Any] = {}
 
-    def __call__(self, state: np.ndarray, reference: np.ndarray, next_gate: int | None) -> np.ndarray:
+    def __call__(self, state: np.ndarray, reference: np.ndarray, next_gate: int | None,
+                 t: float | None = None) -> np.ndarray:
         if self.track is None or next_gate is None:
             raise ValueError(f"the privileged input {self.kind!r} needs the track and the race's next gate "
                              "(a controller trained on a ladder rung flies in the simulator only)")
-        return privileged_features(self.kind, self.track, np.array([next_gate]), state, reference, self.rng)[0]
+        times = np.array([t if t is not None else 0.0])
+        return privileged_features(self.kind, self.track, np.array([next_gate]), state, reference, self.rng,
+                                   times, self.carry)[0]

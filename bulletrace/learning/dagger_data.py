@@ -88,7 +88,7 @@ class DaggerData:
                              f"{name or ep.meta.get('lap', '?')} ({key!r})")
         gate = next_gate_at(ep.events.get("gate_times", []), ep.t, track.n_gates)
         return privileged_features(self.privileged, track, gate, seen, ep.reference,
-                                   episode_rng(name or str(ep.meta.get("lap", ""))))
+                                   episode_rng(name or str(ep.meta.get("lap", ""))), ep.t, {})
 
     def _data(self) -> dict[str, np.ndarray]:
         if self._cat is None:
