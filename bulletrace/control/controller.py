@@ -71,8 +71,12 @@ def attention_hash(ckpt: dict[str, Any]) -> str:
 
 
 def controller_checkpoint(net: DDANet, attention: dict[str, Any] | None = None,
-                          info: dict[str, Any] | None = None) -> dict[str, Any]:
-    """The checkpoint dict of ``net`` (attention: the attention checkpoint the branch needs)."""
+                          info: dict[str, Any] | None = None, gate_net: dict[str, Any] | None = None
+                          ) -> dict[str, Any]:
+    """The checkpoint dict of ``net`` (attention: the attention checkpoint the branch needs;
+    gate_net: a GateNet checkpoint that measures a ladder rung's gate input from the camera)."""
+    if gate_net is not None and net.config.privileged == "none":
+        raise ValueError("a GateNet front end only serves a network trained on a gate rung (privileged input)")
     if net.config.branch == "attention" and attention is None:
         raise ValueError("an attention controller's checkpoint must carry its attention network")
     att = slim_attention_checkpoint(attention) if attention is not None else None
@@ -80,6 +84,8 @@ def controller_checkpoint(net: DDANet, attention: dict[str, Any] | None = None,
             "state_dict": {k: v.detach().cpu().contiguous() for k, v in net.state_dict().items()},
             "attention": att, "attention_sha256": attention_hash(att) if att is not None else None,
             "versions": _versions(), "info": dict(info or {})}
+    if gate_net is not None:
+        ckpt["gate_net"] = gate_net
     ckpt["sha256"] = controller_sha256(ckpt)
     return ckpt
 
@@ -185,6 +191,13 @@ def read_controller_checkpoint(path: str | Path | dict[str, Any] | Any) -> dict[
         if ckpt.get("attention_sha256") != attention_hash(att):
             raise CheckpointError(f"{where}: the embedded attention network does not match attention_sha256 "
                                   "(damaged file)")
+    if "gate_net" in ckpt:
+        from bulletrace.vision.gate_net import gate_net_from_checkpoint
+
+        try:
+            gate_net_from_checkpoint(ckpt["gate_net"], f"{where}: its GateNet")
+        except ValueError as e:
+            raise CheckpointError(str(e)) from None
     ckpt["_config"], ckpt["_where"] = cfg, where
     return ckpt
 
@@ -238,7 +251,12 @@ class DDAController:
         if self._seed_pending:
             self.privileged.reset(int.from_bytes(np.asarray(obs.state, dtype=np.float64).tobytes()[:8], "little"))
             self._seed_pending = False
-        return np.concatenate([feats, self.privileged(obs.state, ref, obs.next_gate, obs.t)]).astype(np.float32)
+        fe = obs.front_end
+        if fe is not None and "gate" in fe:  # a gate front end measures what the rung was trained on
+            extra = self.privileged.measured(obs.state, ref, obs.next_gate, obs.t, fe["gate"], bool(fe["gate_visible"]))
+        else:
+            extra = self.privileged(obs.state, ref, obs.next_gate, obs.t)
+        return np.concatenate([feats, extra]).astype(np.float32)
 
     def step_inputs(self, obs: Observation) -> dict[str, np.ndarray]:
         """This tick's entry of the history: ``state`` (30,) and the branch's visual input."""
@@ -281,7 +299,25 @@ def load_controller(path: str | Path | dict[str, Any] | Any, camera_K: np.ndarra
         raise ValueError("the tracks controller needs the camera intrinsics (camera_K)")
     front = make_front_end(branch, camera_K if camera_K is not None else np.eye(3), ckpt.get("attention"),
                            tuple(net.config.image_size), net.config.attention_features)
+    if "gate_net" in ckpt:  # a rung network flying on the camera: GateNet measures its gate input
+        from bulletrace.vision.frontend import GateFrontEnd
+        from bulletrace.vision.gate_net import gate_net_from_checkpoint
+
+        front = GateFrontEnd(gate_net_from_checkpoint(ckpt["gate_net"], ckpt["_where"]))
     ctrl = DDAController(net, front, threads)
     ctrl.checkpoint_info = dict(ckpt.get("info") or {})
     ctrl.source = ckpt["_where"]
     return ctrl
+
+
+def with_gate_net(rung: str | Path, gate_net: str | Path, out: str | Path) -> Path:
+    """Write ``out``: the ladder-rung controller ``rung`` flying on the camera, its gate input
+    measured by the GateNet in ``gate_net`` instead of simulated (both files checked)."""
+    from bulletrace.vision.gate_net import read_gate_net_checkpoint
+
+    ckpt = read_controller_checkpoint(rung)
+    net = net_from_checkpoint(ckpt)
+    if net.config.privileged == "none":
+        raise CheckpointError(f"{rung}: not a ladder-rung controller (its network has no gate input)")
+    info = {**dict(ckpt.get("info") or {}), "rung": str(rung), "gate_net": str(gate_net)}
+    return save_controller(out, controller_checkpoint(net, None, info, gate_net=read_gate_net_checkpoint(gate_net)))

@@ -74,45 +74,61 @@ def privileged_features(kind: str, track: Track, gate: np.ndarray, state: np.nda
     :data:`SEQUENTIAL` kind needs the rows' times ``t`` (N,) s, in order, and ``carry`` (a dict
     kept between calls of one flight; empty at its start)."""
     state, reference = np.atleast_2d(np.asarray(state, float)), np.atleast_2d(np.asarray(reference, float))
-    n = len(state)
     if privileged_dim(kind) == 0:
-        return np.zeros((n, 0), dtype=np.float32)
-    if kind in SEQUENTIAL:
-        if t is None or carry is None:
-            raise ValueError(f"the privileged input {kind!r} carries a state: pass the rows' times and a carry")
-        return _dead_reckoned(kind, track, np.atleast_1d(gate), state, reference, rng, np.atleast_1d(t), carry)
+        return np.zeros((len(state), 0), dtype=np.float32)
+    centre, visible = simulated_measurement(kind, track, np.atleast_1d(gate), state, rng)
+    return features_from_measurement(kind, track, gate, state, reference, centre, visible, t, carry)
+
+
+def simulated_measurement(kind: str, track: Track, gate: np.ndarray, state: np.ndarray, rng: np.random.Generator
+                          ) -> tuple[np.ndarray, np.ndarray]:
+    """What a detector of the rung's quality reports for states (N, 13): the next gate's centre
+    in the body frame (N, 3) m with the rung's noise, and whether it is in the camera image (N,)
+    (computed for :data:`SEQUENTIAL` kinds only; True otherwise)."""
     c = gate_centre_body(track, gate, state[:, :3], state[:, 3:7])
     dist = np.linalg.norm(c, axis=1, keepdims=True)
     bearing = c / np.maximum(dist, 1e-6)
     if kind in _NOISE:
         frac, deg = _NOISE[kind]
-        dist = dist * np.maximum(1.0 + frac * rng.normal(size=dist.shape), 0.05)
+        dist = dist * np.maximum(1.0 + frac * rng.normal(size=dist.shape), 0.05)  # range first, then direction
         c = _tilt(bearing, deg, rng) * dist
+    elif kind == "bearing3":
+        c = _tilt(bearing, 3.0, rng) * dist
+    visible = np.ones(len(c), dtype=bool)
+    if kind in SEQUENTIAL:
+        from bulletrace.sim.camera_model import CameraModel
+
+        cam = CameraModel()
+        for i in range(len(c)):
+            uv, front = cam.project(np.asarray(track.spec.gates[int(gate[i])].position, dtype=float)[None],
+                                    state[i, :3], state[i, 3:7])
+            visible[i] = bool(front[0] and cam.in_image(uv)[0])
+    return c, visible
+
+
+def features_from_measurement(kind: str, track: Track, gate: np.ndarray, state: np.ndarray, reference: np.ndarray,
+                              centre: np.ndarray, visible: np.ndarray, t: np.ndarray | None = None,
+                              carry: dict[str, Any] | None = None) -> np.ndarray:
+    """The rung's values from a gate measurement — simulated (:func:`simulated_measurement`) or
+    a front end's (:class:`bulletrace.vision.frontend.GateFrontEnd`): ``centre`` (N, 3) body-frame
+    m, ``visible`` (N,) whether it was measured (only :data:`SEQUENTIAL` kinds read it)."""
+    state, reference = np.atleast_2d(np.asarray(state, float)), np.atleast_2d(np.asarray(reference, float))
+    centre, gate = np.atleast_2d(np.asarray(centre, float)), np.atleast_1d(gate)
     if kind.startswith("gate"):
-        out = c
-    elif kind.startswith("bearing"):
-        out = _tilt(bearing, 3.0, rng) if kind == "bearing3" else bearing
-    else:  # loc*: the map's position from the (noisy) gate measurement, minus the reference's
-        g = np.array([track.spec.gates[int(i)].position for i in np.atleast_1d(gate)], dtype=float)
-        p_hat = g - np.einsum("nij,nj->ni", quat_to_rot(state[:, 3:7]), c)
-        out = p_hat - reference[:, :3]
-    return out.astype(np.float32)
-
-
-def _dead_reckoned(kind: str, track: Track, gate: np.ndarray, state: np.ndarray, reference: np.ndarray,
-                   rng: np.random.Generator, t: np.ndarray, carry: dict[str, Any]) -> np.ndarray:
-    """``loc10v``: the map's position from the noisy gate measurement while the gate is in view,
-    else the previous estimate moved by v dt; minus the reference position."""
-    from bulletrace.sim.camera_model import CameraModel
-
-    cam = carry.setdefault("camera", CameraModel())
-    measured = privileged_features("loc10", track, gate, state, reference, rng) + reference[:, :3]
+        return centre.astype(np.float32)
+    if kind.startswith("bearing"):
+        return (centre / np.maximum(np.linalg.norm(centre, axis=1, keepdims=True), 1e-6)).astype(np.float32)
+    g = np.array([track.spec.gates[int(i)].position for i in gate], dtype=float)
+    p_map = g - np.einsum("nij,nj->ni", quat_to_rot(state[:, 3:7]), centre)  # the map's position of the drone
+    if kind not in SEQUENTIAL:
+        return (p_map - reference[:, :3]).astype(np.float32)
+    if t is None or carry is None:
+        raise ValueError(f"the privileged input {kind!r} carries a state: pass the rows' times and a carry")
+    t = np.atleast_1d(np.asarray(t, dtype=float))
     out = np.empty((len(state), 3))
     for i in range(len(state)):
-        g = np.asarray(track.spec.gates[int(gate[i])].position, dtype=float)[None]
-        uv, front = cam.project(g, state[i, :3], state[i, 3:7])
-        if front[0] and cam.in_image(uv)[0]:
-            p_hat = measured[i]
+        if visible[i]:
+            p_hat = p_map[i]
         elif "p_hat" in carry:
             p_hat = carry["p_hat"] + state[i, 7:10] * (t[i] - carry["t"])
         else:  # nothing seen yet: the flight's known start
@@ -152,3 +168,12 @@ class PrivilegedInput:
         times = np.array([t if t is not None else 0.0])
         return privileged_features(self.kind, self.track, np.array([next_gate]), state, reference, self.rng,
                                    times, self.carry)[0]
+
+    def measured(self, state: np.ndarray, reference: np.ndarray, next_gate: int | None, t: float,
+                 centre: np.ndarray, visible: bool) -> np.ndarray:
+        """The rung's values from a front end's measurement of the gate (body-frame centre, m)."""
+        if self.track is None or next_gate is None:
+            raise ValueError(f"the input {self.kind!r} needs the track and the race's next gate")
+        return features_from_measurement(self.kind, self.track, np.array([next_gate]), state, reference,
+                                         np.asarray(centre)[None], np.array([visible]), np.array([t]),
+                                         self.carry)[0]

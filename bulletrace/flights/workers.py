@@ -59,7 +59,9 @@ class WorkerCache:
         from bulletrace.control.controller import read_controller_checkpoint
 
         if blob.sha256 not in self.branches:
-            self.branches[blob.sha256] = read_controller_checkpoint(blob)["_config"].branch
+            ckpt = read_controller_checkpoint(blob)
+            # A blind rung network with an embedded GateNet looks through the camera: "gate".
+            self.branches[blob.sha256] = "gate" if "gate_net" in ckpt else ckpt["_config"].branch
         return self.branches[blob.sha256]
 
     @staticmethod

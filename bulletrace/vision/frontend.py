@@ -9,6 +9,9 @@ Each turns one FPV frame into the fixed-shape arrays a controller branch reads:
 - :class:`AttentionFrontEnd`: a frozen attention network's encoder: ``attention`` (475,)
   float32 (the layer-2 channel mean at 19×25).
 - :class:`ImageFrontEnd`: the frame resized for the image baseline: ``image`` (h, w, 3) uint8.
+- :class:`GateFrontEnd` (ours): GateNet's measurement of the next gate: ``gate`` (3,) float32, its
+  centre in the body frame (m), and ``gate_visible`` () bool (the measured centre lies in the image),
+  read by a controller trained on a ladder rung in place of the simulated measurement.
 
 :func:`make_front_end` builds the one a branch needs. The outputs are recorded per frame in
 the episode, which is what DAgger trains on (no full frames needed).
@@ -85,6 +88,31 @@ class ImageFrontEnd:
         if image.shape[:2] == (h, w):
             return {"image": np.array(image, dtype=np.uint8)}
         return {"image": cv2.resize(np.asarray(image), (w, h), interpolation=cv2.INTER_AREA)}
+
+
+class GateFrontEnd:
+    """GateNet on each frame (resized to its input), its camera-frame centre turned to the body frame."""
+
+    name = "gate"
+
+    def __init__(self, net: Any, camera: Any = None):
+        from bulletrace.sim.camera_model import CameraModel
+
+        self.net = net
+        self.camera = camera if camera is not None else CameraModel()
+
+    def reset(self, rng: np.random.Generator) -> None:
+        pass
+
+    def __call__(self, image: np.ndarray, t: float) -> dict[str, np.ndarray]:
+        from bulletrace.vision.gate_net import resize_frame
+
+        cam = self.camera
+        c_cam = self.net.measure(resize_frame(np.asarray(image), self.net.hw)[None])[0]
+        z = c_cam[2]
+        u, v = cam.K[0, 0] * c_cam[0] / z + cam.K[0, 2], cam.K[1, 1] * c_cam[1] / z + cam.K[1, 2]
+        visible = bool(z > cam.cfg.near and cam.in_image(np.array([[u, v]]))[0])
+        return {"gate": (cam.R_body_cam @ c_cam + cam.mount).astype(np.float32), "gate_visible": np.array(visible)}
 
 
 def make_front_end(branch: str, K: np.ndarray, attention: Any = None,

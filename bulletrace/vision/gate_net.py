@@ -121,29 +121,50 @@ def gate_errors(pred: np.ndarray, true: np.ndarray) -> dict[str, float]:
 GATE_NET_FORMAT = 1
 
 
+def gate_net_checkpoint(net: GateNet, info: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The checkpoint dict of ``net`` with its content sha256 (a controller can embed it)."""
+    from bulletrace.checksum import content_sha256
+
+    ckpt = {"format_version": GATE_NET_FORMAT, "kind": "gate_net", "hw": list(net.hw),
+            "state_dict": {k: v.detach().cpu() for k, v in net.state_dict().items()}, "info": dict(info or {})}
+    ckpt["sha256"] = content_sha256(ckpt)
+    return ckpt
+
+
+def gate_net_from_checkpoint(ckpt: Any, where: str = "<gate net>") -> GateNet:
+    """A GateNet from a checkpoint dict; ValueError naming ``where`` when it is not one, or its
+    content does not match its checksum, or a weight is not finite."""
+    from bulletrace.checksum import content_sha256, non_finite
+
+    if not isinstance(ckpt, dict) or ckpt.get("kind") != "gate_net" or "sha256" not in ckpt:
+        raise ValueError(f"{where}: not a GateNet checkpoint (expected kind 'gate_net' with a sha256)")
+    if content_sha256({k: v for k, v in ckpt.items() if k != "sha256"}) != ckpt["sha256"]:
+        raise ValueError(f"{where}: content does not match its sha256 (damaged or edited)")
+    bad = non_finite(ckpt["state_dict"])
+    if bad:
+        raise ValueError(f"{where}: non-finite weights in {', '.join(bad[:3])}")
+    net = GateNet(tuple(ckpt["hw"]))
+    net.load_state_dict(ckpt["state_dict"])
+    return net.eval()
+
+
 def save_gate_net(path: Any, net: GateNet, info: dict[str, Any] | None = None) -> Any:
     """Write ``net`` atomically with a content sha256 (checked by :func:`load_gate_net`)."""
     import io
     from pathlib import Path
 
-    from bulletrace.checksum import content_sha256
     from bulletrace.files import write_bytes_atomic
 
-    ckpt = {"format_version": GATE_NET_FORMAT, "kind": "gate_net", "hw": list(net.hw),
-            "state_dict": {k: v.detach().cpu() for k, v in net.state_dict().items()}, "info": dict(info or {})}
-    ckpt["sha256"] = content_sha256(ckpt)
     buf = io.BytesIO()
-    torch.save(ckpt, buf)
+    torch.save(gate_net_checkpoint(net, info), buf)
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     return write_bytes_atomic(path, buf.getvalue())
 
 
-def load_gate_net(path: Any) -> GateNet:
-    """A GateNet from :func:`save_gate_net`'s file; ValueError naming the file when it is not one,
-    or its content does not match its checksum."""
+def read_gate_net_checkpoint(path: Any) -> dict[str, Any]:
+    """The checked checkpoint dict of a GateNet file (see :func:`gate_net_from_checkpoint`)."""
     import io
 
-    from bulletrace.checksum import content_sha256, non_finite
     from bulletrace.files import MAX_CHECKPOINT_BYTES, read_bytes
 
     data = read_bytes(path, "a GateNet checkpoint .pt", MAX_CHECKPOINT_BYTES)
@@ -151,13 +172,10 @@ def load_gate_net(path: Any) -> GateNet:
         ckpt = torch.load(io.BytesIO(data), map_location="cpu", weights_only=True)
     except Exception as e:  # noqa: BLE001 - any unpickling failure means the same to the user
         raise ValueError(f"{path}: not a GateNet checkpoint ({type(e).__name__})") from None
-    if not isinstance(ckpt, dict) or ckpt.get("kind") != "gate_net" or "sha256" not in ckpt:
-        raise ValueError(f"{path}: not a GateNet checkpoint (expected kind 'gate_net' with a sha256)")
-    if content_sha256({k: v for k, v in ckpt.items() if k != "sha256"}) != ckpt["sha256"]:
-        raise ValueError(f"{path}: content does not match its sha256 (damaged or edited)")
-    bad = non_finite(ckpt["state_dict"])
-    if bad:
-        raise ValueError(f"{path}: non-finite weights in {', '.join(bad[:3])}")
-    net = GateNet(tuple(ckpt["hw"]))
-    net.load_state_dict(ckpt["state_dict"])
-    return net.eval()
+    gate_net_from_checkpoint(ckpt, str(path))
+    return ckpt
+
+
+def load_gate_net(path: Any) -> GateNet:
+    """A GateNet from :func:`save_gate_net`'s file (checked as :func:`gate_net_from_checkpoint`)."""
+    return gate_net_from_checkpoint(read_gate_net_checkpoint(path), str(path))
