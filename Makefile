@@ -1,4 +1,4 @@
-# make test  : set up .venv (when missing or out of date), ruff, and the whole test suite
+# make test  : set up .venv (when missing or out of date), ruff, mypy and the whole test suite
 # make test-fast : the unit tests only (under a minute), for the inner loop
 # make demo  : set up .venv and fly the demo; results under runs/demo/
 PY ?= python3
@@ -17,6 +17,7 @@ $(STAMP): setup.cfg pyproject.toml constraints.txt
 
 test: $(STAMP)
 	$(VENV)/bin/ruff check bulletrace tools tests examples
+	$(VENV)/bin/mypy bulletrace
 	$(VENV)/bin/python -m pytest -q -n 2
 
 test-fast: $(STAMP)
@@ -30,6 +31,7 @@ bench: $(STAMP)
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check bulletrace tools tests
+	$(VENV)/bin/mypy bulletrace
 
 clean:
 	rm -rf runs/demo .pytest_cache build *.egg-info

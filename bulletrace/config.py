@@ -224,7 +224,7 @@ def _convert(value: Any, tp: Any, source: str, field: str) -> Any:
             except ConfigError as e:
                 errors.append(e.expected)
         raise ConfigError(source, field, " or ".join(errors), value)
-    if dataclasses.is_dataclass(tp):
+    if isinstance(tp, type) and dataclasses.is_dataclass(tp):
         if not isinstance(value, dict):
             raise ConfigError(source, field, f"a mapping ({tp.__name__})", value)
         return from_mapping(tp, value, source, prefix=field + ".")
@@ -276,7 +276,7 @@ def from_mapping(cls: type[T], data: dict[str, Any], source: str = "<mapping>", 
     method, if it has one, checks value ranges.
     """
     hints = typing.get_type_hints(cls)
-    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}  # type: ignore[arg-type]  # T: a dataclass type
     for key in data:
         if key not in fields:
             raise ConfigError(source, prefix + str(key), "one of the known fields " + ", ".join(fields))

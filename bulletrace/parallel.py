@@ -258,7 +258,7 @@ def ray_session(backend: Backend) -> Any:
     """
     local = backend.address is None
     if not local and not ("ray" in sys.modules and sys.modules["ray"].is_initialized()):
-        target = parse_ray_address(backend.address)  # before Ray is imported: a bad address costs nothing
+        target = parse_ray_address(str(backend.address))  # before Ray is imported: a bad address costs nothing
         if target is not None:
             _reachable(*target, RAY_CONNECT_TIMEOUT_S)
     try:
@@ -305,7 +305,9 @@ def _run_ray(fn, items, backend: Backend, shared) -> Iterator[Any]:
     shared_ref = ray.put(shared)  # once, into the object store; every task reads the same copy
     # At most ``workers`` tasks in flight: on a cluster (or a Ray started with more CPUs) this
     # is the job's share; the next item is submitted as one finishes.
-    queue, refs, waiting, failed = list(enumerate(items)), {}, [], []
+    queue, refs = list(enumerate(items)), {}
+    waiting: list[Any] = []
+    failed: list[Any] = []
     try:
         while queue or waiting:
             while queue and len(waiting) < backend.workers:

@@ -60,7 +60,8 @@ class Policy(Protocol):
     command is a fallback, e.g. a failed MPC solve) and ``failures`` (a count).
     """
 
-    rate_hz: float
+    @property
+    def rate_hz(self) -> float: ...
 
     def reset(self) -> None: ...
 
@@ -121,16 +122,16 @@ class Episode:
     frames: np.ndarray | None
     events: dict[str, Any]
     meta: dict[str, Any] = field(default_factory=dict)
-    label_fresh: np.ndarray | None = None
-    solve_ok: np.ndarray | None = None
+    label_fresh: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))  # all False when not given
+    solve_ok: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
     front_end: dict[str, np.ndarray] = field(default_factory=dict)
     estimate: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         n = len(self.t)
-        if self.label_fresh is None:
+        if self.label_fresh is None or (n and len(self.label_fresh) == 0):
             self.label_fresh = np.zeros(n, dtype=bool)
-        if self.solve_ok is None:
+        if self.solve_ok is None or (n and len(self.solve_ok) == 0):
             self.solve_ok = np.zeros(n, dtype=bool)
 
     @property

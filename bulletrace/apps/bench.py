@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from typing import Any, cast
 
 import numpy as np
 import pybullet as pb
@@ -63,7 +64,7 @@ def bench_camera(sizes=((400, 300), (800, 600)), frames: int = 30) -> dict:
         key = f"{width}x{height}"
         for room in ("warp", "pybullet"):
             with World("flat", WorldConfig(camera=CameraConfig(width=width, height=height, room=room))) as w:
-                cam = w.camera
+                cam = w.require_camera()
                 poses = _poses(w.track)
                 mats = [cam.view_matrix(s.p, s.q) for s in poses]
                 cam.render(poses[0].p, poses[0].q)  # warm-up
@@ -139,8 +140,8 @@ def bench_vision(frames: int = 60) -> dict:
     with World(tr, WorldConfig(camera=CameraConfig())) as w:
         ts = ref.t0 + np.arange(frames) / 15.0
         s = ref.sample(ts)
-        images = [w.camera.render(s.p[k], s.q[k]) for k in range(frames)]
-        tracker = FeatureTracker(w.camera.K)
+        images = [w.require_camera().render(s.p[k], s.q[k]) for k in range(frames)]
+        tracker = FeatureTracker(w.require_camera().K)
     times, counts = [], []
     for t, img in zip(ts, images):
         t0 = time.perf_counter()
@@ -184,7 +185,8 @@ def bench_attention(frames: int = 20, steps: int = 6) -> dict:
             out[f"encoder_ms_per_frame_input_{size[0]}x{size[1]}"] = 1e3 * float(np.median(times))
         torch.set_num_threads(max(threads, 1))
         for size, bs in (((150, 200), 32), ((300, 400), 8)):
-            net = AttentionNet(AttentionNetConfig(input_size=size)).to(memory_format=torch.channels_last)
+            net = AttentionNet(AttentionNetConfig(input_size=size)).to(
+                memory_format=torch.channels_last)  # type: ignore[call-overload]  # torch's stub lacks memory_format
             opt = torch.optim.Adam(net.parameters(), lr=2e-4)
             x = torch.rand(bs, 3, *size).contiguous(memory_format=torch.channels_last)
             target = torch.softmax(torch.randn(bs, size[0] * size[1]), 1).view(bs, 1, *size)
@@ -220,7 +222,7 @@ def _controller(branch: str, K: np.ndarray, attention_ckpt: str | None = None):
     if branch == "attention":
         path = attention_ckpt or "runs/attention/best.pt"
         att = path if Path(path).exists() else make_checkpoint(AttentionNet(AttentionNetConfig(input_size=(150, 200))))
-    net = DDANet(DDAConfig(branch=branch, image_size=(60, 80)))
+    net = DDANet(DDAConfig(branch=cast(Any, branch), image_size=(60, 80)))  # validated by DDAConfig
     return DDAController(net, make_front_end(branch, K, att, (60, 80)))
 
 
@@ -241,7 +243,7 @@ def bench_controllers(ticks: int = 60, lap: str = "test_00") -> dict:
                   for s in (ref.sample(np.array([t])) for t in times)]
         frames = [w.render(s) for s in states]
         for branch in ("none", "tracks", "image", "attention"):
-            ctrl = _controller(branch, w.camera.K)
+            ctrl = _controller(branch, w.require_camera().K)
             fe = ctrl.front_end
             if fe is not None:
                 fe.reset(np.random.default_rng(0))
@@ -252,9 +254,9 @@ def bench_controllers(ticks: int = 60, lap: str = "test_00") -> dict:
                 fo = fe(f, float(t)) if fe is not None else None
                 ctrl.act(Observation(float(t), s.as_array(), ref, f, float(t), True, fo))
                 dt.append(time.perf_counter() - t0)
-            dt = np.array(dt[5:]) * 1e3
-            out[f"{branch}_tick_ms_median"] = float(np.median(dt))
-            out[f"{branch}_tick_ms_p90"] = float(np.percentile(dt, 90))
+            ms = np.array(dt[5:]) * 1e3
+            out[f"{branch}_tick_ms_median"] = float(np.median(ms))
+            out[f"{branch}_tick_ms_p90"] = float(np.percentile(ms, 90))
     out["targets_ms"] = {"none": 1.0, "tracks": 8.0, "image": 15.0, "attention": 20.0}
     return out
 
@@ -271,7 +273,7 @@ def bench_controller_flight(lap: str = "test_00", branch: str = "attention") -> 
     torch.set_num_threads(1)
     with World("flat", WorldConfig(camera=CameraConfig(width=400, height=300))) as w:
         ref = load_lap(lap_dir("flat") / f"{lap}.csv", w.track)
-        ctrl = _controller(branch, w.camera.K)
+        ctrl = _controller(branch, w.require_camera().K)
         policy = HandOver(MPCExpert(MPCConfig(rate_hz=25.0)), ctrl, ref.t0)
         t_start, x0 = flight_start(ref, 0.5, 0.0, 0.0, np.random.default_rng(0))
         t = time.perf_counter()

@@ -49,6 +49,7 @@ class SinusoidReference:
         self.w = np.asarray(freq, dtype=float)
         self.phi = np.asarray(phase, dtype=float)
         self.yaw_fixed = yaw_fixed
+        self.t0, self.t_end = 0.0, math.inf  # the Reference protocol: defined at every time
 
     @classmethod
     def circle(cls, radius: float, speed: float, height: float = 2.0) -> SinusoidReference:

@@ -43,10 +43,12 @@ def overlay_frames(episode: Episode, world: World, track: Track, rng: np.random.
     from bulletrace.vision.overlay import draw_attention, draw_gaze, draw_tracks
 
     poses = SampledLap.from_states(episode.t, episode.state, np.asarray(episode.events.get("gate_times", [])))
-    gaze = model_gaze(poses, track, world.camera, rng)
+    gaze = model_gaze(poses, track, world.require_camera(), rng)
+    if episode.frames is None:
+        raise ValueError("the demo's overlay needs the flight's frames (fly it with keep_frames)")
     h, w = episode.frames.shape[1:3]
     maps, valid = attention_maps_for_frames(gaze.t, gaze.px, episode.frame_t, (h, w))
-    K = world.camera.K
+    K = world.require_camera().K
     out = []
     for k, (t, frame) in enumerate(zip(episode.frame_t, episode.frames)):
         tracks = episode.front_end["tracks"][k]
@@ -89,12 +91,12 @@ def run_demo(out_dir: str | Path = "runs/demo", track: str = "flat", lap: str = 
             reference = load_lap(lap_dir(track, laps_dir) / f"{lap}.csv", tr)
             ep = rollout(world, MPCExpert(), reference=reference,
                          config=RolloutConfig(camera_hz=camera_hz, extra_time=1.0, finish_hold_s=1.0),
-                         front_end=TracksFrontEnd(world.camera.K), rng=np.random.default_rng(seed))
+                         front_end=TracksFrontEnd(world.require_camera().K), rng=np.random.default_rng(seed))
         elif pilot == "scripted":
             start = QuadState.hover(tr.start_position, tr.start_yaw)
             ep = rollout(world, WaypointPilot(scripted_waypoints(tr)), initial_state=start,
                          config=RolloutConfig(duration=12.0, camera_hz=camera_hz),
-                         front_end=TracksFrontEnd(world.camera.K), rng=np.random.default_rng(seed))
+                         front_end=TracksFrontEnd(world.require_camera().K), rng=np.random.default_rng(seed))
         else:
             raise ValueError(f"pilot must be 'expert' or 'scripted', got {pilot!r}")
         frames = overlay_frames(ep, world, tr, np.random.default_rng(seed), reference)

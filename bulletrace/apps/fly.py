@@ -42,7 +42,7 @@ def fly(checkpoint: str, out_dir: str | Path, track: str = "flat", laps: list[st
     if first:
         ep0, _ = read_episode(ds.path(first))
         reference = load_lap(lap_dir(track, laps_dir) / f"{rows[0]['lap']}.csv", tr)
-        eps = [(r["episode"], read_episode(ds.path(r["episode"]), frames=False)[0]) for r in rows
+        eps: list[tuple[str, Any]] = [(r["episode"], read_episode(ds.path(r["episode"]), frames=False)[0]) for r in rows
                if r["lap"] == rows[0]["lap"]][:12]  # the flights of the plotted reference
         files["top_down"] = str(paths_plot(out / "top_down.png", tr, eps, reference,
                                            title=f"{name} on {tr.name}: {len(eps)} flight(s) of "

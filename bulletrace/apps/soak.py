@@ -58,11 +58,11 @@ def soak_loop(episodes: int, checkpoint: str, warmup: int = 50, every: int = 10,
     samples, t0 = [], time.perf_counter()
     for i in tqdm(range(episodes), desc=f"soak (pid {os.getpid()})", unit="ep", mininterval=5):
         with World(tr, WorldConfig(camera=CameraConfig(width=160, height=120))) as world:
-            ctrl = load_controller(checkpoint, world.camera.K, threads=1)
+            ctrl = load_controller(checkpoint, world.require_camera().K, threads=1)
             rc = RolloutConfig(record_hz=25.0, camera_hz=15.0, keep_frames=True, duration=seconds)
             ep = rollout(world, ctrl, reference, initial_state=start, t0=reference.t0, config=rc,
                          rng=np.random.default_rng(i))
-            assert len(ep.frames), "the soak episode rendered no frames"
+            assert ep.frames is not None and len(ep.frames), "the soak episode rendered no frames"
         del ep, ctrl, world
         if (i + 1) % every == 0 or i == 0:
             gc.collect()

@@ -230,6 +230,8 @@ class DDAController:
         self.history = History(net.config.history)
         self.threads = threads
         self.last_inputs: dict[str, np.ndarray] | None = None
+        self.checkpoint_info: dict[str, Any] = {}  # load_controller sets these from the file
+        self.source: str | None = None
         kind = getattr(net.config, "privileged", "none")
         self.privileged = PrivilegedInput(kind) if kind != "none" else None
         self._seed_pending = True
@@ -297,8 +299,9 @@ def load_controller(path: str | Path | dict[str, Any] | Any, camera_K: np.ndarra
     branch = net.config.branch
     if branch == "tracks" and camera_K is None:
         raise ValueError("the tracks controller needs the camera intrinsics (camera_K)")
-    front = make_front_end(branch, camera_K if camera_K is not None else np.eye(3), ckpt.get("attention"),
-                           tuple(net.config.image_size), net.config.attention_features)
+    front: Any = make_front_end(branch, camera_K if camera_K is not None else np.eye(3), ckpt.get("attention"),
+                           (int(net.config.image_size[0]), int(net.config.image_size[1])),
+                           net.config.attention_features)
     if "gate_net" in ckpt:  # a rung network flying on the camera: GateNet measures its gate input
         from bulletrace.vision.frontend import GateFrontEnd
         from bulletrace.vision.gate_net import gate_net_from_checkpoint

@@ -222,6 +222,15 @@ class DDANet(nn.Module):
     :meth:`command` applies the input and output normalisation.
     """
 
+    # normalisation buffers (register_buffer in __init__) and the branch modules
+    state_mean: torch.Tensor
+    state_std: torch.Tensor
+    visual_mean: torch.Tensor
+    visual_std: torch.Tensor
+    out_mean: torch.Tensor
+    out_std: torch.Tensor
+    visual_branch: nn.Module
+
     def __init__(self, config: DDAConfig):
         super().__init__()
         config.validate()

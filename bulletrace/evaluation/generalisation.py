@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 from tqdm import tqdm
 
@@ -142,7 +142,7 @@ def make_random_tracks(folder: str | Path, n: int, seed: int, shape: str = "loop
     from bulletrace.trajectory import lap_dir
     from bulletrace.trajectory.track_gen import TrackGenConfig, generate_track, write_track
 
-    cfg = TrackGenConfig(n_gates=gates, shape=shape)
+    cfg = TrackGenConfig(n_gates=gates, shape=cast(Any, shape))  # validated by TrackGenConfig
     cfg.validate()
     rows = []
     for i in range(n):

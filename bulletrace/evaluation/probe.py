@@ -61,10 +61,10 @@ def probe_frames(attention: str | None, cfg: ProbeConfig, track: str = "flat",
     # attention None: no attention features (the gate probe's GateNet and context only, much faster)
     model = model_from_checkpoint(attention) if attention is not None else None
     encoders = {mode: AttentionEncoder(model, features=mode) for mode in ("encoder", "map")} if model else {}
-    out: dict[str, dict[str, list]] = {}
+    out: dict[str, dict[str, np.ndarray]] = {}
     with World(tr, WorldConfig(camera=CameraConfig(width=cfg.width, height=cfg.height))) as world:
         for split in ("train", "test"):
-            rows: dict[str, list] = {"encoder": [], "map": [], "context": [], "offset": [], "gate": [],
+            rows: dict[str, list[Any]] = {"encoder": [], "map": [], "context": [], "offset": [], "gate": [],
                                      "visible": [], "pixels": []}
             laps = [f"{split}_{i:02d}" for i in range(cfg.laps_per_split)]
             for lap_name in tqdm(laps, desc=f"probe {split} laps", disable=not progress):
@@ -72,7 +72,7 @@ def probe_frames(attention: str | None, cfg: ProbeConfig, track: str = "flat",
                 for t in rng.uniform(lap.t0, lap.t_end, cfg.frames_per_lap):
                     x = reference_state(lap, float(t))
                     d = rng.uniform(-cfg.offset_m, cfg.offset_m, 3)
-                    frame = world.camera.render(x[:3] + d, x[3:7])
+                    frame = world.require_camera().render(x[:3] + d, x[3:7])
                     r_wb = quat_to_rot(x[3:7])
                     for mode, enc in encoders.items():
                         rows[mode].append(enc(frame[None])[0])
@@ -80,9 +80,9 @@ def probe_frames(attention: str | None, cfg: ProbeConfig, track: str = "flat",
                     rows["offset"].append(r_wb.T @ d)
                     gate = next_gate_at(lap.gate_times, float(t), tr.n_gates)
                     rows["gate"].append(gate_centre_body(tr, gate[None], (x[:3] + d)[None], x[3:7][None])[0])
-                    uv, front = world.camera.project(np.asarray(tr.spec.gates[int(gate)].position)[None],
+                    uv, front = world.require_camera().project(np.asarray(tr.spec.gates[int(gate)].position)[None],
                                                      x[:3] + d, x[3:7])
-                    rows["visible"].append(bool(front[0] and world.camera.in_image(uv)[0]))
+                    rows["visible"].append(bool(front[0] and world.require_camera().in_image(uv)[0]))
                     rows["pixels"].append(resize_frame(frame))
             out[split] = {k: np.asarray(v, dtype=np.float32) for k, v in rows.items()
                           if k not in ("visible", "pixels") and (v or k not in ("encoder", "map"))}

@@ -189,7 +189,7 @@ def write_paths(path: str | Path, ds: EpisodeDataset, names: list[str]) -> Path:
         paths[name] = np.column_stack([ep.t[keep], ep.state[keep, :3]]).astype(np.float32)
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp.npz")
-    np.savez_compressed(tmp, **paths)
+    np.savez_compressed(tmp, **paths)  # type: ignore[arg-type]  # numpy's stub types **kwds as allow_pickle
     tmp.replace(path)
     return path
 

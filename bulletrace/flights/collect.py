@@ -34,7 +34,7 @@ from bulletrace.limits import check_flight_settings
 from bulletrace.parallel import Backend, run_parallel
 from bulletrace.sim.camera import CameraConfig
 from bulletrace.sim.track import Track, load_track
-from bulletrace.sim.world import World, WorldConfig
+from bulletrace.sim.world import QuadState, World, WorldConfig
 from bulletrace.tables import record_settings, table
 from bulletrace.vision.frontend import TracksFrontEnd
 
@@ -124,7 +124,7 @@ def front_end_extras(cfg: CollectConfig, world: World, track: Track, ep: Episode
         if cfg.mode != "replay":  # gaze follows the flown poses
             poses = SampledLap.from_states(ep.t, ep.state, np.asarray(ep.events.get("gate_times", [])))
         gcfg = GazeConfig()
-        g = model_gaze(poses, track, world.camera, rng, gcfg)
+        g = model_gaze(poses, track, world.require_camera(), rng, gcfg)
         extras["gaze"] = {"t": g.t, "px": g.px, "target": g.target, "in_image": g.in_image,
                           "width": g.width, "height": g.height, "rate_hz": gcfg.rate_hz}
     return extras
@@ -141,12 +141,12 @@ def _collect_flight(task: dict[str, Any], shared: dict[str, Any]) -> dict[str, A
     expert = c.expert(cfg.mpc)
     name = episode_name(lap_name, rep)
     rng = np.random.default_rng([cfg.seed, int(entry["seed"]) % (2**32), rep])
-    start = perturbed_start(reference, rng, cfg.perturb_pos, cfg.perturb_vel)
+    start: QuadState | None = perturbed_start(reference, rng, cfg.perturb_pos, cfg.perturb_vel)
     if cfg.mode == "replay":
         start = None
     rc = RolloutConfig(camera_hz=cfg.camera_hz if cfg.camera else None, keep_frames=cfg.keep_frames,
                        kinematic=cfg.mode == "replay", state_source=cfg.state_source)
-    front = TracksFrontEnd(world.camera.K) if cfg.features else None
+    front = TracksFrontEnd(world.require_camera().K) if cfg.features else None
     t = time.perf_counter()
     ep = rollout(world, expert, reference=reference, expert=expert, initial_state=start, config=rc,
                  front_end=front, rng=rng)
@@ -172,8 +172,9 @@ def collect(cfg: CollectConfig, out: str | Path, workers: int | Backend = 1, pro
     entries = select_laps(cfg.track, cfg.laps, cfg.laps_dir)  # before any folder is made
     record_settings(Path(out) / "config.json", dataset_settings(cfg), "episodes")
     ds = EpisodeDataset(out)
-    tasks = [{"config": cfg, "entry": entry, "rep": r} for entry in entries for r in range(cfg.repetitions)
-             if not ds.has(episode_name(Path(entry["file"]).stem, r))]
+    tasks: list[dict[str, Any]] = [
+        {"config": cfg, "entry": entry, "rep": r} for entry in entries for r in range(cfg.repetitions)
+        if not ds.has(episode_name(Path(entry["file"]).stem, r))]
     rows: list[dict[str, Any]] = []
     shared = flight_assets(cfg.track, cfg.laps_dir, [Path(t["entry"]["file"]).stem for t in tasks]) if tasks else None
     bar = tqdm(total=len(tasks), desc=f"collect {cfg.mode}", unit="ep", disable=not progress)

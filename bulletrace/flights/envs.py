@@ -117,15 +117,15 @@ class RaceEnv(gym.Env):
         self.start_noise_pos, self.start_noise_vel = start_noise_pos, start_noise_vel
         self.gate_bonus, self.crash_penalty = float(gate_bonus), float(crash_penalty)
         self.render_mode = render_mode
-        self._render_camera = None
+        self._render_camera: Any = None  # a Camera of its own for render() when the world has none
         qc = self.world.cfg.quadrotor
         self.action_space = spaces.Box(
             low=np.array([0.0, -qc.max_rate, -qc.max_rate, -qc.max_rate], dtype=np.float32),
             high=np.array([qc.max_collective, qc.max_rate, qc.max_rate, qc.max_rate], dtype=np.float32))
-        self.action_space.description = ACTION_DESCRIPTION  # not a gymnasium field: for people and tools
+        self.action_space.description = ACTION_DESCRIPTION  # type: ignore[attr-defined]  # ours, for people and tools
         self._action_low = self.action_space.low.astype(float)
         self._action_high = self.action_space.high.astype(float)
-        obs = {"state": spaces.Box(-np.inf, np.inf, shape=(13,), dtype=np.float64),
+        obs: dict[str, spaces.Space] = {"state": spaces.Box(-np.inf, np.inf, shape=(13,), dtype=np.float64),
                "gate": spaces.Box(-np.inf, np.inf, shape=(7,), dtype=np.float64),
                "progress": spaces.Box(0.0, np.inf, shape=(2,), dtype=np.float64)}
         if self.reference is not None:
@@ -156,7 +156,7 @@ class RaceEnv(gym.Env):
 
             out["reference"] = reference_state(self.reference, self.world.t)
         if self.world.camera is not None:
-            out["image"] = self.world.camera.render(s.p, s.q)
+            out["image"] = self.world.require_camera().render(s.p, s.q)
         return out
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):

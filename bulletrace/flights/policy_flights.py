@@ -245,6 +245,14 @@ def fly_eval(task: dict[str, Any], shared: dict[str, Any]) -> dict[str, Any]:
     return episode_result(spec.name, ep, flight_row(ep, spec, float(reference.t0)))
 
 
+def _expert_always(t: float, policy_cmd: np.ndarray, expert_cmd: np.ndarray | None, obs: Observation
+                   ) -> tuple[np.ndarray, bool]:
+    """The mixer of an offline comparison: the expert's command is always executed."""
+    if expert_cmd is None:
+        raise ValueError("an offline comparison needs the expert")
+    return expert_cmd, True
+
+
 def fly_offline(task: dict[str, Any], shared: dict[str, Any]) -> dict[str, Any]:
     """Worker: the MPC flies a lap while the controller computes its command at every tick
     (it never acts); returns per-command squared and absolute errors against the MPC."""
@@ -261,7 +269,7 @@ def fly_offline(task: dict[str, Any], shared: dict[str, Any]) -> dict[str, Any]:
     rc = RolloutConfig(record_hz=ctrl.rate_hz, camera_hz=cfg.camera_hz, keep_frames=False,
                        state_source=cfg.state_source)
     ep = rollout(world, ctrl, reference, expert=expert, initial_state=x0, t0=t_start, config=rc,
-                 mixer=lambda t, pc, ec, obs: (ec, True), rng=rng)
+                 mixer=_expert_always, rng=rng)
     rows = ep.label_fresh & ep.solve_ok & (ep.t >= reference.t0 - 1e-9)
     d = ep.policy_command[rows] - ep.expert_command[rows]
     return {"episode": spec.name, "lap": spec.lap, "split": spec.split, "n": int(rows.sum()),

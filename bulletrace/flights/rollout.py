@@ -182,7 +182,7 @@ def _capture_frame(world: World, t: float, held: _Held, front_end: FrontEnd | No
                    on_frame: Callable[[float, np.ndarray], None] | None) -> QuadState:
     """Render the FPV frame, run the front end on it, record both; returns the state it was taken at."""
     state = world.state()
-    image = world.camera.render(state.p, state.q)
+    image = world.require_camera().render(state.p, state.q)
     image.flags.writeable = False  # shared by the policy and the episode: nobody edits it
     held.image, held.image_t, held.new_image = image, t, True
     if front_end is not None:

@@ -31,8 +31,9 @@ def flight_assets(track: str, laps_dir: str | None, laps: list[str], checkpoint:
 
     tr = load_track(track)
     folder = lap_dir(track, laps_dir)
-    assets = {"track": tr, "laps": {name: load_lap(folder / f"{name}.csv", tr) for name in sorted(set(laps))},
-              "checkpoint": Blob.from_path(checkpoint) if checkpoint not in (None, "expert") else None}
+    assets: dict[str, Any] = {
+        "track": tr, "laps": {name: load_lap(folder / f"{name}.csv", tr) for name in sorted(set(laps))},
+        "checkpoint": Blob.from_path(checkpoint) if checkpoint not in (None, "expert") else None}
     if lines:
         assets["lines"] = {name: nominal_lap(folder, tr, lap.lap_time) for name, lap in assets["laps"].items()}
     return assets

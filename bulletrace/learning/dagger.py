@@ -314,7 +314,7 @@ def train_dagger(cfg: DaggerConfig, out_dir: str | Path, workers: int | Backend 
     flights = EpisodeDataset(out / "flights")
     log_path = out / "log.json"
     log = json.loads(log_path.read_text()) if log_path.exists() else {"rounds": []}
-    attention = load_checkpoint(cfg.attention) if cfg.branch == "attention" else None
+    attention = load_checkpoint(cfg.attention) if cfg.branch == "attention" and cfg.attention else None
 
     init = out / "init.pt"
     torch.manual_seed(cfg.seed)

@@ -10,6 +10,7 @@ rate, so rows are ticks.
 
 from __future__ import annotations
 
+from collections.abc import Set as AbstractSet
 from pathlib import Path
 from typing import Any
 
@@ -33,7 +34,7 @@ class DaggerData:
         drop_error_m: flights whose summary says ``used`` False are skipped (counted in ``dropped``).
     """
 
-    def __init__(self, branch: str, history: int, val_laps: set[str] = frozenset(), drop_error_m: float = 1.5,
+    def __init__(self, branch: str, history: int, val_laps: AbstractSet[str] = frozenset(), drop_error_m: float = 1.5,
                  position: bool = False, privileged: str = "none", tracks: dict[str, Any] | None = None):
         self.branch, self.history = branch, int(history)
         self.position = bool(position)  # the oracle's p - p_ref in the state features

@@ -10,7 +10,7 @@ pixel: TinyRenderer samples its pixel (i, j) at the point (i - 0.5, j + 0.5) of 
 
 from __future__ import annotations
 
-import pkgutil
+import importlib.util
 import warnings
 from collections.abc import Sequence
 
@@ -30,10 +30,10 @@ def load_egl(client: int) -> bool:
 
     Must happen before bodies are created: the plugin only sees visual shapes made after it.
     """
-    egl = pkgutil.get_loader("eglRenderer")
-    if egl is None:
+    spec = importlib.util.find_spec("eglRenderer")
+    if spec is None or spec.origin is None:
         return False
-    return pb.loadPlugin(egl.get_filename(), "_eglRendererPlugin", physicsClientId=client) >= 0
+    return pb.loadPlugin(spec.origin, "_eglRendererPlugin", physicsClientId=client) >= 0
 
 
 class Camera(CameraModel):

@@ -17,7 +17,7 @@ import numpy as np
 from bulletrace.sim.track import Track
 
 
-def next_gate_at(gate_times: Sequence[float], t: float | np.ndarray, n_gates: int) -> np.ndarray:
+def next_gate_at(gate_times: Sequence[float] | np.ndarray, t: float | np.ndarray, n_gates: int) -> np.ndarray:
     """The next gate in racing order at time(s) ``t`` of a flight whose gates were passed at
     ``gate_times`` (the race's own record, :attr:`StepInfo.gate_times`): the count of gates
     passed by then, the last gate once the lap is complete. The one rule for "next gate"."""

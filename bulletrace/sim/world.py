@@ -305,12 +305,16 @@ class World:
                         lap_complete=self.race.lap_complete, lap_time=self.race.lap_time)
 
     # --- camera ----------------------------------------------------------------------------
-    def render(self, state: QuadState | None = None) -> np.ndarray:
-        """FPV image (H, W, 3) uint8 at ``state``'s pose (default: the drone's current pose)."""
+    def require_camera(self) -> Camera:
+        """The FPV camera; RuntimeError when this World was made without one."""
         if self.camera is None:
             raise RuntimeError("this World was made with camera=None; pass a CameraConfig to render")
+        return self.camera
+
+    def render(self, state: QuadState | None = None) -> np.ndarray:
+        """FPV image (H, W, 3) uint8 at ``state``'s pose (default: the drone's current pose)."""
         s = state or self.state()
-        return self.camera.render(s.p, s.q)
+        return self.require_camera().render(s.p, s.q)
 
     def close(self) -> None:
         if self._own_client and pb.isConnected(self.client):

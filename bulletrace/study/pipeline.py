@@ -18,6 +18,7 @@ controllers from there instead of training them.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import time
@@ -106,6 +107,13 @@ def _plain(x: Any) -> bool:
         return False
 
 
+def _dagger_wall_s(cfg: Any, out: Path, workers: Any, progress: bool) -> float:
+    """Train one DAgger controller; its wall-clock time (s), the stage's record."""
+    from bulletrace.learning.dagger import train_dagger
+
+    return float(train_dagger(cfg, out, workers, progress)["wall_s"])
+
+
 def reproduce(root: str | Path, preset: str = "cpu", models: str | Path | None = None, workers: int = 1,
               branches: tuple[str, ...] = BRANCHES, progress: bool = True,
               laps_dir: str | None = None) -> list[dict[str, Any]]:
@@ -116,7 +124,7 @@ def reproduce(root: str | Path, preset: str = "cpu", models: str | Path | None =
         settings_of as to_mapping,  # without laps_dir when None: same stage hashes
     )
     from bulletrace.flights.collect import CollectConfig, collect
-    from bulletrace.learning.dagger import preset_config, train_dagger
+    from bulletrace.learning.dagger import preset_config
     from bulletrace.study.report import write_report
     from bulletrace.vision.attention_train import evaluate_attention, plot_examples, save_results, train_attention
     from bulletrace.vision.attention_train import preset as att_preset
@@ -162,7 +170,7 @@ def reproduce(root: str | Path, preset: str = "cpu", models: str | Path | None =
                              laps_dir=laps_dir, **p.dagger_overrides)
         out = root / f"dagger_{branch}"
         st.run(f"dagger_{branch}", to_mapping(dcfg),
-               lambda dcfg=dcfg, out=out: train_dagger(dcfg, out, workers, progress)["wall_s"],
+               functools.partial(_dagger_wall_s, dcfg, out, workers, progress),
                lambda s: f"{s / 60:.1f} min")
         ckpts[branch] = str(out / "latest.pt")
 

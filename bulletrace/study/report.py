@@ -87,9 +87,9 @@ def _figures(root: Path, names: list[str]) -> dict[str, str]:
     grid = np.full((len(names), len(laps)), np.nan)
     for i, n in enumerate(names):
         for j, lap in enumerate(laps):
-            sel = [r["success"] for r in data[n] if r["lap"] == lap]
-            if sel:
-                grid[i, j] = np.mean(sel)
+            wins = [float(r["success"]) for r in data[n] if r["lap"] == lap]
+            if wins:
+                grid[i, j] = np.mean(wins)
     fig, ax = plt.subplots(figsize=(max(8, 0.32 * len(laps)), 0.5 * len(names) + 1.5))
     im = ax.imshow(grid, vmin=0, vmax=1, cmap="RdYlGn", aspect="auto")
     ax.set_xticks(range(len(laps)), laps, rotation=90, fontsize=7)
@@ -99,7 +99,7 @@ def _figures(root: Path, names: list[str]) -> dict[str, str]:
     figs["heatmap"] = str(save_figure(fig, root / "report" / "success_heatmap.png"))
 
     fig, ax = plt.subplots(figsize=(8, 3.5))
-    bins = np.arange(12) - 0.5
+    bins = [k - 0.5 for k in range(12)]
     for n in names:
         ax.hist([r["gates"] for r in data[n]], bins=bins, histtype="step", lw=1.5, label=NAMES.get(n, n))
     ax.set(xlabel="gates passed (of 10)", ylabel="flights", title="gates passed per flight")

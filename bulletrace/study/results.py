@@ -8,15 +8,17 @@ Pfeiffer et al. (2022) with the paper's figures in adjacent columns.
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 from bulletrace.evaluation.protocol import COMMANDS
 
 # Figs 5-6 (success over 18 laps × 10 flights) and Tables 2-3 (MSE, L1 per command).
-PAPER_SUCCESS = {"attention": {"train": (159, 180), "test": (130, 180)},
-                 "image": {"train": (0.61, None), "test": (0.39, None)},
-                 "tracks": {"train": (0.55, None), "test": (0.58, None)}}
+PAPER_SUCCESS: dict[str, dict[str, tuple[float, float | None]]] = {
+    "attention": {"train": (159, 180), "test": (130, 180)},
+    "image": {"train": (0.61, None), "test": (0.39, None)},
+    "tracks": {"train": (0.55, None), "test": (0.58, None)}}
 PAPER_OFFLINE = {
     "train": {"image": {"mse": (0.51, 0.59, 0.60, 0.14), "l1": (0.58, 0.69, 0.60, 0.31)},
               "tracks": {"mse": (0.62, 0.20, 0.58, 0.04), "l1": (0.63, 0.36, 0.57, 0.15)},
@@ -43,7 +45,7 @@ def _paper_rate(branch: str, split: str) -> str:
     return f"{100 * k / n:.0f} % ({k}/{n})" if n else f"{100 * k:.0f} %"
 
 
-def success_table(folders: dict[str, str | Path]) -> str:
+def success_table(folders: Mapping[str, str | Path]) -> str:
     """Markdown: per controller and split, successes/flights, rate, 95 % Wilson interval, gates, paper."""
     lines = ["| controller | split | success | 95 % CI (Wilson) | gates passed (of 10) | paper |",
              "|---|---|---|---|---|---|"]
@@ -88,7 +90,7 @@ def _num(v: float | None) -> str:
     return "-" if v is None else f"{v:.3f}"
 
 
-def training_table(runs: dict[str, str | Path]) -> str:
+def training_table(runs: Mapping[str, str | Path]) -> str:
     """Markdown: per DAgger run, rounds, flights, dropped, final network share, wall time."""
     lines = ["| controller | rounds | flights (dropped) | ticks flown by the network, last round | "
              "final train / val loss | wall time |", "|---|---|---|---|---|---|"]

@@ -102,7 +102,7 @@ def gate_crossings(lap: ReferenceLap, track: Track, rate_hz: float = 500.0) -> t
                 s, lateral, up = hit
                 times.append(t[k] + s * (t[k + 1] - t[k]))
                 points.append((0.0, lateral, up))
-                start, found = k + 1, True
+                start, found = int(k) + 1, True
                 break
         if not found:
             break

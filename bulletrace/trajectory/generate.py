@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -165,7 +165,8 @@ def _as_track(track: Track | str | Path) -> Track:
 
 
 def generate_laps(track: Track | str, split_sizes: dict[str, int] | None = None, seed: int = 0,
-                  target_times: dict[str, Sequence[float]] | None = None, params: LapParams = LapParams(),
+                  target_times: Mapping[str, Sequence[float] | np.ndarray] | None = None,
+                  params: LapParams = LapParams(),
                   limits: Limits = Limits(), plan: NominalPlan | None = None) -> list[GeneratedLap]:
     """Generate the laps of every split (default 18 train + 18 test) from ``seed``.
 

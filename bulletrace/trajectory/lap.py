@@ -137,6 +137,7 @@ class PolynomialLap(ReferenceLap):
             vg = _eval_pack(self.breaks, self._pack, tg)[:, 3:6]
             self._yaw_t, self._yaw_grid = tg, np.unwrap(np.arctan2(vg[:, 1], vg[:, 0]))
         raw = np.arctan2(v[:, 1], v[:, 0])
+        assert self._yaw_grid is not None
         ref = np.interp(t, self._yaw_t, self._yaw_grid)
         return raw + 2 * np.pi * np.round((ref - raw) / (2 * np.pi))
 

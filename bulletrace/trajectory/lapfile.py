@@ -100,7 +100,7 @@ def validate_manifest(data: Any, source: str) -> dict[str, Any]:
             raise ConfigError(source, f"{f}.seed", "an integer >= 0", e.get("seed"))
         for key in ("lap_time", "target_lap_time", "duration"):
             v = e.get(key)
-            if not _finite(v) or not 0 < v <= MAX_LAP_DURATION:
+            if not (_finite(v) and v is not None and 0 < v <= MAX_LAP_DURATION):
                 raise ConfigError(source, f"{f}.{key}", f"a time in (0, {MAX_LAP_DURATION:g}] s", v)
         gt = e.get("gate_times", [])
         if not isinstance(gt, list) or not all(_finite(x) for x in gt) or any(b <= a for a, b in zip(gt, gt[1:])) \
@@ -165,12 +165,12 @@ def compare_lap_csv(text: str, reference: str, rtol: float = REGENERATION_RTOL,
     excess = np.where(np.isnan(diff), np.inf, diff / (atol + rtol * np.abs(b)))
     max_abs = {c: float(np.nan_to_num(diff[:, k], nan=np.inf).max(initial=0.0)) for k, c in enumerate(cols)}
     over = excess > 1.0
-    worst = None
+    worst: tuple[int, str] | None = None
     if excess.size:
-        r, k = np.unravel_index(int(np.argmax(excess)), excess.shape)
-        worst = (int(r), cols[k])
+        r_max, k_max = np.unravel_index(int(np.argmax(excess)), excess.shape)
+        worst = (int(r_max), cols[k_max])
     n_over = int(over.sum())
-    if n_over:
+    if n_over and worst is not None:
         r, c = worst
         problems.append(f"{n_over} values outside atol {atol:g} + rtol {rtol:g}; worst row {r} column {c}: "
                         f"{a[r, cols.index(c)]!r} vs {b[r, cols.index(c)]!r}")

@@ -221,7 +221,11 @@ def target_median(track: Track, plan: NominalPlan, length: float, limits: Limits
     for name, v, unit in (("--lap-time", lap_time, "s"), ("--speed", speed, "m/s")):
         if v is not None and not (math.isfinite(v) and v > 0):
             raise ValueError(f"{name}: expected a finite number > 0 {unit}, got {v}")
-    median = lap_time if lap_time is not None else length / speed
+    if lap_time is not None:
+        median = lap_time
+    else:
+        assert speed is not None  # one of the two is given (checked above)
+        median = length / speed
     asked = f"--lap-time {lap_time:g} s" if lap_time is not None else f"--speed {speed:g} m/s"
     slowest = length / limits.min_horizontal_speed
     if median < plan.fastest_lap_time:
@@ -231,7 +235,7 @@ def target_median(track: Track, plan: NominalPlan, length: float, limits: Limits
     if median > slowest:
         raise ValueError(f"{asked}: slower than the {limits.min_horizontal_speed:g} m/s minimum speed allows "
                          f"({length:.1f} m racing line: at most {slowest:.1f} s)")
-    target = {"median_lap_time_s": float(lap_time)} if lap_time is not None else {"mean_speed_m_s": float(speed)}
+    target = {"median_lap_time_s": float(lap_time)} if lap_time is not None else {"mean_speed_m_s": length / median}
     return float(median), target
 
 

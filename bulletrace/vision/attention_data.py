@@ -20,7 +20,7 @@ import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import h5py
 import numpy as np
@@ -88,7 +88,7 @@ def scan_episode(path: str | Path) -> EpisodeInfo:
     with h5py.File(path, "r") as f:
         if "frames" not in f:
             raise KeyError(f"{path}: episode has no frames")
-        shape = tuple(int(s) for s in f["frames"].shape[1:3])
+        shape = (int(f["frames"].shape[1]), int(f["frames"].shape[2]))
     lap = _as_str(extras["lap"]) if "lap" in extras else path.stem
     gaze_shape = (int(gaze["height"]), int(gaze["width"])) if "height" in gaze and "width" in gaze else shape
     return EpisodeInfo(path=path, split=_as_str(extras["split"]), lap=lap,
@@ -176,9 +176,9 @@ class AttentionDataset(torch.utils.data.Dataset):
         truncate: float = 6.0,
     ):
         if isinstance(data, (str, Path)) or not all(isinstance(d, EpisodeInfo) for d in data):
-            infos = scan_episodes(data)
+            infos = scan_episodes(cast("str | Path | Sequence[str | Path]", data))
         else:
-            infos = list(data)
+            infos = [d for d in data if isinstance(d, EpisodeInfo)]
         self.size = (int(size[0]), int(size[1]))
         self.cache = bool(cache)
         self.resize_frames = bool(resize_frames)
@@ -249,6 +249,7 @@ class AttentionDataset(torch.utils.data.Dataset):
                         fr = resize_frames_uint8(fr, self.size)
                     out[pos:pos + len(fr)] = fr
                     pos += len(fr)
+        assert out is not None  # sel is never empty here
         return out
 
     def _file(self, e: int) -> h5py.File:

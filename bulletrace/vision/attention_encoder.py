@@ -89,7 +89,7 @@ class AttentionEncoder:
         trunk = fuse_trunk_for_inference(self.model.encoder) if fuse else copy.deepcopy(self.model.encoder)
         # channels_last: oneDNN's 7x7 stem conv and max-pool are ~4x faster in it on a CPU.
         self._format = torch.channels_last if channels_last else torch.contiguous_format
-        self._trunk = trunk.to(memory_format=self._format).eval()
+        self._trunk = trunk.to(memory_format=self._format).eval()  # type: ignore[call-overload]  # torch's stub lacks it
 
     @classmethod
     def from_checkpoint(cls, path: str | Path | dict[str, Any], device: str | torch.device = "cpu",
@@ -103,7 +103,7 @@ class AttentionEncoder:
 
     @property
     def input_size(self) -> tuple[int, int]:
-        return tuple(self.config.input_size)
+        return int(self.config.input_size[0]), int(self.config.input_size[1])
 
     @property
     def feature_dim(self) -> int:
@@ -119,7 +119,8 @@ class AttentionEncoder:
         h, w = x.shape[-2:]
         logits = self.model.decode(z.contiguous(), (h // 2, w // 2))
         maps = torch.softmax(logits.flatten(1), dim=1).reshape(logits.shape)
-        return pooled_map_features(maps, tuple(self.config.feature_size)).float().cpu().numpy()
+        fh, fw = self.config.feature_size
+        return pooled_map_features(maps, (int(fh), int(fw))).float().cpu().numpy()
 
     @torch.inference_mode()
     def predict_maps(self, frames: Any) -> np.ndarray:

@@ -253,12 +253,14 @@ def plot_examples(
         raise ValueError(f"no valid {split} frames in {data}")
     if indices is None:
         rng = np.random.default_rng(seed)
-        indices = np.sort(rng.choice(len(ds), size=min(n, len(ds)), replace=False))
-    indices = [int(i) for i in indices]
+        chosen = [int(i) for i in np.sort(rng.choice(len(ds), size=min(n, len(ds)), replace=False))]
+    else:
+        chosen = [int(i) for i in indices]
+    indices = chosen
     frames = np.stack([ds.frame(i) for i in indices])
     gt = np.stack([ds.map(i) for i in indices]).astype(np.float64)
-    pred = _resize_maps(predict(frames), tuple(size))
-    kl, cc = metrics.kl_divergence(gt, pred), metrics.cc(gt, pred)
+    pred = _resize_maps(predict(frames), (int(size[0]), int(size[1])))
+    kl, cc = np.atleast_1d(metrics.kl_divergence(gt, pred)), np.atleast_1d(metrics.cc(gt, pred))
     rows = math.ceil(len(indices) / cols)
     aspect = frames.shape[1] / frames.shape[2]
     fig = Figure(figsize=(3.2 * cols, 3.2 * aspect * rows + 0.4 * rows))

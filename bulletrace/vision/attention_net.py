@@ -203,7 +203,8 @@ class AttentionNet(nn.Module):
                 # PyTorch's default conv init, drawn from ``generator``.
                 nn.init.kaiming_uniform_(m.weight, a=5**0.5, generator=generator)
                 bound = 1.0 / (m.in_channels * m.kernel_size[0] * m.kernel_size[1]) ** 0.5
-                nn.init.uniform_(m.bias, -bound, bound, generator=generator)
+                if m.bias is not None:
+                    nn.init.uniform_(m.bias, -bound, bound, generator=generator)
 
     def encode(self, x: torch.Tensor) -> torch.Tensor:
         """Layer2 feature map (B, 128, ceil(H/8), ceil(W/8)) of a normalised (B, 3, H, W) input."""
@@ -218,7 +219,7 @@ class AttentionNet(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """Log-probabilities (B, 1, H, W) summing (after exp) to 1 per image."""
-        return log_softmax_2d(self.decode(self.encode(x), x.shape[-2:]))
+        return log_softmax_2d(self.decode(self.encode(x), (int(x.shape[-2]), int(x.shape[-1]))))
 
     def features_from_map(self, z: torch.Tensor) -> torch.Tensor:
         """(B, feature_dim) controller features from a layer2 map (B, 128, h, w)."""
@@ -235,7 +236,7 @@ class AttentionNet(nn.Module):
         if device is None:
             device = next(self.parameters()).device
         c = self.config
-        return preprocess(frames, tuple(c.input_size), tuple(c.mean), tuple(c.std), device)
+        return preprocess(frames, (int(c.input_size[0]), int(c.input_size[1])), tuple(c.mean), tuple(c.std), device)
 
     def load_pretrained_encoder(self, path_or_dict: Any) -> None:
         """Load a torchvision ResNet-18 (e.g. ImageNet) state dict into the encoder (layer3/4, fc ignored)."""

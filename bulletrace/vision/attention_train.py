@@ -241,8 +241,8 @@ def train_attention(
     cache = config.cache
     if cache is None:
         cache = n_est * size[0] * size[1] * 7 * config.subset_fraction < config.cache_limit_gb * 2**30
-    common = dict(size=size, split="train", frame_stride=config.frame_stride,
-                  subset_fraction=config.subset_fraction, seed=config.seed, cache=cache)
+    common: dict[str, Any] = dict(size=size, split="train", frame_stride=config.frame_stride,
+                                  subset_fraction=config.subset_fraction, seed=config.seed, cache=cache)
     train_set = AttentionDataset(infos, laps=train_laps, **common)
     val_set = AttentionDataset(infos, laps=val_laps, **common) if val_laps else None
     n_val = len(val_set) if val_set is not None else 0
@@ -257,7 +257,7 @@ def train_attention(
         model.load_pretrained_encoder(config.pretrained)
         say(f"encoder initialised from {config.pretrained}")
     fmt = _memory_format(config.channels_last)
-    model.to(device=device, memory_format=fmt)
+    model.to(device=device, memory_format=fmt)  # type: ignore[call-overload]  # torch's stub lacks memory_format
     opt = torch.optim.Adam(model.parameters(), lr=config.lr)
     aug_gen = torch.Generator().manual_seed(config.seed + 17)
     start_epoch, start_step, best_val, history = 0, 0, float("inf"), []

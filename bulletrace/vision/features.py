@@ -290,7 +290,7 @@ class FeatureTracker:
 
         vel = np.zeros_like(norm)
         if pts.shape[0] > 0:
-            vel = (norm - prev_norm) / (t - self._prev_t)
+            vel = (norm - prev_norm) / (t - (self._prev_t if self._prev_t is not None else t - 1.0))
 
         min_dist = c.min_distance_for_width(w)
         sel, mask = _spread(pts, counts, min_dist, (h, w))

@@ -126,7 +126,7 @@ def model_gaze(lap, track: Track, camera: CameraModel, rng: np.random.Generator,
         if saccade_left > 0:
             saccade_left -= 1.0 / cfg.rate_hz
             s = 1.0 - max(saccade_left, 0.0) / cfg.saccade_s
-            gaze_dir = _normalize(_slerp(saccade_from, want, s))
+            gaze_dir = _normalize(_slerp(saccade_from if saccade_from is not None else want, want, s))
         else:
             gaze_dir = _normalize(gaze_dir + alpha * (want - gaze_dir))
         last_target = tgt_id

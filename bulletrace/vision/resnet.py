@@ -99,6 +99,10 @@ class ResNet18(nn.Module):
         self.bn1 = nn.BatchNorm2d(64)
         self.relu = nn.ReLU(inplace=True)
         self.maxpool = nn.MaxPool2d(kernel_size=3, stride=2, padding=1)
+        self.layer1: nn.Sequential
+        self.layer2: nn.Sequential
+        self.layer3: nn.Sequential
+        self.layer4: nn.Sequential
         inplanes = 64
         for i, (planes, stride) in enumerate(_STAGES, start=1):
             setattr(self, f"layer{i}", make_layer(inplanes, planes, stride))

@@ -38,7 +38,8 @@ def draw_track(ax, track: Track) -> None:
         ax.annotate(str(i), g[:2] + 2.2 * side, ha="center", va="center", fontsize=8, fontweight="bold",
                     color="tab:brown")
     lo, hi = track.arena.low, track.arena.high
-    ax.add_patch(plt.Rectangle(lo[:2], *(hi - lo)[:2], fill=False, ls="--", color="grey", lw=1))
+    ax.add_patch(plt.Rectangle((float(lo[0]), float(lo[1])), float(hi[0] - lo[0]), float(hi[1] - lo[1]), fill=False,
+                               ls="--", color="grey", lw=1))
     ax.set_aspect("equal")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")

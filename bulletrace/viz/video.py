@@ -37,6 +37,6 @@ def write_mp4(path: str | Path, frames: Iterable[np.ndarray], fps: float) -> Pat
     with imageio.get_writer(str(tmp), fps=fps, codec="libx264", quality=7, macro_block_size=2,
                             ffmpeg_log_level="error") as w:
         for f in frames:
-            w.append_data(np.ascontiguousarray(f))
+            w.append_data(np.ascontiguousarray(f))  # type: ignore[attr-defined]  # the ffmpeg writer has it
     os.replace(tmp, path)
     return path

@@ -100,9 +100,9 @@ class _Buffered:
     def _bind(self) -> None:
         self.fb, self.evaluate = self.f.buffer()
         for i, a in self.args:
-            self.fb.set_arg(i, memoryview(a))
+            self.fb.set_arg(i, memoryview(a))  # type: ignore[call-arg, arg-type]  # CasADi's stub wants a size
         for i, a in self.res:
-            self.fb.set_res(i, memoryview(a))
+            self.fb.set_res(i, memoryview(a))  # type: ignore[call-arg, arg-type]  # (the buffer carries it)
 
     def __call__(self) -> int:
         if self.fresh:

@@ -85,7 +85,7 @@ class MPCExpert:
         return {"config": self.config, "plan": self._plan, "failures": self.failures}
 
     def __setstate__(self, state: dict[str, Any]) -> None:
-        self.__init__(state["config"])
+        MPCExpert.__init__(self, state["config"])
         self._plan, self.failures = state["plan"], state["failures"]
 
     # -- pieces ------------------------------------------------------------------

@@ -13,6 +13,8 @@ tests is :func:`bulletrace.apps.bench_mpc.simulate_model`.
 
 from __future__ import annotations
 
+from typing import Any
+
 import casadi as ca
 
 from bulletrace.control.mpc.config import NU, NX, MPCConfig
@@ -64,7 +66,9 @@ def _build_functions(config: MPCConfig) -> dict[str, ca.Function]:
     sub = _rk4_substep()
     h = config.dt / config.substeps
     x, u = ca.MX.sym("x", NX), ca.MX.sym("u", NU)
-    xk, A, B = x, None, None
+    xk = x
+    A: Any = None  # the chained Jacobians (CasADi MX) after the first substep
+    B: Any = None
     for _ in range(config.substeps):
         xk, As, Bs = sub(xk, u, h)
         A, B = (As, Bs) if A is None else (As @ A, As @ B + Bs)

@@ -10,6 +10,8 @@ state ``x0`` (10,), the guess ``Xg`` (N+1, 10), ``Ug`` (N, 4) and the reference 
 
 from __future__ import annotations
 
+from typing import Any
+
 import casadi as ca
 import numpy as np
 
@@ -83,7 +85,9 @@ class SparseQP:
         # Constraint rows [A_k B_k -I] per interval.
         nz, nc = N * (NX + NU) + NX, N * NX
         n_a, n_b = N * NX * NX, N * NX * NU
-        rows, cols, src = [], [], []
+        rows: list[np.ndarray] = []
+        cols: list[np.ndarray] = []
+        src: list[np.ndarray] = []
         for k in range(N):
             r0, c0 = k * NX, k * (NX + NU)
             i, j = (a.ravel() for a in np.meshgrid(np.arange(NX), np.arange(NX), indexing="ij"))
@@ -97,22 +101,22 @@ class SparseQP:
             rows.append(r0 + np.arange(NX))
             cols.append(c0 + NX + NU + np.arange(NX))
             src.append(np.full(NX, n_a + n_b))  # the -1 of -I
-        rows, cols, src = map(np.concatenate, (rows, cols, src))
-        order = np.lexsort((rows, cols))  # CasADi stores nonzeros column by column
-        a_sp = ca.Sparsity.triplet(nc, nz, rows[order].tolist(), cols[order].tolist())
-        self._a_src = src[order]
+        rows_a, cols_a, src_a = (np.concatenate(x) for x in (rows, cols, src))
+        order = np.lexsort((rows_a, cols_a))  # CasADi stores nonzeros column by column
+        a_sp = ca.Sparsity.triplet(nc, nz, rows_a[order].tolist(), cols_a[order].tolist())
+        self._a_src = src_a[order]
         self._a_pool = np.zeros(n_a + n_b + 1)
         self._a_pool[-1] = -1.0
         self._w = np.concatenate([np.tile(np.concatenate([q, config.r_diag]), N), qn])
-        opts = dict(error_on_fail=False, N=N, nx=[NX] * (N + 1), nu=[NU] * N + [0],
-                    ng=[0] * (N + 1), inf=1e4,  # the interface bounds every state; ±1e4 never binds
-                    hpipm=dict(mode="speed", iter_max=config.qp_max_iter))
+        opts: dict[str, Any] = dict(error_on_fail=False, N=N, nx=[NX] * (N + 1), nu=[NU] * N + [0],
+                                    ng=[0] * (N + 1), inf=1e4,  # the interface bounds every state; ±1e4 never binds
+                                    hpipm=dict(mode="speed", iter_max=config.qp_max_iter))
         qp = ca.conic("mpc_qp", "hpipm", {"h": ca.Sparsity.diag(nz), "a": a_sp}, opts)
         inf = np.full(NX, np.inf)
         self._lbz = np.concatenate([np.tile(np.concatenate([-inf, u_min]), N), -inf])
         self._ubz = np.concatenate([np.tile(np.concatenate([inf, u_max]), N), inf])
         self._a, self._lba, self._gz, self._z0, self._z = (
-            np.zeros(len(src)), np.zeros(nc), np.zeros(nz), np.zeros(nz), np.zeros(nz))
+            np.zeros(len(src_a)), np.zeros(nc), np.zeros(nz), np.zeros(nz), np.zeros(nz))
         self._qp = _Buffered(qp, {"h": 2 * self._w, "a": self._a, "g": self._gz,
                                   "lba": self._lba, "uba": self._lba, "lbx": self._lbz,
                                   "ubx": self._ubz, "x0": self._z0, "lam_x0": np.zeros(nz),
