@@ -72,3 +72,35 @@ def test_gate_net_learns_bearing_and_range_from_pixels():
     assert log["best_val_loss"] < log["epochs"][0]["val_loss"]
     assert e["bearing_rms_deg"] < 0.5 * untrained["bearing_rms_deg"]
     assert e["range_rms"] < 0.6 * untrained["range_rms"]
+
+
+def test_a_rung_controller_embeds_its_gate_net(tmp_path):
+    """with_gate_net: the rung network flies with GateNet as its front end; the embedded net is
+    covered by the controller's checksum, and a blind network without a rung is refused."""
+    from bulletrace.control.controller import (
+        CheckpointError,
+        controller_checkpoint,
+        load_controller,
+        save_controller,
+        with_gate_net,
+    )
+    from bulletrace.control.dda import DDAConfig, DDANet
+    from bulletrace.vision.frontend import GateFrontEnd
+
+    torch.manual_seed(0)
+    rung = save_controller(tmp_path / "rung.pt", controller_checkpoint(DDANet(DDAConfig(branch="none",
+                                                                                      privileged="loc10"))))
+    gate = save_gate_net(tmp_path / "gate.pt", GateNet((30, 40)))
+    out = with_gate_net(rung, gate, tmp_path / "vision.pt")
+    ctrl = load_controller(out)
+    assert isinstance(ctrl.front_end, GateFrontEnd) and ctrl.privileged.kind == "loc10"
+    meas = ctrl.front_end(np.zeros((120, 160, 3), np.uint8), 0.0)
+    assert meas["gate"].shape == (3,) and meas["gate_visible"].dtype == bool
+    ckpt = torch.load(out, weights_only=True)
+    ckpt["gate_net"]["state_dict"]["head.4.bias"] += 1.0
+    torch.save(ckpt, tmp_path / "edited.pt")
+    with pytest.raises(CheckpointError, match="damaged|sha256"):
+        load_controller(tmp_path / "edited.pt")
+    blind = save_controller(tmp_path / "blind.pt", controller_checkpoint(DDANet(DDAConfig(branch="none"))))
+    with pytest.raises(CheckpointError, match="not a ladder-rung controller"):
+        with_gate_net(blind, gate, tmp_path / "x.pt")

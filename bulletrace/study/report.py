@@ -161,6 +161,22 @@ def probe_table(probe: dict[str, Any]) -> str:
 BRANCH_ORDER = (*BRANCHES, "attention_takeover", "attention_map", "oracle")
 
 
+def gate_probe_table(result: dict[str, Any]) -> str:
+    """Relative range and bearing errors (RMS and median) of each input's next-gate estimate, test laps."""
+    lines = ["| input | range RMS | range median | bearing RMS | bearing median | in view: range / bearing median |",
+             "|---|---|---|---|---|---|"]
+    for name, r in result["features"].items():
+        a, v = r["all"], r["visible"]
+        lines.append(f"| {name} | {100 * a['range_rms']:.0f} % | {100 * a['range_median_abs']:.0f} % | "
+                     f"{a['bearing_rms_deg']:.1f}° | {a['bearing_median_deg']:.1f}° | "
+                     f"{100 * v['range_median_abs']:.0f} % / {v['bearing_median_deg']:.1f}° |")
+    share = result.get("visible_share", {}).get("test")
+    if share is not None:
+        lines += ["", f"The next gate's centre is in the image in {100 * share:.0f} % of the test frames; the ladder's "
+                  "gate10 rung asks for 10 % and 2° (RMS)."]
+    return "\n".join(lines)
+
+
 def study_branches(root: str | Path) -> list[str]:
     """The controllers a study folder holds results of (an ``eval_<name>`` or ``dagger_<name>``
     folder; the expert is always its first row), in :data:`BRANCH_ORDER`, then by name."""
@@ -219,6 +235,20 @@ def write_report(root: str | Path, branches: list[str]) -> Path:
     if probe.exists():
         md += ["## Position probe: what the visual features say about where the drone is", "",
                probe_table(json.loads(probe.read_text())), ""]
+    ladder = root / "ladder" / "ladder.json"
+    if ladder.exists():
+        from bulletrace.evaluation.ladder import markdown as ladder_markdown
+
+        lad = json.loads(ladder.read_text())
+        md += ["## What perception must deliver (ours): the privileged ladder", "",
+               "State-only networks trained by DAgger as `oracle.pt`, each given one simulated measurement of the "
+               "next gate (bulletrace/control/privileged.py) and labelled by one teacher (time: the paper's; line: "
+               f"the racing line from the drone's progress); success on the flat laps ({lad['reps']} flight(s) per "
+               "lap), 95 % Wilson.", "", ladder_markdown(lad["rows"]), ""]
+    gate_probe = root / "probe" / "gate_probe.json"
+    if gate_probe.exists():
+        md += ["## Gate probe (ours): how well each input measures the next gate", "",
+               gate_probe_table(json.loads(gate_probe.read_text())), ""]
     gen = root / "generalisation" / "generalisation.json"
     if gen.exists():
         from bulletrace.evaluation.generalisation import generalisation_table
@@ -249,12 +279,17 @@ def write_report(root: str | Path, branches: list[str]) -> Path:
           "probe": json.loads(probe.read_text()) if probe.exists() else None,
           "generalisation": json.loads(gen.read_text()) if gen.exists() else None,
           "figures": figs, "deviations": [d for d, _ in DEVIATIONS]}
+    if ladder.exists():  # only when present: a study without them rebuilds to the same bytes
+        js["ladder"] = json.loads(ladder.read_text())
+    if gate_probe.exists():
+        js["gate_probe"] = json.loads(gate_probe.read_text())
     (root / "report.json").write_text(json.dumps(js, indent=1, default=str))
     return root / "report.md"
 
 
 # What a study keeps in a repository: every file the report is rebuilt from, none of the episodes.
-_KEEP = {"probe": ("probe.json",), "generalisation": ("generalisation.json", "generalisation.md"),
+_KEEP = {"probe": ("probe.json", "gate_probe.json"), "ladder": ("ladder.json", "ladder.md"),
+         "generalisation": ("generalisation.json", "generalisation.md"),
          "eval": ("results.json", "offline.json", "paths.npz", "config.json"),
          "dagger": ("log.json", "log.png", "config.json"),
          "attention": ("table1.json", "table1.md", "examples.png")}
@@ -275,7 +310,8 @@ def export_study(root: str | Path, dest: str | Path, branches: list[str], force:
         raise ValueError(f"--export {dest}: exists and is not empty; its report and results would be replaced "
                          "(pass --force to do so, or export to a new folder)")
     write_report(root, branches)  # adds paths.npz to evaluations that predate it
-    folders = [("attention", "attention"), ("probe", "probe"), ("generalisation", "generalisation")] + \
+    folders = [("attention", "attention"), ("probe", "probe"), ("ladder", "ladder"),
+               ("generalisation", "generalisation")] + \
               [(f"dagger_{b}", "dagger") for b in branches] + \
               [(f"eval_{n}", "eval") for n in ["expert", *branches]]
     for name, kind in folders:
