@@ -37,6 +37,8 @@ def build_parser():
     ap.add_argument("--width", type=cli.FIELD_OPTIONS["width"][1], default=400, help="rendered frame width, px")
     ap.add_argument("--height", type=cli.FIELD_OPTIONS["height"][1], default=300, help="rendered frame height, px")
     ap.add_argument("--cnn-epochs", type=cli.positive_int, default=40, help="GateNet training epochs")
+    ap.add_argument("--gate-hw", type=cli.positive_int, nargs=2, default=[60, 80], metavar=("H", "W"),
+                    help="GateNet's input size, px (the rendered frames are area-resized to it)")
     ap.add_argument("--out", type=cli.out_dir, default="runs/probe", help="output folder")
     return ap
 
@@ -50,7 +52,7 @@ def main(args) -> None:
     if args.gate_only and args.no_gate:
         raise ValueError("--gate-only and --no-gate: choose one")
     cfg = ProbeConfig(frames_per_lap=args.frames_per_lap, offset_m=args.offset, laps_per_split=args.laps,
-                      seed=args.seed, width=args.width, height=args.height)
+                      seed=args.seed, width=args.width, height=args.height, gate_hw=tuple(args.gate_hw))
     with cli.output_dir(args.out) as out:
         Path(out).mkdir(parents=True, exist_ok=True)
         data = probe_frames(None if args.gate_only else args.attention, cfg, args.track, laps_dir=args.laps_dir)

@@ -35,6 +35,7 @@ class ProbeConfig:
     height: int = 300
     epochs: int = 200
     seed: int = 0
+    gate_hw: tuple[int, int] = (60, 80)  # GateNet's input (h, w) px: the frames are area-resized to it
 
 
 def probe_frames(attention: str | None, cfg: ProbeConfig, track: str = "flat",
@@ -43,8 +44,8 @@ def probe_frames(attention: str | None, cfg: ProbeConfig, track: str = "flat",
     reference's rotation matrix and velocity, ``offset`` (N, 3) body-frame offsets (m); and the
     gate targets: ``gate`` (N, 3) the next gate's centre in the body frame of the rendered pose
     (m; next gate: the race's progress on the lap, :func:`bulletrace.sim.race.next_gate_at`),
-    ``visible`` (N,) whether that centre is in the image, ``pixels`` (N, 60, 80, 3) uint8 the frame
-    for GateNet (:mod:`bulletrace.vision.gate_net`)."""
+    ``visible`` (N,) whether that centre is in the image, ``pixels`` (N, h, w, 3) uint8 the frame
+    resized for GateNet (:mod:`bulletrace.vision.gate_net`, ``cfg.gate_hw``)."""
     from bulletrace.control.privileged import gate_centre_body
     from bulletrace.geometry import quat_to_rot
     from bulletrace.sim.camera import CameraConfig
@@ -83,7 +84,7 @@ def probe_frames(attention: str | None, cfg: ProbeConfig, track: str = "flat",
                     uv, front = world.require_camera().project(np.asarray(tr.spec.gates[int(gate)].position)[None],
                                                      x[:3] + d, x[3:7])
                     rows["visible"].append(bool(front[0] and world.require_camera().in_image(uv)[0]))
-                    rows["pixels"].append(resize_frame(frame))
+                    rows["pixels"].append(resize_frame(frame, cfg.gate_hw))
             out[split] = {k: np.asarray(v, dtype=np.float32) for k, v in rows.items()
                           if k not in ("visible", "pixels") and (v or k not in ("encoder", "map"))}
             out[split]["visible"] = np.asarray(rows["visible"], dtype=bool)
@@ -181,7 +182,8 @@ def gate_probe(data: dict[str, dict[str, np.ndarray]], cfg: ProbeConfig | None =
     _add_moments(data)
     tr, te = data["train"], data["test"]
     cam = CameraModel()
-    result: dict[str, Any] = {"visible_share": {k: float(np.mean(v["visible"])) for k, v in data.items()},
+    result: dict[str, Any] = {"config": dict(cfg.__dict__),
+                              "visible_share": {k: float(np.mean(v["visible"])) for k, v in data.items()},
                               "features": {}}
 
     def score(pred: np.ndarray) -> dict[str, Any]:
