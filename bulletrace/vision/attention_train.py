@@ -181,6 +181,171 @@ def validation_loss(model: AttentionNet, dataset: AttentionDataset, batch_size: 
     return total / n
 
 
+def _resume_checkpoint(config: TrainConfig, last_path: Path, size: tuple[int, int], resume: bool,
+                       say: Callable[[str], None]) -> dict[str, Any] | None:
+    """The checkpoint to resume from (None: start from scratch); refuses one made otherwise."""
+    if not resume:
+        return None
+    if not last_path.exists():
+        say(f"no {last_path}: starting from scratch")
+        return None
+    ckpt = load_checkpoint(last_path)
+    if tuple(ckpt["input_size"]) != size:
+        raise ValueError(f"{last_path} was trained at input size {tuple(ckpt['input_size'])}, "
+                         f"config asks for {size}")
+    if int(ckpt["step_in_epoch"]) > 0:
+        # The skipped part of the interrupted epoch is only known for the same batch order.
+        old_cfg = ckpt["train_config"]
+        changed = [k for k in ("batch_size", "seed", "frame_stride", "subset_fraction")
+                   if old_cfg.get(k) != getattr(config, k)]
+        if changed:
+            raise ValueError(f"{last_path} stopped mid-epoch; resuming needs the same {changed} "
+                             f"(checkpoint: {[old_cfg.get(k) for k in changed]})")
+    say(f"resuming from {last_path} (epoch {ckpt['epoch']}, step {ckpt['step_in_epoch']})")
+    return ckpt
+
+
+@dataclass
+class _Data:
+    """The run's episodes, lap split and datasets."""
+
+    infos: list[Any]
+    train_laps: list[str]
+    val_laps: list[str]
+    train_set: AttentionDataset
+    val_set: AttentionDataset | None
+
+    @property
+    def n_val(self) -> int:
+        return len(self.val_set) if self.val_set is not None else 0
+
+    def close(self) -> None:
+        self.train_set.close()
+        if self.val_set is not None:
+            self.val_set.close()
+
+
+def _load_data(config: TrainConfig, data: Any, ckpt: dict[str, Any] | None, size: tuple[int, int],
+               say: Callable[[str], None]) -> _Data:
+    """Scan the episodes, split the laps (a resumed run keeps its split), build the datasets."""
+    t_load = time.perf_counter()
+    infos = scan_episodes(data)
+    if ckpt is not None:
+        train_laps, val_laps = list(ckpt["train_laps"]), list(ckpt["val_laps"])
+    else:
+        train_laps, val_laps = split_train_val_laps(infos, config.val_fraction, config.seed, config.val_laps)
+    if not train_laps:
+        raise ValueError(f"no train-split laps in {data}")
+    n_est = sum(len(i.frame_t) for i in infos if i.split == "train") // max(config.frame_stride, 1)
+    cache = config.cache
+    if cache is None:
+        cache = n_est * size[0] * size[1] * 7 * config.subset_fraction < config.cache_limit_gb * 2**30
+    common: dict[str, Any] = dict(size=size, split="train", frame_stride=config.frame_stride,
+                                  subset_fraction=config.subset_fraction, seed=config.seed, cache=cache)
+    d = _Data(infos, train_laps, val_laps, AttentionDataset(infos, laps=train_laps, **common),
+              AttentionDataset(infos, laps=val_laps, **common) if val_laps else None)
+    if len(d.train_set) == 0:
+        raise ValueError("no valid training frames (no gaze inside the image?)")
+    say(f"data: {len(d.train_set)} train frames ({len(train_laps)} laps), {d.n_val} val frames "
+        f"({len(val_laps)} laps) at {size[0]}x{size[1]}, cache={cache}, "
+        f"loaded in {time.perf_counter() - t_load:.1f} s")
+    return d
+
+
+@dataclass
+class _Run:
+    """What a training run carries from epoch to epoch (and into its checkpoints)."""
+
+    config: TrainConfig
+    model: AttentionNet
+    opt: torch.optim.Optimizer
+    aug_gen: torch.Generator
+    mean_map: torch.Tensor
+    data: _Data
+    fmt: torch.memory_format
+    device: torch.device
+    start_epoch: int = 0
+    start_step: int = 0
+    best_val: float = float("inf")
+    history: list[dict[str, Any]] = dataclasses.field(default_factory=list)
+
+    def checkpoint(self, epoch: int, step: int) -> dict[str, Any]:
+        d = self.data
+        return make_checkpoint(
+            self.model, train_config=self.config.to_dict(), optimizer=self.opt.state_dict(), epoch=epoch,
+            step_in_epoch=step, best_val_loss=self.best_val, history=self.history,
+            aug_rng_state=self.aug_gen.get_state(), mean_map=self.mean_map, train_laps=d.train_laps,
+            val_laps=d.val_laps, data_files=[str(i.path) for i in d.infos], n_train=len(d.train_set),
+            n_val=d.n_val)
+
+
+def _start_run(config: TrainConfig, data: _Data, ckpt: dict[str, Any] | None, size: tuple[int, int],
+               device: torch.device, last_path: Path, say: Callable[[str], None]) -> _Run:
+    """The model, optimiser and augmentation generator, fresh or as the checkpoint left them."""
+    model = AttentionNet(AttentionNetConfig(input_size=size), generator=torch.Generator().manual_seed(config.seed))
+    if ckpt is None and config.pretrained:
+        model.load_pretrained_encoder(config.pretrained)
+        say(f"encoder initialised from {config.pretrained}")
+    fmt = _memory_format(config.channels_last)
+    model.to(device=device, memory_format=fmt)  # type: ignore[call-overload]  # torch's stub lacks memory_format
+    opt = torch.optim.Adam(model.parameters(), lr=config.lr)
+    aug_gen = torch.Generator().manual_seed(config.seed + 17)
+    mean_map = ckpt.get("mean_map") if ckpt is not None else None
+    if mean_map is None:
+        mean_map = torch.from_numpy(data.train_set.mean_map(config.mean_map_max_frames, config.seed).astype(np.float32))
+    run = _Run(config, model, opt, aug_gen, mean_map, data, fmt, device)
+    if ckpt is not None:
+        model.load_state_dict(ckpt["state_dict"])
+        opt.load_state_dict(ckpt["optimizer"])
+        for group in opt.param_groups:
+            group["lr"] = config.lr
+        aug_gen.set_state(ckpt["aug_rng_state"])
+        run.start_epoch, run.start_step = int(ckpt["epoch"]), int(ckpt["step_in_epoch"])
+        run.best_val, run.history = float(ckpt["best_val_loss"]), list(ckpt["history"])
+        n = len(data.train_set)
+        if int(ckpt["n_train"]) != n:
+            if run.start_step > 0:
+                raise ValueError(f"{last_path} was trained on {ckpt['n_train']} frames, the data now has {n}")
+            say(f"note: the checkpoint saw {ckpt['n_train']} training frames, the data now has {n}")
+    return run
+
+
+def _train_epoch(run: _Run, epoch: int, last_path: Path, progress: bool) -> tuple[float, int, float, int]:
+    """One epoch from its first unfinished step: (mean train KL, images, seconds, first step)."""
+    config, n = run.config, len(run.data.train_set)
+    steps = math.ceil(n / config.batch_size)
+    run.model.train()
+    order = _epoch_order(n, config.seed, epoch)
+    batches = [order[k * config.batch_size:(k + 1) * config.batch_size].tolist() for k in range(steps)]
+    first = run.start_step if epoch == run.start_epoch else 0
+    loader = torch.utils.data.DataLoader(run.data.train_set, batch_sampler=batches[first:],
+                                         num_workers=config.num_workers, persistent_workers=False)
+    bar = tqdm(total=steps, initial=first, desc=f"epoch {epoch + 1}/{config.epochs}", disable=not progress,
+               dynamic_ncols=True)
+    aug_cfg = AugmentConfig(p=config.augment_p)
+    loss_sum, images = 0.0, 0
+    t_epoch = t_ckpt = time.perf_counter()
+    for k, batch in enumerate(loader, start=first):
+        x = _frames_to_input(batch["frame"], run.device)
+        if config.augment:
+            x = augment_batch(x, aug_cfg, run.aug_gen)
+        x = normalise(x, tuple(run.model.config.mean), tuple(run.model.config.std)).contiguous(memory_format=run.fmt)
+        loss = kl_loss(run.model(x), batch["map"].to(run.device))
+        run.opt.zero_grad(set_to_none=True)
+        loss.backward()
+        run.opt.step()
+        loss_sum += loss.item() * x.shape[0]
+        images += x.shape[0]
+        rate = images / max(time.perf_counter() - t_epoch, 1e-9)
+        bar.set_postfix(loss=f"{loss_sum / images:.4f}", img_s=f"{rate:.1f}")
+        bar.update(1)
+        if config.checkpoint_every_s and time.perf_counter() - t_ckpt > config.checkpoint_every_s:
+            _save_atomic(run.checkpoint(epoch, k + 1), last_path)
+            t_ckpt = time.perf_counter()
+    bar.close()
+    return loss_sum / max(images, 1), images, time.perf_counter() - t_epoch, first
+
+
 def train_attention(
     config: TrainConfig,
     data: str | Path | Sequence[str | Path] | None = None,
@@ -211,148 +376,38 @@ def train_attention(
     last_path, best_path = out / "last.pt", out / "best.pt"
     size = (int(config.input_size[0]), int(config.input_size[1]))
 
-    ckpt = None
-    if resume and last_path.exists():
-        ckpt = load_checkpoint(last_path)
-        if tuple(ckpt["input_size"]) != size:
-            raise ValueError(f"{last_path} was trained at input size {tuple(ckpt['input_size'])}, "
-                             f"config asks for {size}")
-        if int(ckpt["step_in_epoch"]) > 0:
-            # The skipped part of the interrupted epoch is only known for the same batch order.
-            old_cfg = ckpt["train_config"]
-            changed = [k for k in ("batch_size", "seed", "frame_stride", "subset_fraction")
-                       if old_cfg.get(k) != getattr(config, k)]
-            if changed:
-                raise ValueError(f"{last_path} stopped mid-epoch; resuming needs the same {changed} "
-                                 f"(checkpoint: {[old_cfg.get(k) for k in changed]})")
-        say(f"resuming from {last_path} (epoch {ckpt['epoch']}, step {ckpt['step_in_epoch']})")
-    elif resume:
-        say(f"no {last_path}: starting from scratch")
-
-    t_load = time.perf_counter()
-    infos = scan_episodes(data)
-    if ckpt is not None:
-        train_laps, val_laps = list(ckpt["train_laps"]), list(ckpt["val_laps"])
-    else:
-        train_laps, val_laps = split_train_val_laps(infos, config.val_fraction, config.seed, config.val_laps)
-    if not train_laps:
-        raise ValueError(f"no train-split laps in {data}")
-    n_est = sum(len(i.frame_t) for i in infos if i.split == "train") // max(config.frame_stride, 1)
-    cache = config.cache
-    if cache is None:
-        cache = n_est * size[0] * size[1] * 7 * config.subset_fraction < config.cache_limit_gb * 2**30
-    common: dict[str, Any] = dict(size=size, split="train", frame_stride=config.frame_stride,
-                                  subset_fraction=config.subset_fraction, seed=config.seed, cache=cache)
-    train_set = AttentionDataset(infos, laps=train_laps, **common)
-    val_set = AttentionDataset(infos, laps=val_laps, **common) if val_laps else None
-    n_val = len(val_set) if val_set is not None else 0
-    if len(train_set) == 0:
-        raise ValueError("no valid training frames (no gaze inside the image?)")
-    say(f"data: {len(train_set)} train frames ({len(train_laps)} laps), {n_val} val frames "
-        f"({len(val_laps)} laps) at {size[0]}x{size[1]}, cache={cache}, "
-        f"loaded in {time.perf_counter() - t_load:.1f} s")
-
-    model = AttentionNet(AttentionNetConfig(input_size=size), generator=torch.Generator().manual_seed(config.seed))
-    if ckpt is None and config.pretrained:
-        model.load_pretrained_encoder(config.pretrained)
-        say(f"encoder initialised from {config.pretrained}")
-    fmt = _memory_format(config.channels_last)
-    model.to(device=device, memory_format=fmt)  # type: ignore[call-overload]  # torch's stub lacks memory_format
-    opt = torch.optim.Adam(model.parameters(), lr=config.lr)
-    aug_gen = torch.Generator().manual_seed(config.seed + 17)
-    start_epoch, start_step, best_val, history = 0, 0, float("inf"), []
-    mean_map = None
-    if ckpt is not None:
-        model.load_state_dict(ckpt["state_dict"])
-        opt.load_state_dict(ckpt["optimizer"])
-        for group in opt.param_groups:
-            group["lr"] = config.lr
-        aug_gen.set_state(ckpt["aug_rng_state"])
-        start_epoch, start_step = int(ckpt["epoch"]), int(ckpt["step_in_epoch"])
-        best_val, history = float(ckpt["best_val_loss"]), list(ckpt["history"])
-        mean_map = ckpt.get("mean_map")
-    if mean_map is None:
-        mean_map = torch.from_numpy(train_set.mean_map(config.mean_map_max_frames, config.seed).astype(np.float32))
-
-    aug_cfg = AugmentConfig(p=config.augment_p)
-    n = len(train_set)
-    if ckpt is not None and int(ckpt["n_train"]) != n:
-        if int(ckpt["step_in_epoch"]) > 0:
-            raise ValueError(f"{last_path} was trained on {ckpt['n_train']} frames, the data now has {n}")
-        say(f"note: the checkpoint saw {ckpt['n_train']} training frames, the data now has {n}")
-    steps_per_epoch = math.ceil(n / config.batch_size)
-    files = [str(i.path) for i in infos]
-
-    def checkpoint(epoch: int, step: int) -> dict[str, Any]:
-        return make_checkpoint(
-            model, train_config=config.to_dict(), optimizer=opt.state_dict(), epoch=epoch, step_in_epoch=step,
-            best_val_loss=best_val, history=history, aug_rng_state=aug_gen.get_state(), mean_map=mean_map,
-            train_laps=train_laps, val_laps=val_laps, data_files=files, n_train=n, n_val=n_val)
-
+    ckpt = _resume_checkpoint(config, last_path, size, resume, say)
+    d = _load_data(config, data, ckpt, size, say)
+    run = _start_run(config, d, ckpt, size, device, last_path, say)
     run_images, run_time = 0, 0.0
-    for epoch in range(start_epoch, config.epochs):
-        model.train()
-        order = _epoch_order(n, config.seed, epoch)
-        batches = [order[k * config.batch_size:(k + 1) * config.batch_size].tolist() for k in range(steps_per_epoch)]
-        first = start_step if epoch == start_epoch else 0
-        loader = torch.utils.data.DataLoader(train_set, batch_sampler=batches[first:],
-                                             num_workers=config.num_workers,
-                                             persistent_workers=False)
-        bar = tqdm(total=steps_per_epoch, initial=first, desc=f"epoch {epoch + 1}/{config.epochs}",
-                   disable=not progress, dynamic_ncols=True)
-        loss_sum, loss_n, ep_images = 0.0, 0, 0
-        t_epoch = t_ckpt = time.perf_counter()
-        for k, batch in enumerate(loader, start=first):
-            x = _frames_to_input(batch["frame"], device)
-            if config.augment:
-                x = augment_batch(x, aug_cfg, aug_gen)
-            x = normalise(x, tuple(model.config.mean), tuple(model.config.std)).contiguous(memory_format=fmt)
-            loss = kl_loss(model(x), batch["map"].to(device))
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            opt.step()
-            b = x.shape[0]
-            loss_sum += loss.item() * b
-            loss_n += b
-            ep_images += b
-            rate = ep_images / max(time.perf_counter() - t_epoch, 1e-9)
-            bar.set_postfix(loss=f"{loss_sum / loss_n:.4f}", img_s=f"{rate:.1f}")
-            bar.update(1)
-            if config.checkpoint_every_s and time.perf_counter() - t_ckpt > config.checkpoint_every_s:
-                _save_atomic(checkpoint(epoch, k + 1), last_path)
-                t_ckpt = time.perf_counter()
-        bar.close()
-        train_time = time.perf_counter() - t_epoch
-        run_images += ep_images
-        run_time += train_time
+    for epoch in range(run.start_epoch, config.epochs):
+        train_loss, images, train_time, first = _train_epoch(run, epoch, last_path, progress)
+        run_images, run_time = run_images + images, run_time + train_time
         t_val = time.perf_counter()
         val = float("nan")
-        if val_set is not None:
-            val = validation_loss(model, val_set, config.batch_size, device, config.num_workers,
+        if d.val_set is not None:
+            val = validation_loss(run.model, d.val_set, config.batch_size, device, config.num_workers,
                                   config.channels_last)
         val_time = time.perf_counter() - t_val
-        train_loss = loss_sum / max(loss_n, 1)
         # Without validation laps the training loss picks best.pt (said in the log).
         score = val if math.isfinite(val) else train_loss
-        history.append({"epoch": epoch + 1, "train_loss": train_loss, "val_loss": val,
-                        "images_per_s": ep_images / max(train_time, 1e-9), "train_s": train_time,
-                        "val_s": val_time, "resumed_at_step": first})
-        improved = score < best_val
+        run.history.append({"epoch": epoch + 1, "train_loss": train_loss, "val_loss": val,
+                            "images_per_s": images / max(train_time, 1e-9), "train_s": train_time,
+                            "val_s": val_time, "resumed_at_step": first})
+        improved = score < run.best_val
         if improved:
-            best_val = score
-        ck = checkpoint(epoch + 1, 0)
+            run.best_val = score
+        ck = run.checkpoint(epoch + 1, 0)
         _save_atomic(ck, last_path)
         if improved:
             _save_atomic(ck, best_path)
         say(f"epoch {epoch + 1}: train KL {train_loss:.4f}, val KL {val:.4f}"
-            f"{'' if val_set else ' (no val laps: best by train loss)'}, "
-            f"{ep_images / max(train_time, 1e-9):.1f} img/s, train {train_time:.0f} s, val {val_time:.0f} s"
+            f"{'' if d.val_set else ' (no val laps: best by train loss)'}, "
+            f"{images / max(train_time, 1e-9):.1f} img/s, train {train_time:.0f} s, val {val_time:.0f} s"
             f"{' (best)' if improved else ''}")
-        (out / "history.json").write_text(json.dumps(history, indent=1))
-    train_set.close()
-    if val_set is not None:
-        val_set.close()
-    return {"best_val_loss": best_val, "history": history,
+        (out / "history.json").write_text(json.dumps(run.history, indent=1))
+    d.close()
+    return {"best_val_loss": run.best_val, "history": run.history,
             "images_per_s": run_images / run_time if run_time > 0 else float("nan"),
-            "n_train": n, "n_val": n_val, "train_laps": train_laps, "val_laps": val_laps,
+            "n_train": len(d.train_set), "n_val": d.n_val, "train_laps": d.train_laps, "val_laps": d.val_laps,
             "best_path": str(best_path), "last_path": str(last_path)}
