@@ -208,38 +208,59 @@ def _is_number(x: Any) -> bool:
 
 
 def _convert(value: Any, tp: Any, source: str, field: str) -> Any:
+    """``value`` read as type ``tp`` (ConfigError naming ``source`` and ``field`` when it is not one)."""
     origin = typing.get_origin(tp)
-    args = typing.get_args(tp)
     if tp is Any:
         return value
     if origin in (typing.Union, types.UnionType):
-        if value is None and type(None) in args:
-            return None
-        errors = []
-        for a in args:
-            if a is type(None):
-                continue
-            try:
-                return _convert(value, a, source, field)
-            except ConfigError as e:
-                errors.append(e.expected)
-        raise ConfigError(source, field, " or ".join(errors), value)
+        return _convert_union(value, typing.get_args(tp), source, field)
     if isinstance(tp, type) and dataclasses.is_dataclass(tp):
         if not isinstance(value, dict):
             raise ConfigError(source, field, f"a mapping ({tp.__name__})", value)
         return from_mapping(tp, value, source, prefix=field + ".")
-    if origin is tuple:
-        if not isinstance(value, (list, tuple)):
-            raise ConfigError(source, field, f"a list of {len(args)} items", value)
-        if len(args) == 2 and args[1] is Ellipsis:
-            return tuple(_convert(v, args[0], source, f"{field}[{i}]") for i, v in enumerate(value))
-        if len(value) != len(args):
-            raise ConfigError(source, field, f"a list of {len(args)} items", value)
-        return tuple(_convert(v, a, source, f"{field}[{i}]") for i, (v, a) in enumerate(zip(value, args)))
+    if origin in (tuple, list):
+        return _convert_sequence(value, origin, typing.get_args(tp), source, field)
+    if origin is typing.Literal:
+        if value not in typing.get_args(tp):
+            raise ConfigError(source, field, "one of " + ", ".join(map(repr, typing.get_args(tp))), value)
+        return value
+    if tp in _SCALARS:
+        return _convert_scalar(value, tp, source, field)
+    raise TypeError(f"unsupported config type {tp!r} for {field}")
+
+
+def _convert_union(value: Any, args: tuple[Any, ...], source: str, field: str) -> Any:
+    """The first member type ``value`` reads as (None for an optional field)."""
+    if value is None and type(None) in args:
+        return None
+    errors = []
+    for a in args:
+        if a is type(None):
+            continue
+        try:
+            return _convert(value, a, source, field)
+        except ConfigError as e:
+            errors.append(e.expected)
+    raise ConfigError(source, field, " or ".join(errors), value)
+
+
+def _convert_sequence(value: Any, origin: Any, args: tuple[Any, ...], source: str, field: str) -> Any:
+    """A list (``list[T]``) or a tuple (``tuple[T, ...]`` or fixed ``tuple[A, B]``), item by item."""
     if origin is list:
         if not isinstance(value, (list, tuple)):
             raise ConfigError(source, field, "a list", value)
         return [_convert(v, args[0], source, f"{field}[{i}]") for i, v in enumerate(value)]
+    if not isinstance(value, (list, tuple)):
+        raise ConfigError(source, field, f"a list of {len(args)} items", value)
+    if len(args) == 2 and args[1] is Ellipsis:
+        return tuple(_convert(v, args[0], source, f"{field}[{i}]") for i, v in enumerate(value))
+    if len(value) != len(args):
+        raise ConfigError(source, field, f"a list of {len(args)} items", value)
+    return tuple(_convert(v, a, source, f"{field}[{i}]") for i, (v, a) in enumerate(zip(value, args)))
+
+
+def _convert_scalar(value: Any, tp: type, source: str, field: str) -> Any:
+    """A finite float, an int (not a bool), a bool or a str."""
     if tp is float:
         if _is_number(value):
             try:
@@ -249,23 +270,13 @@ def _convert(value: Any, tp: Any, source: str, field: str) -> Any:
             if math.isfinite(f):
                 return f
         raise ConfigError(source, field, "a finite number", value)
-    if tp is int:
-        if not isinstance(value, int) or isinstance(value, bool):
-            raise ConfigError(source, field, "an integer", value)
-        return value
-    if tp is bool:
-        if not isinstance(value, bool):
-            raise ConfigError(source, field, "true or false", value)
-        return value
-    if tp is str:
-        if not isinstance(value, str):
-            raise ConfigError(source, field, "a string", value)
-        return value
-    if origin is typing.Literal:
-        if value not in args:
-            raise ConfigError(source, field, "one of " + ", ".join(map(repr, args)), value)
-        return value
-    raise TypeError(f"unsupported config type {tp!r} for {field}")
+    ok = isinstance(value, tp) and (tp is bool or not isinstance(value, bool))
+    if not ok:
+        raise ConfigError(source, field, _SCALARS[tp], value)
+    return value
+
+
+_SCALARS: dict[type, str] = {float: "a finite number", int: "an integer", bool: "true or false", str: "a string"}
 
 
 def from_mapping(cls: type[T], data: dict[str, Any], source: str = "<mapping>", prefix: str = "") -> T:
