@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from bulletrace.checksum import non_finite
 from bulletrace.config import ConfigError, from_mapping
 from bulletrace.control.dda import VISUAL_KEY, DDAConfig, DDANet, History, state_features
 from bulletrace.control.privileged import PrivilegedInput
@@ -115,28 +116,56 @@ def save_controller(path: str | Path, ckpt: dict[str, Any]) -> Path:
 
 def read_controller_checkpoint(path: str | Path | dict[str, Any] | Any) -> dict[str, Any]:
     """Read and check a controller checkpoint; :class:`CheckpointError` names the file and what is wrong."""
-    from bulletrace.checksum import non_finite
+    ckpt, where = _load_checkpoint_dict(path)
+    _check_header(ckpt, where)
+    _check_checksum(ckpt, where)
+    bad = non_finite(ckpt["state_dict"])
+    if bad:
+        raise CheckpointError(f"{where}: non-finite weights (NaN or inf) in {', '.join(bad[:5])}"
+                              f"{' ...' if len(bad) > 5 else ''}")
+    try:
+        cfg = from_mapping(DDAConfig, ckpt["config"], where, "config.")
+    except ConfigError as e:
+        raise CheckpointError(str(e)) from None
+    if cfg.branch == "attention":
+        _check_embedded_attention(ckpt, where)
+    if "gate_net" in ckpt:
+        from bulletrace.vision.gate_net import gate_net_from_checkpoint
+
+        try:
+            gate_net_from_checkpoint(ckpt["gate_net"], f"{where}: its GateNet")
+        except ValueError as e:
+            raise CheckpointError(str(e)) from None
+    ckpt["_config"], ckpt["_where"] = cfg, where
+    return ckpt
+
+
+def _load_checkpoint_dict(path: str | Path | dict[str, Any] | Any) -> tuple[Any, str]:
+    """(the unpickled object, the name errors give it) for a path, a worker's Blob or a dict."""
     from bulletrace.files import MAX_CHECKPOINT_BYTES, UnsafeFileError, read_bytes
     from bulletrace.parallel import Blob
 
     if isinstance(path, dict):
-        ckpt, where = path, "<checkpoint>"
+        return path, "<checkpoint>"
+    where = str(path.name if isinstance(path, Blob) else path)
+    if isinstance(path, Blob):  # a checkpoint's bytes, sent to a worker
+        data = path.data
+    elif not Path(path).exists():
+        raise CheckpointError(f"{where}: no such file (expected a controller checkpoint .pt)")
     else:
-        where = str(path.name if isinstance(path, Blob) else path)
-        if isinstance(path, Blob):  # a checkpoint's bytes, sent to a worker
-            data = path.data
-        elif not Path(path).exists():
-            raise CheckpointError(f"{where}: no such file (expected a controller checkpoint .pt)")
-        else:
-            try:
-                data = read_bytes(path, "a controller checkpoint .pt", MAX_CHECKPOINT_BYTES)
-            except UnsafeFileError as e:
-                raise CheckpointError(str(e)) from None
         try:
-            ckpt = torch.load(io.BytesIO(data), map_location="cpu", weights_only=True)
-        except Exception as e:  # torch raises many types for damaged or foreign files
-            raise CheckpointError(f"{where}: not a readable controller checkpoint "
-                                  f"({type(e).__name__}: {str(e).splitlines()[0][:160] if str(e) else ''})") from None
+            data = read_bytes(path, "a controller checkpoint .pt", MAX_CHECKPOINT_BYTES)
+        except UnsafeFileError as e:
+            raise CheckpointError(str(e)) from None
+    try:
+        return torch.load(io.BytesIO(data), map_location="cpu", weights_only=True), where
+    except Exception as e:  # torch raises many types for damaged or foreign files
+        raise CheckpointError(f"{where}: not a readable controller checkpoint "
+                              f"({type(e).__name__}: {str(e).splitlines()[0][:160] if str(e) else ''})") from None
+
+
+def _check_header(ckpt: Any, where: str) -> None:
+    """A dict of the controller kind, a readable format, a config and a state_dict of tensors."""
     if not isinstance(ckpt, dict):
         raise CheckpointError(f"{where}: expected a controller checkpoint dict, got {type(ckpt).__name__}")
     kind = ckpt.get("kind")
@@ -153,53 +182,43 @@ def read_controller_checkpoint(path: str | Path | dict[str, Any] | Any) -> dict[
     sd = ckpt["state_dict"]
     if not isinstance(sd, dict) or not all(isinstance(k, str) and isinstance(v, torch.Tensor) for k, v in sd.items()):
         raise CheckpointError(f"{where}: its 'state_dict' is not a dict of parameter names to tensors")
-    if fmt >= 2:
-        stored = ckpt.get("sha256")
-        if not isinstance(stored, str):
-            raise CheckpointError(f"{where}: controller checkpoint lacks its 'sha256' checksum (damaged file)")
-        try:
-            actual = controller_sha256(ckpt)
-        except TypeError as e:
-            raise CheckpointError(f"{where}: not a controller checkpoint ({e})") from None
-        if actual != stored:
-            raise CheckpointError(f"{where}: damaged file: the checkpoint's content does not match its sha256 "
-                                  f"(stored {stored[:12]}, computed {actual[:12]})")
-    else:
+
+
+def _check_checksum(ckpt: dict[str, Any], where: str) -> None:
+    """Format 2 carries a sha256 of its content, which must match; format 1 has none (a warning)."""
+    if ckpt["format_version"] < 2:
         warnings.warn(f"{where}: a format-1 controller checkpoint carries no checksum, so damage cannot be "
                       "detected; re-save it (bulletrace.control.controller.save_controller) to add one",
-                      RuntimeWarning, stacklevel=2)
-    bad = non_finite(sd)
-    if bad:
-        raise CheckpointError(f"{where}: non-finite weights (NaN or inf) in {', '.join(bad[:5])}"
-                              f"{' ...' if len(bad) > 5 else ''}")
+                      RuntimeWarning, stacklevel=3)
+        return
+    stored = ckpt.get("sha256")
+    if not isinstance(stored, str):
+        raise CheckpointError(f"{where}: controller checkpoint lacks its 'sha256' checksum (damaged file)")
     try:
-        cfg = from_mapping(DDAConfig, ckpt["config"], where, "config.")
-    except ConfigError as e:
-        raise CheckpointError(str(e)) from None
-    if cfg.branch == "attention":
-        att = ckpt.get("attention")
-        if not isinstance(att, dict) or "state_dict" not in att:
-            raise CheckpointError(f"{where}: an attention controller without its attention network "
-                                  "(field 'attention')")
-        att_sd = att["state_dict"]
-        if not isinstance(att_sd, dict) or not all(isinstance(v, torch.Tensor) for v in att_sd.values()):
-            raise CheckpointError(f"{where}: its attention network's state_dict is not a dict of tensors")
-        bad = non_finite(att_sd)
-        if bad:
-            raise CheckpointError(f"{where}: non-finite weights (NaN or inf) in the attention network: "
-                                  f"{', '.join(bad[:5])}")
-        if ckpt.get("attention_sha256") != attention_hash(att):
-            raise CheckpointError(f"{where}: the embedded attention network does not match attention_sha256 "
-                                  "(damaged file)")
-    if "gate_net" in ckpt:
-        from bulletrace.vision.gate_net import gate_net_from_checkpoint
+        actual = controller_sha256(ckpt)
+    except TypeError as e:
+        raise CheckpointError(f"{where}: not a controller checkpoint ({e})") from None
+    if actual != stored:
+        raise CheckpointError(f"{where}: damaged file: the checkpoint's content does not match its sha256 "
+                              f"(stored {stored[:12]}, computed {actual[:12]})")
 
-        try:
-            gate_net_from_checkpoint(ckpt["gate_net"], f"{where}: its GateNet")
-        except ValueError as e:
-            raise CheckpointError(str(e)) from None
-    ckpt["_config"], ckpt["_where"] = cfg, where
-    return ckpt
+
+def _check_embedded_attention(ckpt: dict[str, Any], where: str) -> None:
+    """An attention controller carries its attention network, finite and matching its hash."""
+    att = ckpt.get("attention")
+    if not isinstance(att, dict) or "state_dict" not in att:
+        raise CheckpointError(f"{where}: an attention controller without its attention network "
+                              "(field 'attention')")
+    att_sd = att["state_dict"]
+    if not isinstance(att_sd, dict) or not all(isinstance(v, torch.Tensor) for v in att_sd.values()):
+        raise CheckpointError(f"{where}: its attention network's state_dict is not a dict of tensors")
+    bad = non_finite(att_sd)
+    if bad:
+        raise CheckpointError(f"{where}: non-finite weights (NaN or inf) in the attention network: "
+                              f"{', '.join(bad[:5])}")
+    if ckpt.get("attention_sha256") != attention_hash(att):
+        raise CheckpointError(f"{where}: the embedded attention network does not match attention_sha256 "
+                              "(damaged file)")
 
 
 def net_from_checkpoint(ckpt: dict[str, Any]) -> DDANet:
