@@ -107,47 +107,43 @@ class DaggerConfig:
     teacher: str = "time"
 
     def validate(self, source: str = "<DaggerConfig>", prefix: str = "") -> None:
-        def bad(name, expected):
-            raise ConfigError(source, prefix + name, expected, getattr(self, name))
-
-        if not self.rollouts or len(self.rollouts) != len(self.epochs):
-            bad("epochs", f"one entry per round, as rollouts ({len(self.rollouts)} rounds)")
-        if any(n < 1 for n in self.rollouts):
-            bad("rollouts", "at least 1 flight per round")
-        if any(n < 0 for n in self.epochs):
-            bad("epochs", "non-negative epochs per round")
-        check_flight_settings(self, source, prefix)
-        for name in ("threshold", "threshold_step", "noise_c", "noise_omega", "expert_lead_s", "flight_s"):
-            if not 0 <= getattr(self, name) <= 1e3:
-                bad(name, "a value in [0, 1000]")
-        for name in ("noise_p", "noise_p_max"):
-            if not 0 <= getattr(self, name) <= 1:
-                bad(name, "a probability in [0, 1]")
-        if not self.noise_growth >= 1:
-            bad("noise_growth", "a factor >= 1")
-        if not 0 <= self.takeover_m <= 100:
-            bad("takeover_m", "0 (off) or a position error in m up to 100")
-        if self.takeover_m > 0 and not 0 <= self.release_m < self.takeover_m:
-            bad("release_m", f"a position error in m in [0, takeover_m = {self.takeover_m})")
-        if not self.drop_error_m > 0:
-            bad("drop_error_m", "a positive error in m")
-        if not (0 < self.lr < 1 and self.batch_size >= 1 and self.grad_clip > 0):
-            bad("lr", "lr in (0, 1), batch_size >= 1, grad_clip > 0")
-        if self.label_iterations < 1:
-            bad("label_iterations", "at least 1")
-        if not 0 <= self.seed < 2**32:
-            bad("seed", "a seed in [0, 2**32)")
-        if self.state_source not in STATE_SOURCES:
-            bad("state_source", f"one of {', '.join(STATE_SOURCES)}")
-        if not isinstance(self.extra_tracks, list) or not all(isinstance(t, str) and t for t in self.extra_tracks):
-            bad("extra_tracks", "a list of track files")
-        if self.teacher not in TEACHERS:
-            bad("teacher", f"one of {', '.join(TEACHERS)}")
-        if self.net.branch != self.branch:
-            bad("net", f"a network config whose branch is {self.branch!r}")
-        if self.branch == "attention" and not self.attention:
-            bad("attention", "the path of an attention checkpoint (the attention branch needs one)")
+        checks = self._checks()
+        for i, (name, ok, expected) in enumerate(checks):
+            if i == 3:  # after the rounds' lengths, as before: the flight settings shared with the evaluation
+                check_flight_settings(self, source, prefix)
+            if not ok:
+                raise ConfigError(source, prefix + name, expected, getattr(self, name))
         self.net.validate(source, prefix + "net.")
+
+    def _checks(self) -> list[tuple[str, bool, str]]:
+        """(field, holds, what is expected) for every rule, in the order they are reported."""
+        rounds = len(self.rollouts)
+        checks = [("epochs", bool(self.rollouts) and rounds == len(self.epochs),
+                   f"one entry per round, as rollouts ({rounds} rounds)"),
+                  ("rollouts", all(n >= 1 for n in self.rollouts), "at least 1 flight per round"),
+                  ("epochs", all(n >= 0 for n in self.epochs), "non-negative epochs per round")]
+        checks += [(name, 0 <= getattr(self, name) <= 1e3, "a value in [0, 1000]")
+                   for name in ("threshold", "threshold_step", "noise_c", "noise_omega", "expert_lead_s", "flight_s")]
+        checks += [(name, 0 <= getattr(self, name) <= 1, "a probability in [0, 1]")
+                   for name in ("noise_p", "noise_p_max")]
+        checks += [
+            ("noise_growth", self.noise_growth >= 1, "a factor >= 1"),
+            ("takeover_m", 0 <= self.takeover_m <= 100, "0 (off) or a position error in m up to 100"),
+            ("release_m", self.takeover_m <= 0 or 0 <= self.release_m < self.takeover_m,
+             f"a position error in m in [0, takeover_m = {self.takeover_m})"),
+            ("drop_error_m", self.drop_error_m > 0, "a positive error in m"),
+            ("lr", 0 < self.lr < 1 and self.batch_size >= 1 and self.grad_clip > 0,
+             "lr in (0, 1), batch_size >= 1, grad_clip > 0"),
+            ("label_iterations", self.label_iterations >= 1, "at least 1"),
+            ("seed", 0 <= self.seed < 2**32, "a seed in [0, 2**32)"),
+            ("state_source", self.state_source in STATE_SOURCES, f"one of {', '.join(STATE_SOURCES)}"),
+            ("extra_tracks", isinstance(self.extra_tracks, list)
+             and all(isinstance(t, str) and t for t in self.extra_tracks), "a list of track files"),
+            ("teacher", self.teacher in TEACHERS, f"one of {', '.join(TEACHERS)}"),
+            ("net", self.net.branch == self.branch, f"a network config whose branch is {self.branch!r}"),
+            ("attention", self.branch != "attention" or bool(self.attention),
+             "the path of an attention checkpoint (the attention branch needs one)")]
+        return checks
 
     def round_threshold(self, r: int) -> float:
         return self.threshold + self.threshold_step * r
