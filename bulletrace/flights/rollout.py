@@ -246,6 +246,43 @@ def _final_events(info: Any, finish: tuple[float, dict] | None, policy: Policy, 
     return events
 
 
+def _start(world: World, policy: Policy, reference: Any, expert: Policy | None, initial_state: QuadState | None,
+           t0: float | None, cfg: RolloutConfig, front_end: FrontEnd | None, rng: np.random.Generator | None
+           ) -> tuple[float, float, int, _Schedule, FrontEnd | None, bool]:
+    """Reset the world, the policies and the front end for a flight; returns (t0 s, duration s,
+    physics steps, the components' schedule, the front end that runs on the frames, whether
+    frames are rendered)."""
+    if t0 is None:
+        t0 = float(getattr(reference, "t0", 0.0)) if reference is not None else 0.0
+    if initial_state is None and reference is not None:
+        initial_state = QuadState.from_array(reference_state(reference, t0))
+    world.reset(initial_state, t=t0)
+    duration = cfg.duration
+    if duration is None:
+        duration = (float(reference.t_end) - t0 if reference is not None else 20.0) + cfg.extra_time
+    hz = world.cfg.physics_hz
+    cfg.validate(hz, {"policy.rate_hz": policy.rate_hz,
+                      **({"expert.rate_hz": expert.rate_hz} if expert is not None else {})})
+    if cfg.kinematic and reference is None:
+        raise ValueError("a kinematic replay needs a reference")
+    n_total = int(round(duration * hz))
+    use_camera = bool(world.camera is not None and cfg.camera_hz)
+    if front_end is None:
+        front_end = getattr(policy, "front_end", None)
+    if front_end is not None and not use_camera:
+        raise ValueError(f"front end '{front_end.name}' needs the camera: give the world a CameraConfig "
+                         "and the rollout a camera_hz")
+    schedule = _Schedule({"camera": cfg.camera_hz if use_camera else None, "policy": policy.rate_hz,
+                          "expert": expert.rate_hz if expert is not None else None, "record": cfg.record_hz},
+                         hz, n_total)
+    policy.reset()
+    if expert is not None and expert is not policy:
+        expert.reset()
+    if front_end is not None:
+        front_end.reset(rng if rng is not None else np.random.default_rng(0))
+    return t0, duration, n_total, schedule, front_end, use_camera
+
+
 def rollout(world: World, policy: Policy, reference: Any = None, expert: Policy | None = None,
             initial_state: QuadState | None = None, t0: float | None = None,
             config: RolloutConfig | None = None, mixer: Mixer | None = None,
@@ -272,34 +309,9 @@ def rollout(world: World, policy: Policy, reference: Any = None, expert: Policy 
         rng: the episode's generator, handed to ``front_end.reset`` (default: seed 0).
     """
     cfg = config or RolloutConfig()
-    if t0 is None:
-        t0 = float(getattr(reference, "t0", 0.0)) if reference is not None else 0.0
-    if initial_state is None and reference is not None:
-        initial_state = QuadState.from_array(reference_state(reference, t0))
-    world.reset(initial_state, t=t0)
-    duration = cfg.duration
-    if duration is None:
-        duration = (float(reference.t_end) - t0 if reference is not None else 20.0) + cfg.extra_time
+    t0, duration, n_total, schedule, front_end, use_camera = _start(world, policy, reference, expert, initial_state,
+                                                                    t0, cfg, front_end, rng)
     hz = world.cfg.physics_hz
-    cfg.validate(hz, {"policy.rate_hz": policy.rate_hz,
-                      **({"expert.rate_hz": expert.rate_hz} if expert is not None else {})})
-    if cfg.kinematic and reference is None:
-        raise ValueError("a kinematic replay needs a reference")
-    n_total = int(round(duration * hz))
-    use_camera = world.camera is not None and cfg.camera_hz
-    if front_end is None:
-        front_end = getattr(policy, "front_end", None)
-    if front_end is not None and not use_camera:
-        raise ValueError(f"front end '{front_end.name}' needs the camera: give the world a CameraConfig "
-                         "and the rollout a camera_hz")
-    schedule = _Schedule({"camera": cfg.camera_hz if use_camera else None, "policy": policy.rate_hz,
-                          "expert": expert.rate_hz if expert is not None else None, "record": cfg.record_hz},
-                         hz, n_total)
-    policy.reset()
-    if expert is not None and expert is not policy:
-        expert.reset()
-    if front_end is not None:
-        front_end.reset(rng if rng is not None else np.random.default_rng(0))
     estimator = _start_estimator(cfg, world, rng)
     recorder, held = _Recorder(reference, estimator, cfg.keep_frames), _Held()
     finish: tuple[float, dict] | None = None  # (time, events) when the lap was completed

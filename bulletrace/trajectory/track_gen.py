@@ -32,7 +32,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 import yaml
@@ -92,6 +92,27 @@ class TrackGenConfig:
         if self.shape not in ("loop", "figure_eight"):
             raise bad("shape", "'loop' or 'figure_eight'", self.shape)
         self.arena.validate(source, prefix + "arena.")
+        self._check_numbers(bad, finite)
+        z0, z1 = self.arena.z
+        reach = self.size_range[1] / 2 + self.frame_width
+        if not (self.height_range[0] - reach > z0 and self.height_range[1] + reach < z1):
+            raise bad("height_range", f"gate centre heights whose largest frames (half height {reach:g} m) fit "
+                                      f"between the floor z = {z0:g} and the ceiling z = {z1:g}",
+                      list(self.height_range))
+        ax, ay = self._semi_axes(1.0)
+        if not (ax > 0 and ay > 0):
+            raise bad("wall_margin", "a margin smaller than half of the arena's x and y sizes", self.wall_margin)
+        # The path at its smallest (extent low, full radial jitter) must hold N gates min_spacing apart.
+        e = self.extent_range[0] * (1 - self.radial_jitter)
+        perimeter = math.pi * (3 * (ax + ay) - math.sqrt((3 * ax + ay) * (ax + 3 * ay)))  # Ramanujan
+        if self.shape == "figure_eight":
+            perimeter *= 1.2  # the lemniscate is longer than the ellipse of the same semi-axes
+        if not e * perimeter >= self.n_gates * self.min_spacing:
+            raise bad("min_spacing", f"a spacing for which {self.n_gates} gates fit along a path of "
+                                     f"{e * perimeter:.1f} m (the smallest path in this arena)", self.min_spacing)
+
+    def _check_numbers(self, bad: Any, finite: Any) -> None:
+        """The ranges, positive sizes, jitters and counts (ConfigError from ``bad`` for the first wrong one)."""
         for name, lo_min, hi_max in (("extent_range", 0.0, 1.0), ("height_range", None, None),
                                      ("size_range", 0.0, None)):
             lo, hi = getattr(self, name)
@@ -115,23 +136,6 @@ class TrackGenConfig:
             v = getattr(self, name)
             if not (isinstance(v, int) and not isinstance(v, bool) and lo <= v <= hi):
                 raise bad(name, f"an integer in [{lo}, {hi}]", v)
-        z0, z1 = self.arena.z
-        reach = self.size_range[1] / 2 + self.frame_width
-        if not (self.height_range[0] - reach > z0 and self.height_range[1] + reach < z1):
-            raise bad("height_range", f"gate centre heights whose largest frames (half height {reach:g} m) fit "
-                                      f"between the floor z = {z0:g} and the ceiling z = {z1:g}",
-                      list(self.height_range))
-        ax, ay = self._semi_axes(1.0)
-        if not (ax > 0 and ay > 0):
-            raise bad("wall_margin", "a margin smaller than half of the arena's x and y sizes", self.wall_margin)
-        # The path at its smallest (extent low, full radial jitter) must hold N gates min_spacing apart.
-        e = self.extent_range[0] * (1 - self.radial_jitter)
-        perimeter = math.pi * (3 * (ax + ay) - math.sqrt((3 * ax + ay) * (ax + 3 * ay)))  # Ramanujan
-        if self.shape == "figure_eight":
-            perimeter *= 1.2  # the lemniscate is longer than the ellipse of the same semi-axes
-        if not e * perimeter >= self.n_gates * self.min_spacing:
-            raise bad("min_spacing", f"a spacing for which {self.n_gates} gates fit along a path of "
-                                     f"{e * perimeter:.1f} m (the smallest path in this arena)", self.min_spacing)
 
     def _semi_axes(self, extent: float) -> tuple[float, float]:
         (x0, x1), (y0, y1) = self.arena.x, self.arena.y
