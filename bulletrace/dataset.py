@@ -237,7 +237,8 @@ def read_episode(path: str | Path, frames: bool = True) -> tuple[Episode, dict[s
 
 def check_episode(path: str | Path) -> str | None:
     """None when ``path`` is a complete, undamaged episode file (every array read and checked),
-    else why not (one line)."""
+    else why not (one line).
+    """
     try:
         read_episode(path, frames=True)
     except CorruptEpisodeError as e:
@@ -247,7 +248,8 @@ def check_episode(path: str | Path) -> str | None:
 
 def is_complete(path: str | Path) -> bool:
     """True when ``path`` is a readable episode file (renamed into place after a full write)
-    whose every checksum, shape and value passes :func:`read_episode`'s checks."""
+    whose every checksum, shape and value passes :func:`read_episode`'s checks.
+    """
     return check_episode(path) is None
 
 
@@ -265,7 +267,8 @@ class EpisodeDataset:
     def _remove_stale_tmp(self) -> None:
         """Delete temporary files left by writers of *this host* that are gone (e.g. killed with
         kill -9). A file owned by another host is left alone: on shared storage its writer may
-        be alive (in bulletrace only the driver writes, but a folder may be shared by drivers)."""
+        be alive (in bulletrace only the driver writes, but a folder may be shared by drivers).
+        """
         host = host_tag()
         for p in self.root.glob(".*.tmp"):
             owner = p.name.rsplit(".", 2)[-2]
@@ -313,7 +316,8 @@ class EpisodeDataset:
 
     def has(self, name: str) -> bool:
         """True when the episode is in the index (its file was checked in full when the dataset
-        was opened, or written by this object) and its file is still there."""
+        was opened, or written by this object) and its file is still there.
+        """
         return name in self.index and self.path(name).exists()
 
     def add(self, name: str, episode: Episode, summary: dict | None = None, extras: dict | None = None) -> Path:

@@ -37,7 +37,8 @@ class UnsafeFileError(ValueError):
 
 def check_regular_file(path: str | Path, what: str, max_bytes: int) -> int:
     """Raise :class:`UnsafeFileError` (or FileNotFoundError) unless ``path`` is a regular file of
-    at most ``max_bytes``; returns its size. ``what`` names the file's role in the message."""
+    at most ``max_bytes``; returns its size. ``what`` names the file's role in the message.
+    """
     p = Path(path)
     try:
         st = p.stat()
@@ -128,7 +129,8 @@ def write_text_atomic(path: str | Path, text: str, fsync: bool = False) -> Path:
 
 def safe_name(name: str, what: str) -> str:
     """``name`` if it is a plain file or folder name (letters, digits, ``_ . + -``; not starting
-    with a dot, no separator, no ``..``); else :class:`UnsafeFileError`: it would leave its folder."""
+    with a dot, no separator, no ``..``); else :class:`UnsafeFileError`: it would leave its folder.
+    """
     if not isinstance(name, str) or not _NAME.fullmatch(name) or ".." in name or len(name) > 128:
         raise UnsafeFileError(f"{what} {name!r}: expected a plain name (letters, digits, '_', '.', '+', '-'; "
                               "no '/' or '..', at most 128 characters)")

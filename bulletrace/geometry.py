@@ -15,16 +15,19 @@ GRAVITY = 9.81  # m/s², along world -z
 
 
 def quat_to_pybullet(q_wxyz) -> tuple[float, float, float, float]:
+    """Our (w, x, y, z) quaternion as PyBullet's (x, y, z, w)."""
     w, x, y, z = q_wxyz
     return (float(x), float(y), float(z), float(w))
 
 
 def quat_from_pybullet(q_xyzw) -> np.ndarray:
+    """PyBullet's (x, y, z, w) quaternion as our (w, x, y, z) array."""
     x, y, z, w = q_xyzw
     return np.array([w, x, y, z], dtype=float)
 
 
 def quat_normalize(q: np.ndarray) -> np.ndarray:
+    """Quaternions (..., 4) scaled to unit norm."""
     q = np.asarray(q, dtype=float)
     return q / np.linalg.norm(q, axis=-1, keepdims=True)
 
@@ -104,6 +107,7 @@ def rot_to_quat(r: np.ndarray) -> np.ndarray:
 
 
 def quat_from_axis_angle(axis, angle: float) -> np.ndarray:
+    """The (w, x, y, z) rotation by ``angle`` rad about ``axis`` (3,; normalised here)."""
     axis = np.asarray(axis, dtype=float)
     axis = axis / np.linalg.norm(axis)
     h = 0.5 * angle

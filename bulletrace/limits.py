@@ -52,7 +52,8 @@ _CHECKS: dict[str, tuple[Any, str]] = {
 
 def check_flight_settings(cfg: Any, source: str, prefix: str = "") -> None:
     """Raise :class:`ConfigError` naming ``source`` and the field for the first shared flight
-    setting of ``cfg`` outside its limit (fields ``cfg`` lacks are skipped)."""
+    setting of ``cfg`` outside its limit (fields ``cfg`` lacks are skipped).
+    """
     for name, (ok, expected) in _CHECKS.items():
         if not hasattr(cfg, name):
             continue

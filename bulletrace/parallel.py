@@ -58,7 +58,8 @@ def default_workers() -> int:
 class Backend:
     """Where items run: ``kind`` process or ray, ``workers`` (process: pool size; local Ray:
     its CPUs), ``address`` (ray only: None = a local instance, ``"auto"``, ``"host:port"``),
-    ``retries`` (re-runs of an item whose worker died)."""
+    ``retries`` (re-runs of an item whose worker died).
+    """
 
     kind: str = "process"
     workers: int = 1
@@ -84,7 +85,8 @@ RAY_CONNECT_TIMEOUT_S = 10.0
 
 def parse_ray_address(text: str) -> tuple[str, int] | None:
     """``"auto"`` (None: the cluster this machine's ``ray start`` recorded) or ``host:port`` as
-    (host, port); ValueError with one line otherwise. IPv6 hosts are written ``[addr]:port``."""
+    (host, port); ValueError with one line otherwise. IPv6 hosts are written ``[addr]:port``.
+    """
     if text == "auto":
         return None
     host, sep, port_text = text.rpartition(":")
@@ -178,7 +180,8 @@ ORPHAN_CHECK_S = 0.5
 
 def _exit_when_orphaned(parent: int) -> None:
     """Ends this worker process once its parent (the driver) is gone: a driver killed with
-    kill -9 cannot shut its pool down, and its workers would otherwise run on unseen."""
+    kill -9 cannot shut its pool down, and its workers would otherwise run on unseen.
+    """
     import threading
     import time
 

@@ -228,7 +228,8 @@ def _controller(branch: str, K: np.ndarray, attention_ckpt: str | None = None):
 
 def bench_controllers(ticks: int = 60, lap: str = "test_00") -> dict:
     """Per control tick, for each branch: its front end on a fresh 400×300 frame plus the network
-    (the worst tick: one with a new frame), median ms; frames rendered along a lap."""
+    (the worst tick: one with a new frame), median ms; frames rendered along a lap.
+    """
     import torch
 
     from bulletrace.trajectory import lap_dir, load_lap
@@ -263,7 +264,8 @@ def bench_controllers(ticks: int = 60, lap: str = "test_00") -> dict:
 
 def bench_controller_flight(lap: str = "test_00", branch: str = "attention") -> dict:
     """A closed-loop flight of a DDA controller with the camera (400×300, 15 Hz): simulated
-    seconds per wall second (the expert flies the 0.5 s lead-in, as in the evaluation)."""
+    seconds per wall second (the expert flies the 0.5 s lead-in, as in the evaluation).
+    """
     import torch
 
     from bulletrace.control.mpc import MPCConfig, MPCExpert

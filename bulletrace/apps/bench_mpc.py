@@ -23,7 +23,8 @@ if TYPE_CHECKING:
 @dataclass
 class FlatSample:
     """States of a :class:`SinusoidReference` at times t (N,): the fields of :class:`bulletrace.trajectory.FlatState`
-    but the jerk (units and frames as there)."""
+    but the jerk (units and frames as there).
+    """
 
     t: np.ndarray
     p: np.ndarray

@@ -141,7 +141,8 @@ def add_config_options(ap: argparse.ArgumentParser, config: Any, fields: list[st
                        help: dict[str, str] | None = None) -> None:
     """Add one option per field of the dataclass instance ``config`` (its value is the default;
     the flag, type and help are :data:`FIELD_OPTIONS`', ``help`` overrides the help). The parsed
-    value lands under the field's own name: read them back with :func:`config_values`."""
+    value lands under the field's own name: read them back with :func:`config_values`.
+    """
     for name in fields:
         flag, kind, text = FIELD_OPTIONS[name]
         opts: dict[str, Any] = {"dest": name, "default": getattr(config, name), "help": (help or {}).get(name, text),
@@ -207,7 +208,8 @@ def existing_dir(text: str) -> str:
 
 def out_dir(text: str) -> str:
     """An output folder that exists or can be made (not a file, not '', its parent writable),
-    checked when the options are parsed, before any work."""
+    checked when the options are parsed, before any work.
+    """
     from bulletrace.files import check_output_path
 
     try:
@@ -245,7 +247,8 @@ def plain_name(what: str) -> Callable[[str], str]:
 @contextmanager
 def output_dir(path: str | Path) -> Iterator[Path]:
     """Yield ``path``; if the block fails and the folder was made for it, remove what is left
-    unless it holds results (any file other than an index, a summary or a temporary file)."""
+    unless it holds results (any file other than an index, a summary or a temporary file).
+    """
     path = Path(path)
     top = None  # the highest folder of ``path`` that does not exist yet
     for p in [path, *path.parents]:

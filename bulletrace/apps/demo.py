@@ -36,7 +36,8 @@ def scripted_waypoints(track: Track) -> list[Waypoint]:
 def overlay_frames(episode: Episode, world: World, track: Track, rng: np.random.Generator,
                    reference=None) -> list[np.ndarray]:
     """FPV frames with the front ends drawn: the 40 feature tracks the controllers read (arrows; the
-    tracks front end ran in the loop, ``episode.front_end``), modelled gaze attention (blue)."""
+    tracks front end ran in the loop, ``episode.front_end``), modelled gaze attention (blue).
+    """
     from bulletrace.trajectory import SampledLap
     from bulletrace.vision.attention_maps import attention_maps_for_frames
     from bulletrace.vision.gaze import model_gaze

@@ -18,7 +18,8 @@ def fly(checkpoint: str, out_dir: str | Path, track: str = "flat", laps: list[st
     ``results.json``, ``fpv.mp4`` (first flight) and ``top_down.png`` under ``out_dir``;
     with ``offline``, also the command errors against the flying MPC (``offline.json``).
     ``laps_dir``: the track's laps folder (default next to the track file, :func:`lap_dir`);
-    ``state_source``: what the controller flies on, ``ground_truth`` or ``estimate`` (the EKF)."""
+    ``state_source``: what the controller flies on, ``ground_truth`` or ``estimate`` (the EKF).
+    """
     from bulletrace.dataset import EpisodeDataset, read_episode
     from bulletrace.flights.laps import select_laps
     from bulletrace.sim.track import load_track

@@ -36,7 +36,8 @@ def rss_mib() -> float:
 def soak_loop(episodes: int, checkpoint: str, warmup: int = 50, every: int = 10, seconds: float = 0.4,
               track: str = "flat", lap: str = "test_00") -> dict[str, Any]:
     """Fly ``episodes`` short episodes (``seconds`` s each, from the lap's start) in fresh worlds
-    with the camera on and the controller of ``checkpoint``; RSS sampled every ``every`` episodes."""
+    with the camera on and the controller of ``checkpoint``; RSS sampled every ``every`` episodes.
+    """
     import gc
 
     import torch
@@ -81,7 +82,8 @@ def soak_loop(episodes: int, checkpoint: str, warmup: int = 50, every: int = 10,
 def soak(episodes: int = 500, checkpoint: str | Path = "models/oracle.pt", modes: tuple[str, ...] = ("process", "ray"),
          **kw: Any) -> dict[str, Any]:
     """:func:`soak_loop` in this process (``process``) and/or in one Ray worker (``ray``, a local
-    Ray started for it)."""
+    Ray started for it).
+    """
     out: dict[str, Any] = {}
     for mode in modes:
         if mode == "process":

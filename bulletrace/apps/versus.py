@@ -21,7 +21,8 @@ from bulletrace.tables import table, write_text_atomic
 
 def side_by_side(left: list[np.ndarray], right: list[np.ndarray], gap: int = 4) -> list[np.ndarray]:
     """Frames of two videos next to each other (``gap`` px of black between); the shorter
-    one holds its last frame, dimmed, until the longer one ends."""
+    one holds its last frame, dimmed, until the longer one ends.
+    """
     if not left or not right:
         raise ValueError("side_by_side needs frames on both sides")
 
@@ -48,7 +49,8 @@ def run_versus(checkpoint: str, out_dir: str | Path = "runs/demo", track: str = 
                progress: bool = True, laps_dir: str | None = None) -> dict[str, Any]:
     """Fly ``checkpoint`` and the expert on ``lap`` (of ``laps_dir``, default next to the track file);
     write ``versus.mp4``, ``top_down.png`` and
-    ``summary.json`` under ``out_dir`` (the flights under ``controller/`` and ``expert/``)."""
+    ``summary.json`` under ``out_dir`` (the flights under ``controller/`` and ``expert/``).
+    """
     from bulletrace.dataset import EpisodeDataset, read_episode
     from bulletrace.sim.camera import CameraConfig, CameraModel
     from bulletrace.sim.track import load_track

@@ -75,7 +75,8 @@ def controller_checkpoint(net: DDANet, attention: dict[str, Any] | None = None,
                           info: dict[str, Any] | None = None, gate_net: dict[str, Any] | None = None
                           ) -> dict[str, Any]:
     """The checkpoint dict of ``net`` (attention: the attention checkpoint the branch needs;
-    gate_net: a GateNet checkpoint that measures a ladder rung's gate input from the camera)."""
+    gate_net: a GateNet checkpoint that measures a ladder rung's gate input from the camera).
+    """
     if gate_net is not None and net.config.privileged == "none":
         raise ValueError("a GateNet front end only serves a network trained on a gate rung (privileged input)")
     if net.config.branch == "attention" and attention is None:
@@ -93,7 +94,8 @@ def controller_checkpoint(net: DDANet, attention: dict[str, Any] | None = None,
 
 def controller_sha256(ckpt: dict[str, Any]) -> str:
     """SHA-256 of a controller checkpoint's content: every field but ``sha256`` itself and the
-    reader's own ``_``-prefixed notes (see :func:`bulletrace.checksum.content_sha256`)."""
+    reader's own ``_``-prefixed notes (see :func:`bulletrace.checksum.content_sha256`).
+    """
     from bulletrace.checksum import content_sha256
 
     return content_sha256({k: v for k, v in ckpt.items() if k != "sha256" and not str(k).startswith("_")})
@@ -101,7 +103,8 @@ def controller_sha256(ckpt: dict[str, Any]) -> str:
 
 def save_controller(path: str | Path, ckpt: dict[str, Any]) -> Path:
     """Write a checkpoint dict atomically (temporary name, then rename); its ``sha256`` is
-    (re)computed, so a dict changed after :func:`controller_checkpoint` is saved consistently."""
+    (re)computed, so a dict changed after :func:`controller_checkpoint` is saved consistently.
+    """
     from bulletrace.files import write_bytes_atomic
 
     path = Path(path)
@@ -334,7 +337,8 @@ def load_controller(path: str | Path | dict[str, Any] | Any, camera_K: np.ndarra
 
 def with_gate_net(rung: str | Path, gate_net: str | Path, out: str | Path) -> Path:
     """Write ``out``: the ladder-rung controller ``rung`` flying on the camera, its gate input
-    measured by the GateNet in ``gate_net`` instead of simulated (both files checked)."""
+    measured by the GateNet in ``gate_net`` instead of simulated (both files checked).
+    """
     from bulletrace.vision.gate_net import read_gate_net_checkpoint
 
     ckpt = read_controller_checkpoint(rung)

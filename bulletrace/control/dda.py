@@ -106,7 +106,8 @@ class DDAConfig:
 
 def state_features(state: np.ndarray, reference: np.ndarray, position: bool = False) -> np.ndarray:
     """(…, 30) float32: R (9), v, ω of ``state`` (…, 13) then of ``reference`` (…, 13); with
-    ``position`` (…, 33): then p − p_ref (world m), the oracle's extra input."""
+    ``position`` (…, 33): then p − p_ref (world m), the oracle's extra input.
+    """
     state, reference = np.asarray(state, dtype=float), np.asarray(reference, dtype=float)
 
     def part(x):
@@ -143,7 +144,7 @@ class History:
             self._items.pop(0)
 
     def window(self) -> dict[str, np.ndarray]:
-        """name -> (H, ...) arrays of the current window."""
+        """Name -> (H, ...) arrays of the current window."""
         if not self._items:
             raise RuntimeError("empty history: push the first step before reading the window")
         n = len(self._items)
@@ -179,7 +180,8 @@ class TemporalBranch(nn.Module):
 
 class PointNet(nn.Module):
     """Reduced PointNet: (B, N, 5) points -> (B, 128); 1×1 convs 32→64→128→128,
-    InstanceNorm + LeakyReLU after the first three, mean over the points."""
+    InstanceNorm + LeakyReLU after the first three, mean over the points.
+    """
 
     def __init__(self, in_dim: int = 5):
         super().__init__()
@@ -197,7 +199,8 @@ class PointNet(nn.Module):
 
 class ImageBranch(nn.Module):
     """(B, 3H, h, w) stacked frames -> (B, 256): conv 64 k7 s2, conv 64 k5, maxpool, conv 128 k3
-    s2, maxpool, conv 128 k3 s2, maxpool, conv 256 k3 s2, global average pool."""
+    s2, maxpool, conv 128 k3 s2, maxpool, conv 256 k3 s2, global average pool.
+    """
 
     def __init__(self, history: int):
         super().__init__()
@@ -287,7 +290,8 @@ class DDANet(nn.Module):
     @torch.no_grad()
     def fit_normalisation(self, state: np.ndarray, visual: np.ndarray | None, labels: np.ndarray) -> None:
         """Set the normalisation buffers from training arrays: ``state`` (M, 30), ``visual``
-        (M, ..., D) per-step visual inputs (ignored for image and none), ``labels`` (M, 4)."""
+        (M, ..., D) per-step visual inputs (ignored for image and none), ``labels`` (M, 4).
+        """
 
         def stats(x: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
             x = np.asarray(x, dtype=np.float64).reshape(-1, x.shape[-1])

@@ -28,6 +28,7 @@ class Waypoint:
 
 
 def vee(m: np.ndarray) -> np.ndarray:
+    """The vector (3,) of a skew-symmetric matrix (3, 3): the inverse of the hat map."""
     return np.array([m[2, 1], m[0, 2], m[1, 0]])
 
 

@@ -72,7 +72,8 @@ def privileged_features(kind: str, track: Track, gate: np.ndarray, state: np.nda
     """(N, privileged_dim(kind)) float32 for states (N, 13) whose next gate is ``gate`` (N,),
     with the reference states (N, 13) at the same clock times; noise from ``rng``. A
     :data:`SEQUENTIAL` kind needs the rows' times ``t`` (N,) s, in order, and ``carry`` (a dict
-    kept between calls of one flight; empty at its start)."""
+    kept between calls of one flight; empty at its start).
+    """
     state, reference = np.atleast_2d(np.asarray(state, float)), np.atleast_2d(np.asarray(reference, float))
     if privileged_dim(kind) == 0:
         return np.zeros((len(state), 0), dtype=np.float32)
@@ -84,7 +85,8 @@ def simulated_measurement(kind: str, track: Track, gate: np.ndarray, state: np.n
                           ) -> tuple[np.ndarray, np.ndarray]:
     """What a detector of the rung's quality reports for states (N, 13): the next gate's centre
     in the body frame (N, 3) m with the rung's noise, and whether it is in the camera image (N,)
-    (computed for :data:`SEQUENTIAL` kinds only; True otherwise)."""
+    (computed for :data:`SEQUENTIAL` kinds only; True otherwise).
+    """
     c = gate_centre_body(track, gate, state[:, :3], state[:, 3:7])
     dist = np.linalg.norm(c, axis=1, keepdims=True)
     bearing = c / np.maximum(dist, 1e-6)
@@ -111,7 +113,8 @@ def features_from_measurement(kind: str, track: Track, gate: np.ndarray, state: 
                               carry: dict[str, Any] | None = None) -> np.ndarray:
     """The rung's values from a gate measurement — simulated (:func:`simulated_measurement`) or
     a front end's (:class:`bulletrace.vision.frontend.GateFrontEnd`): ``centre`` (N, 3) body-frame
-    m, ``visible`` (N,) whether it was measured (only :data:`SEQUENTIAL` kinds read it)."""
+    m, ``visible`` (N,) whether it was measured (only :data:`SEQUENTIAL` kinds read it).
+    """
     state, reference = np.atleast_2d(np.asarray(state, float)), np.atleast_2d(np.asarray(reference, float))
     centre, gate = np.atleast_2d(np.asarray(centre, float)), np.atleast_1d(gate)
     if kind.startswith("gate"):

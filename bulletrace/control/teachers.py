@@ -31,7 +31,8 @@ PROGRESS_STEP = 0.005  # s between candidate times
 def next_progress(tau: float, p: np.ndarray, line: Any, window: tuple[float, float] = PROGRESS_WINDOW,
                   step: float = PROGRESS_STEP) -> float:
     """τ (s): the time within ``window`` of the previous ``tau`` whose line position is nearest
-    ``p`` (world m). The line extends straight beyond its ends (``ReferenceLap.sample``)."""
+    ``p`` (world m). The line extends straight beyond its ends (``ReferenceLap.sample``).
+    """
     cand = tau + np.arange(window[0], window[1] + 1e-9, step)
     d = np.linalg.norm(line.sample(cand).p - np.asarray(p, dtype=float)[:3], axis=1)
     return float(cand[int(np.argmin(d))])

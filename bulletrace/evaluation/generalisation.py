@@ -55,7 +55,8 @@ def generalisation(root: str | Path, controllers: dict[str, str], n_tracks: int 
                    size: tuple[int, int] = (400, 300)) -> dict[str, Any]:
     """Fly every controller in the three conditions (see the module doc); returns the results.
     ``flat_laps``: the flat laps (names or splits; default the 18 test laps); ``size``: the
-    camera's (width, height) in px, that of the controllers' training."""
+    camera's (width, height) in px, that of the controllers' training.
+    """
     from tqdm import tqdm
 
 
@@ -83,7 +84,8 @@ CONDITIONS = (("flat_ground_truth", "flat, ground truth"), ("flat_estimate", "fl
 
 def plot_generalisation(result: dict[str, Any], path: str | Path, names: dict[str, str] | None = None) -> Path:
     """Grouped bars per controller: success rate (with its 95 % Wilson interval) and share of
-    gates passed (dots) in each condition."""
+    gates passed (dots) in each condition.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -138,7 +140,8 @@ def make_random_tracks(folder: str | Path, n: int, seed: int, shape: str = "loop
     """Tracks ``random_<shape>_<seed + i>`` (i < n) and their laps (``splits``, default one test
     lap) under ``folder``; a track already there (its laps' manifest written) is kept. One row
     per seed: ``track``, ``seed``, ``path``, ``generated`` (False with a ``reason`` when no
-    feasible track was drawn)."""
+    feasible track was drawn).
+    """
     from bulletrace.trajectory import lap_dir
     from bulletrace.trajectory.track_gen import TrackGenConfig, generate_track, write_track
 
@@ -165,7 +168,8 @@ def fly_random_tracks(out_dir: str | Path, n: int = 50, seed: int = 0, checkpoin
                       progress: bool = True, size: tuple[int, int] = (400, 300),
                       tracks_dir: str | Path | None = None) -> dict[str, Any]:
     """Fly ``checkpoint`` on one test lap of each of ``n`` random tracks; returns the summary.
-    ``tracks_dir``: where the tracks are made (default ``out/tracks``; runs may share one)."""
+    ``tracks_dir``: where the tracks are made (default ``out/tracks``; runs may share one).
+    """
     from bulletrace.control.controller import read_controller_checkpoint
 
     if n < 1 or reps < 1:

@@ -48,7 +48,8 @@ class Rung:
 
 def rung_config(rung: Rung, track: str = "flat", seed: int = 0, preset: str = "cpu") -> Any:
     """The DaggerConfig of a rung: ``oracle.pt``'s recipe (``tools/train_controller.py --branch none
-    --takeover 0.5``) with the rung's input and teacher."""
+    --takeover 0.5``) with the rung's input and teacher.
+    """
     from bulletrace.learning.dagger import preset_config
 
     net: dict[str, Any] = {"position_input": True} if rung.kind == ORACLE_KIND else {"privileged": rung.kind}
@@ -60,7 +61,8 @@ def run_ladder(rungs: list[Rung], out: str | Path, workers: int | Backend = 1, r
                track: str = "flat", preset: str = "cpu", progress: bool = True) -> list[dict[str, Any]]:
     """Train (or resume) every rung under ``out/<rung>``, fly it under ``out/eval_<rung>`` on the
     training and test laps (``reps`` flights each, seeds from ``eval_seed``), and write
-    ``out/ladder.json`` and ``out/ladder.md``. Returns one row per rung."""
+    ``out/ladder.json`` and ``out/ladder.md``. Returns one row per rung.
+    """
     from bulletrace.evaluation.protocol import EvalConfig, evaluate
     from bulletrace.learning.dagger import train_dagger
 

@@ -45,7 +45,8 @@ def probe_frames(attention: str | None, cfg: ProbeConfig, track: str = "flat",
     gate targets: ``gate`` (N, 3) the next gate's centre in the body frame of the rendered pose
     (m; next gate: the race's progress on the lap, :func:`bulletrace.sim.race.next_gate_at`),
     ``visible`` (N,) whether that centre is in the image, ``pixels`` (N, h, w, 3) uint8 the frame
-    resized for GateNet (:mod:`bulletrace.vision.gate_net`, ``cfg.gate_hw``)."""
+    resized for GateNet (:mod:`bulletrace.vision.gate_net`, ``cfg.gate_hw``).
+    """
     from bulletrace.control.privileged import gate_centre_body
     from bulletrace.geometry import quat_to_rot
     from bulletrace.sim.camera import CameraConfig
@@ -96,7 +97,8 @@ def fit_r2(x_train: np.ndarray, y_train: np.ndarray, x_test: np.ndarray, y_test:
            epochs: int = 200, seed: int = 0, holdout: float = 0.2) -> tuple[np.ndarray, np.ndarray]:
     """(test R², train R²) per output of a 2×128 MLP (Adam 1e-3, weight decay 1e-4, batch 128)
     fitted to standardised inputs; the weights kept are those of the epoch with the lowest
-    error on the last ``holdout`` of the training rows (early stopping: few samples, many inputs)."""
+    error on the last ``holdout`` of the training rows (early stopping: few samples, many inputs).
+    """
     p_test, p_train, n_fit = fit_predict(x_train, y_train, x_test, epochs, seed, holdout)
 
     def r2(p, y):
@@ -108,7 +110,8 @@ def fit_r2(x_train: np.ndarray, y_train: np.ndarray, x_test: np.ndarray, y_test:
 def fit_predict(x_train: np.ndarray, y_train: np.ndarray, x_test: np.ndarray, epochs: int = 200, seed: int = 0,
                 holdout: float = 0.2) -> tuple[np.ndarray, np.ndarray, int]:
     """(test predictions, predictions on the fitted training rows, how many were fitted) of the
-    MLP :func:`fit_r2` describes."""
+    MLP :func:`fit_r2` describes.
+    """
     import copy
 
     g = torch.Generator().manual_seed(seed)
@@ -145,7 +148,8 @@ def position_probe(attention: str, cfg: ProbeConfig | None = None, track: str = 
                    data: dict[str, dict[str, np.ndarray]] | None = None) -> dict[str, Any]:
     """R² of the body-frame offset per axis, on test laps (and the fit's on training laps), for
     the paper's encoder features, the map features (each with the context) and the context alone
-    (``data``: :func:`probe_frames`'s, rendered here when None)."""
+    (``data``: :func:`probe_frames`'s, rendered here when None).
+    """
     cfg = cfg or ProbeConfig()
     data = data if data is not None else probe_frames(attention, cfg, track, progress, laps_dir)
     _add_moments(data)
@@ -174,7 +178,8 @@ def gate_probe(data: dict[str, dict[str, np.ndarray]], cfg: ProbeConfig | None =
     """How well each feature set measures the next gate's centre (body frame), in the ladder's terms
     (:func:`bulletrace.vision.gate_net.gate_errors`: relative range and bearing errors) on the test
     laps, over all frames and over those where the gate is in view; ``cnn`` is GateNet trained on
-    the training frames' pixels (the ceiling). ``data``: :func:`probe_frames`'s."""
+    the training frames' pixels (the ceiling). ``data``: :func:`probe_frames`'s.
+    """
     from bulletrace.sim.camera import CameraModel
     from bulletrace.vision.gate_net import gate_errors, train_gate_net
 

@@ -42,7 +42,8 @@ COMMANDS = ("throttle", "roll_rate", "pitch_rate", "yaw_rate")
 class EvalConfig:
     """Which flights: ``laps`` (names or splits), ``repetitions`` each, start perturbations
     (m, m/s, uniform ±), the camera, ``lead_s`` (s flown by the expert before the lap's
-    start) and ``extra_time`` (s flown past the reference's end)."""
+    start) and ``extra_time`` (s flown past the reference's end).
+    """
 
     track: str = "flat"
     laps: list[str] = field(default_factory=lambda: ["test"])
@@ -96,7 +97,8 @@ def flight_specs(cfg: EvalConfig) -> list[FlightSpec]:
 def settings_of(cfg: Any) -> dict[str, Any]:
     """``to_mapping(cfg)`` without ``laps_dir`` when it is None (folders made before it existed
     hold no such field, and None means the default laps) and without ``state_source`` when it is
-    ``ground_truth``."""
+    ``ground_truth``.
+    """
     d = to_mapping(cfg)
     if d.get("laps_dir") is None:
         d.pop("laps_dir", None)
@@ -178,7 +180,8 @@ PATHS_HZ = 10.0
 
 def write_paths(path: str | Path, ds: EpisodeDataset, names: list[str]) -> Path:
     """The flown positions (world m, float32, ~10 Hz) of episodes ``names`` in one small file,
-    so reports draw flights without the episode files (which stay out of the repository)."""
+    so reports draw flights without the episode files (which stay out of the repository).
+    """
     from bulletrace.dataset import read_episode
 
     paths = {}

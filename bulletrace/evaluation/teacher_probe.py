@@ -74,7 +74,8 @@ def student_states(out: str | Path, checkpoint: str | Path, track: str = "flat",
                    takeover_m: float = 1.0, release_m: float = 0.3, seed: int = 0, progress: bool = True) -> Path:
     """Flights of a controller (e.g. the blind ``models/none.pt``) on every lap of ``track``, the MPC
     expert labelling every tick and taking over beyond ``takeover_m`` from the reference (until back
-    within ``release_m``): the states a student visits, kept in an episode dataset (resumable)."""
+    within ``release_m``): the states a student visits, kept in an episode dataset (resumable).
+    """
     from tqdm import tqdm
 
     from bulletrace.control.controller import load_controller
@@ -127,7 +128,8 @@ def collect_rows(dataset: str | Path, track: str = "flat", seed: int = 0) -> dic
 def fit_r2(x_train: np.ndarray, y_train: np.ndarray, x_test: np.ndarray, y_test: np.ndarray, seed: int = 0,
            epochs: int = 60, hidden: int = 128) -> float:
     """Test R² (mean over the four commands, normalised by the training statistics) of an MLP
-    fitted on the training rows."""
+    fitted on the training rows.
+    """
     torch.manual_seed(seed)
     mx, sx = x_train.mean(0), x_train.std(0) + 1e-6
     my, sy = y_train.mean(0), y_train.std(0) + 1e-6
@@ -151,7 +153,8 @@ def fit_r2(x_train: np.ndarray, y_train: np.ndarray, x_test: np.ndarray, y_test:
 
 def teacher_table(rows: dict[str, np.ndarray], seeds: tuple[int, ...] = (0,)) -> dict[str, Any]:
     """R² on the test laps for every (teacher, input), the mean over fits with ``seeds`` (and each
-    fit's), and how far progress and clock drift apart."""
+    fit's), and how far progress and clock drift apart.
+    """
     train, test = rows["split"] == "train", rows["split"] == "test"
     result: dict[str, Any] = {"rows": {"train": int(train.sum()), "test": int(test.sum())}, "seeds": list(seeds),
                               "tau_minus_t_s": {"median_abs": float(np.median(np.abs(rows["tau_minus_t"]))),

@@ -88,7 +88,8 @@ __all__ = ["CollectConfig", "check_expert", "collect", "collected_rows", "datase
 def dataset_settings(cfg: CollectConfig) -> dict[str, Any]:
     """The settings a dataset folder's episodes were made with (``config.json``): every field of
     ``cfg`` but the laps and repetitions asked for (a re-run may add or pick episodes) and the
-    track and laps folder as named (replaced by the track's content hash and the lap set's)."""
+    track and laps folder as named (replaced by the track's content hash and the lap set's).
+    """
     d = {k: v for k, v in to_mapping(cfg).items() if k not in ("laps", "repetitions", "track", "laps_dir")}
     if d.get("state_source") == "ground_truth":  # folders made before the field existed flew on it
         d.pop("state_source")

@@ -26,7 +26,8 @@ def select_laps(track: str | Track, wanted: Iterable[str] = (),
                 laps_dir: str | Path | None = None) -> list[dict[str, Any]]:
     """Manifest entries of the stored laps of ``track`` (in :func:`lap_dir`, or ``laps_dir``)
     matching names or split names. The track file is validated first; laps made for other
-    gates are a ValueError naming both files."""
+    gates are a ValueError naming both files.
+    """
     tr = track if isinstance(track, Track) else load_track(track)
     d = lap_dir(tr.source, laps_dir)
     track = tr.source if isinstance(track, Track) else track
@@ -53,12 +54,14 @@ def lap_set_sha256(entries: Iterable[dict[str, Any]]) -> str:
 
 
 def episode_name(lap: str, rep: int) -> str:
+    """The episode file name of repetition ``rep`` of ``lap`` (``test_00_r01``)."""
     return f"{lap}_r{rep:02d}"
 
 
 def perturbed_start(reference, rng: np.random.Generator, dp: float, dv: float, t: float | None = None) -> QuadState:
     """The reference's state at ``t`` (default its start) with uniform ±``dp`` m / ±``dv`` m/s
-    perturbations on each axis of position and velocity."""
+    perturbations on each axis of position and velocity.
+    """
     s = QuadState.from_array(reference_state(reference, float(reference.t0) if t is None else t))
     s.p = s.p + rng.uniform(-dp, dp, 3)
     s.v = s.v + rng.uniform(-dv, dv, 3)

@@ -255,7 +255,8 @@ def _expert_always(t: float, policy_cmd: np.ndarray, expert_cmd: np.ndarray | No
 
 def fly_offline(task: dict[str, Any], shared: dict[str, Any]) -> dict[str, Any]:
     """Worker: the MPC flies a lap while the controller computes its command at every tick
-    (it never acts); returns per-command squared and absolute errors against the MPC."""
+    (it never acts); returns per-command squared and absolute errors against the MPC.
+    """
     cfg, spec = task["config"], task["spec"]
     c = worker_cache()
     blob = shared["checkpoint"]

@@ -104,7 +104,8 @@ class _Schedule:
 @dataclass
 class _Held:
     """What the loop holds between ticks: the latest frame and front-end output, and the
-    executed, policy's and expert's commands with the expert's bookkeeping."""
+    executed, policy's and expert's commands with the expert's bookkeeping.
+    """
 
     image: np.ndarray | None = None
     image_t: float | None = None
@@ -198,7 +199,8 @@ def _capture_frame(world: World, t: float, held: _Held, front_end: FrontEnd | No
 def _act(t: float, step: int, seen: np.ndarray, reference: Any, held: _Held, policy: Policy,
          expert: Policy | None, mixer: Mixer | None, act_policy: bool, act_expert: bool, next_gate: int) -> None:
     """The policy's and/or the expert's tick on what they see (``seen``: the true or estimated
-    state), and the mixer's choice of the executed command."""
+    state), and the mixer's choice of the executed command.
+    """
     obs = Observation(t, seen, reference, held.image, held.image_t, held.new_image, held.front_end, held.cmd.copy(),
                       next_gate)
     if act_policy:
@@ -220,7 +222,8 @@ def _act(t: float, step: int, seen: np.ndarray, reference: Any, held: _Held, pol
 def _advance(world: World, cfg: RolloutConfig, cmd: np.ndarray, steps: int, t_next: float, reference: Any,
              estimator: Any) -> Any:
     """Move the world ``steps`` physics steps: replayed, flown, or flown one step at a time while
-    the sensors sample every step. Returns the world's StepInfo."""
+    the sensors sample every step. Returns the world's StepInfo.
+    """
     if cfg.kinematic:
         return world.teleport(QuadState.from_array(reference_state(reference, t_next)), t_next)
     if estimator is None:
@@ -251,7 +254,8 @@ def _start(world: World, policy: Policy, reference: Any, expert: Policy | None, 
            ) -> tuple[float, float, int, _Schedule, FrontEnd | None, bool]:
     """Reset the world, the policies and the front end for a flight; returns (t0 s, duration s,
     physics steps, the components' schedule, the front end that runs on the frames, whether
-    frames are rendered)."""
+    frames are rendered).
+    """
     if t0 is None:
         t0 = float(getattr(reference, "t0", 0.0)) if reference is not None else 0.0
     if initial_state is None and reference is not None:
@@ -297,6 +301,9 @@ def rollout(world: World, policy: Policy, reference: Any = None, expert: Policy 
             picks the expert's.
         reference: a lap with ``sample(t)`` (see :mod:`bulletrace.trajectory`); the
             flight runs on the reference's clock from ``t0`` (default its start).
+        initial_state: where the flight starts (default: the reference's state at ``t0``).
+        t0: the start time on the reference's clock, s (default the reference's start).
+        config: rates and limits (:class:`RolloutConfig`; default its defaults).
         expert: optional labeller, run at ``expert.rate_hz`` on the state actually visited;
             its commands are recorded (``label_fresh`` marks the rows where it was computed,
             ``solve_ok`` whether it succeeded). Pass the same object as ``policy`` for an

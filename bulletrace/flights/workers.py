@@ -25,7 +25,8 @@ def flight_assets(track: str, laps_dir: str | None, laps: list[str], checkpoint:
                   lines: bool = False) -> dict[str, Any]:
     """``{"track": Track, "laps": {name: SampledLap}, "checkpoint": Blob | None}`` for a job; with
     ``lines`` also ``"lines"``: each lap's racing line (:func:`bulletrace.trajectory.nominal_lap`
-    at the lap's lap time), what the ``line`` teacher tracks."""
+    at the lap's lap time), what the ``line`` teacher tracks.
+    """
     from bulletrace.sim.track import load_track
     from bulletrace.trajectory import lap_dir, load_lap, nominal_lap
 

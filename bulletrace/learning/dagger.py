@@ -197,7 +197,8 @@ def _check_config(out: Path, cfg: DaggerConfig) -> None:
 
 def _flight_specs(cfg: DaggerConfig, r: int, laps: list[dict[str, Any]]) -> list[FlightSpec]:
     """The flights of round r: laps round-robin (offset per round), seeds per flight. An entry
-    with a ``track`` key is a lap of one of ``cfg.extra_tracks``."""
+    with a ``track`` key is a lap of one of ``cfg.extra_tracks``.
+    """
     out = []
     for i in range(cfg.rollouts[r]):
         entry = laps[(i + sum(cfg.rollouts[:r])) % len(laps)]
@@ -209,7 +210,8 @@ def _flight_specs(cfg: DaggerConfig, r: int, laps: list[dict[str, Any]]) -> list
 
 def _training_laps(cfg: DaggerConfig) -> list[dict[str, Any]]:
     """The training laps of the track and of every extra track, interleaved (so that a round
-    of fewer flights than laps still visits every track)."""
+    of fewer flights than laps still visits every track).
+    """
     from bulletrace.flights.laps import select_laps
 
     own = list(select_laps(cfg.track, ["train"], cfg.laps_dir))

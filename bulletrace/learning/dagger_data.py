@@ -60,7 +60,8 @@ class DaggerData:
     def add_episode(self, ep: Episode, split: str = "train", name: str | None = None) -> None:
         """Add one flight recorded at the network rate (rows = ticks). Flights are ordered by
         ``name`` (default: the order added), so the samples do not depend on which worker
-        finished first or on a resume."""
+        finished first or on a resume.
+        """
         n = len(ep.t)
         labels = ep.expert_command.astype(np.float32)
         ok = ep.label_fresh & ep.solve_ok & np.isfinite(labels).all(axis=1)

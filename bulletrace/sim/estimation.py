@@ -67,7 +67,8 @@ _I3 = np.eye(3)
 
 def _rot(q: np.ndarray) -> np.ndarray:
     """Rotation matrix of one unit quaternion (w, x, y, z); :func:`bulletrace.geometry.quat_to_rot`
-    for a single quaternion without the broadcasting overhead (it runs at every IMU sample)."""
+    for a single quaternion without the broadcasting overhead (it runs at every IMU sample).
+    """
     w, x, y, z = q.tolist()
     return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
                      [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
@@ -75,7 +76,7 @@ def _rot(q: np.ndarray) -> np.ndarray:
 
 
 def _qmul_exp(q: np.ndarray, rotvec: np.ndarray) -> np.ndarray:
-    """q ⊗ Exp(rotvec), renormalised, for one quaternion (w, x, y, z) and rotation vector (rad)."""
+    """Q ⊗ Exp(rotvec), renormalised, for one quaternion (w, x, y, z) and rotation vector (rad)."""
     bw, bx, by, bz = quat_exp(rotvec).tolist()
     aw, ax, ay, az = q.tolist()
     out = np.array([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
@@ -249,7 +250,8 @@ class ErrorStateEkf:
 
     def update_pose(self, meas: PoseMeasurement) -> None:
         """Fuse a pose captured at ``meas.t`` (s): at the buffered state nearest that time, then
-        re-propagate the IMU samples since (see the module doc)."""
+        re-propagate the IMU samples since (see the module doc).
+        """
         p_m, q_m = np.asarray(meas.p, dtype=float), np.asarray(meas.q, dtype=float)
         hist = self._history
         if not hist or meas.t >= self.t - 0.5 * hist[-1][1].dt:

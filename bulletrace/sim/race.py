@@ -20,7 +20,8 @@ from bulletrace.sim.track import Track
 def next_gate_at(gate_times: Sequence[float] | np.ndarray, t: float | np.ndarray, n_gates: int) -> np.ndarray:
     """The next gate in racing order at time(s) ``t`` of a flight whose gates were passed at
     ``gate_times`` (the race's own record, :attr:`StepInfo.gate_times`): the count of gates
-    passed by then, the last gate once the lap is complete. The one rule for "next gate"."""
+    passed by then, the last gate once the lap is complete. The one rule for "next gate".
+    """
     passed = np.searchsorted(np.asarray(gate_times, dtype=float), np.asarray(t, dtype=float), side="right")
     return np.minimum(passed, n_gates - 1)
 

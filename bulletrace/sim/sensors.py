@@ -135,7 +135,7 @@ class PoseSensorConfig:
 
     @property
     def attitude_std(self) -> float:
-        """rad."""
+        """Rad."""
         return math.radians(self.attitude_std_deg)
 
 
@@ -159,7 +159,8 @@ def load_sensor_config(path: str | Path) -> SensorConfig:
 @dataclass
 class ImuSample:
     """One IMU reading at time ``t`` (s): specific force ``accel`` (3,) m/s² and rate ``gyro`` (3,)
-    rad/s, both body frame, biases and noise included; ``dt`` (s) since the previous sample."""
+    rad/s, both body frame, biases and noise included; ``dt`` (s) since the previous sample.
+    """
 
     t: float
     accel: np.ndarray
@@ -170,7 +171,8 @@ class ImuSample:
 @dataclass
 class PoseMeasurement:
     """A pose captured at ``t`` (s) and delivered at ``t_arrival`` (s): ``p`` (3,) m world,
-    ``q`` (4,) (w, x, y, z) body -> world."""
+    ``q`` (4,) (w, x, y, z) body -> world.
+    """
 
     t: float
     t_arrival: float
@@ -207,7 +209,8 @@ class Imu:
 
     def sample(self, t: float, q, a_world, omega, dt: float | None = None) -> ImuSample:
         """Draw one reading of the true state at ``t`` unconditionally; ``dt`` (s, default the
-        sample period) scales the white noise and the bias walk step that follows it."""
+        sample period) scales the white noise and the bias walk step that follows it.
+        """
         c = self.config
         dt = self.period if dt is None else float(dt)
         rng = self.rng
@@ -295,12 +298,14 @@ class SensorSuite:
     def step(self, t: float, p, q, v, omega, a_world) -> SensorReadings:
         """Sense the true state at ``t`` (s): p m world, q (w, x, y, z), v m/s world (unused by
         these sensors, accepted so the call carries the whole state), ω rad/s body, a_world m/s²
-        world without gravity."""
+        world without gravity.
+        """
         del v
         return SensorReadings(self.imu.update(t, q, a_world, omega), self.pose.update(t, p, q))
 
 
 def imu_inputs_from_states(t: np.ndarray, v: np.ndarray) -> np.ndarray:
     """World accelerations (N, 3) m/s² (gravity excluded) from velocities (N, 3) m/s at times
-    (N,) s by central differences, for callers that only have successive states."""
+    (N,) s by central differences, for callers that only have successive states.
+    """
     return np.gradient(np.asarray(v, dtype=float), np.asarray(t, dtype=float), axis=0)

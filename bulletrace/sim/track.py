@@ -121,6 +121,8 @@ def distance_to_frame(gate: GateSpec, bar: float, p) -> float:
 
 @dataclass
 class GateSpec:
+    """A square gate: centre (world m), heading yaw (degrees, the normal's direction) and opening side (m)."""
+
     position: tuple[float, float, float]
     yaw_deg: float
     size: float = 2.5
@@ -136,6 +138,8 @@ class GateSpec:
 
 @dataclass
 class ArenaSpec:
+    """The flying volume: x, y, z bounds (world m); leaving it is a collision."""
+
     x: tuple[float, float] = (-30.0, 30.0)
     y: tuple[float, float] = (-15.0, 15.0)
     z: tuple[float, float] = (0.0, 8.0)
@@ -162,6 +166,8 @@ class ArenaSpec:
 
 @dataclass
 class StartSpec:
+    """Where a flight without a reference starts: position (m), yaw (degrees), velocity (m/s)."""
+
     position: tuple[float, float, float]
     yaw_deg: float = 0.0
     velocity: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -176,6 +182,8 @@ class StartSpec:
 
 @dataclass
 class SceneryConfig:
+    """Background props drawn from ``seed`` (``props`` of them) and whether the arena has walls."""
+
     seed: int = 0
     props: int = 24
     walls: bool = True
@@ -311,7 +319,8 @@ class Track:
     def content_sha256(self) -> str:
         """sha256 of what reference laps depend on, as loaded: every gate's position, yaw and
         opening size, the frame width and the arena bounds (floats in canonical JSON). The
-        name, start, scenery and the file's formatting and comments do not count."""
+        name, start, scenery and the file's formatting and comments do not count.
+        """
         import hashlib
         import json
 

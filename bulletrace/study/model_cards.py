@@ -94,6 +94,6 @@ def ship(out_dir: str | Path, attention: str | Path | None, controllers: dict[st
 
 
 def shipped(folder: str | Path = "models") -> dict[str, Path]:
-    """name -> path of every model in ``folder`` (attention_net and the controller branches)."""
+    """Name -> path of every model in ``folder`` (attention_net and the controller branches)."""
     folder = Path(folder)
     return {p.stem: p for p in sorted(folder.glob("*.pt"))}

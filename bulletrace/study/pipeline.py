@@ -62,6 +62,7 @@ PRESETS: dict[str, StudyPreset] = {
 
 
 def settings_hash(settings: dict[str, Any]) -> str:
+    """16 hex digits identifying a stage's settings (sorted JSON, sha256)."""
     return hashlib.sha256(json.dumps(settings, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
@@ -118,7 +119,8 @@ def reproduce(root: str | Path, preset: str = "cpu", models: str | Path | None =
               branches: tuple[str, ...] = BRANCHES, progress: bool = True,
               laps_dir: str | None = None) -> list[dict[str, Any]]:
     """Run (or resume) the whole study under ``root``; returns the per-stage summary rows.
-    ``laps_dir``: the flat track's laps folder (default the shipped laps)."""
+    ``laps_dir``: the flat track's laps folder (default the shipped laps).
+    """
     from bulletrace.evaluation.protocol import EvalConfig, evaluate, offline_errors
     from bulletrace.evaluation.protocol import (
         settings_of as to_mapping,  # without laps_dir when None: same stage hashes

@@ -179,7 +179,8 @@ def gate_probe_table(result: dict[str, Any]) -> str:
 
 def study_branches(root: str | Path) -> list[str]:
     """The controllers a study folder holds results of (an ``eval_<name>`` or ``dagger_<name>``
-    folder; the expert is always its first row), in :data:`BRANCH_ORDER`, then by name."""
+    folder; the expert is always its first row), in :data:`BRANCH_ORDER`, then by name.
+    """
     root = Path(root)
     found = {p.name.split("_", 1)[1] for p in root.glob("eval_*") if p.is_dir()} | \
             {p.name.split("_", 1)[1] for p in root.glob("dagger_*") if p.is_dir()}
@@ -189,7 +190,8 @@ def study_branches(root: str | Path) -> list[str]:
 
 def check_study(root: str | Path, branches: list[str] | None) -> list[str]:
     """The branches to report on: ``branches`` (each must be in the study) or all the study holds.
-    ValueError (one line) for a folder with no results or a branch it does not hold."""
+    ValueError (one line) for a folder with no results or a branch it does not hold.
+    """
     root = Path(root)
     held = study_branches(root)
     has_any = held or (root / "eval_expert" / "results.json").exists() or (root / "attention" / "table1.json").exists()
@@ -300,7 +302,8 @@ def export_study(root: str | Path, dest: str | Path, branches: list[str], force:
     write the report there: ``tools/report.py --study dest`` rebuilds it from them alone.
 
     A ``dest`` that exists and holds anything is refused unless ``force`` (an export replaces
-    the report and the results it copies, so rows the new study lacks would be lost)."""
+    the report and the results it copies, so rows the new study lacks would be lost).
+    """
     import shutil
 
     root, dest = Path(root), Path(dest)

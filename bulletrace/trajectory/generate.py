@@ -87,7 +87,7 @@ def make_lap(track: Track, seed: int, target_lap_time: float, params: LapParams 
 
 def quantile_matched_times(median: float, low: float, high: float, n: int, gamma: float = 2.0,
                            gap: float = 0.02) -> np.ndarray:
-    """n sorted lap times (s, 0.01 s steps) with exactly this median, min and max.
+    """N sorted lap times (s, 0.01 s steps) with exactly this median, min and max.
 
     Each half spreads from the median to its extreme as ((k/h)^gamma), i.e. dense near
     the median with tails, like laps chosen within one IQR of a group median.
@@ -115,7 +115,8 @@ def default_target_times(track: Track, plan: NominalPlan, split_sizes: dict[str,
     """Target lap times (s) per split: the paper's statistics on the flat track; elsewhere
     the same shape scaled so the fastest target is ``headroom`` × the racing line's fastest.
     With ``median`` (s): the paper's shape scaled so the training split's median is ``median``
-    (each split keeps its spread: min 0.92×, max 1.24× the training median)."""
+    (each split keeps its spread: min 0.92×, max 1.24× the training median).
+    """
     stats = {name: PAPER_LAP_STATS.get(name, PAPER_LAP_STATS["test"]) for name in split_sizes}
     out = {name: quantile_matched_times(s["median"], s["min"], s["max"], split_sizes[name])
            for name, s in stats.items()}

@@ -172,7 +172,8 @@ class SampledLap(ReferenceLap):
     def from_states(cls, t: np.ndarray, state: np.ndarray, gate_times: np.ndarray | None = None,
                     meta: dict | None = None) -> SampledLap:
         """A lap through recorded states (N, 13) = (p, q wxyz, v, ω body) at times t (N,), e.g. a
-        flown episode; a and c come from finite differences of v."""
+        flown episode; a and c come from finite differences of v.
+        """
         t = np.asarray(t, dtype=float)
         state = np.asarray(state, dtype=float)
         a = np.gradient(state[:, 7:10], t, axis=0)

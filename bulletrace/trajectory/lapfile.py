@@ -24,7 +24,8 @@ _E3 = np.array([0.0, 0.0, 1.0])
 def lap_dir(track: str | Path, laps_dir: str | Path | None = None) -> Path:
     """Where a track's reference laps live: ``laps_dir`` if given, else next to the track
     file, ``<track file's folder>/laps/<track file's stem>/`` (``flat`` -> ``worlds/laps/flat``;
-    ``~/tracks/mine.yaml`` -> ``~/tracks/laps/mine``). The one rule every tool uses."""
+    ``~/tracks/mine.yaml`` -> ``~/tracks/laps/mine``). The one rule every tool uses.
+    """
     if laps_dir is not None:
         return Path(laps_dir)
     path = resolve_track_path(track)
@@ -34,7 +35,8 @@ def lap_dir(track: str | Path, laps_dir: str | Path | None = None) -> Path:
 def check_laps_track(manifest: dict[str, Any], manifest_path: str | Path, track: Track) -> None:
     """Raise ValueError naming both files when the laps in ``manifest`` were made for a track
     whose gates or arena differ from ``track``'s (:meth:`Track.content_sha256`). A manifest
-    without ``track_sha256`` (written before it was recorded) is not checked."""
+    without ``track_sha256`` (written before it was recorded) is not checked.
+    """
     made_for = manifest.get("track_sha256")
     if made_for is None or made_for == track.content_sha256():
         return
@@ -111,7 +113,8 @@ def validate_manifest(data: Any, source: str) -> dict[str, Any]:
 
 def read_manifest(path: str | Path) -> dict[str, Any]:
     """A lap set's manifest (``manifest.yaml`` or the folder holding it), validated
-    (:func:`validate_manifest`); read as every YAML file is (:func:`bulletrace.config.load_yaml`)."""
+    (:func:`validate_manifest`); read as every YAML file is (:func:`bulletrace.config.load_yaml`).
+    """
     p = Path(path)
     p = p / "manifest.yaml" if p.is_dir() else p
     return validate_manifest(load_yaml(p, top=object), str(p))
@@ -257,7 +260,8 @@ def check_lap_values(path: str | Path, header: list[str], data: np.ndarray, trac
     """ValueError naming the file, row and column unless every value of a lap table is finite and in
     range (see the ``MAX_LAP_*`` limits), quaternions are unit, time increases, the position is
     continuous and, with a manifest ``entry``, the table ends at its ``duration`` with the rows
-    that ``rate_hz`` gives; with ``track``, the lap stays within its arena (± :data:`ARENA_TOL`)."""
+    that ``rate_hz`` gives; with ``track``, the lap stays within its arena (± :data:`ARENA_TOL`).
+    """
     col = {name: i for i, name in enumerate(header)}
     bad = np.argwhere(~np.isfinite(data))
     if len(bad):

@@ -45,7 +45,8 @@ def write_laps(out_dir: str | Path, laps: Sequence[GeneratedLap], track: Track, 
                lap_time_target: dict[str, float] | None = None) -> Path:
     """Write ``<name>.csv`` per lap and ``manifest.yaml`` into ``out_dir`` (each file under a
     temporary name, then renamed); returns the manifest path. The manifest records the
-    track's content hash (``track_sha256``) and ``lap_time_target`` when one was asked for."""
+    track's content hash (``track_sha256``) and ``lap_time_target`` when one was asked for.
+    """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     for g in laps:
@@ -79,7 +80,8 @@ def _manifest_setup(manifest: dict[str, Any]) -> tuple[LapParams, Limits, Nomina
 def nominal_lap(lap_dir: str | Path, track: Track, lap_time: float) -> Any:
     """The lap set's optimised racing line (its ``nominal_plan``, without any lap's variation),
     scaled in time to a ``lap_time`` (s, gate 0 to the last gate): the same line for every lap,
-    fixed relative to the gates."""
+    fixed relative to the gates.
+    """
     params, limits, plan = _manifest_setup(read_manifest(lap_dir))
     return _plan_shape(track, params, limits, plan).lap(lap_time)
 
@@ -87,7 +89,8 @@ def nominal_lap(lap_dir: str | Path, track: Track, lap_time: float) -> Any:
 def regenerate_lap(lap_dir: str | Path, name: str, track: Track | None = None) -> str:
     """Regenerate one stored lap's CSV text from its seed, target, and the manifest's
     plan and parameters (equal to the stored file within :func:`compare_lap_csv`'s tolerance;
-    byte-identical on the same CPU and BLAS build)."""
+    byte-identical on the same CPU and BLAS build).
+    """
     manifest = read_manifest(lap_dir)
     entry = next(e for e in manifest["laps"] if e["file"] in (name, f"{name}.csv"))
     params, limits, plan = _manifest_setup(manifest)
@@ -193,7 +196,8 @@ def quick_target_check(track: Track, limits: Limits, lap_time: float | None, spe
     """Refuse, before any planning, what no racing line can make feasible: a track of one gate,
     a ``speed`` outside [limits' minimum, :data:`~bulletrace.trajectory.lapfile.MAX_LAP_SPEED`],
     a ``lap_time`` shorter than the gates' straight-line path at that top speed or longer than
-    twice it at the minimum speed. (:func:`target_median` checks against the planned line later.)"""
+    twice it at the minimum speed. (:func:`target_median` checks against the planned line later.).
+    """
     from bulletrace.trajectory.lapfile import MAX_LAP_SPEED
 
     if track.n_gates < 2:

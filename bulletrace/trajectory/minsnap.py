@@ -41,7 +41,8 @@ def _eval_pack(breaks: np.ndarray, pack: np.ndarray, t: np.ndarray) -> np.ndarra
 
 def _hermite_matrices() -> tuple[np.ndarray, np.ndarray]:
     """B⁻¹ (coefficients from unit-interval end derivatives p, p', p'', p''' at s=0, 1) and
-    the unit-interval snap cost M = B⁻ᵀ Q B⁻¹."""
+    the unit-interval snap cost M = B⁻ᵀ Q B⁻¹.
+    """
     b = np.zeros((_NC, _NC))
     for r in range(4):
         b[r, r] = math.factorial(r)
@@ -67,7 +68,8 @@ class _Junction:
 
 def _min_snap(junctions: Sequence[_Junction], durations: np.ndarray) -> np.ndarray:
     """Coefficients (m, 8, 3) in local time of the C³ path through the junctions minimising
-    ∫|snap|² dt (durations in s)."""
+    ∫|snap|² dt (durations in s).
+    """
     durations = np.asarray(durations, dtype=float)
     maps = []
     start = 0

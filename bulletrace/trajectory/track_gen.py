@@ -275,7 +275,8 @@ def write_track(gen: GeneratedTrack, cfg: TrackGenConfig, path: str | Path, laps
                 split_sizes: dict[str, int] | None = None, limits: Limits = DEFAULT_LIMITS) -> Track:
     """Write the track file to ``path`` and, when ``split_sizes`` names any laps, the lap set
     (CSVs + manifest, :func:`bulletrace.trajectory.write_laps`) into ``laps_dir``, generated
-    from the track's seed on its racing line. Returns the track loaded back from ``path``."""
+    from the track's seed on its racing line. Returns the track loaded back from ``path``.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(track_yaml(gen, cfg))

@@ -95,10 +95,15 @@ def evaluate_attention(
         test_data: episode folder or files; episodes of ``split`` are evaluated.
         train_data: episodes whose train-split maps give the mean baseline; otherwise
             ``mean_map``, otherwise the checkpoint's stored mean training map.
+        mean_map: (h, w) the mean baseline's map when ``train_data`` is None.
         size: (h, w) evaluation resolution; default the model's input size (the stored
             frame size for a callable). Predictions are resized to it and renormalised.
+        split: the episodes' split evaluated (None: every episode).
         frame_stride: every k-th test frame.
+        batch_size: frames per forward pass.
         seed: the shuffled baseline's permutation.
+        device: where the model runs.
+        progress: show a progress bar.
 
     Returns:
         {'model' | 'mean_baseline' | 'shuffled_baseline': {kl, cc, nss, sim, auc_judd,

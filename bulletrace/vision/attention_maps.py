@@ -158,7 +158,8 @@ def attention_maps_for_frames(
         shape: map size (H, W).
         gaze_rate_hz: nominal gaze rate (sets the time gate of the window).
         half_window: samples on each side of the nearest one (12 -> 25 samples).
-        sigma_px2, truncate: as in :func:`attention_map`.
+        sigma_px2: Gaussian variance in px² (default from the width), as in :func:`attention_map`.
+        truncate: Gaussian support in standard deviations, as in :func:`attention_map`.
 
     Returns:
         (maps (N, H, W) float32 each summing to 1, valid (N,) bool). A frame

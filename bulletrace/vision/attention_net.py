@@ -130,7 +130,8 @@ def preprocess(
         frames: uint8 RGB (B, H, W, 3) or (H, W, 3) (numpy or torch), or float
             (B, 3, H, W) with values in [0, 1].
         size: (H, W) to resize to (bilinear, antialiased when shrinking); None keeps the size.
-        mean, std: per-channel normalisation.
+        mean: per-channel mean subtracted (RGB, of [0, 1] values).
+        std: per-channel standard deviation divided by.
         device: where the result lives.
 
     Returns:
@@ -246,7 +247,8 @@ class AttentionNet(nn.Module):
 
 def make_checkpoint(model: AttentionNet, **fields: Any) -> dict[str, Any]:
     """The checkpoint dict of ``model``: kind, format, version, model config, state dict, plus
-    ``fields``, and ``sha256`` (:func:`weights_sha256`), checked by :func:`load_checkpoint`."""
+    ``fields``, and ``sha256`` (:func:`weights_sha256`), checked by :func:`load_checkpoint`.
+    """
     ckpt = {
         "kind": CHECKPOINT_KIND,
         "format_version": CHECKPOINT_FORMAT,
@@ -268,7 +270,8 @@ HASHED_FIELDS = ("kind", "model_config", "input_size", "mean", "std", "state_dic
 
 def weights_sha256(ckpt: dict[str, Any]) -> str:
     """SHA-256 of an attention checkpoint's network: its config, input normalisation and weights
-    (:data:`HASHED_FIELDS`; training history and optimiser state are not covered)."""
+    (:data:`HASHED_FIELDS`; training history and optimiser state are not covered).
+    """
     from bulletrace.checksum import content_sha256
 
     return content_sha256({k: ckpt[k] for k in HASHED_FIELDS if k in ckpt})

@@ -70,7 +70,8 @@ def train_gate_net(frames: np.ndarray, centre_cam: np.ndarray, epochs: int = 40,
                    holdout: float = 0.15, batch: int = 64, lr: float = 1e-3, progress: Any = None
                    ) -> tuple[GateNet, dict[str, Any]]:
     """Fit GateNet to frames (N, h, w, 3) uint8 and their camera-frame centres (N, 3); keeps the
-    epoch with the lowest loss on the last ``holdout`` of the rows. Returns (net, log)."""
+    epoch with the lowest loss on the last ``holdout`` of the rows. Returns (net, log).
+    """
     torch.manual_seed(seed)
     g = torch.Generator().manual_seed(seed)
     x = torch.from_numpy(np.ascontiguousarray(frames))
@@ -108,7 +109,8 @@ def train_gate_net(frames: np.ndarray, centre_cam: np.ndarray, epochs: int = 40,
 
 def gate_errors(pred: np.ndarray, true: np.ndarray) -> dict[str, float]:
     """The ladder's terms for centre estimates (N, 3) vs the truth (same frame): RMS relative
-    range error, RMS bearing error (degrees), and their medians."""
+    range error, RMS bearing error (degrees), and their medians.
+    """
     rp, rt = np.linalg.norm(pred, axis=1), np.linalg.norm(true, axis=1)
     rel = (rp - rt) / np.maximum(rt, 1e-6)
     cosang = np.sum(pred * true, axis=1) / np.maximum(rp * rt, 1e-9)
@@ -133,7 +135,8 @@ def gate_net_checkpoint(net: GateNet, info: dict[str, Any] | None = None) -> dic
 
 def gate_net_from_checkpoint(ckpt: Any, where: str = "<gate net>") -> GateNet:
     """A GateNet from a checkpoint dict; ValueError naming ``where`` when it is not one, or its
-    content does not match its checksum, or a weight is not finite."""
+    content does not match its checksum, or a weight is not finite.
+    """
     from bulletrace.checksum import content_sha256, non_finite
 
     if not isinstance(ckpt, dict) or ckpt.get("kind") != "gate_net" or "sha256" not in ckpt:

@@ -65,7 +65,8 @@ class GazeConfig:
 @dataclass
 class GazeTrace:
     """Gaze at ``rate_hz``: t (N,) s, px (N, 2) pixel (u, v) in the camera image, target (N,) the
-    fixated gate (-1: direction of flight / unknown), in_image (N,) whether px lies in the image."""
+    fixated gate (-1: direction of flight / unknown), in_image (N,) whether px lies in the image.
+    """
 
     t: np.ndarray
     px: np.ndarray

@@ -157,7 +157,8 @@ def nss(fixations: Any, pred: Any) -> float | np.ndarray:
 
 def _normalise_range(a: np.ndarray) -> np.ndarray:
     """MIT similarity.m: ``(m - min) / (max - min)`` then ``/ sum``; zero maps stay zero,
-    other constant maps become NaN (0 / 0 in the MATLAB code)."""
+    other constant maps become NaN (0 / 0 in the MATLAB code).
+    """
     out = np.array(a, dtype=np.float64, copy=True)
     for b in range(out.shape[0]):
         m = out[b]

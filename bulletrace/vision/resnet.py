@@ -70,7 +70,7 @@ def make_layer(inplanes: int, planes: int, stride: int, blocks: int = 2) -> nn.S
 
 
 def init_resnet_weights(module: nn.Module, generator: torch.Generator | None = None) -> None:
-    """torchvision's ResNet initialisation: Kaiming-normal (fan_out) convs, BN (1, 0).
+    """Torchvision's ResNet initialisation: Kaiming-normal (fan_out) convs, BN (1, 0).
 
     Linear layers get PyTorch's default uniform(+-1/sqrt(fan_in)) for weight and bias.
     ``generator`` makes the draw reproducible without touching the global RNG.

@@ -1,5 +1,6 @@
 """What a person looks at after flying a controller: the FPV video with the controller's
-front end drawn on it, and the flown paths over the reference from above."""
+front end drawn on it, and the flown paths over the reference from above.
+"""
 
 from __future__ import annotations
 
@@ -15,7 +16,8 @@ from bulletrace.types import Episode
 def controller_overlay(episode: Episode, K: np.ndarray, n_gates: int, label: str = "") -> list[np.ndarray]:
     """FPV frames of ``episode`` with its front-end outputs: the 40 sampled feature tracks
     (dots and velocity arrows), the attention features as a heat map (19×25, red), or the
-    image baseline's input as an inset; and a HUD (time, speed, gates, who flies)."""
+    image baseline's input as an inset; and a HUD (time, speed, gates, who flies).
+    """
     from bulletrace.vision.overlay import draw_attention
     from bulletrace.viz.video import hud
 
@@ -54,7 +56,8 @@ def controller_overlay(episode: Episode, K: np.ndarray, n_gates: int, label: str
 def paths_plot(path: str | Path, track: Any, episodes: list[tuple[str, Episode | np.ndarray]],
                reference: Any = None, title: str = "") -> Path:
     """Top-down PNG: the reference (grey) and each flown path: an Episode, (N, 3) positions or (N, 4)
-    rows of (t, x, y, z) as :func:`bulletrace.evaluation.protocol.write_paths` stores them."""
+    rows of (t, x, y, z) as :func:`bulletrace.evaluation.protocol.write_paths` stores them.
+    """
     from bulletrace.viz.plots import top_down
 
     paths: dict[str, np.ndarray] = {}

@@ -14,6 +14,7 @@ from bulletrace.sim.track import Track  # noqa: E402
 
 
 def save_figure(fig, path: str | Path) -> Path:
+    """Lay out and write a Matplotlib figure as a PNG (folders made), then close it."""
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -24,7 +25,8 @@ def save_figure(fig, path: str | Path) -> Path:
 
 def draw_track(ax, track: Track) -> None:
     """Gates as bars across their opening with an arrow along the flight direction, numbered
-    on the side away from the track's centre (the four crossing gates keep their labels apart)."""
+    on the side away from the track's centre (the four crossing gates keep their labels apart).
+    """
     centre = track.positions[:, :2].mean(axis=0)
     for i in range(track.n_gates):
         g, lat, n = track.positions[i], track.laterals[i], track.normals[i]
@@ -48,7 +50,8 @@ def draw_track(ax, track: Track) -> None:
 def top_down(path: str | Path, track: Track, paths: dict[str, np.ndarray], title: str = "") -> Path:
     """Write a PNG of the track from above (and the altitude along each path below it) with named
     (N, 3) position paths. Paths named like "reference" are thin grey dashes under the flown ones;
-    each flown path starts at a circle and ends at a cross."""
+    each flown path starts at a circle and ends at a cross.
+    """
     fig, (ax, az) = plt.subplots(2, 1, figsize=(10, 7.5), dpi=120, gridspec_kw={"height_ratios": [3, 1]})
     draw_track(ax, track)
     colours = iter(plt.rcParams["axes.prop_cycle"].by_key()["color"])
