@@ -73,7 +73,7 @@ def run_ladder(rungs: list[Rung], out: str | Path, workers: int | Backend = 1, r
         log = train_dagger(rung_config(rung, track, preset=preset), folder, workers=workers, progress=progress)
         summary = evaluate(str(folder / "latest.pt"), EvalConfig(track=track, laps=["train", "test"], repetitions=reps,
                                                                  seed=eval_seed),
-                           out / f"eval_{rung.name}", workers=workers, progress=progress)
+                           out / f"eval_{rung.name}_x{reps}_s{eval_seed}", workers=workers, progress=progress)
         last = log["rounds"][-1]
         rows.append({"rung": rung.name, "teacher": rung.teacher, "input": rung.kind,
                      "train": _cell(summary["train"]), "test": _cell(summary["test"]),
