@@ -158,3 +158,26 @@ def test_dead_reckoning_carries_the_estimate_while_the_gate_is_out_of_view():
     with pytest.raises(ValueError, match="carries a state"):
         privileged_features("loc10v", track, np.zeros(1, int), toward[:1], toward[:1], np.random.default_rng(0))
     assert facing_away
+
+
+def test_training_rows_use_what_the_gate_front_end_measured():
+    """A flight flown with GateNet carries its measurements; DaggerData builds the rung's rows from
+    them (the latest frame's at each row), not from the simulator."""
+    from bulletrace.learning.dagger_data import DaggerData
+    from bulletrace.types import Episode
+
+    track = load_track("flat")
+    n = 6
+    state = _before_gate(track, 0, 5.0, n)
+    ref = state.copy()
+    t = np.arange(n) * 0.04
+    frame_t = t[::2]  # a frame every other row
+    measured = np.array([[4.0, 0.5, 0.0], [3.0, -0.5, 0.2], [2.0, 0.0, 0.1]], dtype=np.float32)
+    ep = Episode(t=t, state=state, reference=ref, command=np.zeros((n, 4)), expert_command=np.ones((n, 4)),
+                 policy_command=np.zeros((n, 4)), expert_acting=np.ones(n, bool), frame_t=frame_t, frames=None,
+                 events={"gate_times": []}, label_fresh=np.ones(n, bool), solve_ok=np.ones(n, bool),
+                 front_end={"gate": measured, "gate_visible": np.ones(3, bool)})
+    data = DaggerData("none", 2, privileged="gate10", tracks={"": track})
+    data.add_episode(ep, name="e")
+    rows = data._data()["state"][:, -3:]
+    np.testing.assert_allclose(rows, measured[[0, 0, 1, 1, 2, 2]], atol=1e-6)

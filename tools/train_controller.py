@@ -36,6 +36,10 @@ def build_parser():
     ap.add_argument("--privileged", choices=list(PRIVILEGED), default="none",
                     help="a rung of the perception ladder (ours, state branch only): the next gate's simulated "
                          "measurement (bulletrace/control/privileged.py); none: nothing")
+    ap.add_argument("--gate-net", type=cli.existing_file, default=None,
+                    help="a GateNet checkpoint (tools/probe_features.py): the rung's gate input is measured from the "
+                         "camera by it in every flight (frames at the size it was trained on, at the network's rate); "
+                         "needs --privileged")
     ap.add_argument("--teacher", choices=list(TEACHERS), default="time",
                     help="what the expert tracks when it labels: time (the paper's time-indexed reference) or "
                          "line (ours: the racing line fixed to the gates, from the drone's progress)")
@@ -72,6 +76,12 @@ def main(args) -> None:
         extra.setdefault("net", {})["privileged"] = args.privileged
     if args.teacher != "time":
         extra["teacher"] = args.teacher
+    if args.gate_net is not None:
+        from bulletrace.vision.gate_net import camera_settings
+
+        if args.privileged == "none":
+            raise ValueError("--gate-net: needs --privileged (the rung whose gate input GateNet measures)")
+        extra.update(gate_net=args.gate_net, **camera_settings(args.gate_net))
     if args.laps_dir is not None:
         extra["laps_dir"] = args.laps_dir
     if args.takeover > 0:

@@ -169,7 +169,8 @@ def fly_dagger(task: dict[str, Any], shared: dict[str, Any]) -> dict[str, Any]:
     c = worker_cache()
     if spec.track is not None:  # a flight on another track: its own track and laps
         shared = {**shared["extra"][spec.track], "checkpoint": shared["checkpoint"]}
-    world = c.world(shared["track"], _world_config(cfg.width, cfg.height, camera=cfg.branch != "none"))
+    looks = cfg.branch != "none" or getattr(cfg, "gate_net", None) is not None  # GateNet looks through the camera
+    world = c.world(shared["track"], _world_config(cfg.width, cfg.height, camera=looks))
     ctrl = c.controller(shared["checkpoint"], c.K(world))
     ctrl.use_track(world.track)
     mpc = c.expert(MPCConfig(rate_hz=ctrl.rate_hz, sqp_iterations=cfg.label_iterations))

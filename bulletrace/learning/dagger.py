@@ -105,6 +105,9 @@ class DaggerConfig:
     # What the expert tracks when it labels (control.teachers): "time", the paper's time-indexed
     # reference; "line" (ours), the racing line fixed to the gates, from the drone's progress.
     teacher: str = "time"
+    # A GateNet checkpoint (ours): the network flies on the camera, its rung's gate input measured by
+    # GateNet in every flight and in the training rows (net.privileged names the rung); None: simulated.
+    gate_net: str | None = None
 
     def validate(self, source: str = "<DaggerConfig>", prefix: str = "") -> None:
         checks = self._checks()
@@ -142,7 +145,9 @@ class DaggerConfig:
             ("teacher", self.teacher in TEACHERS, f"one of {', '.join(TEACHERS)}"),
             ("net", self.net.branch == self.branch, f"a network config whose branch is {self.branch!r}"),
             ("attention", self.branch != "attention" or bool(self.attention),
-             "the path of an attention checkpoint (the attention branch needs one)")]
+             "the path of an attention checkpoint (the attention branch needs one)"),
+            ("gate_net", self.gate_net is None or (self.branch == "none" and self.net.privileged != "none"),
+             "None, or a GateNet checkpoint for a blind network trained on a gate rung (net.privileged)")]
         return checks
 
     def round_threshold(self, r: int) -> float:
@@ -313,11 +318,16 @@ def train_dagger(cfg: DaggerConfig, out_dir: str | Path, workers: int | Backend 
     log_path = out / "log.json"
     log = json.loads(log_path.read_text()) if log_path.exists() else {"rounds": []}
     attention = load_checkpoint(cfg.attention) if cfg.branch == "attention" and cfg.attention else None
+    gate_net = None
+    if cfg.gate_net is not None:
+        from bulletrace.vision.gate_net import read_gate_net_checkpoint
+
+        gate_net = read_gate_net_checkpoint(cfg.gate_net)
 
     init = out / "init.pt"
     torch.manual_seed(cfg.seed)
     if not init.exists():
-        save_controller(init, controller_checkpoint(DDANet(cfg.net), attention, {"round": -1}))
+        save_controller(init, controller_checkpoint(DDANet(cfg.net), attention, {"round": -1}, gate_net))
     current = out / "latest.pt" if log["rounds"] else init
     net = net_from_checkpoint(read_controller_checkpoint(current))
     data = DaggerData(cfg.branch, cfg.net.history, val_laps=set(cfg.val_laps), drop_error_m=cfg.drop_error_m,
@@ -355,7 +365,7 @@ def train_dagger(cfg: DaggerConfig, out_dir: str | Path, workers: int | Backend 
                  "samples_train": int(len(data.samples("train"))), "samples_val": int(len(data.samples("val"))),
                  "train_loss": losses["train_loss"], "val_loss": losses["val_loss"], "epochs": losses["epochs"],
                  "fly_s": t_train - t0, "train_s": time.perf_counter() - t_train}
-        ckpt = controller_checkpoint(net, attention, {"round": r, "config": to_mapping(cfg), "log": entry})
+        ckpt = controller_checkpoint(net, attention, {"round": r, "config": to_mapping(cfg), "log": entry}, gate_net)
         save_controller(out / f"round_{r}.pt", ckpt)
         save_controller(out / "latest.pt", ckpt)
         current = out / "latest.pt"

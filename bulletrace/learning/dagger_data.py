@@ -18,7 +18,7 @@ import numpy as np
 import torch
 
 from bulletrace.control.dda import VISUAL_KEY, state_features
-from bulletrace.control.privileged import episode_rng, privileged_features
+from bulletrace.control.privileged import episode_rng, features_from_measurement, privileged_features
 from bulletrace.dataset import read_episode
 from bulletrace.sim.race import next_gate_at
 from bulletrace.types import Episode
@@ -89,6 +89,11 @@ class DaggerData:
             raise ValueError(f"the privileged input {self.privileged!r} needs the track of episode "
                              f"{name or ep.meta.get('lap', '?')} ({key!r})")
         gate = next_gate_at(ep.events.get("gate_times", []), ep.t, track.n_gates)
+        if "gate" in ep.front_end:  # flown with a GateNet front end: what it measured, frame by frame
+            frame = np.maximum(ep.frame_index(ep.t), 0)
+            return features_from_measurement(self.privileged, track, gate, seen, ep.reference,
+                                             ep.front_end["gate"][frame], ep.front_end["gate_visible"][frame],
+                                             ep.t, {})
         return privileged_features(self.privileged, track, gate, seen, ep.reference,
                                    episode_rng(name or str(ep.meta.get("lap", ""))), ep.t, {})
 

@@ -182,3 +182,12 @@ def read_gate_net_checkpoint(path: Any) -> dict[str, Any]:
 def load_gate_net(path: Any) -> GateNet:
     """A GateNet from :func:`save_gate_net`'s file (checked as :func:`gate_net_from_checkpoint`)."""
     return gate_net_from_checkpoint(read_gate_net_checkpoint(path), str(path))
+
+
+def camera_settings(path: Any, rate_hz: float = 25.0) -> dict[str, Any]:
+    """The camera a GateNet checkpoint's frames came from (``width``, ``height`` px, from the probe
+    that trained it; default 160×120) at ``rate_hz`` (the network's rate: a fresh frame each tick).
+    """
+    info = read_gate_net_checkpoint(path).get("info") or {}
+    probe = info.get("probe") or {}
+    return {"width": int(probe.get("width", 160)), "height": int(probe.get("height", 120)), "camera_hz": float(rate_hz)}
