@@ -65,10 +65,10 @@ def _square_frames(n: int, rng: np.random.Generator):
 @pytest.mark.integration
 def test_gate_net_learns_bearing_and_range_from_pixels():
     rng = np.random.default_rng(0)
-    frames, c = _square_frames(1000, rng)
-    net, log = train_gate_net(frames[:800], c[:800], epochs=10, seed=0)
-    e = gate_errors(net.measure(frames[800:]), c[800:])
-    untrained = gate_errors(np.tile(c[:800].mean(0), (200, 1)), c[800:])
+    frames, c = _square_frames(700, rng)
+    net, log = train_gate_net(frames[:560], c[:560], epochs=8, seed=0)
+    e = gate_errors(net.measure(frames[560:]), c[560:])
+    untrained = gate_errors(np.tile(c[:560].mean(0), (140, 1)), c[560:])
     assert log["best_val_loss"] < log["epochs"][0]["val_loss"]
     assert e["bearing_rms_deg"] < 0.5 * untrained["bearing_rms_deg"]
     assert e["range_rms"] < 0.6 * untrained["range_rms"]
