@@ -196,3 +196,19 @@ def test_report_refuses_unknown_branches_empty_studies_and_foreign_folders(tmp_p
         err = capsys.readouterr().err.strip()
         assert code == 2 and len(err.splitlines()) == 1 and message in err, (argv, err)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["kept"] and (keep / "notes.md").read_text() == "mine"
+
+
+def test_an_error_starts_on_its_own_line_after_a_progress_bar(capsys):
+    """A bar left open by the failing work is closed first: the error is a line of its own."""
+    from tqdm import tqdm
+
+    from bulletrace.apps import cli
+
+    def main(args):
+        bar = tqdm(total=3, desc="work")
+        bar.update(1)
+        raise ValueError("bad thing")
+
+    assert cli.run(main, cli.parser("x", prog="tool"), []) == 2
+    lines = capsys.readouterr().err.splitlines()
+    assert lines[-1] == "tool: error: bad thing  (--debug for the traceback)"

@@ -55,9 +55,11 @@ def run(main: Callable[[argparse.Namespace], Any], ap: argparse.ArgumentParser,
     try:
         main(args)
     except KeyboardInterrupt:
+        _close_bars()
         print(f"{ap.prog}: interrupted", file=sys.stderr)
         return 130
     except USER_ERRORS as e:
+        _close_bars()
         if args.debug:
             traceback.print_exc()
         msg = str(e) if not isinstance(e, OSError) or not e.filename else f"{e.filename}: {e.strerror}"
@@ -65,6 +67,14 @@ def run(main: Callable[[argparse.Namespace], Any], ap: argparse.ArgumentParser,
               file=sys.stderr)
         return 2
     return 0
+
+
+def _close_bars() -> None:
+    """Close the progress bars still open, so an error starts on a line of its own."""
+    from tqdm import tqdm
+
+    for bar in list(getattr(tqdm, "_instances", [])):
+        bar.close()
 
 
 def main_exit(main: Callable[[argparse.Namespace], Any], ap: argparse.ArgumentParser) -> None:
@@ -117,7 +127,7 @@ def bounded_int(low: int, high: int, name: str) -> Callable[[str], int]:
 #: flag, argument type and help of each config field a tool exposes (defaults come from the config).
 FIELD_OPTIONS: dict[str, tuple[str, Callable[[str], Any] | None, str]] = {
     "track": ("--track", None, "track name under worlds/ or a YAML path"),
-    "laps_dir": ("--laps-dir", None, "the track's laps folder (default <track dir>/laps/<track file stem>)"),
+    "laps_dir": ("--laps-dir", None, "the track's laps folder (none given: <track dir>/laps/<track file stem>)"),
     "repetitions": ("--reps", _checked(int, lambda v: 1 <= v <= MAX_REPETITIONS,
                                        f"an integer in [1, {MAX_REPETITIONS}]", "repetitions"), "repetitions per lap"),
     "perturb_pos": ("--perturb-pos", _checked(float, lambda v: 0 <= v <= MAX_PERTURB_POS,
