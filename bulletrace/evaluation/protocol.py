@@ -107,14 +107,6 @@ def settings_of(cfg: Any) -> dict[str, Any]:
     return d
 
 
-def _checkpoint_id(checkpoint: str) -> str:
-    if checkpoint == "expert":
-        return "expert"
-    import hashlib
-
-    return hashlib.sha256(Path(checkpoint).read_bytes()).hexdigest()[:16]
-
-
 def evaluate(checkpoint: str, cfg: EvalConfig, out_dir: str | Path, workers: int | Backend = 1, video_flights: int = 0,
              progress: bool = True) -> dict[str, Any]:
     """Fly ``checkpoint`` (a controller .pt or ``"expert"``) on every flight of ``cfg``.
@@ -123,19 +115,25 @@ def evaluate(checkpoint: str, cfg: EvalConfig, out_dir: str | Path, workers: int
     first ``video_flights`` keep their frames (for a video). Returns :func:`summarise`'s dict.
     """
     cfg.validate()
+    blob = None
     if checkpoint != "expert":
         from bulletrace.control.controller import read_controller_checkpoint
+        from bulletrace.parallel import Blob
 
-        read_controller_checkpoint(checkpoint)  # a bad file fails here, once, with its name
+        # The bytes read once: the id recorded is that of the network flown, even if the file changes meanwhile.
+        blob = Blob.from_path(checkpoint)
+        read_controller_checkpoint(blob)  # a bad file fails here, once, with its name
     specs = flight_specs(cfg)
     out = Path(out_dir)
-    record_settings(out / "config.json", {"checkpoint_sha": _checkpoint_id(checkpoint), "config": settings_of(cfg)},
-                    "an evaluation")
+    record_settings(out / "config.json", {"checkpoint_sha": blob.sha256[:16] if blob is not None else "expert",
+                                          "config": settings_of(cfg)}, "an evaluation")
     ds = EpisodeDataset(out / "flights")
     todo = [s for s in specs if not ds.has(s.name)]
     tasks = [{"config": cfg, "spec": s, "checkpoint": checkpoint, "keep_frames": specs.index(s) < video_flights}
              for s in todo]
-    shared = flight_assets(cfg.track, cfg.laps_dir, [s.lap for s in todo], checkpoint) if todo else None
+    shared = flight_assets(cfg.track, cfg.laps_dir, [s.lap for s in todo]) if todo else None
+    if shared is not None:
+        shared["checkpoint"] = blob
     bar = tqdm(total=len(tasks), desc=f"evaluate {Path(checkpoint).stem}", unit="flight", disable=not progress)
     for result in run_parallel(fly_eval, tasks, workers, shared):
         row = write_result(ds, result)
