@@ -37,6 +37,8 @@ def build_parser():
     ap.add_argument("--width", type=cli.FIELD_OPTIONS["width"][1], default=400, help="rendered frame width, px")
     ap.add_argument("--height", type=cli.FIELD_OPTIONS["height"][1], default=300, help="rendered frame height, px")
     ap.add_argument("--cnn-epochs", type=cli.positive_int, default=40, help="GateNet training epochs")
+    ap.add_argument("--out-of-view-weight", type=cli.nonneg_float, default=1.0,
+                    help="GateNet's loss weight on frames whose next gate is out of the image (1: as the others)")
     ap.add_argument("--gate-hw", type=cli.positive_int, nargs=2, default=[60, 80], metavar=("H", "W"),
                     help="GateNet's input size, px (the rendered frames are area-resized to it)")
     ap.add_argument("--out", type=cli.out_dir, default="runs/probe", help="output folder")
@@ -63,7 +65,7 @@ def main(args) -> None:
                      "R² z (up)": v["test_r2"][2], "fit R² y": v["train_r2"][1]} for k, v in res["features"].items()]
             print(table(rows, digits=3))
         if not args.no_gate:
-            gate = gate_probe(data, cfg, args.cnn_epochs)
+            gate = gate_probe(data, cfg, args.cnn_epochs, out_of_view_weight=args.out_of_view_weight)
             save_gate_net(Path(out) / "gate_net.pt", gate.pop("gate_net"), {"probe": cfg.__dict__})
             write_text_atomic(Path(out) / "gate_probe.json", json.dumps(gate, indent=1))
             rows = [{"features": k, "range RMS": v["all"]["range_rms"], "bearing RMS °": v["all"]["bearing_rms_deg"],

@@ -174,7 +174,7 @@ def _add_moments(data: dict[str, dict[str, np.ndarray]]) -> None:
 
 
 def gate_probe(data: dict[str, dict[str, np.ndarray]], cfg: ProbeConfig | None = None, cnn_epochs: int = 40,
-               progress: bool = True) -> dict[str, Any]:
+               progress: bool = True, out_of_view_weight: float = 1.0) -> dict[str, Any]:
     """How well each feature set measures the next gate's centre (body frame), in the ladder's terms
     (:func:`bulletrace.vision.gate_net.gate_errors`: relative range and bearing errors) on the test
     laps, over all frames and over those where the gate is in view; ``cnn`` is GateNet trained on
@@ -201,10 +201,12 @@ def gate_probe(data: dict[str, dict[str, np.ndarray]], cfg: ProbeConfig | None =
         result["features"][name] = score(fit_predict(xa, tr["gate"], xb, cfg.epochs, cfg.seed)[0])
     cam_t = (tr["gate"] - cam.mount) @ cam.R_body_cam  # body -> OpenCV camera frame
     bar = tqdm(total=cnn_epochs, desc="GateNet", disable=not progress)
-    net, log = train_gate_net(tr["pixels"], cam_t, epochs=cnn_epochs, seed=cfg.seed,
+    weight = np.where(tr["visible"], 1.0, out_of_view_weight)  # rows whose gate the pixels cannot show
+    net, log = train_gate_net(tr["pixels"], cam_t, epochs=cnn_epochs, seed=cfg.seed, sample_weight=weight,
                               progress=lambda e: (bar.update(1), bar.set_postfix(val=f"{e['val_loss']:.4f}")))
     bar.close()
     pred = net.measure(te["pixels"]) @ cam.R_body_cam.T + cam.mount
-    result["features"]["cnn"] = {**score(pred), "best_val_loss": log["best_val_loss"]}
+    result["features"]["cnn"] = {**score(pred), "best_val_loss": log["best_val_loss"],
+                                 "out_of_view_weight": out_of_view_weight}
     result["gate_net"] = net
     return result

@@ -67,15 +67,18 @@ class GateNet(nn.Module):
 
 
 def train_gate_net(frames: np.ndarray, centre_cam: np.ndarray, epochs: int = 40, seed: int = 0,
-                   holdout: float = 0.15, batch: int = 64, lr: float = 1e-3, progress: Any = None
-                   ) -> tuple[GateNet, dict[str, Any]]:
+                   holdout: float = 0.15, batch: int = 64, lr: float = 1e-3, progress: Any = None,
+                   sample_weight: np.ndarray | None = None) -> tuple[GateNet, dict[str, Any]]:
     """Fit GateNet to frames (N, h, w, 3) uint8 and their camera-frame centres (N, 3); keeps the
-    epoch with the lowest loss on the last ``holdout`` of the rows. Returns (net, log).
+    epoch with the lowest loss on the last ``holdout`` of the rows. ``sample_weight`` (N,) weighs
+    each row's loss (e.g. less where the gate is out of view). Returns (net, log).
     """
     torch.manual_seed(seed)
     g = torch.Generator().manual_seed(seed)
     x = torch.from_numpy(np.ascontiguousarray(frames))
     y = torch.from_numpy(encode_targets(centre_cam))
+    w = torch.from_numpy(np.ones(len(x), np.float32) if sample_weight is None
+                         else np.asarray(sample_weight, np.float32))[:, None]
     n_fit = len(x) - int(round(holdout * len(x)))
     net = GateNet(tuple(frames.shape[1:3]))
     opt = torch.optim.Adam(net.parameters(), lr, weight_decay=1e-4)
@@ -91,13 +94,14 @@ def train_gate_net(frames: np.ndarray, centre_cam: np.ndarray, epochs: int = 40,
             if torch.rand(1, generator=g).item() < 0.5:  # brightness jitter: the detector must not key on shading
                 xb = (xb.float() * (0.8 + 0.4 * torch.rand(len(idx), 1, 1, 1, generator=g))).clamp(0, 255).byte()
             opt.zero_grad()
-            loss = ((net(xb) - y[idx]) ** 2 * weights).mean()
+            loss = ((net(xb) - y[idx]) ** 2 * weights * w[idx]).sum() / (4 * w[idx].sum().clamp(min=1e-6))
             loss.backward()
             opt.step()
             total += loss.item() * len(idx)
         net.eval()
         with torch.no_grad():
-            val = float(((net(x[n_fit:]) - y[n_fit:]) ** 2 * weights).mean()) if n_fit < len(x) else total / n_fit
+            err = (net(x[n_fit:]) - y[n_fit:]) ** 2 * weights * w[n_fit:]
+            val = float(err.sum() / (4 * w[n_fit:].sum().clamp(min=1e-6))) if n_fit < len(x) else total / n_fit
         log.append({"epoch": epoch + 1, "train_loss": total / n_fit, "val_loss": val})
         if val < best:
             best, best_state = val, copy.deepcopy(net.state_dict())
