@@ -104,3 +104,17 @@ def test_a_rung_controller_embeds_its_gate_net(tmp_path):
     blind = save_controller(tmp_path / "blind.pt", controller_checkpoint(DDANet(DDAConfig(branch="none"))))
     with pytest.raises(CheckpointError, match="not a ladder-rung controller"):
         with_gate_net(blind, gate, tmp_path / "x.pt")
+
+
+def test_the_video_draws_the_measured_gate_where_the_camera_sees_it():
+    """A centre on the optical axis, 5 m ahead, is drawn as a ring around the image centre."""
+    from bulletrace.sim.camera_model import CameraConfig, CameraModel
+    from bulletrace.viz.flight_plots import _draw_gate_measurement
+
+    cam = CameraModel(CameraConfig(width=160, height=120))
+    centre_body = cam.R_body_cam @ np.array([0.0, 0.0, 5.0]) + cam.mount
+    frame = np.zeros((120, 160, 3), np.uint8)
+    _draw_gate_measurement(frame, centre_body, True, cam.K)
+    ys, xs = np.nonzero(frame.any(axis=2))
+    ring = xs < 95  # the range label starts right of the ring (radius 14 px here)
+    assert abs(np.mean(xs[ring]) - 79.5) < 3 and abs(np.mean(ys[ring]) - 59.5) < 4

@@ -15,8 +15,10 @@ from bulletrace.types import Episode
 
 def controller_overlay(episode: Episode, K: np.ndarray, n_gates: int, label: str = "") -> list[np.ndarray]:
     """FPV frames of ``episode`` with its front-end outputs: the 40 sampled feature tracks
-    (dots and velocity arrows), the attention features as a heat map (19×25, red), or the
-    image baseline's input as an inset; and a HUD (time, speed, gates, who flies).
+    (dots and velocity arrows), the attention features as a heat map (19×25, red), the image
+    baseline's input as an inset, or GateNet's measurement of the next gate (a ring where it puts
+    the centre, its range in m; grey when it says the gate is out of view); and a HUD (time, speed,
+    gates, who flies).
     """
     from bulletrace.vision.overlay import draw_attention
     from bulletrace.viz.video import hud
@@ -37,6 +39,8 @@ def controller_overlay(episode: Episode, K: np.ndarray, n_gates: int, label: str
                 cv2.arrowedLine(f, (int(u), int(v)), (int(u + 0.1 * fx * vx), int(v + 0.1 * fy * vy)),
                                 (40, 255, 40), 1, cv2.LINE_AA, tipLength=0.3)
                 cv2.circle(f, (int(u), int(v)), 2, (40, 255, 40), -1, cv2.LINE_AA)
+        if "gate" in fe:  # GateNet: the measured centre (body frame) drawn through the camera's mount
+            _draw_gate_measurement(f, fe["gate"][k], bool(fe["gate_visible"][k]), K)
         if "image" in fe:  # the network's input as an inset, at most a third of the frame
             ih, iw = fe["image"].shape[1:3]
             scale = max(1, min(f.shape[0] // (3 * ih), f.shape[1] // (3 * iw)))
@@ -51,6 +55,22 @@ def controller_overlay(episode: Episode, K: np.ndarray, n_gates: int, label: str
                     f"gates {passed}/{n_gates}  {who}"])
         out.append(f)
     return out
+
+
+def _draw_gate_measurement(frame: np.ndarray, centre_body: np.ndarray, visible: bool, K: np.ndarray) -> None:
+    """A ring at GateNet's measured gate centre (projected with the default camera mount) and its range."""
+    from bulletrace.sim.camera_model import CameraModel
+
+    cam = CameraModel()
+    c = cam.R_body_cam.T @ (np.asarray(centre_body, dtype=float) - cam.mount)  # body -> OpenCV camera
+    if c[2] <= 1e-3:
+        return
+    u, v = K[0, 0] * c[0] / c[2] + K[0, 2], K[1, 1] * c[1] / c[2] + K[1, 2]
+    colour = (255, 220, 0) if visible else (160, 160, 160)
+    r = max(3, int(0.75 * K[0, 0] / max(float(np.linalg.norm(c)), 0.5)))  # a 1.5 m gate's half width
+    cv2.circle(frame, (int(u), int(v)), r, colour, 1, cv2.LINE_AA)
+    cv2.putText(frame, f"{np.linalg.norm(c):.1f} m", (int(u) + r + 2, int(v)), cv2.FONT_HERSHEY_SIMPLEX, 0.3,
+                colour, 1, cv2.LINE_AA)
 
 
 def paths_plot(path: str | Path, track: Any, episodes: list[tuple[str, Episode | np.ndarray]],
