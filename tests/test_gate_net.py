@@ -118,3 +118,20 @@ def test_the_video_draws_the_measured_gate_where_the_camera_sees_it():
     ys, xs = np.nonzero(frame.any(axis=2))
     ring = xs < 95  # the range label starts right of the ring (radius 14 px here)
     assert abs(np.mean(xs[ring]) - 79.5) < 3 and abs(np.mean(ys[ring]) - 59.5) < 4
+
+
+def test_a_gate_net_controller_flies_with_the_camera_its_gate_net_saw(tmp_path):
+    """fly/versus set the camera of a controller that embeds a GateNet from the GateNet's training
+    frames (here 120×160 recorded in its info), at the network's rate; others keep what is given."""
+    from bulletrace.apps.fly import gate_net_camera
+    from bulletrace.control.controller import controller_checkpoint, save_controller, with_gate_net
+    from bulletrace.control.dda import DDAConfig, DDANet
+
+    torch.manual_seed(0)
+    rung = save_controller(tmp_path / "rung.pt", controller_checkpoint(DDANet(DDAConfig(branch="none",
+                                                                                      privileged="gate10"))))
+    gate = save_gate_net(tmp_path / "gate.pt", GateNet((30, 40)), {"probe": {"width": 160, "height": 120}})
+    vision = with_gate_net(rung, gate, tmp_path / "vision.pt")
+    assert gate_net_camera(str(vision), 400, 300, 15.0, echo=False) == (160, 120, 25.0)
+    assert gate_net_camera(str(rung), 400, 300, 15.0, echo=False) == (400, 300, 15.0)
+    assert gate_net_camera("expert", 400, 300, 15.0) == (400, 300, 15.0)

@@ -29,6 +29,7 @@ def fly(checkpoint: str, out_dir: str | Path, track: str = "flat", laps: list[st
 
     if not laps:
         laps = [Path(select_laps(track, [split], laps_dir)[0]["file"]).stem]
+    width, height, camera_hz = gate_net_camera(checkpoint, width, height, camera_hz, echo)
     cfg = EvalConfig(track=track, laps=list(laps), laps_dir=laps_dir, repetitions=reps, perturb_pos=perturb_pos,
                      perturb_vel=perturb_vel, seed=seed, width=width, height=height, camera_hz=camera_hz,
                      state_source=state_source)
@@ -71,3 +72,24 @@ def fly(checkpoint: str, out_dir: str | Path, track: str = "flat", laps: list[st
         print("\n".join(summary_lines(summary)))
         print("wrote " + ", ".join(files.values()))
     return summary
+
+
+def gate_net_camera(checkpoint: str, width: int, height: int, camera_hz: float, echo: bool = True
+                    ) -> tuple[int, int, float]:
+    """(width, height, camera_hz) to fly ``checkpoint`` with: a controller that embeds a GateNet
+    sees the frames it was trained on, at the network's rate (said in one line); others, as given.
+    """
+    if checkpoint == "expert":
+        return width, height, camera_hz
+    from bulletrace.control.controller import read_controller_checkpoint
+
+    ckpt = read_controller_checkpoint(checkpoint)
+    if "gate_net" not in ckpt:
+        return width, height, camera_hz
+    from bulletrace.vision.gate_net import camera_settings
+
+    cam = camera_settings(ckpt, float(ckpt["_config"].rate_hz))
+    if echo and (cam["width"], cam["height"], cam["camera_hz"]) != (width, height, camera_hz):
+        print(f"camera: {cam['width']}x{cam['height']} at {cam['camera_hz']:g} Hz (the frames its GateNet was "
+              "trained on, one per network step)")
+    return cam["width"], cam["height"], cam["camera_hz"]

@@ -51,6 +51,7 @@ def run_versus(checkpoint: str, out_dir: str | Path = "runs/demo", track: str = 
     write ``versus.mp4``, ``top_down.png`` and
     ``summary.json`` under ``out_dir`` (the flights under ``controller/`` and ``expert/``).
     """
+    from bulletrace.apps.fly import gate_net_camera
     from bulletrace.dataset import EpisodeDataset, read_episode
     from bulletrace.sim.camera import CameraConfig, CameraModel
     from bulletrace.sim.track import load_track
@@ -58,6 +59,7 @@ def run_versus(checkpoint: str, out_dir: str | Path = "runs/demo", track: str = 
     from bulletrace.viz.flight_plots import controller_overlay, paths_plot
     from bulletrace.viz.video import write_mp4
 
+    width, height, camera_hz = gate_net_camera(checkpoint, width, height, camera_hz, progress)
     out = Path(out_dir)
     cfg = EvalConfig(track=track, laps=[lap], repetitions=1, perturb_pos=0.0, perturb_vel=0.0, seed=seed,
                      laps_dir=laps_dir, width=width, height=height, camera_hz=camera_hz)

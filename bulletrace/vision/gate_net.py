@@ -191,7 +191,10 @@ def load_gate_net(path: Any) -> GateNet:
 def camera_settings(path: Any, rate_hz: float = 25.0) -> dict[str, Any]:
     """The camera a GateNet checkpoint's frames came from (``width``, ``height`` px, from the probe
     that trained it; default 160×120) at ``rate_hz`` (the network's rate: a fresh frame each tick).
+    ``path``: a GateNet file, or a checkpoint dict (a GateNet's, or a controller's that embeds one).
     """
-    info = read_gate_net_checkpoint(path).get("info") or {}
+    ckpt = path if isinstance(path, dict) else read_gate_net_checkpoint(path)
+    ckpt = ckpt.get("gate_net", ckpt)
+    info = ckpt.get("info") or {}
     probe = info.get("probe") or {}
     return {"width": int(probe.get("width", 160)), "height": int(probe.get("height", 120)), "camera_hz": float(rate_hz)}
