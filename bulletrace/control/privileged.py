@@ -98,13 +98,12 @@ def simulated_measurement(kind: str, track: Track, gate: np.ndarray, state: np.n
         c = _tilt(bearing, 3.0, rng) * dist
     visible = np.ones(len(c), dtype=bool)
     if kind in SEQUENTIAL:
-        from bulletrace.sim.camera_model import CameraModel
+        from bulletrace.sim.camera_model import default_camera_model
 
-        cam = CameraModel()
+        cam = default_camera_model()
         for i in range(len(c)):
-            uv, front = cam.project(np.asarray(track.spec.gates[int(gate[i])].position, dtype=float)[None],
-                                    state[i, :3], state[i, 3:7])
-            visible[i] = bool(front[0] and cam.in_image(uv)[0])
+            centre = np.asarray(track.spec.gates[int(gate[i])].position, dtype=float)[None]
+            visible[i] = bool(cam.in_view(centre, state[i, :3], state[i, 3:7])[0])
     return c, visible
 
 
@@ -165,18 +164,25 @@ class PrivilegedInput:
 
     def __call__(self, state: np.ndarray, reference: np.ndarray, next_gate: int | None,
                  t: float | None = None) -> np.ndarray:
-        if self.track is None or next_gate is None:
-            raise ValueError(f"the privileged input {self.kind!r} needs the track and the race's next gate "
-                             "(a controller trained on a ladder rung flies in the simulator only)")
-        times = np.array([t if t is not None else 0.0])
-        return privileged_features(self.kind, self.track, np.array([next_gate]), state, reference, self.rng,
-                                   times, self.carry)[0]
+        """The rung's values from the simulator's measurement of the next gate (the flight's noise)."""
+        track = self._track(next_gate)
+        centre, visible = simulated_measurement(self.kind, track, np.array([next_gate]),
+                                                np.atleast_2d(np.asarray(state, dtype=float)), self.rng)
+        return self.measured(state, reference, next_gate, 0.0 if t is None else t, centre[0], bool(visible[0]))
 
     def measured(self, state: np.ndarray, reference: np.ndarray, next_gate: int | None, t: float,
                  centre: np.ndarray, visible: bool) -> np.ndarray:
-        """The rung's values from a front end's measurement of the gate (body-frame centre, m)."""
-        if self.track is None or next_gate is None:
-            raise ValueError(f"the input {self.kind!r} needs the track and the race's next gate")
-        return features_from_measurement(self.kind, self.track, np.array([next_gate]), state, reference,
+        """The rung's values from a measurement of the gate (body-frame centre, m), a front end's or simulated."""
+        track = self._track(next_gate)
+        if privileged_dim(self.kind) == 0:
+            return np.zeros(0, dtype=np.float32)
+        return features_from_measurement(self.kind, track, np.array([next_gate]), state, reference,
                                          np.asarray(centre)[None], np.array([visible]), np.array([t]),
                                          self.carry)[0]
+
+    def _track(self, next_gate: int | None) -> Track:
+        if self.track is None or next_gate is None:
+            raise ValueError(f"the privileged input {self.kind!r} needs the track and the race's next gate "
+                             "(a controller trained on a ladder rung flies in the simulator only)")
+        return self.track
+

@@ -59,9 +59,9 @@ def rung_config(rung: Rung, track: str = "flat", seed: int = 0, preset: str = "c
 
 def run_ladder(rungs: list[Rung], out: str | Path, workers: int | Backend = 1, reps: int = 1, eval_seed: int = 7,
                track: str = "flat", preset: str = "cpu", progress: bool = True) -> list[dict[str, Any]]:
-    """Train (or resume) every rung under ``out/<rung>``, fly it under ``out/eval_<rung>`` on the
-    training and test laps (``reps`` flights each, seeds from ``eval_seed``), and write
-    ``out/ladder.json`` and ``out/ladder.md``. Returns one row per rung.
+    """Train (or resume) every rung under ``out/<rung>``, fly it under ``out/eval_<rung>_x<reps>_s<seed>``
+    on the training and test laps (``reps`` flights each, seeds from ``eval_seed``), and write
+    ``out/ladder.json`` and ``out/ladder.md`` (the rungs asked for). Returns one row per rung.
     """
     from bulletrace.evaluation.protocol import EvalConfig, evaluate
     from bulletrace.learning.dagger import train_dagger

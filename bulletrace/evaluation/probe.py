@@ -82,9 +82,8 @@ def probe_frames(attention: str | None, cfg: ProbeConfig, track: str = "flat",
                     rows["offset"].append(r_wb.T @ d)
                     gate = next_gate_at(lap.gate_times, float(t), tr.n_gates)
                     rows["gate"].append(gate_centre_body(tr, gate[None], (x[:3] + d)[None], x[3:7][None])[0])
-                    uv, front = world.require_camera().project(np.asarray(tr.spec.gates[int(gate)].position)[None],
-                                                     x[:3] + d, x[3:7])
-                    rows["visible"].append(bool(front[0] and world.require_camera().in_image(uv)[0]))
+                    centre = np.asarray(tr.spec.gates[int(gate)].position, dtype=float)[None]
+                    rows["visible"].append(bool(world.require_camera().in_view(centre, x[:3] + d, x[3:7])[0]))
                     rows["pixels"].append(resize_frame(frame, cfg.gate_hw))
             out[split] = {k: np.asarray(v, dtype=np.float32) for k, v in rows.items()
                           if k not in ("visible", "pixels") and (v or k not in ("encoder", "map"))}

@@ -169,7 +169,7 @@ def fly_dagger(task: dict[str, Any], shared: dict[str, Any]) -> dict[str, Any]:
     c = worker_cache()
     if spec.track is not None:  # a flight on another track: its own track and laps
         shared = {**shared["extra"][spec.track], "checkpoint": shared["checkpoint"]}
-    looks = cfg.branch != "none" or getattr(cfg, "gate_net", None) is not None  # GateNet looks through the camera
+    looks = cfg.branch != "none" or cfg.gate_net is not None  # GateNet looks through the camera
     world = c.world(shared["track"], _world_config(cfg.width, cfg.height, camera=looks))
     ctrl = c.controller(shared["checkpoint"], c.K(world))
     ctrl.use_track(world.track)
@@ -177,7 +177,7 @@ def fly_dagger(task: dict[str, Any], shared: dict[str, Any]) -> dict[str, Any]:
     reference = shared["laps"][spec.lap]
     expert: Any = mpc
     error_fn = None
-    if getattr(cfg, "teacher", "time") == "line":
+    if cfg.teacher == "line":
         expert = LineTeacher(mpc, shared["lines"][spec.lap])
         error_fn = lambda t, obs: expert.tracking_error(obs)  # noqa: E731
     rng = np.random.default_rng(spec.seed)
@@ -223,7 +223,7 @@ def fly_eval(task: dict[str, Any], shared: dict[str, Any]) -> dict[str, Any]:
     c = worker_cache()
     blob = shared["checkpoint"]
     video = bool(task.get("keep_frames"))
-    looks = video or (blob is not None and c.branch(blob) != "none")
+    looks = video or (blob is not None and c.looks(blob))
     world = c.world(shared["track"], _world_config(cfg.width, cfg.height, camera=looks))
     reference = shared["laps"][spec.lap]
     rng = np.random.default_rng(spec.seed)
@@ -261,7 +261,7 @@ def fly_offline(task: dict[str, Any], shared: dict[str, Any]) -> dict[str, Any]:
     cfg, spec = task["config"], task["spec"]
     c = worker_cache()
     blob = shared["checkpoint"]
-    world = c.world(shared["track"], _world_config(cfg.width, cfg.height, camera=c.branch(blob) != "none"))
+    world = c.world(shared["track"], _world_config(cfg.width, cfg.height, camera=c.looks(blob)))
     reference = shared["laps"][spec.lap]
     ctrl = c.controller(blob, c.K(world))
     ctrl.use_track(world.track)

@@ -47,7 +47,7 @@ class WorkerCache:
         self.worlds: dict[tuple, World] = {}
         self.experts: dict[str, Any] = {}
         self.controllers: dict[str, Any] = {}
-        self.branches: dict[str, str] = {}
+        self.looks_cache: dict[str, bool] = {}
 
     def world(self, track: Any, config: WorldConfig) -> World:
         """The worker's world for ``track`` (a Track) built with ``config``."""
@@ -56,15 +56,16 @@ class WorkerCache:
             self.worlds[key] = World(track, config)
         return self.worlds[key]
 
-    def branch(self, blob: Blob) -> str:
-        """The checkpoint's branch, read once per checkpoint (not once per flight)."""
+    def looks(self, blob: Blob) -> bool:
+        """Whether the checkpoint's controller needs the camera (a visual branch, or an embedded
+        GateNet), read once per checkpoint (not once per flight).
+        """
         from bulletrace.control.controller import read_controller_checkpoint
 
-        if blob.sha256 not in self.branches:
+        if blob.sha256 not in self.looks_cache:
             ckpt = read_controller_checkpoint(blob)
-            # A blind rung network with an embedded GateNet looks through the camera: "gate".
-            self.branches[blob.sha256] = "gate" if "gate_net" in ckpt else ckpt["_config"].branch
-        return self.branches[blob.sha256]
+            self.looks_cache[blob.sha256] = ckpt["_config"].branch != "none" or "gate_net" in ckpt
+        return self.looks_cache[blob.sha256]
 
     @staticmethod
     def K(world: World) -> np.ndarray:

@@ -6,6 +6,7 @@ centre is at (0, 0); square pixels. Rendering is :class:`bulletrace.sim.camera.C
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Literal
@@ -63,6 +64,12 @@ def intrinsics(width: int, height: int, hfov_deg: float) -> np.ndarray:
     return np.array([[f, 0.0, width / 2 - 0.5], [0.0, f, height / 2 - 0.5], [0.0, 0.0, 1.0]])
 
 
+@functools.lru_cache(maxsize=1)
+def default_camera_model() -> CameraModel:
+    """The default FPV camera's geometry, made once (read-only: do not change its attributes)."""
+    return CameraModel()
+
+
 class CameraModel:
     """The FPV camera's geometry (no rendering): intrinsics, mount and projection.
 
@@ -96,6 +103,11 @@ class CameraModel:
         zs = np.where(in_front, z, np.nan)
         uv = np.stack([self.K[0, 0] * xc[:, 0] / zs + self.K[0, 2], self.K[1, 1] * xc[:, 1] / zs + self.K[1, 2]], 1)
         return uv, in_front
+
+    def in_view(self, points_world: np.ndarray, p: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """Mask (N,) of world points (N, 3) in front of the camera and inside the image at pose (p, q)."""
+        uv, front = self.project(points_world, p, q)
+        return front & self.in_image(uv)  # behind the camera uv is NaN: outside
 
     def in_image(self, uv: np.ndarray) -> np.ndarray:
         """Mask of pixel coordinates (N, 2) inside the image."""

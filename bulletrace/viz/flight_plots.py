@@ -59,9 +59,9 @@ def controller_overlay(episode: Episode, K: np.ndarray, n_gates: int, label: str
 
 def _draw_gate_measurement(frame: np.ndarray, centre_body: np.ndarray, visible: bool, K: np.ndarray) -> None:
     """A ring at GateNet's measured gate centre (projected with the default camera mount) and its range."""
-    from bulletrace.sim.camera_model import CameraModel
+    from bulletrace.sim.camera_model import default_camera_model
 
-    cam = CameraModel()
+    cam = default_camera_model()
     c = cam.R_body_cam.T @ (np.asarray(centre_body, dtype=float) - cam.mount)  # body -> OpenCV camera
     if c[2] <= 1e-3:
         return
