@@ -61,7 +61,7 @@ def build_parser():
 def main(args) -> None:
     import json
 
-    from bulletrace.learning.dagger import preset_config, train_dagger
+    from bulletrace.learning.dagger import preset_config, takeover_settings, train_dagger
 
     extra = {}
     if args.attention_features != "encoder":
@@ -84,8 +84,7 @@ def main(args) -> None:
         extra.update(gate_net=args.gate_net, **camera_settings(args.gate_net))
     if args.laps_dir is not None:
         extra["laps_dir"] = args.laps_dir
-    if args.takeover > 0:
-        extra.update(takeover_m=args.takeover, release_m=args.takeover / 2, threshold_step=2.0)
+    extra.update(takeover_settings(args.takeover))
     if args.state_source != "ground_truth":
         extra["state_source"] = args.state_source
     out = args.out or f"runs/dagger_{args.branch}"

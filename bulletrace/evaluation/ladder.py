@@ -50,11 +50,11 @@ def rung_config(rung: Rung, track: str = "flat", seed: int = 0, preset: str = "c
     """The DaggerConfig of a rung: ``oracle.pt``'s recipe (``tools/train_controller.py --branch none
     --takeover 0.5``) with the rung's input and teacher.
     """
-    from bulletrace.learning.dagger import preset_config
+    from bulletrace.learning.dagger import preset_config, takeover_settings
 
     net: dict[str, Any] = {"position_input": True} if rung.kind == ORACLE_KIND else {"privileged": rung.kind}
-    return preset_config(preset, "none", attention=None, track=track, seed=seed, takeover_m=0.5, release_m=0.25,
-                         threshold_step=2.0, teacher=rung.teacher, net=net)
+    return preset_config(preset, "none", attention=None, track=track, seed=seed, teacher=rung.teacher, net=net,
+                         **takeover_settings(0.5))
 
 
 def run_ladder(rungs: list[Rung], out: str | Path, workers: int | Backend = 1, reps: int = 1, eval_seed: int = 7,

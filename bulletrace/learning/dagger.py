@@ -173,6 +173,16 @@ PRESETS: dict[str, dict[str, Any]] = {
 }
 
 
+def takeover_settings(takeover_m: float) -> dict[str, float]:
+    """The position takeover's overrides (ours; how ``models/oracle.pt`` was trained): the expert takes
+    over beyond ``takeover_m`` m from the point it tracks, until back within half of it, with the
+    command threshold widened by 2 per round; 0: the paper's mixing rule alone (no overrides).
+    """
+    if takeover_m <= 0:
+        return {}
+    return {"takeover_m": float(takeover_m), "release_m": float(takeover_m) / 2, "threshold_step": 2.0}
+
+
 def preset_config(preset: str, branch: str, **overrides: Any) -> DaggerConfig:
     """The DaggerConfig of ``preset`` for ``branch`` with fields replaced by ``overrides``."""
     if preset not in PRESETS:
