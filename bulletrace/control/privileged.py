@@ -21,7 +21,12 @@ Kinds (values appended to the 30 state features, per network step):
 - ``loc10v``: as ``loc10``, but measured only while the next gate's centre is in the camera
   image (the default FPV camera); otherwise p̂ is carried on by the velocity the state branch
   sees (p̂ += v dt), from the flight's start point when no gate was seen yet: what a detector
-  that sees only the image could deliver, with the simplest filter.
+  that sees only the image could deliver, with the simplest filter;
+- ``gatemap10``: the next gate's centre in the body frame, R^T (g − p̂), where p̂ is a Kalman
+  filter's position against the known map (:class:`bulletrace.vision.map_localiser.MapLocaliser`)
+  fed with ``gate10``-sized measurements while the gate is in view (and where the filter expects
+  it), carried by the velocity between, from the reference lap's start point: the next gate
+  always, from what a camera and the state branch observe — no position.
 
 Noise is drawn per network step, independently (a detector's error without memory); the
 generator is the flight's (:meth:`PrivilegedInput.reset`) or, for training rows, one per episode.
@@ -37,13 +42,13 @@ from bulletrace.geometry import quat_to_rot
 from bulletrace.sim.track import Track
 
 PRIVILEGED: dict[str, int] = {"none": 0, "gate": 3, "gate10": 3, "gate30": 3, "bearing": 3, "bearing3": 3,
-                              "loc10": 3, "loc30": 3, "loc10v": 3}
+                              "loc10": 3, "loc30": 3, "loc10v": 3, "gatemap10": 3}
 """Kind -> values per step (the kinds are described in the module docstring)."""
 
 # kind -> (relative range noise, bearing noise in degrees), both RMS
 _NOISE = {"gate10": (0.10, 2.0), "gate30": (0.30, 5.0), "loc10": (0.10, 2.0), "loc30": (0.30, 5.0),
-          "loc10v": (0.10, 2.0)}
-SEQUENTIAL = ("loc10v",)  # kinds that carry a state from tick to tick (their rows are computed in order)
+          "loc10v": (0.10, 2.0), "gatemap10": (0.10, 2.0)}
+SEQUENTIAL = ("loc10v", "gatemap10")  # kinds that carry a state from tick to tick (their rows are computed in order)
 
 
 def _tilt(b: np.ndarray, deg: float, rng: np.random.Generator) -> np.ndarray:
@@ -116,6 +121,10 @@ def features_from_measurement(kind: str, track: Track, gate: np.ndarray, state: 
     """
     state, reference = np.atleast_2d(np.asarray(state, float)), np.atleast_2d(np.asarray(reference, float))
     centre, gate = np.atleast_2d(np.asarray(centre, float)), np.atleast_1d(gate)
+    if kind == "gatemap10":
+        if t is None or carry is None:
+            raise ValueError(f"the privileged input {kind!r} carries a state: pass the rows' times and a carry")
+        return _localised(track, gate, state, reference, centre, visible, np.atleast_1d(np.asarray(t, float)), carry)
     if kind.startswith("gate"):
         return centre.astype(np.float32)
     if kind.startswith("bearing"):
@@ -137,6 +146,28 @@ def features_from_measurement(kind: str, track: Track, gate: np.ndarray, state: 
             p_hat = state[i, :3]
         carry["p_hat"], carry["t"] = p_hat, float(t[i])
         out[i] = p_hat - reference[i, :3]
+    return out.astype(np.float32)
+
+
+def _localised(track: Track, gate: np.ndarray, state: np.ndarray, reference: np.ndarray, centre: np.ndarray,
+               visible: np.ndarray, t: np.ndarray, carry: dict[str, Any]) -> np.ndarray:
+    """``gatemap10``'s values: each row's next gate from the map-localised position (in order)."""
+    from bulletrace.sim.camera_model import default_camera_model
+    from bulletrace.vision.map_localiser import MapLocaliser
+
+    cam = default_camera_model()
+    out = np.empty((len(state), 3))
+    for i in range(len(state)):
+        loc = carry.get("localiser")
+        if loc is None:  # the flight's first row: the reference lap's start point, not the drone's
+            loc = carry["localiser"] = MapLocaliser()
+            loc.reset(reference[i, :3], float(t[i]))
+        loc.predict(state[i, 7:10], float(t[i]))
+        R = quat_to_rot(state[i, 3:7][None])[0]
+        g = np.asarray(track.spec.gates[int(gate[i])].position, dtype=float)
+        if visible[i] and bool(cam.in_view(g[None], loc.p, state[i, 3:7])[0]):
+            loc.update(g, R, centre[i])
+        out[i] = R.T @ (g - loc.p)
     return out.astype(np.float32)
 
 

@@ -36,6 +36,7 @@ class ProbeConfig:
     epochs: int = 200
     seed: int = 0
     gate_hw: tuple[int, int] = (60, 80)  # GateNet's input (h, w) px: the frames are area-resized to it
+    lead_s: float = 0.0  # s: poses also from this long before each lap (the flights' lead-in is 0.5 s)
 
 
 def probe_frames(attention: str | None, cfg: ProbeConfig, track: str = "flat",
@@ -71,7 +72,7 @@ def probe_frames(attention: str | None, cfg: ProbeConfig, track: str = "flat",
             laps = [f"{split}_{i:02d}" for i in range(cfg.laps_per_split)]
             for lap_name in tqdm(laps, desc=f"probe {split} laps", disable=not progress):
                 lap = load_lap(lap_dir(track, laps_dir) / f"{lap_name}.csv", tr)
-                for t in rng.uniform(lap.t0, lap.t_end, cfg.frames_per_lap):
+                for t in rng.uniform(lap.t0 - cfg.lead_s, lap.t_end, cfg.frames_per_lap):
                     x = reference_state(lap, float(t))
                     d = rng.uniform(-cfg.offset_m, cfg.offset_m, 3)
                     frame = world.require_camera().render(x[:3] + d, x[3:7])
