@@ -135,3 +135,25 @@ def test_a_gate_net_controller_flies_with_the_camera_its_gate_net_saw(tmp_path):
     assert gate_net_camera(str(vision), 400, 300, 15.0, echo=False) == (160, 120, 25.0)
     assert gate_net_camera(str(rung), 400, 300, 15.0, echo=False) == (400, 300, 15.0)
     assert gate_net_camera("expert", 400, 300, 15.0) == (400, 300, 15.0)
+
+
+def test_a_rung_network_can_be_fed_another_input_of_its_size(tmp_path):
+    """with_gate_net(privileged=...): the gate10 network fed the map localiser's gate centre, with
+    or without a GateNet; a size mismatch and a request that changes nothing are refused."""
+    from bulletrace.control.controller import controller_checkpoint, load_controller, save_controller, with_gate_net
+    from bulletrace.control.dda import DDAConfig, DDANet
+
+    torch.manual_seed(0)
+    rung = save_controller(tmp_path / "rung.pt", controller_checkpoint(DDANet(DDAConfig(branch="none",
+                                                                                      privileged="gate10"))))
+    fed = load_controller(with_gate_net(rung, None, tmp_path / "fed.pt", privileged="gatemap10"))
+    assert fed.privileged.kind == "gatemap10" and fed.front_end is None
+    assert fed.checkpoint_info["trained_on"] == "gate10"
+    gate = save_gate_net(tmp_path / "gate.pt", GateNet((30, 40)))
+    both = load_controller(with_gate_net(rung, gate, tmp_path / "both.pt", privileged="gatemap10"))
+    assert both.privileged.kind == "gatemap10" and both.front_end is not None
+    torch.testing.assert_close(dict(both.net.state_dict()), dict(load_controller(rung).net.state_dict()))
+    with pytest.raises(ValueError, match="nothing to change"):
+        with_gate_net(rung, None, tmp_path / "x.pt")
+    with pytest.raises(ValueError, match="values"):
+        with_gate_net(rung, None, tmp_path / "x.pt", privileged="none")

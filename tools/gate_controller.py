@@ -8,15 +8,21 @@ Example:
   python tools/gate_controller.py --rung runs/ladder/time_loc10v/latest.pt --gate-net runs/gate_probe/gate_net.pt \
       --out runs/gate_loc10v.pt
   python tools/fly.py --ckpt runs/gate_loc10v.pt --laps test --width 160 --height 120 --camera-hz 25
+  # the gate10 rung's network fed the map localiser's gate centre (simulated measurements, no camera)
+  python tools/gate_controller.py --rung models/ladder_line_gate10.pt --input gatemap10 --out runs/gate10_on_map.pt
 """
 
 from bulletrace.apps import cli
+from bulletrace.control.privileged import PRIVILEGED
 
 
 def build_parser():
     ap = cli.parser(__doc__)
     ap.add_argument("--rung", type=cli.existing_file, required=True, help="a ladder-rung controller checkpoint")
-    ap.add_argument("--gate-net", type=cli.existing_file, required=True, help="a GateNet checkpoint (gate_net.pt)")
+    ap.add_argument("--gate-net", type=cli.existing_file, default=None,
+                    help="a GateNet checkpoint (gate_net.pt); none: the input stays simulated (needs --input)")
+    ap.add_argument("--input", choices=[k for k in PRIVILEGED if k != "none"], default=None,
+                    help="feed the network this input instead of the one it was trained on (same size)")
     ap.add_argument("--out", type=cli.out_file, required=True, help="the controller checkpoint to write")
     return ap
 
@@ -24,7 +30,9 @@ def build_parser():
 def main(args) -> None:
     from bulletrace.control.controller import with_gate_net
 
-    print(f"wrote {with_gate_net(args.rung, args.gate_net, args.out)}")
+    if args.gate_net is None and args.input is None:
+        raise SystemExit("gate_controller.py: error: give --gate-net, --input, or both")
+    print(f"wrote {with_gate_net(args.rung, args.gate_net, args.out, args.input)}")
 
 
 if __name__ == "__main__":

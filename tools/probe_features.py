@@ -28,6 +28,8 @@ def build_parser():
     ap.add_argument("--offset", type=cli.positive_float, default=0.8, help="offset range per axis, ± m")
     ap.add_argument("--lead-s", type=cli.nonneg_float, default=0.0,
                     help="s: also sample the reference this long before each lap (the flights' lead-in, 0.5 s)")
+    ap.add_argument("--tilt", type=cli.nonneg_float, default=0.0,
+                    help="°: turn each pose's attitude by a random rotation of up to this per body axis")
     ap.add_argument("--seed", type=cli.seed, default=0, help="seed of the poses and offsets")
     ap.add_argument("--track", default="flat", help="track name under worlds/ or a YAML path")
     ap.add_argument("--laps-dir", default=None,
@@ -57,7 +59,7 @@ def main(args) -> None:
         raise ValueError("--gate-only and --no-gate: choose one")
     cfg = ProbeConfig(frames_per_lap=args.frames_per_lap, offset_m=args.offset, laps_per_split=args.laps,
                       seed=args.seed, width=args.width, height=args.height, gate_hw=tuple(args.gate_hw),
-                      lead_s=args.lead_s)
+                      lead_s=args.lead_s, tilt_deg=args.tilt)
     with cli.output_dir(args.out) as out:
         Path(out).mkdir(parents=True, exist_ok=True)
         data = probe_frames(None if args.gate_only else args.attention, cfg, args.track, laps_dir=args.laps_dir)

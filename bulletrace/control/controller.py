@@ -25,6 +25,7 @@ from __future__ import annotations
 import hashlib
 import io
 import warnings
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -335,15 +336,30 @@ def load_controller(path: str | Path | dict[str, Any] | Any, camera_K: np.ndarra
     return ctrl
 
 
-def with_gate_net(rung: str | Path, gate_net: str | Path, out: str | Path) -> Path:
+def with_gate_net(rung: str | Path, gate_net: str | Path | None, out: str | Path, privileged: str | None = None
+                  ) -> Path:
     """Write ``out``: the ladder-rung controller ``rung`` flying on the camera, its gate input
     measured by the GateNet in ``gate_net`` instead of simulated (both files checked).
+
+    ``privileged``: fly the rung's network on another input of the same size (e.g. a ``gate10``
+    network fed ``gatemap10``, the map localiser's gate centre); ``gate_net`` None keeps the input
+    simulated (only with ``privileged``).
     """
+    from bulletrace.control.privileged import privileged_dim
     from bulletrace.vision.gate_net import read_gate_net_checkpoint
 
     ckpt = read_controller_checkpoint(rung)
     net = net_from_checkpoint(ckpt)
     if net.config.privileged == "none":
         raise CheckpointError(f"{rung}: not a ladder-rung controller (its network has no gate input)")
-    info = {**dict(ckpt.get("info") or {}), "rung": str(rung), "gate_net": str(gate_net)}
-    return save_controller(out, controller_checkpoint(net, None, info, gate_net=read_gate_net_checkpoint(gate_net)))
+    info = {**dict(ckpt.get("info") or {}), "rung": str(rung), "gate_net": None if gate_net is None else str(gate_net)}
+    if privileged is not None:
+        if privileged_dim(privileged) != privileged_dim(net.config.privileged):
+            raise ValueError(f"input {privileged!r} has {privileged_dim(privileged)} values, the rung's network "
+                             f"takes {privileged_dim(net.config.privileged)} ({net.config.privileged!r})")
+        info["trained_on"] = net.config.privileged
+        net.config = replace(net.config, privileged=privileged)
+    elif gate_net is None:
+        raise ValueError("nothing to change: give a GateNet, another input, or both")
+    gate = read_gate_net_checkpoint(gate_net) if gate_net is not None else None
+    return save_controller(out, controller_checkpoint(net, None, info, gate_net=gate))

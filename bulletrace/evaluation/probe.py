@@ -37,6 +37,7 @@ class ProbeConfig:
     seed: int = 0
     gate_hw: tuple[int, int] = (60, 80)  # GateNet's input (h, w) px: the frames are area-resized to it
     lead_s: float = 0.0  # s: poses also from this long before each lap (the flights' lead-in is 0.5 s)
+    tilt_deg: float = 0.0  # attitude turned by a random rotation of up to this angle (° per axis, body frame)
 
 
 def probe_frames(attention: str | None, cfg: ProbeConfig, track: str = "flat",
@@ -49,7 +50,7 @@ def probe_frames(attention: str | None, cfg: ProbeConfig, track: str = "flat",
     resized for GateNet (:mod:`bulletrace.vision.gate_net`, ``cfg.gate_hw``).
     """
     from bulletrace.control.privileged import gate_centre_body
-    from bulletrace.geometry import quat_to_rot
+    from bulletrace.geometry import quat_exp, quat_mul, quat_to_rot
     from bulletrace.sim.camera import CameraConfig
     from bulletrace.sim.race import next_gate_at
     from bulletrace.sim.track import load_track
@@ -75,6 +76,8 @@ def probe_frames(attention: str | None, cfg: ProbeConfig, track: str = "flat",
                 for t in rng.uniform(lap.t0 - cfg.lead_s, lap.t_end, cfg.frames_per_lap):
                     x = reference_state(lap, float(t))
                     d = rng.uniform(-cfg.offset_m, cfg.offset_m, 3)
+                    if cfg.tilt_deg > 0:  # a flown attitude is not the reference's
+                        x[3:7] = quat_mul(x[3:7], quat_exp(np.radians(rng.uniform(-cfg.tilt_deg, cfg.tilt_deg, 3))))
                     frame = world.require_camera().render(x[:3] + d, x[3:7])
                     r_wb = quat_to_rot(x[3:7])
                     for mode, enc in encoders.items():
