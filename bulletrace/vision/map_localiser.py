@@ -25,14 +25,15 @@ import numpy as np
 
 @dataclass(frozen=True)
 class LocaliserConfig:
-    """The filter's noise model (RMS), sized to GateNet's measured in-view error (docs/experiments.md)."""
+    """The filter's noise model (RMS), sized to GateNet's measured in-view error; the range limit,
+    prior and χ² gate chosen on camera flights (docs/experiments.md, "The map localiser")."""
 
     range_frac: float = 0.15  # relative range error of a measurement
     bearing_deg: float = 5.0  # direction error of a measurement
     speed_noise: float = 0.3  # m/s, the velocity's error (process noise, per axis)
-    prior_m: float = 0.5  # m, the start point's uncertainty (per axis)
-    gate_chi2: float = 16.0  # refuse a measurement whose normalised innovation exceeds this (3 dof, ~99.9 %)
-    max_range_m: float = 8.0  # ignore measurements of gates further than this (a few pixels wide)
+    prior_m: float = 0.3  # m, the start point's uncertainty (per axis; the protocol perturbs it by ±0.2 m)
+    gate_chi2: float = 9.0  # refuse a measurement whose normalised innovation exceeds this (3 dof, ~97 %)
+    max_range_m: float = 6.0  # ignore measurements of gates further than this (GateNet's error there is biased)
     reacquire: int | None = None  # after this many refusals in a row, restart from the measurement (None: never)
 
     def validate(self) -> None:
