@@ -157,3 +157,27 @@ def test_a_rung_network_can_be_fed_another_input_of_its_size(tmp_path):
         with_gate_net(rung, None, tmp_path / "x.pt")
     with pytest.raises(ValueError, match="values"):
         with_gate_net(rung, None, tmp_path / "x.pt", privileged="none")
+
+
+def test_small_frames_are_enlarged_for_the_video_and_the_ring_follows():
+    """A 160×120 flight's overlay frames are 320×240; a centre on the optical axis is ringed at the
+    enlarged image's centre."""
+    from bulletrace.sim.camera_model import CameraConfig, CameraModel
+    from bulletrace.types import Episode
+    from bulletrace.viz.flight_plots import controller_overlay
+
+    cam = CameraModel(CameraConfig(width=160, height=120))
+    centre = (cam.R_body_cam @ np.array([0.0, 0.0, 5.0]) + cam.mount).astype(np.float32)
+    n = 2
+    ep = Episode(t=np.arange(n) * 0.04, state=np.zeros((n, 13)), reference=np.zeros((n, 13)),
+                 command=np.zeros((n, 4)), expert_command=np.zeros((n, 4)), policy_command=np.zeros((n, 4)),
+                 expert_acting=np.zeros(n, bool), frame_t=np.arange(n) * 0.04,
+                 frames=np.zeros((n, 120, 160, 3), np.uint8), events={"gate_times": []},
+                 label_fresh=np.zeros(n, bool), solve_ok=np.ones(n, bool),
+                 front_end={"gate": np.tile(centre, (n, 1)), "gate_visible": np.ones(n, bool)})
+    frames = controller_overlay(ep, cam.K, 10, "x")
+    assert frames[0].shape == (240, 320, 3)
+    lower = frames[0][60:].any(axis=2)  # below the HUD
+    ys, xs = np.nonzero(lower)
+    ring = xs < 190
+    assert abs(np.mean(xs[ring]) - 159.5) < 6 and abs(np.mean(ys[ring]) + 60 - 119.5) < 8

@@ -14,7 +14,8 @@ from bulletrace.study.model_cards import shipped
 from bulletrace.vision.attention_encoder import AttentionEncoder
 
 MODELS = Path(__file__).resolve().parent.parent / "models"
-EXPECTED = {"attention_net", "attention", "tracks", "image", "none", "oracle", "oracle_mixed", "ladder_line_gate10"}
+EXPECTED = {"attention_net", "attention", "tracks", "image", "none", "oracle", "oracle_mixed", "ladder_line_gate10",
+            "vision_gatemap"}
 
 
 def test_the_shipped_set_is_complete_and_small():
@@ -88,4 +89,19 @@ def test_the_ladder_rung_flies_a_test_lap(tmp_path):
     assert ctrl.config.branch == "none" and ctrl.config.privileged == "gate10" and not ctrl.config.position_input
     summary = evaluate(str(MODELS / "ladder_line_gate10.pt"), EvalConfig(laps=["test_03"], repetitions=1, seed=11),
                        tmp_path / "eval", workers=1, progress=False)
+    assert summary["test"]["gates_mean"] >= 9
+
+
+@pytest.mark.integration
+def test_the_vision_controller_flies_a_held_out_lap_from_its_camera(tmp_path):
+    """vision_gatemap.pt (GateNet + the map localiser + the gate10 rung's network: camera, attitude,
+    velocity, no position) flies a held-out lap on its camera: 10/10 gates here, 9 asked for."""
+    from bulletrace.evaluation.protocol import EvalConfig, evaluate
+    from bulletrace.vision.frontend import GateFrontEnd
+
+    ctrl = load_controller(MODELS / "vision_gatemap.pt")
+    assert isinstance(ctrl.front_end, GateFrontEnd) and ctrl.config.privileged == "gatemap10"
+    assert not ctrl.config.position_input
+    cfg = EvalConfig(laps=["test_00"], repetitions=1, seed=11, width=160, height=120, camera_hz=25.0)
+    summary = evaluate(str(MODELS / "vision_gatemap.pt"), cfg, tmp_path / "eval", workers=1, progress=False)
     assert summary["test"]["gates_mean"] >= 9

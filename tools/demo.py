@@ -1,10 +1,10 @@
 """Fly the demo and write the FPV video and plots under runs/demo/.
 
-By default the shipped attention controller (models/attention.pt) and the MPC expert fly
-the same test lap: versus.mp4 shows both FPV views side by side, top_down.png both paths,
-and the terminal gates and lap time of each. --pilot expert or scripted flies one demo
-flight alone (fpv.mp4 with feature tracks and modelled gaze drawn, top_down.png,
-tracking_error.png).
+By default the shipped vision controller (models/vision_gatemap.pt: GateNet and the map
+localiser on its camera, ours) and the MPC expert fly the same test lap: versus.mp4 shows both
+FPV views side by side, top_down.png both paths, and the terminal gates and lap time of each.
+--pilot expert or scripted flies one demo flight alone (fpv.mp4 with feature tracks and
+modelled gaze drawn, top_down.png, tracking_error.png).
 """
 
 import json
@@ -25,7 +25,7 @@ def build_parser():
                     help="reference lap (default: test_00 for versus, train_00 else)")
     ap.add_argument("--pilot", choices=["versus", "expert", "scripted"], default="versus",
                     help="versus: --ckpt and the expert side by side; expert or scripted: one flight")
-    ap.add_argument("--ckpt", type=cli.existing_file, default=str(ROOT / "models" / "attention.pt"),
+    ap.add_argument("--ckpt", type=cli.existing_file, default=str(ROOT / "models" / "vision_gatemap.pt"),
                     help="controller checkpoint of the versus demo")
     cli.add_config_options(ap, EvalConfig(), ["width", "height", "camera_hz"])
     return ap

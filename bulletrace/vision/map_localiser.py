@@ -26,7 +26,8 @@ import numpy as np
 @dataclass(frozen=True)
 class LocaliserConfig:
     """The filter's noise model (RMS), sized to GateNet's measured in-view error; the range limit,
-    prior and χ² gate chosen on camera flights (docs/experiments.md, "The map localiser")."""
+    prior and χ² gate chosen on camera flights (docs/experiments.md, "The map localiser").
+    """
 
     range_frac: float = 0.15  # relative range error of a measurement
     bearing_deg: float = 5.0  # direction error of a measurement

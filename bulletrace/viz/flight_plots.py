@@ -18,7 +18,7 @@ def controller_overlay(episode: Episode, K: np.ndarray, n_gates: int, label: str
     (dots and velocity arrows), the attention features as a heat map (19×25, red), the image
     baseline's input as an inset, or GateNet's measurement of the next gate (a ring where it puts
     the centre, its range in m; grey when it says the gate is out of view); and a HUD (time, speed,
-    gates, who flies).
+    gates, who flies). Frames narrower than 320 px are enlarged (nearest pixel) so the HUD fits.
     """
     from bulletrace.vision.overlay import draw_attention
     from bulletrace.viz.video import hud
@@ -27,9 +27,13 @@ def controller_overlay(episode: Episode, K: np.ndarray, n_gates: int, label: str
         raise ValueError("this episode kept no frames: fly it with keep_frames to make a video")
     fe, out = episode.front_end, []
     t_net = float(episode.meta.get("t_network", episode.t[0]))
+    zoom = max(1, int(np.ceil(320 / episode.frames[0].shape[1]))) if len(episode.frames) else 1
+    K = np.asarray(K, dtype=float).copy()
+    K[:2, :2] *= zoom
+    K[:2, 2] = (K[:2, 2] + 0.5) * zoom - 0.5  # pixel centres stay centres
     fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
     for k, (t, frame) in enumerate(zip(episode.frame_t, episode.frames)):
-        f = frame.copy()
+        f = frame.copy() if zoom == 1 else cv2.resize(frame, None, fx=zoom, fy=zoom, interpolation=cv2.INTER_NEAREST)
         if "attention" in fe:  # the 19×25 feature grid, stretched to its own range
             a = fe["attention"][k][:475].reshape(19, 25).astype(np.float32)  # "map" features: + 4 moments
             f = draw_attention(f, a - a.min(), color=(255, 40, 40), alpha=0.5)
