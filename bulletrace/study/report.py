@@ -20,7 +20,8 @@ from bulletrace.types import BRANCHES
 
 SHORT = {"attention_takeover": "Attention (takeover)", "attention_map": "Attention map (takeover)",
          "oracle": "Oracle (+ position)", "oracle_mixed": "Oracle, mixed tracks",
-         "attention_mixed": "Attention, mixed tracks"}  # bar labels of the variants
+         "attention_mixed": "Attention, mixed tracks",
+         "vision_gatemap": "GateNet + map (ours)"}  # bar labels of the variants
 
 DEVIATIONS = [
     ("Reference laps are generated (minimum snap through the gates, the paper's lap-time statistics), "
@@ -158,7 +159,7 @@ def probe_table(probe: dict[str, Any]) -> str:
 
 
 #: The order of a report's rows: the paper's four controllers, then ours.
-BRANCH_ORDER = (*BRANCHES, "attention_takeover", "attention_map", "oracle")
+BRANCH_ORDER = (*BRANCHES, "attention_takeover", "attention_map", "oracle", "vision_gatemap")
 
 
 def gate_probe_table(result: dict[str, Any]) -> str:

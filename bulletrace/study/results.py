@@ -34,7 +34,8 @@ NAMES = {"attention": "Attention prediction", "tracks": "Feature tracks", "image
          "attention_map": "Attention map + soft-argmax, takeover DAgger (ours)",
          "oracle": "Oracle: blind + position error (ours)",
          "oracle_mixed": "Oracle trained on flat + 19 random tracks (ours)",
-         "attention_mixed": "Attention trained on flat + 19 random tracks"}
+         "attention_mixed": "Attention trained on flat + 19 random tracks",
+         "vision_gatemap": "GateNet + map localiser, line teacher (ours; camera 160×120 at 25 Hz)"}
 
 
 def _paper_rate(branch: str, split: str) -> str:
