@@ -76,20 +76,11 @@ def fly(checkpoint: str, out_dir: str | Path, track: str = "flat", laps: list[st
 
 def gate_net_camera(checkpoint: str, width: int, height: int, camera_hz: float, echo: bool = True
                     ) -> tuple[int, int, float]:
-    """(width, height, camera_hz) to fly ``checkpoint`` with: a controller that embeds a GateNet
-    sees the frames it was trained on, at the network's rate (said in one line); others, as given.
-    """
-    if checkpoint == "expert":
-        return width, height, camera_hz
-    from bulletrace.control.controller import read_controller_checkpoint
+    """:func:`bulletrace.control.controller.gate_net_camera`, said in one line when it changes the camera."""
+    from bulletrace.control.controller import gate_net_camera as camera
 
-    ckpt = read_controller_checkpoint(checkpoint)
-    if "gate_net" not in ckpt:
-        return width, height, camera_hz
-    from bulletrace.vision.gate_net import camera_settings
-
-    cam = camera_settings(ckpt, float(ckpt["_config"].rate_hz))
-    if echo and (cam["width"], cam["height"], cam["camera_hz"]) != (width, height, camera_hz):
-        print(f"camera: {cam['width']}x{cam['height']} at {cam['camera_hz']:g} Hz (the frames its GateNet was "
-              "trained on, one per network step)")
-    return cam["width"], cam["height"], cam["camera_hz"]
+    cam = camera(checkpoint, width, height, camera_hz)
+    if echo and cam != (width, height, camera_hz):
+        print(f"camera: {cam[0]}x{cam[1]} at {cam[2]:g} Hz (the frames its GateNet was trained on, one per "
+              "network step)")
+    return cam

@@ -363,3 +363,18 @@ def with_gate_net(rung: str | Path, gate_net: str | Path | None, out: str | Path
         raise ValueError("nothing to change: give a GateNet, another input, or both")
     gate = read_gate_net_checkpoint(gate_net) if gate_net is not None else None
     return save_controller(out, controller_checkpoint(net, None, info, gate_net=gate))
+
+
+def gate_net_camera(checkpoint: str, width: int, height: int, camera_hz: float) -> tuple[int, int, float]:
+    """(width, height, camera_hz) to fly ``checkpoint`` with: a controller that embeds a GateNet
+    sees the frames it was trained on, at the network's rate; others (and ``expert``), as given.
+    """
+    if checkpoint == "expert":
+        return width, height, camera_hz
+    ckpt = read_controller_checkpoint(checkpoint)
+    if "gate_net" not in ckpt:
+        return width, height, camera_hz
+    from bulletrace.vision.gate_net import camera_settings
+
+    cam = camera_settings(ckpt, float(ckpt["_config"].rate_hz))
+    return cam["width"], cam["height"], cam["camera_hz"]

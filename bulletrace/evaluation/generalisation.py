@@ -44,8 +44,9 @@ def _cell(successes: int, flights: int, gates_fraction: float | None) -> dict[st
 
 
 def _flat(checkpoint: str, out: Path, state_source: str, workers: int | Backend, laps: list[str],
-          size: tuple[int, int]) -> dict[str, Any]:
-    cfg = EvalConfig(laps=laps, repetitions=1, state_source=state_source, width=size[0], height=size[1])
+          size: tuple[int, int], camera_hz: float = 15.0) -> dict[str, Any]:
+    cfg = EvalConfig(laps=laps, repetitions=1, state_source=state_source, width=size[0], height=size[1],
+                     camera_hz=camera_hz)
     s = evaluate(checkpoint, cfg, out, workers=workers, progress=False)["all"]
     return _cell(s["successes"], s["flights"], s["gates_fraction"])
 
@@ -55,19 +56,23 @@ def generalisation(root: str | Path, controllers: dict[str, str], n_tracks: int 
                    size: tuple[int, int] = (400, 300)) -> dict[str, Any]:
     """Fly every controller in the three conditions (see the module doc); returns the results.
     ``flat_laps``: the flat laps (names or splits; default the 18 test laps); ``size``: the
-    camera's (width, height) in px, that of the controllers' training.
+    camera's (width, height) in px, that of the controllers' training (a controller that embeds a
+    GateNet flies with its GateNet's camera, :func:`bulletrace.control.controller.gate_net_camera`).
     """
     from tqdm import tqdm
+
+    from bulletrace.control.controller import gate_net_camera
 
 
     root = Path(root)
     rows: dict[str, Any] = {}
     for name, ckpt in tqdm(controllers.items(), desc="generalisation", unit="controller", disable=not progress):
         laps = list(flat_laps or ["test"])
-        gt = _flat(ckpt, root / "flat_ground_truth" / name, "ground_truth", workers, laps, size)
-        est = _flat(ckpt, root / "flat_estimate" / name, "estimate", workers, laps, size)
+        w, h, hz = gate_net_camera(ckpt, size[0], size[1], 15.0)
+        gt = _flat(ckpt, root / "flat_ground_truth" / name, "ground_truth", workers, laps, (w, h), hz)
+        est = _flat(ckpt, root / "flat_estimate" / name, "estimate", workers, laps, (w, h), hz)
         u = fly_random_tracks(root / "unseen" / name, n_tracks, seed, ckpt, workers=workers, progress=False,
-                              size=size, tracks_dir=root / "tracks")  # the same tracks for every controller
+                              size=(w, h), tracks_dir=root / "tracks", camera_hz=hz)  # the same tracks for all
         rows[name] = {"checkpoint": ckpt, "flat_ground_truth": gt, "flat_estimate": est,
                       "unseen": _cell(u["successes"], u["flights"], u["gates_fraction"]),
                       "unseen_tracks": u["generated"]}
@@ -166,9 +171,10 @@ def make_random_tracks(folder: str | Path, n: int, seed: int, shape: str = "loop
 def fly_random_tracks(out_dir: str | Path, n: int = 50, seed: int = 0, checkpoint: str = "expert",
                       shape: str = "loop", gates: int = 10, reps: int = 1, workers: int | Backend = 1,
                       progress: bool = True, size: tuple[int, int] = (400, 300),
-                      tracks_dir: str | Path | None = None) -> dict[str, Any]:
+                      tracks_dir: str | Path | None = None, camera_hz: float = 15.0) -> dict[str, Any]:
     """Fly ``checkpoint`` on one test lap of each of ``n`` random tracks; returns the summary.
-    ``tracks_dir``: where the tracks are made (default ``out/tracks``; runs may share one).
+    ``tracks_dir``: where the tracks are made (default ``out/tracks``; runs may share one);
+    ``size`` (width, height) px and ``camera_hz``: the camera.
     """
     from bulletrace.control.controller import read_controller_checkpoint
 
@@ -187,7 +193,7 @@ def fly_random_tracks(out_dir: str | Path, n: int = 50, seed: int = 0, checkpoin
             rows.append({k: made[k] for k in ("track", "seed", "generated", "reason")})
             continue
         s = evaluate(checkpoint, EvalConfig(track=str(path), laps=["test"], repetitions=reps, seed=seed + i,
-                                width=size[0], height=size[1]),
+                                            width=size[0], height=size[1], camera_hz=camera_hz),
                      out / "eval" / name, workers=workers, progress=False)
         res = json.loads((out / "eval" / name / "results.json").read_text())["flights"]
         rows.append({"track": name, "seed": seed + i, "generated": True, "flights": len(res),
