@@ -45,3 +45,17 @@ def test_wheel_has_the_worlds_and_loads_a_track_outside_the_checkout(tmp_path):
     assert run.returncode == 0, run.stderr[-2000:]
     where, n_gates, n_laps, lap_time = run.stdout.split()
     assert where.startswith(str(site)) and n_gates == "10" and n_laps == "18" and 10.0 < float(lap_time) < 16.0
+    # The console script: every command from the install, one-line errors, and a real flight.
+    script = site / "bin" / "bulletrace"
+    assert script.exists()
+    env = {"PYTHONPATH": str(site), "PATH": "/usr/bin:/bin"}
+    helped = subprocess.run([str(script), "--help"], capture_output=True, text=True, cwd=work, env=env)
+    assert helped.returncode == 0 and "make-laps" in helped.stdout and "train-controller" in helped.stdout
+    bad = subprocess.run([str(script), "fly", "--ckpt", "nope.pt"], capture_output=True, text=True, cwd=work, env=env)
+    assert bad.returncode == 2 and bad.stderr.startswith("bulletrace fly: error: --ckpt nope.pt")
+    unknown = subprocess.run([str(script), "flyy"], capture_output=True, text=True, cwd=work, env=env)
+    assert unknown.returncode == 2 and "unknown command 'flyy'" in unknown.stderr
+    flown = subprocess.run([str(script), "fly", "--ckpt", "expert", "--laps", "test_00", "--no-video", "--out",
+                            str(work / "fly")], capture_output=True, text=True, cwd=work, env=env)
+    assert flown.returncode == 0, flown.stderr[-2000:]
+    assert "success 1/1" in flown.stdout and (work / "fly" / "results.json").exists()

@@ -1,38 +1,10 @@
-"""Backend benchmark: the same evaluation flights with the process backend and Ray, 1 and 2 workers.
+"""`bulletrace bench-backends` from a checkout: the command is bulletrace/commands/bench_backends.py (--help)."""
 
-Prints (and with --out writes) JSON: flights/s per run, Ray's speed-up from 1 to 2 workers
-(target >= 1.8x on 2 cores) and Ray's overhead against the process backend at 2 workers
-(target <= 5 %); Ray's start-up is timed apart (ray_start_s).
+import sys
 
-Example:
-  python tools/bench_backends.py --out runs/bench_backends.json
-"""
+from bulletrace.commands import load, run
 
-import json
-
-from bulletrace.apps import cli
-
-
-def build_parser():
-    ap = cli.parser(__doc__)
-    ap.add_argument("--ckpt", type=cli.existing_file, default="models/oracle.pt", help="controller checkpoint")
-    ap.add_argument("--laps", type=cli.positive_int, default=18, help="test laps flown (at most 18)")
-    ap.add_argument("--reps", type=cli.FIELD_OPTIONS["repetitions"][1], default=2, help="flights per lap")
-    ap.add_argument("--out", type=cli.out_file, default=None, help="also write the JSON to this file")
-    return ap
-
-
-def main(args) -> None:
-    from bulletrace.apps.soak import bench_backends
-
-    if args.laps > 18:
-        raise ValueError(f"--laps {args.laps}: the flat track has 18 test laps")
-    text = json.dumps(bench_backends(args.ckpt, args.laps, args.reps), indent=2)
-    print(text)
-    if args.out:
-        with open(args.out, "w") as f:
-            f.write(text + "\n")
-
+build_parser, main = load("bench-backends").build_parser, load("bench-backends").main
 
 if __name__ == "__main__":
-    cli.main_exit(main, build_parser())
+    sys.exit(run("bench-backends", sys.argv[1:], prog="bench_backends.py"))

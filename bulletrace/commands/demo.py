@@ -1,0 +1,58 @@
+"""Fly the demo and write the FPV video and plots under runs/demo/.
+
+By default the shipped vision controller (models/vision_gatemap.pt: GateNet and the map
+localiser on its camera, ours) and the MPC expert fly the same test lap: versus.mp4 shows both
+FPV views side by side, top_down.png both paths, and the terminal gates and lap time of each.
+--pilot expert or scripted flies one demo flight alone (fpv.mp4 with feature tracks and
+modelled gaze drawn, top_down.png, tracking_error.png).
+"""
+
+import json
+from pathlib import Path
+
+from bulletrace.apps import cli
+from bulletrace.apps.demo import run_demo
+from bulletrace.evaluation.protocol import EvalConfig
+
+ROOT = Path(__file__).resolve().parents[2]  # the checkout (models/ is not in the wheel)
+
+
+def build_parser():
+    ap = cli.parser(__doc__)
+    ap.add_argument("--out", type=cli.out_dir, default="runs/demo", help="output folder")
+    cli.add_config_options(ap, EvalConfig(), ["track", "laps_dir"])
+    ap.add_argument("--lap", type=cli.plain_name("--lap"), default=None,
+                    help="reference lap (default: test_00 for versus, train_00 else)")
+    ap.add_argument("--pilot", choices=["versus", "expert", "scripted"], default="versus",
+                    help="versus: --ckpt and the expert side by side; expert or scripted: one flight")
+    ap.add_argument("--ckpt", type=cli.existing_file, default=str(ROOT / "models" / "vision_gatemap.pt"),
+                    help="controller checkpoint of the versus demo")
+    cli.add_config_options(ap, EvalConfig(), ["width", "height", "camera_hz"])
+    return ap
+
+
+def main(args) -> None:
+    with cli.output_dir(args.out):
+        _main(args)
+
+
+def _main(args) -> None:
+    if args.pilot == "versus":
+        from bulletrace.apps.versus import run_versus, versus_table
+
+        s = run_versus(args.ckpt, args.out, args.track, args.lap or "test_00", args.width, args.height,
+                       args.camera_hz, laps_dir=args.laps_dir)
+        print(versus_table(s))
+        print(f"wrote {', '.join(s['files'].values())}")
+        return
+    s = run_demo(args.out, args.track, args.lap or "train_00", args.pilot, args.width, args.height, args.camera_hz,
+                 laps_dir=args.laps_dir)
+    print(json.dumps(s, indent=2, default=float))
+    lap_time = f"{s['lap_time_s']:.2f} s" if s["lap_time_s"] else "-"
+    print(f"gates passed: {s['gates_passed']}/{s['n_gates']}, collision: {s['collision'] or 'none'}, "
+          f"lap time: {lap_time}")
+    print(f"wrote {', '.join(s['files'].values())}")
+
+
+if __name__ == "__main__":
+    cli.main_exit(main, build_parser())

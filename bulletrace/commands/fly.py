@@ -1,0 +1,54 @@
+"""Fly a trained controller (or the MPC expert) in closed loop and report gates passed.
+
+Each flight starts 0.5 s before its reference lap on the lap's straight-line continuation; the
+expert flies that lead-in, the network flies the whole lap from its start (before gate 0).
+Prints gates, success and lap time per flight and the success rate with its 95 % Wilson
+interval; writes under --out: results.json (per flight), fpv.mp4 (the first flight, with the
+controller's front end drawn on it) and top_down.png (flown vs reference paths).
+
+Examples:
+  python tools/fly.py --ckpt runs/dagger_attention/latest.pt            # test_00, 1 flight
+  python tools/fly.py --ckpt models/attention.pt --laps test --reps 3 --workers 2
+  python tools/fly.py --ckpt expert --laps train_03
+"""
+
+from bulletrace.apps import cli
+from bulletrace.evaluation.protocol import EvalConfig
+
+FIELDS = ["track", "laps_dir", "repetitions", "perturb_pos", "perturb_vel", "seed", "width", "height", "camera_hz",
+          "state_source"]
+
+
+def build_parser():
+    ap = cli.parser(__doc__)
+    ap.add_argument("--ckpt", required=True, help="controller checkpoint (.pt), or 'expert' for the MPC")
+    ap.add_argument("--laps", nargs="*", default=None, help="lap names or splits (default: the first lap of --split)")
+    ap.add_argument("--split", choices=["train", "test"], default="test", help="split used when --laps is not given")
+    cli.add_config_options(ap, EvalConfig(repetitions=1), FIELDS)  # the evaluation protocol's defaults
+    cli.add_backend_options(ap)
+    ap.add_argument("--no-video", action="store_true", help="skip fpv.mp4")
+    ap.add_argument("--offline", action="store_true",
+                    help="also the command errors against the flying MPC (Tables 2-3), one flight per lap")
+    ap.add_argument("--out", type=cli.out_dir, default=None,
+                    help="output folder (default runs/fly/<checkpoint folder>_<name>)")
+    return ap
+
+
+def main(args) -> None:
+    from pathlib import Path
+
+    from bulletrace.apps.fly import fly
+
+    ckpt = Path(args.ckpt)
+    out = args.out or str(Path("runs/fly") / ("expert" if args.ckpt == "expert" else f"{ckpt.parent.name}_{ckpt.stem}"))
+    if args.ckpt != "expert" and not Path(args.ckpt).is_file():
+        raise FileNotFoundError(f"--ckpt {args.ckpt}: no such file (a controller checkpoint .pt, or 'expert')")
+    with cli.output_dir(out):
+        fly(args.ckpt, out, track=args.track, laps=args.laps, split=args.split, reps=args.repetitions,
+            perturb_pos=args.perturb_pos, perturb_vel=args.perturb_vel, seed=args.seed, workers=cli.backend(args),
+            width=args.width, height=args.height, camera_hz=args.camera_hz, video=not args.no_video,
+            offline=args.offline, laps_dir=args.laps_dir, state_source=args.state_source)
+
+
+if __name__ == "__main__":
+    cli.main_exit(main, build_parser())

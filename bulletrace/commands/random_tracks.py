@@ -1,0 +1,42 @@
+"""Fly the MPC expert (or a controller) on random tracks no one trained on: one test lap each.
+
+Draws tracks from seeds --seed .. --seed + n - 1 (bulletrace/trajectory/track_gen.py), writes them and
+their laps under --out/tracks/, evaluates each (resumable) and writes --out/results.json with
+the success rate over the tracks and its 95 % Wilson interval.
+
+Example:
+  python tools/random_tracks.py --n 50 --out runs/random_tracks
+"""
+
+from bulletrace.apps import cli
+from bulletrace.limits import MAX_RANDOM_TRACKS
+
+
+def build_parser():
+    ap = cli.parser(__doc__)
+    ap.add_argument("--n", type=cli.bounded_int(1, MAX_RANDOM_TRACKS, "n"), default=50, help="random tracks")
+    ap.add_argument("--seed", type=cli.seed, default=0, help="first track seed")
+    ap.add_argument("--ckpt", default="expert", help="'expert' or a controller checkpoint")
+    ap.add_argument("--shape", choices=["loop", "figure_eight"], default="loop", help="track shape")
+    ap.add_argument("--gates", type=cli.positive_int, default=10, help="gates per track")
+    ap.add_argument("--reps", type=cli.FIELD_OPTIONS["repetitions"][1], default=1, help="flights per track")
+    ap.add_argument("--workers", type=cli.positive_int, default=1, help="worker processes per track")
+    ap.add_argument("--out", type=cli.out_dir, default="runs/random_tracks", help="output folder")
+    return ap
+
+
+def main(args) -> None:
+    from bulletrace.evaluation.generalisation import fly_random_tracks
+
+    with cli.output_dir(args.out):
+        s = fly_random_tracks(args.out, args.n, args.seed, args.ckpt, args.shape, args.gates, args.reps,
+                              args.workers)
+    lo, hi = s["ci95"]
+    print(f"{s['checkpoint']}: {s['successes']}/{s['flights']} flights succeeded on {s['generated']} of "
+          f"{s['tracks']} tracks = {100 * (s['success_rate'] or 0):.0f} % (95 % Wilson [{100 * lo:.0f}, "
+          f"{100 * hi:.0f}] %), {100 * (s['gates_fraction'] or 0):.0f} % of gates passed")
+    print(f"wrote {args.out}/results.json")
+
+
+if __name__ == "__main__":
+    cli.main_exit(main, build_parser())

@@ -1,0 +1,39 @@
+"""Rebuild a study's report (report.md, report.json, figures) from its stored results, without flying.
+
+Examples:
+  python tools/report.py --study runs/study_cpu
+  python tools/report.py --study docs/study                            # the committed CPU-preset study
+  python tools/report.py --study runs/study_cpu --export runs/kept     # keep its small results there
+
+--branches defaults to every controller the study holds; naming one it does not hold is an error.
+--export refuses a folder that is not empty unless --force (its rows would be replaced).
+"""
+
+from bulletrace.apps import cli
+
+
+def build_parser():
+    ap = cli.parser(__doc__)
+    ap.add_argument("--study", type=cli.existing_dir, required=True, help="study folder written by tools/reproduce.py")
+    ap.add_argument("--branches", nargs="+", default=None,
+                    help="controllers to include (default: all the study holds)")
+    ap.add_argument("--export", type=cli.out_dir, default=None,
+                    help="also copy the stored results (no episode files) to this folder and write the report there")
+    ap.add_argument("--force", action="store_true", help="let --export replace a folder that is not empty")
+    return ap
+
+
+def main(args) -> None:
+    from pathlib import Path
+
+    from bulletrace.study.report import check_study, export_study, write_report
+
+    branches = check_study(Path(args.study), args.branches)
+    if args.export:
+        print(f"wrote {export_study(args.study, args.export, branches, force=args.force)}")
+    else:
+        print(f"wrote {write_report(args.study, branches)}")
+
+
+if __name__ == "__main__":
+    cli.main_exit(main, build_parser())

@@ -1,0 +1,117 @@
+"""Train a DDA controller by DAgger against the MPC expert (resumable: run it again to continue).
+
+Branches: tracks (feature tracks), attention (attention features; needs --attention),
+image (stacked RGB frames), none (state and reference only: the blind ablation).
+Presets: cpu (this 2-core machine, about 30 min), paper (the paper's schedule and resolution,
+for a GPU machine), tiny (a smoke run). Writes under --out: latest.pt (the controller),
+round_<r>.pt, log.json and log.png (per round: flights, dropped, share of ticks flown by the
+network, gates, samples, train/validation loss), flights/ (the aggregated data).
+
+Examples:
+  python tools/train_controller.py --branch tracks
+  python tools/train_controller.py --branch attention --attention runs/attention/best.pt
+  python tools/fly.py --ckpt runs/dagger_tracks/latest.pt
+"""
+
+from typing import Any
+
+from bulletrace.apps import cli
+from bulletrace.control.privileged import PRIVILEGED
+from bulletrace.control.teachers import TEACHERS
+from bulletrace.learning.dagger import DaggerConfig
+from bulletrace.limits import MAX_RANDOM_TRACKS
+
+
+def build_parser():
+    ap = cli.parser(__doc__)
+    ap.add_argument("--branch", choices=["tracks", "attention", "image", "none"], required=True,
+                    help="visual branch of the controller")
+    ap.add_argument("--preset", choices=["cpu", "paper", "tiny"], default="cpu", help="schedule and sizes")
+    ap.add_argument("--attention", type=cli.existing_file, default=None,
+                    help="attention-net checkpoint (the attention branch)")
+    ap.add_argument("--attention-features", choices=["encoder", "map"], default="encoder",
+                    help="attention branch input: encoder (the paper's 475 layer2 features) or map "
+                         "(the pooled predicted map and its soft-argmax, 479; ours)")
+    ap.add_argument("--position-input", action="store_true",
+                    help="the oracle ablation (ours): the state branch also sees the position error to the "
+                         "reference")
+    ap.add_argument("--privileged", choices=list(PRIVILEGED), default="none",
+                    help="a rung of the perception ladder (ours, state branch only): the next gate's simulated "
+                         "measurement (bulletrace/control/privileged.py); none: nothing")
+    ap.add_argument("--gate-net", type=cli.existing_file, default=None,
+                    help="a GateNet checkpoint (tools/probe_features.py): the rung's gate input is measured from the "
+                         "camera by it in every flight (frames at the size it was trained on, at the network's rate); "
+                         "needs --privileged")
+    ap.add_argument("--teacher", choices=list(TEACHERS), default="time",
+                    help="what the expert tracks when it labels: time (the paper's time-indexed reference) or "
+                         "line (ours: the racing line fixed to the gates, from the drone's progress)")
+    cli.add_config_options(ap, DaggerConfig(), ["track", "laps_dir", "seed", "state_source"])
+    ap.add_argument("--takeover", type=cli.nonneg_float, default=0.0,
+                    help="m: the position takeover (ours; how models/oracle.pt was trained): the expert takes over "
+                         "beyond this error to the reference, until back within half of it, with the threshold "
+                         "widened by 2 per round; 0: the paper's mixing rule alone")
+    ap.add_argument("--random-tracks", type=cli.bounded_int(0, MAX_RANDOM_TRACKS, "random_tracks"), default=0,
+                    help="also fly the training laps of this many random tracks (seeds from --random-seed, made "
+                         "under <out>/tracks with 2 training laps each; ours, issue 14's generalisation study)")
+    ap.add_argument("--random-seed", type=cli.seed, default=10000,
+                    help="first random-track seed (keep clear of the evaluation's, which start at 0)")
+    cli.add_backend_options(ap, "DAgger rollout workers")
+    ap.add_argument("--out", type=cli.out_dir, default=None, help="run folder (default runs/dagger_<branch>)")
+    return ap
+
+
+def main(args) -> None:
+    import json
+
+    from bulletrace.learning.dagger import preset_config, takeover_settings, train_dagger
+
+    extra: dict[str, Any] = {}
+    if args.attention_features != "encoder":
+        if args.branch != "attention":
+            raise ValueError("--attention-features: only for --branch attention")
+        extra["net"] = {"attention_features": args.attention_features, "attention_dim": 479}
+    if args.position_input:
+        extra.setdefault("net", {})["position_input"] = True
+    if args.privileged != "none":
+        if args.branch != "none":
+            raise ValueError("--privileged: only for --branch none (a ladder rung is a state-only network)")
+        extra.setdefault("net", {})["privileged"] = args.privileged
+    if args.teacher != "time":
+        extra["teacher"] = args.teacher
+    if args.gate_net is not None:
+        from bulletrace.vision.gate_net import camera_settings
+
+        if args.privileged == "none":
+            raise ValueError("--gate-net: needs --privileged (the rung whose gate input GateNet measures)")
+        extra.update(gate_net=args.gate_net, **camera_settings(args.gate_net))
+    if args.laps_dir is not None:
+        extra["laps_dir"] = args.laps_dir
+    extra.update(takeover_settings(args.takeover))
+    if args.state_source != "ground_truth":
+        extra["state_source"] = args.state_source
+    out = args.out or f"runs/dagger_{args.branch}"
+    if args.random_tracks:
+        from bulletrace.evaluation.generalisation import make_random_tracks
+
+        made = make_random_tracks(f"{out}/tracks", args.random_tracks, args.random_seed, splits={"train": 2})
+        extra["extra_tracks"] = [r["path"] for r in made if r["generated"]]
+        print(f"random tracks: {len(extra['extra_tracks'])} of {len(made)} seeds gave a feasible track "
+              f"(under {out}/tracks)")
+        if not extra["extra_tracks"]:
+            raise ValueError(f"--random-tracks {args.random_tracks}: no seed from {args.random_seed} gave a "
+                             "feasible track; try another --random-seed")
+    cfg = preset_config(args.preset, args.branch, attention=args.attention, track=args.track, seed=args.seed,
+                        **extra)
+    with cli.output_dir(out):
+        log = train_dagger(cfg, out, workers=cli.backend(args))
+    rows = [{k: v for k, v in r.items() if k != "epochs"} for r in log["rounds"]]
+    from bulletrace.tables import table
+
+    print(table(rows, ["round", "rollouts", "dropped", "network_share", "gates_mean", "success", "samples_train",
+                       "train_loss", "val_loss", "fly_s", "train_s"]))
+    print(f"controller: {out}/latest.pt  (log: {out}/log.json, {out}/log.png); total {log['wall_s'] / 60:.1f} min")
+    print(json.dumps({"wall_s": log["wall_s"]}))
+
+
+if __name__ == "__main__":
+    cli.main_exit(main, build_parser())
