@@ -40,3 +40,20 @@ def test_probe_tool_bad_arguments(bad):
     res = subprocess.run([sys.executable, str(root / "tools" / "probe_features.py"), *bad.split()],
                          capture_output=True, text=True, cwd=root)
     assert res.returncode == 2 and "expected" in res.stderr and "Traceback" not in res.stderr
+
+
+@pytest.mark.integration
+def test_frames_of_named_laps_join_the_training_frames():
+    """probe_frames(laps=...) renders the laps named; add_frames appends them key by key, and
+    refuses frames made with other features."""
+    from bulletrace.evaluation.probe import ProbeConfig, add_frames, probe_frames
+
+    cfg = ProbeConfig(frames_per_lap=3, width=32, height=24, gate_hw=(12, 16))
+    data = probe_frames(None, cfg, "flat", progress=False, laps={"train": ["train_00"], "test": ["test_00"]})
+    assert len(data["train"]["gate"]) == 3 and data["train"]["pixels"].shape == (3, 12, 16, 3)
+    more = probe_frames(None, cfg, "flat", progress=False, laps={"train": ["train_01", "train_02"]})
+    assert set(more) == {"train"}
+    add_frames(data, more["train"])
+    assert len(data["train"]["gate"]) == 9 and len(data["train"]["visible"]) == 9 and len(data["test"]["gate"]) == 3
+    with pytest.raises(ValueError, match="differ"):
+        add_frames(data, {k: v for k, v in more["train"].items() if k != "context"})

@@ -28,6 +28,8 @@ def build_parser():
     ap.add_argument("--offset", type=cli.positive_float, default=0.8, help="offset range per axis, ± m")
     ap.add_argument("--lead-s", type=cli.nonneg_float, default=0.0,
                     help="s: also sample the reference this long before each lap (the flights' lead-in, 0.5 s)")
+    ap.add_argument("--extra-tracks", nargs="+", type=cli.existing_file, default=[], metavar="YAML",
+                    help="tracks whose training laps' frames join the training frames (scored on --track's test laps)")
     ap.add_argument("--tilt", type=cli.nonneg_float, default=0.0,
                     help="°: turn each pose's attitude by a random rotation of up to this per body axis")
     ap.add_argument("--seed", type=cli.seed, default=0, help="seed of the poses and offsets")
@@ -50,7 +52,7 @@ def build_parser():
 
 
 def main(args) -> None:
-    from bulletrace.evaluation.probe import ProbeConfig, gate_probe, position_probe, probe_frames
+    from bulletrace.evaluation.probe import ProbeConfig, add_frames, gate_probe, position_probe, probe_frames
     from bulletrace.files import write_text_atomic
     from bulletrace.tables import table
     from bulletrace.vision.gate_net import save_gate_net
@@ -62,7 +64,13 @@ def main(args) -> None:
                       lead_s=args.lead_s, tilt_deg=args.tilt)
     with cli.output_dir(args.out) as out:
         Path(out).mkdir(parents=True, exist_ok=True)
-        data = probe_frames(None if args.gate_only else args.attention, cfg, args.track, laps_dir=args.laps_dir)
+        attention = None if args.gate_only else args.attention
+        data = probe_frames(attention, cfg, args.track, laps_dir=args.laps_dir)
+        for extra in args.extra_tracks:  # more training frames: every training lap of another track
+            from bulletrace.flights.laps import select_laps
+
+            names = [Path(e["file"]).stem for e in select_laps(extra, ["train"])]
+            add_frames(data, probe_frames(attention, cfg, extra, laps={"train": names})["train"])
         if not args.gate_only:
             res = position_probe(args.attention, cfg, data=data)
             write_text_atomic(Path(out) / "probe.json", json.dumps(res, indent=1))

@@ -41,13 +41,15 @@ class ProbeConfig:
 
 
 def probe_frames(attention: str | None, cfg: ProbeConfig, track: str = "flat",
-                 progress: bool = True, laps_dir: str | None = None) -> dict[str, dict[str, np.ndarray]]:
+                 progress: bool = True, laps_dir: str | None = None,
+                 laps: dict[str, list[str]] | None = None) -> dict[str, dict[str, np.ndarray]]:
     """Per split: ``encoder`` (N, 475), ``map`` (N, 479) features, ``context`` (N, 12) = the
     reference's rotation matrix and velocity, ``offset`` (N, 3) body-frame offsets (m); and the
     gate targets: ``gate`` (N, 3) the next gate's centre in the body frame of the rendered pose
     (m; next gate: the race's progress on the lap, :func:`bulletrace.sim.race.next_gate_at`),
     ``visible`` (N,) whether that centre is in the image, ``pixels`` (N, h, w, 3) uint8 the frame
-    resized for GateNet (:mod:`bulletrace.vision.gate_net`, ``cfg.gate_hw``).
+    resized for GateNet (:mod:`bulletrace.vision.gate_net`, ``cfg.gate_hw``). ``laps``: split ->
+    lap names (default ``cfg.laps_per_split`` of each, ``train_00``…, ``test_00``…).
     """
     from bulletrace.control.privileged import gate_centre_body
     from bulletrace.geometry import quat_exp, quat_mul, quat_to_rot
@@ -67,11 +69,11 @@ def probe_frames(attention: str | None, cfg: ProbeConfig, track: str = "flat",
     encoders = {mode: AttentionEncoder(model, features=mode) for mode in ("encoder", "map")} if model else {}
     out: dict[str, dict[str, np.ndarray]] = {}
     with World(tr, WorldConfig(camera=CameraConfig(width=cfg.width, height=cfg.height))) as world:
-        for split in ("train", "test"):
+        wanted = laps or {split: [f"{split}_{i:02d}" for i in range(cfg.laps_per_split)] for split in ("train", "test")}
+        for split, names in wanted.items():
             rows: dict[str, list[Any]] = {"encoder": [], "map": [], "context": [], "offset": [], "gate": [],
                                      "visible": [], "pixels": []}
-            laps = [f"{split}_{i:02d}" for i in range(cfg.laps_per_split)]
-            for lap_name in tqdm(laps, desc=f"probe {split} laps", disable=not progress):
+            for lap_name in tqdm(names, desc=f"probe {split} laps", disable=not progress):
                 lap = load_lap(lap_dir(track, laps_dir) / f"{lap_name}.csv", tr)
                 for t in rng.uniform(lap.t0 - cfg.lead_s, lap.t_end, cfg.frames_per_lap):
                     x = reference_state(lap, float(t))
@@ -213,3 +215,13 @@ def gate_probe(data: dict[str, dict[str, np.ndarray]], cfg: ProbeConfig | None =
                                  "out_of_view_weight": out_of_view_weight}
     result["gate_net"] = net
     return result
+
+
+def add_frames(data: dict[str, dict[str, np.ndarray]], more: dict[str, np.ndarray], split: str = "train") -> None:
+    """Append another track's frames (a :func:`probe_frames` split) to ``data[split]``, key by key."""
+    mine = data[split]
+    missing = set(mine) ^ set(more)
+    if missing:
+        raise ValueError(f"frames to add differ in {sorted(missing)} (probe both with or without attention)")
+    for k in mine:
+        mine[k] = np.concatenate([mine[k], more[k]])
