@@ -26,7 +26,7 @@ def test_wheel_has_the_worlds_and_loads_a_track_outside_the_checkout(tmp_path):
               "bulletrace/worlds/laps/README.md"):
         assert f in names, f
     assert sum(n.startswith("bulletrace/worlds/laps/flat/") and n.endswith(".csv") for n in names) == 36
-    assert not any(n.startswith(("tests/", "tools/", "runs/")) for n in names)
+    assert not any(n.startswith(("tests/", "tools/", "runs/", "models/")) for n in names)
     # Installed into a folder of its own and imported from an unrelated directory.
     site = tmp_path / "site"
     res = subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "-q", "--target", str(site),
@@ -55,7 +55,9 @@ def test_wheel_has_the_worlds_and_loads_a_track_outside_the_checkout(tmp_path):
     assert bad.returncode == 2 and bad.stderr.startswith("bulletrace fly: error: --ckpt nope.pt")
     unknown = subprocess.run([str(script), "flyy"], capture_output=True, text=True, cwd=work, env=env)
     assert unknown.returncode == 2 and "unknown command 'flyy'" in unknown.stderr
-    flown = subprocess.run([str(script), "fly", "--ckpt", "expert", "--laps", "test_00", "--no-video", "--out",
+    # a shipped model named, not pathed: the models are package data
+    assert {"bulletrace/models/vision_gatemap.pt", "bulletrace/models/oracle.pt", "bulletrace/models/README.md"} <= names
+    flown = subprocess.run([str(script), "fly", "--ckpt", "oracle", "--laps", "test_00", "--no-video", "--out",
                             str(work / "fly")], capture_output=True, text=True, cwd=work, env=env)
     assert flown.returncode == 0, flown.stderr[-2000:]
     assert "success 1/1" in flown.stdout and (work / "fly" / "results.json").exists()

@@ -208,6 +208,16 @@ def existing_file(text: str) -> str:
     return text
 
 
+def shipped_or_file(text: str) -> str:
+    """An existing file, ``expert``, or a shipped model's name (``vision_gatemap``, ``oracle``, …: its path)."""
+    from bulletrace.study.model_cards import resolve_checkpoint
+
+    try:
+        return resolve_checkpoint(text)
+    except FileNotFoundError as e:
+        raise argparse.ArgumentTypeError(str(e).removeprefix(f"--ckpt {text}: ")) from None
+
+
 def existing_dir(text: str) -> str:
     """A path to an existing folder."""
     if not text or not Path(text).is_dir():

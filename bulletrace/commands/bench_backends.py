@@ -15,7 +15,7 @@ from bulletrace.apps import cli
 
 def build_parser():
     ap = cli.parser(__doc__)
-    ap.add_argument("--ckpt", type=cli.existing_file, default="models/oracle.pt", help="controller checkpoint")
+    ap.add_argument("--ckpt", type=cli.shipped_or_file, default="oracle", help="controller checkpoint")
     ap.add_argument("--laps", type=cli.positive_int, default=18, help="test laps flown (at most 18)")
     ap.add_argument("--reps", type=cli.FIELD_OPTIONS["repetitions"][1], default=2, help="flights per lap")
     ap.add_argument("--out", type=cli.out_file, default=None, help="also write the JSON to this file")

@@ -8,13 +8,10 @@ modelled gaze drawn, top_down.png, tracking_error.png).
 """
 
 import json
-from pathlib import Path
 
 from bulletrace.apps import cli
 from bulletrace.apps.demo import run_demo
 from bulletrace.evaluation.protocol import EvalConfig
-
-ROOT = Path(__file__).resolve().parents[2]  # the checkout (models/ is not in the wheel)
 
 
 def build_parser():
@@ -25,7 +22,7 @@ def build_parser():
                     help="reference lap (default: test_00 for versus, train_00 else)")
     ap.add_argument("--pilot", choices=["versus", "expert", "scripted"], default="versus",
                     help="versus: --ckpt and the expert side by side; expert or scripted: one flight")
-    ap.add_argument("--ckpt", type=cli.existing_file, default=str(ROOT / "models" / "vision_gatemap.pt"),
+    ap.add_argument("--ckpt", type=cli.shipped_or_file, default="vision_gatemap",
                     help="controller checkpoint of the versus demo")
     cli.add_config_options(ap, EvalConfig(), ["width", "height", "camera_hz"])
     return ap

@@ -21,7 +21,9 @@ FIELDS = ["track", "laps_dir", "repetitions", "perturb_pos", "perturb_vel", "see
 
 def build_parser():
     ap = cli.parser(__doc__)
-    ap.add_argument("--ckpt", required=True, help="controller checkpoint (.pt), or 'expert' for the MPC")
+    ap.add_argument("--ckpt", required=True,
+                    help="controller checkpoint (.pt), a shipped model's name (vision_gatemap, attention, oracle, "
+                         "…), or 'expert' for the MPC")
     ap.add_argument("--laps", nargs="*", default=None, help="lap names or splits (default: the first lap of --split)")
     ap.add_argument("--split", choices=["train", "test"], default="test", help="split used when --laps is not given")
     cli.add_config_options(ap, EvalConfig(repetitions=1), FIELDS)  # the evaluation protocol's defaults
@@ -38,11 +40,11 @@ def main(args) -> None:
     from pathlib import Path
 
     from bulletrace.apps.fly import fly
+    from bulletrace.study.model_cards import resolve_checkpoint
 
+    args.ckpt = resolve_checkpoint(args.ckpt)
     ckpt = Path(args.ckpt)
     out = args.out or str(Path("runs/fly") / ("expert" if args.ckpt == "expert" else f"{ckpt.parent.name}_{ckpt.stem}"))
-    if args.ckpt != "expert" and not Path(args.ckpt).is_file():
-        raise FileNotFoundError(f"--ckpt {args.ckpt}: no such file (a controller checkpoint .pt, or 'expert')")
     with cli.output_dir(out):
         fly(args.ckpt, out, track=args.track, laps=args.laps, split=args.split, reps=args.repetitions,
             perturb_pos=args.perturb_pos, perturb_vel=args.perturb_vel, seed=args.seed, workers=cli.backend(args),

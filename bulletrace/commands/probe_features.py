@@ -21,7 +21,7 @@ from bulletrace.apps import cli
 
 def build_parser():
     ap = cli.parser(__doc__)
-    ap.add_argument("--attention", type=cli.existing_file, default="models/attention_net.pt",
+    ap.add_argument("--attention", type=cli.shipped_or_file, default="attention_net",
                     help="attention-net checkpoint")
     ap.add_argument("--frames-per-lap", type=cli.positive_int, default=100, help="displaced frames per lap")
     ap.add_argument("--laps", type=cli.positive_int, default=18, help="laps per split (train fits, test scores)")

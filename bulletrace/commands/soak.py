@@ -21,7 +21,7 @@ def build_parser():
     ap.add_argument("--episodes", type=cli.positive_int, default=500, help="episodes per mode")
     ap.add_argument("--warmup", type=cli.nonneg_int, default=50, help="episodes before the growth baseline")
     ap.add_argument("--every", type=cli.positive_int, default=10, help="RSS sample interval, episodes")
-    ap.add_argument("--ckpt", type=cli.existing_file, default="models/oracle.pt", help="controller checkpoint")
+    ap.add_argument("--ckpt", type=cli.shipped_or_file, default="oracle", help="controller checkpoint")
     ap.add_argument("--modes", nargs="+", choices=["process", "ray"], default=["process", "ray"],
                     help="where the episodes run")
     ap.add_argument("--out", type=cli.out_file, default="runs/soak.json", help="JSON report")

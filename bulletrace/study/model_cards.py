@@ -93,7 +93,24 @@ def ship(out_dir: str | Path, attention: str | Path | None, controllers: dict[st
     return out / "README.md"
 
 
-def shipped(folder: str | Path = "models") -> dict[str, Path]:
+MODELS_DIR = Path(__file__).resolve().parents[1] / "models"
+"""The shipped models: package data (``bulletrace/models/``; ``./models`` links to it in a checkout)."""
+
+
+def shipped(folder: str | Path = MODELS_DIR) -> dict[str, Path]:
     """Name -> path of every model in ``folder`` (attention_net and the controller branches)."""
     folder = Path(folder)
     return {p.stem: p for p in sorted(folder.glob("*.pt"))}
+
+
+def resolve_checkpoint(text: str) -> str:
+    """``expert``, an existing file, or the name of a shipped model (``vision_gatemap``,
+    ``attention``, …) as its path; FileNotFoundError naming what is expected otherwise.
+    """
+    if text == "expert" or Path(text).is_file():
+        return text
+    models = shipped()
+    if text in models:
+        return str(models[text])
+    raise FileNotFoundError(f"--ckpt {text}: no such file, and not a shipped model (expected a controller "
+                            f"checkpoint .pt, 'expert', or one of {', '.join(models)})")
