@@ -30,3 +30,44 @@ def tool(name: str):
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod
+
+
+def hover_factory() -> HoverPolicy:
+    """A ``--policy helpers:hover_factory`` for the user-policy tests."""
+    return HoverPolicy(50.0)
+
+
+class _Bad(HoverPolicy):
+    def __init__(self, cmd):
+        super().__init__(50.0)
+        self.cmd = cmd
+
+    def act(self, obs) -> np.ndarray:
+        if isinstance(self.cmd, Exception):
+            raise self.cmd
+        return self.cmd
+
+
+def nan_factory():
+    """A policy that returns NaN thrust."""
+    return _Bad(np.array([np.nan, 0.0, 0.0, 0.0]))
+
+
+def raising_factory():
+    """A policy whose act raises."""
+    return _Bad(RuntimeError("my controller broke"))
+
+
+def short_factory():
+    """A policy that returns three numbers."""
+    return _Bad([9.81, 0.0, 0.0])
+
+
+def no_act_factory():
+    """Not a policy: no act()."""
+    return object()
+
+
+def boom_factory():
+    """A factory that raises."""
+    raise KeyError("weights.zip")

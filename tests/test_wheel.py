@@ -56,7 +56,8 @@ def test_wheel_has_the_worlds_and_loads_a_track_outside_the_checkout(tmp_path):
     unknown = subprocess.run([str(script), "flyy"], capture_output=True, text=True, cwd=work, env=env)
     assert unknown.returncode == 2 and "unknown command 'flyy'" in unknown.stderr
     # a shipped model named, not pathed: the models are package data
-    assert {"bulletrace/models/vision_gatemap.pt", "bulletrace/models/oracle.pt", "bulletrace/models/README.md"} <= names
+    shipped = {"bulletrace/models/vision_gatemap.pt", "bulletrace/models/oracle.pt", "bulletrace/models/README.md"}
+    assert shipped <= names
     flown = subprocess.run([str(script), "fly", "--ckpt", "oracle", "--laps", "test_00", "--no-video", "--out",
                             str(work / "fly")], capture_output=True, text=True, cwd=work, env=env)
     assert flown.returncode == 0, flown.stderr[-2000:]

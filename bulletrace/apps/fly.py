@@ -39,7 +39,10 @@ def fly(checkpoint: str, out_dir: str | Path, track: str = "flat", laps: list[st
     rows = json.loads((out / "results.json").read_text())["flights"]  # in flight order: the first kept frames
     tr = load_track(track)
     files = {"results": str(out / "results.json")}
-    name = "MPC expert" if checkpoint == "expert" else f"{Path(checkpoint).parent.name}/{Path(checkpoint).stem}"
+    from bulletrace.flights.user_policy import PREFIX, is_policy
+
+    name = ("MPC expert" if checkpoint == "expert" else checkpoint.removeprefix(PREFIX) if is_policy(checkpoint)
+            else f"{Path(checkpoint).parent.name}/{Path(checkpoint).stem}")
     first = rows[0]["episode"] if rows else None
     if first:
         ep0, _ = read_episode(ds.path(first))
@@ -54,7 +57,7 @@ def fly(checkpoint: str, out_dir: str | Path, track: str = "flat", laps: list[st
 
             K = CameraModel(CameraConfig(width=width, height=height)).K
             files["fpv"] = str(write_mp4(out / "fpv.mp4", controller_overlay(ep0, K, tr.n_gates, name), camera_hz))
-    if offline and checkpoint != "expert":
+    if offline and checkpoint != "expert" and not is_policy(checkpoint):
         from bulletrace.evaluation.protocol import offline_errors
 
         errs = offline_errors(checkpoint, cfg, workers=workers, progress=progress)

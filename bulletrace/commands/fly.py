@@ -21,9 +21,13 @@ FIELDS = ["track", "laps_dir", "repetitions", "perturb_pos", "perturb_vel", "see
 
 def build_parser():
     ap = cli.parser(__doc__)
-    ap.add_argument("--ckpt", required=True,
-                    help="controller checkpoint (.pt), a shipped model's name (vision_gatemap, attention, oracle, "
-                         "…), or 'expert' for the MPC")
+    who = ap.add_mutually_exclusive_group(required=True)
+    who.add_argument("--ckpt",
+                     help="controller checkpoint (.pt), a shipped model's name (vision_gatemap, attention, oracle, "
+                          "…), or 'expert' for the MPC")
+    who.add_argument("--policy", metavar="MODULE:FACTORY",
+                     help="your own controller: package.module:factory, a function returning a Policy (imported "
+                          "from the current folder too; see bulletrace/flights/user_policy.py)")
     ap.add_argument("--laps", nargs="*", default=None, help="lap names or splits (default: the first lap of --split)")
     ap.add_argument("--split", choices=["train", "test"], default="test", help="split used when --laps is not given")
     cli.add_config_options(ap, EvalConfig(repetitions=1), FIELDS)  # the evaluation protocol's defaults
@@ -42,9 +46,21 @@ def main(args) -> None:
     from bulletrace.apps.fly import fly
     from bulletrace.study.model_cards import resolve_checkpoint
 
-    args.ckpt = resolve_checkpoint(args.ckpt)
-    ckpt = Path(args.ckpt)
-    out = args.out or str(Path("runs/fly") / ("expert" if args.ckpt == "expert" else f"{ckpt.parent.name}_{ckpt.stem}"))
+    if args.policy is not None:
+        import os
+        import sys
+
+        from bulletrace.flights.user_policy import policy_ref
+
+        args.ckpt = policy_ref(args.policy)
+        if os.getcwd() not in sys.path:  # as python -m does; spawned workers inherit the path
+            sys.path.insert(0, os.getcwd())
+        name = args.policy.replace(":", "_").replace(".", "_")
+    else:
+        args.ckpt = resolve_checkpoint(args.ckpt)
+        ckpt = Path(args.ckpt)
+        name = "expert" if args.ckpt == "expert" else f"{ckpt.parent.name}_{ckpt.stem}"
+    out = args.out or str(Path("runs/fly") / name)
     with cli.output_dir(out):
         fly(args.ckpt, out, track=args.track, laps=args.laps, split=args.split, reps=args.repetitions,
             perturb_pos=args.perturb_pos, perturb_vel=args.perturb_vel, seed=args.seed, workers=cli.backend(args),

@@ -30,6 +30,7 @@ from tqdm import tqdm
 from bulletrace.config import ConfigError, to_mapping
 from bulletrace.dataset import EpisodeDataset
 from bulletrace.flights.policy_flights import FlightSpec, fly_eval, fly_offline
+from bulletrace.flights.user_policy import PREFIX, is_policy, load_policy, source_sha256
 from bulletrace.flights.workers import flight_assets, write_result
 from bulletrace.limits import check_flight_settings
 from bulletrace.parallel import Backend, run_parallel
@@ -109,14 +110,18 @@ def settings_of(cfg: Any) -> dict[str, Any]:
 
 def evaluate(checkpoint: str, cfg: EvalConfig, out_dir: str | Path, workers: int | Backend = 1, video_flights: int = 0,
              progress: bool = True) -> dict[str, Any]:
-    """Fly ``checkpoint`` (a controller .pt or ``"expert"``) on every flight of ``cfg``.
+    """Fly ``checkpoint`` (a controller .pt, ``"expert"``, or a user policy ``policy:pkg.module:factory``,
+    :mod:`bulletrace.flights.user_policy`) on every flight of ``cfg``.
 
     Flights already in ``out_dir`` (same checkpoint, same settings) are not flown again. The
     first ``video_flights`` keep their frames (for a video). Returns :func:`summarise`'s dict.
     """
     cfg.validate()
-    blob = None
-    if checkpoint != "expert":
+    blob, policy_id = None, None
+    if is_policy(checkpoint):  # a researcher's own controller (bulletrace.flights.user_policy)
+        load_policy(checkpoint)  # a bad one fails here, once, with its name
+        policy_id = f"{checkpoint}@{source_sha256(checkpoint)[:16]}"
+    elif checkpoint != "expert":
         from bulletrace.control.controller import read_controller_checkpoint
         from bulletrace.parallel import Blob
 
@@ -125,8 +130,8 @@ def evaluate(checkpoint: str, cfg: EvalConfig, out_dir: str | Path, workers: int
         read_controller_checkpoint(blob)  # a bad file fails here, once, with its name
     specs = flight_specs(cfg)
     out = Path(out_dir)
-    record_settings(out / "config.json", {"checkpoint_sha": blob.sha256[:16] if blob is not None else "expert",
-                                          "config": settings_of(cfg)}, "an evaluation")
+    flown = blob.sha256[:16] if blob is not None else policy_id or "expert"
+    record_settings(out / "config.json", {"checkpoint_sha": flown, "config": settings_of(cfg)}, "an evaluation")
     ds = EpisodeDataset(out / "flights")
     todo = [s for s in specs if not ds.has(s.name)]
     tasks = [{"config": cfg, "spec": s, "checkpoint": checkpoint, "keep_frames": specs.index(s) < video_flights}
@@ -134,7 +139,9 @@ def evaluate(checkpoint: str, cfg: EvalConfig, out_dir: str | Path, workers: int
     shared = flight_assets(cfg.track, cfg.laps_dir, [s.lap for s in todo]) if todo else None
     if shared is not None:
         shared["checkpoint"] = blob
-    bar = tqdm(total=len(tasks), desc=f"evaluate {Path(checkpoint).stem}", unit="flight", disable=not progress)
+        shared["policy"] = checkpoint if policy_id else None
+    label = checkpoint.removeprefix(PREFIX) if policy_id else Path(checkpoint).stem
+    bar = tqdm(total=len(tasks), desc=f"evaluate {label}", unit="flight", disable=not progress)
     for result in run_parallel(fly_eval, tasks, workers, shared):
         row = write_result(ds, result)
         bar.update(1)

@@ -221,9 +221,10 @@ def fly_eval(task: dict[str, Any], shared: dict[str, Any]) -> dict[str, Any]:
     """
     cfg, spec = task["config"], task["spec"]
     c = worker_cache()
-    blob = shared["checkpoint"]
+    blob, user = shared["checkpoint"], shared.get("policy")
+    own = c.user_policy(user) if user else None  # a researcher's own controller (flights.user_policy)
     video = bool(task.get("keep_frames"))
-    looks = video or (blob is not None and c.looks(blob))
+    looks = video or (blob is not None and c.looks(blob)) or (own is not None and own.front_end is not None)
     world = c.world(shared["track"], _world_config(cfg.width, cfg.height, camera=looks))
     reference = shared["laps"][spec.lap]
     rng = np.random.default_rng(spec.seed)
@@ -231,11 +232,11 @@ def fly_eval(task: dict[str, Any], shared: dict[str, Any]) -> dict[str, Any]:
     # A video flight flies on for 1 s after the finish (its events stay those at the finish).
     rc = RolloutConfig(record_hz=25.0, camera_hz=cfg.camera_hz, keep_frames=video, extra_time=cfg.extra_time,
                        finish_hold_s=min(1.0, cfg.extra_time) if video else 0.0, state_source=cfg.state_source)
-    if blob is None:
+    if blob is None and own is None:
         policy = c.expert(MPCConfig())
         ep = rollout(world, policy, reference, expert=policy, initial_state=x0, t0=t_start, config=rc, rng=rng)
     else:
-        ctrl = c.controller(blob, c.K(world))
+        ctrl = c.controller(blob, c.K(world)) if own is None else own
         ctrl.use_track(world.track)
         policy = HandOver(c.expert(MPCConfig(rate_hz=ctrl.rate_hz, sqp_iterations=1)), ctrl, reference.t0)
         ep = rollout(world, policy, reference, initial_state=x0, t0=t_start, config=rc, rng=rng)

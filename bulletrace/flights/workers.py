@@ -89,6 +89,17 @@ class WorkerCache:
         return self.controllers[blob.sha256]
 
 
+    def user_policy(self, ref: str) -> Any:
+        """A researcher's policy (``policy:pkg.module:factory``), made once per worker and reset every flight."""
+        from bulletrace.flights.user_policy import load_policy
+
+        key = "user:" + ref
+        if key not in self.controllers:
+            self.controllers.clear()
+            self.controllers[key] = load_policy(ref)
+        return self.controllers[key]
+
+
 _CACHE: WorkerCache | None = None
 
 

@@ -1,0 +1,77 @@
+"""fly --policy package.module:factory: a researcher's own controller under the study's protocol,
+and one line naming it when it cannot be loaded or misbehaves."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bulletrace.flights.user_policy import PolicyError, load_policy, policy_ref, source_sha256
+from bulletrace.types import Observation
+
+ROOT = Path(__file__).resolve().parent.parent
+TESTS = Path(__file__).resolve().parent
+
+
+def _obs() -> Observation:
+    return Observation(t=1.25, state=np.zeros(13))
+
+
+@pytest.mark.unit
+@pytest.mark.parametrize("factory, match", [
+    ("helpers:nan_factory", r"act\(\) at t = 1.25 s returned .*nan.*expected 4 finite"),
+    ("helpers:short_factory", r"returned \[9.81, 0.0, 0.0\]: expected 4 finite"),
+    ("helpers:raising_factory", r"act\(\) at t = 1.25 s raised RuntimeError: my controller broke"),
+])
+def test_a_misbehaving_policy_is_named(factory, match):
+    policy = load_policy(policy_ref(factory))
+    with pytest.raises(PolicyError, match=match) as err:
+        policy.act(_obs())
+    assert str(err.value).startswith(f"policy {factory}: ")
+
+
+@pytest.mark.unit
+@pytest.mark.parametrize("text, match", [
+    ("helpers", "expected package.module:factory"),
+    ("no_such_module_xyz:f", "importing no_such_module_xyz raised ModuleNotFoundError"),
+    ("helpers:missing", "helpers has no function missing"),
+    ("helpers:no_act_factory", "returned object, which lacks rate_hz, reset, act"),
+    ("helpers:boom_factory", r"boom_factory\(\) raised KeyError: 'weights.zip'"),
+])
+def test_a_policy_that_cannot_be_loaded_is_one_line(text, match):
+    with pytest.raises(PolicyError, match=match):
+        load_policy(policy_ref(text))
+
+
+@pytest.mark.unit
+def test_a_good_policy_passes_its_commands_and_its_source_is_hashed():
+    policy = load_policy(policy_ref("helpers:hover_factory"))
+    assert policy.rate_hz == 50.0 and policy.front_end is None
+    from bulletrace.geometry import GRAVITY
+
+    np.testing.assert_allclose(policy.act(_obs()), [GRAVITY, 0, 0, 0], atol=1e-9)
+    assert len(source_sha256(policy_ref("helpers:hover_factory"))) == 64
+
+
+@pytest.mark.integration
+def test_fly_evaluates_a_user_policy_by_the_protocol(tmp_path):
+    """The example reference tracker flies a lap through tools/fly.py --policy (results.json, the
+    table; the network's part of the flight is the policy's); a broken policy stops the job with
+    one line naming it."""
+    out = tmp_path / "fly"
+    res = subprocess.run([sys.executable, str(ROOT / "tools" / "fly.py"), "--policy",
+                          "examples.reference_tracker:factory", "--laps", "test_03", "--no-video", "--out", str(out)],
+                         capture_output=True, text=True, cwd=ROOT)
+    assert res.returncode == 0, res.stderr[-2000:]
+    results = json.loads((out / "results.json").read_text())
+    row = results["flights"][0]
+    assert row["gates"] >= 1 and row["network_share"] > 0.9 and "success" in res.stdout
+    assert results["summary"]["checkpoint"] == "policy:examples.reference_tracker:factory"
+    bad = subprocess.run([sys.executable, str(ROOT / "tools" / "fly.py"), "--policy", "helpers:nan_factory",
+                          "--laps", "test_00", "--no-video", "--out", str(tmp_path / "bad")],
+                         capture_output=True, text=True, cwd=TESTS)
+    assert bad.returncode == 2
+    assert bad.stderr.strip().splitlines()[-1].startswith("fly.py: error: policy helpers:nan_factory: act() at t")
