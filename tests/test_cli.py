@@ -73,7 +73,7 @@ CASES = [
     ("train_controller", ["--branch", "none", "--preset", "huge"], "--preset: invalid choice"),
     ("train_controller", ["--branch", "none", "--workers", "0"], "--workers: expected an integer >= 1"),
     ("train_controller", ["--branch", "none", "--track", "nowhere"], "nowhere"),
-    ("fly", [], "the following arguments are required: --ckpt"),
+    ("fly", [], "one of the arguments --ckpt --policy is required"),
     ("fly", ["--ckpt", "/nonexistent.pt"], "no such file"),
     ("fly", ["--ckpt", "expert", "--reps", "0"], r"--reps: expected an integer in \[1, 1000\]"),
     ("fly", ["--ckpt", "expert", "--laps", "test_42"], "unknown laps or splits"),

@@ -294,7 +294,8 @@ def test_versus_demo_on_the_tiny_controller(tiny_run, tmp_path):
     assert expert["who"] == "MPC expert" and expert["gates"] == "10/10" and expert["collision"] == "none"
     assert 9.0 < expert["lap_time_s"] < 16.0 and ctrl["who"] == "latest controller"
     cap = cv2.VideoCapture(s["files"]["video"])
-    assert int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)) == 2 * 160 + 4 and int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) >= 90
+    # 160-px frames are shown enlarged ×2 (controller_overlay) so the HUD fits
+    assert int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)) == 2 * 320 + 4 and int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) >= 90
     assert (tmp_path / "demo" / "top_down.png").stat().st_size > 1000
     assert "MPC expert" in versus_table(s)
     assert json.loads((tmp_path / "demo" / "summary.json").read_text())["lap"] == "test_03"
