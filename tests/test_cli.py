@@ -212,3 +212,10 @@ def test_an_error_starts_on_its_own_line_after_a_progress_bar(capsys):
     assert cli.run(main, cli.parser("x", prog="tool"), []) == 2
     lines = capsys.readouterr().err.splitlines()
     assert lines[-1] == "tool: error: bad thing  (--debug for the traceback)"
+
+
+def test_random_tracks_takes_the_backend_options_and_a_shipped_name():
+    """random_tracks.py has --backend/--workers like the other flying tools, and --ckpt a shipped name."""
+    mod = load_tool("random_tracks")
+    args = mod.build_parser().parse_args(["--backend", "ray", "--workers", "2", "--ckpt", "oracle"])
+    assert args.backend == "ray" and args.workers == 2 and args.ckpt.endswith("oracle.pt")

@@ -41,6 +41,7 @@ def fly(checkpoint: str, out_dir: str | Path, track: str = "flat", laps: list[st
     files = {"results": str(out / "results.json")}
     from bulletrace.flights.user_policy import PREFIX, is_policy
 
+    on_estimate = ", on the EKF's estimate" if state_source == "estimate" else ""
     name = ("MPC expert" if checkpoint == "expert" else checkpoint.removeprefix(PREFIX) if is_policy(checkpoint)
             else f"{Path(checkpoint).parent.name}/{Path(checkpoint).stem}")
     first = rows[0]["episode"] if rows else None
@@ -51,7 +52,7 @@ def fly(checkpoint: str, out_dir: str | Path, track: str = "flat", laps: list[st
                if r["lap"] == rows[0]["lap"]][:12]  # the flights of the plotted reference
         files["top_down"] = str(paths_plot(out / "top_down.png", tr, eps, reference,
                                            title=f"{name} on {tr.name}: {len(eps)} flight(s) of "
-                                                 f"{rows[0]['lap']}"))
+                                                 f"{rows[0]['lap']}{on_estimate}"))
         if video and ep0.frames is not None:
             from bulletrace.sim.camera import CameraConfig, CameraModel
 
@@ -73,6 +74,8 @@ def fly(checkpoint: str, out_dir: str | Path, track: str = "flat", laps: list[st
     if echo:
         print(flights_table(rows, tr.n_gates))
         print("\n".join(summary_lines(summary)))
+        if on_estimate:
+            print("flown on the EKF's estimate of the state (--state-source estimate), not ground truth")
         print("wrote " + ", ".join(files.values()))
     return summary
 

@@ -7,7 +7,6 @@ FPV views side by side, top_down.png both paths, and the terminal gates and lap 
 modelled gaze drawn, top_down.png, tracking_error.png).
 """
 
-import json
 
 from bulletrace.apps import cli
 from bulletrace.apps.demo import run_demo
@@ -44,7 +43,6 @@ def _main(args) -> None:
         return
     s = run_demo(args.out, args.track, args.lap or "train_00", args.pilot, args.width, args.height, args.camera_hz,
                  laps_dir=args.laps_dir)
-    print(json.dumps(s, indent=2, default=float))
     lap_time = f"{s['lap_time_s']:.2f} s" if s["lap_time_s"] else "-"
     print(f"gates passed: {s['gates_passed']}/{s['n_gates']}, collision: {s['collision'] or 'none'}, "
           f"lap time: {lap_time}")

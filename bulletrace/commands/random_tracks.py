@@ -16,21 +16,24 @@ def build_parser():
     ap = cli.parser(__doc__)
     ap.add_argument("--n", type=cli.bounded_int(1, MAX_RANDOM_TRACKS, "n"), default=50, help="random tracks")
     ap.add_argument("--seed", type=cli.seed, default=0, help="first track seed")
-    ap.add_argument("--ckpt", default="expert", help="'expert' or a controller checkpoint")
+    ap.add_argument("--ckpt", type=cli.shipped_or_file, default="expert",
+                    help="'expert', a controller checkpoint, or a shipped model's name")
     ap.add_argument("--shape", choices=["loop", "figure_eight"], default="loop", help="track shape")
     ap.add_argument("--gates", type=cli.positive_int, default=10, help="gates per track")
     ap.add_argument("--reps", type=cli.FIELD_OPTIONS["repetitions"][1], default=1, help="flights per track")
-    ap.add_argument("--workers", type=cli.positive_int, default=1, help="worker processes per track")
+    cli.add_backend_options(ap, "flight workers per track")
     ap.add_argument("--out", type=cli.out_dir, default="runs/random_tracks", help="output folder")
     return ap
 
 
 def main(args) -> None:
+    from bulletrace.control.controller import gate_net_camera
     from bulletrace.evaluation.generalisation import fly_random_tracks
 
+    w, h, hz = gate_net_camera(args.ckpt, 400, 300, 15.0)  # a GateNet controller: its GateNet's camera
     with cli.output_dir(args.out):
         s = fly_random_tracks(args.out, args.n, args.seed, args.ckpt, args.shape, args.gates, args.reps,
-                              args.workers)
+                              cli.backend(args), size=(w, h), camera_hz=hz)
     lo, hi = s["ci95"]
     print(f"{s['checkpoint']}: {s['successes']}/{s['flights']} flights succeeded on {s['generated']} of "
           f"{s['tracks']} tracks = {100 * (s['success_rate'] or 0):.0f} % (95 % Wilson [{100 * lo:.0f}, "
