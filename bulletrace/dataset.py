@@ -1,4 +1,5 @@
-"""The episode dataset: one compressed, chunked HDF5 file per episode plus an index.
+"""The episode dataset: one HDF5 file per episode plus an index (arrays of more than 1024 values
+are chunked and LZF-compressed, the frames one chunk per frame; small arrays are stored plain).
 
 Layout of ``<root>/``::
 
