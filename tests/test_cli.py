@@ -219,3 +219,16 @@ def test_random_tracks_takes_the_backend_options_and_a_shipped_name():
     mod = load_tool("random_tracks")
     args = mod.build_parser().parse_args(["--backend", "ray", "--workers", "2", "--ckpt", "oracle"])
     assert args.backend == "ray" and args.workers == 2 and args.ckpt.endswith("oracle.pt")
+
+
+def test_estimator_check_takes_lap_names_like_fly(tmp_path):
+    """estimator_check.py --laps takes lap names of --track (and still CSV paths); an unknown name is one line."""
+    from bulletrace.apps import cli
+
+    mod = load_tool("estimator_check")
+    out = tmp_path / "r.json"
+    assert cli.run(mod.main, mod.build_parser(), ["--laps", "nope", "--out", str(out)]) == 2
+    import bulletrace.commands.estimator_check as cmd
+
+    files = cmd._lap_files(["test_00", "train"], "flat", None)
+    assert len(files) == 19 and any(f.endswith("test_00.csv") for f in files) and all(f.endswith(".csv") for f in files)
