@@ -30,6 +30,9 @@ def build_parser():
                     help="s: also sample the reference this long before each lap (the flights' lead-in, 0.5 s)")
     ap.add_argument("--extra-tracks", nargs="+", type=cli.existing_file, default=[], metavar="YAML",
                     help="tracks whose training laps' frames join the training frames (scored on --track's test laps)")
+    ap.add_argument("--flights", nargs="+", type=cli.existing_dir, default=[], metavar="EVAL_DIR",
+                    help="evaluation folders (fly --out) whose training-lap flights' states join the training "
+                         "frames: GateNet on the states its controller visits")
     ap.add_argument("--tilt", type=cli.nonneg_float, default=0.0,
                     help="°: turn each pose's attitude by a random rotation of up to this per body axis")
     ap.add_argument("--seed", type=cli.seed, default=0, help="seed of the poses and offsets")
@@ -52,7 +55,14 @@ def build_parser():
 
 
 def main(args) -> None:
-    from bulletrace.evaluation.probe import ProbeConfig, add_frames, gate_probe, position_probe, probe_frames
+    from bulletrace.evaluation.probe import (
+        ProbeConfig,
+        add_frames,
+        flight_frames,
+        gate_probe,
+        position_probe,
+        probe_frames,
+    )
     from bulletrace.files import write_text_atomic
     from bulletrace.tables import table
     from bulletrace.vision.gate_net import save_gate_net
@@ -71,6 +81,10 @@ def main(args) -> None:
 
             names = [Path(e["file"]).stem for e in select_laps(extra, ["train"])]
             add_frames(data, probe_frames(attention, cfg, extra, laps={"train": names})["train"])
+        if args.flights:
+            if not args.gate_only:
+                raise ValueError("--flights: needs --gate-only (flown states have no attention features here)")
+            add_frames(data, flight_frames(args.flights, cfg, args.track, "train"))
         if not args.gate_only:
             res = position_probe(args.attention, cfg, data=data)
             write_text_atomic(Path(out) / "probe.json", json.dumps(res, indent=1))

@@ -13,6 +13,7 @@ training laps; the score is R² per axis on the test laps (1 = the offset is rea
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -225,3 +226,46 @@ def add_frames(data: dict[str, dict[str, np.ndarray]], more: dict[str, np.ndarra
         raise ValueError(f"frames to add differ in {sorted(missing)} (probe both with or without attention)")
     for k in mine:
         mine[k] = np.concatenate([mine[k], more[k]])
+
+
+def flight_frames(folders: list[str], cfg: ProbeConfig, track: str = "flat", split: str = "train", every: int = 2,
+                  progress: bool = True) -> dict[str, np.ndarray]:
+    """GateNet's training frames at the states closed-loop flights visited (the front end's own
+    DAgger): every ``every``-th recorded state of the ``split`` flights in the evaluation folders
+    (``<folder>/flights``), rendered, with the next gate's centre (body frame) and whether it is in
+    view; keys as :func:`probe_frames`' ``context``, ``offset`` (zeros), ``gate``, ``visible``, ``pixels``.
+    """
+    from bulletrace.control.privileged import gate_centre_body
+    from bulletrace.dataset import EpisodeDataset, read_episode
+    from bulletrace.geometry import quat_to_rot
+    from bulletrace.sim.camera import CameraConfig
+    from bulletrace.sim.race import next_gate_at
+    from bulletrace.sim.track import load_track
+    from bulletrace.sim.world import World, WorldConfig
+    from bulletrace.vision.gate_net import resize_frame
+
+    tr = load_track(track)
+    rows: dict[str, list[Any]] = {"context": [], "offset": [], "gate": [], "visible": [], "pixels": []}
+    episodes = []
+    for folder in folders:
+        ds = EpisodeDataset(Path(folder) / "flights")
+        episodes += [ds.path(n) for n, r in sorted(ds.index.items()) if r.get("split") == split]
+    if not episodes:
+        raise ValueError(f"no {split} flights in {', '.join(folders)} (evaluation folders written by fly)")
+    with World(tr, WorldConfig(camera=CameraConfig(width=cfg.width, height=cfg.height))) as world:
+        cam = world.require_camera()
+        for path in tqdm(episodes, desc=f"flight frames ({split})", disable=not progress):
+            ep, _ = read_episode(path, frames=False)
+            gates = next_gate_at(ep.events.get("gate_times", []), ep.t, tr.n_gates)
+            for i in range(0, len(ep.t), every):
+                p, q = ep.state[i, :3], ep.state[i, 3:7]
+                rows["context"].append(np.concatenate([quat_to_rot(q).ravel(), ep.state[i, 7:10]]))
+                rows["offset"].append(np.zeros(3))
+                rows["gate"].append(gate_centre_body(tr, gates[i:i + 1], p[None], q[None])[0])
+                centre = np.asarray(tr.spec.gates[int(gates[i])].position, dtype=float)[None]
+                rows["visible"].append(bool(cam.in_view(centre, p, q)[0]))
+                rows["pixels"].append(resize_frame(cam.render(p, q), cfg.gate_hw))
+    out = {k: np.asarray(v, dtype=np.float32) for k, v in rows.items() if k not in ("visible", "pixels")}
+    out["visible"] = np.asarray(rows["visible"], dtype=bool)
+    out["pixels"] = np.asarray(rows["pixels"], dtype=np.uint8)
+    return out
