@@ -57,3 +57,26 @@ def test_frames_of_named_laps_join_the_training_frames():
     assert len(data["train"]["gate"]) == 9 and len(data["train"]["visible"]) == 9 and len(data["test"]["gate"]) == 3
     with pytest.raises(ValueError, match="differ"):
         add_frames(data, {k: v for k, v in more["train"].items() if k != "context"})
+
+
+@pytest.mark.integration
+def test_flight_frames_render_the_states_a_flight_visited(tmp_path):
+    """flight_frames: one frame per kept state of the training-lap flights, its gate target the
+    next gate (by the flight's own gate times) in that state's body frame; no flights: one line."""
+    from bulletrace.control.privileged import gate_centre_body
+    from bulletrace.dataset import EpisodeDataset, read_episode
+    from bulletrace.evaluation.probe import flight_frames
+    from bulletrace.evaluation.protocol import EvalConfig, evaluate
+    from bulletrace.sim.track import load_track
+
+    evaluate("expert", EvalConfig(laps=["train_02"], repetitions=1, seed=3), tmp_path / "ev", progress=False)
+    cfg = ProbeConfig(width=32, height=24, gate_hw=(12, 16))
+    got = flight_frames([str(tmp_path / "ev")], cfg, every=40, progress=False)
+    ds = EpisodeDataset(tmp_path / "ev" / "flights")
+    ep, _ = read_episode(ds.path(next(iter(ds.index))), frames=False)
+    n = len(range(0, len(ep.t), 40))
+    assert got["pixels"].shape == (n, 12, 16, 3) and got["gate"].shape == (n, 3) and got["visible"].dtype == bool
+    first = gate_centre_body(load_track("flat"), np.array([0]), ep.state[:1, :3], ep.state[:1, 3:7])[0]
+    np.testing.assert_allclose(got["gate"][0], first, atol=1e-4)  # before gate 0: the next gate is gate 0
+    with pytest.raises(ValueError, match="no test flights"):
+        flight_frames([str(tmp_path / "ev")], cfg, split="test", progress=False)
