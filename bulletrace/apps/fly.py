@@ -84,7 +84,10 @@ def gate_net_camera(checkpoint: str, width: int, height: int, camera_hz: float, 
                     ) -> tuple[int, int, float]:
     """:func:`bulletrace.control.controller.gate_net_camera`, said in one line when it changes the camera."""
     from bulletrace.control.controller import gate_net_camera as camera
+    from bulletrace.flights.user_policy import is_policy
 
+    if is_policy(checkpoint):  # a user policy sees the camera it is given
+        return width, height, camera_hz
     cam = camera(checkpoint, width, height, camera_hz)
     if echo and cam != (width, height, camera_hz):
         print(f"camera: {cam[0]}x{cam[1]} at {cam[2]:g} Hz (the frames its GateNet was trained on, one per "

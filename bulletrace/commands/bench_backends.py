@@ -30,8 +30,9 @@ def main(args) -> None:
     text = json.dumps(bench_backends(args.ckpt, args.laps, args.reps), indent=2)
     print(text)
     if args.out:
-        with open(args.out, "w") as f:
-            f.write(text + "\n")
+        from bulletrace.files import write_text_atomic
+
+        write_text_atomic(args.out, text + "\n")
 
 
 if __name__ == "__main__":

@@ -369,7 +369,7 @@ def gate_net_camera(checkpoint: str, width: int, height: int, camera_hz: float) 
     """(width, height, camera_hz) to fly ``checkpoint`` with: a controller that embeds a GateNet
     sees the frames it was trained on, at the network's rate; others (and ``expert``), as given.
     """
-    if checkpoint == "expert" or checkpoint.startswith("policy:"):  # the expert, a user policy (flights.user_policy)
+    if checkpoint == "expert":
         return width, height, camera_hz
     ckpt = read_controller_checkpoint(checkpoint)
     if "gate_net" not in ckpt:

@@ -63,7 +63,6 @@ def generalisation(root: str | Path, controllers: dict[str, str], n_tracks: int 
 
     from bulletrace.control.controller import gate_net_camera
 
-
     root = Path(root)
     rows: dict[str, Any] = {}
     for name, ckpt in tqdm(controllers.items(), desc="generalisation", unit="controller", disable=not progress):

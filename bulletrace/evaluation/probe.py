@@ -52,7 +52,6 @@ def probe_frames(attention: str | None, cfg: ProbeConfig, track: str = "flat",
     resized for GateNet (:mod:`bulletrace.vision.gate_net`, ``cfg.gate_hw``). ``laps``: split ->
     lap names (default ``cfg.laps_per_split`` of each, ``train_00``…, ``test_00``…).
     """
-    from bulletrace.control.privileged import gate_centre_body
     from bulletrace.geometry import quat_exp, quat_mul, quat_to_rot
     from bulletrace.sim.camera import CameraConfig
     from bulletrace.sim.race import next_gate_at
@@ -61,7 +60,6 @@ def probe_frames(attention: str | None, cfg: ProbeConfig, track: str = "flat",
     from bulletrace.trajectory import lap_dir, load_lap, reference_state
     from bulletrace.vision.attention_encoder import AttentionEncoder
     from bulletrace.vision.attention_net import model_from_checkpoint
-    from bulletrace.vision.gate_net import resize_frame
 
     rng = np.random.default_rng(cfg.seed)
     tr = load_track(track)
@@ -81,21 +79,42 @@ def probe_frames(attention: str | None, cfg: ProbeConfig, track: str = "flat",
                     d = rng.uniform(-cfg.offset_m, cfg.offset_m, 3)
                     if cfg.tilt_deg > 0:  # a flown attitude is not the reference's
                         x[3:7] = quat_mul(x[3:7], quat_exp(np.radians(rng.uniform(-cfg.tilt_deg, cfg.tilt_deg, 3))))
-                    frame = world.require_camera().render(x[:3] + d, x[3:7])
-                    r_wb = quat_to_rot(x[3:7])
+                    gate = int(next_gate_at(lap.gate_times, float(t), tr.n_gates))
+                    offset = quat_to_rot(x[3:7]).T @ d
+                    frame = _gate_row(rows, world.require_camera(), tr, gate, x[:3] + d, x[3:7], x[7:10], offset,
+                                      cfg.gate_hw)
                     for mode, enc in encoders.items():
                         rows[mode].append(enc(frame[None])[0])
-                    rows["context"].append(np.concatenate([r_wb.ravel(), x[7:10]]))
-                    rows["offset"].append(r_wb.T @ d)
-                    gate = next_gate_at(lap.gate_times, float(t), tr.n_gates)
-                    rows["gate"].append(gate_centre_body(tr, gate[None], (x[:3] + d)[None], x[3:7][None])[0])
-                    centre = np.asarray(tr.spec.gates[int(gate)].position, dtype=float)[None]
-                    rows["visible"].append(bool(world.require_camera().in_view(centre, x[:3] + d, x[3:7])[0]))
-                    rows["pixels"].append(resize_frame(frame, cfg.gate_hw))
-            out[split] = {k: np.asarray(v, dtype=np.float32) for k, v in rows.items()
-                          if k not in ("visible", "pixels") and (v or k not in ("encoder", "map"))}
-            out[split]["visible"] = np.asarray(rows["visible"], dtype=bool)
-            out[split]["pixels"] = np.asarray(rows["pixels"], dtype=np.uint8)
+            out[split] = _as_arrays(rows)
+    return out
+
+
+def _gate_row(rows: dict[str, list[Any]], cam: Any, track: Any, gate: int, p: np.ndarray, q: np.ndarray,
+              v: np.ndarray, offset: np.ndarray, gate_hw: tuple[int, int]) -> np.ndarray:
+    """Render the pose (p world m, q wxyz) and append one row: ``context`` (rotation, velocity v),
+    ``offset`` (body m), the next gate's centre in the body frame, whether it is in view, the
+    frame resized for GateNet. Returns the full frame (for the attention features).
+    """
+    from bulletrace.control.privileged import gate_centre_body
+    from bulletrace.geometry import quat_to_rot
+    from bulletrace.vision.gate_net import resize_frame
+
+    frame = cam.render(p, q)
+    rows["context"].append(np.concatenate([quat_to_rot(q).ravel(), v]))
+    rows["offset"].append(offset)
+    rows["gate"].append(gate_centre_body(track, np.array([gate]), p[None], q[None])[0])
+    centre = np.asarray(track.spec.gates[gate].position, dtype=float)[None]
+    rows["visible"].append(bool(cam.in_view(centre, p, q)[0]))
+    rows["pixels"].append(resize_frame(frame, gate_hw))
+    return frame
+
+
+def _as_arrays(rows: dict[str, list[Any]]) -> dict[str, np.ndarray]:
+    """The rows as arrays: float32 features (empty attention lists dropped), bool ``visible``, uint8 ``pixels``."""
+    out = {k: np.asarray(v, dtype=np.float32) for k, v in rows.items()
+           if k not in ("visible", "pixels") and (v or k not in ("encoder", "map"))}
+    out["visible"] = np.asarray(rows["visible"], dtype=bool)
+    out["pixels"] = np.asarray(rows["pixels"], dtype=np.uint8)
     return out
 
 
@@ -235,14 +254,11 @@ def flight_frames(folders: list[str], cfg: ProbeConfig, track: str = "flat", spl
     (``<folder>/flights``), rendered, with the next gate's centre (body frame) and whether it is in
     view; keys as :func:`probe_frames`' ``context``, ``offset`` (zeros), ``gate``, ``visible``, ``pixels``.
     """
-    from bulletrace.control.privileged import gate_centre_body
     from bulletrace.dataset import EpisodeDataset, read_episode
-    from bulletrace.geometry import quat_to_rot
     from bulletrace.sim.camera import CameraConfig
     from bulletrace.sim.race import next_gate_at
     from bulletrace.sim.track import load_track
     from bulletrace.sim.world import World, WorldConfig
-    from bulletrace.vision.gate_net import resize_frame
 
     tr = load_track(track)
     rows: dict[str, list[Any]] = {"context": [], "offset": [], "gate": [], "visible": [], "pixels": []}
@@ -258,14 +274,6 @@ def flight_frames(folders: list[str], cfg: ProbeConfig, track: str = "flat", spl
             ep, _ = read_episode(path, frames=False)
             gates = next_gate_at(ep.events.get("gate_times", []), ep.t, tr.n_gates)
             for i in range(0, len(ep.t), every):
-                p, q = ep.state[i, :3], ep.state[i, 3:7]
-                rows["context"].append(np.concatenate([quat_to_rot(q).ravel(), ep.state[i, 7:10]]))
-                rows["offset"].append(np.zeros(3))
-                rows["gate"].append(gate_centre_body(tr, gates[i:i + 1], p[None], q[None])[0])
-                centre = np.asarray(tr.spec.gates[int(gates[i])].position, dtype=float)[None]
-                rows["visible"].append(bool(cam.in_view(centre, p, q)[0]))
-                rows["pixels"].append(resize_frame(cam.render(p, q), cfg.gate_hw))
-    out = {k: np.asarray(v, dtype=np.float32) for k, v in rows.items() if k not in ("visible", "pixels")}
-    out["visible"] = np.asarray(rows["visible"], dtype=bool)
-    out["pixels"] = np.asarray(rows["pixels"], dtype=np.uint8)
-    return out
+                x = ep.state[i]
+                _gate_row(rows, cam, tr, int(gates[i]), x[:3], x[3:7], x[7:10], np.zeros(3), cfg.gate_hw)
+    return _as_arrays(rows)
