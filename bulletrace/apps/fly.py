@@ -90,6 +90,5 @@ def gate_net_camera(checkpoint: str, width: int, height: int, camera_hz: float, 
         return width, height, camera_hz
     cam = camera(checkpoint, width, height, camera_hz)
     if echo and cam != (width, height, camera_hz):
-        print(f"camera: {cam[0]}x{cam[1]} at {cam[2]:g} Hz (the frames its GateNet was trained on, one per "
-              "network step)")
+        print(f"camera: {cam[0]}x{cam[1]} at {cam[2]:g} Hz (the frames its GateNet and network were trained on)")
     return cam

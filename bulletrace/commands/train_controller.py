@@ -36,8 +36,9 @@ def build_parser():
                     help="the oracle ablation (ours): the state branch also sees the position error to the "
                          "reference")
     ap.add_argument("--privileged", choices=list(PRIVILEGED), default="none",
-                    help="a rung of the perception ladder (ours, state branch only): the next gate's simulated "
-                         "measurement (bulletrace/control/privileged.py); none: nothing")
+                    help="a rung of the perception ladder (ours): the next gate's simulated measurement joins the "
+                         "state branch (bulletrace/control/privileged.py; with a visual branch: the comparison of "
+                         "front ends with a gate input); none: nothing")
     ap.add_argument("--gate-net", type=cli.existing_file, default=None,
                     help="a GateNet checkpoint (tools/probe_features.py): the rung's gate input is measured from the "
                          "camera by it in every flight (frames at the size it was trained on, at the network's rate); "
@@ -46,6 +47,9 @@ def build_parser():
                     help="what the expert tracks when it labels: time (the paper's time-indexed reference) or "
                          "line (ours: the racing line fixed to the gates, from the drone's progress)")
     cli.add_config_options(ap, DaggerConfig(), ["track", "laps_dir", "seed", "state_source"])
+    for name in ("width", "height", "camera_hz"):  # the shared options' checks, the preset's values by default
+        flag, kind, what = cli.FIELD_OPTIONS[name]
+        ap.add_argument(flag, type=kind, default=None, help=f"{what}; none given: the preset's")
     ap.add_argument("--takeover", type=cli.nonneg_float, default=0.0,
                     help="m: the position takeover (ours; how models/oracle.pt was trained): the expert takes over "
                          "beyond this error to the reference, until back within half of it, with the threshold "
@@ -73,8 +77,6 @@ def main(args) -> None:
     if args.position_input:
         extra.setdefault("net", {})["position_input"] = True
     if args.privileged != "none":
-        if args.branch != "none":
-            raise ValueError("--privileged: only for --branch none (a ladder rung is a state-only network)")
         extra.setdefault("net", {})["privileged"] = args.privileged
     if args.teacher != "time":
         extra["teacher"] = args.teacher
@@ -84,6 +86,11 @@ def main(args) -> None:
         if args.privileged == "none":
             raise ValueError("--gate-net: needs --privileged (the rung whose gate input GateNet measures)")
         extra.update(gate_net=args.gate_net, **camera_settings(args.gate_net))
+        if any(v is not None for v in (args.width, args.height, args.camera_hz)):
+            raise ValueError("--gate-net sets the camera (the frames it was trained on): leave out --width, "
+                             "--height and --camera-hz")
+    extra.update({k: v for k, v in (("width", args.width), ("height", args.height), ("camera_hz", args.camera_hz))
+                  if v is not None})
     if args.laps_dir is not None:
         extra["laps_dir"] = args.laps_dir
     extra.update(takeover_settings(args.takeover))

@@ -326,10 +326,11 @@ def load_controller(path: str | Path | dict[str, Any] | Any, camera_K: np.ndarra
                            (int(net.config.image_size[0]), int(net.config.image_size[1])),
                            net.config.attention_features)
     if "gate_net" in ckpt:  # a rung network flying on the camera: GateNet measures its gate input
-        from bulletrace.vision.frontend import GateFrontEnd
+        from bulletrace.vision.frontend import CombinedFrontEnd, GateFrontEnd
         from bulletrace.vision.gate_net import gate_net_from_checkpoint
 
-        front = GateFrontEnd(gate_net_from_checkpoint(ckpt["gate_net"], ckpt["_where"]))
+        gate = GateFrontEnd(gate_net_from_checkpoint(ckpt["gate_net"], ckpt["_where"]))
+        front = gate if front is None else CombinedFrontEnd(front, gate)
     ctrl = DDAController(net, front, threads)
     ctrl.checkpoint_info = dict(ckpt.get("info") or {})
     ctrl.source = ckpt["_where"]
@@ -362,12 +363,23 @@ def with_gate_net(rung: str | Path, gate_net: str | Path | None, out: str | Path
     elif gate_net is None:
         raise ValueError("nothing to change: give a GateNet, another input, or both")
     gate = read_gate_net_checkpoint(gate_net) if gate_net is not None else None
-    return save_controller(out, controller_checkpoint(net, None, info, gate_net=gate))
+    if net.config.branch != "none":  # a visual branch flies on the camera it was trained with
+        info["camera"] = _training_camera(ckpt, str(rung))
+    return save_controller(out, controller_checkpoint(net, ckpt.get("attention"), info, gate_net=gate))
+
+
+def _training_camera(ckpt: dict[str, Any], where: str) -> dict[str, Any]:
+    """``width``, ``height`` (px) and ``camera_hz`` of the DAgger run that trained ``ckpt``."""
+    cfg = (ckpt.get("info") or {}).get("config") or {}
+    if not all(k in cfg for k in ("width", "height", "camera_hz")):
+        raise CheckpointError(f"{where}: no training camera in its info (a DAgger checkpoint has one)")
+    return {"width": int(cfg["width"]), "height": int(cfg["height"]), "camera_hz": float(cfg["camera_hz"])}
 
 
 def gate_net_camera(checkpoint: str, width: int, height: int, camera_hz: float) -> tuple[int, int, float]:
     """(width, height, camera_hz) to fly ``checkpoint`` with: a controller that embeds a GateNet
-    sees the frames it was trained on, at the network's rate; others (and ``expert``), as given.
+    sees the frames it was trained on, at the network's rate (a visual branch's network: the camera
+    of its DAgger run, stored by :func:`with_gate_net`); others (and ``expert``), as given.
     """
     if checkpoint == "expert":
         return width, height, camera_hz
@@ -376,5 +388,5 @@ def gate_net_camera(checkpoint: str, width: int, height: int, camera_hz: float) 
         return width, height, camera_hz
     from bulletrace.vision.gate_net import camera_settings
 
-    cam = camera_settings(ckpt, float(ckpt["_config"].rate_hz))
-    return cam["width"], cam["height"], cam["camera_hz"]
+    cam = (ckpt.get("info") or {}).get("camera") or camera_settings(ckpt, float(ckpt["_config"].rate_hz))
+    return int(cam["width"]), int(cam["height"]), float(cam["camera_hz"])

@@ -12,6 +12,8 @@ Each turns one FPV frame into the fixed-shape arrays a controller branch reads:
 - :class:`GateFrontEnd` (ours): GateNet's measurement of the next gate: ``gate`` (3,) float32, its
   centre in the body frame (m), and ``gate_visible`` () bool (the measured centre lies in the image),
   read by a controller trained on a ladder rung in place of the simulated measurement.
+- :class:`CombinedFrontEnd` (ours): a branch's front end and GateNet on the same frame, their
+  outputs side by side (a visual branch trained on a gate rung, flying on the camera).
 
 :func:`make_front_end` builds the one a branch needs. The outputs are recorded per frame in
 the episode, which is what DAgger trains on (no full frames needed).
@@ -113,6 +115,21 @@ class GateFrontEnd:
         u, v = cam.K[0, 0] * c_cam[0] / z + cam.K[0, 2], cam.K[1, 1] * c_cam[1] / z + cam.K[1, 2]
         visible = bool(z > cam.cfg.near and cam.in_image(np.array([[u, v]]))[0])
         return {"gate": (cam.R_body_cam @ c_cam + cam.mount).astype(np.float32), "gate_visible": np.array(visible)}
+
+
+class CombinedFrontEnd:
+    """A visual branch's front end and a :class:`GateFrontEnd` on each frame; one dict of both outputs."""
+
+    def __init__(self, branch: Any, gate: GateFrontEnd):
+        self.branch, self.gate = branch, gate
+        self.name = f"{branch.name}+gate"
+
+    def reset(self, rng: np.random.Generator) -> None:
+        self.branch.reset(rng)
+        self.gate.reset(rng)
+
+    def __call__(self, image: np.ndarray, t: float) -> dict[str, np.ndarray]:
+        return {**self.branch(image, t), **self.gate(image, t)}
 
 
 def make_front_end(branch: str, K: np.ndarray, attention: Any = None,
