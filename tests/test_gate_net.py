@@ -181,3 +181,34 @@ def test_small_frames_are_enlarged_for_the_video_and_the_ring_follows():
     ys, xs = np.nonzero(lower)
     ring = xs < 190
     assert abs(np.mean(xs[ring]) - 159.5) < 6 and abs(np.mean(ys[ring]) + 60 - 119.5) < 8
+
+
+def test_a_visual_branch_on_a_gate_rung_flies_with_both_front_ends(tmp_path):
+    """The comparison's controllers (issue 19): an image-branch network trained on a gate rung, with
+    GateNet beside its front end: one frame gives both outputs, the camera is its DAgger run's (not
+    GateNet's), and a rung without a recorded training camera is refused."""
+    from bulletrace.apps.fly import gate_net_camera
+    from bulletrace.control.controller import (
+        CheckpointError,
+        controller_checkpoint,
+        load_controller,
+        save_controller,
+        with_gate_net,
+    )
+    from bulletrace.control.dda import DDAConfig, DDANet
+    from bulletrace.vision.frontend import CombinedFrontEnd
+
+    torch.manual_seed(0)
+    net = DDANet(DDAConfig(branch="image", privileged="gate10", image_size=(30, 40)))
+    camera = {"width": 200, "height": 150, "camera_hz": 25.0}
+    rung = save_controller(tmp_path / "rung.pt", controller_checkpoint(net, info={"config": camera}))
+    gate = save_gate_net(tmp_path / "gate.pt", GateNet((30, 40)), {"probe": {"width": 160, "height": 120}})
+    vision = with_gate_net(rung, gate, tmp_path / "vision.pt", privileged="gatemap10")
+    ctrl = load_controller(vision)
+    assert isinstance(ctrl.front_end, CombinedFrontEnd) and ctrl.privileged.kind == "gatemap10"
+    out = ctrl.front_end(np.full((150, 200, 3), 90, np.uint8), 0.0)
+    assert out["image"].shape == (30, 40, 3) and out["gate"].shape == (3,) and out["gate_visible"].dtype == bool
+    assert gate_net_camera(str(vision), 400, 300, 15.0, echo=False) == (200, 150, 25.0)
+    bare = save_controller(tmp_path / "bare.pt", controller_checkpoint(net))
+    with pytest.raises(CheckpointError, match="no training camera"):
+        with_gate_net(bare, gate, tmp_path / "x.pt")

@@ -73,16 +73,21 @@ def overlay_frames(episode: Episode, world: World, track: Track, rng: np.random.
 
 def run_demo(out_dir: str | Path = "runs/demo", track: str = "flat", lap: str = "train_00", pilot: str = "expert",
              width: int = 400, height: int = 300, camera_hz: float = 15.0, seed: int = 0,
-             laps_dir: str | None = None) -> dict:
+             laps_dir: str | None = None, rerun: str | Path | None = None) -> dict:
     """Fly the demo and write ``fpv.mp4``, ``top_down.png``, ``tracking_error.png``, ``summary.json``.
 
     ``pilot="expert"``: the MPC expert flies reference lap ``lap`` of ``track``; ``"scripted"``:
-    a waypoint pilot takes off, climbs, turns towards gate 0 and flies through it.
+    a waypoint pilot takes off, climbs, turns towards gate 0 and flies through it. ``rerun``: also
+    a Rerun recording of the flight there (:mod:`bulletrace.viz.recording`).
     """
     from bulletrace.control.mpc import MPCExpert
     from bulletrace.trajectory import lap_dir, load_lap
     from bulletrace.viz.plots import tracking_error
 
+    if rerun is not None:
+        from bulletrace.viz.recording import require_rerun
+
+        require_rerun()  # before flying: the missing extra is said in one line
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     tr = load_track(track)
@@ -109,6 +114,12 @@ def run_demo(out_dir: str | Path = "runs/demo", track: str = "flat", lap: str = 
         files["tracking_error"] = str(tracking_error(out / "tracking_error.png", ep.t, err,
                                                      ep.events.get("gate_times", []),
                                                      title=f"MPC expert on {track}/{lap}"))
+    if rerun is not None:
+        from bulletrace.sim.camera_model import CameraModel
+        from bulletrace.viz.recording import write_recording
+
+        camera = CameraModel(CameraConfig(width=width, height=height))
+        files["rerun"] = str(write_recording(rerun, ep, tr, camera.K, name=f"{pilot} demo", camera=camera))
     title = f"{pilot} on '{tr.name}'" + (f", lap {lap}" if reference is not None else "")
     files["top_down"] = str(top_down(out / "top_down.png", tr, paths, title=title))
     summary = {"pilot": pilot, "track": tr.name, "lap": lap if reference is not None else None, "n_gates": tr.n_gates,

@@ -13,12 +13,14 @@ def fly(checkpoint: str, out_dir: str | Path, track: str = "flat", laps: list[st
         split: str = "test", reps: int = 1, perturb_pos: float = 0.2, perturb_vel: float = 0.5, seed: int = 0,
         workers: int = 1, width: int = 400, height: int = 300, camera_hz: float = 15.0, video: bool = True,
         offline: bool = False, progress: bool = True, echo: bool = True,
-        laps_dir: str | None = None, state_source: str = "ground_truth") -> dict[str, Any]:
+        laps_dir: str | None = None, state_source: str = "ground_truth", rerun: str | Path | None = None
+        ) -> dict[str, Any]:
     """Evaluate ``checkpoint`` on ``laps`` (default: the first lap of ``split``) and write
     ``results.json``, ``fpv.mp4`` (first flight) and ``top_down.png`` under ``out_dir``;
     with ``offline``, also the command errors against the flying MPC (``offline.json``).
     ``laps_dir``: the track's laps folder (default next to the track file, :func:`lap_dir`);
-    ``state_source``: what the controller flies on, ``ground_truth`` or ``estimate`` (the EKF).
+    ``state_source``: what the controller flies on, ``ground_truth`` or ``estimate`` (the EKF);
+    ``rerun``: also write the first flight as a Rerun recording there (:mod:`bulletrace.viz.recording`).
     """
     from bulletrace.dataset import EpisodeDataset, read_episode
     from bulletrace.flights.laps import select_laps
@@ -27,6 +29,10 @@ def fly(checkpoint: str, out_dir: str | Path, track: str = "flat", laps: list[st
     from bulletrace.viz.flight_plots import controller_overlay, paths_plot
     from bulletrace.viz.video import write_mp4
 
+    if rerun is not None:
+        from bulletrace.viz.recording import require_rerun
+
+        require_rerun()  # before flying: the missing extra is said in one line
     if not laps:
         laps = [Path(select_laps(track, [split], laps_dir)[0]["file"]).stem]
     width, height, camera_hz = gate_net_camera(checkpoint, width, height, camera_hz, echo)
@@ -34,7 +40,8 @@ def fly(checkpoint: str, out_dir: str | Path, track: str = "flat", laps: list[st
                      perturb_vel=perturb_vel, seed=seed, width=width, height=height, camera_hz=camera_hz,
                      state_source=state_source)
     out = Path(out_dir)
-    summary = evaluate(checkpoint, cfg, out, workers=workers, video_flights=1 if video else 0, progress=progress)
+    summary = evaluate(checkpoint, cfg, out, workers=workers, video_flights=1 if video or rerun else 0,
+                       progress=progress)
     ds = EpisodeDataset(out / "flights")
     rows = json.loads((out / "results.json").read_text())["flights"]  # in flight order: the first kept frames
     tr = load_track(track)
@@ -53,11 +60,17 @@ def fly(checkpoint: str, out_dir: str | Path, track: str = "flat", laps: list[st
         files["top_down"] = str(paths_plot(out / "top_down.png", tr, eps, reference,
                                            title=f"{name} on {tr.name}: {len(eps)} flight(s) of "
                                                  f"{rows[0]['lap']}{on_estimate}"))
-        if video and ep0.frames is not None:
-            from bulletrace.sim.camera import CameraConfig, CameraModel
+        from bulletrace.sim.camera import CameraConfig, CameraModel
 
-            K = CameraModel(CameraConfig(width=width, height=height)).K
-            files["fpv"] = str(write_mp4(out / "fpv.mp4", controller_overlay(ep0, K, tr.n_gates, name), camera_hz))
+        camera = CameraModel(CameraConfig(width=width, height=height))
+        if video and ep0.frames is not None:
+            files["fpv"] = str(write_mp4(out / "fpv.mp4", controller_overlay(ep0, camera.K, tr.n_gates, name),
+                                         camera_hz))
+        if rerun is not None:
+            from bulletrace.viz.recording import write_recording
+
+            files["rerun"] = str(write_recording(rerun, ep0, tr, camera.K, name=f"{name}: {first}",
+                                                 reference=reference, camera=camera))
     if offline and checkpoint != "expert" and not is_policy(checkpoint):
         from bulletrace.evaluation.protocol import offline_errors
 

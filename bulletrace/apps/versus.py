@@ -46,10 +46,13 @@ def _label(checkpoint: str) -> str:
 
 def run_versus(checkpoint: str, out_dir: str | Path = "runs/demo", track: str = "flat", lap: str = "test_00",
                width: int = 400, height: int = 300, camera_hz: float = 15.0, seed: int = 0,
-               progress: bool = True, laps_dir: str | None = None) -> dict[str, Any]:
+               progress: bool = True, laps_dir: str | None = None, rerun: str | Path | None = None
+               ) -> dict[str, Any]:
     """Fly ``checkpoint`` and the expert on ``lap`` (of ``laps_dir``, default next to the track file);
     write ``versus.mp4``, ``top_down.png`` and
-    ``summary.json`` under ``out_dir`` (the flights under ``controller/`` and ``expert/``).
+    ``summary.json`` under ``out_dir`` (the flights under ``controller/`` and ``expert/``);
+    ``rerun``: also a Rerun recording of the controller's flight there, with the expert's commands
+    at its states and the expert's own flight beside it (:mod:`bulletrace.viz.recording`).
     """
     from bulletrace.apps.fly import gate_net_camera
     from bulletrace.dataset import EpisodeDataset, read_episode
@@ -59,6 +62,10 @@ def run_versus(checkpoint: str, out_dir: str | Path = "runs/demo", track: str = 
     from bulletrace.viz.flight_plots import controller_overlay, paths_plot
     from bulletrace.viz.video import write_mp4
 
+    if rerun is not None:
+        from bulletrace.viz.recording import require_rerun
+
+        require_rerun()  # before flying: the missing extra is said in one line
     width, height, camera_hz = gate_net_camera(checkpoint, width, height, camera_hz, progress)
     out = Path(out_dir)
     cfg = EvalConfig(track=track, laps=[lap], repetitions=1, perturb_pos=0.0, perturb_vel=0.0, seed=seed,
@@ -82,6 +89,12 @@ def run_versus(checkpoint: str, out_dir: str | Path = "runs/demo", track: str = 
     files = {"video": str(write_mp4(out / "versus.mp4", frames, camera_hz)),
              "top_down": str(paths_plot(out / "top_down.png", tr, [(c_name, c_ep), (e_name, e_ep)], reference,
                                         title=f"{c_name} vs MPC expert on {tr.name}, lap {lap}"))}
+    if rerun is not None:
+        from bulletrace.viz.recording import write_recording
+
+        files["rerun"] = str(write_recording(rerun, c_ep, tr, K, name=f"{c_name} on {lap}", reference=reference,
+                                             camera=CameraModel(CameraConfig(width=width, height=height)),
+                                             also=[("expert", e_ep)]))
     summary = {"checkpoint": checkpoint, "track": tr.name, "lap": lap, "n_gates": tr.n_gates, "flights": rows,
                "files": files}
     write_text_atomic(out / "summary.json", json.dumps(summary, indent=2, default=float))

@@ -24,6 +24,9 @@ def build_parser():
     ap.add_argument("--ckpt", type=cli.shipped_or_file, default="vision_gatemap",
                     help="controller checkpoint of the versus demo")
     cli.add_config_options(ap, EvalConfig(), ["width", "height", "camera_hz"])
+    ap.add_argument("--rerun", nargs="?", const="", default=None, metavar="FILE.rrd",
+                    help="also write a Rerun recording of the (controller's) flight to scrub through (default "
+                         "<out>/flight.rrd; pip install 'bulletrace[rerun]', open with: rerun FILE.rrd)")
     return ap
 
 
@@ -33,16 +36,23 @@ def main(args) -> None:
 
 
 def _main(args) -> None:
+    from pathlib import Path
+
+    from bulletrace.files import check_output_path
+
+    rerun = None if args.rerun is None else args.rerun or str(Path(args.out) / "flight.rrd")
+    if rerun is not None:
+        check_output_path(rerun, "file")
     if args.pilot == "versus":
         from bulletrace.apps.versus import run_versus, versus_table
 
         s = run_versus(args.ckpt, args.out, args.track, args.lap or "test_00", args.width, args.height,
-                       args.camera_hz, laps_dir=args.laps_dir)
+                       args.camera_hz, laps_dir=args.laps_dir, rerun=rerun)
         print(versus_table(s))
         print(f"wrote {', '.join(s['files'].values())}")
         return
     s = run_demo(args.out, args.track, args.lap or "train_00", args.pilot, args.width, args.height, args.camera_hz,
-                 laps_dir=args.laps_dir)
+                 laps_dir=args.laps_dir, rerun=rerun)
     lap_time = f"{s['lap_time_s']:.2f} s" if s["lap_time_s"] else "-"
     print(f"gates passed: {s['gates_passed']}/{s['n_gates']}, collision: {s['collision'] or 'none'}, "
           f"lap time: {lap_time}")

@@ -33,6 +33,10 @@ def build_parser():
     cli.add_config_options(ap, EvalConfig(repetitions=1), FIELDS)  # the evaluation protocol's defaults
     cli.add_backend_options(ap)
     ap.add_argument("--no-video", action="store_true", help="skip fpv.mp4")
+    ap.add_argument("--rerun", type=cli.out_file, default=None, metavar="FILE.rrd",
+                    help="also write the first flight as a Rerun recording to scrub through (3-D track, paths, "
+                         "pose, FPV with the front end, commands against the expert's; pip install "
+                         "'bulletrace[rerun]', open with: rerun FILE.rrd)")
     ap.add_argument("--offline", action="store_true",
                     help="also the command errors against the flying MPC (Tables 2-3), one flight per lap")
     ap.add_argument("--out", type=cli.out_dir, default=None,
@@ -65,7 +69,7 @@ def main(args) -> None:
         fly(args.ckpt, out, track=args.track, laps=args.laps, split=args.split, reps=args.repetitions,
             perturb_pos=args.perturb_pos, perturb_vel=args.perturb_vel, seed=args.seed, workers=cli.backend(args),
             width=args.width, height=args.height, camera_hz=args.camera_hz, video=not args.no_video,
-            offline=args.offline, laps_dir=args.laps_dir, state_source=args.state_source)
+            offline=args.offline, laps_dir=args.laps_dir, state_source=args.state_source, rerun=args.rerun)
 
 
 if __name__ == "__main__":
