@@ -75,3 +75,51 @@ def test_fly_evaluates_a_user_policy_by_the_protocol(tmp_path):
                          capture_output=True, text=True, cwd=TESTS)
     assert bad.returncode == 2
     assert bad.stderr.strip().splitlines()[-1].startswith("fly.py: error: policy helpers:nan_factory: act() at t")
+
+
+def test_the_ppo_example_trains_and_flies_under_the_protocol(tmp_path):
+    """examples/ppo_race.py writes the policy and its normalisation; examples/ppo_policy.py flies it
+    through fly --policy (the network's part of the flight is PPO's); its observation is the env's
+    at the same state (the one race_observation)."""
+    pytest.importorskip("stable_baselines3", reason="the rl extra (part of .[dev])")
+    import os
+
+    ppo = tmp_path / "ppo"
+    res = subprocess.run([sys.executable, str(ROOT / "examples" / "ppo_race.py"), "--steps", "512", "--envs", "1",
+                          "--out", str(ppo)], capture_output=True, text=True, cwd=ROOT)
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert (ppo / "ppo_race.zip").exists() and (ppo / "vecnormalize.pkl").exists()
+    curve = json.loads((ppo / "curve.json").read_text())
+    assert all(r["steps"] <= 512 for r in curve), "no bin labelled past the steps run"
+    out = tmp_path / "fly"
+    fly = subprocess.run([sys.executable, "-m", "bulletrace", "fly", "--policy", "examples.ppo_policy:policy",
+                          "--laps", "test_00", "--no-video", "--out", str(out)],
+                         capture_output=True, text=True, cwd=ROOT, env={**os.environ, "PPO_DIR": str(ppo)})
+    assert fly.returncode == 0, fly.stderr[-2000:]
+    row = json.loads((out / "results.json").read_text())["flights"][0]
+    assert row["network_share"] > 0.9
+
+    sys.path.insert(0, str(ROOT))
+    try:
+        from examples.ppo_policy import PPOPolicy
+    finally:
+        sys.path.remove(str(ROOT))
+    from bulletrace.flights.envs import RaceEnv
+
+    env = RaceEnv("flat", lap="train_00")
+    o_env, _ = env.reset(seed=3)
+    pol = PPOPolicy(ppo)
+    pol.use_track(env.track)
+    pol.reset()
+    for _ in range(30):  # a few steps in: time since the start, the gate in the body frame
+        o_env, *_ = env.step(np.array([10.5, 0.2, 0.0, 0.1]))
+    mine = pol.observation(Observation(t=env.world.t - 0.3, state=o_env["state"], next_gate=env.world.race.next_gate))
+    again = pol.observation(Observation(t=env.world.t, state=o_env["state"], next_gate=env.world.race.next_gate))
+    for k in ("state", "gate"):
+        np.testing.assert_allclose(again[k], o_env[k], atol=1e-12)
+    assert again["progress"][0] == o_env["progress"][0]
+    np.testing.assert_allclose(again["progress"][1] - mine["progress"][1], 0.3, atol=1e-9)
+    a = pol.act(Observation(t=env.world.t, state=o_env["state"], next_gate=0))
+    high = env.action_space.high
+    assert a.shape == (4,) and 0 <= a[0] <= high[0] and np.all(np.abs(a[1:]) <= high[1])
+    env.close()

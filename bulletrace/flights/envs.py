@@ -60,6 +60,18 @@ def _number(v: Any) -> bool:
     return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
 
 
+def race_observation(track: Track, state: np.ndarray, next_gate: int, elapsed: float) -> dict[str, np.ndarray]:
+    """The env's ``state``, ``gate`` and ``progress`` entries for a state (13,) whose race's next gate
+    is ``next_gate`` (the last gate once all are passed), ``elapsed`` s after the episode's start: what a
+    policy trained on :class:`RaceEnv` needs (e.g. ``examples/ppo_policy.py`` flying under the protocol).
+    """
+    state = np.asarray(state, dtype=float)
+    g = min(int(next_gate), track.n_gates - 1)
+    r_bw = quat_to_rot(state[3:7]).T  # world -> body
+    gate = np.concatenate([r_bw @ (track.positions[g] - state[:3]), r_bw @ track.normals[g], [track.sizes[g]]])
+    return {"state": state, "gate": gate, "progress": np.array([int(next_gate) / track.n_gates, float(elapsed)])}
+
+
 class RaceEnv(gym.Env):
     """One quadrotor racing a track; see the module docstring for spaces, reward and limits.
 
@@ -145,12 +157,7 @@ class RaceEnv(gym.Env):
 
     def _obs(self) -> dict[str, np.ndarray]:
         s = self.world.state()
-        g = self._gate_index()
-        r_bw = quat_to_rot(s.q).T  # world -> body
-        gate = np.concatenate([r_bw @ (self.track.positions[g] - s.p), r_bw @ self.track.normals[g],
-                               [self.track.sizes[g]]])
-        out = {"state": s.as_array(), "gate": gate,
-               "progress": np.array([self.world.race.next_gate / self.track.n_gates, self.world.t - self._t0])}
+        out = race_observation(self.track, s.as_array(), self.world.race.next_gate, self.world.t - self._t0)
         if self.reference is not None:
             from bulletrace.trajectory import reference_state
 
