@@ -217,10 +217,10 @@ def test_finish_hold_flies_on_after_the_lap_with_the_finish_events(world):
         rollout(world, pol, lap, config=RolloutConfig(**base, finish_hold_s=-1.0))
 
 
-def test_a_crash_while_holding_after_the_finish_keeps_the_finish_events(world):
-    """The expert flies test_00, then on along the lap's straight lead-out into the arena's wall
-    (about 1.2 s after the finish): the flight still counts as a success with its lap time, and
-    the crash is recorded apart."""
+def test_a_finish_hold_ends_before_the_arena_wall(world):
+    """The expert flies test_00, then on along the lap's straight lead-out towards the arena's wall
+    (about 1.2 s after the finish): the hold stops 0.3 s (at its speed) and 0.5 m before the wall
+    instead of flying the video into it; the flight counts as a success with its lap time."""
     from bulletrace.control.mpc import MPCExpert
     from bulletrace.trajectory import lap_dir, load_lap
 
@@ -228,7 +228,12 @@ def test_a_crash_while_holding_after_the_finish_keeps_the_finish_events(world):
     expert = MPCExpert()
     ep = rollout(world, expert, lap, expert=expert,
                  config=RolloutConfig(record_hz=25.0, camera_hz=None, extra_time=3.0, finish_hold_s=3.0))
-    assert ep.events["collision_after_finish"] == "arena" and ep.events["collision"] is None
+    assert ep.events.get("collision_after_finish") is None and ep.events["collision"] is None
     assert ep.success and len(ep.events["gate_times"]) == 10
     assert ep.events["lap_time"] == pytest.approx(lap.lap_time, abs=0.3)
+    arena = world.track.arena
+    assert arena.contains(ep.state[-1, :3], margin=0.3)
+    speed = np.linalg.norm(ep.state[-1, 7:10])
+    gap = min(np.min(ep.state[-1, :3] - arena.low), np.min(arena.high - ep.state[-1, :3]))
+    assert gap < 0.5 + 0.3 * speed + 0.5, "it stopped near the wall, not long before"
     assert ep.t[-1] - ep.events["gate_times"][-1] > 0.5  # it flew on after the last gate

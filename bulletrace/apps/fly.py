@@ -57,9 +57,18 @@ def fly(checkpoint: str, out_dir: str | Path, track: str = "flat", laps: list[st
         reference = load_lap(lap_dir(track, laps_dir) / f"{rows[0]['lap']}.csv", tr)
         eps: list[tuple[str, Any]] = [(r["episode"], read_episode(ds.path(r["episode"]), frames=False)[0]) for r in rows
                if r["lap"] == rows[0]["lap"]][:12]  # the flights of the plotted reference
+        laps_flown = sorted({r["lap"] for r in rows})
+        more = f" (of {len(rows)} over {len(laps_flown)} laps: top_down_all.png)" if len(laps_flown) > 1 else ""
         files["top_down"] = str(paths_plot(out / "top_down.png", tr, eps, reference,
                                            title=f"{name} on {tr.name}: {len(eps)} flight(s) of "
-                                                 f"{rows[0]['lap']}{on_estimate}"))
+                                                 f"{rows[0]['lap']}{more}{on_estimate}"))
+        if len(laps_flown) > 1:
+            from bulletrace.evaluation.protocol import load_paths
+            from bulletrace.viz.flight_plots import outcomes_plot
+
+            files["top_down_all"] = str(outcomes_plot(
+                out / "top_down_all.png", tr, load_paths(out / "paths.npz"), rows,
+                title=f"{name} on {tr.name}: all {len(rows)} flights over {len(laps_flown)} laps{on_estimate}"))
         from bulletrace.sim.camera import CameraConfig, CameraModel
 
         camera = CameraModel(CameraConfig(width=width, height=height))

@@ -287,6 +287,17 @@ def _start(world: World, policy: Policy, reference: Any, expert: Policy | None, 
     return t0, duration, n_total, schedule, front_end, use_camera
 
 
+def _nearing_the_arena_edge(world: World, warn_s: float = 0.3, margin_m: float = 0.5) -> bool:
+    """Whether the drone will leave the arena within ``warn_s`` at its velocity (or is within
+    ``margin_m`` of a wall): a finish hold ends there rather than fly the video into the wall.
+    """
+    s = world.state()
+    ahead = s.p + warn_s * s.v
+    a = world.track.arena
+    lo, hi = np.asarray(a.low, dtype=float) + margin_m, np.asarray(a.high, dtype=float) - margin_m
+    return bool(np.any(ahead < lo) or np.any(ahead > hi) or np.any(s.p < lo) or np.any(s.p > hi))
+
+
 def rollout(world: World, policy: Policy, reference: Any = None, expert: Policy | None = None,
             initial_state: QuadState | None = None, t0: float | None = None,
             config: RolloutConfig | None = None, mixer: Mixer | None = None,
@@ -346,7 +357,8 @@ def rollout(world: World, policy: Policy, reference: Any = None, expert: Policy 
         info = _advance(world, cfg, held.cmd, target - step, t0 + target / hz, reference, estimator)
         if finish is None and info.lap_complete and info.collision is None:
             finish = (world.t, info.as_dict())
-        held_on = finish is not None and world.t < finish[0] + cfg.finish_hold_s - 1e-9
+        held_on = (finish is not None and world.t < finish[0] + cfg.finish_hold_s - 1e-9
+                   and not _nearing_the_arena_edge(world))
         if info.collision is not None or (cfg.stop_on_done and info.done and not held_on):
             recorder.row(world.t, -2, world.state(), held)  # where the flight ended (between ticks: no fresh label)
             break

@@ -95,3 +95,33 @@ def paths_plot(path: str | Path, track: Any, episodes: list[tuple[str, Episode |
     for name, ep in episodes:
         paths[name] = ep.state[:, :3] if isinstance(ep, Episode) else np.asarray(ep)[:, -3:]
     return top_down(path, track, paths, title=title)
+
+
+def outcomes_plot(path: str | Path, track: Any, paths: dict[str, np.ndarray], rows: list[dict[str, Any]],
+                  title: str = "") -> Path:
+    """Top-down PNG of every flight of an evaluation over the track: completed laps green, the
+    others red with a cross where they ended (``paths``: episode -> (N, 4) rows of t, x, y, z as
+    :func:`bulletrace.evaluation.protocol.write_paths` stores them; ``rows``: results.json's flights).
+    """
+    import matplotlib.pyplot as plt
+
+    from bulletrace.viz.plots import draw_track, save_figure
+
+    fig, ax = plt.subplots(figsize=(10, 5.8), dpi=120)
+    draw_track(ax, track)
+    ok = sum(bool(r["success"]) for r in rows if r["episode"] in paths)
+    for r in rows:
+        p = paths.get(r["episode"])
+        if p is None or not len(p):
+            continue
+        good = bool(r["success"])
+        ax.plot(p[:, 1], p[:, 2], lw=0.8, color="tab:green" if good else "tab:red", alpha=0.45 if good else 0.8,
+                zorder=4 if good else 5)
+        if not good:
+            ax.plot(p[-1, 1], p[-1, 2], "x", color="darkred", ms=6, mew=1.5, zorder=6)
+    handles = [plt.Line2D([], [], color="tab:green", label=f"completed ({ok})"),
+               plt.Line2D([], [], color="tab:red", marker="x", mec="darkred",
+                          label=f"not completed ({len(paths) - ok}; x: where it ended)")]
+    ax.legend(handles=handles, loc="upper right", fontsize=8)
+    ax.set_title(title)
+    return save_figure(fig, path)
