@@ -247,3 +247,17 @@ def test_generator_on_tight_track():
         assert g.report.ok, g.report.violations
         assert g.report.gates_passed == 7
         assert g.lap_time >= g.target_lap_time - 1e-9
+
+
+def test_a_start_near_the_floor_is_warned(flat):
+    """The flights start 0.5 s before a lap on its straight continuation: the shipped laps start
+    1-1.6 m up (no warning); looked at 2 s back, train_00's start is 0.39 m up and is named."""
+    from types import SimpleNamespace
+
+    from bulletrace.trajectory.lapsets import low_starts
+
+    laps = [SimpleNamespace(name=n, lap=tj.load_lap(tj.lap_dir("flat") / f"{n}.csv", flat))
+            for n in ("train_00", "train_06", "test_00")]
+    assert low_starts(laps) == []
+    lines = low_starts(laps[:1], lead_s=2.0)
+    assert len(lines) == 1 and lines[0].startswith("train_00: the flights start 2 s before the lap at z = 0.39 m")

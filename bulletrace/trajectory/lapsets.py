@@ -129,6 +129,7 @@ class RegenerateReport:
     all_feasible: bool  # every lap meets every limit (at its achieved lap time)
     line_length: float = math.nan  # m, the racing line from gate 0 to the last gate
     limits: Limits = Limits()
+    warnings: list[str] = dataclasses.field(default_factory=list)  # said after the summary
 
     def table(self) -> str:
         """Target vs achieved lap times and the feasibility maxima, as fixed-width text, with a legend."""
@@ -155,7 +156,7 @@ class RegenerateReport:
             t = np.array([r["lap_time"] for r in self.rows if r["split"] == split])
             out.append(f"{split}: {len(t)} laps, lap time median {np.median(t):.2f} s (min {t.min():.2f}, "
                        f"max {t.max():.2f}), mean speed {self.line_length / np.median(t):.1f} m/s at the median")
-        return "\n".join(out)
+        return "\n".join(out + [f"warning: {w}" for w in self.warnings])
 
 
 def lap_set_settings(track: Track, seed: int, split_sizes: dict[str, int], params: LapParams, limits: Limits,
@@ -301,4 +302,24 @@ def regenerate(track_name: str = "flat", out_dir: str | Path | None = None, seed
         (out / f).unlink(missing_ok=True)
     rows = [g.record() for g in laps]
     return RegenerateReport(track.name, out, rows, plan.fastest_lap_time, time.perf_counter() - t_start,
-                            all(g.report.ok for g in laps), length, limits)
+                            all(g.report.ok for g in laps), length, limits, low_starts(laps, float(track.arena.z[0])))
+
+
+def low_starts(laps: list[Any], floor_z: float = 0.0, lead_s: float = 0.5, clearance_m: float = 0.5) -> list[str]:
+    """One line per lap whose flights would start within ``clearance_m`` of the floor (``floor_z``,
+    m): the evaluation and DAgger start ``lead_s`` before the lap, on its straight continuation back
+    along gate 0's approach, which runs down towards the floor when the approach climbs steeply.
+    """
+    from bulletrace.trajectory import reference_state
+
+    out = []
+    for g in laps:
+        lap = g.lap
+        x = reference_state(lap, float(lap.t0) - lead_s)
+        if x[2] < floor_z + clearance_m:
+            z_lap = float(np.min(lap.sample(lap.sample_times(50.0)).p[:, 2]))
+            out.append(f"{g.name}: the flights start {lead_s:g} s before the lap at z = {x[2]:.2f} m "
+                       f"({np.linalg.norm(x[7:10]):.1f} m/s), under {clearance_m:g} m above the floor and below "
+                       f"the lap's lowest point ({z_lap:.2f} m): gate 0's approach climbs; lower gate 0 or raise "
+                       "the point before it")
+    return out
