@@ -47,6 +47,9 @@ def main(args) -> None:
     print(f"{out}: {len(gen.spec.gates)} gates ({cfg.shape}), draw {gen.attempts} of at most {cfg.max_attempts}; "
           f"feasibility lap {gen.lap.meta['lap_time']:.2f} s, thrust max {r.thrust_max:.2f} m/s², "
           f"|ω| max {r.rate_norm_max:.2f} rad/s, frame clearance {r.min_frame_clearance:.2f} m")
+    print(f"  (the feasibility lap is {cfg.lap_time_factor:g} × {gen.plan.fastest_lap_time:.2f} s, the fastest lap on "
+          f"a quick racing line of {cfg.plan_max_iter} optimiser iterations; make_laps optimises the line fully "
+          "and reports its own, usually faster, fastest feasible lap)")
     if args.train or args.test:
         print(f"laps: {laps_dir} ({args.train} train, {args.test} test)")
 

@@ -261,8 +261,9 @@ def track_yaml(gen: GeneratedTrack, cfg: TrackGenConfig) -> str:
         g["position"] = [float(v) for v in g["position"]]
     header = (f"# Random track from bulletrace.trajectory.track_gen: seed {gen.seed}, {cfg.shape}, {cfg.n_gates} gates "
               f"(draw {gen.attempts}).\n# Format: see bulletrace/sim/track.py. Yaw = direction of flight through the "
-              f"gate.\n# Feasibility lap at {gen.lap.meta['lap_time']:.2f} s (racing line's fastest "
-              f"{gen.plan.fastest_lap_time:.2f} s).\n")
+              f"gate.\n# Feasibility lap at {gen.lap.meta['lap_time']:.2f} s ({cfg.lap_time_factor:g} x the fastest "
+              f"lap of a quick racing line, {gen.plan.fastest_lap_time:.2f} s after {cfg.plan_max_iter} optimiser "
+              "iterations;\n# make_laps optimises the line fully and may find a faster one).\n")
     body = yaml.safe_dump({k: data[k] for k in ("name",)}, sort_keys=False)
     body += "gates:\n" + "".join(f"  - {yaml.safe_dump(g, default_flow_style=True, sort_keys=False).strip()}\n"
                                  for g in data["gates"])
