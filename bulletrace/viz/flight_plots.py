@@ -18,7 +18,8 @@ def controller_overlay(episode: Episode, K: np.ndarray, n_gates: int, label: str
     (dots and velocity arrows), the attention features as a heat map (19×25, red), the image
     baseline's input as an inset, or GateNet's measurement of the next gate (a ring where it puts
     the centre, its range in m; grey when it says the gate is out of view); and a HUD (time, speed,
-    gates, who flies). Frames narrower than 320 px are enlarged (nearest pixel) so the HUD fits.
+    gates, who flies; "no front end" for a flight that reads no camera, e.g. the oracle or the
+    expert). Frames narrower than 320 px are enlarged (nearest pixel) so the HUD fits.
     """
     from bulletrace.vision.overlay import draw_attention
     from bulletrace.viz.video import hud
@@ -55,8 +56,11 @@ def controller_overlay(episode: Episode, K: np.ndarray, n_gates: int, label: str
         i = min(np.searchsorted(episode.t, t), len(episode.t) - 1)
         passed = sum(1 for tg in episode.events.get("gate_times", []) if t_net - 1e-9 <= tg <= t)
         who = "expert (lead-in)" if t < t_net - 1e-9 else (label or "network")
-        f = hud(f, [f"t {t - t_net:+5.2f} s  v {np.linalg.norm(episode.state[i, 7:10]):4.1f} m/s",
-                    f"gates {passed}/{n_gates}  {who}"])
+        lines = [f"t {t - t_net:+5.2f} s  v {np.linalg.norm(episode.state[i, 7:10]):4.1f} m/s",
+                 f"gates {passed}/{n_gates}  {who}"]
+        if not fe and t >= t_net - 1e-9:  # nothing drawn: say why, so a blind flight is not taken for a camera's
+            lines.append("no front end: flies on the state")
+        f = hud(f, lines)
         out.append(f)
     return out
 
