@@ -7,7 +7,9 @@ Starts the project's local Ray (``parallel.ray_session``: 2 CPUs, no dashboard) 
 listening socket of the Ray processes (this process and all its descendants: GCS, raylet,
 agents, workers) with psutil, after the workers have started; then: the 8 evaluation flights with 2 Ray
 workers; a perturbed MPC collection with 2 Ray workers; the same 8 flights while one running
-Ray worker is killed with SIGKILL; the function's own error propagating. Shuts Ray down.
+Ray worker is killed with SIGKILL; the function's own error propagating; a researcher's own
+policy (``fly --policy``: examples/reference_tracker.py) flown by Ray workers as by one process.
+Shuts Ray down.
 """
 
 import json
@@ -18,9 +20,10 @@ from pathlib import Path
 import psutil
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(1, str(Path(__file__).resolve().parent.parent))  # examples/ (as fly --policy adds the cwd)
 from test_parallel import EVAL, ORACLE, assert_same_episodes, kill_when_busy, ray_task_pids  # noqa: E402
 
-from bulletrace.evaluation.protocol import evaluate  # noqa: E402
+from bulletrace.evaluation.protocol import EvalConfig, evaluate  # noqa: E402
 from bulletrace.flights.collect import CollectConfig, collect  # noqa: E402
 from bulletrace.parallel import Backend, is_loopback, ray_session, run_parallel  # noqa: E402
 
@@ -60,6 +63,10 @@ def main(reference: Path, work: Path) -> dict:
             evaluate(ORACLE, EVAL, work / "killed", workers=ray2, progress=False)
         out["killed"] = killed
         out["same_after_kill"] = assert_same_episodes(reference, work / "killed" / "flights")
+        own, cfg_own = "policy:examples.reference_tracker:factory", EvalConfig(laps=["test_03"], repetitions=2)
+        evaluate(own, cfg_own, work / "own_one", workers=1, progress=False)
+        evaluate(own, cfg_own, work / "own_ray", workers=ray2, progress=False)
+        out["same_user_policy"] = assert_same_episodes(work / "own_one" / "flights", work / "own_ray" / "flights")
         out["results"] = sorted(run_parallel(operator.truediv, [1, 2, 3, 4], ray2, shared=2))
         try:
             list(run_parallel(operator.truediv, [1, 2, 3, 4], ray2, shared=0))

@@ -177,8 +177,8 @@ def test_ray_address_nobody_answers_is_one_line():
 
 
 def test_ray_backend(reference_flights, tmp_path):
-    """Bit-identical evaluation and collection with 2 Ray workers, a killed Ray worker costing
-    nothing, the function's own error propagated (tests/ray_checks.py, in its own process)."""
+    """Bit-identical evaluation and collection with 2 Ray workers (a user policy's too), a killed Ray
+    worker costing nothing, the function's own error propagated (tests/ray_checks.py, in its own process)."""
     res = subprocess.run([sys.executable, str(Path(__file__).with_name("ray_checks.py")), str(reference_flights),
                           str(tmp_path)], capture_output=True, text=True, timeout=600, cwd=ROOT)
     assert res.returncode == 0, res.stderr[-3000:]
@@ -192,6 +192,7 @@ def test_ray_backend(reference_flights, tmp_path):
     assert out["same_evaluation"] == 8 and out["same_collection"] == 3
     assert out["killed"], "no Ray worker was killed: the check did not test anything"
     assert out["same_after_kill"] == 8
+    assert out["same_user_policy"] == 2, "fly --policy's flights differ on Ray"
     assert out["results"] == [0.5, 1.0, 1.5, 2.0] and out["error"] == "ZeroDivisionError"
     assert "division by zero" in out["error_message"]
 
