@@ -10,6 +10,7 @@ when they are parsed, before any work.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Any
 
 from bulletrace.config import ConfigError
@@ -68,3 +69,32 @@ def check_flight_settings(cfg: Any, source: str, prefix: str = "") -> None:
     if physics_hz is not None and hasattr(cfg, "camera_hz") and not cfg.camera_hz <= physics_hz:
         raise ConfigError(source, prefix + "camera_hz", f"a rate <= physics_hz ({physics_hz:g} Hz)", cfg.camera_hz)
 
+
+
+@dataclass
+class FlightSettings:
+    """The settings every flying job shares, declared once: collection (:class:`CollectConfig`),
+    evaluation (:class:`EvalConfig`) and DAgger (:class:`DaggerConfig`) are subclasses (each may
+    change a default: the evaluation's starts are perturbed, a collection's are not) and validate
+    them with :func:`check_flight_settings`, one set of limits.
+
+    ``track``: a track name under ``worlds/`` or a YAML path; ``laps_dir``: its laps folder (None:
+    next to the track file); ``perturb_pos`` / ``perturb_vel``: uniform ± start perturbation on each
+    axis (m, m/s); ``seed``: every flight derives its own from it; ``width`` / ``height`` (px) and
+    ``camera_hz`` (Hz): the FPV camera; ``state_source``: what the flying policy sees, the
+    simulator's ``ground_truth`` or the on-board EKF's ``estimate``.
+    """
+
+    track: str = "flat"
+    laps_dir: str | None = None
+    perturb_pos: float = 0.0
+    perturb_vel: float = 0.0
+    seed: int = 0
+    width: int = 400
+    height: int = 300
+    camera_hz: float = 15.0
+    state_source: str = "ground_truth"
+
+    def validate_flight(self, source: str, prefix: str = "") -> None:
+        """ConfigError naming ``source`` and the field for the first shared setting out of its limit."""
+        check_flight_settings(self, source, prefix)

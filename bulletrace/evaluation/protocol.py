@@ -32,7 +32,7 @@ from bulletrace.dataset import EpisodeDataset
 from bulletrace.flights.policy_flights import FlightSpec, fly_eval, fly_offline
 from bulletrace.flights.user_policy import PREFIX, is_policy, load_policy, source_sha256
 from bulletrace.flights.workers import flight_assets, write_result
-from bulletrace.limits import check_flight_settings
+from bulletrace.limits import FlightSettings
 from bulletrace.parallel import Backend, run_parallel
 from bulletrace.tables import record_settings, table, write_text_atomic
 
@@ -40,28 +40,22 @@ COMMANDS = ("throttle", "roll_rate", "pitch_rate", "yaw_rate")
 
 
 @dataclass
-class EvalConfig:
-    """Which flights: ``laps`` (names or splits), ``repetitions`` each, start perturbations
-    (m, m/s, uniform ±), the camera, ``lead_s`` (s flown by the expert before the lap's
-    start) and ``extra_time`` (s flown past the reference's end).
+class EvalConfig(FlightSettings):
+    """Which flights (the shared flight settings: :class:`bulletrace.limits.FlightSettings`, with the
+    paper's start perturbations): ``laps`` (names or splits), ``repetitions`` each, ``lead_s`` (s
+    flown by the expert before the lap's start) and ``extra_time`` (s flown past the reference's end).
+    With ``state_source: estimate`` the controller (and the lead's expert) fly on the EKF.
     """
 
-    track: str = "flat"
     laps: list[str] = field(default_factory=lambda: ["test"])
-    laps_dir: str | None = None  # the track's laps folder; None: next to the track file
     repetitions: int = 3
     perturb_pos: float = 0.2
     perturb_vel: float = 0.5
-    seed: int = 0
-    width: int = 400
-    height: int = 300
-    camera_hz: float = 15.0
     lead_s: float = 0.5
     extra_time: float = 1.0
-    state_source: str = "ground_truth"  # or "estimate": the controller (and the lead's expert) fly on the EKF
 
     def validate(self, source: str = "<EvalConfig>", prefix: str = "") -> None:
-        check_flight_settings(self, source, prefix)
+        self.validate_flight(source, prefix)
         checks = [("lead_s", 0 <= self.lead_s <= 3, "a lead in [0, 3] s"),
                   ("extra_time", 0 <= self.extra_time <= 10, "a time in [0, 10] s")]
         for name, ok, expected in checks:

@@ -30,7 +30,7 @@ from bulletrace.dataset import EpisodeDataset
 from bulletrace.flights.laps import episode_name, lap_set_sha256, perturbed_start, select_laps
 from bulletrace.flights.rollout import STATE_SOURCES, Episode, RolloutConfig, rollout
 from bulletrace.flights.workers import episode_result, flight_assets, worker_cache, write_result
-from bulletrace.limits import check_flight_settings
+from bulletrace.limits import FlightSettings
 from bulletrace.parallel import Backend, run_parallel
 from bulletrace.sim.camera import CameraConfig
 from bulletrace.sim.track import Track, load_track
@@ -40,31 +40,25 @@ from bulletrace.vision.frontend import TracksFrontEnd
 
 
 @dataclass
-class CollectConfig:
-    """What to collect. ``laps``: lap names (``train_03``) or split names (``train``); empty = all."""
+class CollectConfig(FlightSettings):
+    """What to collect (the shared flight settings: :class:`bulletrace.limits.FlightSettings`; the
+    starts are not perturbed by default). ``laps``: lap names (``train_03``) or split names
+    (``train``); empty = all.
+    """
 
-    track: str = "flat"
     laps: list[str] = field(default_factory=list)
-    laps_dir: str | None = None  # the track's laps folder; None: next to the track file (lap_dir)
     repetitions: int = 1
-    perturb_pos: float = 0.0  # m, uniform ± on each axis of the initial position
-    perturb_vel: float = 0.0  # m/s, uniform ± on each axis of the initial velocity
     mode: Literal["expert", "replay"] = "expert"
     camera: bool = False
-    width: int = 400
-    height: int = 300
-    camera_hz: float = 15.0
     physics_hz: float = 500.0
     motor_tau: float = 0.03
     features: bool = False  # the tracks front end in the loop: 40×5 per frame in Episode.front_end
     gaze: bool = False  # modelled gaze at 60 Hz; with the frames it rebuilds the attention maps exactly
     keep_frames: bool = True
-    seed: int = 0
     mpc: MPCConfig = field(default_factory=MPCConfig)
-    state_source: str = "ground_truth"  # or "estimate": the expert flies on the EKF's estimate
 
     def validate(self, source: str = "<CollectConfig>", prefix: str = "") -> None:
-        check_flight_settings(self, source, prefix)
+        self.validate_flight(source, prefix)
         if (self.features or self.gaze or self.mode == "replay") and not self.camera:
             raise ConfigError(source, prefix + "camera", "true when features, gaze or replay are asked for",
                               self.camera)

@@ -53,23 +53,23 @@ from bulletrace.flights.policy_flights import FlightSpec, fly_dagger
 from bulletrace.flights.rollout import STATE_SOURCES
 from bulletrace.flights.workers import flight_assets, write_result
 from bulletrace.learning.dagger_data import DaggerData
-from bulletrace.limits import check_flight_settings
+from bulletrace.limits import FlightSettings
 from bulletrace.parallel import Backend, run_parallel
 from bulletrace.tables import record_settings
 
 
 @dataclass
-class DaggerConfig:
+class DaggerConfig(FlightSettings):
     """A DAgger run. Times in s, thresholds in m/s² (c) and rad/s (ω), noise the same units.
 
-    ``rollouts`` / ``epochs``: per round (a list, one entry per round). ``val_laps``: training
-    laps whose flights are only used for validation. ``attention``: the attention checkpoint
-    the ``attention`` branch needs. ``label_iterations``: SQP iterations of each label solve.
+    The shared flight settings (:class:`bulletrace.limits.FlightSettings`, with the paper's start
+    perturbations; ``state_source: estimate``: network and expert fly, and the network learns, on
+    the EKF). ``rollouts`` / ``epochs``: per round (a list, one entry per round). ``val_laps``:
+    training laps whose flights are only used for validation. ``attention``: the attention
+    checkpoint the ``attention`` branch needs. ``label_iterations``: SQP iterations of each label solve.
     """
 
     branch: str = "attention"
-    track: str = "flat"
-    laps_dir: str | None = None  # the track's laps folder; None: next to the track file
     rollouts: list[int] = field(default_factory=lambda: [30] * 5)
     epochs: list[int] = field(default_factory=lambda: [20] * 5)
     threshold: float = 1.0
@@ -91,17 +91,12 @@ class DaggerConfig:
     batch_size: int = 32
     grad_clip: float = 0.2
     max_samples_per_epoch: int = 0  # 0: every sample each epoch; else a random subset of this size
-    width: int = 400
-    height: int = 300
-    camera_hz: float = 15.0
     label_iterations: int = 10  # SQP iterations per label (stops at convergence, MPCConfig.sqp_tol)
     attention: str | None = None
     net: DDAConfig = field(default_factory=DDAConfig)
-    seed: int = 0
     # Track files whose training laps join the track's own in every round (e.g. random tracks,
     # tools/train_controller.py --random-tracks); their flights never go to validation.
     extra_tracks: list[str] = field(default_factory=list)
-    state_source: str = "ground_truth"  # or "estimate": network and expert fly (and the network learns) on the EKF
     # What the expert tracks when it labels (control.teachers): "time", the paper's time-indexed
     # reference; "line" (ours), the racing line fixed to the gates, from the drone's progress.
     teacher: str = "time"
@@ -113,7 +108,7 @@ class DaggerConfig:
         checks = self._checks()
         for i, (name, ok, expected) in enumerate(checks):
             if i == 3:  # after the rounds' lengths, as before: the flight settings shared with the evaluation
-                check_flight_settings(self, source, prefix)
+                self.validate_flight(source, prefix)
             if not ok:
                 raise ConfigError(source, prefix + name, expected, getattr(self, name))
         self.net.validate(source, prefix + "net.")
