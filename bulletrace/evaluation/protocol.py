@@ -34,6 +34,7 @@ from bulletrace.flights.user_policy import PREFIX, is_policy, load_policy, sourc
 from bulletrace.flights.workers import flight_assets, write_result
 from bulletrace.limits import FlightSettings
 from bulletrace.parallel import Backend, run_parallel
+from bulletrace.sim.track import Track
 from bulletrace.tables import record_settings, table, write_text_atomic
 
 COMMANDS = ("throttle", "roll_rate", "pitch_rate", "yaw_rate")
@@ -76,12 +77,12 @@ def wilson_interval(successes: int, trials: int, z: float = 1.959963984540054) -
     return (0.0 if successes == 0 else lo, 1.0 if successes == trials else hi)
 
 
-def flight_specs(cfg: EvalConfig) -> list[FlightSpec]:
-    """Every flight of ``cfg``: laps × repetitions, a seed per flight."""
+def flight_specs(cfg: EvalConfig, track: Track | None = None) -> list[FlightSpec]:
+    """Every flight of ``cfg``: laps × repetitions, a seed per flight (``track``: ``cfg.track``, loaded)."""
     from bulletrace.flights.laps import select_laps
 
     specs = []
-    for e in select_laps(cfg.track, cfg.laps, cfg.laps_dir):
+    for e in select_laps(track if track is not None else cfg.track, cfg.laps, cfg.laps_dir):
         lap = Path(e["file"]).stem
         for rep in range(cfg.repetitions):
             seed = int(np.random.SeedSequence([cfg.seed, int(e["seed"]) % 2**32, rep]).generate_state(1)[0])
@@ -122,7 +123,10 @@ def evaluate(checkpoint: str, cfg: EvalConfig, out_dir: str | Path, workers: int
         # The bytes read once: the id recorded is that of the network flown, even if the file changes meanwhile.
         blob = Blob.from_path(checkpoint)
         read_controller_checkpoint(blob)  # a bad file fails here, once, with its name
-    specs = flight_specs(cfg)
+    from bulletrace.sim.track import load_track
+
+    track = load_track(cfg.track)  # once: the specs, the workers' assets and the summary share it
+    specs = flight_specs(cfg, track)
     out = Path(out_dir)
     flown = blob.sha256[:16] if blob is not None else policy_id or "expert"
     record_settings(out / "config.json", {"checkpoint_sha": flown, "config": settings_of(cfg)}, "an evaluation")
@@ -130,7 +134,7 @@ def evaluate(checkpoint: str, cfg: EvalConfig, out_dir: str | Path, workers: int
     todo = [s for s in specs if not ds.has(s.name)]
     tasks = [{"config": cfg, "spec": s, "checkpoint": checkpoint, "keep_frames": specs.index(s) < video_flights}
              for s in todo]
-    shared = flight_assets(cfg.track, cfg.laps_dir, [s.lap for s in todo]) if todo else None
+    shared = flight_assets(track, cfg.laps_dir, [s.lap for s in todo]) if todo else None
     if shared is not None:
         shared["checkpoint"] = blob
         shared["policy"] = checkpoint if policy_id else None
@@ -144,17 +148,11 @@ def evaluate(checkpoint: str, cfg: EvalConfig, out_dir: str | Path, workers: int
     rows = [ds.index[s.name] for s in specs]
     if tasks or not (out / "paths.npz").exists():  # a re-run that flew nothing leaves it as it is
         write_paths(out / "paths.npz", ds, [r["episode"] for r in rows])
-    result = summarise(rows, n_gates=_n_gates(cfg.track))
+    result = summarise(rows, n_gates=track.n_gates)
     result.update({"checkpoint": checkpoint, "config": to_mapping(cfg)})
     write_text_atomic(out / "results.json", json.dumps({"summary": result, "flights": rows}, indent=1,
                                                        default=float))
     return result
-
-
-def _n_gates(track: str) -> int:
-    from bulletrace.sim.track import load_track
-
-    return load_track(track).n_gates
 
 
 def summarise(rows: list[dict[str, Any]], n_gates: int) -> dict[str, Any]:

@@ -18,20 +18,22 @@ from typing import Any
 import numpy as np
 
 from bulletrace.parallel import Blob
+from bulletrace.sim.track import Track
 from bulletrace.sim.world import World, WorldConfig
 
 
-def flight_assets(track: str, laps_dir: str | None, laps: list[str], checkpoint: str | None = None,
+def flight_assets(track: str | Track, laps_dir: str | None, laps: list[str], checkpoint: str | None = None,
                   lines: bool = False) -> dict[str, Any]:
-    """``{"track": Track, "laps": {name: SampledLap}, "checkpoint": Blob | None}`` for a job; with
-    ``lines`` also ``"lines"``: each lap's racing line (:func:`bulletrace.trajectory.nominal_lap`
-    at the lap's lap time), what the ``line`` teacher tracks.
+    """``{"track": Track, "laps": {name: SampledLap}, "checkpoint": Blob | None}`` for a job on
+    ``track`` (a loaded Track, or its name or file); with ``lines`` also ``"lines"``: each lap's
+    racing line (:func:`bulletrace.trajectory.nominal_lap` at the lap's lap time), what the ``line``
+    teacher tracks.
     """
     from bulletrace.sim.track import load_track
     from bulletrace.trajectory import lap_dir, load_lap, nominal_lap
 
-    tr = load_track(track)
-    folder = lap_dir(track, laps_dir)
+    tr = track if isinstance(track, Track) else load_track(track)
+    folder = lap_dir(tr.source, laps_dir)
     assets: dict[str, Any] = {
         "track": tr, "laps": {name: load_lap(folder / f"{name}.csv", tr) for name in sorted(set(laps))},
         "checkpoint": Blob.from_path(checkpoint) if checkpoint not in (None, "expert") else None}
