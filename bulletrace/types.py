@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any, NotRequired, Protocol, TypedDict
 
 import numpy as np
 
@@ -150,3 +150,52 @@ class Episode:
     def frame_index(self, t: np.ndarray) -> np.ndarray:
         """Index of the latest frame rendered at or before each time in ``t`` (−1: none yet)."""
         return np.searchsorted(self.frame_t, np.asarray(t) + 1e-9, side="right") - 1
+
+
+class FlightRow(TypedDict):
+    """One controller flight's summary (a row of ``results.json``'s ``flights`` and of the episode
+    index): names, the seed, gates counted from the network's take-over at ``t_network`` (s),
+    ``collision`` (what it hit, None), ``lap_time`` (s, None unless completed), the position error
+    to the reference after the take-over (m), the share of those ticks the network flew, the
+    flight's length (s); ``track``: the track file of a DAgger flight on another track.
+    """
+
+    episode: str
+    lap: str
+    split: str
+    repetition: int
+    seed: int
+    gates: int
+    gates_before_network: int
+    success: bool
+    collision: str | None
+    lap_time: float | None
+    t_network: float
+    mean_err_m: float | None
+    max_err_m: float | None
+    network_share: float
+    flight_s: float
+    track: NotRequired[str]
+
+
+class DaggerRow(FlightRow):
+    """A DAgger flight's row: its ``round``, whether its ticks are ``used`` for training (no collision,
+    error within the run's ``drop_error_m``), the fresh successful ``labels``, the expert's
+    ``takeovers``, the failed label solves; ``line_err_m``: the mean error to the line teacher's line (m).
+    """
+
+    round: int
+    used: bool
+    labels: int
+    takeovers: int
+    label_failures: int
+    line_err_m: NotRequired[float]
+
+
+class FlightResult(TypedDict):
+    """What a worker returns for one flight; the driver writes it (``flights.workers.write_result``)."""
+
+    name: str
+    episode: Episode
+    row: dict[str, Any]
+    extras: dict[str, Any] | None

@@ -36,6 +36,7 @@ from bulletrace.sim.camera import CameraConfig
 from bulletrace.sim.track import Track, load_track
 from bulletrace.sim.world import QuadState, World, WorldConfig
 from bulletrace.tables import record_settings, table
+from bulletrace.types import FlightResult
 from bulletrace.vision.frontend import TracksFrontEnd
 
 
@@ -125,7 +126,7 @@ def front_end_extras(cfg: CollectConfig, world: World, track: Track, ep: Episode
     return extras
 
 
-def _collect_flight(task: dict[str, Any], shared: dict[str, Any]) -> dict[str, Any]:
+def _collect_flight(task: dict[str, Any], shared: dict[str, Any]) -> FlightResult:
     """Worker: fly (or replay) one repetition of one lap; returns the episode for the driver to write."""
     cfg: CollectConfig = task["config"]
     entry, rep = task["entry"], task["rep"]

@@ -34,7 +34,7 @@ from bulletrace.flights.workers import episode_result, worker_cache
 from bulletrace.sim.camera import CameraConfig
 from bulletrace.sim.world import QuadState, WorldConfig
 from bulletrace.trajectory import reference_state
-from bulletrace.types import Observation
+from bulletrace.types import DaggerRow, FlightResult, FlightRow, Observation
 
 
 @dataclass
@@ -147,7 +147,7 @@ def flight_start(reference: Any, lead_s: float, perturb_pos: float, perturb_vel:
     return t_start, x0
 
 
-def flight_row(ep, spec: FlightSpec, t_network: float) -> dict[str, Any]:
+def flight_row(ep, spec: FlightSpec, t_network: float) -> FlightRow:
     """The summary of one controller flight; gates count from ``t_network`` (out of all the track's)."""
     gate_times = np.asarray(ep.events.get("gate_times", []), dtype=float)
     after = ep.t >= t_network - 1e-9
@@ -163,7 +163,7 @@ def flight_row(ep, spec: FlightSpec, t_network: float) -> dict[str, Any]:
             "flight_s": float(ep.t[-1] - ep.t[0])}
 
 
-def fly_dagger(task: dict[str, Any], shared: dict[str, Any]) -> dict[str, Any]:
+def fly_dagger(task: dict[str, Any], shared: dict[str, Any]) -> FlightResult:
     """Worker: one DAgger flight with the round's checkpoint (``shared``: :func:`flight_assets`)."""
     cfg, spec, r = task["config"], task["spec"], task["round"]
     c = worker_cache()
@@ -193,17 +193,19 @@ def fly_dagger(task: dict[str, Any], shared: dict[str, Any]) -> dict[str, Any]:
     ep.meta.update({"lap": spec.lap, "split": spec.split, "round": r, "seed": spec.seed, "kind": "dagger",
                     "t_network": float(reference.t0), "noisy_ticks": mixer.noisy_ticks,
                     "takeovers": mixer.takeovers})
-    row = flight_row(ep, spec, float(reference.t0))
+    base = flight_row(ep, spec, float(reference.t0))
+    err = base["mean_err_m"] or 0
+    if isinstance(expert, LineTeacher):  # the line teacher's flights are judged by the error to its line
+        ep.meta["teacher"] = "line"
+        err = float(np.mean(expert.errors)) if expert.errors else 0.0
+    row: DaggerRow = {**base, "round": r, "used": bool(base["collision"] is None and err <= cfg.drop_error_m),
+                      "labels": int(np.sum(ep.label_fresh & ep.solve_ok)), "takeovers": mixer.takeovers,
+                      "label_failures": int(np.sum(ep.label_fresh & ~ep.solve_ok))}
+    if isinstance(expert, LineTeacher):
+        row["line_err_m"] = err
     if spec.track is not None:
         row["track"] = spec.track
         ep.meta["track_file"] = spec.track
-    err = row["mean_err_m"] or 0
-    if isinstance(expert, LineTeacher):  # the line teacher's flights are judged by the error to its line
-        ep.meta["teacher"] = "line"
-        row["line_err_m"] = err = float(np.mean(expert.errors)) if expert.errors else 0.0
-    row.update({"round": r, "used": bool(row["collision"] is None and err <= cfg.drop_error_m),
-                "labels": int(np.sum(ep.label_fresh & ep.solve_ok)), "takeovers": mixer.takeovers,
-                "label_failures": int(np.sum(ep.label_fresh & ~ep.solve_ok))})
     return episode_result(spec.name, ep, row)
 
 
@@ -212,7 +214,7 @@ def _world_config(width: int, height: int, camera: bool) -> WorldConfig:
     return WorldConfig(camera=CameraConfig(width=width, height=height) if camera else None)
 
 
-def fly_eval(task: dict[str, Any], shared: dict[str, Any]) -> dict[str, Any]:
+def fly_eval(task: dict[str, Any], shared: dict[str, Any]) -> FlightResult:
     """Worker: one evaluation flight of the controller in ``shared["checkpoint"]``, or of the
     MPC expert when that is None.
 

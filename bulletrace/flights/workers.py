@@ -13,6 +13,7 @@ the start of a flight, so what ran before in the same worker does not change it.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -20,6 +21,7 @@ import numpy as np
 from bulletrace.parallel import Blob
 from bulletrace.sim.track import Track
 from bulletrace.sim.world import World, WorldConfig
+from bulletrace.types import FlightResult
 
 
 def flight_assets(track: str | Track, laps_dir: str | None, laps: list[str], checkpoint: str | None = None,
@@ -116,13 +118,13 @@ def worker_cache() -> WorkerCache:
     return _CACHE
 
 
-def episode_result(name: str, episode: Any, row: dict[str, Any], extras: dict[str, Any] | None = None
-                   ) -> dict[str, Any]:
+def episode_result(name: str, episode: Any, row: Mapping[str, Any], extras: dict[str, Any] | None = None
+                   ) -> FlightResult:
     """What a worker returns for one flight; the driver writes it (:func:`write_result`)."""
-    return {"name": name, "episode": episode, "row": row, "extras": extras}
+    return {"name": name, "episode": episode, "row": dict(row), "extras": extras}
 
 
-def write_result(ds: Any, result: dict[str, Any]) -> dict[str, Any]:
+def write_result(ds: Any, result: FlightResult) -> dict[str, Any]:
     """Write a worker's episode into the dataset ``ds`` (atomically, with its index row); the row."""
     ds.add(result["name"], result["episode"], summary=result["row"], extras=result["extras"])
     return result["row"]
