@@ -50,6 +50,9 @@ def build_parser():
     for name in ("width", "height", "camera_hz"):  # the shared options' checks, the preset's values by default
         flag, kind, what = cli.FIELD_OPTIONS[name]
         ap.add_argument(flag, type=kind, default=None, help=f"{what}; none given: the preset's")
+    ap.add_argument("--rounds", type=cli.bounded_int(1, 100, "rounds"), default=None,
+                    help="DAgger rounds (each with the preset's flights and epochs per round; none given: the "
+                         "preset's)")
     ap.add_argument("--takeover", type=cli.nonneg_float, default=0.0,
                     help="m: the position takeover (ours; how models/oracle.pt was trained): the expert takes over "
                          "beyond this error to the reference, until back within half of it, with the threshold "
@@ -107,6 +110,11 @@ def main(args) -> None:
         if not extra["extra_tracks"]:
             raise ValueError(f"--random-tracks {args.random_tracks}: no seed from {args.random_seed} gave a "
                              "feasible track; try another --random-seed")
+    if args.rounds is not None:
+        from bulletrace.learning.dagger import PRESETS
+
+        per = PRESETS[args.preset]
+        extra.update(rollouts=[per["rollouts"][-1]] * args.rounds, epochs=[per["epochs"][-1]] * args.rounds)
     cfg = preset_config(args.preset, args.branch, attention=args.attention, track=args.track, seed=args.seed,
                         **extra)
     with cli.output_dir(out):
