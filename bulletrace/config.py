@@ -105,11 +105,13 @@ class UniqueKeyLoader(yaml.SafeLoader):
     """
 
     def get_single_data(self) -> Any:
+        """The document's single node, with duplicate keys refused (as ``SafeLoader.get_single_data``)."""
         node = self.get_single_node()
         expanded_size(node)
         return None if node is None else self.construct_document(node)
 
     def construct_mapping(self, node: yaml.Node, deep: bool = False) -> dict[Any, Any]:
+        """A mapping node as a dict; a key given twice is a ConfigError naming it."""
         if isinstance(node, yaml.MappingNode):
             seen: dict[Any, yaml.Node] = {}
             for key_node, _ in node.value:

@@ -313,6 +313,7 @@ class EpisodeDataset:
             self._save_index()
 
     def path(self, name: str) -> Path:
+        """The file of episode ``name`` in this folder."""
         return self.root / f"{name}.h5"
 
     def has(self, name: str) -> bool:
@@ -340,6 +341,7 @@ class EpisodeDataset:
         write_text_atomic(self.index_path, json.dumps(self.index, indent=1, sort_keys=True, default=_json_default))
 
     def names(self) -> list[str]:
+        """The episodes in the index, in the order they were added."""
         return sorted(self.index)
 
     def __len__(self) -> int:

@@ -136,6 +136,7 @@ class Blob:
 
     @classmethod
     def from_path(cls, path: str | Path) -> Blob:
+        """The file's bytes and their SHA-256 (read once)."""
         data = Path(path).read_bytes()
         return cls(str(path), data, hashlib.sha256(data).hexdigest())
 

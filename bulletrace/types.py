@@ -26,7 +26,8 @@ class Reference(Protocol):
     t0: float
     t_end: float
 
-    def sample(self, t: Any) -> Any: ...
+    def sample(self, t: Any) -> Any:
+        """The reference's flat outputs (position and derivatives, yaw) at times ``t`` (s)."""
 
 
 @dataclass
@@ -62,11 +63,14 @@ class Policy(Protocol):
     """
 
     @property
-    def rate_hz(self) -> float: ...
+    def rate_hz(self) -> float:
+        """Hz: how often the rollout asks for a command."""
 
-    def reset(self) -> None: ...
+    def reset(self) -> None:
+        """Start a flight."""
 
-    def act(self, obs: Observation) -> np.ndarray: ...
+    def act(self, obs: Observation) -> np.ndarray:
+        """The command (4,): collective thrust m/s², body rates ωx, ωy, ωz rad/s."""
 
 
 class FrontEnd(Protocol):
@@ -81,9 +85,11 @@ class FrontEnd(Protocol):
 
     name: str
 
-    def reset(self, rng: np.random.Generator) -> None: ...
+    def reset(self, rng: np.random.Generator) -> None:
+        """Start a flight (``rng``: the episode's generator)."""
 
-    def __call__(self, image: np.ndarray, t: float) -> dict[str, np.ndarray]: ...
+    def __call__(self, image: np.ndarray, t: float) -> dict[str, np.ndarray]:
+        """The fixed-shape outputs for the frame ``image`` (H, W, 3 uint8) taken at ``t`` (s)."""
 
 
 Mixer = Callable[[float, np.ndarray, "np.ndarray | None", "Observation"], "tuple[np.ndarray, bool]"]
@@ -137,10 +143,12 @@ class Episode:
 
     @property
     def gates_passed(self) -> int:
+        """Gates passed in order during the flight."""
         return len(self.events.get("gate_times", []))
 
     @property
     def success(self) -> bool:
+        """Whether the lap was completed without a collision."""
         return bool(self.events.get("lap_complete")) and self.events.get("collision") is None
 
     def position_error(self) -> np.ndarray:

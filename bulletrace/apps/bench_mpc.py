@@ -54,18 +54,22 @@ class SinusoidReference:
 
     @classmethod
     def circle(cls, radius: float, speed: float, height: float = 2.0) -> SinusoidReference:
+        """A horizontal circle of ``radius`` m flown at ``speed`` m/s, ``height`` m up."""
         w = speed / radius
         return cls((0, 0, height), (radius, radius, 0), (w, w, 0), (math.pi / 2, 0, 0))
 
     @classmethod
     def figure_eight(cls, size: float, w: float, height: float = 2.0) -> SinusoidReference:
+        """A figure-eight (lemniscate) of half-width ``size`` m at angular rate ``w`` rad/s, ``height`` m up."""
         return cls((0, 0, height), (size, size / 2, 0), (w, 2 * w, 0), (0, 0, 0))
 
     @classmethod
     def hover(cls, position, yaw: float = 0.0) -> SinusoidReference:
+        """Hovering at ``position`` (world m) with heading ``yaw`` (rad)."""
         return cls(position, (0, 0, 0), (0, 0, 0), (0, 0, 0), yaw_fixed=yaw)
 
     def sample(self, t) -> FlatSample:
+        """Position and its derivatives at times ``t`` (s)."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
         arg = self.w * t[:, None] + self.phi
         sn, cs = np.sin(arg), np.cos(arg)

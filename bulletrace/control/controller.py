@@ -265,6 +265,7 @@ class DDAController:
             self.privileged.track = track
 
     def reset(self) -> None:
+        """Start a flight: an empty history and the rung's noise re-seeded from the first state."""
         self.history.reset()
         self._seed_pending = True  # a rung's noise is seeded from the flight's first state
 
@@ -297,6 +298,7 @@ class DDAController:
         return item
 
     def act(self, obs: Observation) -> np.ndarray:
+        """The command (c m/s², body rates rad/s) for this tick's observation (pushed onto the history)."""
         self.history.push(self.step_inputs(obs))
         win = self.history.window()
         self.last_inputs = win

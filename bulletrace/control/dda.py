@@ -64,6 +64,7 @@ class DDAConfig:
 
     @property
     def state_dim(self) -> int:
+        """Values per step of the state branch: 30 state features, + 3 with the position error, + the rung's."""
         return STATE_DIM + (3 if self.position_input else 0) + privileged_dim(self.privileged)
 
     branch: Branch = "attention"
@@ -80,6 +81,7 @@ class DDAConfig:
     privileged: str = "none"  # a ladder rung (ours): the next gate's simulated measurement, control.privileged
 
     def validate(self, source: str = "<DDAConfig>", prefix: str = "") -> None:
+        """ConfigError naming ``source`` and the field for the first setting out of range."""
         checks = [("branch", self.branch in BRANCHES, "one of " + ", ".join(BRANCHES)),
                   ("history", 1 <= self.history <= 64, "an integer in [1, 64]"),
                   ("n_tracks", 1 <= self.n_tracks <= 1024, "an integer in [1, 1024]"),
@@ -97,6 +99,7 @@ class DDAConfig:
                 raise ConfigError(source, prefix + name, expected, getattr(self, name))
 
     def to_dict(self) -> dict[str, Any]:
+        """The config as plain JSON types (stored in a controller checkpoint)."""
         d = asdict(self)
         return {k: list(v) if isinstance(v, tuple) else v for k, v in d.items()}
 
@@ -136,9 +139,11 @@ class History:
         self.reset()
 
     def reset(self) -> None:
+        """Forget every step (the next push fills the window with copies of it)."""
         self._items: list[dict[str, np.ndarray]] = []
 
     def push(self, item: dict[str, np.ndarray]) -> None:
+        """Append one network step's inputs (``state`` and the branch's ``visual``), dropping the oldest."""
         self._items.append(item)
         if len(self._items) > self.history:  # only the last H are ever read
             self._items.pop(0)
@@ -175,6 +180,7 @@ class TemporalBranch(nn.Module):
         self.dense = nn.Sequential(nn.Flatten(), nn.Linear(64 * history, 128), _act())
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, H, C) per-step features over the history -> (B, 128) embedding."""
         return self.dense(self.conv(x.transpose(1, 2)))
 
 
@@ -194,6 +200,7 @@ class PointNet(nn.Module):
         self.net = nn.Sequential(*layers)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, H, N, 5) tracks over the history -> (B, H, C) per-step features (max-pooled over tracks)."""
         return self.net(x.transpose(1, 2)).mean(dim=2)
 
 
@@ -214,6 +221,7 @@ class ImageBranch(nn.Module):
             nn.AdaptiveAvgPool2d(1), nn.Flatten())
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, H, h, w, 3) uint8 frames over the history -> (B, 128) embedding."""
         return self.net(x)
 
 
@@ -264,6 +272,7 @@ class DDANet(nn.Module):
             self.visual_std.fill_(127.5)
 
     def forward(self, state: torch.Tensor, visual: torch.Tensor | None = None) -> torch.Tensor:
+        """Normalised command (B, 4) from the state history (B, H, D) and the branch's visual history."""
         s = (state - self.state_mean) / self.state_std
         feats = [self.state_branch(s)]
         b = self.config.branch

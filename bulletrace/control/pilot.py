@@ -66,10 +66,12 @@ class WaypointPilot:
         self.reset()
 
     def reset(self) -> None:
+        """Start again from the first waypoint."""
         self.index = 0
         self._arrived_t: float | None = None
 
     def act(self, obs: Observation) -> np.ndarray:
+        """The command towards the current waypoint (c m/s², body rates rad/s)."""
         s = obs.state
         p, q, v = s[0:3], s[3:7], s[7:10]
         wp = self.waypoints[self.index]

@@ -190,6 +190,7 @@ class PrivilegedInput:
         self.reset(0)
 
     def reset(self, seed: Any = 0) -> None:
+        """Start a flight: a fresh noise generator from ``seed`` and no carried state."""
         self.rng = np.random.default_rng(seed)
         self.carry: dict[str, Any] = {}
 

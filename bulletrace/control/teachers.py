@@ -65,21 +65,26 @@ class LineTeacher:
 
     @property
     def rate_hz(self) -> float:
+        """Hz: the wrapped MPC's rate."""
         return float(self.expert.rate_hz)
 
     @property
     def last_success(self) -> bool:
+        """Whether the last solve succeeded."""
         return bool(self.expert.last_success)
 
     @property
     def failures(self) -> int:
+        """Failed solves since the last reset."""
         return int(self.expert.failures)
 
     def reset(self) -> None:
+        """Start a flight: the MPC's warm start and the progress along the line are reset."""
         self.expert.reset()
         self.tau, self.tracked, self.errors = None, None, []
 
     def act(self, obs: Observation) -> np.ndarray:
+        """The MPC's command tracking the line from the drone's progress along it (not the clock)."""
         self.tau = next_progress(float(obs.t) if self.tau is None else self.tau, obs.state[:3], self.line)
         self.tracked = np.asarray(self.line.sample(self.tau).p, dtype=float).reshape(3)
         self.errors.append(float(np.linalg.norm(np.asarray(obs.state[:3], dtype=float) - self.tracked)))

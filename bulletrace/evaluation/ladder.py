@@ -34,6 +34,7 @@ class Rung:
 
     @property
     def name(self) -> str:
+        """``teacher:kind``, the rung's name in tables and run folders."""
         return f"{self.teacher}_{self.kind}"
 
     @staticmethod

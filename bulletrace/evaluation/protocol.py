@@ -56,6 +56,7 @@ class EvalConfig(FlightSettings):
     extra_time: float = 1.0
 
     def validate(self, source: str = "<EvalConfig>", prefix: str = "") -> None:
+        """ConfigError naming ``source`` and the field for the first setting out of its limit."""
         self.validate_flight(source, prefix)
         checks = [("lead_s", 0 <= self.lead_s <= 3, "a lead in [0, 3] s"),
                   ("extra_time", 0 <= self.extra_time <= 10, "a time in [0, 10] s")]

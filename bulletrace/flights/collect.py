@@ -59,6 +59,7 @@ class CollectConfig(FlightSettings):
     mpc: MPCConfig = field(default_factory=MPCConfig)
 
     def validate(self, source: str = "<CollectConfig>", prefix: str = "") -> None:
+        """ConfigError naming ``source`` and the field for the first setting out of its limit."""
         self.validate_flight(source, prefix)
         if (self.features or self.gaze or self.mode == "replay") and not self.camera:
             raise ConfigError(source, prefix + "camera", "true when features, gaze or replay are asked for",

@@ -167,6 +167,7 @@ class RaceEnv(gym.Env):
         return out
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        """Start an episode (perturbed start from the env's generator, or ``options['state']``): (obs, info)."""
         super().reset(seed=seed)
         tr, t0 = self.track, 0.0
         if options and "state" in options:
@@ -230,6 +231,7 @@ class RaceEnv(gym.Env):
         return self._render_camera.render(s.p, s.q)
 
     def close(self):
+        """Disconnect the env's PyBullet client(s)."""
         self.world.close()
 
 

@@ -88,6 +88,7 @@ class DaggerMixer:
 
     def __call__(self, t: float, policy_cmd: np.ndarray, expert_cmd: np.ndarray | None,
                  obs: Observation | None = None) -> tuple[np.ndarray, bool]:
+        """The command to execute at ``t`` (s) and whether it is the expert's (threshold, takeover, noise)."""
         if expert_cmd is None:
             return policy_cmd, False
         if t < self.t_network - 1e-9:
@@ -117,10 +118,12 @@ class HandOver:
         self.front_end = getattr(controller, "front_end", None)
 
     def reset(self) -> None:
+        """Start a flight: both policies reset."""
         self.expert.reset()
         self.controller.reset()
 
     def act(self, obs: Observation) -> np.ndarray:
+        """The expert's command before the switch time, the controller's after."""
         cmd = self.controller.act(obs)
         return self.expert.act(obs) if obs.t < self.t_switch - 1e-9 else cmd
 

@@ -101,16 +101,19 @@ class CheckedPolicy:
         self.front_end = getattr(policy, "front_end", None)
 
     def use_track(self, track: Any) -> None:
+        """Pass the flight's track to the policy when it asks for one."""
         if hasattr(self.policy, "use_track"):
             self.policy.use_track(track)
 
     def reset(self) -> None:
+        """Reset the policy; an exception is a PolicyError naming it."""
         try:
             self.policy.reset()
         except Exception as e:
             raise PolicyError(f"policy {self.name}: reset() raised {type(e).__name__}: {e}") from None
 
     def act(self, obs: Any) -> np.ndarray:
+        """The policy's command, checked: 4 finite numbers, else a PolicyError naming it and the time."""
         try:
             cmd = self.policy.act(obs)
         except Exception as e:

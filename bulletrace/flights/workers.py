@@ -73,6 +73,7 @@ class WorkerCache:
 
     @staticmethod
     def K(world: World) -> np.ndarray:
+        """The intrinsics (3, 3) of ``world``'s camera (the default camera's when it has none)."""
         return world.camera.K if world.camera is not None else np.eye(3)
 
     def expert(self, config: Any) -> Any:
@@ -85,6 +86,7 @@ class WorkerCache:
         return self.experts[key]
 
     def controller(self, blob: Blob, K: np.ndarray) -> Any:
+        """The controller of checkpoint ``blob`` (loaded once per worker), its front end for intrinsics ``K``."""
         from bulletrace.control.controller import load_controller
 
         if blob.sha256 not in self.controllers:

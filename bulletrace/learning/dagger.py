@@ -105,6 +105,7 @@ class DaggerConfig(FlightSettings):
     gate_net: str | None = None
 
     def validate(self, source: str = "<DaggerConfig>", prefix: str = "") -> None:
+        """ConfigError naming ``source`` and the field for the first rule broken (see :meth:`_checks`)."""
         checks = self._checks()
         for i, (name, ok, expected) in enumerate(checks):
             if i == 3:  # after the rounds' lengths, as before: the flight settings shared with the evaluation
@@ -146,9 +147,11 @@ class DaggerConfig(FlightSettings):
         return checks
 
     def round_threshold(self, r: int) -> float:
+        """The mixer's command threshold in round ``r``."""
         return self.threshold + self.threshold_step * r
 
     def round_noise_p(self, r: int) -> float:
+        """The probability of a noisy expert command in round ``r`` (grows by ``noise_growth``, capped)."""
         return min(self.noise_p * self.noise_growth ** r, self.noise_p_max)
 
 

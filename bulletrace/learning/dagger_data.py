@@ -48,6 +48,7 @@ class DaggerData:
         self.dropped = 0
 
     def add_file(self, path: str | Path, row: dict[str, Any]) -> None:
+        """Add a flight's training rows (the ticks with fresh, successful labels) from its episode file."""
         if not row.get("used", True):
             self.dropped += 1
             return

@@ -38,6 +38,7 @@ class CameraConfig:
     room: Literal["warp", "pybullet"] = "warp"
 
     def validate(self, source: str, prefix: str) -> None:
+        """ConfigError naming ``source`` and the field for the first setting out of range."""
         if not (MIN_IMAGE_SIDE <= self.width <= MAX_IMAGE_SIDE and MIN_IMAGE_SIDE <= self.height <= MAX_IMAGE_SIDE):
             raise ConfigError(source, prefix + "width/height",
                               f"image sides in [{MIN_IMAGE_SIDE}, {MAX_IMAGE_SIDE}] px", (self.width, self.height))

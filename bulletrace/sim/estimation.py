@@ -108,6 +108,7 @@ class EstimatorConfig:
     history_s: float = 0.25  # s of predictions kept to fuse delayed measurements
 
     def validate(self, source: str = "<EstimatorConfig>", prefix: str = "") -> None:
+        """ConfigError naming ``source`` and the field for the first setting out of range."""
         for name in ("accel_noise_density", "gyro_noise_density", "accel_bias_random_walk",
                      "gyro_bias_random_walk", "process_noise_scale", "init_position_std", "init_velocity_std",
                      "init_attitude_std_deg", "init_accel_bias_std", "init_gyro_bias_std", "history_s"):

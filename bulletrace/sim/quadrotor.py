@@ -59,6 +59,7 @@ class QuadrotorConfig:
     linear_drag: tuple[float, float, float] = (0.0, 0.0, 0.0)  # N/(m/s), body axes, optional
 
     def validate(self, source: str, prefix: str) -> None:
+        """ConfigError naming ``source`` and the field for the first setting out of range."""
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
             values = v if isinstance(v, (tuple, list)) else (v,)

@@ -44,6 +44,7 @@ class StepInfo:
         return self.collision is not None or self.lap_complete
 
     def as_dict(self) -> dict:
+        """The step's events as plain types (for episode files and gymnasium's info)."""
         return {"t": self.t, "next_gate": self.next_gate, "new_gates": list(self.new_gates),
                 "n_gates_passed": len(self.gate_times), "gate_times": list(self.gate_times),
                 "collision": self.collision, "lap_complete": self.lap_complete, "lap_time": self.lap_time}
@@ -92,15 +93,18 @@ class RaceMonitor:
         self.reset()
 
     def reset(self) -> None:
+        """Start a new race: no gate passed."""
         self.next_gate = 0
         self.gate_times: list[float] = []
 
     @property
     def lap_complete(self) -> bool:
+        """Whether every gate has been passed, in order."""
         return self.next_gate >= len(self._gates)
 
     @property
     def lap_time(self) -> float | None:
+        """Seconds from the first gate to the last, None until the lap is complete."""
         return self.gate_times[-1] - self.gate_times[0] if self.lap_complete else None
 
     def update(self, p0, p1, t0: float, t1: float) -> int | None:

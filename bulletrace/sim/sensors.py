@@ -105,6 +105,7 @@ class ImuConfig:
     gyro_bias_init_std: float = GYRO_BIAS_INIT_STD  # rad/s, per axis, drawn at reset
 
     def validate(self, source: str = "<ImuConfig>", prefix: str = "") -> None:
+        """ConfigError naming ``source`` and the field for the first setting out of range."""
         _check(source, prefix + "rate_hz", _finite(self.rate_hz) and 0 < self.rate_hz <= MAX_RATE_HZ,
                f"a sample rate in (0, {MAX_RATE_HZ:g}] Hz", self.rate_hz)
         for name in ("accel_noise_density", "gyro_noise_density", "accel_bias_random_walk",
@@ -123,6 +124,7 @@ class PoseSensorConfig:
     latency_s: float = 0.02  # s from capture to delivery
 
     def validate(self, source: str = "<PoseSensorConfig>", prefix: str = "") -> None:
+        """ConfigError naming ``source`` and the field for the first setting out of range."""
         _check(source, prefix + "rate_hz", _finite(self.rate_hz) and 0 < self.rate_hz <= MAX_RATE_HZ,
                f"a measurement rate in (0, {MAX_RATE_HZ:g}] Hz", self.rate_hz)
         _check(source, prefix + "position_std", _finite(self.position_std) and self.position_std >= 0,
@@ -147,6 +149,7 @@ class SensorConfig:
     pose: PoseSensorConfig = field(default_factory=PoseSensorConfig)
 
     def validate(self, source: str = "<SensorConfig>", prefix: str = "") -> None:
+        """ConfigError naming ``source`` and the field for the first setting out of range."""
         self.imu.validate(source, prefix + "imu.")
         self.pose.validate(source, prefix + "pose.")
 

@@ -128,6 +128,7 @@ class GateSpec:
     size: float = 2.5
 
     def validate(self, source: str, prefix: str) -> None:
+        """ConfigError naming ``source`` and the field for the first value out of range."""
         if not self.size > 0:
             raise ConfigError(source, prefix + "size", "a positive opening size in metres", self.size)
         if not MIN_GATE_SIZE <= self.size <= MAX_GATE_SIZE:
@@ -145,6 +146,7 @@ class ArenaSpec:
     z: tuple[float, float] = (0.0, 8.0)
 
     def validate(self, source: str, prefix: str) -> None:
+        """ConfigError naming ``source`` and the field for bounds that are not ordered or too large."""
         for name in ("x", "y", "z"):
             lo, hi = getattr(self, name)
             if not lo < hi:
@@ -154,13 +156,16 @@ class ArenaSpec:
 
     @property
     def low(self) -> np.ndarray:
+        """(3,) the arena's lower corner (world m)."""
         return np.array([self.x[0], self.y[0], self.z[0]])
 
     @property
     def high(self) -> np.ndarray:
+        """(3,) the arena's upper corner (world m)."""
         return np.array([self.x[1], self.y[1], self.z[1]])
 
     def contains(self, p, margin: float = 0.0) -> bool:
+        """Whether point ``p`` (world m) lies inside, at least ``margin`` m from every bound."""
         return bool(np.all(np.asarray(p) >= self.low + margin) and np.all(np.asarray(p) <= self.high - margin))
 
 
@@ -173,6 +178,7 @@ class StartSpec:
     velocity: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def validate(self, source: str, prefix: str) -> None:
+        """ConfigError naming ``source`` and the field for the first value out of range."""
         _check_yaw(source, prefix + "yaw_deg", self.yaw_deg)
         speed = math.hypot(*self.velocity)
         if not speed <= MAX_START_SPEED:
@@ -189,6 +195,7 @@ class SceneryConfig:
     walls: bool = True
 
     def validate(self, source: str, prefix: str) -> None:
+        """ConfigError naming ``source`` and the field for the first value out of range."""
         # The seed feeds numpy generators (props, textures) and texture cache file names.
         def integer(v) -> bool:
             return isinstance(v, (int, np.integer)) and not isinstance(v, bool)
@@ -211,6 +218,7 @@ class TrackSpec:
     scenery: SceneryConfig = field(default_factory=SceneryConfig)
 
     def validate(self, source: str, prefix: str) -> None:
+        """ConfigError naming ``source`` and the field: gates, arena, start and scenery, and gates inside the arena."""
         if not self.gates:
             raise ConfigError(source, prefix + "gates", "at least one gate", self.gates)
         if len(self.gates) > MAX_GATES:
@@ -287,6 +295,7 @@ class Track:
 
     @property
     def n_gates(self) -> int:
+        """Gates in the track."""
         return len(self.positions)
 
     def gate_rotation(self, i: int) -> np.ndarray:
@@ -306,14 +315,17 @@ class Track:
 
     @property
     def start_position(self) -> np.ndarray:
+        """(3,) the start position (world m)."""
         return np.array(self.spec.start.position, dtype=float)
 
     @property
     def start_yaw(self) -> float:
+        """The start heading (rad, world z)."""
         return math.radians(self.spec.start.yaw_deg)
 
     @property
     def start_velocity(self) -> np.ndarray:
+        """(3,) the start velocity (world m/s)."""
         return np.array(self.spec.start.velocity, dtype=float)
 
     def content_sha256(self) -> str:

@@ -35,6 +35,7 @@ class WorldConfig:
     camera: CameraConfig | None = field(default_factory=CameraConfig)
 
     def validate(self, source: str, prefix: str) -> None:
+        """ConfigError naming ``source`` and the field for the first setting out of range."""
         if not (MIN_PHYSICS_HZ <= self.physics_hz <= MAX_PHYSICS_HZ):
             raise ConfigError(source, prefix + "physics_hz", f"a physics rate in [{MIN_PHYSICS_HZ:g}, "
                               f"{MAX_PHYSICS_HZ:g}] Hz", self.physics_hz)
@@ -69,6 +70,7 @@ class QuadState:
 
     @classmethod
     def hover(cls, p, yaw: float = 0.0, v=(0.0, 0.0, 0.0)) -> QuadState:
+        """A state at ``p`` (world m) with heading ``yaw`` (rad), level, velocity ``v`` (m/s), no rotation."""
         return cls(np.asarray(p, dtype=float), quat_from_yaw(yaw), np.asarray(v, dtype=float), np.zeros(3))
 
 
@@ -317,6 +319,7 @@ class World:
         return self.require_camera().render(s.p, s.q)
 
     def close(self) -> None:
+        """Disconnect the world's PyBullet client (idempotent)."""
         if self._own_client and pb.isConnected(self.client):
             pb.disconnect(self.client)
 

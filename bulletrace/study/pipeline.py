@@ -77,6 +77,7 @@ class Stages:
 
     def run(self, name: str, settings: dict[str, Any], fn: Callable[[], Any],
             key_figure: Callable[[Any], str] = lambda r: "") -> Any:
+        """Run stage ``name`` with ``settings`` (or reuse its stored result when they match); its result."""
         record = self.root / "stages" / f"{name}.json"
         h = settings_hash(settings)
         if record.exists():

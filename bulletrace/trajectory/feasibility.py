@@ -37,6 +37,7 @@ class FeasibilityReport:
 
     @property
     def ok(self) -> bool:
+        """Whether every limit holds (no violation)."""
         return self.dynamics_ok and self.geometry_ok
 
     def as_dict(self, digits: int = 4) -> dict[str, Any]:

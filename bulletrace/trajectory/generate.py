@@ -149,6 +149,7 @@ class GeneratedLap:
 
     @property
     def lap_time(self) -> float:
+        """The lap's achieved lap time, s."""
         return float(self.lap.meta["lap_time"])
 
     def record(self) -> dict[str, Any]:

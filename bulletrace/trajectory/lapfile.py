@@ -143,6 +143,7 @@ class LapCsvDifference:
 
     @property
     def ok(self) -> bool:
+        """Whether the two lap files agree within the tolerances."""
         return not self.problems
 
 

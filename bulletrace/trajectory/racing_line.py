@@ -53,6 +53,7 @@ class NominalPlan:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> NominalPlan:
+        """The plan from its manifest mapping (:meth:`to_dict`)."""
         arr = lambda k, w: np.asarray(d[k], dtype=float).reshape(-1, w)
         return cls(track_name=d["track_name"], gate_offsets=arr("gate_offsets", 2),
                    gate_dirs=arr("gate_dirs", 2), via_segments=np.asarray(d["via_segments"], dtype=int),

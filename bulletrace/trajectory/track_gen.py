@@ -80,6 +80,7 @@ class TrackGenConfig:
     scenery_props: int = 24
 
     def validate(self, source: str = "<TrackGenConfig>", prefix: str = "") -> None:
+        """ConfigError naming ``source`` and the field for the first setting out of range."""
         def bad(name: str, expected: str, got) -> ConfigError:
             return ConfigError(source, prefix + name, expected, got)
 

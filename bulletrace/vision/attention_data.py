@@ -273,13 +273,16 @@ class AttentionDataset(torch.utils.data.Dataset):
         return attention_map_with_validity(self.windows[i], self.size, truncate=self.truncate)[0]
 
     def lap(self, i: int) -> str:
+        """The lap of sample ``i``."""
         return self.episodes[int(self.ep_idx[i])].lap
 
     def frame_time(self, i: int) -> float:
+        """The time of sample ``i``'s frame on its lap, s."""
         info = self.episodes[int(self.ep_idx[i])]
         return float(info.frame_t[int(self.fr_idx[i])])
 
     def laps(self) -> list[str]:
+        """The laps the dataset holds, in order."""
         return sorted({e.lap for e in self.episodes})
 
     def mean_map(self, max_frames: int | None = None, seed: int = 0) -> np.ndarray:
@@ -309,6 +312,7 @@ class AttentionDataset(torch.utils.data.Dataset):
         return state
 
     def close(self) -> None:
+        """Close the dataset's file."""
         for f in self._files.values():
             f.close()
         self._files = {}

@@ -103,10 +103,12 @@ class AttentionEncoder:
 
     @property
     def input_size(self) -> tuple[int, int]:
+        """(h, w) px the frames are resized to."""
         return int(self.config.input_size[0]), int(self.config.input_size[1])
 
     @property
     def feature_dim(self) -> int:
+        """Values per frame: 475 (encoder) or 479 (map)."""
         return self.config.feature_dim if self.features == "encoder" else map_feature_dim(self.config)
 
     @torch.inference_mode()

@@ -62,10 +62,12 @@ class AttentionNetConfig:
     feature_size: tuple[int, int] = (19, 25)
 
     def to_dict(self) -> dict[str, Any]:
+        """The config as plain JSON types (stored in a checkpoint)."""
         return {k: list(v) for k, v in dataclasses.asdict(self).items()}
 
     @property
     def feature_dim(self) -> int:
+        """Channels of the layer-2 feature map (the encoder features' length)."""
         return int(self.feature_size[0] * self.feature_size[1])
 
 
@@ -179,6 +181,7 @@ class ResNet18Trunk(nn.Module):
         self.layer2 = make_layer(64, 128, 2)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, 3, H, W) normalised images -> (B, 128, H/8, W/8) layer-2 feature map."""
         return self.layer2(self.layer1(self.maxpool(self.relu(self.bn1(self.conv1(x))))))
 
 

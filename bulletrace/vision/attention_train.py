@@ -111,6 +111,7 @@ class TrainConfig:
     mean_map_max_frames: int = 20000
 
     def to_dict(self) -> dict[str, Any]:
+        """The config as plain JSON types (stored with a training run)."""
         d = dataclasses.asdict(self)
         d["input_size"] = list(self.input_size)
         d["val_laps"] = None if self.val_laps is None else list(self.val_laps)

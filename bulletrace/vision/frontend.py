@@ -42,10 +42,12 @@ class TracksFrontEnd:
         self._rng = np.random.default_rng(0)
 
     def reset(self, rng: np.random.Generator) -> None:
+        """Start a flight: the tracker forgets its features; ``rng`` samples the 40 tracks."""
         self.tracker.reset()
         self._rng = rng
 
     def __call__(self, image: np.ndarray, t: float) -> dict[str, np.ndarray]:
+        """Track features into the frame taken at ``t`` (s): ``tracks``, ``tracks_valid``, ``n_tracks``."""
         res = self.tracker.track(image, float(t))
         sample, valid = sample_tracks(res.tracks, self.n, rng=self._rng)
         return {"tracks": sample, "tracks_valid": np.array(valid), "n_tracks": np.array(len(res.tracks))}
@@ -61,14 +63,17 @@ class AttentionFrontEnd:
 
     @classmethod
     def from_checkpoint(cls, checkpoint: str | Path | dict[str, Any], features: str = "encoder") -> AttentionFrontEnd:
+        """The front end of an attention checkpoint (path or dict) with ``features`` encoder or map."""
         from bulletrace.vision.attention_encoder import AttentionEncoder
 
         return cls(AttentionEncoder.from_checkpoint(checkpoint, features=features))
 
     def reset(self, rng: np.random.Generator) -> None:
+        """Nothing to reset (the encoder keeps no state)."""
         pass
 
     def __call__(self, image: np.ndarray, t: float) -> dict[str, np.ndarray]:
+        """The frame's ``attention`` features."""
         return {"attention": self.encoder(image[None])[0].astype(np.float32)}
 
 
@@ -81,9 +86,11 @@ class ImageFrontEnd:
         self.size = (int(size[0]), int(size[1]))
 
     def reset(self, rng: np.random.Generator) -> None:
+        """Nothing to reset."""
         pass
 
     def __call__(self, image: np.ndarray, t: float) -> dict[str, np.ndarray]:
+        """The frame resized for the image branch: ``image``."""
         import cv2
 
         h, w = self.size
@@ -104,9 +111,11 @@ class GateFrontEnd:
         self.camera = camera if camera is not None else CameraModel()
 
     def reset(self, rng: np.random.Generator) -> None:
+        """Nothing to reset (GateNet keeps no state)."""
         pass
 
     def __call__(self, image: np.ndarray, t: float) -> dict[str, np.ndarray]:
+        """GateNet's ``gate`` (body frame, m) and whether its measured centre is in the image."""
         from bulletrace.vision.gate_net import resize_frame
 
         cam = self.camera
@@ -125,10 +134,12 @@ class CombinedFrontEnd:
         self.name = f"{branch.name}+gate"
 
     def reset(self, rng: np.random.Generator) -> None:
+        """Reset both front ends."""
         self.branch.reset(rng)
         self.gate.reset(rng)
 
     def __call__(self, image: np.ndarray, t: float) -> dict[str, np.ndarray]:
+        """Both front ends' outputs for the frame taken at ``t`` (s)."""
         return {**self.branch(image, t), **self.gate(image, t)}
 
 

@@ -38,6 +38,7 @@ class LocaliserConfig:
     reacquire: int | None = None  # after this many refusals in a row, restart from the measurement (None: never)
 
     def validate(self) -> None:
+        """ValueError naming the first setting out of range."""
         if not (0 < self.range_frac < 2 and 0 < self.bearing_deg < 45 and 0 <= self.speed_noise < 10
                 and 0 < self.prior_m < 100 and self.gate_chi2 > 0 and self.max_range_m > 0
                 and (self.reacquire is None or self.reacquire >= 1)):
@@ -69,6 +70,7 @@ class MapLocaliser:
 
     @property
     def position(self) -> np.ndarray:
+        """(3,) the estimated position (world m)."""
         return self.p.copy()
 
     def predict(self, v: np.ndarray, t: float) -> None:

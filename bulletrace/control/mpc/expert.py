@@ -62,11 +62,13 @@ class MPCExpert:
         self.last_result: MPCResult | None = None
 
     def __call__(self, t: float, state: np.ndarray, reference: Reference) -> MPCResult:
+        """Solve for the state (13,) at reference time ``t`` (s) along ``reference``: the :class:`MPCResult`."""
         return self.solve(t, state, reference)
 
     # --- the rollout Policy interface (bulletrace.types.Policy) -------------------------
     @property
     def rate_hz(self) -> float:
+        """Hz: how often the rollout asks the expert for a command (its config's rate)."""
         return self.config.rate_hz
 
     def act(self, obs) -> np.ndarray:

@@ -41,9 +41,11 @@ class CondensedQP:
                              {"x": self._u, "cost": np.zeros(1), "lam_x": np.zeros(n)})
 
     def stats(self) -> dict:
+        """Solver statistics (iterations, failures) since construction."""
         return self._qp.fb.stats()
 
     def solve(self, x0, Xg, Ug, Xr, Ur, At, Bt, b) -> tuple[np.ndarray, np.ndarray, int]:
+        """One SQP step's QP about the guess (Xg, Ug): the new (X, U) and the solver's iteration count."""
         N, n = self.N, self.N * NU
         # G[k] = [Γ_k | x_free,k]: state k as an affine function of U (last column: offset).
         G = self._G
@@ -126,9 +128,11 @@ class SparseQP:
                               "lam_x": np.zeros(nz)}, fresh=True)
 
     def stats(self) -> dict:
+        """Solver statistics (iterations, failures) since construction."""
         return self._qp.fb.stats()
 
     def solve(self, x0, Xg, Ug, Xr, Ur, At, Bt, b) -> tuple[np.ndarray, np.ndarray, int]:
+        """One SQP step's QP about the guess (Xg, Ug): the new (X, U) and the solver's iteration count."""
         N = self.N
         na = N * NX * NX
         self._a_pool[:na] = At.ravel()
