@@ -200,7 +200,7 @@ class PointNet(nn.Module):
         self.net = nn.Sequential(*layers)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """(B, H, N, 5) tracks over the history -> (B, H, C) per-step features (max-pooled over tracks)."""
+        """(B, N, 5) tracks -> (B, 128): per-point features, averaged over the points."""
         return self.net(x.transpose(1, 2)).mean(dim=2)
 
 
@@ -221,7 +221,7 @@ class ImageBranch(nn.Module):
             nn.AdaptiveAvgPool2d(1), nn.Flatten())
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """(B, H, h, w, 3) uint8 frames over the history -> (B, 128) embedding."""
+        """(B, 3H, h, w) normalised frames, stacked oldest first -> (B, 256) features."""
         return self.net(x)
 
 

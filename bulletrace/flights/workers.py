@@ -73,7 +73,7 @@ class WorkerCache:
 
     @staticmethod
     def K(world: World) -> np.ndarray:
-        """The intrinsics (3, 3) of ``world``'s camera (the default camera's when it has none)."""
+        """The intrinsics (3, 3) of ``world``'s camera (the identity when it has none)."""
         return world.camera.K if world.camera is not None else np.eye(3)
 
     def expert(self, config: Any) -> Any:

@@ -48,7 +48,9 @@ class DaggerData:
         self.dropped = 0
 
     def add_file(self, path: str | Path, row: dict[str, Any]) -> None:
-        """Add a flight's training rows (the ticks with fresh, successful labels) from its episode file."""
+        """Add a flight's rows from its episode file (to validation on a validation lap; a flight its
+        ``row`` marks as not ``used`` is counted as dropped).
+        """
         if not row.get("used", True):
             self.dropped += 1
             return

@@ -77,7 +77,9 @@ class Stages:
 
     def run(self, name: str, settings: dict[str, Any], fn: Callable[[], Any],
             key_figure: Callable[[Any], str] = lambda r: "") -> Any:
-        """Run stage ``name`` with ``settings`` (or reuse its stored result when they match); its result."""
+        """Run stage ``name`` with ``settings`` and return its result; a stage done before with the same
+        settings is skipped (its stored result returned), with other settings it is a ValueError.
+        """
         record = self.root / "stages" / f"{name}.json"
         h = settings_hash(settings)
         if record.exists():
