@@ -174,15 +174,21 @@ def bench_attention(frames: int = 20, steps: int = 6) -> dict:
         torch.set_num_threads(1)
         rng = np.random.default_rng(0)
         batch = rng.integers(0, 255, (1, 300, 400, 3), dtype=np.uint8)
+        from bulletrace.vision.inference import onnxruntime_available
+
+        runtimes = ("torch", "onnxruntime") if onnxruntime_available() else ("torch",)
         for size in ((300, 400), (150, 200)):
-            enc = AttentionEncoder(AttentionNet(AttentionNetConfig(input_size=size)).eval())
-            enc(batch)
-            times = []
-            for _ in range(frames):
-                t = time.perf_counter()
+            net = AttentionNet(AttentionNetConfig(input_size=size)).eval()
+            for runtime in runtimes:  # PyTorch eager and ONNX Runtime (vision.inference), same weights
+                enc = AttentionEncoder(net, runtime=runtime)
                 enc(batch)
-                times.append(time.perf_counter() - t)
-            out[f"encoder_ms_per_frame_input_{size[0]}x{size[1]}"] = 1e3 * float(np.median(times))
+                times = []
+                for _ in range(frames):
+                    t = time.perf_counter()
+                    enc(batch)
+                    times.append(time.perf_counter() - t)
+                suffix = "" if runtime == "torch" else "_onnxruntime"
+                out[f"encoder_ms_per_frame_input_{size[0]}x{size[1]}{suffix}"] = 1e3 * float(np.median(times))
         torch.set_num_threads(max(threads, 1))
         for size, bs in (((150, 200), 32), ((300, 400), 8)):
             net = AttentionNet(AttentionNetConfig(input_size=size)).to(

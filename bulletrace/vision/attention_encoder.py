@@ -67,6 +67,18 @@ def pooled_map_features(maps: torch.Tensor, feature_size: tuple[int, int]) -> to
     return torch.cat([m * (h * w), cx, cy, sx, sy], dim=1)
 
 
+class _EncoderFeatures(nn.Module):
+    """The trunk and the channel mean as one module (what ONNX Runtime runs)."""
+
+    def __init__(self, trunk: nn.Module, model: AttentionNet):
+        super().__init__()
+        self.trunk, self.model = trunk, model
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, 3, h, w) preprocessed frames -> (B, 475) features."""
+        return self.model.features_from_map(self.trunk(x))
+
+
 class AttentionEncoder:
     """Controller front end: frames -> (B, D) attention features from a trained AttentionNet.
 
@@ -76,10 +88,16 @@ class AttentionEncoder:
     default), on a copy of the encoder made here: later changes to ``model``'s weights do not
     reach it. ``features="map"`` (D = 479): the decoder runs too, at half the input size (the
     map is pooled to 19×25 anyway), see :func:`pooled_map_features`.
+
+    ``runtime`` (:mod:`bulletrace.vision.inference`): where the encoder's forward pass runs on a
+    CPU, ``auto`` (ONNX Runtime when installed, else PyTorch), ``torch`` or ``onnxruntime``; the
+    features agree within float rounding. The map features and other devices stay in PyTorch.
     """
 
     def __init__(self, model: AttentionNet, device: str | torch.device = "cpu", fuse: bool = True,
-                 channels_last: bool = True, features: str = "encoder"):
+                 channels_last: bool = True, features: str = "encoder", runtime: str = "auto"):
+        from bulletrace.vision.inference import resolve_runtime
+
         if features not in ATTENTION_FEATURES:
             raise ValueError(f"attention features {features!r}: expected one of {', '.join(ATTENTION_FEATURES)}")
         self.device = torch.device(device)
@@ -90,6 +108,9 @@ class AttentionEncoder:
         # channels_last: oneDNN's 7x7 stem conv and max-pool are ~4x faster in it on a CPU.
         self._format = torch.channels_last if channels_last else torch.contiguous_format
         self._trunk = trunk.to(memory_format=self._format).eval()  # type: ignore[call-overload]  # torch's stub lacks it
+        use_ort = features == "encoder" and self.device.type == "cpu"
+        self.runtime = resolve_runtime(runtime) if use_ort else "torch"
+        self._sessions: dict[tuple[int, ...], Any] = {}  # input shape -> ONNX Runtime forward (made on first use)
 
     @classmethod
     def from_checkpoint(cls, path: str | Path | dict[str, Any], device: str | torch.device = "cpu",
@@ -115,6 +136,8 @@ class AttentionEncoder:
     def __call__(self, frames: Any) -> np.ndarray:
         """(B, D) float32 features of uint8 RGB frames (B, H, W, 3) (numpy or torch) at any resolution."""
         x = self.model.preprocess(frames, self.device).contiguous(memory_format=self._format)
+        if self.runtime == "onnxruntime":
+            return self._ort_forward(x).numpy()
         z = self._trunk(x)
         if self.features == "encoder":
             return self.model.features_from_map(z).float().cpu().numpy()
@@ -123,6 +146,15 @@ class AttentionEncoder:
         maps = torch.softmax(logits.flatten(1), dim=1).reshape(logits.shape)
         fh, fw = self.config.feature_size
         return pooled_map_features(maps, (int(fh), int(fw))).float().cpu().numpy()
+
+    def _ort_forward(self, x: torch.Tensor) -> torch.Tensor:
+        """The encoder features of preprocessed ``x`` in ONNX Runtime (one session per input shape)."""
+        from bulletrace.vision.inference import OrtForward
+
+        key = tuple(x.shape)
+        if key not in self._sessions:
+            self._sessions[key] = OrtForward(_EncoderFeatures(self._trunk, self.model), x.contiguous())
+        return self._sessions[key](x)
 
     @torch.inference_mode()
     def predict_maps(self, frames: Any) -> np.ndarray:

@@ -1,0 +1,128 @@
+"""Where a frozen network runs at flight time: PyTorch eager, or ONNX Runtime (issue 23).
+
+Training stays in PyTorch; a front end's frozen network (the attention encoder) may run its
+forward pass in ONNX Runtime instead, which measured 2.4× faster than PyTorch eager for the
+encoder at 150×200 on one core of this machine (`docs/bench.md`). The outputs agree within
+float rounding (``tests/test_inference.py`` compares them at 1e-4).
+
+``runtime``: ``"torch"``; ``"onnxruntime"`` (the optional extra ``pip install
+'bulletrace[onnx]'``: ``onnxruntime`` and ``onnx``, which the exporter needs); or ``"auto"`` (the
+default): ONNX Runtime when it is installed, else PyTorch. Asking for ``onnxruntime`` without it
+installed falls back to PyTorch with one line on stderr. The exported model is cached by the
+weights' and the input shape's hash under ``$BULLETRACE_CACHE/onnx`` (default
+``~/.cache/bulletrace/onnx``), written to a temporary name and renamed.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import sys
+import warnings
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+RUNTIMES = ("auto", "torch", "onnxruntime")
+_WARNED: set[str] = set()
+
+
+def onnxruntime_available() -> bool:
+    """Whether ONNX Runtime and the ONNX exporter's package are importable."""
+    try:
+        import onnx  # noqa: F401
+        import onnxruntime  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def resolve_runtime(runtime: str) -> str:
+    """``torch`` or ``onnxruntime`` for a requested ``runtime`` (see the module doc); ValueError if unknown."""
+    if runtime not in RUNTIMES:
+        raise ValueError(f"inference runtime {runtime!r}: expected one of {', '.join(RUNTIMES)}")
+    if runtime == "torch":
+        return "torch"
+    if onnxruntime_available():
+        return "onnxruntime"
+    if runtime == "onnxruntime" and "missing" not in _WARNED:
+        _WARNED.add("missing")
+        print("bulletrace: ONNX Runtime is not installed (pip install 'bulletrace[onnx]'): the network runs "
+              "in PyTorch", file=sys.stderr)
+    return "torch"
+
+
+def _cache_dir() -> Path:
+    root = os.environ.get("BULLETRACE_CACHE") or Path.home() / ".cache" / "bulletrace"
+    return Path(root) / "onnx"
+
+
+def _module_hash(module: nn.Module, shape: tuple[int, ...]) -> str:
+    """SHA-256 of a module's parameters and buffers (names, shapes, values), the input shape and torch's version."""
+    h = hashlib.sha256(f"{torch.__version__}|{shape}|{type(module).__name__}".encode())
+    for name, t in sorted(module.state_dict().items()):
+        t = t.detach().cpu().contiguous()
+        h.update(name.encode())
+        h.update(str(tuple(t.shape)).encode())
+        h.update(t.numpy().tobytes())
+    return h.hexdigest()
+
+
+def export_onnx(module: nn.Module, example: torch.Tensor) -> bytes:
+    """The ONNX model (bytes) of ``module`` (eval mode) for inputs of ``example``'s shape, cached."""
+    shape = tuple(example.shape)
+    path = _cache_dir() / f"{_module_hash(module, shape)}.onnx"
+    if path.exists():
+        return path.read_bytes()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with warnings.catch_warnings():  # the exporter's notices about its own future are not the user's business
+            warnings.simplefilter("ignore")
+            torch.onnx.export(module.eval(), (example.contiguous(),), str(tmp), input_names=["x"],
+                              output_names=["y"], dynamo=False, opset_version=17)
+        data = tmp.read_bytes()
+        tmp.replace(path)  # complete files only: a concurrent exporter writes the same bytes
+    finally:
+        tmp.unlink(missing_ok=True)
+    return data
+
+
+class OrtForward:
+    """``module``'s forward pass in an ONNX Runtime session for inputs of one shape (float32, CPU).
+
+    Called with a tensor of that shape, returns a float32 tensor as ``module`` would; ``threads``:
+    the session's intra-op threads (default: torch's current thread count).
+    """
+
+    def __init__(self, module: nn.Module, example: torch.Tensor, threads: int | None = None):
+        import onnxruntime as ort
+
+        self.shape = tuple(example.shape)
+        opts = ort.SessionOptions()
+        opts.intra_op_num_threads = int(threads or torch.get_num_threads())
+        opts.inter_op_num_threads = 1
+        opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+        opts.log_severity_level = 3
+        self.session = ort.InferenceSession(export_onnx(module, example), opts, providers=["CPUExecutionProvider"])
+
+    def __call__(self, x: torch.Tensor) -> torch.Tensor:
+        """The module's output for ``x`` (its shape must be the example's)."""
+        if tuple(x.shape) != self.shape:
+            raise ValueError(f"this ONNX session takes inputs of shape {self.shape}, got {tuple(x.shape)}")
+        arr = np.ascontiguousarray(x.detach().cpu().numpy(), dtype=np.float32)
+        return torch.from_numpy(self.session.run(None, {"x": arr})[0])
+
+
+def compiled_forward(module: nn.Module, example: torch.Tensor, runtime: str = "auto",
+                     threads: int | None = None) -> tuple[Callable[[torch.Tensor], torch.Tensor], str]:
+    """(forward, runtime used) for ``module`` on inputs shaped as ``example`` (see :func:`resolve_runtime`)."""
+    used = resolve_runtime(runtime)
+    if used == "onnxruntime":
+        return OrtForward(module, example, threads), used
+    fn: Callable[[Any], torch.Tensor] = module
+    return fn, used
