@@ -255,31 +255,7 @@ class FeatureTracker:
         if self._prev_t is not None and not t > self._prev_t:
             raise ValueError(f"timestamps must increase: {t} after {self._prev_t}")
 
-        pts = np.zeros((0, 2), np.float32)
-        prev_norm = np.zeros((0, 2), np.float64)
-        ids = np.zeros(0, np.int64)
-        counts = np.zeros(0, np.int64)
-        if self._prev_img is not None and self._pts.shape[0] > 0:
-            nxt, status, _ = cv2.calcOpticalFlowPyrLK(
-                self._prev_img,
-                img,
-                self._pts.reshape(-1, 1, 2),
-                None,
-                winSize=(c.lk_win, c.lk_win),
-                maxLevel=c.lk_levels,
-            )
-            nxt = nxt.reshape(-1, 2)
-            keep = status.reshape(-1).astype(bool)
-            # Border check on the rounded pixel, as VINS's inBorder().
-            r = np.round(nxt)
-            b = c.border_px
-            keep &= (r[:, 0] >= b) & (r[:, 0] < w - b) & (r[:, 1] >= b) & (r[:, 1] < h - b)
-            keep &= np.all(np.isfinite(nxt), axis=1)
-            pts = nxt[keep].astype(np.float32)
-            prev_norm = self._norm[keep]
-            ids = self._ids[keep]
-            counts = self._counts[keep]
-
+        pts, prev_norm, ids, counts = self._flow(img)
         norm = self.normalise(pts)
         if pts.shape[0] > 0:
             inl = reject_outliers(
@@ -287,43 +263,61 @@ class FeatureTracker:
             )
             pts, norm, prev_norm = pts[inl], norm[inl], prev_norm[inl]
             ids, counts = ids[inl], counts[inl] + 1
-
         vel = np.zeros_like(norm)
         if pts.shape[0] > 0:
             vel = (norm - prev_norm) / (t - (self._prev_t if self._prev_t is not None else t - 1.0))
 
         min_dist = c.min_distance_for_width(w)
         sel, mask = _spread(pts, counts, min_dist, (h, w))
-        pts, norm, vel, ids, counts = pts[sel], norm[sel], vel[sel], ids[sel], counts[sel]
-        n_new = c.max_features - pts.shape[0]
-        if n_new > 0:
-            new = self._detect(img, n_new, min_dist, mask)
-            if new.shape[0] > 0:
-                m = new.shape[0]
-                pts = np.concatenate([pts, new])
-                norm = np.concatenate([norm, self.normalise(new)])
-                vel = np.concatenate([vel, np.zeros((m, 2))])
-                ids = np.concatenate([ids, np.arange(self._next_id, self._next_id + m)])
-                counts = np.concatenate([counts, np.ones(m, np.int64)])
-                self._next_id += m
+        kept = (pts[sel], norm[sel], vel[sel], ids[sel], counts[sel])
+        pts, norm, vel, ids, counts = self._replenish(img, kept, min_dist, mask)
 
-        self._prev_img = img
-        self._prev_t = t
-        self._pts = pts.astype(np.float32)
-        self._norm = norm
-        self._ids = ids.astype(np.int64)
-        self._counts = counts.astype(np.int64)
-
+        self._prev_img, self._prev_t = img, t
+        self._pts, self._norm = pts.astype(np.float32), norm
+        self._ids, self._counts = ids.astype(np.int64), counts.astype(np.int64)
         cnorm = float(c.max_track_count_norm)
         count_term = np.minimum(self._counts, cnorm) / cnorm
         tracks = np.concatenate([norm, vel, count_term[:, None]], axis=1).astype(np.float32)
-        return TrackResult(
-            tracks=tracks,
-            ids=self._ids.copy(),
-            pixels=self._pts.copy(),
-            counts=self._counts.copy(),
-            t=t,
-        )
+        return TrackResult(tracks=tracks, ids=self._ids.copy(), pixels=self._pts.copy(), counts=self._counts.copy(),
+                           t=t)
+
+    def _flow(self, img: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The previous frame's features followed into ``img`` by pyramidal Lucas-Kanade, without the
+        lost ones and those on the border: pixels (M, 2) float32, their previous normalised
+        coordinates (M, 2), ids and counts (empty on the first frame).
+        """
+        c = self.config
+        empty = (np.zeros((0, 2), np.float32), np.zeros((0, 2), np.float64), np.zeros(0, np.int64),
+                 np.zeros(0, np.int64))
+        if self._prev_img is None or self._pts.shape[0] == 0:
+            return empty
+        h, w = img.shape
+        nxt, status, _ = cv2.calcOpticalFlowPyrLK(self._prev_img, img, self._pts.reshape(-1, 1, 2), None,
+                                                  winSize=(c.lk_win, c.lk_win), maxLevel=c.lk_levels)
+        nxt = nxt.reshape(-1, 2)
+        keep = status.reshape(-1).astype(bool)
+        r = np.round(nxt)  # border check on the rounded pixel, as VINS's inBorder()
+        b = c.border_px
+        keep &= (r[:, 0] >= b) & (r[:, 0] < w - b) & (r[:, 1] >= b) & (r[:, 1] < h - b)
+        keep &= np.all(np.isfinite(nxt), axis=1)
+        return nxt[keep].astype(np.float32), self._norm[keep], self._ids[keep], self._counts[keep]
+
+    def _replenish(self, img: np.ndarray, kept: tuple[np.ndarray, ...], min_dist: float, mask: np.ndarray
+                   ) -> tuple[np.ndarray, ...]:
+        """The kept (pixels, normalised, velocities, ids, counts) plus new corners in the free area
+        (``mask``) up to ``max_features``; new features get fresh ids, count 1 and zero velocity.
+        """
+        pts, norm, vel, ids, counts = kept
+        n_new = self.config.max_features - pts.shape[0]
+        new = self._detect(img, n_new, min_dist, mask) if n_new > 0 else np.zeros((0, 2), np.float32)
+        if new.shape[0] == 0:
+            return kept
+        m = new.shape[0]
+        ids_new = np.arange(self._next_id, self._next_id + m)
+        self._next_id += m
+        return (np.concatenate([pts, new]), np.concatenate([norm, self.normalise(new)]),
+                np.concatenate([vel, np.zeros((m, 2))]), np.concatenate([ids, ids_new]),
+                np.concatenate([counts, np.ones(m, np.int64)]))
 
     def _detect(
         self, img: np.ndarray, n_new: int, min_dist: float, mask: np.ndarray
