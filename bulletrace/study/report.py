@@ -21,7 +21,8 @@ from bulletrace.types import BRANCHES
 SHORT = {"attention_takeover": "Attention (takeover)", "attention_map": "Attention map (takeover)",
          "oracle": "Oracle (+ position)", "oracle_mixed": "Oracle, mixed tracks",
          "attention_mixed": "Attention, mixed tracks",
-         "vision_gatemap": "GateNet + map (ours)"}  # bar labels of the variants
+         "vision_gatemap": "GateNet + map (ours)", "gate_attention": "Attention + gate (ours)",
+         "gate_tracks": "Tracks + gate (ours)", "gate_image": "RGB + gate (ours)"}  # bar labels of the variants
 
 DEVIATIONS = [
     ("Reference laps are generated (minimum snap through the gates, the paper's lap-time statistics), "
@@ -159,7 +160,8 @@ def probe_table(probe: dict[str, Any]) -> str:
 
 
 #: The order of a report's rows: the paper's four controllers, then ours.
-BRANCH_ORDER = (*BRANCHES, "attention_takeover", "attention_map", "oracle", "vision_gatemap")
+BRANCH_ORDER = (*BRANCHES, "attention_takeover", "attention_map", "oracle", "vision_gatemap", "gate_attention",
+                "gate_tracks", "gate_image")
 
 
 def gate_probe_table(result: dict[str, Any]) -> str:

@@ -35,7 +35,11 @@ NAMES = {"attention": "Attention prediction", "tracks": "Feature tracks", "image
          "oracle": "Oracle: blind + position error (ours)",
          "oracle_mixed": "Oracle trained on flat + 19 random tracks (ours)",
          "attention_mixed": "Attention trained on flat + 19 random tracks",
-         "vision_gatemap": "GateNet + map localiser, line teacher (ours; camera 160×120 at 25 Hz)"}
+         "vision_gatemap": "GateNet + map localiser, line teacher (ours; camera 160×120 at 25 Hz)",
+         # The paper's comparison made with that recipe (ours): each branch + the gate input, line teacher.
+         "gate_attention": "Attention + GateNet + map, line teacher (ours; camera 200×150 at 25 Hz)",
+         "gate_tracks": "Feature tracks + GateNet + map, line teacher (ours; camera 200×150 at 25 Hz)",
+         "gate_image": "RGB + GateNet + map, line teacher (ours; camera 200×150 at 25 Hz)"}
 
 
 def _paper_rate(branch: str, split: str) -> str:
