@@ -113,6 +113,34 @@ def evaluate_attention(
     """
     predict, model_size, ckpt = _resolve_predictor(model_or_ckpt, device)
     infos = scan_episodes(test_data)
+    size = _evaluation_size(size, model_size, infos, split)
+    ds = AttentionDataset(infos, size, split=split, frame_stride=frame_stride, cache=False, resize_frames=False)
+    if len(ds) == 0:
+        raise ValueError(f"no valid {split} frames in {test_data}")
+    mean_map = _mean_map(mean_map, train_data, ckpt, size, frame_stride)
+    partner = _shuffled_partner(ds, np.random.default_rng(seed))
+    rows: dict[str, list[dict[str, np.ndarray]]] = {"model": [], "mean_baseline": [], "shuffled_baseline": []}
+    for start in tqdm(range(0, len(ds), batch_size), disable=not progress, desc="evaluate"):
+        idx = np.arange(start, min(start + batch_size, len(ds)))
+        frames, gt, fix = _batch(ds, idx, size)
+        rows["model"].append(_metric_row(gt, _resize_maps(predict(frames), size), fix))
+        rows["mean_baseline"].append(_metric_row(gt, np.broadcast_to(mean_map, gt.shape), fix))
+        has = partner[idx] >= 0
+        if has.any():
+            shuf = np.stack([ds.map(int(j)) for j in partner[idx][has]]).astype(np.float64)
+            rows["shuffled_baseline"].append(_metric_row(gt[has], shuf, fix[has]))
+    ds.close()
+    results: dict[str, Any] = {name: _mean_metrics(parts) for name, parts in rows.items()}
+    results["meta"] = {"size": list(size), "n_frames": len(ds), "n_laps": len(ds.laps()), "laps": ds.laps(),
+                       "split": split, "frame_stride": frame_stride, "seed": seed,
+                       "files": [str(e.path) for e in ds.episodes],
+                       "kl": "nats, MIT benchmark eps 1e-7", "fixations": "gaze sample nearest each frame"}
+    return results
+
+
+def _evaluation_size(size: tuple[int, int] | None, model_size: tuple[int, int] | None, infos: list[Any],
+                     split: str | None) -> tuple[int, int]:
+    """(h, w): the one asked for, else the model's input, else the test frames' single resolution."""
     if size is None:
         size = model_size
     if size is None:
@@ -120,11 +148,12 @@ def evaluate_attention(
         if len(shapes) != 1:
             raise ValueError(f"give size=: test frames have several resolutions {sorted(shapes)}")
         size = shapes.pop()
-    size = (int(size[0]), int(size[1]))
-    ds = AttentionDataset(infos, size, split=split, frame_stride=frame_stride, cache=False, resize_frames=False)
-    if len(ds) == 0:
-        raise ValueError(f"no valid {split} frames in {test_data}")
+    return int(size[0]), int(size[1])
 
+
+def _mean_map(mean_map: np.ndarray | None, train_data: Any, ckpt: dict[str, Any] | None, size: tuple[int, int],
+              frame_stride: int) -> np.ndarray:
+    """The mean baseline's map at ``size``: given, else from ``train_data``'s training maps, else the checkpoint's."""
     if mean_map is None and train_data is not None:
         tr = AttentionDataset(train_data, size, split="train", frame_stride=frame_stride, cache=False)
         mean_map = tr.mean_map()
@@ -132,46 +161,34 @@ def evaluate_attention(
         mean_map = np.asarray(ckpt["mean_map"], np.float64)
     if mean_map is None:
         raise ValueError("the mean baseline needs train_data, mean_map, or a checkpoint with a stored mean map")
-    mean_map = _resize_maps(np.asarray(mean_map)[None], size)[0]
+    return _resize_maps(np.asarray(mean_map)[None], size)[0]
 
-    partner = _shuffled_partner(ds, np.random.default_rng(seed))
-    rows: dict[str, list[dict[str, np.ndarray]]] = {"model": [], "mean_baseline": [], "shuffled_baseline": []}
+
+def _batch(ds: AttentionDataset, idx: np.ndarray, size: tuple[int, int]
+           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Frames (B, H, W, 3), ground-truth maps (B, h, w) and fixation masks (B, h, w) of items ``idx``."""
     h, w = size
-    for start in tqdm(range(0, len(ds), batch_size), disable=not progress, desc="evaluate"):
-        idx = np.arange(start, min(start + batch_size, len(ds)))
-        frames = np.stack([ds.frame(int(i)) for i in idx])
-        gt = np.stack([ds.map(int(i)) for i in idx]).astype(np.float64)
-        fix = np.zeros(gt.shape, bool)
-        for n, i in enumerate(idx):
-            uv = np.round(ds.fixations[int(i)]).astype(np.int64)
-            ok = (uv[:, 0] >= 0) & (uv[:, 0] < w) & (uv[:, 1] >= 0) & (uv[:, 1] < h)
-            fix[n, uv[ok, 1], uv[ok, 0]] = True
-        pred = _resize_maps(predict(frames), size)
-        rows["model"].append(_metric_row(gt, pred, fix))
-        rows["mean_baseline"].append(_metric_row(gt, np.broadcast_to(mean_map, gt.shape), fix))
-        has = partner[idx] >= 0
-        if has.any():
-            shuf = np.stack([ds.map(int(j)) for j in partner[idx][has]]).astype(np.float64)
-            rows["shuffled_baseline"].append(_metric_row(gt[has], shuf, fix[has]))
-    ds.close()
+    frames = np.stack([ds.frame(int(i)) for i in idx])
+    gt = np.stack([ds.map(int(i)) for i in idx]).astype(np.float64)
+    fix = np.zeros(gt.shape, bool)
+    for n, i in enumerate(idx):
+        uv = np.round(ds.fixations[int(i)]).astype(np.int64)
+        ok = (uv[:, 0] >= 0) & (uv[:, 0] < w) & (uv[:, 1] >= 0) & (uv[:, 1] < h)
+        fix[n, uv[ok, 1], uv[ok, 0]] = True
+    return frames, gt, fix
 
-    results: dict[str, Any] = {}
-    for name, parts in rows.items():
-        if not parts:
-            results[name] = {k: float("nan") for k in ("kl", "cc", "nss", "sim", "auc_judd")} | {"n": 0}
-            continue
-        cat = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
-        with np.errstate(all="ignore"):
-            r = {k: float(np.nanmean(v)) if np.isfinite(v).any() else float("nan")
-                 for k, v in cat.items() if k != "kl_infinite"}
-        r["kl_infinite_fraction"] = float(cat["kl_infinite"].mean())
-        r["n"] = int(len(cat["kl"]))
-        results[name] = r
-    results["meta"] = {"size": list(size), "n_frames": len(ds), "n_laps": len(ds.laps()), "laps": ds.laps(),
-                       "split": split, "frame_stride": frame_stride, "seed": seed,
-                       "files": [str(e.path) for e in ds.episodes],
-                       "kl": "nats, MIT benchmark eps 1e-7", "fixations": "gaze sample nearest each frame"}
-    return results
+
+def _mean_metrics(parts: list[dict[str, np.ndarray]]) -> dict[str, Any]:
+    """Means over frames of one predictor's per-batch metric rows (NaN-skipping), its KL-infinite share, n."""
+    if not parts:
+        return {k: float("nan") for k in ("kl", "cc", "nss", "sim", "auc_judd")} | {"n": 0}
+    cat = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+    with np.errstate(all="ignore"):
+        r: dict[str, Any] = {k: float(np.nanmean(v)) if np.isfinite(v).any() else float("nan")
+                             for k, v in cat.items() if k != "kl_infinite"}
+    r["kl_infinite_fraction"] = float(cat["kl_infinite"].mean())
+    r["n"] = int(len(cat["kl"]))
+    return r
 
 
 _ROWS = (("model", "Model"), ("mean_baseline", "Mean baseline"), ("shuffled_baseline", "Shuffled baseline"))
