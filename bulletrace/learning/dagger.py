@@ -55,7 +55,7 @@ from bulletrace.flights.workers import flight_assets, write_result
 from bulletrace.learning.dagger_data import DaggerData
 from bulletrace.limits import FlightSettings
 from bulletrace.parallel import Backend, run_parallel
-from bulletrace.tables import record_settings
+from bulletrace.tables import record_settings, write_text_atomic
 
 
 @dataclass
@@ -314,10 +314,9 @@ def train_dagger(cfg: DaggerConfig, out_dir: str | Path, workers: int | Backend 
 
     Writes ``config.json``, ``flights/`` (episode files and index), ``round_<r>.pt`` and
     ``latest.pt`` (controller checkpoints), ``train_state.pt`` (resume point),
-    ``log.json`` and ``log.png``.
+    ``log.json`` and ``log.png``. Each round: fly (the missing flights only), fit the
+    normalisation (round 0), train, record, save.
     """
-    from bulletrace.vision.attention_net import load_checkpoint
-
     cfg.validate()
     out = Path(out_dir)
     laps = _training_laps(cfg)
@@ -325,13 +324,7 @@ def train_dagger(cfg: DaggerConfig, out_dir: str | Path, workers: int | Backend 
     flights = EpisodeDataset(out / "flights")
     log_path = out / "log.json"
     log = json.loads(log_path.read_text()) if log_path.exists() else {"rounds": []}
-    attention = load_checkpoint(cfg.attention) if cfg.branch == "attention" and cfg.attention else None
-    gate_net = None
-    if cfg.gate_net is not None:
-        from bulletrace.vision.gate_net import read_gate_net_checkpoint
-
-        gate_net = read_gate_net_checkpoint(cfg.gate_net)
-
+    attention, gate_net = _embedded_networks(cfg)
     init = out / "init.pt"
     torch.manual_seed(cfg.seed)
     if not init.exists():
@@ -345,34 +338,14 @@ def train_dagger(cfg: DaggerConfig, out_dir: str | Path, workers: int | Backend 
     t_run, threads = time.perf_counter(), torch.get_num_threads()
     for r in range(len(log["rounds"]), len(cfg.rollouts)):
         t0 = time.perf_counter()
-        # 1. Fly (missing flights only: a resumed round keeps what it flew).
-        specs = [s for s in _flight_specs(cfg, r, laps) if not flights.has(s.name)]
-        tasks = [{"config": cfg, "spec": s, "round": r} for s in specs]
-        shared = _round_assets(cfg, specs, str(current)) if specs else None
-        bar = tqdm(total=len(tasks), desc=f"round {r} flights", unit="flight", disable=not progress)
-        for result in run_parallel(fly_dagger, tasks, workers, shared):
-            row = write_result(flights, result)
-            data.add_file(flights.path(row["episode"]), row)
-            bar.update(1)
-            bar.set_postfix(gates=row["gates"], net=f"{row['network_share']:.2f}")
-        bar.close()
+        _fly_round(cfg, r, laps, flights, data, str(current), workers, progress)
         torch.set_num_threads(threads)  # in-process flights set one thread per worker
         rows = [flights.index[s.name] for s in _flight_specs(cfg, r, laps)]
-        # 2. Normalisation from the first round's data, then fixed.
-        if r == 0 and not (out / "train_state.pt").exists():
+        if r == 0 and not (out / "train_state.pt").exists():  # normalisation from the first round's data, then fixed
             net.fit_normalisation(*data.normalisation_arrays())
-        # 3. Train.
         t_train = time.perf_counter()
         losses = _train_epochs(net, data, cfg, r, out / "train_state.pt", progress)
-        # 4. Record the round.
-        entry = {"round": r, "rollouts": len(rows), "dropped": int(sum(not x["used"] for x in rows)),
-                 "threshold": cfg.round_threshold(r), "noise_p": cfg.round_noise_p(r),
-                 "network_share": float(np.mean([x["network_share"] for x in rows])),
-                 "gates_mean": float(np.mean([x["gates"] for x in rows])),
-                 "success": int(sum(bool(x["success"]) for x in rows)),
-                 "samples_train": int(len(data.samples("train"))), "samples_val": int(len(data.samples("val"))),
-                 "train_loss": losses["train_loss"], "val_loss": losses["val_loss"], "epochs": losses["epochs"],
-                 "fly_s": t_train - t0, "train_s": time.perf_counter() - t_train}
+        entry = _round_entry(cfg, r, rows, data, losses, t_train - t0, time.perf_counter() - t_train)
         ckpt = controller_checkpoint(net, attention, {"round": r, "config": to_mapping(cfg), "log": entry}, gate_net)
         save_controller(out / f"round_{r}.pt", ckpt)
         save_controller(out / "latest.pt", ckpt)
@@ -380,11 +353,52 @@ def train_dagger(cfg: DaggerConfig, out_dir: str | Path, workers: int | Backend 
         log["rounds"].append(entry)
         log["wall_s"] = log.get("wall_s", 0.0) + time.perf_counter() - t_run
         t_run = time.perf_counter()
-        tmp = log_path.with_suffix(".tmp")
-        tmp.write_text(json.dumps(log, indent=1))
-        tmp.replace(log_path)
+        write_text_atomic(log_path, json.dumps(log, indent=1))
         plot_log(log, out / "log.png")
     return log
+
+
+def _embedded_networks(cfg: DaggerConfig) -> tuple[dict[str, Any] | None, dict[str, Any] | None]:
+    """The attention checkpoint (attention branch) and the GateNet checkpoint the run's controllers carry."""
+    from bulletrace.vision.attention_net import load_checkpoint
+
+    attention = load_checkpoint(cfg.attention) if cfg.branch == "attention" and cfg.attention else None
+    gate_net = None
+    if cfg.gate_net is not None:
+        from bulletrace.vision.gate_net import read_gate_net_checkpoint
+
+        gate_net = read_gate_net_checkpoint(cfg.gate_net)
+    return attention, gate_net
+
+
+def _fly_round(cfg: DaggerConfig, r: int, laps: list[dict[str, Any]], flights: EpisodeDataset, data: DaggerData,
+               checkpoint: str, workers: int | Backend, progress: bool) -> None:
+    """Fly round ``r``'s missing flights with ``checkpoint`` (a resumed round keeps what it flew); each
+    episode is written as it arrives and its rows join ``data``.
+    """
+    specs = [s for s in _flight_specs(cfg, r, laps) if not flights.has(s.name)]
+    tasks = [{"config": cfg, "spec": s, "round": r} for s in specs]
+    shared = _round_assets(cfg, specs, checkpoint) if specs else None
+    bar = tqdm(total=len(tasks), desc=f"round {r} flights", unit="flight", disable=not progress)
+    for result in run_parallel(fly_dagger, tasks, workers, shared):
+        row = write_result(flights, result)
+        data.add_file(flights.path(row["episode"]), row)
+        bar.update(1)
+        bar.set_postfix(gates=row["gates"], net=f"{row['network_share']:.2f}")
+    bar.close()
+
+
+def _round_entry(cfg: DaggerConfig, r: int, rows: list[dict[str, Any]], data: DaggerData, losses: dict[str, Any],
+                 fly_s: float, train_s: float) -> dict[str, Any]:
+    """Round ``r``'s line of ``log.json``: its flights' outcomes, the data's size, the losses, the times (s)."""
+    return {"round": r, "rollouts": len(rows), "dropped": int(sum(not x["used"] for x in rows)),
+            "threshold": cfg.round_threshold(r), "noise_p": cfg.round_noise_p(r),
+            "network_share": float(np.mean([x["network_share"] for x in rows])),
+            "gates_mean": float(np.mean([x["gates"] for x in rows])),
+            "success": int(sum(bool(x["success"]) for x in rows)),
+            "samples_train": int(len(data.samples("train"))), "samples_val": int(len(data.samples("val"))),
+            "train_loss": losses["train_loss"], "val_loss": losses["val_loss"], "epochs": losses["epochs"],
+            "fly_s": fly_s, "train_s": train_s}
 
 
 def plot_log(log: dict[str, Any], path: str | Path) -> Path:
