@@ -122,17 +122,11 @@ def reproduce(root: str | Path, preset: str = "cpu", models: str | Path | None =
               branches: tuple[str, ...] = BRANCHES, progress: bool = True,
               laps_dir: str | None = None) -> list[dict[str, Any]]:
     """Run (or resume) the whole study under ``root``; returns the per-stage summary rows.
-    ``laps_dir``: the flat track's laps folder (default the shipped laps).
+    ``laps_dir``: the flat track's laps folder (default the shipped laps). The stages, in order:
+    the attention data, the attention network and its Table 1, a DAgger run per branch, an
+    evaluation per controller (and the expert), the unseen tracks, the report.
     """
-    from bulletrace.evaluation.protocol import EvalConfig, evaluate, offline_errors
-    from bulletrace.evaluation.protocol import (
-        settings_of as to_mapping,  # without laps_dir when None: same stage hashes
-    )
-    from bulletrace.flights.collect import CollectConfig, collect
-    from bulletrace.learning.dagger import preset_config
     from bulletrace.study.report import write_report
-    from bulletrace.vision.attention_train import evaluate_attention, plot_examples, save_results, train_attention
-    from bulletrace.vision.attention_train import preset as att_preset
 
     if preset not in PRESETS:
         raise ValueError(f"unknown preset {preset!r}: expected one of {', '.join(PRESETS)}")
@@ -140,12 +134,39 @@ def reproduce(root: str | Path, preset: str = "cpu", models: str | Path | None =
     root = Path(root)
     st = Stages(root)
     models = Path(models) if models else None
+    att_ckpt = _attention_stages(st, p, root, models, laps_dir, workers, progress)
+    ckpts = _dagger_stages(st, p, root, models, att_ckpt, branches, laps_dir, workers, progress)
+    w, h = _eval_stages(st, p, root, ckpts, laps_dir, workers, progress)
+    if p.unseen_tracks:
+        from bulletrace.evaluation.generalisation import generalisation
+
+        controllers = {"expert": "expert", **ckpts}
+        st.run("generalisation", {"controllers": controllers, "n_tracks": p.unseen_tracks,
+                                  "laps": p.generalisation_laps, "size": [w, h]},
+               functools.partial(generalisation, root / "generalisation", controllers, p.unseen_tracks, 0, workers,
+                                 progress, p.generalisation_laps, (w, h)),
+               lambda r: ", ".join(f"{k} unseen {100 * (c['unseen']['gates_fraction'] or 0):.0f} % gates"
+                                   for k, c in r["controllers"].items()))
+    report = write_report(root, list(ckpts))
+    st.summary.append({"stage": "report", "wall_min": 0.0, "key": str(report), "skipped": False})
+    return st.summary
+
+
+def _attention_stages(st: Stages, p: Any, root: Path, models: Path | None, laps_dir: str | None, workers: int,
+                      progress: bool) -> Path:
+    """The replays with gaze, the attention network (or the shipped one in ``models``) and its Table 1;
+    the attention checkpoint's path.
+    """
+    from bulletrace.evaluation.protocol import settings_of as to_mapping  # without laps_dir when None
+    from bulletrace.flights.collect import CollectConfig, collect
+    from bulletrace.vision.attention_train import preset as att_preset
+    from bulletrace.vision.attention_train import train_attention
+
     data = root / "attention_data"
     ccfg = CollectConfig(laps=p.replay_laps, laps_dir=laps_dir, mode="replay", camera=True, gaze=True,
                          camera_hz=p.replay_camera_hz)
     st.run("attention_data", to_mapping(ccfg), lambda: len(collect(ccfg, data, workers=workers, progress=progress)),
            lambda n: f"{n} new replays")
-
     att_dir = root / "attention"
     if models is not None and (models / "attention_net.pt").exists():
         att_ckpt = models / "attention_net.pt"
@@ -155,15 +176,27 @@ def reproduce(root: str | Path, preset: str = "cpu", models: str | Path | None =
                lambda: train_attention(acfg, resume=True, progress=progress)["best_val_loss"],
                lambda v: f"best validation KL {v:.3f}" if isinstance(v, float) else "")
         att_ckpt = att_dir / "best.pt"
-
-    def table1():
-        res = evaluate_attention(str(att_ckpt), data, frame_stride=p.table1_stride, progress=progress)
-        save_results(res, att_dir / "table1")
-        plot_examples(str(att_ckpt), data, att_dir / "examples.png", n=8)
-        return {k: v for k, v in res.items() if isinstance(v, dict)}
-
-    st.run("table1", {"checkpoint": str(att_ckpt), "stride": p.table1_stride}, table1,
+    st.run("table1", {"checkpoint": str(att_ckpt), "stride": p.table1_stride},
+           functools.partial(_table1, att_ckpt, data, att_dir, p.table1_stride, progress),
            lambda r: f"model KL {r.get('model', {}).get('kl', float('nan')):.3f}" if isinstance(r, dict) else "")
+    return att_ckpt
+
+
+def _table1(att_ckpt: Path, data: Path, att_dir: Path, stride: int, progress: bool) -> dict[str, Any]:
+    """Table 1 of ``att_ckpt`` on the replays in ``data``, written under ``att_dir`` with example maps."""
+    from bulletrace.vision.attention_train import evaluate_attention, plot_examples, save_results
+
+    res = evaluate_attention(str(att_ckpt), data, frame_stride=stride, progress=progress)
+    save_results(res, att_dir / "table1")
+    plot_examples(str(att_ckpt), data, att_dir / "examples.png", n=8)
+    return {k: v for k, v in res.items() if isinstance(v, dict)}
+
+
+def _dagger_stages(st: Stages, p: Any, root: Path, models: Path | None, att_ckpt: Path, branches: tuple[str, ...],
+                   laps_dir: str | None, workers: int, progress: bool) -> dict[str, str]:
+    """A DAgger run per branch (or the shipped controller in ``models``); branch -> checkpoint."""
+    from bulletrace.evaluation.protocol import settings_of as to_mapping
+    from bulletrace.learning.dagger import preset_config
 
     ckpts: dict[str, str] = {}
     for branch in branches:
@@ -178,31 +211,29 @@ def reproduce(root: str | Path, preset: str = "cpu", models: str | Path | None =
                functools.partial(_dagger_wall_s, dcfg, out, workers, progress),
                lambda s: f"{s / 60:.1f} min")
         ckpts[branch] = str(out / "latest.pt")
+    return ckpts
+
+
+def _eval_stages(st: Stages, p: Any, root: Path, ckpts: dict[str, str], laps_dir: str | None, workers: int,
+                 progress: bool) -> tuple[int, int]:
+    """The expert's and every controller's evaluation (with the offline errors); the camera (w, h) used."""
+    from bulletrace.evaluation.protocol import EvalConfig
+    from bulletrace.evaluation.protocol import settings_of as to_mapping
 
     w, h = p.eval_size
     ecfg = EvalConfig(laps=p.eval_laps, laps_dir=laps_dir, repetitions=p.eval_reps, width=w, height=h)
     for name, ckpt in [("expert", "expert")] + list(ckpts.items()):
-        out = root / f"eval_{name}"
-
-        def run_eval(ckpt=ckpt, out=out):
-            s = evaluate(ckpt, ecfg, out, workers=workers, video_flights=1, progress=progress)
-            if ckpt != "expert":
-                write_text_atomic(out / "offline.json",
-                                  json.dumps(offline_errors(ckpt, ecfg, workers, progress), indent=1))
-            return {split: s[split]["success_rate"] for split in ("train", "test") if split in s}
-
-        st.run(f"eval_{name}", {"checkpoint": ckpt, "config": to_mapping(ecfg)}, run_eval,
+        st.run(f"eval_{name}", {"checkpoint": ckpt, "config": to_mapping(ecfg)},
+               functools.partial(_evaluation, ckpt, ecfg, root / f"eval_{name}", workers, progress),
                lambda r: ", ".join(f"{k} {100 * v:.0f} %" for k, v in r.items()) if isinstance(r, dict) else "")
-    if p.unseen_tracks:
-        from bulletrace.evaluation.generalisation import generalisation
+    return w, h
 
-        controllers = {"expert": "expert", **ckpts}
-        st.run("generalisation", {"controllers": controllers, "n_tracks": p.unseen_tracks,
-                                  "laps": p.generalisation_laps, "size": [w, h]},
-               lambda: generalisation(root / "generalisation", controllers, p.unseen_tracks, 0, workers, progress,
-                                      p.generalisation_laps, (w, h)),
-               lambda r: ", ".join(f"{k} unseen {100 * (c['unseen']['gates_fraction'] or 0):.0f} % gates"
-                                   for k, c in r["controllers"].items()))
-    report = write_report(root, list(ckpts))
-    st.summary.append({"stage": "report", "wall_min": 0.0, "key": str(report), "skipped": False})
-    return st.summary
+
+def _evaluation(ckpt: str, ecfg: Any, out: Path, workers: int, progress: bool) -> dict[str, float]:
+    """Evaluate ``ckpt`` (and, for a controller, its offline errors) into ``out``; success rate per split."""
+    from bulletrace.evaluation.protocol import evaluate, offline_errors
+
+    s = evaluate(ckpt, ecfg, out, workers=workers, video_flights=1, progress=progress)
+    if ckpt != "expert":
+        write_text_atomic(out / "offline.json", json.dumps(offline_errors(ckpt, ecfg, workers, progress), indent=1))
+    return {split: s[split]["success_rate"] for split in ("train", "test") if split in s}
