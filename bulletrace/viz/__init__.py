@@ -1,4 +1,5 @@
-"""Pictures of flights: the top-down and altitude plots, FPV videos with overlays.
-Imports sim, vision (overlays) and the root; flights, learning, evaluation, study, apps use it.
-It draws; it never flies.
+"""Pictures of flights: the top-down and altitude plots, FPV videos with overlays, Rerun recordings.
+Imports sim, vision (overlays), control (the recording's expert commands) and the root; learning,
+study and apps use it.
+It draws; it never flies (the recording solves the MPC at recorded states, nothing more).
 """
