@@ -60,7 +60,7 @@ class SinusoidReference:
 
     @classmethod
     def figure_eight(cls, size: float, w: float, height: float = 2.0) -> SinusoidReference:
-        """A figure-eight (lemniscate) of half-width ``size`` m at angular rate ``w`` rad/s, ``height`` m up."""
+        """A figure-eight (x = size sin wt, y = size/2 sin 2wt; m, rad/s), ``height`` m up."""
         return cls((0, 0, height), (size, size / 2, 0), (w, 2 * w, 0), (0, 0, 0))
 
     @classmethod
