@@ -209,7 +209,8 @@ def bench_attention(frames: int = 20, steps: int = 6) -> dict:
 
 
 def _controller(branch: str, K: np.ndarray, attention_ckpt: str | None = None):
-    """A DDA controller of ``branch`` with the CPU preset's sizes (weights untrained: speed only).
+    """A DDA controller of ``branch`` with the CPU preset's sizes (weights untrained: speed only; the
+    attention encoder runs where ``AttentionEncoder``'s default runtime puts it).
 
     The attention branch uses ``attention_ckpt`` (default ``runs/attention/best.pt`` if it
     exists), else a freshly initialised attention network at the CPU preset's 150×200 input.
@@ -228,8 +229,12 @@ def _controller(branch: str, K: np.ndarray, attention_ckpt: str | None = None):
     if branch == "attention":
         path = attention_ckpt or "runs/attention/best.pt"
         att = path if Path(path).exists() else make_checkpoint(AttentionNet(AttentionNetConfig(input_size=(150, 200))))
-    net = DDANet(DDAConfig(branch=cast(Any, branch), image_size=(60, 80)))  # validated by DDAConfig
-    return DDAController(net, make_front_end(branch, K, att, (60, 80)))
+    from bulletrace.learning.dagger import preset_config
+
+    h, w = preset_config("cpu", branch).net.image_size  # the CPU preset's input (image: 30×40)
+    size = (int(h), int(w))
+    net = DDANet(DDAConfig(branch=cast(Any, branch), image_size=size))  # validated by DDAConfig
+    return DDAController(net, make_front_end(branch, K, att, size))
 
 
 def bench_controllers(ticks: int = 60, lap: str = "test_00") -> dict:
@@ -264,7 +269,7 @@ def bench_controllers(ticks: int = 60, lap: str = "test_00") -> dict:
             ms = np.array(dt[5:]) * 1e3
             out[f"{branch}_tick_ms_median"] = float(np.median(ms))
             out[f"{branch}_tick_ms_p90"] = float(np.percentile(ms, 90))
-    out["targets_ms"] = {"none": 1.0, "tracks": 8.0, "image": 15.0, "attention": 20.0}
+    out["targets_ms"] = {"none": 1.0, "tracks": 8.0, "image": 6.0, "attention": 10.0}  # issue 23
     return out
 
 
