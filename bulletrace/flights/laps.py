@@ -30,6 +30,7 @@ def select_laps(track: str | Track, wanted: Iterable[str] = (),
     """
     tr = track if isinstance(track, Track) else load_track(track)
     d = lap_dir(tr.source, laps_dir)
+    named = tr.name if isinstance(track, Track) else track  # as the user called it (a loaded track: its name)
     track = tr.source if isinstance(track, Track) else track
     if not (d / "manifest.yaml").exists():
         make = f"python tools/make_laps.py --track {track}" + (f" --out {laps_dir}" if laps_dir is not None else "")
@@ -43,7 +44,7 @@ def select_laps(track: str | Track, wanted: Iterable[str] = (),
     out = [e for e in entries if Path(e["file"]).stem in wanted or e["split"] in wanted]
     unknown = set(wanted) - {Path(e["file"]).stem for e in entries} - {e["split"] for e in entries}
     if unknown:
-        raise ValueError(f"unknown laps or splits for track '{track}': {sorted(unknown)} (laps in {d})")
+        raise ValueError(f"unknown laps or splits for track '{named}': {sorted(unknown)} (laps in {d})")
     return out
 
 
