@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any, cast
 
 import numpy as np
@@ -229,12 +230,41 @@ def _controller(branch: str, K: np.ndarray, attention_ckpt: str | None = None):
     if branch == "attention":
         path = attention_ckpt or "runs/attention/best.pt"
         att = path if Path(path).exists() else make_checkpoint(AttentionNet(AttentionNetConfig(input_size=(150, 200))))
-    from bulletrace.learning.dagger import preset_config
+    from bulletrace.learning.dagger import PRESETS
 
-    h, w = preset_config("cpu", branch).net.image_size  # the CPU preset's input (image: 30×40)
+    cpu = PRESETS["cpu"]  # the CPU preset's input (image: 30×40)
+    h, w = cpu["per_branch"].get(branch, {}).get("net", {}).get("image_size", cpu["net"]["image_size"])
     size = (int(h), int(w))
     net = DDANet(DDAConfig(branch=cast(Any, branch), image_size=size))  # validated by DDAConfig
     return DDAController(net, make_front_end(branch, K, att, size))
+
+
+def _tick_frames(world: World, lap: str, ticks: int) -> tuple[Any, np.ndarray, list[QuadState], list[np.ndarray]]:
+    """The reference ``lap``, ``ticks`` times along it, the states there and their 400×300 frames."""
+    from bulletrace.trajectory import lap_dir, load_lap
+
+    ref = load_lap(lap_dir("flat") / f"{lap}.csv", world.track)
+    times = np.linspace(ref.t0, ref.t_end, ticks)
+    states = [QuadState.from_array(np.concatenate([s.p[0], s.q[0], s.v[0], s.omega[0]]))
+              for s in (ref.sample(np.array([t])) for t in times)]
+    return ref, times, states, [world.render(s) for s in states]
+
+
+def _ticks(ctrl: Any, ref: Any, times: np.ndarray, states: list[QuadState], frames: list[np.ndarray]) -> np.ndarray:
+    """Seconds of each tick: the controller's front end on the tick's frame, then its network."""
+    from bulletrace.types import Observation
+
+    fe = ctrl.front_end
+    if fe is not None:
+        fe.reset(np.random.default_rng(0))
+    ctrl.reset()
+    dt = []
+    for t, s, f in zip(times, states, frames):
+        t0 = time.perf_counter()
+        fo = fe(f, float(t)) if fe is not None else None
+        ctrl.act(Observation(float(t), s.as_array(), ref, f, float(t), True, fo))
+        dt.append(time.perf_counter() - t0)
+    return np.array(dt)
 
 
 def bench_controllers(ticks: int = 60, lap: str = "test_00") -> dict:
@@ -243,34 +273,42 @@ def bench_controllers(ticks: int = 60, lap: str = "test_00") -> dict:
     """
     import torch
 
-    from bulletrace.trajectory import lap_dir, load_lap
-    from bulletrace.types import Observation
-
     torch.set_num_threads(1)
     out: dict = {}
     with World("flat", WorldConfig(camera=CameraConfig(width=400, height=300))) as w:
-        ref = load_lap(lap_dir("flat") / f"{lap}.csv", w.track)
-        times = np.linspace(ref.t0, ref.t_end, ticks)
-        states = [QuadState.from_array(np.concatenate([s.p[0], s.q[0], s.v[0], s.omega[0]]))
-                  for s in (ref.sample(np.array([t])) for t in times)]
-        frames = [w.render(s) for s in states]
+        ref, times, states, frames = _tick_frames(w, lap, ticks)
         for branch in ("none", "tracks", "image", "attention"):
-            ctrl = _controller(branch, w.require_camera().K)
-            fe = ctrl.front_end
-            if fe is not None:
-                fe.reset(np.random.default_rng(0))
-            ctrl.reset()
-            dt = []
-            for t, s, f in zip(times, states, frames):
-                t0 = time.perf_counter()
-                fo = fe(f, float(t)) if fe is not None else None
-                ctrl.act(Observation(float(t), s.as_array(), ref, f, float(t), True, fo))
-                dt.append(time.perf_counter() - t0)
-            ms = np.array(dt[5:]) * 1e3
+            ms = _ticks(_controller(branch, w.require_camera().K), ref, times, states, frames)[5:] * 1e3
             out[f"{branch}_tick_ms_median"] = float(np.median(ms))
             out[f"{branch}_tick_ms_p90"] = float(np.percentile(ms, 90))
     out["targets_ms"] = {"none": 1.0, "tracks": 8.0, "image": 6.0, "attention": 10.0}  # issue 23
     return out
+
+
+def profile_tick(branch: str, ticks: int = 80, top: int = 15, lap: str = "test_00") -> dict:
+    """Where a ``branch`` controller's tick goes (cProfile over the :func:`bench_controllers` loop):
+    the ``top`` functions by own time, each with its calls per tick and ms per tick (own and cumulative).
+    """
+    import cProfile
+    import pstats
+
+    import torch
+
+    torch.set_num_threads(1)
+    with World("flat", WorldConfig(camera=CameraConfig(width=400, height=300))) as w:
+        ref, times, states, frames = _tick_frames(w, lap, ticks)
+        ctrl = _controller(branch, w.require_camera().K)
+        _ticks(ctrl, ref, times[:5], states[:5], frames[:5])  # warm-up
+        prof = cProfile.Profile()
+        prof.enable()
+        total = float(_ticks(ctrl, ref, times, states, frames).sum())
+        prof.disable()
+    stats = pstats.Stats(prof).stats  # type: ignore[attr-defined]  # pstats' stub lacks the table
+    rows = sorted(stats.items(), key=lambda kv: -kv[1][2])[:top]
+    return {"branch": branch, "ticks": ticks, "tick_ms_mean": 1e3 * total / ticks,
+            "functions": [{"function": f"{Path(k[0]).name}:{k[1]}({k[2]})", "calls_per_tick": v[1] / ticks,
+                           "own_ms_per_tick": 1e3 * v[2] / ticks, "cumulative_ms_per_tick": 1e3 * v[3] / ticks}
+                          for k, v in rows]}
 
 
 def bench_controller_flight(lap: str = "test_00", branch: str = "attention") -> dict:

@@ -1,4 +1,8 @@
-"""Run bulletrace's speed benchmarks on one core and print (and optionally write) JSON."""
+"""Run bulletrace's speed benchmarks on one core and print (and optionally write) JSON.
+
+--profile BRANCH instead profiles one branch's control tick (front end and network on 400×300
+frames along test_00) and prints where its time goes, as JSON (docs/bench.md).
+"""
 
 import json
 import os
@@ -8,6 +12,7 @@ from typing import Any
 
 from bulletrace.apps import cli
 from bulletrace.apps.bench import BENCHMARKS
+from bulletrace.types import BRANCHES
 
 
 def build_parser():
@@ -15,6 +20,8 @@ def build_parser():
     ap.add_argument("--only", nargs="*", choices=sorted(BENCHMARKS), help="run only these benchmarks")
     ap.add_argument("--out", type=cli.out_file, help="also write the JSON to this file")
     ap.add_argument("--all-cores", action="store_true", help="do not pin the process to one core")
+    ap.add_argument("--profile", choices=list(BRANCHES), default=None,
+                    help="profile this branch's control tick instead (the top functions by own time)")
     return ap
 
 
@@ -26,7 +33,11 @@ def main(args) -> None:
         cv2.setNumThreads(1)  # one core: OpenCV's pool would only contend with itself
     results: dict[str, Any] = {"python": sys.version.split()[0], "machine": platform.machine(),
                "cores_used": 1 if not args.all_cores else os.cpu_count()}
-    for name in args.only or BENCHMARKS:
+    if args.profile is not None:
+        from bulletrace.apps.bench import profile_tick
+
+        results["profile"] = profile_tick(args.profile)
+    for name in (args.only or BENCHMARKS) if args.profile is None else []:
         print(f"running {name} ...", file=sys.stderr)
         results[name] = BENCHMARKS[name]()
     text = json.dumps(results, indent=2)
