@@ -9,8 +9,13 @@ and GateNet trained on the frames' pixels (the ceiling), measures the next gate'
 relative range and bearing errors on the test laps (gate10 = 10 % and 2° RMS). Writes
 gate_probe.json and gate_net.pt (the trained GateNet) under --out; --no-gate skips it.
 
-Example:
+--score GATE_NET scores an existing GateNet instead (no training): its errors on fresh test-lap frames
+rendered at --width x --height (gate_score.json under --out).
+
+Examples:
   python tools/probe_features.py --attention models/attention_net.pt --frames-per-lap 100
+  python tools/probe_features.py --score runs/gate_probe_v4/gate_net.pt --width 200 --height 150 \
+      --laps 8 --frames-per-lap 60 --lead-s 0.5 --seed 5
 """
 
 import json
@@ -50,6 +55,8 @@ def build_parser():
                     help="GateNet's loss weight on frames whose next gate is out of the image (1: as the others)")
     ap.add_argument("--gate-hw", type=cli.positive_int, nargs=2, default=[60, 80], metavar=("H", "W"),
                     help="GateNet's input size, px (the rendered frames are area-resized to it)")
+    ap.add_argument("--score", type=cli.existing_file, default=None, metavar="GATE_NET",
+                    help="score this GateNet on fresh test frames at --width x --height instead of training one")
     ap.add_argument("--out", type=cli.out_dir, default="runs/probe", help="output folder")
     return ap
 
@@ -69,6 +76,9 @@ def main(args) -> None:
 
     if args.gate_only and args.no_gate:
         raise ValueError("--gate-only and --no-gate: choose one")
+    if args.score is not None:
+        _score(args)
+        return
     cfg = ProbeConfig(frames_per_lap=args.frames_per_lap, offset_m=args.offset, laps_per_split=args.laps,
                       seed=args.seed, width=args.width, height=args.height, gate_hw=tuple(args.gate_hw),
                       lead_s=args.lead_s, tilt_deg=args.tilt)
@@ -102,6 +112,25 @@ def main(args) -> None:
             print(f"gate in view in {100 * gate['visible_share']['test']:.0f} % of the test frames")
     print(f"wrote under {args.out}: " + ", ".join((["probe.json"] if not args.gate_only else [])
                                                  + ([] if args.no_gate else ["gate_probe.json", "gate_net.pt"])))
+
+
+def _score(args) -> None:
+    from bulletrace.evaluation.probe import ProbeConfig, score_gate_net
+    from bulletrace.files import write_text_atomic
+    from bulletrace.tables import table
+
+    cfg = ProbeConfig(frames_per_lap=args.frames_per_lap, offset_m=args.offset, laps_per_split=args.laps,
+                      seed=args.seed, width=args.width, height=args.height, lead_s=args.lead_s, tilt_deg=args.tilt)
+    res = score_gate_net(args.score, cfg, args.track, args.laps_dir)
+    with cli.output_dir(args.out) as out:
+        Path(out).mkdir(parents=True, exist_ok=True)
+        write_text_atomic(Path(out) / "gate_score.json", json.dumps(res, indent=1))
+    rows = [{"frames": k, "n": v["n"], "range median": v["range_median_abs"],
+             "bearing median °": v["bearing_median_deg"], "range RMS": v["range_rms"],
+             "bearing RMS °": v["bearing_rms_deg"]}
+            for k, v in (("all", res["all"]), ("in view", res["visible"])) if v is not None]
+    print(table(rows, digits=3))
+    print(f"GateNet {args.score} on {args.width}x{args.height} renders; wrote {args.out}/gate_score.json")
 
 
 if __name__ == "__main__":

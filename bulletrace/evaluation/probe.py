@@ -277,3 +277,24 @@ def flight_frames(folders: list[str], cfg: ProbeConfig, track: str = "flat", spl
                 x = ep.state[i]
                 _gate_row(rows, cam, tr, int(gates[i]), x[:3], x[3:7], x[7:10], np.zeros(3), cfg.gate_hw)
     return _as_arrays(rows)
+
+
+def score_gate_net(gate_net: str | Path, cfg: ProbeConfig, track: str = "flat", laps_dir: str | None = None,
+                   progress: bool = True) -> dict[str, Any]:
+    """A trained GateNet's errors (:func:`bulletrace.vision.gate_net.gate_errors`) on fresh test-lap
+    frames rendered at ``cfg.width`` × ``cfg.height`` and area-resized to its input: ``all`` frames
+    and those with the gate ``visible``; no training. How a GateNet fares at another render size.
+    """
+    from bulletrace.sim.camera_model import CameraModel
+    from bulletrace.vision.gate_net import gate_errors, gate_net_from_checkpoint, read_gate_net_checkpoint
+
+    net = gate_net_from_checkpoint(read_gate_net_checkpoint(gate_net), str(gate_net))
+    cfg = ProbeConfig(**{**cfg.__dict__, "gate_hw": tuple(net.hw)})
+    laps = {"test": [f"test_{i:02d}" for i in range(cfg.laps_per_split)]}
+    data = probe_frames(None, cfg, track, progress=progress, laps_dir=laps_dir, laps=laps)["test"]
+    cam = CameraModel()
+    body = net.measure(data["pixels"]) @ cam.R_body_cam.T + cam.mount
+    vis = data["visible"]
+    return {"gate_net": str(gate_net), "config": dict(cfg.__dict__), "all": gate_errors(body, data["gate"]),
+            "visible": gate_errors(body[vis], data["gate"][vis]) if vis.any() else None,
+            "visible_share": float(vis.mean())}
