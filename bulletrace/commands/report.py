@@ -17,7 +17,7 @@ def build_parser():
     ap.add_argument("--study", type=cli.existing_dir, required=True, help="study folder written by tools/reproduce.py")
     ap.add_argument("--branches", nargs="+", default=None,
                     help="controllers to include (default: all the study holds)")
-    ap.add_argument("--export", type=cli.out_dir, default=None,
+    ap.add_argument("--export", "--out", dest="export", type=cli.out_dir, default=None,
                     help="also copy the stored results (no episode files) to this folder and write the report there")
     ap.add_argument("--force", action="store_true", help="let --export replace a folder that is not empty")
     return ap
