@@ -55,6 +55,7 @@ from bulletrace.flights.workers import flight_assets, write_result
 from bulletrace.learning.dagger_data import DaggerData
 from bulletrace.limits import FlightSettings
 from bulletrace.parallel import Backend, run_parallel
+from bulletrace.sim.track import Track
 from bulletrace.tables import record_settings, write_text_atomic
 
 
@@ -221,14 +222,14 @@ def _flight_specs(cfg: DaggerConfig, r: int, laps: list[dict[str, Any]]) -> list
     return out
 
 
-def _training_laps(cfg: DaggerConfig) -> list[dict[str, Any]]:
-    """The training laps of the track and of every extra track, interleaved (so that a round
-    of fewer flights than laps still visits every track).
+def _training_laps(cfg: DaggerConfig, tracks: dict[str, Track]) -> list[dict[str, Any]]:
+    """The training laps of the track and of every extra track (``tracks``: :func:`_load_tracks`),
+    interleaved (so that a round of fewer flights than laps still visits every track).
     """
     from bulletrace.flights.laps import select_laps
 
-    own = list(select_laps(cfg.track, ["train"], cfg.laps_dir))
-    extra = [[{**e, "track": t} for e in select_laps(t, ["train"])] for t in cfg.extra_tracks]
+    own = list(select_laps(tracks[""], ["train"], cfg.laps_dir))
+    extra = [[{**e, "track": t} for e in select_laps(tracks[t], ["train"])] for t in cfg.extra_tracks]
     if not extra:
         return own
     groups, out = [own] + extra, []
@@ -237,19 +238,18 @@ def _training_laps(cfg: DaggerConfig) -> list[dict[str, Any]]:
     return out
 
 
-def _round_assets(cfg: DaggerConfig, specs: list[FlightSpec], checkpoint: str) -> dict[str, Any]:
+def _round_assets(cfg: DaggerConfig, specs: list[FlightSpec], checkpoint: str, tracks: dict[str, Track]
+                  ) -> dict[str, Any]:
     """What the round's flights need: the own track's assets, and each extra track's under ``extra``."""
     lines = cfg.teacher == "line"
-    shared = flight_assets(cfg.track, cfg.laps_dir, [s.lap for s in specs if s.track is None], checkpoint, lines)
-    shared["extra"] = {t: flight_assets(t, None, [s.lap for s in specs if s.track == t], None, lines)
+    shared = flight_assets(tracks[""], cfg.laps_dir, [s.lap for s in specs if s.track is None], checkpoint, lines)
+    shared["extra"] = {t: flight_assets(tracks[t], None, [s.lap for s in specs if s.track == t], None, lines)
                        for t in sorted({s.track for s in specs if s.track is not None})}
     return shared
 
 
-def _rung_tracks(cfg: DaggerConfig) -> dict[str, Any]:
-    """The tracks a ladder rung's training rows are measured on ("" the own track; none without a rung)."""
-    if cfg.net.privileged == "none":
-        return {}
+def _load_tracks(cfg: DaggerConfig) -> dict[str, Track]:
+    """The run's tracks, each loaded once: "" the own track, then every extra track by its file."""
     from bulletrace.sim.track import load_track
 
     return {"": load_track(cfg.track), **{t: load_track(t) for t in cfg.extra_tracks}}
@@ -319,7 +319,8 @@ def train_dagger(cfg: DaggerConfig, out_dir: str | Path, workers: int | Backend 
     """
     cfg.validate()
     out = Path(out_dir)
-    laps = _training_laps(cfg)
+    tracks = _load_tracks(cfg)
+    laps = _training_laps(cfg, tracks)
     _check_config(out, cfg)
     flights = EpisodeDataset(out / "flights")
     log_path = out / "log.json"
@@ -332,13 +333,14 @@ def train_dagger(cfg: DaggerConfig, out_dir: str | Path, workers: int | Backend 
     current = out / "latest.pt" if log["rounds"] else init
     net = net_from_checkpoint(read_controller_checkpoint(current))
     data = DaggerData(cfg.branch, cfg.net.history, val_laps=set(cfg.val_laps), drop_error_m=cfg.drop_error_m,
-                      position=cfg.net.position_input, privileged=cfg.net.privileged, tracks=_rung_tracks(cfg))
+                      position=cfg.net.position_input, privileged=cfg.net.privileged,
+                      tracks=tracks if cfg.net.privileged != "none" else {})
     for name in flights.names():  # what earlier rounds flew
         data.add_file(flights.path(name), flights.index[name])
     t_run, threads = time.perf_counter(), torch.get_num_threads()
     for r in range(len(log["rounds"]), len(cfg.rollouts)):
         t0 = time.perf_counter()
-        _fly_round(cfg, r, laps, flights, data, str(current), workers, progress)
+        _fly_round(cfg, r, laps, tracks, flights, data, str(current), workers, progress)
         torch.set_num_threads(threads)  # in-process flights set one thread per worker
         rows = [flights.index[s.name] for s in _flight_specs(cfg, r, laps)]
         if r == 0 and not (out / "train_state.pt").exists():  # normalisation from the first round's data, then fixed
@@ -371,14 +373,15 @@ def _embedded_networks(cfg: DaggerConfig) -> tuple[dict[str, Any] | None, dict[s
     return attention, gate_net
 
 
-def _fly_round(cfg: DaggerConfig, r: int, laps: list[dict[str, Any]], flights: EpisodeDataset, data: DaggerData,
-               checkpoint: str, workers: int | Backend, progress: bool) -> None:
+def _fly_round(cfg: DaggerConfig, r: int, laps: list[dict[str, Any]], tracks: dict[str, Track],
+               flights: EpisodeDataset, data: DaggerData, checkpoint: str, workers: int | Backend,
+               progress: bool) -> None:
     """Fly round ``r``'s missing flights with ``checkpoint`` (a resumed round keeps what it flew); each
     episode is written as it arrives and its rows join ``data``.
     """
     specs = [s for s in _flight_specs(cfg, r, laps) if not flights.has(s.name)]
     tasks = [{"config": cfg, "spec": s, "round": r} for s in specs]
-    shared = _round_assets(cfg, specs, checkpoint) if specs else None
+    shared = _round_assets(cfg, specs, checkpoint, tracks) if specs else None
     bar = tqdm(total=len(tasks), desc=f"round {r} flights", unit="flight", disable=not progress)
     for result in run_parallel(fly_dagger, tasks, workers, shared):
         row = write_result(flights, result)
