@@ -11,11 +11,13 @@ same folder, then a rename, so a kill leaves the old file or the new one, never 
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import re
 import socket
 import stat
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -120,6 +122,22 @@ def write_bytes_atomic(path: str | Path, data: bytes, fsync: bool = False) -> Pa
         tmp.unlink(missing_ok=True)
         raise
     return path
+
+
+@contextlib.contextmanager
+def atomic_output(path: str | Path, suffix: str = "") -> Iterator[Path]:
+    """The one rule for writing a file in place: yields a temporary path beside ``path`` (ending in
+    ``suffix`` for libraries that pick the format from the name, e.g. ``.png``, ``.mp4``) for the
+    caller's writer; renamed onto ``path`` when the block completes, removed if it raises.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = tmp_path(path).with_name(tmp_path(path).name + suffix)
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
 
 
 def write_text_atomic(path: str | Path, text: str, fsync: bool = False) -> Path:

@@ -64,7 +64,7 @@ def test_a_flight_reads_back_with_its_scene_pose_frames_and_commands(tmp_path, f
     np.testing.assert_allclose(quat, ep.state[:, [4, 5, 6, 3]], atol=1e-6)
     thrust = np.array(got["/commands/c/executed"][1]["Scalars:scalars"].to_pylist())[:, 0]
     np.testing.assert_allclose(thrust, ep.command[:, 0], rtol=1e-6)
-    assert not list(tmp_path.glob(".*.tmp")), "the temporary file is renamed"
+    assert not [p for p in tmp_path.iterdir() if "tmp" in p.name], "the temporary file is renamed"
 
 
 def test_expert_commands_are_computed_where_the_flight_had_no_expert(tmp_path, flight):

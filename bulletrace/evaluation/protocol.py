@@ -188,10 +188,11 @@ def write_paths(path: str | Path, ds: EpisodeDataset, names: list[str]) -> Path:
         step = max(1, int(round(float(ep.meta.get("record_hz") or 25.0) / PATHS_HZ)))
         keep = np.r_[np.arange(0, len(ep.t), step), len(ep.t) - 1]  # and the last point (where it ended)
         paths[name] = np.column_stack([ep.t[keep], ep.state[keep, :3]]).astype(np.float32)
+    from bulletrace.files import atomic_output
+
     path = Path(path)
-    tmp = path.with_name(path.name + ".tmp.npz")
-    np.savez_compressed(tmp, **paths)  # type: ignore[arg-type]  # numpy's stub types **kwds as allow_pickle
-    tmp.replace(path)
+    with atomic_output(path, ".npz") as tmp:
+        np.savez_compressed(tmp, **paths)  # type: ignore[arg-type]  # numpy's stub types **kwds as allow_pickle
     return path
 
 

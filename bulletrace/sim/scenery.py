@@ -6,7 +6,6 @@ The room (textured floor and walls) is :mod:`bulletrace.sim.room`; textures are
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
@@ -114,9 +113,9 @@ def gate_urdf_file(size: float, bar: float) -> Path:
     path = cache_dir().parent / "urdf" / f"gate_{size:.4g}_{bar:.4g}.urdf"
     path.parent.mkdir(parents=True, exist_ok=True)
     if not path.exists() or path.read_text() != text:
-        tmp = path.with_suffix(f".tmp{os.getpid()}")
-        tmp.write_text(text)
-        os.replace(tmp, path)
+        from bulletrace.files import write_text_atomic
+
+        write_text_atomic(path, text)
     return path
 
 

@@ -64,9 +64,10 @@ def texture_file(seed: int, name: str, width: int, height: int, palette: str) ->
     if not path.exists():
         rng = np.random.default_rng([seed, sum(map(ord, name))])
         img = make_texture(rng, width, height, palette)
-        tmp = path.with_suffix(f".tmp{os.getpid()}.png")
-        cv2.imwrite(str(tmp), cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
-        os.replace(tmp, path)
+        from bulletrace.files import atomic_output
+
+        with atomic_output(path, ".png") as tmp:
+            cv2.imwrite(str(tmp), cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
     return path
 
 

@@ -78,17 +78,13 @@ def export_onnx(module: nn.Module, example: torch.Tensor) -> bytes:
     path = _cache_dir() / f"{_module_hash(module, shape)}.onnx"
     if path.exists():
         return path.read_bytes()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        with warnings.catch_warnings():  # the exporter's notices about its own future are not the user's business
-            warnings.simplefilter("ignore")
-            torch.onnx.export(module.eval(), (example.contiguous(),), str(tmp), input_names=["x"],
-                              output_names=["y"], dynamo=False, opset_version=17)
+    from bulletrace.files import atomic_output
+
+    with atomic_output(path, ".onnx") as tmp, warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the exporter's notices about its own future are not the user's business
+        torch.onnx.export(module.eval(), (example.contiguous(),), str(tmp), input_names=["x"], output_names=["y"],
+                          dynamo=False, opset_version=17)
         data = tmp.read_bytes()
-        tmp.replace(path)  # complete files only: a concurrent exporter writes the same bytes
-    finally:
-        tmp.unlink(missing_ok=True)
     return data
 
 

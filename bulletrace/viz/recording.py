@@ -21,7 +21,6 @@ The file is written to a temporary name and renamed when complete.
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 from typing import Any
 
@@ -83,28 +82,28 @@ def write_recording(path: str | Path, episode: Episode, track: Any, K: np.ndarra
     from bulletrace.sim.camera_model import CameraModel
 
     camera = camera if camera is not None else CameraModel()
+    from bulletrace.files import atomic_output
+
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    rec = rr.RecordingStream("bulletrace", recording_id=f"{name}-{episode.meta.get('lap', '')}")
-    rec.save(str(tmp))
-    try:
-        rec.send_recording_name(name)
-        _log_scene(rec, rr, track, episode)
-        _log_pose(rec, rr, episode, camera, np.asarray(K, dtype=float))
-        if expert is None and not np.isfinite(episode.expert_command).any() and reference is not None:
-            expert = expert_commands(episode, reference)
-        _log_commands(rec, rr, episode, expert)
-        for other, ep in also or []:
-            key = rr.escape_entity_path_part(other)
-            rec.log(f"world/{key}/flown", rr.LineStrips3D([ep.state[:, :3]], colors=[255, 60, 200]), static=True)
-            _log_body(rec, rr, f"world/{key}/drone", ep, [255, 60, 200])
-        if episode.frames is not None:
-            _log_frames(rec, rr, episode, np.asarray(K, dtype=float), camera)
-        rec.flush()
-    finally:
-        rec.disconnect()
-    tmp.replace(path)
+    if expert is None and not np.isfinite(episode.expert_command).any() and reference is not None:
+        expert = expert_commands(episode, reference)
+    with atomic_output(path, ".rrd") as tmp:
+        rec = rr.RecordingStream("bulletrace", recording_id=f"{name}-{episode.meta.get('lap', '')}")
+        rec.save(str(tmp))
+        try:
+            rec.send_recording_name(name)
+            _log_scene(rec, rr, track, episode)
+            _log_pose(rec, rr, episode, camera, np.asarray(K, dtype=float))
+            _log_commands(rec, rr, episode, expert)
+            for other, ep in also or []:
+                key = rr.escape_entity_path_part(other)
+                rec.log(f"world/{key}/flown", rr.LineStrips3D([ep.state[:, :3]], colors=[255, 60, 200]), static=True)
+                _log_body(rec, rr, f"world/{key}/drone", ep, [255, 60, 200])
+            if episode.frames is not None:
+                _log_frames(rec, rr, episode, np.asarray(K, dtype=float), camera)
+            rec.flush()
+        finally:
+            rec.disconnect()
     return path
 
 

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 from collections.abc import Iterable
 from pathlib import Path
 
@@ -31,12 +30,11 @@ def hud(frame: np.ndarray, lines: list[str]) -> np.ndarray:
 
 def write_mp4(path: str | Path, frames: Iterable[np.ndarray], fps: float) -> Path:
     """Write RGB uint8 frames (H, W, 3) to an MP4, atomically (temporary name, then rename)."""
+    from bulletrace.files import atomic_output
+
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}.mp4")
-    with imageio.get_writer(str(tmp), fps=fps, codec="libx264", quality=7, macro_block_size=2,
-                            ffmpeg_log_level="error") as w:
+    with atomic_output(path, ".mp4") as tmp, imageio.get_writer(
+            str(tmp), fps=fps, codec="libx264", quality=7, macro_block_size=2, ffmpeg_log_level="error") as w:
         for f in frames:
             w.append_data(np.ascontiguousarray(f))  # type: ignore[attr-defined]  # the ffmpeg writer has it
-    os.replace(tmp, path)
     return path
