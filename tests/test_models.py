@@ -15,7 +15,7 @@ from bulletrace.vision.attention_encoder import AttentionEncoder
 
 MODELS = Path(__file__).resolve().parent.parent / "models"
 EXPECTED = {"attention_net", "attention", "tracks", "image", "none", "oracle", "oracle_mixed", "ladder_line_gate10",
-            "vision_gatemap"}
+            "ladder_line_gate10_mixed", "vision_gatemap"}
 
 
 def test_the_shipped_set_is_complete_and_small():
@@ -77,6 +77,17 @@ def test_the_mixed_track_oracle_flies_an_unseen_random_track(tmp_path):
     from bulletrace.evaluation.generalisation import fly_random_tracks
 
     s = fly_random_tracks(tmp_path, n=1, seed=7, checkpoint=str(MODELS / "oracle_mixed.pt"), progress=False)
+    assert s["generated"] == 1 and s["successes"] == 1 and s["gates_fraction"] == 1.0
+
+
+def test_the_mixed_track_rung_flies_an_unseen_random_track(tmp_path):
+    """ladder_line_gate10_mixed.pt (the gate10 rung trained on the flat laps and random tracks from
+    seed 10000; simulated gate input, no position) on the unseen random track of seed 7. (The rung
+    trained on the flat track alone passed none of 20 unseen tracks.)"""
+    from bulletrace.evaluation.generalisation import fly_random_tracks
+
+    s = fly_random_tracks(tmp_path, n=1, seed=7, checkpoint=str(MODELS / "ladder_line_gate10_mixed.pt"),
+                          progress=False)
     assert s["generated"] == 1 and s["successes"] == 1 and s["gates_fraction"] == 1.0
 
 
