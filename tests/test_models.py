@@ -15,7 +15,7 @@ from bulletrace.vision.attention_encoder import AttentionEncoder
 
 MODELS = Path(__file__).resolve().parent.parent / "models"
 EXPECTED = {"attention_net", "attention", "tracks", "image", "none", "oracle", "oracle_mixed", "ladder_line_gate10",
-            "ladder_line_gate10_mixed", "vision_gatemap"}
+            "ladder_line_gate10_mixed", "vision_gatemap", "vision_gatemap_mixed"}
 
 
 def test_the_shipped_set_is_complete_and_small():
@@ -116,3 +116,19 @@ def test_the_vision_controller_flies_a_held_out_lap_from_its_camera(tmp_path):
     cfg = EvalConfig(laps=["test_00"], repetitions=1, seed=11, width=160, height=120, camera_hz=25.0)
     summary = evaluate(str(MODELS / "vision_gatemap.pt"), cfg, tmp_path / "eval", workers=1, progress=False)
     assert summary["test"]["gates_mean"] >= 9
+
+
+@pytest.mark.integration
+def test_the_mixed_vision_controller_flies_an_unseen_track_from_its_camera(tmp_path):
+    """vision_gatemap_mixed.pt (GateNet trained on a mix of tracks + the map localiser + the mixed
+    rung's network; camera, attitude, velocity, no position) on the unseen random track of seed 7,
+    with the camera its checkpoint names (160×120 at 25 Hz)."""
+    from bulletrace.control.controller import gate_net_camera
+    from bulletrace.evaluation.generalisation import fly_random_tracks
+
+    ckpt = str(MODELS / "vision_gatemap_mixed.pt")
+    w, h, hz = gate_net_camera(ckpt, 400, 300, 15.0)
+    assert (w, h, hz) == (160, 120, 25.0)
+    s = fly_random_tracks(tmp_path, n=1, seed=7, checkpoint=ckpt, progress=False, size=(w, h), camera_hz=hz)
+    assert s["generated"] == 1 and s["gates_fraction"] >= 0.9
+
