@@ -49,3 +49,22 @@ def test_a_missing_runtime_falls_back_with_one_line(tmp_path, monkeypatch, capsy
     assert fallback.runtime == "torch"
     with pytest.raises(ValueError, match="inference runtime 'tensorrt'"):
         inference.resolve_runtime("tensorrt")
+
+
+def test_a_damaged_cached_export_is_said_and_made_again(tmp_path, monkeypatch, capsys):
+    """A cached ONNX file whose bytes no longer match its checksum is named in one line, exported
+    again, and the features are PyTorch's again."""
+    pytest.importorskip("onnxruntime", reason="the onnx extra (part of .[dev])")
+    eager, ort = _encoders(tmp_path, monkeypatch)
+    frames = np.random.default_rng(1).integers(0, 255, (1, 120, 160, 3), dtype=np.uint8)
+    ort(frames)
+    (cached,) = (tmp_path / "onnx").glob("*.onnx")
+    raw = bytearray(cached.read_bytes())
+    raw[len(raw) // 2] ^= 0xFF  # one flipped byte inside the weights
+    cached.write_bytes(bytes(raw))
+    capsys.readouterr()
+    again = _encoders(tmp_path, monkeypatch)[1]
+    np.testing.assert_allclose(again(frames), eager(frames), atol=1e-4, rtol=1e-4)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and cached.name in err[0] and "checksum" in err[0]
+

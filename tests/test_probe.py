@@ -83,30 +83,27 @@ def test_flight_frames_render_the_states_a_flight_visited(tmp_path):
 
 
 def test_scoring_a_gate_net_reports_its_errors_on_fresh_frames(tmp_path):
-    """score_gate_net: a GateNet that always answers "5 m straight ahead of the camera" is scored on
-    rendered test frames; its errors are what the geometry says (range error = |5 − r| / r per
-    frame), and the frames are resized to the GateNet's own input."""
+    """score_gate_net renders the test laps at the asked size, resizes the frames to the GateNet's
+    own input and scores its measurements against the next gate's true centre: the same figures as
+    measuring those frames by hand (a randomly initialised GateNet, so the pixels matter)."""
     import torch
 
     from bulletrace.evaluation.probe import score_gate_net
+    from bulletrace.sim.camera_model import CameraModel
     from bulletrace.vision.gate_net import GateNet, gate_errors, save_gate_net
 
     torch.manual_seed(0)
-    net = GateNet((30, 40))
-    with torch.no_grad():  # a constant answer: zero weights, the bias decoding to (0, 0, 5 m)
-        for p in net.parameters():
-            p.zero_()
+    net = GateNet((30, 40)).eval()
     path = save_gate_net(tmp_path / "g.pt", net)
-    const = net.measure(np.zeros((1, 30, 40, 3), np.uint8))[0]
     cfg = ProbeConfig(frames_per_lap=6, laps_per_split=2, width=96, height=72, seed=1)
     res = score_gate_net(path, cfg, progress=False)
     assert res["config"]["gate_hw"] == (30, 40) and res["all"]["n"] == 12
     data = probe_frames(None, ProbeConfig(**{**cfg.__dict__, "gate_hw": (30, 40)}), progress=False,
                         laps={"test": ["test_00", "test_01"]})["test"]
-    from bulletrace.sim.camera_model import CameraModel
-
+    assert data["pixels"].shape == (12, 30, 40, 3)
     cam = CameraModel()
-    body = np.repeat((cam.R_body_cam @ const + cam.mount)[None], len(data["gate"]), axis=0)
+    body = net.measure(data["pixels"]) @ cam.R_body_cam.T + cam.mount
     expected = gate_errors(body, data["gate"])
     for k in ("range_rms", "bearing_median_deg"):
         assert res["all"][k] == pytest.approx(expected[k], rel=1e-5)
+    assert expected["bearing_median_deg"] > 1.0, "an untrained GateNet is wrong: the figures are not trivially 0"

@@ -216,8 +216,6 @@ def _controller(branch: str, K: np.ndarray, attention_ckpt: str | None = None):
     The attention branch uses ``attention_ckpt`` (default ``runs/attention/best.pt`` if it
     exists), else a freshly initialised attention network at the CPU preset's 150×200 input.
     """
-    from pathlib import Path
-
     import torch
 
     from bulletrace.control.controller import DDAController

@@ -112,5 +112,5 @@ def gate_net_camera(checkpoint: str, width: int, height: int, camera_hz: float, 
         return width, height, camera_hz
     cam = camera(checkpoint, width, height, camera_hz)
     if echo and cam != (width, height, camera_hz):
-        print(f"camera: {cam[0]}x{cam[1]} at {cam[2]:g} Hz (the frames its GateNet and network were trained on)")
+        print(f"camera: {cam[0]}x{cam[1]} at {cam[2]:g} Hz (what its GateNet, and any visual branch, were trained on)")
     return cam

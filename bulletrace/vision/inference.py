@@ -1,16 +1,18 @@
 """Where a frozen network runs at flight time: PyTorch eager, or ONNX Runtime (issue 23).
 
 Training stays in PyTorch; a front end's frozen network (the attention encoder) may run its
-forward pass in ONNX Runtime instead, which measured 2.4× faster than PyTorch eager for the
-encoder at 150×200 on one core of this machine (`docs/bench.md`). The outputs agree within
-float rounding (``tests/test_inference.py`` compares them at 1e-4).
+forward pass in ONNX Runtime instead, which measured 6–9 % faster than PyTorch eager (folded
+BatchNorm, channels-last) for the encoder on one quiet core of this machine: 15.1 against 16.5 ms a
+frame at 150×200 (`python tools/bench.py --only attention`, `docs/bench.md`). The outputs agree
+within float rounding (``tests/test_inference.py`` compares them at 1e-4).
 
 ``runtime``: ``"torch"``; ``"onnxruntime"`` (the optional extra ``pip install
 'bulletrace[onnx]'``: ``onnxruntime`` and ``onnx``, which the exporter needs); or ``"auto"`` (the
 default): ONNX Runtime when it is installed, else PyTorch. Asking for ``onnxruntime`` without it
 installed falls back to PyTorch with one line on stderr. The exported model is cached by the
 weights' and the input shape's hash under ``$BULLETRACE_CACHE/onnx`` (default
-``~/.cache/bulletrace/onnx``), written to a temporary name and renamed.
+``~/.cache/bulletrace/onnx``), written to a temporary name and renamed, with the SHA-256 of its
+bytes beside it (``.sha256``): a cached file that does not match is said in one line and exported again.
 """
 
 from __future__ import annotations
@@ -74,17 +76,23 @@ def _module_hash(module: nn.Module, shape: tuple[int, ...]) -> str:
 
 def export_onnx(module: nn.Module, example: torch.Tensor) -> bytes:
     """The ONNX model (bytes) of ``module`` (eval mode) for inputs of ``example``'s shape, cached."""
+    from bulletrace.files import atomic_output, write_text_atomic
+
     shape = tuple(example.shape)
     path = _cache_dir() / f"{_module_hash(module, shape)}.onnx"
+    check = path.with_suffix(".sha256")
     if path.exists():
-        return path.read_bytes()
-    from bulletrace.files import atomic_output
-
+        data = path.read_bytes()
+        if check.exists() and check.read_text().strip() == hashlib.sha256(data).hexdigest():
+            return data
+        print(f"bulletrace: {path}: the cached ONNX export does not match its checksum: exported again",
+              file=sys.stderr)
     with atomic_output(path, ".onnx") as tmp, warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the exporter's notices about its own future are not the user's business
         torch.onnx.export(module.eval(), (example.contiguous(),), str(tmp), input_names=["x"], output_names=["y"],
                           dynamo=False, opset_version=17)
         data = tmp.read_bytes()
+    write_text_atomic(check, hashlib.sha256(data).hexdigest() + "\n")
     return data
 
 
