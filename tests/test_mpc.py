@@ -218,6 +218,42 @@ def test_hpipm_and_daqp_agree(expert):
     np.testing.assert_allclose(a.predicted_states, b.predicted_states, atol=1e-4)
 
 
+def test_condensed_qp_equals_the_explicit_elimination_of_the_states():
+    """The recursion-based Hessian and gradient equal H = 2(ΓᵀQ̄Γ + R̄), g = 2(ΓᵀQ̄(x_free - x_ref) - R̄ u_ref)
+    built from the explicit Γ, on random affine models (relative 1e-10), and the expansion the states."""
+    from bulletrace.control.mpc.qp import condensing_functions
+    cfg = MPCConfig()
+    N, nx, nu = cfg.steps, 10, 4
+    rng = np.random.default_rng(3)
+    A = np.eye(nx) + 0.1 * rng.standard_normal((N, nx, nx))
+    B = 0.1 * rng.standard_normal((N, nx, nu))
+    b, x0 = rng.standard_normal((N, nx)), rng.standard_normal(nx)
+    Xr, Ur = rng.standard_normal((N + 1, nx)), rng.standard_normal((N, nu))
+    Gamma = np.zeros((N + 1, nx, N * nu))
+    xfree = np.zeros((N + 1, nx))
+    xfree[0] = x0
+    for k in range(N):
+        Gamma[k + 1] = A[k] @ Gamma[k]
+        Gamma[k + 1][:, k * nu:(k + 1) * nu] = B[k]
+        xfree[k + 1] = A[k] @ xfree[k] + b[k]
+    q = np.asarray(cfg.q_diag, dtype=float)
+    weights = [q] * N + [cfg.terminal_scale * q]
+    r = np.tile(np.asarray(cfg.r_diag, dtype=float), N)
+    H = 2 * sum(Gamma[k].T @ (weights[k][:, None] * Gamma[k]) for k in range(1, N + 1)) + 2 * np.diag(r)
+    g = 2 * sum(Gamma[k].T @ (weights[k] * (xfree[k] - Xr[k])) for k in range(1, N + 1)) - 2 * r * Ur.ravel()
+    fns = condensing_functions(cfg)
+    # CasADi is column-major: the (10, 10N) [A_0 … A_{N-1}] is the C array of A_kᵀ.
+    args = [A.transpose(0, 2, 1).reshape(N * nx, nx).T, B.transpose(0, 2, 1).reshape(N * nu, nx).T,
+            b.T, x0, Xr.T, Ur.T]
+    H_c, g_c = (np.asarray(v) for v in fns["mpc_condense"](*args))
+    scale = np.abs(H).max()
+    np.testing.assert_allclose(H_c, H, rtol=0, atol=1e-10 * scale)
+    np.testing.assert_allclose(g_c.ravel(), g, rtol=0, atol=1e-10 * np.abs(g).max())
+    u = rng.standard_normal((N, nu))
+    X = np.asarray(fns["mpc_expand"](*args[:4], u.T)).T
+    np.testing.assert_allclose(X, xfree + Gamma @ u.ravel(), atol=1e-9)
+
+
 HAVE_COMPILER = codegen._find_compiler() is not None
 
 

@@ -136,7 +136,8 @@ def simulate_model(state: np.ndarray, command: np.ndarray, duration: float, dt: 
     return x
 
 
-def benchmark_mpc(n: int = 500, config: MPCConfig | None = None, warmup: int = 5) -> dict[str, Any]:
+def benchmark_mpc(n: int = 500, config: MPCConfig | None = None, warmup: int = 5,
+                  reference: Any = None) -> dict[str, Any]:
     """Time ``n`` closed-loop solves along an aggressive figure-eight.
 
     The reference is a figure-eight 20 m × 10 m flown at up to 13 m/s with up to
@@ -144,16 +145,21 @@ def benchmark_mpc(n: int = 500, config: MPCConfig | None = None, warmup: int = 5
     simulated for 1/rate_hz s with a 30 ms body-rate lag. Only ``solve`` is timed
     (wall clock, this process, one thread). Returns median/p99/mean/max in ms, the
     failure count and the mean/max position error (m).
+
+    ``reference``: another reference to track instead (e.g. a :class:`bulletrace.trajectory.SampledLap`,
+    as in flights), from its ``t0``; at most ``n`` solves, none past its ``t_end``.
     """
     from bulletrace.control.mpc import MPCExpert
     expert = MPCExpert(config)
     cfg = expert.config
-    ref = SinusoidReference.figure_eight(10.0, 0.92)
-    s0 = ref.sample(0.0)
-    x = np.concatenate([s0.p[0], s0.q[0], s0.v[0], s0.omega[0]])
+    ref = reference if reference is not None else SinusoidReference.figure_eight(10.0, 0.92)
+    t = float(ref.t0)
     period = 1.0 / cfg.rate_hz
+    if math.isfinite(ref.t_end):
+        n = min(n, int((ref.t_end - t) / period) - warmup)
+    s0 = ref.sample(t)
+    x = np.concatenate([s0.p[0], s0.q[0], s0.v[0], s0.omega[0]])
     times, errors = [], []
-    t = 0.0
     for i in range(n + warmup):
         res = expert.solve(t, x, ref)
         if i >= warmup:
@@ -170,8 +176,15 @@ def benchmark_mpc(n: int = 500, config: MPCConfig | None = None, warmup: int = 5
 
 
 def bench_mpc(n: int = 500) -> dict:
-    """MPC expert solve times along an aggressive figure-eight (see :func:`benchmark_mpc`)."""
-    r = benchmark_mpc(n)
-    return {f"mpc_{k}": v for k, v in r.items()}
+    """MPC expert solve times along an aggressive figure-eight and along the flat track's lap
+    ``train_00`` as flights sample it (a stored lap; see :func:`benchmark_mpc`).
+    """
+    from bulletrace.sim.track import load_track
+    from bulletrace.trajectory import lap_dir, load_lap
+
+    r = {f"mpc_{k}": v for k, v in benchmark_mpc(n).items()}
+    lap = load_lap(lap_dir("flat") / "train_00.csv", load_track("flat"))
+    r.update({f"mpc_lap_{k}": v for k, v in benchmark_mpc(n, reference=lap).items()})
+    return r
 
 

@@ -12,7 +12,7 @@ import numpy as np
 from bulletrace.control.mpc.codegen import _Buffered, _compile
 from bulletrace.control.mpc.config import NU, NX, MPCConfig, MPCResult
 from bulletrace.control.mpc.model import _build_functions
-from bulletrace.control.mpc.qp import CondensedQP, SparseQP
+from bulletrace.control.mpc.qp import CondensedQP, SparseQP, condensing_functions
 from bulletrace.geometry import GRAVITY, sign_continuous_quats
 from bulletrace.types import Reference
 
@@ -40,6 +40,8 @@ class MPCExpert:
         self.config.validate()
         cfg, N = self.config, self.config.steps
         fns = _build_functions(cfg)
+        if cfg.solver == "daqp":
+            fns.update(condensing_functions(cfg))
         compiled = _compile(fns, cfg) if cfg.codegen else None
         self.compiled = compiled is not None
         self._u_min, self._u_max = cfg.u_min, cfg.u_max
@@ -52,7 +54,8 @@ class MPCExpert:
         self._b, self._F = np.zeros((N, NX)), np.zeros((N, NX))
         self._lin = _Buffered((compiled or fns)["mpc_lin"], {"Xb": self._xb, "Ub": self._ub},
                               {"A": self._At, "B": self._Bt, "b": self._b, "F": self._F})
-        self._qp = (SparseQP if cfg.solver == "hpipm" else CondensedQP)(cfg)
+        self._qp = (SparseQP(cfg) if cfg.solver == "hpipm" else
+                    CondensedQP(cfg, {k: (compiled or fns)[k] for k in ("mpc_condense", "mpc_expand")}))
         self.reset()
 
     def reset(self) -> None:

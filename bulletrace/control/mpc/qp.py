@@ -19,22 +19,84 @@ from bulletrace.control.mpc.codegen import _Buffered
 from bulletrace.control.mpc.config import NU, NX, MPCConfig
 
 
-class CondensedQP:
-    """Eliminate the states (X = Γ U + x_free) and solve the box-constrained QP in U with DAQP."""
+def condensing_functions(config: MPCConfig) -> dict[str, ca.Function]:
+    """CasADi functions of the condensed QP, for C code generation beside the model's.
 
-    def __init__(self, config: MPCConfig):
+    ``mpc_condense``: (A (10, 10N), B (10, 4N), b (10, N), x0 (10,), Xr (10, N+1), Ur (4, N))
+    -> the QP's Hessian H (4N, 4N) and gradient g (4N,) in U, with the states eliminated
+    (X = Γ U + x_free); ``mpc_expand``: (A, B, b, x0, U (4, N)) -> X (10, N+1), the states
+    the affine models give for U. State k depends on the inputs before k only; the
+    generated code skips the zero blocks.
+    """
+    N, n = config.steps, config.steps * NU
+    q = ca.DM(np.asarray(config.q_diag, dtype=float))
+    qn = config.terminal_scale * q
+    r = ca.DM(np.tile(np.asarray(config.r_diag, dtype=float), N))
+    A, B = ca.MX.sym("A", NX, NX * N), ca.MX.sym("B", NX, NU * N)
+    b, x0 = ca.MX.sym("b", NX, N), ca.MX.sym("x0", NX)
+    Xr, Ur = ca.MX.sym("Xr", NX, N + 1), ca.MX.sym("Ur", NU, N)
+    blocks = [(A[:, k * NX:(k + 1) * NX], B[:, k * NU:(k + 1) * NU]) for k in range(N)]
+    Q = [ca.diag(q)] * N + [ca.diag(qn)]
+    # H_ij (i ≥ j) = B_iᵀ P_{i+1} Γ_{i+1,j}, with P_m = Q_m + A_mᵀ P_{m+1} A_m (P_N = Q_N) and
+    # Γ_{k,j} = ∂x_k/∂u_j; the gradient's B_iᵀ w_{i+1}, w_m = Q_m e_m + A_mᵀ w_{m+1}, where e is
+    # the free response's deviation from the reference. About half the work of condensing Γ.
+    P: dict[int, Any] = {N: Q[N]}
+    for m in range(N - 1, 0, -1):
+        Am = blocks[m][0]
+        P[m] = Q[m] + ca.mtimes(Am.T, ca.mtimes(P[m + 1], Am))
+    xf = [x0]
+    for k, (Ak, _) in enumerate(blocks):
+        xf.append(ca.mtimes(Ak, xf[k]) + b[:, k])
+    w = ca.mtimes(Q[N], xf[N] - Xr[:, N])
+    grad = [ca.mtimes(blocks[N - 1][1].T, w)]
+    for m in range(N - 1, 0, -1):
+        w = ca.mtimes(Q[m], xf[m] - Xr[:, m]) + ca.mtimes(blocks[m][0].T, w)
+        grad.append(ca.mtimes(blocks[m - 1][1].T, w))
+    rows, gamma = [], blocks[0][1]  # gamma: [Γ_{i+1,0} … Γ_{i+1,i}] (10, 4(i+1))
+    for i in range(N):
+        if i:
+            gamma = ca.horzcat(ca.mtimes(blocks[i][0], gamma), blocks[i][1])
+        bp = ca.mtimes(blocks[i][1].T, P[i + 1])
+        diag = ca.mtimes(bp, blocks[i][1])
+        rows.append(ca.horzcat(ca.mtimes(bp, gamma[:, :i * NU]), 0.5 * diag,
+                               ca.MX(NU, n - (i + 1) * NU)))
+    L = ca.vertcat(*rows)  # Γᵀ Q̄ Γ's lower triangle, half its diagonal blocks
+    H = ca.densify(2 * (L + L.T) + 2 * ca.diag(r))  # exactly symmetric
+    g = ca.densify(2 * (ca.vertcat(*reversed(grad)) - r * ca.vec(Ur)))
+    condense = ca.Function("mpc_condense", [A, B, b, x0, Xr, Ur], [H, g],
+                           ["A", "B", "b", "x0", "Xr", "Ur"], ["H", "g"])
+    U = ca.MX.sym("U", NU, N)
+    X = [x0]
+    for k, (Ak, Bk) in enumerate(blocks):
+        X.append(ca.mtimes(Ak, X[k]) + ca.mtimes(Bk, U[:, k]) + b[:, k])
+    expand = ca.Function("mpc_expand", [A, B, b, x0, U], [ca.horzcat(*X)],
+                         ["A", "B", "b", "x0", "U"], ["X"])
+    return {"mpc_condense": condense, "mpc_expand": expand}
+
+
+class CondensedQP:
+    """Eliminate the states (X = Γ U + x_free) and solve the box-constrained QP in U with DAQP.
+
+    ``fns``: :func:`condensing_functions` (compiled, or CasADi's interpreted ones).
+    """
+
+    def __init__(self, config: MPCConfig, fns: dict[str, ca.Function] | None = None):
         N, n = config.steps, config.steps * NU
         self.N = N
-        self._q = np.asarray(config.q_diag, dtype=float)
-        self._qn = config.terminal_scale * self._q
-        self._r = np.tile(np.asarray(config.r_diag, dtype=float), N)
+        fns = fns or condensing_functions(config)
         u_min, u_max = config.u_min, config.u_max
         qp = ca.conic("mpc_qp", "daqp", {"h": ca.Sparsity.dense(n, n)},
                       dict(error_on_fail=False, daqp=dict(iter_limit=config.qp_max_iter)))
         self._H, self._g, self._u = np.zeros((n, n)), np.zeros(n), np.zeros(n)
-        self._G = np.zeros((N + 1, NX, n + 1))
-        self._rows = np.zeros((N, NU, n + 1))
-        # H is symmetric, so its C order equals CasADi's column-major order.
+        self._At, self._Bt, self._b = np.zeros((N, NX, NX)), np.zeros((N, NU, NX)), np.zeros((N, NX))
+        self._x0, self._Xr, self._Ur = np.zeros(NX), np.zeros((N + 1, NX)), np.zeros((N, NU))
+        self._X = np.zeros((N + 1, NX))
+        # CasADi is column-major: (N, 10, 10) A_kᵀ blocks are the (10, 10N) [A_0 … A_{N-1}],
+        # an (N+1, 10) C array the (10, N+1) matrix of columns; H is symmetric.
+        model = {"A": self._At, "B": self._Bt, "b": self._b, "x0": self._x0}
+        self._condense = _Buffered(fns["mpc_condense"], {**model, "Xr": self._Xr, "Ur": self._Ur},
+                                   {"H": self._H, "g": self._g})
+        self._expand = _Buffered(fns["mpc_expand"], {**model, "U": self._u}, {"X": self._X})
         self._qp = _Buffered(qp, {"h": self._H, "g": self._g, "lbx": np.tile(u_min, N),
                                   "ubx": np.tile(u_max, N), "x0": np.zeros(n),
                                   "lam_x0": np.zeros(n)},
@@ -45,34 +107,14 @@ class CondensedQP:
         return self._qp.fb.stats()
 
     def solve(self, x0, Xg, Ug, Xr, Ur, At, Bt, b) -> tuple[np.ndarray, np.ndarray, int]:
-        """One SQP step's QP about the guess (Xg, Ug): the new (X, U) and the solver's iteration count."""
-        N, n = self.N, self.N * NU
-        # G[k] = [Γ_k | x_free,k]: state k as an affine function of U (last column: offset).
-        G = self._G
-        G.fill(0.0)
-        G[0, :, n] = x0
-        for k in range(N):
-            np.matmul(At[k].T, G[k], out=G[k + 1])
-            G[k + 1, :, k * NU:(k + 1) * NU] = Bt[k].T
-            G[k + 1, :, n] += b[k]
-        # Backward sweep W_m = Q_m (G_m - [0 | x_ref,m]) + A_mᵀ W_{m+1}: the row block
-        # B_{m-1}ᵀ W_m of [Γᵀ Q̄ Γ | Γᵀ Q̄ (x_free - x_ref)] belongs to input m-1.
-        D = G.copy()
-        D[:, :, n] -= Xr
-        rows = self._rows
-        W = self._qn[:, None] * D[N]
-        np.matmul(Bt[N - 1], W, out=rows[N - 1])
-        for m in range(N - 1, 0, -1):
-            W = self._q[:, None] * D[m] + At[m] @ W
-            np.matmul(Bt[m - 1], W, out=rows[m - 1])
-        M = rows.reshape(n, n + 1)
-        np.add(M[:, :n], M[:, :n].T, out=self._H)  # 2 Γᵀ Q̄ Γ, exactly symmetric
-        self._H[np.diag_indices(n)] += 2 * self._r
-        np.multiply(2.0, M[:, n] - self._r * Ur.ravel(), out=self._g)
+        """One SQP step's QP about the guess (Xg, Ug): the new (X, U) and the solver's return code."""
+        self._At[:], self._Bt[:], self._b[:] = At, Bt, b
+        self._x0[:], self._Xr[:], self._Ur[:] = x0, Xr, Ur
+        if self._condense() != 0:
+            return Xg, Ug, 1
         ret = self._qp()
-        u = self._u.copy()
-        X = G[:, :, :n] @ u + G[:, :, n]
-        return X, u.reshape(N, NU), ret
+        self._expand()
+        return self._X.copy(), self._u.reshape(self.N, NU).copy(), ret
 
 
 class SparseQP:
