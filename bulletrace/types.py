@@ -115,7 +115,10 @@ class Episode:
     (F, H, W, 3) uint8 or None; ``front_end`` name -> (F, ...) per-frame front-end
     outputs. ``events``: gate times, collision, lap time, solver failures. ``estimate``
     (N, 13): the drone's own state estimate at each row when the policy flew on it
-    (``state_source: estimate``; ``state`` stays the true state), else None.
+    (``state_source: estimate``; ``state`` stays the true state), else None. ``wall_s``: the
+    seconds this run of the flight spent per part (rendering, front end, policy, expert,
+    physics; :data:`bulletrace.flights.rollout.WALL_PARTS`): a measurement of the machine, not
+    of the flight, so it is not stored with the episode.
     """
 
     t: np.ndarray
@@ -133,6 +136,7 @@ class Episode:
     solve_ok: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
     front_end: dict[str, np.ndarray] = field(default_factory=dict)
     estimate: np.ndarray | None = None
+    wall_s: dict[str, float] = field(default_factory=dict, compare=False)
 
     def __post_init__(self) -> None:
         n = len(self.t)
@@ -189,7 +193,8 @@ class FlightRow(TypedDict):
 class DaggerRow(FlightRow):
     """A DAgger flight's row: its ``round``, whether its ticks are ``used`` for training (no collision,
     error within the run's ``drop_error_m``), the fresh successful ``labels``, the expert's
-    ``takeovers``, the failed label solves; ``line_err_m``: the mean error to the line teacher's line (m).
+    ``takeovers``, the failed label solves; ``line_err_m``: the mean error to the line teacher's line (m);
+    ``wall_s``: the flight's seconds per part (:attr:`Episode.wall_s`).
     """
 
     round: int
@@ -198,6 +203,7 @@ class DaggerRow(FlightRow):
     takeovers: int
     label_failures: int
     line_err_m: NotRequired[float]
+    wall_s: NotRequired[dict[str, float]]
 
 
 class FlightResult(TypedDict):

@@ -1,13 +1,14 @@
 """The rollout loop: component rates on the simulation clock, recording, stopping."""
 
 import math
+import time
 
 import numpy as np
 import pytest
 from helpers import HoverPolicy
 
 from bulletrace.control.pilot import Waypoint, WaypointPilot
-from bulletrace.flights.rollout import RolloutConfig, rollout
+from bulletrace.flights.rollout import WALL_PARTS, RolloutConfig, rollout
 from bulletrace.sim.camera import CameraConfig
 from bulletrace.sim.track import load_track
 from bulletrace.sim.world import QuadState, World, WorldConfig
@@ -146,6 +147,29 @@ def test_front_end_runs_in_the_loop_and_is_recorded(world):
     with pytest.raises(ValueError, match="needs the camera"):
         rollout(world, Looker(25.0), initial_state=QuadState.hover([10.0, 0.0, 3.0]),
                 config=RolloutConfig(duration=0.1, camera_hz=None), front_end=FrameCounter())
+
+
+def test_the_flight_says_where_its_wall_time_went(world):
+    """Episode.wall_s: seconds per part, each part timed where it ran (a part that did not run: 0),
+    together no more than the call took; not stored with the episode."""
+    class Sleeper(FrameCounter):
+        def __call__(self, image, t):
+            time.sleep(0.002)
+            return super().__call__(image, t)
+
+    rc = RolloutConfig(duration=1.0, camera_hz=10.0, keep_frames=False)
+    start = time.perf_counter()
+    ep = rollout(world, CountingPolicy(25.0), initial_state=QuadState.hover([10.0, 0.0, 3.0]), config=rc,
+                 front_end=Sleeper())
+    took = time.perf_counter() - start
+    assert sorted(ep.wall_s) == sorted(WALL_PARTS)
+    assert ep.wall_s["front_end"] >= 0.002 * len(ep.frame_t)  # 11 frames, each slept 2 ms
+    assert ep.wall_s["render"] > 0 and ep.wall_s["physics"] > 0 and ep.wall_s["policy"] > 0
+    assert ep.wall_s["expert"] == 0.0  # no expert
+    assert sum(ep.wall_s.values()) <= took
+    blind = rollout(world, CountingPolicy(25.0), initial_state=QuadState.hover([10.0, 0.0, 3.0]),
+                    config=RolloutConfig(duration=0.2, camera_hz=None))
+    assert blind.wall_s["render"] == 0.0 and blind.wall_s["front_end"] == 0.0
 
 
 def test_stops_at_collision_and_records_the_end(world):

@@ -203,7 +203,7 @@ def fly_dagger(task: dict[str, Any], shared: dict[str, Any]) -> FlightResult:
         err = float(np.mean(expert.errors)) if expert.errors else 0.0
     row: DaggerRow = {**base, "round": r, "used": bool(base["collision"] is None and err <= cfg.drop_error_m),
                       "labels": int(np.sum(ep.label_fresh & ep.solve_ok)), "takeovers": mixer.takeovers,
-                      "label_failures": int(np.sum(ep.label_fresh & ~ep.solve_ok))}
+                      "label_failures": int(np.sum(ep.label_fresh & ~ep.solve_ok)), "wall_s": ep.wall_s}
     if isinstance(expert, LineTeacher):
         row["line_err_m"] = err
     if spec.track is not None:

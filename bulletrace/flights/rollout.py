@@ -15,6 +15,7 @@ policy updates.
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -101,6 +102,12 @@ class _Schedule:
         return min([self.n_total] + upcoming)
 
 
+#: The parts of a flight whose wall time ``Episode.wall_s`` reports (s): rendering the
+#: frames, the front end on them, the policy's and the expert's (labelling) ticks, physics
+#: (with the estimator's sensors).
+WALL_PARTS = ("render", "front_end", "policy", "expert", "physics")
+
+
 @dataclass
 class _Held:
     """What the loop holds between ticks: the latest frame and front-end output, and the
@@ -180,16 +187,23 @@ def _start_estimator(cfg: RolloutConfig, world: World, rng: np.random.Generator 
 
 
 def _capture_frame(world: World, t: float, held: _Held, front_end: FrontEnd | None, recorder: _Recorder,
-                   on_frame: Callable[[float, np.ndarray], None] | None) -> QuadState:
-    """Render the FPV frame, run the front end on it, record both; returns the state it was taken at."""
+                   on_frame: Callable[[float, np.ndarray], None] | None, wall: dict[str, float]) -> QuadState:
+    """Render the FPV frame, run the front end on it, record both; returns the state it was taken at.
+
+    ``wall``: the seconds spent rendering and in the front end are added to it.
+    """
     state = world.state()
+    t_wall = time.perf_counter()
     image = world.require_camera().render(state.p, state.q)
+    t_render = time.perf_counter()
+    wall["render"] += t_render - t_wall
     image.flags.writeable = False  # shared by the policy and the episode: nobody edits it
     held.image, held.image_t, held.new_image = image, t, True
     if front_end is not None:
         held.front_end = {k: np.asarray(v) for k, v in front_end(image, t).items()}
         for v in held.front_end.values():
             v.flags.writeable = False
+        wall["front_end"] += time.perf_counter() - t_render
     recorder.frame(t, image, held.front_end if front_end is not None else None)
     if on_frame is not None:
         on_frame(t, image)
@@ -197,21 +211,26 @@ def _capture_frame(world: World, t: float, held: _Held, front_end: FrontEnd | No
 
 
 def _act(t: float, step: int, seen: np.ndarray, reference: Any, held: _Held, policy: Policy,
-         expert: Policy | None, mixer: Mixer | None, act_policy: bool, act_expert: bool, next_gate: int) -> None:
+         expert: Policy | None, mixer: Mixer | None, act_policy: bool, act_expert: bool, next_gate: int,
+         wall: dict[str, float]) -> None:
     """The policy's and/or the expert's tick on what they see (``seen``: the true or estimated
-    state), and the mixer's choice of the executed command.
+    state), and the mixer's choice of the executed command; their seconds are added to ``wall``.
     """
     obs = Observation(t, seen, reference, held.image, held.image_t, held.new_image, held.front_end, held.cmd.copy(),
                       next_gate)
+    t_wall = time.perf_counter()
     if act_policy:
         held.policy_cmd = np.asarray(policy.act(obs), dtype=float)
         held.new_image = False
+    t_policy = time.perf_counter()
+    wall["policy"] += t_policy - t_wall
     if act_expert:
         # The expert flying itself (expert is policy) is asked once per tick.
         held.expert_cmd = (held.policy_cmd.copy() if expert is policy
                            else np.asarray(expert.act(obs), dtype=float))  # type: ignore[union-attr]
         held.expert_ok = bool(getattr(expert, "last_success", True))
         held.fresh_step = step
+        wall["expert"] += time.perf_counter() - t_policy
     if mixer is not None:
         cmd, held.expert_acting = mixer(t, held.policy_cmd, held.expert_cmd if expert is not None else None, obs)
         held.cmd = np.asarray(cmd, dtype=float)
@@ -334,17 +353,18 @@ def rollout(world: World, policy: Policy, reference: Any = None, expert: Policy 
     recorder, held = _Recorder(reference, estimator, cfg.keep_frames), _Held()
     finish: tuple[float, dict] | None = None  # (time, events) when the lap was completed
     step, info = 0, world.info()
+    wall = dict.fromkeys(WALL_PARTS, 0.0)
     while step <= n_total:
         t, state = world.t, None
         if schedule.due("camera", step):
-            state = _capture_frame(world, t, held, front_end, recorder, on_frame)
+            state = _capture_frame(world, t, held, front_end, recorder, on_frame, wall)
             schedule.done("camera")
         act_policy, act_expert = schedule.due("policy", step), schedule.due("expert", step)
         if act_policy or act_expert:
             state = state or world.state()
             seen = estimator.state() if estimator is not None else state.as_array()
             _act(t, step, seen, reference, held, policy, expert, mixer, act_policy, act_expert,
-                 min(world.race.next_gate, world.track.n_gates - 1))
+                 min(world.race.next_gate, world.track.n_gates - 1), wall)
             for name, acted in (("policy", act_policy), ("expert", act_expert)):
                 if acted:
                     schedule.done(name)
@@ -354,7 +374,9 @@ def rollout(world: World, policy: Policy, reference: Any = None, expert: Policy 
         if step == n_total:
             break
         target = schedule.next_step()
+        t_wall = time.perf_counter()
         info = _advance(world, cfg, held.cmd, target - step, t0 + target / hz, reference, estimator)
+        wall["physics"] += time.perf_counter() - t_wall
         if finish is None and info.lap_complete and info.collision is None:
             finish = (world.t, info.as_dict())
         held_on = (finish is not None and world.t < finish[0] + cfg.finish_hold_s - 1e-9
@@ -366,4 +388,6 @@ def rollout(world: World, policy: Policy, reference: Any = None, expert: Policy 
     meta = {"physics_hz": hz, "record_hz": cfg.record_hz, "camera_hz": cfg.camera_hz if use_camera else None,
             "t0": t0, "duration": duration, "track": world.track.name,
             "front_end": front_end.name if front_end is not None else None, "state_source": cfg.state_source}
-    return recorder.episode(_final_events(info, finish, policy, expert), expert is not None, meta)
+    ep = recorder.episode(_final_events(info, finish, policy, expert), expert is not None, meta)
+    ep.wall_s = wall
+    return ep

@@ -393,7 +393,9 @@ def _fly_round(cfg: DaggerConfig, r: int, laps: list[dict[str, Any]], tracks: di
 
 def _round_entry(cfg: DaggerConfig, r: int, rows: list[dict[str, Any]], data: DaggerData, losses: dict[str, Any],
                  fly_s: float, train_s: float) -> dict[str, Any]:
-    """Round ``r``'s line of ``log.json``: its flights' outcomes, the data's size, the losses, the times (s)."""
+    """Round ``r``'s line of ``log.json``: its flights' outcomes, the data's size, the losses, the times (s):
+    the round's flying and training wall time and its flights' parts (:func:`_fly_parts`).
+    """
     return {"round": r, "rollouts": len(rows), "dropped": int(sum(not x["used"] for x in rows)),
             "threshold": cfg.round_threshold(r), "noise_p": cfg.round_noise_p(r),
             "network_share": float(np.mean([x["network_share"] for x in rows])),
@@ -401,7 +403,17 @@ def _round_entry(cfg: DaggerConfig, r: int, rows: list[dict[str, Any]], data: Da
             "success": int(sum(bool(x["success"]) for x in rows)),
             "samples_train": int(len(data.samples("train"))), "samples_val": int(len(data.samples("val"))),
             "train_loss": losses["train_loss"], "val_loss": losses["val_loss"], "epochs": losses["epochs"],
-            "fly_s": fly_s, "train_s": train_s}
+            "fly_s": fly_s, "train_s": train_s, "fly_parts_s": _fly_parts(rows)}
+
+
+def _fly_parts(rows: list[dict[str, Any]]) -> dict[str, float]:
+    """Seconds the round's flights spent per part (rendering, front end, policy, expert labels,
+    physics), summed over flights: worker-seconds, so on W workers about W × ``fly_s`` in all.
+    Flights logged before the parts were timed count as zero.
+    """
+    from bulletrace.flights.rollout import WALL_PARTS
+
+    return {part: float(sum(x.get("wall_s", {}).get(part, 0.0) for x in rows)) for part in WALL_PARTS}
 
 
 def plot_log(log: dict[str, Any], path: str | Path) -> Path:
