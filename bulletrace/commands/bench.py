@@ -2,12 +2,17 @@
 
 --profile BRANCH instead profiles one branch's control tick (front end and network on 400×300
 frames along test_00) and prints where its time goes, as JSON (docs/bench.md).
+
+--versus-gpd SOURCE instead flies the same camera flight in gym-pybullet-drones (installed from
+SOURCE, a pip requirement, into a scratch virtualenv: never a dependency) and in bulletrace, and
+prints both and their ratio (bulletrace/apps/bench_gpd.py says what is flown).
 """
 
 import json
 import os
 import platform
 import sys
+from pathlib import Path
 from typing import Any
 
 from bulletrace.apps import cli
@@ -22,6 +27,11 @@ def build_parser():
     ap.add_argument("--all-cores", action="store_true", help="do not pin the process to one core")
     ap.add_argument("--profile", choices=list(BRANCHES), default=None,
                     help="profile this branch's control tick instead (the top functions by own time)")
+    ap.add_argument("--versus-gpd", metavar="SOURCE", default=None,
+                    help="side by side with gym-pybullet-drones installed from SOURCE (a checkout's path, "
+                         "git+https://github.com/utiasDSL/gym-pybullet-drones, or an index name)")
+    ap.add_argument("--gpd-venv", type=Path, default=None,
+                    help="the scratch virtualenv for --versus-gpd (default ~/.cache/bulletrace/gpd-venv)")
     return ap
 
 
@@ -37,7 +47,12 @@ def main(args) -> None:
         from bulletrace.apps.bench import profile_tick
 
         results["profile"] = profile_tick(args.profile)
-    for name in (args.only or BENCHMARKS) if args.profile is None else []:
+    if args.versus_gpd is not None:
+        from bulletrace.apps.bench_gpd import side_by_side
+
+        print("setting up gym-pybullet-drones and flying both (a few minutes) ...", file=sys.stderr)
+        results["versus_gpd"] = side_by_side(args.versus_gpd, args.gpd_venv)
+    for name in (args.only or BENCHMARKS) if args.profile is None and args.versus_gpd is None else []:
         print(f"running {name} ...", file=sys.stderr)
         results[name] = BENCHMARKS[name]()
     text = json.dumps(results, indent=2)
