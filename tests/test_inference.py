@@ -68,3 +68,23 @@ def test_a_damaged_cached_export_is_said_and_made_again(tmp_path, monkeypatch, c
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and cached.name in err[0] and "checksum" in err[0]
 
+
+
+def test_the_8_bit_encoder_gives_the_features_within_a_few_per_cent(tmp_path, monkeypatch):
+    """The shipped attention network's encoder quantised to 8 bits (calibrated on training-lap
+    frames): on test-lap frames its 475 features are within 5 % (relative L2; ~1 % measured) of
+    float32's, and the quantised model is cached."""
+    pytest.importorskip("onnxruntime", reason="the onnx extra (part of .[dev])")
+    from bulletrace.study.model_cards import MODELS_DIR
+    from bulletrace.vision.attention_encoder import AttentionEncoder, calibration_frames
+    from bulletrace.vision.attention_net import model_from_checkpoint
+
+    monkeypatch.setenv("BULLETRACE_CACHE", str(tmp_path))
+    net = model_from_checkpoint(MODELS_DIR / "attention_net.pt")
+    eager, int8 = AttentionEncoder(net, runtime="torch"), AttentionEncoder(net, runtime="onnxruntime-int8")
+    assert int8.runtime == "onnxruntime-int8"
+    frames = calibration_frames(4, laps=("test_00",))
+    a, b = eager(frames[:1]), int8(frames[:1])
+    rel = [np.linalg.norm(int8(f[None]) - eager(f[None])) / np.linalg.norm(eager(f[None])) for f in frames]
+    assert a.shape == b.shape == (1, 475) and max(rel) < 0.05, rel
+    assert len(list((tmp_path / "onnx").glob("*.int8.onnx"))) == 1

@@ -177,7 +177,7 @@ def bench_attention(frames: int = 20, steps: int = 6) -> dict:
         batch = rng.integers(0, 255, (1, 300, 400, 3), dtype=np.uint8)
         from bulletrace.vision.inference import onnxruntime_available
 
-        runtimes = ("torch", "onnxruntime") if onnxruntime_available() else ("torch",)
+        runtimes = ("torch", "onnxruntime", "onnxruntime-int8") if onnxruntime_available() else ("torch",)
         for size in ((300, 400), (150, 200)):
             net = AttentionNet(AttentionNetConfig(input_size=size)).eval()
             for runtime in runtimes:  # PyTorch eager and ONNX Runtime (vision.inference), same weights
@@ -188,7 +188,7 @@ def bench_attention(frames: int = 20, steps: int = 6) -> dict:
                     t = time.perf_counter()
                     enc(batch)
                     times.append(time.perf_counter() - t)
-                suffix = "" if runtime == "torch" else "_onnxruntime"
+                suffix = "" if runtime == "torch" else "_" + runtime.replace("-", "_")
                 out[f"encoder_ms_per_frame_input_{size[0]}x{size[1]}{suffix}"] = 1e3 * float(np.median(times))
         torch.set_num_threads(max(threads, 1))
         for size, bs in (((150, 200), 32), ((300, 400), 8)):
@@ -209,7 +209,7 @@ def bench_attention(frames: int = 20, steps: int = 6) -> dict:
     return out
 
 
-def _controller(branch: str, K: np.ndarray, attention_ckpt: str | None = None):
+def _controller(branch: str, K: np.ndarray, attention_ckpt: str | None = None, runtime: str | None = None):
     """A DDA controller of ``branch`` with the CPU preset's sizes (weights untrained: speed only; the
     attention encoder runs where ``AttentionEncoder``'s default runtime puts it).
 
@@ -224,10 +224,15 @@ def _controller(branch: str, K: np.ndarray, attention_ckpt: str | None = None):
     from bulletrace.vision.frontend import make_front_end
 
     torch.manual_seed(0)
-    att = None
+    att: Any = None
     if branch == "attention":
         path = attention_ckpt or "runs/attention/best.pt"
         att = path if Path(path).exists() else make_checkpoint(AttentionNet(AttentionNetConfig(input_size=(150, 200))))
+        if runtime is not None:  # the encoder in another runtime than AttentionEncoder's default
+            from bulletrace.vision.attention_encoder import AttentionEncoder
+            from bulletrace.vision.attention_net import model_from_checkpoint
+
+            att = AttentionEncoder(model_from_checkpoint(att), runtime=runtime)
     from bulletrace.learning.dagger import PRESETS
 
     cpu = PRESETS["cpu"]  # the CPU preset's input (image: 30×40)
@@ -275,10 +280,13 @@ def bench_controllers(ticks: int = 60, lap: str = "test_00") -> dict:
     out: dict = {}
     with World("flat", WorldConfig(camera=CameraConfig(width=400, height=300))) as w:
         ref, times, states, frames = _tick_frames(w, lap, ticks)
-        for branch in ("none", "tracks", "image", "attention"):
-            ms = _ticks(_controller(branch, w.require_camera().K), ref, times, states, frames)[5:] * 1e3
-            out[f"{branch}_tick_ms_median"] = float(np.median(ms))
-            out[f"{branch}_tick_ms_p90"] = float(np.percentile(ms, 90))
+        for branch, runtime in (("none", None), ("tracks", None), ("image", None), ("attention", None),
+                                ("attention", "onnxruntime-int8")):
+            ctrl = _controller(branch, w.require_camera().K, runtime=runtime)
+            ms = _ticks(ctrl, ref, times, states, frames)[5:] * 1e3
+            label = branch if runtime is None else f"{branch}_{runtime.replace('-', '_')}"
+            out[f"{label}_tick_ms_median"] = float(np.median(ms))
+            out[f"{label}_tick_ms_p90"] = float(np.percentile(ms, 90))
     out["targets_ms"] = {"none": 1.0, "tracks": 8.0, "image": 6.0, "attention": 10.0}  # issue 23
     return out
 

@@ -79,6 +79,28 @@ class _EncoderFeatures(nn.Module):
         return self.model.features_from_map(self.trunk(x))
 
 
+def calibration_frames(n: int = 40, laps: tuple[str, ...] = ("train_00", "train_01")) -> np.ndarray:
+    """(n, 300, 400, 3) uint8 FPV frames along the flat track's ``laps`` (evenly in time, from each
+    lap's reference pose, the default camera): what the 8-bit encoder's activation ranges are
+    calibrated on. Deterministic, so the quantised model's cache key is.
+    """
+    from bulletrace.sim.camera import CameraConfig
+    from bulletrace.sim.track import load_track
+    from bulletrace.sim.world import World, WorldConfig
+    from bulletrace.trajectory import lap_dir, load_lap
+
+    track = load_track("flat")
+    out = []
+    with World(track, WorldConfig(camera=CameraConfig())) as world:
+        camera = world.require_camera()
+        for i, name in enumerate(laps):
+            lap = load_lap(lap_dir("flat") / f"{name}.csv", track)
+            k = n // len(laps) + (i < n % len(laps))
+            s = lap.sample(np.linspace(lap.t0, lap.t_end, k))
+            out += [camera.render(p, q) for p, q in zip(s.p, s.q)]
+    return np.stack(out)
+
+
 class AttentionEncoder:
     """Controller front end: frames -> (B, D) attention features from a trained AttentionNet.
 
@@ -90,8 +112,10 @@ class AttentionEncoder:
     map is pooled to 19×25 anyway), see :func:`pooled_map_features`.
 
     ``runtime`` (:mod:`bulletrace.vision.inference`): where the encoder's forward pass runs on a
-    CPU, ``auto`` (ONNX Runtime when installed, else PyTorch), ``torch`` or ``onnxruntime``; the
-    features agree within float rounding. The map features and other devices stay in PyTorch.
+    CPU, ``auto`` (ONNX Runtime when installed, else PyTorch), ``torch`` or ``onnxruntime``: the
+    features agree within float rounding; ``onnxruntime-int8`` (opt-in): 8-bit, calibrated on
+    :func:`calibration_frames`, features within a few per cent. The map features and other devices
+    stay in PyTorch.
     """
 
     def __init__(self, model: AttentionNet, device: str | torch.device = "cpu", fuse: bool = True,
@@ -136,7 +160,7 @@ class AttentionEncoder:
     def __call__(self, frames: Any) -> np.ndarray:
         """(B, D) float32 features of uint8 RGB frames (B, H, W, 3) (numpy or torch) at any resolution."""
         x = self.model.preprocess(frames, self.device).contiguous(memory_format=self._format)
-        if self.runtime == "onnxruntime":
+        if self.runtime.startswith("onnxruntime"):
             return self._ort_forward(x).numpy()
         z = self._trunk(x)
         if self.features == "encoder":
@@ -153,7 +177,13 @@ class AttentionEncoder:
 
         key = tuple(x.shape)
         if key not in self._sessions:
-            self._sessions[key] = OrtForward(_EncoderFeatures(self._trunk, self.model), x.contiguous())
+            calibration = None
+            if self.runtime == "onnxruntime-int8":
+                frames = self.model.preprocess(calibration_frames(), self.device).contiguous(memory_format=self._format)
+                b = key[0]
+                calibration = [frames[i:i + b].numpy() for i in range(0, len(frames) - b + 1, b)]
+            self._sessions[key] = OrtForward(_EncoderFeatures(self._trunk, self.model), x.contiguous(),
+                                             calibration=calibration)
         return self._sessions[key](x)
 
     @torch.inference_mode()

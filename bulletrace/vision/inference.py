@@ -7,12 +7,16 @@ frame at 150×200 (`python tools/bench.py --only attention`, `docs/bench.md`). T
 within float rounding (``tests/test_inference.py`` compares them at 1e-4).
 
 ``runtime``: ``"torch"``; ``"onnxruntime"`` (the optional extra ``pip install
-'bulletrace[onnx]'``: ``onnxruntime`` and ``onnx``, which the exporter needs); or ``"auto"`` (the
-default): ONNX Runtime when it is installed, else PyTorch. Asking for ``onnxruntime`` without it
-installed falls back to PyTorch with one line on stderr. The exported model is cached by the
-weights' and the input shape's hash under ``$BULLETRACE_CACHE/onnx`` (default
-``~/.cache/bulletrace/onnx``), written to a temporary name and renamed, with the SHA-256 of its
-bytes beside it (``.sha256``): a cached file that does not match is said in one line and exported again.
+'bulletrace[onnx]'``: ``onnxruntime`` and ``onnx``, which the exporter needs); ``"onnxruntime-int8"``:
+the same model quantised to 8 bits (ONNX Runtime's static quantisation: int8 weights per output
+channel, uint8 activations calibrated on the caller's example inputs), opt-in because its outputs
+are not float32's (the attention encoder's features within ~1 % relative, measured in
+``docs/bench.md``); or ``"auto"`` (the default): ONNX Runtime (float32) when it is installed, else
+PyTorch. Asking for an ONNX Runtime without it installed falls back to PyTorch with one line on
+stderr. The exported model (and its 8-bit version) is cached by the weights' and the input shape's
+hash under ``$BULLETRACE_CACHE/onnx`` (default ``~/.cache/bulletrace/onnx``), written to a temporary
+name and renamed, with the SHA-256 of its bytes beside it (``.sha256``): a cached file that does not
+match is said in one line and exported again.
 """
 
 from __future__ import annotations
@@ -29,7 +33,7 @@ import numpy as np
 import torch
 from torch import nn
 
-RUNTIMES = ("auto", "torch", "onnxruntime")
+RUNTIMES = ("auto", "torch", "onnxruntime", "onnxruntime-int8")
 _WARNED: set[str] = set()
 
 
@@ -44,14 +48,14 @@ def onnxruntime_available() -> bool:
 
 
 def resolve_runtime(runtime: str) -> str:
-    """``torch`` or ``onnxruntime`` for a requested ``runtime`` (see the module doc); ValueError if unknown."""
+    """The runtime that runs for a requested ``runtime`` (see the module doc); ValueError if unknown."""
     if runtime not in RUNTIMES:
         raise ValueError(f"inference runtime {runtime!r}: expected one of {', '.join(RUNTIMES)}")
     if runtime == "torch":
         return "torch"
     if onnxruntime_available():
-        return "onnxruntime"
-    if runtime == "onnxruntime" and "missing" not in _WARNED:
+        return "onnxruntime-int8" if runtime == "onnxruntime-int8" else "onnxruntime"
+    if runtime != "auto" and "missing" not in _WARNED:
         _WARNED.add("missing")
         print("bulletrace: ONNX Runtime is not installed (pip install 'bulletrace[onnx]'): the network runs "
               "in PyTorch", file=sys.stderr)
@@ -74,12 +78,14 @@ def _module_hash(module: nn.Module, shape: tuple[int, ...]) -> str:
     return h.hexdigest()
 
 
-def export_onnx(module: nn.Module, example: torch.Tensor) -> bytes:
-    """The ONNX model (bytes) of ``module`` (eval mode) for inputs of ``example``'s shape, cached."""
+def _cached_bytes(path: Path, make: Callable[[Path], None]) -> bytes:
+    """The bytes of cached file ``path``, made by ``make(temporary path)`` when missing or damaged.
+
+    Written to a temporary name and renamed, with its SHA-256 beside it (``.sha256``); a cached
+    file that does not match is said in one line and made again.
+    """
     from bulletrace.files import atomic_output, write_text_atomic
 
-    shape = tuple(example.shape)
-    path = _cache_dir() / f"{_module_hash(module, shape)}.onnx"
     check = path.with_suffix(".sha256")
     if path.exists():
         data = path.read_bytes()
@@ -87,23 +93,74 @@ def export_onnx(module: nn.Module, example: torch.Tensor) -> bytes:
             return data
         print(f"bulletrace: {path}: the cached ONNX export does not match its checksum: exported again",
               file=sys.stderr)
-    with atomic_output(path, ".onnx") as tmp, warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # the exporter's notices about its own future are not the user's business
-        torch.onnx.export(module.eval(), (example.contiguous(),), str(tmp), input_names=["x"], output_names=["y"],
-                          dynamo=False, opset_version=17)
+    with atomic_output(path, path.suffix) as tmp:
+        make(tmp)
         data = tmp.read_bytes()
     write_text_atomic(check, hashlib.sha256(data).hexdigest() + "\n")
     return data
+
+
+def export_onnx(module: nn.Module, example: torch.Tensor) -> bytes:
+    """The ONNX model (bytes) of ``module`` (eval mode) for inputs of ``example``'s shape, cached."""
+    shape = tuple(example.shape)
+
+    def make(tmp: Path) -> None:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # the exporter's notices about its own future are not the user's business
+            torch.onnx.export(module.eval(), (example.contiguous(),), str(tmp), input_names=["x"],
+                              output_names=["y"], dynamo=False, opset_version=17)
+
+    return _cached_bytes(_cache_dir() / f"{_module_hash(module, shape)}.onnx", make)
+
+
+def quantize_onnx(model: bytes, calibration: list[np.ndarray]) -> bytes:
+    """``model`` (ONNX bytes, one input ``x``) quantised to 8 bits, calibrated on ``calibration``
+    (float32 inputs of its shape), cached by both's hash: QDQ format, int8 weights per output
+    channel, uint8 activations from the calibration's min-max ranges.
+    """
+    import tempfile
+
+    from onnxruntime.quantization import (
+        CalibrationDataReader,
+        QuantFormat,
+        QuantType,
+        quant_pre_process,
+        quantize_static,
+    )
+
+    h = hashlib.sha256(model)
+    for x in calibration:
+        h.update(np.ascontiguousarray(x, dtype=np.float32).tobytes())
+
+    class Reader(CalibrationDataReader):
+        def __init__(self) -> None:
+            self.inputs = iter(calibration)
+
+        def get_next(self) -> dict[str, np.ndarray] | None:
+            x = next(self.inputs, None)
+            return None if x is None else {"x": np.ascontiguousarray(x, dtype=np.float32)}
+
+    def make(tmp: Path) -> None:
+        with tempfile.TemporaryDirectory() as work:
+            src, prepared = Path(work, "float.onnx"), Path(work, "prepared.onnx")
+            src.write_bytes(model)
+            quant_pre_process(str(src), str(prepared))  # shapes inferred and graph folded first, as advised
+            quantize_static(str(prepared), str(tmp), Reader(), quant_format=QuantFormat.QDQ, per_channel=True,
+                            activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8)
+
+    return _cached_bytes(_cache_dir() / f"{h.hexdigest()}.int8.onnx", make)
 
 
 class OrtForward:
     """``module``'s forward pass in an ONNX Runtime session for inputs of one shape (float32, CPU).
 
     Called with a tensor of that shape, returns a float32 tensor as ``module`` would; ``threads``:
-    the session's intra-op threads (default: torch's current thread count).
+    the session's intra-op threads (default: torch's current thread count); ``calibration``:
+    inputs of that shape to quantise the model on (:func:`quantize_onnx`; None: float32).
     """
 
-    def __init__(self, module: nn.Module, example: torch.Tensor, threads: int | None = None):
+    def __init__(self, module: nn.Module, example: torch.Tensor, threads: int | None = None,
+                 calibration: list[np.ndarray] | None = None):
         import onnxruntime as ort
 
         self.shape = tuple(example.shape)
@@ -112,7 +169,10 @@ class OrtForward:
         opts.inter_op_num_threads = 1
         opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
         opts.log_severity_level = 3
-        self.session = ort.InferenceSession(export_onnx(module, example), opts, providers=["CPUExecutionProvider"])
+        model = export_onnx(module, example)
+        if calibration is not None:
+            model = quantize_onnx(model, calibration)
+        self.session = ort.InferenceSession(model, opts, providers=["CPUExecutionProvider"])
 
     def __call__(self, x: torch.Tensor) -> torch.Tensor:
         """The module's output for ``x`` (its shape must be the example's)."""
@@ -123,10 +183,15 @@ class OrtForward:
 
 
 def compiled_forward(module: nn.Module, example: torch.Tensor, runtime: str = "auto",
-                     threads: int | None = None) -> tuple[Callable[[torch.Tensor], torch.Tensor], str]:
-    """(forward, runtime used) for ``module`` on inputs shaped as ``example`` (see :func:`resolve_runtime`)."""
+                     threads: int | None = None, calibration: list[np.ndarray] | None = None
+                     ) -> tuple[Callable[[torch.Tensor], torch.Tensor], str]:
+    """(forward, runtime used) for ``module`` on inputs shaped as ``example`` (see :func:`resolve_runtime`);
+    ``onnxruntime-int8`` needs ``calibration`` inputs (ValueError without).
+    """
     used = resolve_runtime(runtime)
-    if used == "onnxruntime":
-        return OrtForward(module, example, threads), used
+    if used == "onnxruntime-int8" and not calibration:
+        raise ValueError("the onnxruntime-int8 runtime needs calibration inputs")
+    if used.startswith("onnxruntime"):
+        return OrtForward(module, example, threads, calibration if used == "onnxruntime-int8" else None), used
     fn: Callable[[Any], torch.Tensor] = module
     return fn, used
