@@ -98,7 +98,7 @@ def plot_generalisation(result: dict[str, Any], path: str | Path, names: dict[st
 
     ctrl = list(result["controllers"])
     x, w = np.arange(len(ctrl)), 0.26
-    fig, ax = plt.subplots(figsize=(max(6.0, 1.3 * len(ctrl)), 3.6))
+    fig, ax = plt.subplots(figsize=(max(6.0, 1.3 * len(ctrl)), 4.2))
     for j, (key, label) in enumerate(CONDITIONS):
         cells = [result["controllers"][c][key] for c in ctrl]
         rate = np.array([c["success_rate"] or 0.0 for c in cells])
@@ -111,8 +111,10 @@ def plot_generalisation(result: dict[str, Any], path: str | Path, names: dict[st
     ax.set_xticks(x, [(names or {}).get(c, c) for c in ctrl], rotation=20, ha="right", fontsize=8)
     ax.set_ylim(0, 1.05)
     ax.set_ylabel("success rate / gates")
-    ax.legend(fontsize=7, loc="upper right")
-    ax.set_title(f"Generalisation: {result['n_tracks']} unseen random tracks, estimated state", fontsize=9)
+    # Below the axes: inside, it covers the bars of controllers near 100 %.
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.32), ncol=2, frameon=False)
+    ax.set_title(f"Flat test laps (true and estimated state) and {result['n_tracks']} unseen random tracks",
+                 fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
