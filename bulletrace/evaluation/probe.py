@@ -12,6 +12,7 @@ training laps; the score is R² per axis on the test laps (1 = the offset is rea
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -251,8 +252,9 @@ def flight_frames(folders: list[str], cfg: ProbeConfig, track: str = "flat", spl
                   progress: bool = True) -> dict[str, np.ndarray]:
     """GateNet's training frames at the states closed-loop flights visited (the front end's own
     DAgger): every ``every``-th recorded state of the ``split`` flights in the evaluation folders
-    (``<folder>/flights``), rendered, with the next gate's centre (body frame) and whether it is in
-    view; keys as :func:`probe_frames`' ``context``, ``offset`` (zeros), ``gate``, ``visible``, ``pixels``.
+    (``<folder>/flights``), rendered on the track each folder flew (its ``config.json``; ``track``
+    where it names none), with the next gate's centre (body frame) and whether it is in view; keys
+    as :func:`probe_frames`' ``context``, ``offset`` (zeros), ``gate``, ``visible``, ``pixels``.
     """
     from bulletrace.dataset import EpisodeDataset, read_episode
     from bulletrace.sim.camera import CameraConfig
@@ -260,22 +262,29 @@ def flight_frames(folders: list[str], cfg: ProbeConfig, track: str = "flat", spl
     from bulletrace.sim.track import load_track
     from bulletrace.sim.world import World, WorldConfig
 
-    tr = load_track(track)
     rows: dict[str, list[Any]] = {"context": [], "offset": [], "gate": [], "visible": [], "pixels": []}
-    episodes = []
+    by_track: dict[str, list[Path]] = {}
     for folder in folders:
         ds = EpisodeDataset(Path(folder) / "flights")
-        episodes += [ds.path(n) for n, r in sorted(ds.index.items()) if r.get("split") == split]
-    if not episodes:
+        config = Path(folder) / "config.json"
+        flown = json.loads(config.read_text()).get("config", {}).get("track", track) if config.exists() else track
+        by_track.setdefault(str(flown), []).extend(
+            ds.path(n) for n, r in sorted(ds.index.items()) if r.get("split") == split)
+    if not any(by_track.values()):
         raise ValueError(f"no {split} flights in {', '.join(folders)} (evaluation folders written by fly)")
-    with World(tr, WorldConfig(camera=CameraConfig(width=cfg.width, height=cfg.height))) as world:
-        cam = world.require_camera()
-        for path in tqdm(episodes, desc=f"flight frames ({split})", disable=not progress):
-            ep, _ = read_episode(path, frames=False)
-            gates = next_gate_at(ep.events.get("gate_times", []), ep.t, tr.n_gates)
-            for i in range(0, len(ep.t), every):
-                x = ep.state[i]
-                _gate_row(rows, cam, tr, int(gates[i]), x[:3], x[3:7], x[7:10], np.zeros(3), cfg.gate_hw)
+    bar = tqdm(total=sum(len(v) for v in by_track.values()), desc=f"flight frames ({split})", disable=not progress)
+    for name, episodes in by_track.items():
+        tr = load_track(name)
+        with World(tr, WorldConfig(camera=CameraConfig(width=cfg.width, height=cfg.height))) as world:
+            cam = world.require_camera()
+            for path in episodes:
+                ep, _ = read_episode(path, frames=False)
+                gates = next_gate_at(ep.events.get("gate_times", []), ep.t, tr.n_gates)
+                for i in range(0, len(ep.t), every):
+                    x = ep.state[i]
+                    _gate_row(rows, cam, tr, int(gates[i]), x[:3], x[3:7], x[7:10], np.zeros(3), cfg.gate_hw)
+                bar.update(1)
+    bar.close()
     return _as_arrays(rows)
 
 
