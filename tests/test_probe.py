@@ -80,6 +80,23 @@ def test_flight_frames_render_the_states_a_flight_visited(tmp_path):
     np.testing.assert_allclose(got["gate"][0], first, atol=1e-4)  # before gate 0: the next gate is gate 0
     with pytest.raises(ValueError, match="no test flights"):
         flight_frames([str(tmp_path / "ev")], cfg, split="test", progress=False)
+    # A folder says which track it flew (config.json): its states are measured against that track's gates.
+    import json
+    import shutil
+
+    shutil.copytree(tmp_path / "ev", tmp_path / "ev_tight")
+    config = json.loads((tmp_path / "ev_tight" / "config.json").read_text())
+    config["config"]["track"] = "tight"
+    (tmp_path / "ev_tight" / "config.json").write_text(json.dumps(config))
+    import warnings
+
+    with warnings.catch_warnings():  # flat's states lie outside the tight track's room: a warning, not the test
+        warnings.simplefilter("ignore", RuntimeWarning)
+        both = flight_frames([str(tmp_path / "ev"), str(tmp_path / "ev_tight")], cfg, every=40, progress=False)
+    tight = gate_centre_body(load_track("tight"), np.array([0]), ep.state[:1, :3], ep.state[:1, 3:7])[0]
+    assert len(both["gate"]) == 2 * n and np.linalg.norm(tight - first) > 0.5
+    np.testing.assert_allclose(both["gate"][0], first, atol=1e-4)
+    np.testing.assert_allclose(both["gate"][n], tight, atol=1e-4)
 
 
 def test_scoring_a_gate_net_reports_its_errors_on_fresh_frames(tmp_path):
