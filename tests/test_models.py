@@ -15,7 +15,7 @@ from bulletrace.vision.attention_encoder import AttentionEncoder
 
 MODELS = Path(__file__).resolve().parent.parent / "models"
 EXPECTED = {"attention_net", "attention", "tracks", "image", "none", "oracle", "oracle_mixed", "ladder_line_gate10",
-            "ladder_line_gate10_mixed", "vision_gatemap", "vision_gatemap_mixed"}
+            "ladder_line_gatemap10", "ladder_line_gate10_mixed", "vision_gatemap", "vision_gatemap_mixed"}
 
 
 def test_the_shipped_set_is_complete_and_small():
@@ -91,14 +91,16 @@ def test_the_mixed_track_rung_flies_an_unseen_random_track(tmp_path):
     assert s["generated"] == 1 and s["successes"] == 1 and s["gates_fraction"] == 1.0
 
 
-def test_the_ladder_rung_flies_a_test_lap(tmp_path):
-    """The shipped ladder rung (the line teacher's lesson learnt from the next gate's noisy centre
-    alone, no position) flies a held-out lap in closed loop: 10/10 gates here, 9 asked for."""
+@pytest.mark.parametrize("rung", ["gate10", "gatemap10"])
+def test_the_ladder_rung_flies_a_test_lap(tmp_path, rung):
+    """The shipped ladder rungs (the line teacher's lesson learnt from the next gate's noisy centre
+    alone, every step or through the map localiser, no position) fly a held-out lap in closed loop:
+    10/10 gates here, 9 asked for."""
     from bulletrace.evaluation.protocol import EvalConfig, evaluate
 
-    ctrl = load_controller(MODELS / "ladder_line_gate10.pt")
-    assert ctrl.config.branch == "none" and ctrl.config.privileged == "gate10" and not ctrl.config.position_input
-    summary = evaluate(str(MODELS / "ladder_line_gate10.pt"), EvalConfig(laps=["test_03"], repetitions=1, seed=11),
+    ctrl = load_controller(MODELS / f"ladder_line_{rung}.pt")
+    assert ctrl.config.branch == "none" and ctrl.config.privileged == rung and not ctrl.config.position_input
+    summary = evaluate(str(MODELS / f"ladder_line_{rung}.pt"), EvalConfig(laps=["test_03"], repetitions=1, seed=11),
                        tmp_path / "eval", workers=1, progress=False)
     assert summary["test"]["gates_mean"] >= 9
 
