@@ -140,6 +140,14 @@ def atomic_output(path: str | Path, suffix: str = "") -> Iterator[Path]:
         tmp.unlink(missing_ok=True)
 
 
+def cache_root() -> Path:
+    """Where bulletrace keeps what it makes and can make again (textures, compiled MPC code, ONNX
+    exports, the benchmark's scratch virtualenv): ``$BULLETRACE_CACHE``, else ``~/.cache/bulletrace``.
+    """
+    root = os.environ.get("BULLETRACE_CACHE")
+    return Path(root) if root else Path.home() / ".cache" / "bulletrace"
+
+
 def write_text_atomic(path: str | Path, text: str, fsync: bool = False) -> Path:
     """Write a text file atomically: a kill leaves the old file or the new, never a mix."""
     return write_bytes_atomic(path, text.encode(), fsync)

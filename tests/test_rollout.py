@@ -149,7 +149,7 @@ def test_front_end_runs_in_the_loop_and_is_recorded(world):
                 config=RolloutConfig(duration=0.1, camera_hz=None), front_end=FrameCounter())
 
 
-def test_the_flight_says_where_its_wall_time_went(world):
+def test_the_flight_says_where_its_wall_time_went(world, tmp_path):
     """Episode.wall_s: seconds per part, each part timed where it ran (a part that did not run: 0),
     together no more than the call took; not stored with the episode."""
     class Sleeper(FrameCounter):
@@ -167,6 +167,10 @@ def test_the_flight_says_where_its_wall_time_went(world):
     assert ep.wall_s["render"] > 0 and ep.wall_s["physics"] > 0 and ep.wall_s["policy"] > 0
     assert ep.wall_s["expert"] == 0.0  # no expert
     assert sum(ep.wall_s.values()) <= took
+    from bulletrace.dataset import read_episode, write_episode
+
+    write_episode(tmp_path / "ep.h5", ep)
+    assert read_episode(tmp_path / "ep.h5")[0].wall_s == {}  # a measurement of this run, not of the flight
     blind = rollout(world, CountingPolicy(25.0), initial_state=QuadState.hover([10.0, 0.0, 3.0]),
                     config=RolloutConfig(duration=0.2, camera_hz=None))
     assert blind.wall_s["render"] == 0.0 and blind.wall_s["front_end"] == 0.0

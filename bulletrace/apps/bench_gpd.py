@@ -40,11 +40,6 @@ class BenchSetupError(ValueError):
     """
 
 
-def _default_venv() -> Path:
-    env = os.environ.get("BULLETRACE_CACHE")
-    return (Path(env) if env else Path.home() / ".cache" / "bulletrace") / "gpd-venv"
-
-
 def _pip(python: Path, *args: str) -> None:
     done = subprocess.run([str(python), "-m", "pip", "install", "--disable-pip-version-check", "-q", *args],
                           capture_output=True, text=True)
@@ -58,7 +53,9 @@ def scratch_venv(source: str, venv: Path | None = None) -> Path:
 
     A marker file records the source installed; another source reinstalls the package.
     """
-    venv = venv or _default_venv()
+    from bulletrace.files import cache_root, write_text_atomic
+
+    venv = venv or cache_root() / "gpd-venv"
     python = venv / "bin" / "python"
     marker = venv / "bulletrace-gpd-source.txt"
     if not python.exists():
@@ -68,7 +65,7 @@ def scratch_venv(source: str, venv: Path | None = None) -> Path:
         _pip(python, f"pybullet=={metadata.version('pybullet')}", *GPD_RUNTIME)
     if not marker.exists() or marker.read_text() != source:
         _pip(python, "--no-deps", "--force-reinstall", source)
-        marker.write_text(source)
+        write_text_atomic(marker, source)
     return python
 
 
@@ -81,18 +78,24 @@ def _scene(track: Any) -> list[dict[str, Any]]:
             for i in range(track.n_gates)]
 
 
+def _flat_lap(lap_name: str) -> tuple[Any, Any]:
+    """The flat track and its reference lap ``lap_name``."""
+    from bulletrace.sim.track import load_track
+    from bulletrace.trajectory import lap_dir, load_lap
+
+    track = load_track("flat")
+    return track, load_lap(lap_dir("flat") / f"{lap_name}.csv", track)
+
+
 def bulletrace_flight(lap_name: str = "train_00", width: int = 400, height: int = 300,
                       camera_hz: float = 15.0) -> dict[str, Any]:
     """The MPC expert flying the flat lap with the camera: real-time factor and where the time went."""
     from bulletrace.control.mpc import MPCExpert
     from bulletrace.flights.rollout import RolloutConfig, rollout
     from bulletrace.sim.camera import CameraConfig
-    from bulletrace.sim.track import load_track
     from bulletrace.sim.world import World, WorldConfig
-    from bulletrace.trajectory import lap_dir, load_lap
 
-    track = load_track("flat")
-    lap = load_lap(lap_dir("flat") / f"{lap_name}.csv", track)
+    track, lap = _flat_lap(lap_name)
     with World(track, WorldConfig(camera=CameraConfig(width=width, height=height))) as world:
         start = time.perf_counter()
         ep = rollout(world, MPCExpert(), reference=lap, config=RolloutConfig(camera_hz=camera_hz))
@@ -106,11 +109,7 @@ def bulletrace_flight(lap_name: str = "train_00", width: int = 400, height: int 
 def gpd_flight(python: Path, lap_name: str = "train_00", width: int = 400, height: int = 300,
                camera_hz: float = 15.0, slow_down: float = 6.0) -> dict[str, Any]:
     """gym-pybullet-drones' flight along the same lap's path (slowed ``slow_down`` ×), run in ``python``."""
-    from bulletrace.sim.track import load_track
-    from bulletrace.trajectory import lap_dir, load_lap
-
-    track = load_track("flat")
-    lap = load_lap(lap_dir("flat") / f"{lap_name}.csv", track)
+    track, lap = _flat_lap(lap_name)
     t = np.arange(lap.t0, lap.t_end, 0.01)
     s = lap.sample(t)
     settings = {"t": ((t - t[0]) * slow_down).tolist(), "p": np.asarray(s.p).tolist(),

@@ -7,7 +7,6 @@ track's ``scenery.seed``.
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import cv2
@@ -18,8 +17,9 @@ TEXTURE_VERSION = 3
 
 def cache_dir() -> Path:
     """Where generated assets go: ``$BULLETRACE_CACHE`` or ``~/.cache/bulletrace``."""
-    root = os.environ.get("BULLETRACE_CACHE") or Path.home() / ".cache" / "bulletrace"
-    d = Path(root) / "textures"
+    from bulletrace.files import cache_root
+
+    d = cache_root() / "textures"
     d.mkdir(parents=True, exist_ok=True)
     return d
 

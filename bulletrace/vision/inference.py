@@ -22,12 +22,10 @@ match is said in one line and exported again.
 from __future__ import annotations
 
 import hashlib
-import os
 import sys
 import warnings
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import torch
@@ -63,8 +61,9 @@ def resolve_runtime(runtime: str) -> str:
 
 
 def _cache_dir() -> Path:
-    root = os.environ.get("BULLETRACE_CACHE") or Path.home() / ".cache" / "bulletrace"
-    return Path(root) / "onnx"
+    from bulletrace.files import cache_root
+
+    return cache_root() / "onnx"
 
 
 def _module_hash(module: nn.Module, shape: tuple[int, ...]) -> str:
@@ -180,18 +179,3 @@ class OrtForward:
             raise ValueError(f"this ONNX session takes inputs of shape {self.shape}, got {tuple(x.shape)}")
         arr = np.ascontiguousarray(x.detach().cpu().numpy(), dtype=np.float32)
         return torch.from_numpy(self.session.run(None, {"x": arr})[0])
-
-
-def compiled_forward(module: nn.Module, example: torch.Tensor, runtime: str = "auto",
-                     threads: int | None = None, calibration: list[np.ndarray] | None = None
-                     ) -> tuple[Callable[[torch.Tensor], torch.Tensor], str]:
-    """(forward, runtime used) for ``module`` on inputs shaped as ``example`` (see :func:`resolve_runtime`);
-    ``onnxruntime-int8`` needs ``calibration`` inputs (ValueError without).
-    """
-    used = resolve_runtime(runtime)
-    if used == "onnxruntime-int8" and not calibration:
-        raise ValueError("the onnxruntime-int8 runtime needs calibration inputs")
-    if used.startswith("onnxruntime"):
-        return OrtForward(module, example, threads, calibration if used == "onnxruntime-int8" else None), used
-    fn: Callable[[Any], torch.Tensor] = module
-    return fn, used

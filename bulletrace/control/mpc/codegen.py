@@ -22,8 +22,9 @@ from bulletrace.control.mpc.config import MPCConfig
 def _cache_root(config: MPCConfig) -> Path:
     if config.cache_dir:
         return Path(config.cache_dir)
-    env = os.environ.get("BULLETRACE_CACHE")
-    return (Path(env) if env else Path.home() / ".cache" / "bulletrace") / "mpc"
+    from bulletrace.files import cache_root
+
+    return cache_root() / "mpc"
 
 
 def _find_compiler() -> str | None:
