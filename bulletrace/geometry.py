@@ -78,32 +78,30 @@ def quat_to_rot(q: np.ndarray) -> np.ndarray:
 def rot_to_quat(r: np.ndarray) -> np.ndarray:
     """Unit quaternion (w, x, y, z) with w ≥ 0 from rotation matrix/matrices (…, 3, 3).
 
-    Shepperd's method: each matrix uses the formula of its largest of (trace, r00, r11,
-    r22), which keeps the division well conditioned.
+    Shepperd's method: each matrix uses the formula of its largest quaternion component
+    (the largest of 1 + trace, 1 + 2 r00 - trace, …), which keeps the division well conditioned.
     """
     r = np.asarray(r, dtype=float)
     m = r.reshape(-1, 3, 3)
-    m00, m01, m02 = m[:, 0, 0], m[:, 0, 1], m[:, 0, 2]
-    m10, m11, m12 = m[:, 1, 0], m[:, 1, 1], m[:, 1, 2]
-    m20, m21, m22 = m[:, 2, 0], m[:, 2, 1], m[:, 2, 2]
-    tr = m00 + m11 + m22
-    c0 = tr > 0
-    c1 = ~c0 & (m00 > m11) & (m00 > m22)
-    c2 = ~c0 & ~c1 & (m11 > m22)
-    with np.errstate(divide="ignore", invalid="ignore"):  # the branches not taken may be invalid
-        s = 2.0 * np.sqrt(tr + 1.0)
-        q0 = [0.25 * s, (m21 - m12) / s, (m02 - m20) / s, (m10 - m01) / s]
-        s = 2.0 * np.sqrt(1.0 + m00 - m11 - m22)
-        q1 = [(m21 - m12) / s, 0.25 * s, (m01 + m10) / s, (m02 + m20) / s]
-        s = 2.0 * np.sqrt(1.0 + m11 - m00 - m22)
-        q2 = [(m02 - m20) / s, (m01 + m10) / s, 0.25 * s, (m12 + m21) / s]
-        s = 2.0 * np.sqrt(1.0 + m22 - m00 - m11)
-        q3 = [(m10 - m01) / s, (m02 + m20) / s, (m12 + m21) / s, 0.25 * s]
-    q = np.where(c0[:, None], np.stack(q0, axis=1),
-                 np.where(c1[:, None], np.stack(q1, axis=1),
-                          np.where(c2[:, None], np.stack(q2, axis=1), np.stack(q3, axis=1))))
-    q = q / np.linalg.norm(q, axis=1, keepdims=True) * np.where(q[:, :1] >= 0, 1.0, -1.0)
+    d = np.einsum("nii->ni", m)
+    tr = d.sum(axis=1)
+    four_sq = np.empty((len(m), 4))  # 4 q_i², i = w, x, y, z
+    four_sq[:, 0] = 1.0 + tr
+    four_sq[:, 1:] = 1.0 + 2.0 * d - tr[:, None]
+    k = four_sq.argmax(axis=1)
+    rows = np.arange(len(m))
+    s = 2.0 * np.sqrt(four_sq[rows, k])  # 4 |q_k|
+    # u: r21 - r12, r02 - r20, r10 - r01 (4 w x, 4 w y, 4 w z), r01 + r10, r02 + r20, r12 + r21.
+    u = np.stack([m[:, 2, 1] - m[:, 1, 2], m[:, 0, 2] - m[:, 2, 0], m[:, 1, 0] - m[:, 0, 1],
+                  m[:, 0, 1] + m[:, 1, 0], m[:, 0, 2] + m[:, 2, 0], m[:, 1, 2] + m[:, 2, 1]], axis=1)
+    q = u[rows[:, None], _SHEPPERD[k]] / s[:, None]
+    q[rows, k] = 0.25 * s
+    q *= np.where(q[:, :1] >= 0, 1.0, -1.0) / np.linalg.norm(q, axis=1, keepdims=True)
     return q.reshape(r.shape[:-2] + (4,))
+
+
+# For the largest component k, which entry of u gives 4 q_k q_i for each i (k's own is replaced).
+_SHEPPERD = np.array([[0, 0, 1, 2], [0, 0, 3, 4], [1, 3, 0, 5], [2, 4, 5, 0]])
 
 
 def quat_from_axis_angle(axis, angle: float) -> np.ndarray:

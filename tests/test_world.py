@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from bulletrace.apps.bench_mpc import simulate_model
-from bulletrace.geometry import GRAVITY, quat_from_yaw, quat_integrate
+from bulletrace.geometry import GRAVITY, quat_from_yaw, quat_integrate, quat_to_rot, rot_to_quat
 from bulletrace.sim.camera import CameraConfig
 from bulletrace.sim.quadrotor import QuadrotorConfig
 from bulletrace.sim.track import load_track
@@ -184,6 +184,20 @@ def test_reset_restores_state_exactly():
 def test_quat_integrate_matches_axis_angle():
     q = quat_integrate(quat_from_yaw(0.0), np.array([0.0, 0.0, 1.0]), 0.5)
     np.testing.assert_allclose(q, quat_from_yaw(0.5), atol=1e-12)
+
+
+def test_rot_to_quat_inverts_quat_to_rot_near_every_branch():
+    """Random attitudes and half-turns about x, y, z (where w ~ 0 and another component is largest)."""
+    rng = np.random.default_rng(3)
+    q = rng.normal(size=(2000, 4))
+    q[:3] = [[1e-9, 1.0, 0.0, 0.0], [1e-9, 0.0, 1.0, 0.0], [1e-9, 0.0, 0.0, 1.0]]
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    q *= np.where(q[:, :1] >= 0, 1.0, -1.0)
+    back = rot_to_quat(quat_to_rot(q))
+    assert (back[:, 0] >= 0).all()
+    np.testing.assert_allclose(np.linalg.norm(back, axis=1), 1.0, atol=1e-12)
+    np.testing.assert_allclose(back, q, atol=1e-9)
+    np.testing.assert_allclose(rot_to_quat(np.eye(3)), [1.0, 0.0, 0.0, 0.0], atol=1e-15)
 
 
 @pytest.mark.parametrize("quad,message", [({"motor_tau": float("nan")}, "motor_tau"),

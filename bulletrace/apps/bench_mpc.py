@@ -86,17 +86,23 @@ class SinusoidReference:
             yaw = np.arctan2(v[:, 1], v[:, 0])
             yaw_rate = (v[:, 0] * acc[:, 1] - v[:, 1] * acc[:, 0]) / np.maximum(
                 v[:, 0] ** 2 + v[:, 1] ** 2, 1e-9)
-        zero = np.zeros(len(t))
-        xc = np.stack([np.cos(yaw), np.sin(yaw), zero], axis=1)
-        yc = np.stack([-np.sin(yaw), np.cos(yaw), zero], axis=1)
-        # Faessler et al. 2018: x_B ∝ y_C × z_B, y_B = z_B × x_B, and the matching rates.
-        xb = np.cross(yc, zb)
-        n_ycz = np.linalg.norm(xb, axis=1)
+        # Faessler et al. 2018: x_B ∝ y_C × z_B, y_B = z_B × x_B, and the matching rates; written out
+        # per component (numpy's cross and stack cost more than the arithmetic on 21 nodes).
+        cy, sy = np.cos(yaw), np.sin(yaw)
+        zx, zy, zz = zb[:, 0], zb[:, 1], zb[:, 2]
+        xb = np.empty_like(zb)  # y_C × z_B with y_C = (-sin ψ, cos ψ, 0)
+        xb[:, 0], xb[:, 1], xb[:, 2] = cy * zz, sy * zz, -sy * zy - cy * zx
+        n_ycz = np.sqrt((xb * xb).sum(axis=1))
         xb /= n_ycz[:, None]
-        yb = np.cross(zb, xb)
-        wx = -np.einsum("ij,ij->i", yb, jerk) / c
-        wy = np.einsum("ij,ij->i", xb, jerk) / c
-        wz = (yaw_rate * np.einsum("ij,ij->i", xc, xb) + wy * np.einsum("ij,ij->i", yc, zb)) / n_ycz
+        yb = np.empty_like(zb)  # z_B × x_B
+        yb[:, 0] = zy * xb[:, 2] - zz * xb[:, 1]
+        yb[:, 1] = zz * xb[:, 0] - zx * xb[:, 2]
+        yb[:, 2] = zx * xb[:, 1] - zy * xb[:, 0]
+        wx = -(yb * jerk).sum(axis=1) / c
+        wy = (xb * jerk).sum(axis=1) / c
+        xc_xb = cy * xb[:, 0] + sy * xb[:, 1]  # x_C · x_B, x_C = (cos ψ, sin ψ, 0)
+        yc_zb = -sy * zx + cy * zy  # y_C · z_B
+        wz = (yaw_rate * xc_xb + wy * yc_zb) / n_ycz
         q = rot_to_quat(np.stack([xb, yb, zb], axis=2))
         return FlatSample(t=t, p=p, q=q, v=v, a=acc, omega=np.stack([wx, wy, wz], axis=1),
                            thrust=c)
@@ -175,14 +181,27 @@ def benchmark_mpc(n: int = 500, config: MPCConfig | None = None, warmup: int = 5
                 max_position_error_m=float(np.max(errors)))
 
 
+def sampled_figure_eight(duration_s: float = 30.0, hz: float = 500.0) -> Any:
+    """:func:`benchmark_mpc`'s figure-eight tabulated at ``hz`` for ``duration_s`` s, a
+    :class:`bulletrace.trajectory.SampledLap` as flights' stored laps are (the analytic reference
+    computes the flatness of every horizon node at every solve, which flights never do).
+    """
+    from bulletrace.trajectory.lap import SampledLap
+
+    s = SinusoidReference.figure_eight(10.0, 0.92).sample(np.arange(0.0, duration_s, 1.0 / hz))
+    return SampledLap(s.t, s.p, s.q, s.v, s.a, s.omega, s.thrust)
+
+
 def bench_mpc(n: int = 500) -> dict:
-    """MPC expert solve times along an aggressive figure-eight and along the flat track's lap
-    ``train_00`` as flights sample it (a stored lap; see :func:`benchmark_mpc`).
+    """MPC expert solve times along an aggressive figure-eight (its analytic reference, ``mpc_*``, and
+    tabulated as flights sample a lap, ``mpc_sampled_*``) and along the flat track's lap ``train_00``
+    as flights sample it (a stored lap; see :func:`benchmark_mpc`).
     """
     from bulletrace.sim.track import load_track
     from bulletrace.trajectory import lap_dir, load_lap
 
     r = {f"mpc_{k}": v for k, v in benchmark_mpc(n).items()}
+    r.update({f"mpc_sampled_{k}": v for k, v in benchmark_mpc(n, reference=sampled_figure_eight()).items()})
     lap = load_lap(lap_dir("flat") / "train_00.csv", load_track("flat"))
     r.update({f"mpc_lap_{k}": v for k, v in benchmark_mpc(n, reference=lap).items()})
     return r
