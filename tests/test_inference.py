@@ -88,3 +88,48 @@ def test_the_8_bit_encoder_gives_the_features_within_a_few_per_cent(tmp_path, mo
     rel = [np.linalg.norm(int8(f[None]) - eager(f[None])) / np.linalg.norm(eager(f[None])) for f in frames]
     assert a.shape == b.shape == (1, 475) and max(rel) < 0.05, rel
     assert len(list((tmp_path / "onnx").glob("*.int8.onnx"))) == 1
+
+
+@pytest.mark.parametrize("branch", ["none", "tracks", "attention", "image"])
+def test_the_controller_network_flies_the_same_commands_in_onnxruntime(branch, tmp_path, monkeypatch):
+    """A DDA controller's commands over 12 ticks (its history filling up, then sliding) agree with
+    PyTorch's within 1e-4 (commands of order 1-10), and a training step's in-place change of the
+    weights is exported again at the next flight's start."""
+    pytest.importorskip("onnxruntime", reason="the onnx extra (part of .[dev])")
+    from bulletrace.control.controller import DDAController
+    from bulletrace.control.dda import DDAConfig, DDANet
+    from bulletrace.sim.track import load_track
+    from bulletrace.trajectory import lap_dir, load_lap
+    from bulletrace.types import Observation
+
+    monkeypatch.setenv("BULLETRACE_CACHE", str(tmp_path))
+    torch.manual_seed(1)
+    net = DDANet(DDAConfig(branch=branch, image_size=(30, 40)))
+    ref = load_lap(lap_dir("flat") / "train_00.csv", load_track("flat"))
+    rng = np.random.default_rng(0)
+    eager, ort = DDAController(net, runtime="torch"), DDAController(net, runtime="onnxruntime")
+    assert (eager.runtime, ort.runtime) == ("torch", "onnxruntime")
+
+    def fly(ctrl):
+        ctrl.reset()
+        out = []
+        for k in range(12):
+            t = ref.t0 + 0.04 * k
+            s = ref.sample(np.array([t]))
+            state = np.concatenate([s.p[0], s.q[0], s.v[0], s.omega[0]]) + rng_state[k]
+            fe = None if branch == "none" else {branch: visual_in[k]}
+            out.append(ctrl.act(Observation(t, state, ref, None, t, True, fe)))
+        return np.array(out)
+
+    rng_state = rng.normal(0, 0.05, (12, 13))
+    shape = {"tracks": (40, 5), "attention": (475,), "image": (30, 40, 3), "none": (1,)}[branch]
+    visual_in = (rng.integers(0, 255, (12, *shape), dtype=np.uint8) if branch == "image"
+                 else rng.normal(0, 1, (12, *shape)).astype(np.float32))
+    a, b = fly(eager), fly(ort)
+    assert np.abs(a).max() > 0.1, "commands of a real size"
+    np.testing.assert_allclose(b, a, atol=1e-4, rtol=1e-4)
+    with torch.no_grad():  # a training step's in-place update
+        net.head[-1].bias.add_(1.0)
+    a2, b2 = fly(eager), fly(ort)
+    assert np.abs(a2 - a).max() > 0.1, "the change moves the commands"
+    np.testing.assert_allclose(b2, a2, atol=1e-4, rtol=1e-4)

@@ -243,9 +243,22 @@ class DDAController:
         net: the trained network.
         front_end: what the rollout runs on each frame for this branch (None for ``none``).
         threads: torch threads used for inference (1 suits a worker per core).
+        runtime: where the network's forward pass runs (:mod:`bulletrace.vision.inference`):
+            ``auto`` (the default: ONNX Runtime when installed, else PyTorch), ``torch`` or
+            ``onnxruntime``; the commands agree within float rounding (``tests/test_inference.py``).
+            The network is exported when the controller first acts, and again at a flight's start
+            (:meth:`reset`) when its weights have changed since (an in-place update, e.g. by a
+            training step).
     """
 
-    def __init__(self, net: DDANet, front_end: Any = None, threads: int | None = None):
+    def __init__(self, net: DDANet, front_end: Any = None, threads: int | None = None, runtime: str = "auto"):
+        from bulletrace.vision.inference import resolve_runtime
+
+        if runtime == "onnxruntime-int8":
+            raise ValueError("the controller network runs in float32: runtime 'auto', 'torch' or 'onnxruntime'")
+        self.runtime = resolve_runtime(runtime)
+        self._ort: Any = None
+        self._ort_version = -1
         self.net = net.eval()
         self.config = net.config
         self.rate_hz = float(net.config.rate_hz)
@@ -267,6 +280,8 @@ class DDAController:
     def reset(self) -> None:
         """Start a flight: an empty history and the rung's noise re-seeded from the first state."""
         self.history.reset()
+        if self._ort is not None and self._weights_version() != self._ort_version:
+            self._ort = None  # the weights changed since the export: export again at the first act
         self._seed_pending = True  # a rung's noise is seeded from the flight's first state
 
     def _state_inputs(self, obs: Observation) -> np.ndarray:
@@ -307,15 +322,44 @@ class DDAController:
         with torch.inference_mode():
             state = torch.from_numpy(win["state"][None])
             visual = torch.from_numpy(np.ascontiguousarray(win["visual"][None])) if "visual" in win else None
-            return self.net.command(state, visual)[0].double().numpy()
+            args = (state,) if visual is None else (state, visual)
+            if self.runtime == "onnxruntime":
+                return self._ort_command(args)[0].double().numpy()
+            return self.net.command(*args)[0].double().numpy()
+
+    def _ort_command(self, args: tuple[torch.Tensor, ...]) -> torch.Tensor:
+        """The network's command in ONNX Runtime, exported again when the weights changed in place
+        (checked once a flight, in :meth:`reset`: 0.1 ms, too much for every tick).
+        """
+        from bulletrace.vision.inference import OrtForward
+
+        if self._ort is None or self._ort.shapes != tuple(tuple(a.shape) for a in args):
+            self._ort = OrtForward(_Command(self.net), args, threads=self.threads or 1)  # a small net: one thread
+            self._ort_version = self._weights_version()
+        return self._ort(*args)
+
+    def _weights_version(self) -> int:
+        """The sum of the network's parameters' and buffers' version counters (every in-place write bumps one)."""
+        return sum(t._version for t in self.net.state_dict(keep_vars=True).values())
+
+
+class _Command(torch.nn.Module):
+    """:meth:`DDANet.command` as a module's forward (what the ONNX export traces)."""
+
+    def __init__(self, net: DDANet):
+        super().__init__()
+        self.net = net
+
+    def forward(self, state: torch.Tensor, visual: torch.Tensor | None = None) -> torch.Tensor:
+        return self.net.command(state, visual)
 
 
 def load_controller(path: str | Path | dict[str, Any] | Any, camera_K: np.ndarray | None = None,
-                    threads: int | None = None) -> DDAController:
+                    threads: int | None = None, runtime: str = "auto") -> DDAController:
     """A :class:`DDAController` from a checkpoint alone (its front end included).
 
     ``camera_K`` (3, 3): the intrinsics of the frames the tracks front end will see
-    (required for the ``tracks`` branch).
+    (required for the ``tracks`` branch); ``runtime``: where the network runs (:class:`DDAController`).
     """
     from bulletrace.vision.frontend import make_front_end
 
@@ -333,7 +377,7 @@ def load_controller(path: str | Path | dict[str, Any] | Any, camera_K: np.ndarra
 
         gate = GateFrontEnd(gate_net_from_checkpoint(ckpt["gate_net"], ckpt["_where"]))
         front = gate if front is None else CombinedFrontEnd(front, gate)
-    ctrl = DDAController(net, front, threads)
+    ctrl = DDAController(net, front, threads, runtime)
     ctrl.checkpoint_info = dict(ckpt.get("info") or {})
     ctrl.source = ckpt["_where"]
     return ctrl

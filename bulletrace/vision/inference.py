@@ -66,7 +66,7 @@ def _cache_dir() -> Path:
     return cache_root() / "onnx"
 
 
-def _module_hash(module: nn.Module, shape: tuple[int, ...]) -> str:
+def _module_hash(module: nn.Module, shape: tuple) -> str:
     """SHA-256 of a module's parameters and buffers (names, shapes, values), the input shape and torch's version."""
     h = hashlib.sha256(f"{torch.__version__}|{shape}|{type(module).__name__}".encode())
     for name, t in sorted(module.state_dict().items()):
@@ -99,17 +99,30 @@ def _cached_bytes(path: Path, make: Callable[[Path], None]) -> bytes:
     return data
 
 
-def export_onnx(module: nn.Module, example: torch.Tensor) -> bytes:
-    """The ONNX model (bytes) of ``module`` (eval mode) for inputs of ``example``'s shape, cached."""
-    shape = tuple(example.shape)
+def _as_tuple(example: torch.Tensor | tuple[torch.Tensor, ...]) -> tuple[torch.Tensor, ...]:
+    return example if isinstance(example, tuple) else (example,)
+
+
+def input_names(n: int) -> list[str]:
+    """ONNX input names for ``n`` inputs: ``x`` for one (as :func:`quantize_onnx` reads), else x0, x1 and so on."""
+    return ["x"] if n == 1 else [f"x{i}" for i in range(n)]
+
+
+def export_onnx(module: nn.Module, example: torch.Tensor | tuple[torch.Tensor, ...]) -> bytes:
+    """The ONNX model (bytes) of ``module`` (eval mode) for inputs of ``example``'s shapes and dtypes
+    (one tensor, or a tuple of the forward's positional inputs), cached.
+    """
+    examples = _as_tuple(example)
+    key = tuple((tuple(x.shape), str(x.dtype)) for x in examples) if len(examples) > 1 else tuple(examples[0].shape)
 
     def make(tmp: Path) -> None:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # the exporter's notices about its own future are not the user's business
-            torch.onnx.export(module.eval(), (example.contiguous(),), str(tmp), input_names=["x"],
-                              output_names=["y"], dynamo=False, opset_version=17)
+            torch.onnx.export(module.eval(), tuple(x.contiguous() for x in examples), str(tmp),
+                              input_names=input_names(len(examples)), output_names=["y"], dynamo=False,
+                              opset_version=17)
 
-    return _cached_bytes(_cache_dir() / f"{_module_hash(module, shape)}.onnx", make)
+    return _cached_bytes(_cache_dir() / f"{_module_hash(module, key)}.onnx", make)
 
 
 def quantize_onnx(model: bytes, calibration: list[np.ndarray]) -> bytes:
@@ -151,18 +164,24 @@ def quantize_onnx(model: bytes, calibration: list[np.ndarray]) -> bytes:
 
 
 class OrtForward:
-    """``module``'s forward pass in an ONNX Runtime session for inputs of one shape (float32, CPU).
+    """``module``'s forward pass in an ONNX Runtime session for inputs of one shape (CPU).
 
-    Called with a tensor of that shape, returns a float32 tensor as ``module`` would; ``threads``:
-    the session's intra-op threads (default: torch's current thread count); ``calibration``:
-    inputs of that shape to quantise the model on (:func:`quantize_onnx`; None: float32).
+    ``example``: one tensor, or a tuple of the forward's positional inputs; each input keeps its
+    dtype (float32 or, e.g., uint8 frames). Called with tensors of those shapes, returns a float32
+    tensor as ``module`` would; ``threads``: the session's intra-op threads (default: torch's
+    current thread count); ``calibration``: inputs of a one-input model to quantise it on
+    (:func:`quantize_onnx`; None: float32).
     """
 
-    def __init__(self, module: nn.Module, example: torch.Tensor, threads: int | None = None,
-                 calibration: list[np.ndarray] | None = None):
+    def __init__(self, module: nn.Module, example: torch.Tensor | tuple[torch.Tensor, ...],
+                 threads: int | None = None, calibration: list[np.ndarray] | None = None):
         import onnxruntime as ort
 
-        self.shape = tuple(example.shape)
+        examples = _as_tuple(example)
+        self.shapes = tuple(tuple(x.shape) for x in examples)
+        self.shape = self.shapes[0]
+        self._dtypes = [x.detach().cpu().numpy().dtype for x in examples]
+        self._names = input_names(len(examples))
         opts = ort.SessionOptions()
         opts.intra_op_num_threads = int(threads or torch.get_num_threads())
         opts.inter_op_num_threads = 1
@@ -170,12 +189,17 @@ class OrtForward:
         opts.log_severity_level = 3
         model = export_onnx(module, example)
         if calibration is not None:
+            if len(examples) != 1:
+                raise ValueError("8-bit calibration takes models of one input")
             model = quantize_onnx(model, calibration)
         self.session = ort.InferenceSession(model, opts, providers=["CPUExecutionProvider"])
 
-    def __call__(self, x: torch.Tensor) -> torch.Tensor:
-        """The module's output for ``x`` (its shape must be the example's)."""
-        if tuple(x.shape) != self.shape:
-            raise ValueError(f"this ONNX session takes inputs of shape {self.shape}, got {tuple(x.shape)}")
-        arr = np.ascontiguousarray(x.detach().cpu().numpy(), dtype=np.float32)
-        return torch.from_numpy(self.session.run(None, {"x": arr})[0])
+    def __call__(self, *xs: torch.Tensor) -> torch.Tensor:
+        """The module's output for inputs ``xs`` (their shapes must be the example's)."""
+        if tuple(tuple(x.shape) for x in xs) != self.shapes:
+            got = tuple(tuple(x.shape) for x in xs)
+            want = self.shape if len(self.shapes) == 1 else self.shapes
+            raise ValueError(f"this ONNX session takes inputs of shape {want}, got {got[0] if len(got) == 1 else got}")
+        feed = {name: np.ascontiguousarray(x.detach().cpu().numpy(), dtype=dt)
+                for name, x, dt in zip(self._names, xs, self._dtypes)}
+        return torch.from_numpy(self.session.run(None, feed)[0])
