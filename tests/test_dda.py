@@ -168,6 +168,19 @@ def test_checkpoint_round_trip(branch, tmp_path, attention_ckpt):
     torch.testing.assert_close(ctrl.net.command(state, vis), net.eval().command(state, vis))
 
 
+def test_the_attention_encoders_runtime_travels_with_the_controller(tmp_path, attention_ckpt):
+    """A controller trained with an encoder runtime flies with it (8 bits is opt-in); bad values are named."""
+    path = save_controller(tmp_path / "c.pt", controller_checkpoint(
+        DDANet(DDAConfig(branch="attention", attention_runtime="torch")), attention_ckpt))
+    ctrl = load_controller(path)
+    assert ctrl.config.attention_runtime == "torch" and ctrl.front_end.encoder.runtime == "torch"
+    default = load_controller(save_controller(tmp_path / "d.pt", controller_checkpoint(
+        DDANet(DDAConfig(branch="attention")), attention_ckpt)))
+    assert default.config.attention_runtime == "auto"
+    with pytest.raises(ConfigError, match="attention_runtime.*onnxruntime-int8"):
+        DDAConfig(branch="attention", attention_runtime="int4").validate()
+
+
 def test_bad_checkpoints_are_refused_by_name(tmp_path, attention_ckpt):
     good = controller_checkpoint(DDANet(DDAConfig(branch="attention")), attention_ckpt)
     cases = {

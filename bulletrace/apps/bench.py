@@ -108,9 +108,9 @@ def bench_realtime(seconds: float = 10.0) -> dict:
 
 
 def bench_expert_flight(lap: str = "train_00") -> dict:
-    """Real-time factor of the MPC expert flying a reference lap, camera off and at 15 Hz (400×300).
-
-    The camera runs in both room modes (painted by default, and drawn by TinyRenderer).
+    """Real-time factor of the MPC expert flying a reference lap, camera off and at 15 Hz: 400×300
+    in both room modes (painted by default, and drawn by TinyRenderer), and 200×150 (the attention
+    encoder's input in the CPU preset: a flight rendering only what that consumer reads).
     """
     from bulletrace.control.mpc import MPCExpert
     from bulletrace.trajectory import lap_dir, load_lap
@@ -119,7 +119,8 @@ def bench_expert_flight(lap: str = "train_00") -> dict:
     ref = load_lap(lap_dir("flat") / f"{lap}.csv", tr)
     out = {}
     for label, cam in (("no_camera", None), ("camera_15hz_400x300", CameraConfig()),
-                       ("camera_15hz_400x300_room_pybullet", CameraConfig(room="pybullet"))):
+                       ("camera_15hz_400x300_room_pybullet", CameraConfig(room="pybullet")),
+                       ("camera_15hz_200x150", CameraConfig(width=200, height=150))):
         with World(tr, WorldConfig(camera=cam)) as w:
             expert = MPCExpert()
             t = time.perf_counter()
@@ -209,9 +210,11 @@ def bench_attention(frames: int = 20, steps: int = 6) -> dict:
     return out
 
 
-def _controller(branch: str, K: np.ndarray, attention_ckpt: str | None = None, runtime: str | None = None):
+def _controller(branch: str, K: np.ndarray, attention_ckpt: str | None = None, runtime: str | None = None,
+                net_runtime: str = "auto"):
     """A DDA controller of ``branch`` with the CPU preset's sizes (weights untrained: speed only; the
-    attention encoder runs where ``AttentionEncoder``'s default runtime puts it).
+    attention encoder runs where ``AttentionEncoder``'s default runtime puts it unless ``runtime``
+    names one, the network where ``net_runtime`` does, :class:`DDAController`).
 
     The attention branch uses ``attention_ckpt`` (default ``runs/attention/best.pt`` if it
     exists), else a freshly initialised attention network at the CPU preset's 150×200 input.
@@ -239,7 +242,7 @@ def _controller(branch: str, K: np.ndarray, attention_ckpt: str | None = None, r
     h, w = cpu["per_branch"].get(branch, {}).get("net", {}).get("image_size", cpu["net"]["image_size"])
     size = (int(h), int(w))
     net = DDANet(DDAConfig(branch=cast(Any, branch), image_size=size))  # validated by DDAConfig
-    return DDAController(net, make_front_end(branch, K, att, size))
+    return DDAController(net, make_front_end(branch, K, att, size), runtime=net_runtime)
 
 
 def _tick_frames(world: World, lap: str, ticks: int) -> tuple[Any, np.ndarray, list[QuadState], list[np.ndarray]]:
@@ -270,23 +273,37 @@ def _ticks(ctrl: Any, ref: Any, times: np.ndarray, states: list[QuadState], fram
     return np.array(dt)
 
 
+# (label, branch, encoder runtime or None for the default, network runtime, frame (w, h)).
+_TICKS = (("none", "none", None, "auto", (400, 300)), ("none_net_torch", "none", None, "torch", (400, 300)),
+          ("tracks", "tracks", None, "auto", (400, 300)), ("tracks_net_torch", "tracks", None, "torch", (400, 300)),
+          ("image", "image", None, "auto", (400, 300)), ("image_net_torch", "image", None, "torch", (400, 300)),
+          ("attention", "attention", None, "auto", (400, 300)),
+          ("attention_net_torch", "attention", None, "torch", (400, 300)),
+          ("attention_onnxruntime_int8", "attention", "onnxruntime-int8", "auto", (400, 300)),
+          ("attention_input_size", "attention", None, "auto", (200, 150)),
+          ("attention_onnxruntime_int8_input_size", "attention", "onnxruntime-int8", "auto", (200, 150)))
+
+
 def bench_controllers(ticks: int = 60, lap: str = "test_00") -> dict:
-    """Per control tick, for each branch: its front end on a fresh 400×300 frame plus the network
-    (the worst tick: one with a new frame), median ms; frames rendered along a lap.
+    """Per control tick, for each branch: its front end on a fresh frame plus the network (the
+    worst tick: one with a new frame), median ms; frames rendered along a lap at 400×300 or, for
+    the ``*_input_size`` rows, at the attention encoder's 150×200 input (no resize). The
+    ``*_net_torch`` rows run the network in PyTorch eager instead of the default ONNX Runtime.
     """
     import torch
 
     torch.set_num_threads(1)
     out: dict = {}
-    with World("flat", WorldConfig(camera=CameraConfig(width=400, height=300))) as w:
-        ref, times, states, frames = _tick_frames(w, lap, ticks)
-        for branch, runtime in (("none", None), ("tracks", None), ("image", None), ("attention", None),
-                                ("attention", "onnxruntime-int8")):
-            ctrl = _controller(branch, w.require_camera().K, runtime=runtime)
-            ms = _ticks(ctrl, ref, times, states, frames)[5:] * 1e3
-            label = branch if runtime is None else f"{branch}_{runtime.replace('-', '_')}"
-            out[f"{label}_tick_ms_median"] = float(np.median(ms))
-            out[f"{label}_tick_ms_p90"] = float(np.percentile(ms, 90))
+    for size in sorted({row[4] for row in _TICKS}, reverse=True):
+        with World("flat", WorldConfig(camera=CameraConfig(width=size[0], height=size[1]))) as w:
+            ref, times, states, frames = _tick_frames(w, lap, ticks)
+            for label, branch, runtime, net_runtime, row_size in _TICKS:
+                if row_size != size:
+                    continue
+                ctrl = _controller(branch, w.require_camera().K, runtime=runtime, net_runtime=net_runtime)
+                ms = _ticks(ctrl, ref, times, states, frames)[5:] * 1e3
+                out[f"{label}_tick_ms_median"] = float(np.median(ms))
+                out[f"{label}_tick_ms_p90"] = float(np.percentile(ms, 90))
     out["targets_ms"] = {"none": 1.0, "tracks": 8.0, "image": 6.0, "attention": 10.0}  # issue 23
     return out
 
@@ -317,9 +334,15 @@ def profile_tick(branch: str, ticks: int = 80, top: int = 15, lap: str = "test_0
                           for k, v in rows]}
 
 
-def bench_controller_flight(lap: str = "test_00", branch: str = "attention") -> dict:
-    """A closed-loop flight of a DDA controller with the camera (400×300, 15 Hz): simulated
-    seconds per wall second (the expert flies the 0.5 s lead-in, as in the evaluation).
+def controller_flight(lap: str = "test_00", branch: str = "attention", size: tuple[int, int] = (400, 300),
+                      runtime: str | None = None) -> dict:
+    """A DDA controller's flight with the camera (``size`` = (w, h) px, 15 Hz): simulated seconds
+    per wall second; ``runtime``: the attention encoder's, when not its default.
+
+    The controller (untrained weights) acts on every tick and frame, its front end included, but
+    the expert's commands are flown (as in a DAgger flight), so the whole lap is timed whatever the
+    weights do; the expert's 25 Hz solves add ~2 % of a simulated second. Exports and sessions are
+    made in an untimed 0.3 s flight first.
     """
     import torch
 
@@ -328,18 +351,32 @@ def bench_controller_flight(lap: str = "test_00", branch: str = "attention") -> 
     from bulletrace.trajectory import lap_dir, load_lap
 
     torch.set_num_threads(1)
-    with World("flat", WorldConfig(camera=CameraConfig(width=400, height=300))) as w:
+    with World("flat", WorldConfig(camera=CameraConfig(width=size[0], height=size[1]))) as w:
         ref = load_lap(lap_dir("flat") / f"{lap}.csv", w.track)
-        ctrl = _controller(branch, w.require_camera().K)
-        policy = HandOver(MPCExpert(MPCConfig(rate_hz=25.0)), ctrl, ref.t0)
+        ctrl = _controller(branch, w.require_camera().K, runtime=runtime)
+        policy = HandOver(MPCExpert(MPCConfig(rate_hz=25.0)), ctrl, ref.t_end + 1.0)
         t_start, x0 = flight_start(ref, 0.5, 0.0, 0.0, np.random.default_rng(0))
+        rollout(w, policy, ref, initial_state=x0, t0=t_start, config=RolloutConfig(
+            duration=0.3, record_hz=25.0, camera_hz=15.0, keep_frames=False))  # warm-up: exports, sessions
         t = time.perf_counter()
         ep = rollout(w, policy, ref, initial_state=x0, t0=t_start,
                      config=RolloutConfig(record_hz=25.0, camera_hz=15.0, keep_frames=False))
         wall = time.perf_counter() - t
     sim = float(ep.t[-1] - ep.t[0])
-    return {"branch": branch, "sim_s": sim, "wall_s": wall, "realtime_factor": sim / wall, "target": 1.5,
-            "note": "untrained weights: the flight may end early at a collision; the rate is what is measured"}
+    return {"sim_s": sim, "wall_s": wall, "realtime_factor": sim / wall}
+
+
+def bench_controller_flight(lap: str = "test_00", branch: str = "attention") -> dict:
+    """:func:`controller_flight` with the camera at 400×300, and at 200×150 (the attention encoder's
+    input: nothing rendered that it does not read) with the encoder in float32 and in 8 bits.
+    """
+    out: dict = {"branch": branch, "target": 3.0,
+                 "note": "untrained weights acting beside the expert, whose commands are flown: the rate is measured"}
+    for label, size, runtime in (("400x300", (400, 300), None), ("200x150", (200, 150), None),
+                                 ("200x150_onnxruntime_int8", (200, 150), "onnxruntime-int8")):
+        for key, value in controller_flight(lap, branch, size, runtime).items():
+            out[f"{key}_{label}"] = value
+    return out
 
 
 BENCHMARKS: dict[str, Callable[[], dict]] = {

@@ -32,6 +32,11 @@ def build_parser():
     ap.add_argument("--attention-features", choices=["encoder", "map"], default="encoder",
                     help="attention branch input: encoder (the paper's 475 layer2 features) or map "
                          "(the pooled predicted map and its soft-argmax, 479; ours)")
+    ap.add_argument("--attention-runtime", choices=["auto", "torch", "onnxruntime", "onnxruntime-int8"],
+                    default="auto", help="where the attention encoder runs in the flights, and later in the "
+                                         "trained controller's: auto (ONNX Runtime float32 when installed), or "
+                                         "onnxruntime-int8 (ours: 8 bits, ~1 %% off float32's features, 2x faster; "
+                                         "docs/bench.md)")
     ap.add_argument("--position-input", action="store_true",
                     help="the oracle ablation (ours): the state branch also sees the position error to the "
                          "reference")
@@ -67,20 +72,30 @@ def build_parser():
     return ap
 
 
+def _net_overrides(args) -> dict[str, Any]:
+    """The controller network's settings the options change from the preset's."""
+    net: dict[str, Any] = {}
+    for flag, value, default in (("--attention-features", args.attention_features, "encoder"),
+                                 ("--attention-runtime", args.attention_runtime, "auto")):
+        if value != default and args.branch != "attention":
+            raise ValueError(f"{flag}: only for --branch attention")
+    if args.attention_features != "encoder":
+        net.update(attention_features=args.attention_features, attention_dim=479)
+    if args.attention_runtime != "auto":
+        net["attention_runtime"] = args.attention_runtime
+    if args.position_input:
+        net["position_input"] = True
+    if args.privileged != "none":
+        net["privileged"] = args.privileged
+    return net
+
+
 def main(args) -> None:
     import json
 
     from bulletrace.learning.dagger import preset_config, takeover_settings, train_dagger
 
-    extra: dict[str, Any] = {}
-    if args.attention_features != "encoder":
-        if args.branch != "attention":
-            raise ValueError("--attention-features: only for --branch attention")
-        extra["net"] = {"attention_features": args.attention_features, "attention_dim": 479}
-    if args.position_input:
-        extra.setdefault("net", {})["position_input"] = True
-    if args.privileged != "none":
-        extra.setdefault("net", {})["privileged"] = args.privileged
+    extra: dict[str, Any] = {"net": _net_overrides(args)}
     if args.teacher != "time":
         extra["teacher"] = args.teacher
     if args.gate_net is not None:

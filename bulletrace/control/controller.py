@@ -370,7 +370,7 @@ def load_controller(path: str | Path | dict[str, Any] | Any, camera_K: np.ndarra
         raise ValueError("the tracks controller needs the camera intrinsics (camera_K)")
     front: Any = make_front_end(branch, camera_K if camera_K is not None else np.eye(3), ckpt.get("attention"),
                            (int(net.config.image_size[0]), int(net.config.image_size[1])),
-                           net.config.attention_features)
+                           net.config.attention_features, net.config.attention_runtime)
     if "gate_net" in ckpt:  # a rung network flying on the camera: GateNet measures its gate input
         from bulletrace.vision.frontend import CombinedFrontEnd, GateFrontEnd
         from bulletrace.vision.gate_net import gate_net_from_checkpoint

@@ -35,6 +35,7 @@ from bulletrace.config import ConfigError
 from bulletrace.control.privileged import PRIVILEGED, privileged_dim
 from bulletrace.geometry import quat_to_rot
 from bulletrace.types import BRANCHES
+from bulletrace.vision.inference import RUNTIMES
 
 Branch = Literal["tracks", "attention", "image", "none"]
 
@@ -55,6 +56,8 @@ class DDAConfig:
     ``body_rate_max`` (rad/s) clip the output command. ``attention_features``: what the
     attention front end computes, ``encoder`` (the paper's 475 layer2 features) or ``map``
     (the pooled predicted map and its soft-argmax, 479; set ``attention_dim`` to match).
+    ``attention_runtime``: where the attention encoder runs (:data:`bulletrace.vision.inference.RUNTIMES`;
+    ``onnxruntime-int8``, ours, is 8 bits: a controller trained with it flies with it).
     ``position_input``: the state branch also gets the position error to the reference (world
     m) — not the paper's controller: an oracle that shows what the rest of the pipeline can do
     when position is known, so a visual branch's gap to it is what its perception lacks.
@@ -77,6 +80,7 @@ class DDAConfig:
     body_rate_max: float = 6.0
     visual_dropout: float = 0.0  # dropout on the visual branch's 128/256 features in training (ours)
     attention_features: str = "encoder"  # the attention front end's mode (vision.attention_net.ATTENTION_FEATURES)
+    attention_runtime: str = "auto"  # where its encoder runs (vision.inference.RUNTIMES)
     position_input: bool = False  # the oracle ablation (ours): the state branch also sees p - p_ref
     privileged: str = "none"  # a ladder rung (ours): the next gate's simulated measurement, control.privileged
 
@@ -92,6 +96,7 @@ class DDAConfig:
                   ("body_rate_max", self.body_rate_max > 0, "a positive rate in rad/s"),
                   ("visual_dropout", 0 <= self.visual_dropout < 1, "a probability in [0, 1)"),
                   ("attention_features", self.attention_features in ("encoder", "map"), "'encoder' or 'map'"),
+                  ("attention_runtime", self.attention_runtime in RUNTIMES, "one of " + ", ".join(RUNTIMES)),
                   ("position_input", isinstance(self.position_input, bool), "true or false"),
                   ("privileged", self.privileged in PRIVILEGED, "one of " + ", ".join(PRIVILEGED))]
         for name, ok, expected in checks:

@@ -138,13 +138,14 @@ class AttentionEncoder:
 
     @classmethod
     def from_checkpoint(cls, path: str | Path | dict[str, Any], device: str | torch.device = "cpu",
-                        fuse: bool = True, channels_last: bool = True, features: str = "encoder") -> AttentionEncoder:
+                        fuse: bool = True, channels_last: bool = True, features: str = "encoder",
+                        runtime: str = "auto") -> AttentionEncoder:
         """Encoder from a trainer checkpoint (``best.pt`` / ``last.pt``); see :func:`model_from_checkpoint`.
 
         A file that is not a bulletrace attention checkpoint is a :class:`CheckpointError` (a
         ValueError) naming it; a bad model config a ConfigError.
         """
-        return cls(model_from_checkpoint(path, device), device, fuse, channels_last, features)
+        return cls(model_from_checkpoint(path, device), device, fuse, channels_last, features, runtime)
 
     @property
     def input_size(self) -> tuple[int, int]:

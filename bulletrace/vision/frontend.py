@@ -62,11 +62,14 @@ class AttentionFrontEnd:
         self.encoder = encoder
 
     @classmethod
-    def from_checkpoint(cls, checkpoint: str | Path | dict[str, Any], features: str = "encoder") -> AttentionFrontEnd:
-        """The front end of an attention checkpoint (path or dict) with ``features`` encoder or map."""
+    def from_checkpoint(cls, checkpoint: str | Path | dict[str, Any], features: str = "encoder",
+                        runtime: str = "auto") -> AttentionFrontEnd:
+        """The front end of an attention checkpoint (path or dict) with ``features`` encoder or map,
+        the encoder run by ``runtime`` (:class:`AttentionEncoder`).
+        """
         from bulletrace.vision.attention_encoder import AttentionEncoder
 
-        return cls(AttentionEncoder.from_checkpoint(checkpoint, features=features))
+        return cls(AttentionEncoder.from_checkpoint(checkpoint, features=features, runtime=runtime))
 
     def reset(self, rng: np.random.Generator) -> None:
         """Nothing to reset (the encoder keeps no state)."""
@@ -145,7 +148,8 @@ class CombinedFrontEnd:
 
 def make_front_end(branch: str, K: np.ndarray, attention: Any = None,
                    image_size: tuple[int, int] = (60, 80),
-                   attention_features: str = "encoder") -> TracksFrontEnd | AttentionFrontEnd | ImageFrontEnd | None:
+                   attention_features: str = "encoder", attention_runtime: str = "auto"
+                   ) -> TracksFrontEnd | AttentionFrontEnd | ImageFrontEnd | None:
     """The front end of a controller branch (``none`` has none).
 
     Args:
@@ -155,6 +159,8 @@ def make_front_end(branch: str, K: np.ndarray, attention: Any = None,
         image_size: (h, w) of the image baseline's input.
         attention_features: ``encoder`` or ``map`` (see
             :data:`bulletrace.vision.attention_net.ATTENTION_FEATURES`).
+        attention_runtime: where the attention encoder runs when built here from a checkpoint
+            (:data:`bulletrace.vision.inference.RUNTIMES`).
     """
     if branch == "none":
         return None
@@ -166,7 +172,7 @@ def make_front_end(branch: str, K: np.ndarray, attention: Any = None,
         if attention is None:
             raise ValueError("the attention front end needs an attention checkpoint")
         if isinstance(attention, (str, Path, dict)):
-            return AttentionFrontEnd.from_checkpoint(attention, attention_features)
+            return AttentionFrontEnd.from_checkpoint(attention, attention_features, attention_runtime)
         return AttentionFrontEnd(attention)
     from bulletrace.types import BRANCHES
 
