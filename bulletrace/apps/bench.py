@@ -245,12 +245,20 @@ def _controller(branch: str, K: np.ndarray, attention_ckpt: str | None = None, r
     return DDAController(net, make_front_end(branch, K, att, size), runtime=net_runtime)
 
 
-def _tick_frames(world: World, lap: str, ticks: int) -> tuple[Any, np.ndarray, list[QuadState], list[np.ndarray]]:
-    """The reference ``lap``, ``ticks`` times along it, the states there and their 400×300 frames."""
+def _tick_frames(world: World, lap: str, ticks: int, camera_hz: float | None = 15.0
+                 ) -> tuple[Any, np.ndarray, list[QuadState], list[np.ndarray]]:
+    """The reference ``lap``, ``ticks`` times along it, the states there and the world camera's frames:
+    consecutive frames at ``camera_hz`` from the lap's start (what a flight's front end sees), or
+    with None spread evenly over the whole lap (~0.2 s apart: larger image motion).
+    """
     from bulletrace.trajectory import lap_dir, load_lap
 
     ref = load_lap(lap_dir("flat") / f"{lap}.csv", world.track)
-    times = np.linspace(ref.t0, ref.t_end, ticks)
+    if camera_hz is None:
+        times = np.linspace(ref.t0, ref.t_end, ticks)
+    else:
+        times = ref.t0 + np.arange(ticks) / camera_hz
+        times = times[times <= ref.t_end]
     states = [QuadState.from_array(np.concatenate([s.p[0], s.q[0], s.v[0], s.omega[0]]))
               for s in (ref.sample(np.array([t])) for t in times)]
     return ref, times, states, [world.render(s) for s in states]
@@ -284,11 +292,13 @@ _TICKS = (("none", "none", None, "auto", (400, 300)), ("none_net_torch", "none",
           ("attention_onnxruntime_int8_input_size", "attention", "onnxruntime-int8", "auto", (200, 150)))
 
 
-def bench_controllers(ticks: int = 60, lap: str = "test_00") -> dict:
+def bench_controllers(ticks: int = 120, lap: str = "test_00") -> dict:
     """Per control tick, for each branch: its front end on a fresh frame plus the network (the
-    worst tick: one with a new frame), median ms; frames rendered along a lap at 400×300 or, for
-    the ``*_input_size`` rows, at the attention encoder's 150×200 input (no resize). The
-    ``*_net_torch`` rows run the network in PyTorch eager instead of the default ONNX Runtime.
+    worst tick: one with a new frame), median ms; consecutive frames at 15 Hz along a lap (8 s),
+    rendered at 400×300 or, for the ``*_input_size`` rows, at the attention encoder's 150×200
+    input (no resize). The ``*_net_torch`` rows run the network in PyTorch eager instead of the
+    default ONNX Runtime; ``tracks_spread``: 60 frames spread over the whole lap (the issue's first
+    measurement: frames ~0.2 s apart, so more image motion for the tracker than a flight has).
     """
     import torch
 
@@ -304,6 +314,11 @@ def bench_controllers(ticks: int = 60, lap: str = "test_00") -> dict:
                 ms = _ticks(ctrl, ref, times, states, frames)[5:] * 1e3
                 out[f"{label}_tick_ms_median"] = float(np.median(ms))
                 out[f"{label}_tick_ms_p90"] = float(np.percentile(ms, 90))
+            if size == (400, 300):
+                ref, times, states, frames = _tick_frames(w, lap, 60, camera_hz=None)
+                ms = _ticks(_controller("tracks", w.require_camera().K), ref, times, states, frames)[5:] * 1e3
+                out["tracks_spread_tick_ms_median"] = float(np.median(ms))
+                out["tracks_spread_tick_ms_p90"] = float(np.percentile(ms, 90))
     out["targets_ms"] = {"none": 1.0, "tracks": 8.0, "image": 6.0, "attention": 10.0}  # issue 23
     return out
 

@@ -6,6 +6,9 @@ frames along test_00) and prints where its time goes, as JSON (docs/bench.md).
 --versus-gpd SOURCE instead flies the same camera flight in gym-pybullet-drones (installed from
 SOURCE, a pip requirement, into a scratch virtualenv: never a dependency) and in bulletrace, and
 prints both and their ratio (bulletrace/apps/bench_gpd.py says what is flown).
+
+--rounds RUN_DIR ... instead reads DAgger runs' log.json and tabulates where each round's wall
+time went (flying, training, the flights' parts) and rounds per hour (bulletrace/apps/bench_rounds.py).
 """
 
 import json
@@ -30,6 +33,8 @@ def build_parser():
     ap.add_argument("--versus-gpd", metavar="SOURCE", default=None,
                     help="side by side with gym-pybullet-drones installed from SOURCE (a checkout's path, "
                          "git+https://github.com/utiasDSL/gym-pybullet-drones, or an index name)")
+    ap.add_argument("--rounds", nargs="+", type=cli.existing_dir, default=None, metavar="RUN_DIR",
+                    help="tabulate these DAgger runs' rounds from their log.json instead (nothing is run)")
     ap.add_argument("--gpd-venv", type=Path, default=None,
                     help="the scratch virtualenv for --versus-gpd (default ~/.cache/bulletrace/gpd-venv)")
     return ap
@@ -43,6 +48,11 @@ def main(args) -> None:
         cv2.setNumThreads(1)  # one core: OpenCV's pool would only contend with itself
     results: dict[str, Any] = {"python": sys.version.split()[0], "machine": platform.machine(),
                "cores_used": 1 if not args.all_cores else os.cpu_count()}
+    if args.rounds is not None:
+        from bulletrace.apps.bench_rounds import format_round_split, round_split
+
+        results["rounds"] = round_split(args.rounds)
+        print(format_round_split(results["rounds"]), file=sys.stderr)
     if args.profile is not None:
         from bulletrace.apps.bench import profile_tick
 
@@ -52,7 +62,8 @@ def main(args) -> None:
 
         print("setting up gym-pybullet-drones and flying both (a few minutes) ...", file=sys.stderr)
         results["versus_gpd"] = side_by_side(args.versus_gpd, args.gpd_venv)
-    for name in (args.only or BENCHMARKS) if args.profile is None and args.versus_gpd is None else []:
+    instead = args.profile is not None or args.versus_gpd is not None or args.rounds is not None
+    for name in (args.only or BENCHMARKS) if not instead else []:
         print(f"running {name} ...", file=sys.stderr)
         results[name] = BENCHMARKS[name]()
     text = json.dumps(results, indent=2)
