@@ -126,3 +126,30 @@ def test_readme_results_are_the_committed_study():
                     if r["split"] == split]
             assert js["success"][n][split]["successes"] == sum(r["success"] for r in rows)
             assert js["success"][n][split]["flights"] == len(rows) == 54
+
+
+def test_table1_of_a_checkpoint_without_a_mean_map_takes_it_from_the_training_laps(tmp_path):
+    """``reproduce --from models/``: the shipped attention network is stored without its mean training map."""
+    from pathlib import Path
+
+    import torch
+    from test_attention_net import make_attention_episode
+
+    from bulletrace.study.pipeline import _table1
+    from bulletrace.vision.attention_net import load_checkpoint
+
+    shipped = Path(__file__).resolve().parent.parent / "models" / "attention_net.pt"
+    assert load_checkpoint(shipped).get("mean_map") is None
+    data = tmp_path / "data"
+    for k, (split, lap) in enumerate([("train", "a"), ("train", "b"), ("test", "t")]):
+        make_attention_episode(data / f"{lap}.h5", split, lap, n_frames=6, seed=k)
+    res = _table1(shipped, data, tmp_path / "att", 1, False)
+    assert res["model"]["n"] == 6 and np.isfinite(res["mean_baseline"]["kl"])
+    assert np.isfinite(res["mean_baseline"]["cc"])  # the training laps' mean map, not a uniform one
+    assert (tmp_path / "att" / "table1.md").exists() and (tmp_path / "att" / "examples.png").exists()
+    # A stored mean map is the baseline: a uniform one has no correlation with anything (NaN CC).
+    ckpt = load_checkpoint(shipped)
+    h, w = ckpt["model_config"]["input_size"]
+    torch.save({**ckpt, "mean_map": torch.full((h, w), 1.0 / (h * w))}, tmp_path / "with_mean.pt")
+    res = _table1(tmp_path / "with_mean.pt", data, tmp_path / "att2", 1, False)
+    assert np.isnan(res["mean_baseline"]["cc"])

@@ -183,10 +183,16 @@ def _attention_stages(st: Stages, p: Any, root: Path, models: Path | None, laps_
 
 
 def _table1(att_ckpt: Path, data: Path, att_dir: Path, stride: int, progress: bool) -> dict[str, Any]:
-    """Table 1 of ``att_ckpt`` on the replays in ``data``, written under ``att_dir`` with example maps."""
+    """Table 1 of ``att_ckpt`` on the replays in ``data``, written under ``att_dir`` with example maps.
+
+    The mean baseline is the checkpoint's stored mean training map; a checkpoint without one (the
+    shipped ``models/attention_net.pt`` is stored without it) takes it from ``data``'s training laps.
+    """
+    from bulletrace.vision.attention_net import load_checkpoint
     from bulletrace.vision.attention_train import evaluate_attention, plot_examples, save_results
 
-    res = evaluate_attention(str(att_ckpt), data, frame_stride=stride, progress=progress)
+    train_data = None if load_checkpoint(att_ckpt).get("mean_map") is not None else data
+    res = evaluate_attention(str(att_ckpt), data, train_data=train_data, frame_stride=stride, progress=progress)
     save_results(res, att_dir / "table1")
     plot_examples(str(att_ckpt), data, att_dir / "examples.png", n=8)
     return {k: v for k, v in res.items() if isinstance(v, dict)}
