@@ -223,3 +223,23 @@ def test_bad_checkpoints_are_refused_by_name(tmp_path, attention_ckpt):
     data.write_bytes(raw[: len(raw) // 2])
     with pytest.raises(CheckpointError, match="c.pt: not a readable"):
         load_controller(data)
+
+
+def test_runs_recorded_before_the_encoder_runtime_existed_still_resume(tmp_path):
+    """A DAgger folder and a study stage recorded without ``net.attention_runtime`` match its default."""
+    import json
+
+    from bulletrace.evaluation.protocol import settings_of
+    from bulletrace.learning.dagger import _check_config, preset_config
+
+    cfg = preset_config("tiny", "attention", attention="a.pt")
+    assert "attention_runtime" not in settings_of(cfg)["net"]  # a study stage's hash is what it was
+    assert settings_of(preset_config("tiny", "attention", attention="a.pt", net={
+        "attention_runtime": "onnxruntime-int8"}))["net"]["attention_runtime"] == "onnxruntime-int8"
+    _check_config(tmp_path, cfg)
+    recorded = json.loads((tmp_path / "config.json").read_text())
+    assert "attention_runtime" not in recorded["net"]
+    _check_config(tmp_path, cfg)  # the same run resumes
+    with pytest.raises(ValueError, match="net"):
+        _check_config(tmp_path, preset_config("tiny", "attention", attention="a.pt",
+                                              net={"attention_runtime": "onnxruntime-int8"}))

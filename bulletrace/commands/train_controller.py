@@ -20,6 +20,7 @@ from bulletrace.control.privileged import PRIVILEGED
 from bulletrace.control.teachers import TEACHERS
 from bulletrace.learning.dagger import DaggerConfig
 from bulletrace.limits import MAX_RANDOM_TRACKS
+from bulletrace.vision.inference import RUNTIMES
 
 
 def build_parser():
@@ -32,11 +33,10 @@ def build_parser():
     ap.add_argument("--attention-features", choices=["encoder", "map"], default="encoder",
                     help="attention branch input: encoder (the paper's 475 layer2 features) or map "
                          "(the pooled predicted map and its soft-argmax, 479; ours)")
-    ap.add_argument("--attention-runtime", choices=["auto", "torch", "onnxruntime", "onnxruntime-int8"],
-                    default="auto", help="where the attention encoder runs in the flights, and later in the "
-                                         "trained controller's: auto (ONNX Runtime float32 when installed), or "
-                                         "onnxruntime-int8 (ours: 8 bits, ~1 %% off float32's features, 2x faster; "
-                                         "docs/bench.md)")
+    ap.add_argument("--attention-runtime", choices=list(RUNTIMES), default="auto",
+                    help="where the attention encoder runs in the flights, and later in the trained controller's: "
+                         "auto (ONNX Runtime float32 when installed), or onnxruntime-int8 (ours: 8 bits, ~1 %% off "
+                         "float32's features, 1.7-3x faster; docs/bench.md)")
     ap.add_argument("--position-input", action="store_true",
                     help="the oracle ablation (ours): the state branch also sees the position error to the "
                          "reference")

@@ -39,6 +39,15 @@ from bulletrace.vision.inference import RUNTIMES
 
 Branch = Literal["tracks", "attention", "image", "none"]
 
+# DDAConfig fields added after runs were first recorded: at these values a run's recorded settings
+# leave them out, so folders and study stages recorded before them still match and resume.
+ADDED_NET_DEFAULTS: dict[str, Any] = {"attention_runtime": "auto"}
+
+
+def recorded_net_settings(net: dict[str, Any]) -> dict[str, Any]:
+    """``net`` (a DDAConfig mapping) without the :data:`ADDED_NET_DEFAULTS` fields at their defaults."""
+    return {k: v for k, v in net.items() if not (k in ADDED_NET_DEFAULTS and ADDED_NET_DEFAULTS[k] == v)}
+
 STATE_DIM = 30
 OUT_DIM = 4
 VISUAL_KEY = {"tracks": "tracks", "attention": "attention", "image": "image"}

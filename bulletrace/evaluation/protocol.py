@@ -94,13 +94,18 @@ def flight_specs(cfg: EvalConfig, track: Track | None = None) -> list[FlightSpec
 def settings_of(cfg: Any) -> dict[str, Any]:
     """``to_mapping(cfg)`` without ``laps_dir`` when it is None (folders made before it existed
     hold no such field, and None means the default laps) and without ``state_source`` when it is
-    ``ground_truth``.
+    ``ground_truth``, and without a DAgger config's network fields added later at their defaults
+    (:func:`bulletrace.control.dda.recorded_net_settings`).
     """
     d = to_mapping(cfg)
     if d.get("laps_dir") is None:
         d.pop("laps_dir", None)
     if d.get("state_source") == "ground_truth":  # likewise: the default, and what older folders flew on
         d.pop("state_source")
+    if isinstance(d.get("net"), dict):  # a DAgger config: its network's later fields likewise
+        from bulletrace.control.dda import recorded_net_settings
+
+        d["net"] = recorded_net_settings(d["net"])
     return d
 
 

@@ -46,7 +46,7 @@ from bulletrace.control.controller import (
     read_controller_checkpoint,
     save_controller,
 )
-from bulletrace.control.dda import DDAConfig, DDANet
+from bulletrace.control.dda import DDAConfig, DDANet, recorded_net_settings
 from bulletrace.control.teachers import TEACHERS
 from bulletrace.dataset import EpisodeDataset
 from bulletrace.flights.policy_flights import FlightSpec, fly_dagger
@@ -204,6 +204,7 @@ def _check_config(out: Path, cfg: DaggerConfig) -> None:
     # A field the folder's file predates counts as its default.
     defaults = {k: v for k, v in to_mapping(DaggerConfig()).items() if k not in ("branch", "net")}
     settings = to_mapping(cfg)
+    settings["net"] = recorded_net_settings(settings["net"])
     if settings["net"].get("privileged") == "none":  # folders from before the ladder have no such field
         settings["net"] = {k: v for k, v in settings["net"].items() if k != "privileged"}
     record_settings(path, settings, "a DAgger run", defaults)
