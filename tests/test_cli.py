@@ -72,6 +72,7 @@ CASES = [
     ("train_controller", ["--branch", "attention"], "field 'attention': expected the path of an attention checkpoint"),
     ("train_controller", ["--branch", "none", "--preset", "huge"], "--preset: invalid choice"),
     ("train_controller", ["--branch", "none", "--workers", "0"], "--workers: expected an integer >= 1"),
+    ("train_controller", ["--branch", "none", "--epochs", "0"], "--epochs: expected an integer"),
     ("train_controller", ["--branch", "none", "--track", "nowhere"], "nowhere"),
     ("fly", [], "one of the arguments --ckpt --policy is required"),
     ("fly", ["--ckpt", "/nonexistent.pt"], "no such file"),
@@ -232,3 +233,18 @@ def test_estimator_check_takes_lap_names_like_fly(tmp_path):
 
     files = cmd._lap_files(["test_00", "train"], "flat", None)
     assert len(files) == 19 and any(f.endswith("test_00.csv") for f in files) and all(f.endswith(".csv") for f in files)
+
+
+def test_train_controller_epochs_and_samples_replace_the_presets_schedule():
+    """--epochs sets every round's epochs (also with --rounds), --samples-per-epoch the cap; neither: the preset's."""
+    import bulletrace.commands.train_controller as mod
+    from bulletrace.learning.dagger import preset_config
+
+    parse = mod.build_parser().parse_args
+    assert mod._schedule_overrides(parse(["--branch", "none"])) == {}
+    cfg = preset_config("cpu", "tracks", **mod._schedule_overrides(
+        parse(["--branch", "tracks", "--epochs", "5", "--samples-per-epoch", "3000"])))
+    assert cfg.epochs == [5] * 5 and cfg.max_samples_per_epoch == 3000 and cfg.rollouts == [30] * 5
+    cfg = preset_config("cpu", "none", **mod._schedule_overrides(parse(["--branch", "none", "--rounds", "2",
+                                                                        "--epochs", "3"])))
+    assert cfg.epochs == [3, 3] and cfg.rollouts == [30, 30] and cfg.max_samples_per_epoch == 12000

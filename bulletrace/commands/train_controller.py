@@ -58,6 +58,10 @@ def build_parser():
     ap.add_argument("--rounds", type=cli.bounded_int(1, 100, "rounds"), default=None,
                     help="DAgger rounds (each with the preset's flights and epochs per round; none given: the "
                          "preset's)")
+    ap.add_argument("--epochs", type=cli.positive_int, default=None,
+                    help="training epochs in every round (a cut recipe is a new row; none given: the preset's)")
+    ap.add_argument("--samples-per-epoch", type=cli.positive_int, default=None,
+                    help="samples drawn for each epoch (none given: the preset's cap for the branch)")
     ap.add_argument("--takeover", type=cli.nonneg_float, default=0.0,
                     help="m: the position takeover (ours; how models/oracle.pt was trained): the expert takes over "
                          "beyond this error to the reference, until back within half of it, with the threshold "
@@ -88,6 +92,23 @@ def _net_overrides(args) -> dict[str, Any]:
     if args.privileged != "none":
         net["privileged"] = args.privileged
     return net
+
+
+def _schedule_overrides(args) -> dict[str, Any]:
+    """The training schedule's fields the options change from the preset's: rounds (each with the
+    preset's last round's flights and epochs), epochs per round, samples per epoch.
+    """
+    from bulletrace.learning.dagger import PRESETS
+
+    per = PRESETS[args.preset]
+    out: dict[str, Any] = {}
+    if args.rounds is not None:
+        out.update(rollouts=[per["rollouts"][-1]] * args.rounds, epochs=[per["epochs"][-1]] * args.rounds)
+    if args.epochs is not None:
+        out["epochs"] = [args.epochs] * len(out.get("rollouts", per["rollouts"]))
+    if args.samples_per_epoch is not None:
+        out["max_samples_per_epoch"] = args.samples_per_epoch
+    return out
 
 
 def main(args) -> None:
@@ -125,11 +146,7 @@ def main(args) -> None:
         if not extra["extra_tracks"]:
             raise ValueError(f"--random-tracks {args.random_tracks}: no seed from {args.random_seed} gave a "
                              "feasible track; try another --random-seed")
-    if args.rounds is not None:
-        from bulletrace.learning.dagger import PRESETS
-
-        per = PRESETS[args.preset]
-        extra.update(rollouts=[per["rollouts"][-1]] * args.rounds, epochs=[per["epochs"][-1]] * args.rounds)
+    extra.update(_schedule_overrides(args))
     cfg = preset_config(args.preset, args.branch, attention=args.attention, track=args.track, seed=args.seed,
                         **extra)
     with cli.output_dir(out):
