@@ -15,7 +15,16 @@ from bulletrace.control.controller import (
     load_controller,
     save_controller,
 )
-from bulletrace.control.dda import BRANCHES, DDAConfig, DDANet, History, state_features, window_indices
+from bulletrace.control.dda import (
+    BRANCHES,
+    DDAConfig,
+    DDANet,
+    History,
+    PointNet,
+    TemporalBranch,
+    state_features,
+    window_indices,
+)
 from bulletrace.flights.rollout import RolloutConfig, rollout
 from bulletrace.geometry import quat_from_yaw
 from bulletrace.learning.dagger_data import DaggerData
@@ -58,6 +67,40 @@ def test_every_branch_maps_a_window_to_four_commands(branch):
     assert not torch.allclose(net(older, vis), out)
     cmd = net.command(state * 50, vis)  # far outside the training range: clipped to the limits
     assert (cmd[:, 0] >= 0).all() and (cmd[:, 0] <= 21.7).all() and (cmd[:, 1:].abs() <= 6.0).all()
+
+
+def _grads(module, out):
+    module.zero_grad(set_to_none=True)
+    out.pow(2).sum().backward()
+    return {n: p.grad.clone() for n, p in module.named_parameters()}
+
+
+@pytest.mark.parametrize("in_dim", [30, 475])
+def test_temporal_branch_computes_its_convolutions_exactly(in_dim):
+    """The matrix-product form equals the Conv1d modules holding its weights, values and gradients
+    (the reference: the modules applied in turn, 'same' padding by one zero step after the newest).
+    """
+    torch.manual_seed(3)
+    tb = TemporalBranch(in_dim, 8)
+    x = torch.randn(6, 8, in_dim)
+    fast = tb(x)
+    ref = tb.dense(tb.conv(x.transpose(1, 2)))
+    assert fast.shape == (6, 128)
+    assert torch.allclose(fast, ref, atol=1e-5, rtol=1e-5)
+    g_fast, g_ref = _grads(tb, tb(x)), _grads(tb, tb.dense(tb.conv(x.transpose(1, 2))))
+    for name, g in g_ref.items():
+        assert torch.allclose(g_fast[name], g, atol=1e-4, rtol=1e-4), name
+
+
+def test_pointnet_applies_its_last_layer_to_the_mean_exactly():
+    torch.manual_seed(4)
+    pn = PointNet(5)
+    x = torch.randn(7, 40, 5)
+    ref = pn.net(x.transpose(1, 2)).mean(dim=2)
+    assert torch.allclose(pn(x), ref, atol=1e-5, rtol=1e-5)
+    g_fast, g_ref = _grads(pn, pn(x)), _grads(pn, pn.net(x.transpose(1, 2)).mean(dim=2))
+    for name, g in g_ref.items():
+        assert torch.allclose(g_fast[name], g, atol=1e-4, rtol=1e-4), name
 
 
 def test_state_features_are_rotation_velocity_rates_without_position():

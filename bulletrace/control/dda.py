@@ -174,8 +174,11 @@ class History:
 # --------------------------------------------------------------------------- network
 
 
+LEAKY_SLOPE = 0.01
+
+
 def _act() -> nn.Module:
-    return nn.LeakyReLU(0.01)
+    return nn.LeakyReLU(LEAKY_SLOPE)
 
 
 class TemporalBranch(nn.Module):
@@ -194,8 +197,22 @@ class TemporalBranch(nn.Module):
         self.dense = nn.Sequential(nn.Flatten(), nn.Linear(64 * history, 128), _act())
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """(B, H, C) per-step features over the history -> (B, 128) embedding."""
-        return self.dense(self.conv(x.transpose(1, 2)))
+        """(B, H, C) per-step features over the history -> (B, 128) embedding.
+
+        Computes what ``self.conv`` computes (its modules hold the weights, so checkpoints keep
+        their names), but each kernel-2 convolution as one matrix product over the steps and
+        their successors, [x_t, x_{t+1}] @ [W_0; W_1]^T, with x_H = 0 ('same' padding): on a CPU
+        these small convolutions cost a third more as Conv1d, in training and in inference.
+        """
+        convs = [m for m in self.conv if isinstance(m, nn.Conv1d)]
+        for i, conv in enumerate(convs):
+            nxt = nn.functional.pad(x[:, 1:], (0, 0, 0, 1))  # x_{t+1}; zero after the newest step
+            w = conv.weight  # (out, in, 2)
+            x = nn.functional.linear(torch.cat([x, nxt], dim=2), torch.cat([w[:, :, 0], w[:, :, 1]], dim=1),
+                                     conv.bias)
+            if i < len(convs) - 1:
+                x = nn.functional.leaky_relu(x, LEAKY_SLOPE)
+        return self.dense(x.transpose(1, 2))  # flattened channel-major, as Conv1d's (B, C, H) output
 
 
 class PointNet(nn.Module):
@@ -214,8 +231,15 @@ class PointNet(nn.Module):
         self.net = nn.Sequential(*layers)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """(B, N, 5) tracks -> (B, 128): per-point features, averaged over the points."""
-        return self.net(x.transpose(1, 2)).mean(dim=2)
+        """(B, N, 5) tracks -> (B, 128): per-point features, averaged over the points.
+
+        The last 1×1 convolution is affine and only the mean follows it, so it is applied to the
+        mean (the same values, up to rounding): it is 60 % of the per-point arithmetic.
+        """
+        last = self.net[-1]
+        assert isinstance(last, nn.Conv1d)
+        h = self.net[:-1](x.transpose(1, 2)).mean(dim=2)  # (B, 128): the mean of the last hidden layer
+        return nn.functional.linear(h, last.weight[:, :, 0], last.bias)
 
 
 class ImageBranch(nn.Module):

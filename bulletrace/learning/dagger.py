@@ -259,7 +259,8 @@ def _load_tracks(cfg: DaggerConfig) -> dict[str, Track]:
 def _train_epochs(net: DDANet, data: DaggerData, cfg: DaggerConfig, r: int, state_path: Path,
                   progress: bool) -> dict[str, Any]:
     """Train round r's epochs (resuming from ``state_path``); returns the round's loss record."""
-    opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
+    # fused: one kernel over all parameters (Adam's update unchanged; ~3x less optimiser time here)
+    opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, fused=True)
     start, history = 0, []
     if state_path.exists():
         st = torch.load(state_path, map_location="cpu", weights_only=True)
