@@ -312,3 +312,35 @@ def test_flight_start_outside_the_arena_is_a_clear_error():
     small = ArenaSpec(x=(-2.0, 2.0), y=(-2.0, 2.0), z=(0.0, 8.0))
     with pytest.raises(ValueError, match=r"start 0.5 s before the lap .* outside the arena x \[-2.0, 2.0\]"):
         flight_start(lap, 0.5, 0.0, 0.0, np.random.default_rng(0), small)
+
+
+@pytest.mark.unit
+@pytest.mark.parametrize("branch", ["tracks", "attention", "none", "image"])
+def test_daggers_training_step_is_the_declared_networks_step(branch):
+    """DAgger's step (matrix-product convolutions, PointNet's last layer after the mean, fused Adam)
+    trains the same network as the modules applied as declared with plain Adam: losses and
+    weights agree after a few steps (within float rounding; dropout off so both draw nothing).
+    """
+    import torch
+
+    from bulletrace.apps.bench_training import _batch, as_declared
+    from bulletrace.control.dda import DDANet
+    from bulletrace.learning.dagger import make_optimizer, train_step
+
+    cfg = preset_config("cpu", branch, attention="models/attention_net.pt", net={"visual_dropout": 0.0,
+                                                                                "image_size": [24, 32]})
+    nets, opts = [], []
+    for reference in (False, True):
+        torch.manual_seed(0)
+        net = DDANet(cfg.net)
+        nets.append(as_declared(net) if reference else net)
+        opts.append(torch.optim.Adam(net.parameters(), lr=cfg.lr) if reference else make_optimizer(net, cfg.lr))
+    start = [p.detach().clone() for p in nets[0].parameters()]
+    rng = np.random.default_rng(1)
+    for _ in range(3):
+        batch = _batch(branch, 8, cfg.net.history, (24, 32), cfg.net.attention_dim, rng)
+        fast, ref = (train_step(n, o, *batch, cfg.grad_clip) for n, o in zip(nets, opts))
+        assert fast == pytest.approx(ref, rel=1e-4, abs=1e-6)
+    for (name, a), b in zip(nets[0].named_parameters(), nets[1].parameters()):
+        assert torch.allclose(a, b, atol=1e-5, rtol=1e-4), name
+    assert all(not torch.equal(a, b) for a, b in zip(nets[0].parameters(), start))  # every weight moved

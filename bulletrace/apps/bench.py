@@ -15,6 +15,7 @@ import numpy as np
 import pybullet as pb
 
 from bulletrace.apps.bench_mpc import bench_mpc
+from bulletrace.apps.bench_training import bench_training
 from bulletrace.flights.rollout import Observation, RolloutConfig, rollout
 from bulletrace.geometry import GRAVITY
 from bulletrace.sim.camera import CameraConfig
@@ -404,4 +405,5 @@ BENCHMARKS: dict[str, Callable[[], dict]] = {
     "attention": bench_attention,
     "controllers": bench_controllers,
     "controller_flight": bench_controller_flight,
+    "training": bench_training,
 }

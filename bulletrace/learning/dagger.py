@@ -256,11 +256,31 @@ def _load_tracks(cfg: DaggerConfig) -> dict[str, Track]:
     return {"": load_track(cfg.track), **{t: load_track(t) for t in cfg.extra_tracks}}
 
 
+def make_optimizer(net: DDANet, lr: float) -> torch.optim.Optimizer:
+    """DAgger's optimiser: Adam at ``lr``, fused (one kernel over all parameters: the same update,
+    a third of the unfused optimiser's time on this network).
+    """
+    return torch.optim.Adam(net.parameters(), lr=lr, fused=True)
+
+
+def train_step(net: DDANet, opt: torch.optim.Optimizer, state: torch.Tensor, visual: torch.Tensor | None,
+               label: torch.Tensor, grad_clip: float) -> float:
+    """One step on a batch: MSE of the normalised command (``label`` in physical units, (B, 4)),
+    gradients clipped to ±``grad_clip`` element-wise; returns the batch's loss.
+    """
+    pred = net(state, visual)
+    loss = torch.mean((pred - (label - net.out_mean) / net.out_std) ** 2)
+    opt.zero_grad(set_to_none=True)
+    loss.backward()
+    torch.nn.utils.clip_grad_value_(net.parameters(), grad_clip)
+    opt.step()
+    return float(loss.detach())
+
+
 def _train_epochs(net: DDANet, data: DaggerData, cfg: DaggerConfig, r: int, state_path: Path,
                   progress: bool) -> dict[str, Any]:
     """Train round r's epochs (resuming from ``state_path``); returns the round's loss record."""
-    # fused: one kernel over all parameters (Adam's update unchanged; ~3x less optimiser time here)
-    opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, fused=True)
+    opt = make_optimizer(net, cfg.lr)
     start, history = 0, []
     if state_path.exists():
         st = torch.load(state_path, map_location="cpu", weights_only=True)
@@ -280,13 +300,7 @@ def _train_epochs(net: DDANet, data: DaggerData, cfg: DaggerConfig, r: int, stat
         for b in tqdm(batches, desc=f"round {r} epoch {epoch + 1}/{cfg.epochs[r]}", leave=False,
                       disable=not progress):
             state, visual, label = data.batch(order[b:b + cfg.batch_size])
-            pred = net(state, visual)
-            loss = torch.mean((pred - (label - net.out_mean) / net.out_std) ** 2)
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            torch.nn.utils.clip_grad_value_(net.parameters(), cfg.grad_clip)
-            opt.step()
-            total += float(loss.detach()) * len(label)
+            total += train_step(net, opt, state, visual, label, cfg.grad_clip) * len(label)
             n += len(label)
         history.append({"epoch": epoch + 1, "train_loss": total / max(n, 1),
                         "val_loss": evaluate_loss(net, data, val_idx)})
