@@ -11,18 +11,22 @@ the host's drift (up to 2x over minutes here) falls on both alike.
 
 from __future__ import annotations
 
+import os
 import time
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
+import torch
 
 from bulletrace.types import BRANCHES
 
+Batch = tuple[torch.Tensor, torch.Tensor | None, torch.Tensor]  # (state, visual, label), as DaggerData.batch
 
-def _batch(branch: str, batch: int, history: int, image_size: tuple[int, int], attention_dim: int,
-           rng: np.random.Generator) -> tuple:
-    import torch
 
+def _batch(branch: str, batch: int, history: int, image_size: Sequence[int], attention_dim: int,
+           rng: np.random.Generator) -> Batch:
+    """(state, visual, label) of a batch shaped as DaggerData.batch makes it, random values."""
     state = torch.from_numpy(rng.standard_normal((batch, history, 30), dtype=np.float32))
     visual = {"tracks": lambda: torch.from_numpy(rng.standard_normal((batch, history, 40, 5), dtype=np.float32)),
               "attention": lambda: torch.from_numpy(rng.standard_normal((batch, history, attention_dim),
@@ -39,45 +43,61 @@ def as_declared(net: Any) -> Any:
     """
     from bulletrace.control.dda import PointNet, TemporalBranch
 
+    def temporal(m: TemporalBranch) -> Callable[[torch.Tensor], torch.Tensor]:
+        return lambda x: m.dense(m.conv(x.transpose(1, 2)))
+
+    def pointnet(m: PointNet) -> Callable[[torch.Tensor], torch.Tensor]:
+        return lambda x: m.net(x.transpose(1, 2)).mean(dim=2)
+
     for m in net.modules():
         if isinstance(m, TemporalBranch):
-            m.forward = lambda x, m=m: m.dense(m.conv(x.transpose(1, 2)))
+            setattr(m, "forward", temporal(m))  # noqa: B010  (an instance attribute, not the class's method)
         elif isinstance(m, PointNet):
-            m.forward = lambda x, m=m: m.net(x.transpose(1, 2)).mean(dim=2)
+            setattr(m, "forward", pointnet(m))  # noqa: B010
     return net
 
 
 def bench_training(steps: int = 40, passes: int = 3, warmup: int = 10) -> dict:
-    """Median ms per training step and samples per second, per branch, on this process's threads;
-    ``*_reference``: the same step as declared, before issue 23 (module docstring).
+    """Median ms per training step and samples per second, per branch, on one thread per core this
+    process may use (one, as the tool pins it; DAgger trains on every core); ``*_reference``: the
+    same step as declared, before issue 23 (module docstring).
     """
-    import torch
+    threads = torch.get_num_threads()
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    torch.set_num_threads(cores)  # more threads than cores spin against each other
+    try:
+        return _bench(steps, passes, warmup)
+    finally:
+        torch.set_num_threads(threads)
 
+
+def _bench(steps: int, passes: int, warmup: int) -> dict:
     from bulletrace.control.dda import DDANet
     from bulletrace.learning.dagger import make_optimizer, preset_config, train_step
 
-    runs: dict[str, list] = {}
+    runs: dict[str, tuple[list[tuple[DDANet, torch.optim.Optimizer]], list[Batch], float]] = {}
     for branch in BRANCHES:
         # the attention checkpoint is only named (the step trains on stored features, not frames)
         cfg = preset_config("cpu", branch, attention="models/attention_net.pt")
         rng = np.random.default_rng(0)
-        batches = [_batch(branch, cfg.batch_size, cfg.net.history, tuple(cfg.net.image_size),
+        batches = [_batch(branch, cfg.batch_size, cfg.net.history, cfg.net.image_size,
                           cfg.net.attention_dim, rng) for _ in range(4)]
-        pair = []
+        pair: list[tuple[DDANet, torch.optim.Optimizer]] = []
         for reference in (False, True):
             torch.manual_seed(0)
             net = DDANet(cfg.net)
             net.train()
             opt = torch.optim.Adam(net.parameters(), lr=cfg.lr) if reference else make_optimizer(net, cfg.lr)
             pair.append((as_declared(net) if reference else net, opt))
-        runs[branch] = [pair, batches, cfg]
+        runs[branch] = (pair, batches, cfg.grad_clip)
     times: dict[str, list[list[float]]] = {b: [[], []] for b in BRANCHES}
     for p in range(passes):
-        for branch, (pair, batches, cfg) in runs.items():
+        for branch, (pair, batches, clip) in runs.items():
             for k in range(steps + (warmup if p == 0 else 0)):
                 for which, (net, opt) in enumerate(pair):
                     t = time.perf_counter()
-                    train_step(net, opt, *batches[k % len(batches)], cfg.grad_clip)
+                    state, visual, label = batches[k % len(batches)]
+                    train_step(net, opt, state, visual, label, clip)
                     if p > 0 or k >= warmup:
                         times[branch][which].append(time.perf_counter() - t)
     out: dict = {"threads": torch.get_num_threads(), "steps": steps * passes,
