@@ -202,7 +202,7 @@ class TemporalBranch(nn.Module):
         Computes what ``self.conv`` computes (its modules hold the weights, so checkpoints keep
         their names), but each kernel-2 convolution as one matrix product over the steps and
         their successors, [x_t, x_{t+1}] @ [W_0; W_1]^T, with x_H = 0 ('same' padding): on a CPU
-        these small convolutions cost a third more as Conv1d, in training and in inference.
+        these small convolutions cost a third more as Conv1d in training (docs/bench.md).
         """
         convs = [m for m in self.conv if isinstance(m, nn.Conv1d)]
         for i, conv in enumerate(convs):
