@@ -323,7 +323,7 @@ def test_daggers_training_step_is_the_declared_networks_step(branch):
     """
     import torch
 
-    from bulletrace.apps.bench_training import _batch, as_declared
+    from bulletrace.apps.bench_training import as_declared, random_batch
     from bulletrace.control.dda import DDANet
     from bulletrace.learning.dagger import make_optimizer, train_step
 
@@ -338,7 +338,7 @@ def test_daggers_training_step_is_the_declared_networks_step(branch):
     start = [p.detach().clone() for p in nets[0].parameters()]
     rng = np.random.default_rng(1)
     for _ in range(3):
-        batch = _batch(branch, 8, cfg.net.history, (24, 32), cfg.net.attention_dim, rng)
+        batch = random_batch(branch, 8, cfg.net.history, (24, 32), cfg.net.attention_dim, rng)
         fast, ref = (train_step(n, o, *batch, cfg.grad_clip) for n, o in zip(nets, opts))
         assert fast == pytest.approx(ref, rel=1e-4, abs=1e-6)
     for (name, a), b in zip(nets[0].named_parameters(), nets[1].parameters()):

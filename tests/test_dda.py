@@ -76,7 +76,7 @@ def _grads(module, out):
 
 
 @pytest.mark.parametrize("in_dim", [30, 475])
-def test_temporal_branch_computes_its_convolutions_exactly(in_dim):
+def test_temporal_branch_equals_its_conv1d_modules_within_rounding(in_dim):
     """The matrix-product form equals the Conv1d modules holding its weights, values and gradients
     (the reference: the modules applied in turn, 'same' padding by one zero step after the newest).
     """
@@ -92,7 +92,7 @@ def test_temporal_branch_computes_its_convolutions_exactly(in_dim):
         assert torch.allclose(g_fast[name], g, atol=1e-4, rtol=1e-4), name
 
 
-def test_pointnet_applies_its_last_layer_to_the_mean_exactly():
+def test_pointnet_with_its_last_layer_after_the_mean_equals_its_modules_within_rounding():
     torch.manual_seed(4)
     pn = PointNet(5)
     x = torch.randn(7, 40, 5)

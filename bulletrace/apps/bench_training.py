@@ -24,7 +24,7 @@ from bulletrace.types import BRANCHES
 Batch = tuple[torch.Tensor, torch.Tensor | None, torch.Tensor]  # (state, visual, label), as DaggerData.batch
 
 
-def _batch(branch: str, batch: int, history: int, image_size: Sequence[int], attention_dim: int,
+def random_batch(branch: str, batch: int, history: int, image_size: Sequence[int], attention_dim: int,
            rng: np.random.Generator) -> Batch:
     """(state, visual, label) of a batch shaped as DaggerData.batch makes it, random values."""
     state = torch.from_numpy(rng.standard_normal((batch, history, 30), dtype=np.float32))
@@ -80,7 +80,7 @@ def _bench(steps: int, passes: int, warmup: int) -> dict:
         # the attention checkpoint is only named (the step trains on stored features, not frames)
         cfg = preset_config("cpu", branch, attention="models/attention_net.pt")
         rng = np.random.default_rng(0)
-        batches = [_batch(branch, cfg.batch_size, cfg.net.history, cfg.net.image_size,
+        batches = [random_batch(branch, cfg.batch_size, cfg.net.history, cfg.net.image_size,
                           cfg.net.attention_dim, rng) for _ in range(4)]
         pair: list[tuple[DDANet, torch.optim.Optimizer]] = []
         for reference in (False, True):
