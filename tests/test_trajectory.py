@@ -261,3 +261,23 @@ def test_a_start_near_the_floor_is_warned(flat):
     assert low_starts(laps) == []
     lines = low_starts(laps[:1], lead_s=2.0)
     assert len(lines) == 1 and lines[0].startswith("train_00: the flights start 2 s before the lap at z = 0.39 m")
+
+
+def test_load_laps_reads_each_lap_as_load_lap_does_with_the_manifest_read_once(monkeypatch):
+    from bulletrace.trajectory import lapfile
+
+    track = load_track("flat")
+    folder = tj.lap_dir(track.source)
+    names = ["train_00", "train_03", "test_01"]
+    reads = []
+    real = lapfile.read_manifest
+    monkeypatch.setattr(lapfile, "read_manifest", lambda p: reads.append(p) or real(p))
+    laps = tj.load_laps(folder, names, track)
+    assert len(reads) == 1
+    for name in names:
+        one = tj.load_lap(folder / f"{name}.csv", track)
+        got = laps[name]
+        np.testing.assert_allclose(got._t, one._t, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(got._table, one._table, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(got.gate_times, one.gate_times, rtol=0, atol=1e-12)
+        assert (got.t0, got.t_end, got.meta) == (one.t0, one.t_end, one.meta)

@@ -50,8 +50,13 @@ def parser(doc: str | None, prog: str | None = None) -> argparse.ArgumentParser:
 
 def run(main: Callable[[argparse.Namespace], Any], ap: argparse.ArgumentParser,
         argv: list[str] | None = None) -> int:
-    """Parse ``argv``, call ``main(args)``; a user error prints one line and returns 2."""
+    """Parse ``argv``, call ``main(args)``; a user error prints one line and returns 2. The
+    process's heap keeps freed memory for reuse first (:func:`bulletrace.allocator.keep_freed_memory`).
+    """
+    from bulletrace.allocator import keep_freed_memory
+
     args = ap.parse_args(argv)
+    keep_freed_memory()
     try:
         main(args)
     except KeyboardInterrupt:

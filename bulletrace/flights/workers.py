@@ -32,12 +32,12 @@ def flight_assets(track: str | Track, laps_dir: str | None, laps: list[str], che
     teacher tracks.
     """
     from bulletrace.sim.track import load_track
-    from bulletrace.trajectory import lap_dir, load_lap, nominal_lap
+    from bulletrace.trajectory import lap_dir, load_laps, nominal_lap
 
     tr = track if isinstance(track, Track) else load_track(track)
     folder = lap_dir(tr.source, laps_dir)
     assets: dict[str, Any] = {
-        "track": tr, "laps": {name: load_lap(folder / f"{name}.csv", tr) for name in sorted(set(laps))},
+        "track": tr, "laps": load_laps(folder, sorted(set(laps)), tr),
         "checkpoint": Blob.from_path(checkpoint) if checkpoint not in (None, "expert") else None}
     if lines:
         assets["lines"] = {name: nominal_lap(folder, tr, lap.lap_time) for name, lap in assets["laps"].items()}
@@ -110,12 +110,17 @@ _CACHE: WorkerCache | None = None
 
 
 def worker_cache() -> WorkerCache:
-    """This process's cache (made on first use, with torch on one thread: one worker per core)."""
+    """This process's cache (made on first use, with torch on one thread: one worker per core, and
+    the heap keeping freed memory for reuse, :func:`bulletrace.allocator.keep_freed_memory`).
+    """
     global _CACHE
     if _CACHE is None:
         import torch
 
+        from bulletrace.allocator import keep_freed_memory
+
         torch.set_num_threads(1)
+        keep_freed_memory()
         _CACHE = WorkerCache()
     return _CACHE
 

@@ -99,6 +99,7 @@ from bulletrace.trajectory.lapfile import (
     compare_lap_csv,
     lap_dir,
     load_lap,
+    load_laps,
     read_manifest,
 )
 from bulletrace.trajectory.lapsets import (
@@ -120,7 +121,7 @@ __all__ = [
     "LapCsvDifference", "LapDraw", "LapParams", "Limits", "NominalPlan", "PolynomialLap", "ReferenceLap",
     "RegenerateReport", "SampledLap", "check_feasibility", "check_geometry", "check_laps_track", "compare_lap_csv",
     "default_target_times", "draw_lap", "flat_to_attitude", "frame_clearance", "gate_crossings", "generate_laps",
-    "lap_dir", "lap_seed", "load_lap", "make_lap", "nominal_lap", "nominal_plan", "quantile_matched_times",
+    "lap_dir", "lap_seed", "load_lap", "load_laps", "make_lap", "nominal_lap", "nominal_plan", "quantile_matched_times",
     "racing_line_length",
     "read_manifest", "reference_state", "regenerate",
     "regenerate_lap", "write_laps",

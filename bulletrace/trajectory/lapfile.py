@@ -5,6 +5,7 @@ from __future__ import annotations
 import io
 import math
 import re
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -192,13 +193,28 @@ def load_lap(path: str | Path, track: Track | None = None) -> SampledLap:
     manifest that records the track's hash, laps made for other gates are a ValueError.
     """
     path = Path(path)
+    manifest_path = path.parent / "manifest.yaml"
+    return _load_lap(path, track, read_manifest(manifest_path) if manifest_path.exists() else None)
+
+
+def load_laps(folder: str | Path, names: Iterable[str], track: Track | None = None) -> dict[str, SampledLap]:
+    """``{name: load_lap(folder / f"{name}.csv", track)}`` for ``names``, the folder's manifest read
+    once (a lap set's manifest holds every lap's entry: parsing it per lap cost ~0.1 s each).
+    """
+    folder = Path(folder)
+    manifest_path = folder / "manifest.yaml"
+    manifest = read_manifest(manifest_path) if manifest_path.exists() else None
+    return {name: _load_lap(folder / f"{name}.csv", track, manifest) for name in names}
+
+
+def _load_lap(path: Path, track: Track | None, manifest: dict[str, Any] | None) -> SampledLap:
+    """:func:`load_lap` with the folder's manifest already read (None: there is none)."""
     header, data = _read_lap_table(path)
     col = {name: i for i, name in enumerate(header)}
     missing = [c for c in ("t", "px", "py", "pz", "qw", "qx", "qy", "qz") if c not in col]
     if missing:
         raise ValueError(f"{path}: missing columns {missing} (have {header[:20]})")
     manifest_path = path.parent / "manifest.yaml"
-    manifest = read_manifest(manifest_path) if manifest_path.exists() else None
     entry = (next((e for e in manifest["laps"] if e["file"] == path.name), None) if manifest is not None else None)
     check_lap_values(path, header, data, track, entry, manifest.get("rate_hz", 100.0) if manifest else None)
     get = lambda names: data[:, [col[n] for n in names]]

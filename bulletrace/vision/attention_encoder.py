@@ -87,14 +87,15 @@ def calibration_frames(n: int = 40, laps: tuple[str, ...] = ("train_00", "train_
     from bulletrace.sim.camera import CameraConfig
     from bulletrace.sim.track import load_track
     from bulletrace.sim.world import World, WorldConfig
-    from bulletrace.trajectory import lap_dir, load_lap
+    from bulletrace.trajectory import lap_dir, load_laps
 
     track = load_track("flat")
     out = []
+    loaded = load_laps(lap_dir("flat"), laps, track)
     with World(track, WorldConfig(camera=CameraConfig())) as world:
         camera = world.require_camera()
         for i, name in enumerate(laps):
-            lap = load_lap(lap_dir("flat") / f"{name}.csv", track)
+            lap = loaded[name]
             k = n // len(laps) + (i < n % len(laps))
             s = lap.sample(np.linspace(lap.t0, lap.t_end, k))
             out += [camera.render(p, q) for p, q in zip(s.p, s.q)]
