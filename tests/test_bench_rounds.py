@@ -27,9 +27,10 @@ def test_rounds_per_hour_and_parts_come_from_the_log(tmp_path):
     r0, r1 = split["attention"]
     assert r0["round_s"] == pytest.approx(120.0) and r0["rounds_per_hour"] == pytest.approx(30.0, rel=1e-12)
     assert r0["parts_worker_s"] == parts
-    assert r1["rounds_per_hour"] == pytest.approx(50.0, rel=1e-12) and r1["parts_worker_s"]["render"] == 0.0
+    assert r1["rounds_per_hour"] == pytest.approx(50.0, rel=1e-12) and r1["parts_worker_s"] is None
     table = format_round_split(split).splitlines()
     assert len(table) == 3 and table[1].startswith("attention | 0 | 90.0 | 30.0 | 30.0 | 30.0 | 40.0")
+    assert table[2] == "attention | 1 | 60.0 | 12.0 | 50.0 | " + " | ".join(["–"] * 5)
 
 
 def test_a_folder_without_a_timed_round_is_one_line(tmp_path, capsys):

@@ -16,7 +16,8 @@ from bulletrace.flights.rollout import WALL_PARTS
 
 def round_split(run_dirs: list[str | Path]) -> dict[str, Any]:
     """Per run folder (keyed by its name), per round: ``fly_s``, ``train_s``, ``round_s``,
-    ``rounds_per_hour`` and the parts (worker-s); ValueError naming a folder without a timed round.
+    ``rounds_per_hour`` and the parts (worker-s; None in a log from before they were timed);
+    ValueError naming a folder without a timed round.
     """
     out: dict[str, Any] = {}
     for run in run_dirs:
@@ -27,7 +28,9 @@ def round_split(run_dirs: list[str | Path]) -> dict[str, Any]:
         rows = []
         for r in rounds:
             total = float(r["fly_s"]) + float(r["train_s"])
-            parts = {p: float(r.get("fly_parts_s", {}).get(p, 0.0)) for p in WALL_PARTS}
+            # a log from before the flights timed their parts has none (None, printed as "–")
+            parts = ({p: float(r["fly_parts_s"].get(p, 0.0)) for p in WALL_PARTS}
+                     if isinstance(r.get("fly_parts_s"), dict) else None)
             rows.append({"round": int(r["round"]), "fly_s": float(r["fly_s"]), "train_s": float(r["train_s"]),
                          "round_s": total, "rounds_per_hour": 3600.0 / total, "parts_worker_s": parts})
         out[Path(run).name] = rows
@@ -41,6 +44,6 @@ def format_round_split(split: dict[str, Any]) -> str:
     for name, rows in split.items():
         for r in rows:
             cells = [name, str(r["round"]), f"{r['fly_s']:.1f}", f"{r['train_s']:.1f}", f"{r['rounds_per_hour']:.1f}",
-                     *(f"{r['parts_worker_s'][p]:.1f}" for p in WALL_PARTS)]
+                     *(f"{r['parts_worker_s'][p]:.1f}" if r["parts_worker_s"] else "–" for p in WALL_PARTS)]
             lines.append(" | ".join(cells))
     return "\n".join(lines)
