@@ -14,6 +14,7 @@ from typing import Any, cast
 import numpy as np
 import pybullet as pb
 
+from bulletrace.apps.bench_allocator import bench_allocator
 from bulletrace.apps.bench_floor import bench_floor
 from bulletrace.apps.bench_mpc import bench_mpc
 from bulletrace.apps.bench_training import bench_training
@@ -408,4 +409,5 @@ BENCHMARKS: dict[str, Callable[[], dict]] = {
     "controller_flight": bench_controller_flight,
     "training": bench_training,
     "floor": bench_floor,
+    "allocator": bench_allocator,
 }
