@@ -10,6 +10,7 @@ host's drift falls on both alike.
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 
@@ -46,8 +47,11 @@ def step_in_fresh_process(branch: str, keep_freed: bool, steps: int = 40, warmup
     """``{"ms": median ms per step, "faults": minor page faults per step}`` of ``branch``'s training
     step in a new Python process, with the heap's settings (``keep_freed``) or glibc's defaults.
     """
+    from bulletrace.allocator import OPT_OUT_ENV
+
+    env = {k: v for k, v in os.environ.items() if k != OPT_OUT_ENV}
     out = subprocess.run([sys.executable, "-c", _STEP, branch, "1" if keep_freed else "0", str(warmup), str(steps)],
-                         capture_output=True, text=True, check=True)
+                         capture_output=True, text=True, check=True, env=env)
     return dict(json.loads(out.stdout.strip().splitlines()[-1]))
 
 
@@ -55,9 +59,9 @@ def bench_allocator(branches: tuple[str, ...] = ("tracks", "attention", "image")
     """Per branch: median over ``passes`` alternating pairs of processes of the ms and faults per step,
     with glibc's defaults (``*_default``) and with the heap keeping freed memory (``*_keep_freed``).
     """
-    from bulletrace.allocator import keep_freed_memory
+    from bulletrace.allocator import glibc_mallopt
 
-    if not keep_freed_memory():
+    if glibc_mallopt() is None:
         return {"applies": False}
     out: dict[str, float | bool] = {"applies": True}
     for branch in branches:
