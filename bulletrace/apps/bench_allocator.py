@@ -25,18 +25,20 @@ if apply:
     from bulletrace.allocator import keep_freed_memory
     assert keep_freed_memory()
 from bulletrace.apps.bench_training import random_batch
-from bulletrace.control.dda import DDAConfig, DDANet
-from bulletrace.learning.dagger import make_optimizer, train_step
-cfg = DDAConfig(branch=branch, image_size=(30, 40))
-net = DDANet(cfg)
-opt = make_optimizer(net, 3e-4)
-batch = random_batch(branch, 32, cfg.history, cfg.image_size, cfg.attention_dim, np.random.default_rng(0))
+from bulletrace.control.dda import DDANet
+from bulletrace.learning.dagger import make_optimizer, preset_config, train_step
+# the attention checkpoint is only named (the step trains on stored features, not frames)
+cfg = preset_config("cpu", branch, attention="models/attention_net.pt")
+net = DDANet(cfg.net)
+opt = make_optimizer(net, cfg.lr)
+batch = random_batch(branch, cfg.batch_size, cfg.net.history, cfg.net.image_size, cfg.net.attention_dim,
+                     np.random.default_rng(0))
 for _ in range(warmup):
-    train_step(net, opt, *batch, grad_clip=0.2)
+    train_step(net, opt, *batch, grad_clip=cfg.grad_clip)
 f0, times = resource.getrusage(resource.RUSAGE_SELF).ru_minflt, []
 for _ in range(steps):
     t = time.perf_counter()
-    train_step(net, opt, *batch, grad_clip=0.2)
+    train_step(net, opt, *batch, grad_clip=cfg.grad_clip)
     times.append(time.perf_counter() - t)
 faults = resource.getrusage(resource.RUSAGE_SELF).ru_minflt - f0
 print(json.dumps({"ms": 1e3 * sorted(times)[len(times) // 2], "faults": faults / steps}))

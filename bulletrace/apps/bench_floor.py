@@ -3,11 +3,10 @@
 The attention tick is the encoder's convolutions (ResNet-18's stem, layer1 and layer2). Their
 multiply-accumulates are counted here from the network itself (forward hooks on every Conv2d
 and Linear, at each input size), and one core's float32 rate is measured on dense products it
-runs well (square matrix products in PyTorch and in ONNX Runtime, one thread; the best of them):
-a direct convolution cannot run faster in float32 than ``2 · MACs / rate``, whatever the
-runtime. Beside it, the encoder as the controllers run it (ONNX Runtime, float32, folded
-BatchNorm), in the same run. Fewer multiplications (Winograd or FFT convolutions) or fewer bits
-(the 8-bit encoder) are the only ways under it.
+runs well (square matrix products in PyTorch and in ONNX Runtime, one thread; the best of them).
+``2 · MACs / rate`` is then an empirical floor for a direct float32 convolution: a measured rate,
+not the core's datasheet peak, so it moves with the host. Beside it, the encoder as the
+controllers run it (ONNX Runtime, float32, folded BatchNorm), in the same run.
 """
 
 from __future__ import annotations

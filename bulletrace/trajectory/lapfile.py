@@ -193,8 +193,7 @@ def load_lap(path: str | Path, track: Track | None = None) -> SampledLap:
     manifest that records the track's hash, laps made for other gates are a ValueError.
     """
     path = Path(path)
-    manifest_path = path.parent / "manifest.yaml"
-    return _load_lap(path, track, read_manifest(manifest_path) if manifest_path.exists() else None)
+    return _load_lap(path, track, _folder_manifest(path.parent))
 
 
 def load_laps(folder: str | Path, names: Iterable[str], track: Track | None = None) -> dict[str, SampledLap]:
@@ -202,9 +201,14 @@ def load_laps(folder: str | Path, names: Iterable[str], track: Track | None = No
     once (a lap set's manifest holds every lap's entry: parsing it per lap cost 0.08 s each here).
     """
     folder = Path(folder)
-    manifest_path = folder / "manifest.yaml"
-    manifest = read_manifest(manifest_path) if manifest_path.exists() else None
+    manifest = _folder_manifest(folder)
     return {name: _load_lap(folder / f"{name}.csv", track, manifest) for name in names}
+
+
+def _folder_manifest(folder: Path) -> dict[str, Any] | None:
+    """The lap folder's ``manifest.yaml``, validated, or None when it has none."""
+    path = folder / "manifest.yaml"
+    return read_manifest(path) if path.exists() else None
 
 
 def _load_lap(path: Path, track: Track | None, manifest: dict[str, Any] | None) -> SampledLap:
