@@ -2,9 +2,16 @@
 
 Backends (:class:`Backend`):
 
-- ``process``: a ``spawn``-ed process pool on this machine (PyBullet clients, CasADi
-  functions and torch do not survive a fork reliably); ``workers <= 1`` runs the items in
-  this process, which keeps tracebacks and profiling simple.
+- ``process``: a process pool on this machine; ``workers <= 1`` runs the items in this
+  process, which keeps tracebacks and profiling simple. Its workers are forked from a
+  server process that has only imported :data:`WORKER_PRELOAD` (multiprocessing's
+  ``forkserver``), so a new worker starts with torch, ONNX and bulletrace already imported
+  (a spawned one spends ~3.5 s importing them, in every pool, every DAgger round). Nothing
+  that does not survive a fork (a PyBullet client, a CasADi function, a torch or ONNX
+  Runtime session) exists in the server: each worker makes its own after the fork. Each
+  worker takes the driver's environment variables as they are when the pool starts. Where
+  the platform has no forkserver, or ``BULLETRACE_WORKER_START=spawn``, workers are
+  spawned.
 - ``ray``: one Ray task per item, at most ``workers`` in flight, on a running Ray
   (``ray.init`` already called), on a cluster (``address="auto"`` or ``"host:port"``), or on
   a local instance started for this process (``address=None``: ``workers`` CPUs, no
@@ -175,31 +182,83 @@ def run_parallel(fn: Callable[[Any, Any], Any], items: Sequence[Any], workers: i
 _SHARED: Any = None  # a pool worker's copy of ``shared`` (set once by the initializer)
 
 
-#: Seconds between a pool worker's checks that its driver is still alive.
-ORPHAN_CHECK_S = 0.5
-
-
-def _exit_when_orphaned(parent: int) -> None:
-    """Ends this worker process once its parent (the driver) is gone: a driver killed with
+def _exit_when_orphaned() -> None:
+    """Ends this worker process once the driver that started it is gone: a driver killed with
     kill -9 cannot shut its pool down, and its workers would otherwise run on unseen.
+
+    The driver holds the write end of a pipe whose read end is the worker's
+    ``multiprocessing.parent_process().sentinel``; it turns readable when the driver's end
+    closes, which its death does. (A forked worker's parent is the forkserver, which lives as
+    long as any of its workers: its process id would not tell.)
     """
     import threading
-    import time
+    from multiprocessing.connection import wait as wait_ready
+
+    parent = mp.parent_process()
+    if parent is None:
+        return
+    sentinel = parent.sentinel
 
     def watch() -> None:
-        while True:
-            time.sleep(ORPHAN_CHECK_S)
-            if os.getppid() != parent:  # re-parented: the driver died
-                os._exit(1)
+        wait_ready([sentinel])
+        os._exit(1)
 
     threading.Thread(target=watch, name="bulletrace-orphan-watch", daemon=True).start()
 
 
-def _init_worker(shared: Any, parent: int | None = None) -> None:
+#: Modules a pool's worker processes start with, imported once by the forkserver: the slow ones
+#: (torch ~1.3 s, onnx ~0.8 s) and the flight workers' own; a name that does not import (an
+#: optional package) is skipped. ``__main__`` as multiprocessing does by default. Not
+#: ``onnxruntime``: it starts a thread when imported (a fork copies only the forking thread),
+#: and imports in 0.03 s. The threads numpy's and OpenCV's OpenBLAS start are fork-safe (OpenBLAS
+#: shuts its pool down around a fork); ``tests/test_parallel.py`` runs BLAS, OpenCV, torch and
+#: ONNX Runtime in forked workers.
+WORKER_PRELOAD = ("__main__", "numpy", "cv2", "torch", "torch.onnx", "pybullet", "casadi", "onnx",
+                  "bulletrace.flights.policy_flights", "bulletrace.flights.collect", "bulletrace.evaluation.protocol",
+                  "bulletrace.vision.inference", "bulletrace.vision.attention_encoder", "bulletrace.vision.features",
+                  "bulletrace.control.mpc")
+
+#: The environment variable that picks how pool workers start: ``forkserver`` (the default where
+#: the platform has it) or ``spawn``.
+WORKER_START_ENV = "BULLETRACE_WORKER_START"
+
+
+def pool_context() -> Any:
+    """The multiprocessing context the process pool starts its workers with: ``forkserver``
+    preloading :data:`WORKER_PRELOAD`, or ``spawn`` (no forkserver on this platform, or
+    ``BULLETRACE_WORKER_START=spawn``); ValueError for another value of that variable.
+    """
+    wanted = os.environ.get(WORKER_START_ENV, "forkserver")
+    if wanted not in ("forkserver", "spawn"):
+        raise ValueError(f"{WORKER_START_ENV}={wanted!r}: expected forkserver or spawn")
+    if wanted == "spawn" or "forkserver" not in mp.get_all_start_methods():
+        return mp.get_context("spawn")
+    ctx = mp.get_context("forkserver")
+    ctx.set_forkserver_preload(list(WORKER_PRELOAD))  # read when the server starts; later calls change nothing
+    return ctx
+
+
+def start_worker_server(workers: int | Backend) -> None:
+    """Start the process pool's forkserver now, if ``workers`` will use one: it imports
+    :data:`WORKER_PRELOAD` in the background (~3.5 s on one core) while the caller prepares its
+    job, instead of when the first pool starts. Nothing happens for Ray, one worker, or spawn.
+    """
+    backend = as_backend(workers)
+    if backend.kind != "process" or backend.workers <= 1:
+        return
+    if pool_context().get_start_method() == "forkserver":
+        from multiprocessing import forkserver
+
+        forkserver.ensure_running()
+
+
+def _init_worker(shared: Any, environ: dict[str, str] | None = None) -> None:
     global _SHARED
     _SHARED = shared
-    if parent is not None:
-        _exit_when_orphaned(parent)
+    if environ is not None:  # a forked worker has the server's environment: take the driver's, as a spawned one does
+        os.environ.clear()
+        os.environ.update(environ)
+    _exit_when_orphaned()
 
 
 def _call_pooled(fn: Callable[[Any, Any], Any], item: Any) -> Any:
@@ -212,8 +271,8 @@ def _run_pool(fn, items, backend: Backend, shared) -> Iterator[Any]:
     failed: list[tuple[int, str]] = []
     while pending:
         done: set[int] = set()
-        pool = ProcessPoolExecutor(max_workers=min(backend.workers, len(pending)), mp_context=mp.get_context("spawn"),
-                                   initializer=_init_worker, initargs=(shared, os.getpid()))
+        pool = ProcessPoolExecutor(max_workers=min(backend.workers, len(pending)), mp_context=pool_context(),
+                                   initializer=_init_worker, initargs=(shared, dict(os.environ)))
         try:
             futures = {pool.submit(_call_pooled, fn, items[i]): i for i in pending}
             waiting = set(futures)

@@ -274,3 +274,43 @@ def test_room_setting_is_validated():
 
     with pytest.raises(ConfigError, match="room"):
         WorldConfig(camera=CameraConfig(room="painted")).validate("<test>", "")
+
+
+def _clip_reference(poly: np.ndarray, normal: np.ndarray, offset: float) -> np.ndarray:
+    """Sutherland-Hodgman on a half-plane x @ normal >= offset, in numpy (the painter's before issue 23)."""
+    side = poly @ normal - offset
+    out = []
+    for i in range(len(poly)):
+        j = (i + 1) % len(poly)
+        if side[i] >= 0:
+            out.append(poly[i])
+        if (side[i] >= 0) != (side[j] >= 0):
+            out.append(poly[i] + side[i] / (side[i] - side[j]) * (poly[j] - poly[i]))
+    return np.array(out).reshape(-1, poly.shape[1])
+
+
+def test_room_polygon_clipping_matches_sutherland_hodgman():
+    """The painter's plain-float clip gives the numpy form's vertices (within 1e-12 m) on random
+    convex polygons against axis half-planes through, beside and beyond them."""
+    from bulletrace.sim.room import RoomPainter
+
+    rng = np.random.default_rng(3)
+    cases = 0
+    for _ in range(300):
+        d = int(rng.integers(2, 4))
+        angles = np.sort(rng.uniform(0, 2 * np.pi, int(rng.integers(3, 9))))
+        poly = np.zeros((len(angles), d))
+        poly[:, 0], poly[:, 1] = np.cos(angles), np.sin(angles)
+        if d == 3:
+            poly[:, 2] = rng.uniform(-2, 2)
+        poly = poly * rng.uniform(0.1, 50) + rng.uniform(-20, 20, d)
+        axis, sign = int(rng.integers(d)), float(rng.choice([-1.0, 1.0]))
+        offset = float(sign * poly[:, axis].mean() + rng.uniform(-30, 30))
+        normal = np.zeros(d)
+        normal[axis] = sign
+        got = np.array(RoomPainter._clip([tuple(v) for v in poly.tolist()], axis, sign, offset)).reshape(-1, d)
+        want = _clip_reference(poly, normal, offset)
+        assert got.shape == want.shape
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
+        cases += bool(0 < len(want) and not np.array_equal(want, poly))  # cut through (not all kept or all dropped)
+    assert cases > 50

@@ -25,7 +25,16 @@ import pytest
 from bulletrace.dataset import EpisodeDataset, read_episode
 from bulletrace.evaluation.protocol import EvalConfig, evaluate
 from bulletrace.flights.collect import CollectConfig, collect
-from bulletrace.parallel import Backend, WorkerDied, is_loopback, parse_ray_address, ray_session, run_parallel
+from bulletrace.parallel import (
+    WORKER_START_ENV,
+    Backend,
+    WorkerDied,
+    is_loopback,
+    parse_ray_address,
+    pool_context,
+    ray_session,
+    run_parallel,
+)
 
 ROOT = Path(__file__).resolve().parent.parent
 ORACLE = str(ROOT / "models" / "oracle.pt")  # blind + position: flies without a camera (~1 s a flight)
@@ -116,25 +125,43 @@ for _ in run_parallel(signal.sigtimedwait, [[signal.SIGUSR2]] * 4, Backend({kind
 """
 
 
-@pytest.mark.parametrize("kind", ["process", "ray"])
-def test_workers_end_when_their_driver_is_killed(kind):
-    """kill -9 of a driver leaves no process behind: each pool worker watches its parent; a local
-    Ray's reaper ends its GCS, raylet and workers, and its agents follow their raylet (~1 min)."""
+def _busy_workers(kind: str, procs: list) -> int:
+    """How many of a driver's descendants ``procs`` are its workers: Ray's tasks; a pool's spawned
+    workers (``spawn_main``) or forked ones (the forkserver's children).
+    """
+    import psutil
+
+    names = {}
+    for p in procs:
+        try:
+            names[p.pid] = (" ".join(p.cmdline()), p.ppid())
+        except psutil.Error:  # ended meanwhile
+            pass
+    if kind == "ray":
+        return sum("ray::_ray_task" in n for n, _ in names.values())
+    servers = {pid for pid, (n, _) in names.items() if "forkserver" in n}
+    return sum("spawn_main" in n or parent in servers for n, parent in names.values())
+
+
+@pytest.mark.parametrize("kind,start", [("process", "forkserver"), ("process", "spawn"), ("ray", None)])
+def test_workers_end_when_their_driver_is_killed(kind, start):
+    """kill -9 of a driver leaves no process behind: each pool worker watches its parent (the
+    driver, or the forkserver, which ends with it); a local Ray's reaper ends its GCS, raylet and
+    workers, and its agents follow their raylet (~1 min)."""
     import psutil
 
     if kind == "ray":
         pytest.importorskip("ray")
+    env = {**os.environ, **({WORKER_START_ENV: start} if start else {})}
     driver = subprocess.Popen([sys.executable, "-c", _ORPHAN_DRIVER.format(kind=kind)], cwd=ROOT,
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    busy = "spawn_main" if kind == "process" else "ray::_ray_task"
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
     spawned: list = []
     try:
         proc, deadline = psutil.Process(driver.pid), time.monotonic() + 180
         while time.monotonic() < deadline:  # both workers started and inside their item
             time.sleep(0.5)
             spawned = proc.children(recursive=True)
-            names = [" ".join(c.cmdline()) for c in spawned if c.is_running()]
-            if sum(busy in n for n in names) >= 2:
+            if _busy_workers(kind, spawned) >= 2:
                 break
         else:
             pytest.fail(f"the driver's {kind} workers did not start")
@@ -254,3 +281,58 @@ def test_results_and_errors_of_the_function_itself():
     assert sorted(run_parallel(operator.truediv, [1, 2, 3, 4], Backend("process", 2), shared=2)) == [0.5, 1, 1.5, 2]
     with pytest.raises(ZeroDivisionError):  # raised by fn: not retried, propagated as itself
         list(run_parallel(operator.truediv, [1, 2, 3, 4], Backend("process", 2), shared=0))
+
+
+def _libraries_in_a_worker(item: int, shared: str) -> dict:
+    """What a worker computes with each library the forkserver preloads (BLAS, OpenCV's parallel
+    filters, torch on two threads, an ONNX Runtime session), and what it sees of the environment.
+    """
+    import cv2
+    import torch
+
+    from bulletrace.vision.inference import OrtForward
+
+    rng = np.random.default_rng(item)
+    a = rng.standard_normal((600, 600))
+    img = rng.integers(0, 256, (480, 640, 3), dtype=np.uint8)
+    torch.set_num_threads(2)
+    torch.manual_seed(item)
+    net = torch.nn.Sequential(torch.nn.Conv2d(3, 4, 3), torch.nn.ReLU())
+    x = torch.randn(1, 3, 16, 16)
+    out = {"blas": float(np.trace(a @ a.T)), "cv2": float(cv2.GaussianBlur(img, (9, 9), 2).astype(float).sum()),
+           "torch": float((torch.from_numpy(a) @ torch.from_numpy(a)).sum()), "env": os.environ.get(shared)}
+    try:
+        out["ort"] = float(OrtForward(net, x)(x).sum())
+        out["ort_ref"] = float(net(x).detach().sum())
+    except ImportError:  # ONNX Runtime not installed: the rest still counts
+        pass
+    return out
+
+
+def test_pool_workers_take_the_drivers_environment_and_run_every_library(monkeypatch):
+    """Workers forked from the forkserver compute what this process computes with BLAS, OpenCV,
+    torch and ONNX Runtime (relative 1e-9 / 1e-6), and see the environment as it is when each pool
+    starts (the server itself started with an older one), as spawned workers do."""
+    if "forkserver" in mp.get_all_start_methods():
+        assert pool_context().get_start_method() == "forkserver"
+    for value in ("first", "second"):
+        monkeypatch.setenv("BULLETRACE_TEST_VALUE", value)
+        results = list(run_parallel(_libraries_in_a_worker, [1, 2], Backend("process", 2), "BULLETRACE_TEST_VALUE"))
+        for r in results:
+            assert r["env"] == value
+        for item in (1, 2):
+            mine = _libraries_in_a_worker(item, "BULLETRACE_TEST_VALUE")
+            theirs = next(r for r in results if r["blas"] == pytest.approx(mine["blas"], rel=1e-9))
+            for key in ("cv2", "torch"):
+                assert theirs[key] == pytest.approx(mine[key], rel=1e-9)
+            if "ort" in theirs:
+                assert theirs["ort"] == pytest.approx(theirs["ort_ref"], rel=1e-5, abs=1e-5)
+
+
+def test_worker_start_method_is_chosen_by_the_environment(monkeypatch):
+    monkeypatch.setenv(WORKER_START_ENV, "spawn")
+    assert pool_context().get_start_method() == "spawn"
+    assert sorted(run_parallel(_die_on, [1, 2], Backend("process", 2), shared=0)) == [2, 4]
+    monkeypatch.setenv(WORKER_START_ENV, "fork")
+    with pytest.raises(ValueError, match="BULLETRACE_WORKER_START='fork': expected forkserver or spawn"):
+        pool_context()

@@ -33,7 +33,7 @@ from bulletrace.flights.policy_flights import FlightSpec, fly_eval, fly_offline
 from bulletrace.flights.user_policy import PREFIX, is_policy, load_policy, source_sha256
 from bulletrace.flights.workers import flight_assets, write_result
 from bulletrace.limits import FlightSettings
-from bulletrace.parallel import Backend, run_parallel
+from bulletrace.parallel import Backend, run_parallel, start_worker_server
 from bulletrace.sim.track import Track
 from bulletrace.tables import record_settings, table, write_text_atomic
 
@@ -138,6 +138,8 @@ def evaluate(checkpoint: str, cfg: EvalConfig, out_dir: str | Path, workers: int
     record_settings(out / "config.json", {"checkpoint_sha": flown, "config": settings_of(cfg)}, "an evaluation")
     ds = EpisodeDataset(out / "flights")
     todo = [s for s in specs if not ds.has(s.name)]
+    if todo:
+        start_worker_server(workers)
     tasks = [{"config": cfg, "spec": s, "checkpoint": checkpoint, "keep_frames": specs.index(s) < video_flights}
              for s in todo]
     shared = flight_assets(track, cfg.laps_dir, [s.lap for s in todo]) if todo else None

@@ -31,7 +31,7 @@ from bulletrace.flights.laps import episode_name, lap_set_sha256, perturbed_star
 from bulletrace.flights.rollout import STATE_SOURCES, Episode, RolloutConfig, rollout
 from bulletrace.flights.workers import episode_result, flight_assets, worker_cache, write_result
 from bulletrace.limits import FlightSettings
-from bulletrace.parallel import Backend, run_parallel
+from bulletrace.parallel import Backend, run_parallel, start_worker_server
 from bulletrace.sim.camera import CameraConfig
 from bulletrace.sim.track import Track, load_track
 from bulletrace.sim.world import QuadState, World, WorldConfig
@@ -173,6 +173,8 @@ def collect(cfg: CollectConfig, out: str | Path, workers: int | Backend = 1, pro
         {"config": cfg, "entry": entry, "rep": r} for entry in entries for r in range(cfg.repetitions)
         if not ds.has(episode_name(Path(entry["file"]).stem, r))]
     rows: list[dict[str, Any]] = []
+    if tasks:
+        start_worker_server(workers)
     shared = flight_assets(cfg.track, cfg.laps_dir, [Path(t["entry"]["file"]).stem for t in tasks]) if tasks else None
     bar = tqdm(total=len(tasks), desc=f"collect {cfg.mode}", unit="ep", disable=not progress)
     for result in run_parallel(_collect_flight, tasks, workers, shared):

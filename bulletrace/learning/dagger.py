@@ -54,7 +54,7 @@ from bulletrace.flights.rollout import STATE_SOURCES
 from bulletrace.flights.workers import flight_assets, write_result
 from bulletrace.learning.dagger_data import DaggerData
 from bulletrace.limits import FlightSettings
-from bulletrace.parallel import Backend, run_parallel
+from bulletrace.parallel import Backend, run_parallel, start_worker_server
 from bulletrace.sim.track import Track
 from bulletrace.tables import record_settings, write_text_atomic
 
@@ -334,6 +334,8 @@ def train_dagger(cfg: DaggerConfig, out_dir: str | Path, workers: int | Backend 
     normalisation (round 0), train, record, save.
     """
     cfg.validate()
+    start_worker_server(workers)  # the pool's workers' imports, on the other core while this prepares
+    _import_optimiser()
     out = Path(out_dir)
     tracks = _load_tracks(cfg)
     laps = _training_laps(cfg, tracks)
@@ -374,6 +376,14 @@ def train_dagger(cfg: DaggerConfig, out_dir: str | Path, workers: int | Backend 
         write_text_atomic(log_path, json.dumps(log, indent=1))
         plot_log(log, out / "log.png")
     return log
+
+
+def _import_optimiser() -> None:
+    """Import what torch's first optimiser imports (``torch._dynamo``, ~1.5 s, which
+    ``torch.optim`` loads on first use): before the flights, while the pool's forkserver imports
+    too, rather than on the first round's training time.
+    """
+    import torch._dynamo  # noqa: F401
 
 
 def _embedded_networks(cfg: DaggerConfig) -> tuple[dict[str, Any] | None, dict[str, Any] | None]:

@@ -210,8 +210,8 @@ class RoomPainter:
         self.faces = list(faces)
         c = model.cfg
         self._mask = np.zeros((c.height, c.width), np.uint8)
-        self._image_edges = [(np.array([1.0, 0.0]), -1.0), (np.array([-1.0, 0.0]), -c.width),
-                             (np.array([0.0, 1.0]), -1.0), (np.array([0.0, -1.0]), -c.height)]
+        # The image's half-planes, each as (axis, sign, offset): sign * uv[axis] >= offset.
+        self._image_edges = [(0, 1.0, -1.0), (0, -1.0, -float(c.width)), (1, 1.0, -1.0), (1, -1.0, -float(c.height))]
         self._top = max(float(f.corners[:, 2].max()) for f in self.faces) if self.faces else 0.0
         self._warned = False
 
@@ -221,32 +221,40 @@ class RoomPainter:
         return p[2] <= self._top and all((p - f.origin) @ f.normal > 0 for f in self.faces)
 
     @staticmethod
-    def _clip(poly: np.ndarray, normal: np.ndarray, offset: float) -> np.ndarray:
-        """The convex polygon (N, d) cut to its part with ``x @ normal >= offset`` (Sutherland-Hodgman)."""
-        side = poly @ normal - offset
+    def _clip(poly: list[tuple[float, ...]], axis: int, sign: float, offset: float) -> list[tuple[float, ...]]:
+        """The convex polygon (a list of points) cut to its part with ``sign * x[axis] >= offset``
+        (Sutherland-Hodgman). Plain floats: a face has 4-8 vertices, and numpy's per-call cost
+        made this a third of the painter's time; the arithmetic is the same, value for value.
+        """
+        side = [sign * v[axis] - offset for v in poly]
         out = []
-        for i in range(len(poly)):
-            j = (i + 1) % len(poly)
-            if side[i] >= 0:
+        n = len(poly)
+        for i in range(n):
+            j = (i + 1) % n
+            si, sj = side[i], side[j]
+            if si >= 0:
                 out.append(poly[i])
-            if (side[i] >= 0) != (side[j] >= 0):
-                out.append(poly[i] + side[i] / (side[i] - side[j]) * (poly[j] - poly[i]))
-        return np.array(out)
+            if (si >= 0) != (sj >= 0):
+                t = si / (si - sj)
+                out.append(tuple(a + t * (b - a) for a, b in zip(poly[i], poly[j])))
+        return out
 
     def _visible_polygon(self, face: RoomFace, centre: np.ndarray, r_wc: np.ndarray) -> np.ndarray:
         """Pixel polygon (N, 2) of the face's visible part in TinyRenderer's pixel grid; N < 3: none."""
         c, K = self.model.cfg, self.model.K
-        poly = (face.corners - centre) @ r_wc  # camera frame
-        for normal, offset in ((np.array([0.0, 0.0, 1.0]), c.near), (np.array([0.0, 0.0, -1.0]), -c.far)):
-            poly = self._clip(poly, normal, offset)
+        poly: list[tuple[float, ...]] = [tuple(v) for v in ((face.corners - centre) @ r_wc).tolist()]  # camera frame
+        for sign, offset in ((1.0, c.near), (-1.0, -c.far)):
+            poly = self._clip(poly, 2, sign, offset)
             if len(poly) < 3:
-                return poly
-        uv = poly[:, :2] / poly[:, 2:] * [K[0, 0], K[1, 1]] + K[:2, 2] + TINY_PIXEL_OFFSET
-        for normal, offset in self._image_edges:  # far-off vertices would slow the rasteriser
-            uv = self._clip(uv, normal, offset)
+                return np.array(poly)
+        fx, fy, cx, cy = float(K[0, 0]), float(K[1, 1]), float(K[0, 2]), float(K[1, 2])
+        ox, oy = float(TINY_PIXEL_OFFSET[0]), float(TINY_PIXEL_OFFSET[1])
+        uv: list[tuple[float, ...]] = [(x / z * fx + cx + ox, y / z * fy + cy + oy) for x, y, z in poly]
+        for axis, sign, offset in self._image_edges:  # far-off vertices would slow the rasteriser
+            uv = self._clip(uv, axis, sign, offset)
             if len(uv) < 3:
                 break
-        return uv
+        return np.array(uv)
 
     def paint(self, image: np.ndarray, where: np.ndarray, centre: np.ndarray, r_wc: np.ndarray) -> None:
         """Paint the faces into ``image`` (H, W, 3) uint8 where ``where`` (H, W) uint8 is non-zero.
