@@ -17,6 +17,7 @@ import pybullet as pb
 from bulletrace.apps.bench_allocator import bench_allocator
 from bulletrace.apps.bench_floor import bench_floor
 from bulletrace.apps.bench_mpc import bench_mpc
+from bulletrace.apps.bench_pool import bench_pool
 from bulletrace.apps.bench_training import bench_training
 from bulletrace.flights.rollout import Observation, RolloutConfig, rollout
 from bulletrace.geometry import GRAVITY
@@ -56,7 +57,7 @@ def bench_physics(seconds: float = 20.0) -> dict:
     return {"physics_steps_per_s": n / el, "physics_hz": w.cfg.physics_hz}
 
 
-def bench_camera(sizes=((400, 300), (800, 600)), frames: int = 30) -> dict:
+def bench_camera(sizes=((200, 150), (400, 300), (800, 600)), frames: int = 30) -> dict:
     """FPV frames/s beside a raw getCameraImage of the same PyBullet scene, matrices, size and flags.
 
     For each room mode (see :class:`bulletrace.sim.camera.CameraConfig`): with ``warp`` (the
@@ -410,4 +411,5 @@ BENCHMARKS: dict[str, Callable[[], dict]] = {
     "training": bench_training,
     "floor": bench_floor,
     "allocator": bench_allocator,
+    "pool": bench_pool,
 }
