@@ -4,7 +4,7 @@ Backends (:class:`Backend`):
 
 - ``process``: a process pool on this machine; ``workers <= 1`` runs the items in this
   process, which keeps tracebacks and profiling simple. Its workers are forked from a
-  server process that has only imported :data:`WORKER_PRELOAD` (multiprocessing's
+  server process that has only imported :data:`~bulletrace.worker_start.WORKER_PRELOAD` (multiprocessing's
   ``forkserver``), so a new worker starts with torch, ONNX and bulletrace already imported
   (a spawned one spends ~3.5 s importing them, in every pool, every DAgger round). Nothing
   that does not survive a fork (a PyBullet client, a CasADi function, a torch or ONNX
@@ -52,6 +52,8 @@ from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+from bulletrace.worker_start import ensure_server, pool_context
 
 BACKENDS = ("process", "ray")
 
@@ -189,7 +191,8 @@ def _exit_when_orphaned() -> None:
     The driver holds the write end of a pipe whose read end is the worker's
     ``multiprocessing.parent_process().sentinel``; it turns readable when the driver's end
     closes, which its death does. (A forked worker's parent is the forkserver, which lives as
-    long as any of its workers: its process id would not tell.)
+    long as any of its workers: its process id would not tell.) A process the driver forks
+    itself while a pool runs inherits that end, and keeps the workers alive until it ends too.
     """
     import threading
     from multiprocessing.connection import wait as wait_ready
@@ -206,56 +209,26 @@ def _exit_when_orphaned() -> None:
     threading.Thread(target=watch, name="bulletrace-orphan-watch", daemon=True).start()
 
 
-#: Modules a pool's worker processes start with, imported once by the forkserver: the slow ones
-#: (torch ~1.3 s, onnx ~0.8 s) and the flight workers' own; a name that does not import (an
-#: optional package) is skipped. ``__main__`` as multiprocessing does by default. Not
-#: ``onnxruntime``: it starts a thread when imported (a fork copies only the forking thread),
-#: and imports in 0.03 s. The threads numpy's and OpenCV's OpenBLAS start are fork-safe (OpenBLAS
-#: shuts its pool down around a fork); ``tests/test_parallel.py`` runs BLAS, OpenCV, torch and
-#: ONNX Runtime in forked workers.
-WORKER_PRELOAD = ("__main__", "numpy", "cv2", "torch", "torch.onnx", "pybullet", "casadi", "onnx",
-                  "bulletrace.flights.policy_flights", "bulletrace.flights.collect", "bulletrace.evaluation.protocol",
-                  "bulletrace.vision.inference", "bulletrace.vision.attention_encoder", "bulletrace.vision.features",
-                  "bulletrace.control.mpc")
-
-#: The environment variable that picks how pool workers start: ``forkserver`` (the default where
-#: the platform has it) or ``spawn``.
-WORKER_START_ENV = "BULLETRACE_WORKER_START"
-
-
-def pool_context() -> Any:
-    """The multiprocessing context the process pool starts its workers with: ``forkserver``
-    preloading :data:`WORKER_PRELOAD`, or ``spawn`` (no forkserver on this platform, or
-    ``BULLETRACE_WORKER_START=spawn``); ValueError for another value of that variable.
-    """
-    wanted = os.environ.get(WORKER_START_ENV, "forkserver")
-    if wanted not in ("forkserver", "spawn"):
-        raise ValueError(f"{WORKER_START_ENV}={wanted!r}: expected forkserver or spawn")
-    if wanted == "spawn" or "forkserver" not in mp.get_all_start_methods():
-        return mp.get_context("spawn")
-    ctx = mp.get_context("forkserver")
-    ctx.set_forkserver_preload(list(WORKER_PRELOAD))  # read when the server starts; later calls change nothing
-    return ctx
-
-
-def start_worker_server(workers: int | Backend) -> None:
-    """Start the process pool's forkserver now, if ``workers`` will use one: it imports
-    :data:`WORKER_PRELOAD` in the background (~3.5 s on one core) while the caller prepares its
-    job, instead of when the first pool starts. Nothing happens for Ray, one worker, or spawn.
+def start_worker_server(workers: int | Backend, items: int = 2) -> None:
+    """Start the process pool's forkserver now, if ``workers`` will use one for ``items`` items:
+    it imports :data:`~bulletrace.worker_start.WORKER_PRELOAD` in the background (~3.5 s on one core) while the caller
+    prepares its job, instead of when the first pool starts. Nothing happens for Ray, one worker,
+    fewer than two items (they run in this process), or spawn.
     """
     backend = as_backend(workers)
-    if backend.kind != "process" or backend.workers <= 1:
+    if backend.kind != "process" or backend.workers <= 1 or items < 2:
         return
     if pool_context().get_start_method() == "forkserver":
-        from multiprocessing import forkserver
-
-        forkserver.ensure_running()
+        ensure_server()
 
 
 def _init_worker(shared: Any, environ: dict[str, str] | None = None) -> None:
     global _SHARED
     _SHARED = shared
-    if environ is not None:  # a forked worker has the server's environment: take the driver's, as a spawned one does
+    # A forked worker has the server's environment: it takes the driver's, as a spawned one has
+    # it. (What a library read once when the server loaded it, such as OpenBLAS's thread count,
+    # keeps the server's value: the driver's when the server started.)
+    if environ is not None:
         os.environ.clear()
         os.environ.update(environ)
     _exit_when_orphaned()
@@ -271,7 +244,10 @@ def _run_pool(fn, items, backend: Backend, shared) -> Iterator[Any]:
     failed: list[tuple[int, str]] = []
     while pending:
         done: set[int] = set()
-        pool = ProcessPoolExecutor(max_workers=min(backend.workers, len(pending)), mp_context=pool_context(),
+        ctx = pool_context()
+        if ctx.get_start_method() == "forkserver":
+            ensure_server()
+        pool = ProcessPoolExecutor(max_workers=min(backend.workers, len(pending)), mp_context=ctx,
                                    initializer=_init_worker, initargs=(shared, dict(os.environ)))
         try:
             futures = {pool.submit(_call_pooled, fn, items[i]): i for i in pending}

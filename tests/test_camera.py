@@ -301,8 +301,9 @@ def test_room_polygon_clipping_matches_sutherland_hodgman():
         angles = np.sort(rng.uniform(0, 2 * np.pi, int(rng.integers(3, 9))))
         poly = np.zeros((len(angles), d))
         poly[:, 0], poly[:, 1] = np.cos(angles), np.sin(angles)
-        if d == 3:
-            poly[:, 2] = rng.uniform(-2, 2)
+        if d == 3:  # a planar polygon, tilted: every axis, z (the near and far planes) included, cuts it
+            q, _ = np.linalg.qr(rng.standard_normal((3, 3)))
+            poly = poly @ q
         poly = poly * rng.uniform(0.1, 50) + rng.uniform(-20, 20, d)
         axis, sign = int(rng.integers(d)), float(rng.choice([-1.0, 1.0]))
         offset = float(sign * poly[:, axis].mean() + rng.uniform(-30, 30))
@@ -314,3 +315,48 @@ def test_room_polygon_clipping_matches_sutherland_hodgman():
         np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
         cases += bool(0 < len(want) and not np.array_equal(want, poly))  # cut through (not all kept or all dropped)
     assert cases > 50
+
+
+def _visible_polygon_reference(painter, face, centre, r_wc):
+    """RoomPainter._visible_polygon as it was in numpy (before issue 23), for the comparison below."""
+    from bulletrace.sim.room import TINY_PIXEL_OFFSET
+
+    c, K = painter.model.cfg, painter.model.K
+    poly = (face.corners - centre) @ r_wc
+    for normal, offset in ((np.array([0.0, 0.0, 1.0]), c.near), (np.array([0.0, 0.0, -1.0]), -c.far)):
+        poly = _clip_reference(poly, normal, offset)
+        if len(poly) < 3:
+            return poly
+    uv = poly[:, :2] / poly[:, 2:] * [K[0, 0], K[1, 1]] + K[:2, 2] + TINY_PIXEL_OFFSET
+    edges = [(np.array([1.0, 0.0]), -1.0), (np.array([-1.0, 0.0]), -c.width),
+             (np.array([0.0, 1.0]), -1.0), (np.array([0.0, -1.0]), -c.height)]
+    for normal, offset in edges:
+        uv = _clip_reference(uv, normal, offset)
+        if len(uv) < 3:
+            break
+    return uv
+
+
+def test_room_visible_polygons_are_the_numpy_forms_exactly():
+    """Every face's visible pixel polygon from 200 random camera poses in the flat room equals the
+    numpy form's bit for bit (the painted images therefore too)."""
+    from bulletrace.geometry import quat_to_rot
+
+    rng = np.random.default_rng(5)
+    with World("flat", WorldConfig(camera=CameraConfig(width=200, height=150))) as w:
+        cam = w.require_camera()
+        painter = cam.painter
+        assert painter is not None
+        a = w.track.arena
+        clipped = 0
+        for _ in range(200):
+            centre = rng.uniform(np.asarray(a.low) + 0.3, np.asarray(a.high) - 0.3)
+            q = rng.standard_normal(4)
+            r_wc = quat_to_rot(q / np.linalg.norm(q)) @ cam.R_body_cam
+            for face in painter.faces:
+                got = painter._visible_polygon(face, centre, r_wc)
+                want = _visible_polygon_reference(painter, face, centre, r_wc)
+                assert np.array_equal(got.reshape(-1, want.shape[1] if want.ndim == 2 else 2),
+                                      want.reshape(-1, want.shape[1] if want.ndim == 2 else 2))
+                clipped += len(want) >= 3
+        assert clipped > 200  # faces in view, not only empty polygons

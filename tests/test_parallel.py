@@ -25,16 +25,8 @@ import pytest
 from bulletrace.dataset import EpisodeDataset, read_episode
 from bulletrace.evaluation.protocol import EvalConfig, evaluate
 from bulletrace.flights.collect import CollectConfig, collect
-from bulletrace.parallel import (
-    WORKER_START_ENV,
-    Backend,
-    WorkerDied,
-    is_loopback,
-    parse_ray_address,
-    pool_context,
-    ray_session,
-    run_parallel,
-)
+from bulletrace.parallel import Backend, WorkerDied, is_loopback, parse_ray_address, ray_session, run_parallel
+from bulletrace.worker_start import WORKER_START_ENV, pool_context
 
 ROOT = Path(__file__).resolve().parent.parent
 ORACLE = str(ROOT / "models" / "oracle.pt")  # blind + position: flies without a camera (~1 s a flight)
@@ -310,18 +302,27 @@ def _libraries_in_a_worker(item: int, shared: str) -> dict:
 
 
 def test_pool_workers_take_the_drivers_environment_and_run_every_library(monkeypatch):
-    """Workers forked from the forkserver compute what this process computes with BLAS, OpenCV,
-    torch and ONNX Runtime (relative 1e-9 / 1e-6), and see the environment as it is when each pool
-    starts (the server itself started with an older one), as spawned workers do."""
+    """Workers forked from the forkserver compute what this process computes with BLAS, OpenCV and
+    torch (relative 1e-9), run an ONNX Runtime session (equal to torch's within 1e-5), and see the
+    environment as it is when each pool starts (the server itself started with an older one), as
+    spawned workers do."""
+    import torch
+
+    monkeypatch.delenv(WORKER_START_ENV, raising=False)
     if "forkserver" in mp.get_all_start_methods():
         assert pool_context().get_start_method() == "forkserver"
+    threads = torch.get_num_threads()
     for value in ("first", "second"):
         monkeypatch.setenv("BULLETRACE_TEST_VALUE", value)
         results = list(run_parallel(_libraries_in_a_worker, [1, 2], Backend("process", 2), "BULLETRACE_TEST_VALUE"))
         for r in results:
             assert r["env"] == value
         for item in (1, 2):
-            mine = _libraries_in_a_worker(item, "BULLETRACE_TEST_VALUE")
+            try:
+                with torch.random.fork_rng():  # this process's generator and threads as they were
+                    mine = _libraries_in_a_worker(item, "BULLETRACE_TEST_VALUE")
+            finally:
+                torch.set_num_threads(threads)
             theirs = next(r for r in results if r["blas"] == pytest.approx(mine["blas"], rel=1e-9))
             for key in ("cv2", "torch"):
                 assert theirs[key] == pytest.approx(mine[key], rel=1e-9)
@@ -329,10 +330,52 @@ def test_pool_workers_take_the_drivers_environment_and_run_every_library(monkeyp
                 assert theirs["ort"] == pytest.approx(theirs["ort_ref"], rel=1e-5, abs=1e-5)
 
 
+def _parent(item: int, shared: object) -> int:
+    return os.getppid()
+
+
 def test_worker_start_method_is_chosen_by_the_environment(monkeypatch):
+    """Spawned workers are this process's children; forked ones the forkserver's."""
     monkeypatch.setenv(WORKER_START_ENV, "spawn")
     assert pool_context().get_start_method() == "spawn"
-    assert sorted(run_parallel(_die_on, [1, 2], Backend("process", 2), shared=0)) == [2, 4]
+    assert set(run_parallel(_parent, [1, 2], Backend("process", 2))) == {os.getpid()}
+    if "forkserver" in mp.get_all_start_methods():
+        monkeypatch.setenv(WORKER_START_ENV, "forkserver")
+        parents = set(run_parallel(_parent, [1, 2], Backend("process", 2)))
+        assert len(parents) == 1 and os.getpid() not in parents
     monkeypatch.setenv(WORKER_START_ENV, "fork")
     with pytest.raises(ValueError, match="BULLETRACE_WORKER_START='fork': expected forkserver or spawn"):
         pool_context()
+
+
+_SHADOW_DRIVER = """
+import bulletrace, os, sys
+from bulletrace.parallel import Backend, run_parallel
+
+def where(item, shared):
+    import bulletrace
+    return bulletrace.__file__
+
+if __name__ == "__main__":
+    print(bulletrace.__file__)
+    for f in run_parallel(where, [0, 1], Backend("process", 2)):
+        print(f)
+"""
+
+
+def test_pool_workers_import_the_drivers_bulletrace(tmp_path):
+    """A driver started from a folder that holds another ``bulletrace`` (another checkout) gives
+    its workers its own bulletrace, not the folder's: the forkserver starts without its working
+    folder on its path (Python before 3.12.8 ignores the path multiprocessing hands it)."""
+    shadow = tmp_path / "shadow"
+    (shadow / "bulletrace").mkdir(parents=True)
+    (shadow / "bulletrace" / "__init__.py").write_text("SHADOW = True\n")
+    script = tmp_path / "driver" / "driver.py"
+    script.parent.mkdir()
+    script.write_text(_SHADOW_DRIVER)
+    env = {k: v for k, v in os.environ.items() if k not in (WORKER_START_ENV, "PYTHONSAFEPATH")}
+    env["PYTHONPATH"] = str(ROOT)  # the driver's bulletrace: this checkout's, whatever the folder
+    out = subprocess.run([sys.executable, str(script)], cwd=shadow, capture_output=True, text=True, env=env,
+                         check=True).stdout.split()
+    assert len(out) == 3 and "shadow" not in out[0]
+    assert out[1] == out[0] and out[2] == out[0]

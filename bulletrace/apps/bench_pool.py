@@ -5,8 +5,9 @@ Each measurement is a fresh driver process (the forkserver belongs to a process 
 that runs two pools one after the other, as a DAgger run's rounds do: 2 workers, each item
 importing what a flight worker imports (:func:`worker_ready`). Recorded: the seconds from each
 pool's start to its last result. Spawned workers pay their imports in every pool; forked ones
-pay them once, in the server, and later pools only fork. The two start methods alternate, so that
-the host's drift falls on both alike.
+pay them once, in the server, and later pools only fork. (This driver does not start the server
+early, as ``train_dagger`` does: its first pool waits for all of the server's imports.) The two
+start methods alternate, so that the host's drift falls on both alike.
 """
 
 from __future__ import annotations
@@ -21,14 +22,15 @@ import numpy as np
 _DRIVER = """
 import json, time
 from bulletrace.apps.bench_pool import worker_ready
-from bulletrace.parallel import Backend, pool_context, run_parallel
+from bulletrace.parallel import Backend, run_parallel
+from bulletrace.worker_start import pool_context
 if __name__ == "__main__":
     seconds = []
     for _ in range(2):
         t = time.perf_counter()
-        pids = set(run_parallel(worker_ready, [0, 1], Backend("process", 2)))
+        list(run_parallel(worker_ready, [0, 1], Backend("process", 2)))
         seconds.append(time.perf_counter() - t)
-    print(json.dumps({"method": pool_context().get_start_method(), "seconds": seconds, "workers": len(pids)}))
+    print(json.dumps({"method": pool_context().get_start_method(), "seconds": seconds}))
 """
 
 
@@ -46,10 +48,10 @@ def worker_ready(item: int, shared: object) -> int:
 
 
 def pools_in_fresh_process(method: str) -> dict:
-    """``{"method", "seconds": [first pool, second pool], "workers"}`` from a new driver process
+    """``{"method", "seconds": [first pool, second pool]}`` from a new driver process
     whose pools start their workers with ``method`` (``forkserver`` or ``spawn``).
     """
-    from bulletrace.parallel import WORKER_START_ENV
+    from bulletrace.worker_start import WORKER_START_ENV
 
     env = {**os.environ, WORKER_START_ENV: method}
     out = subprocess.run([sys.executable, "-c", _DRIVER], capture_output=True, text=True, check=True, env=env)
@@ -69,8 +71,9 @@ def bench_pool(passes: int = 3) -> dict:
             runs[m].append(pools_in_fresh_process(m))
     out: dict[str, float | str] = {}
     for m, rs in runs.items():
-        if any(r["method"] != m for r in rs):
-            raise RuntimeError(f"asked for {m} workers, got {rs[0]['method']}")
+        got = {r["method"] for r in rs} - {m}
+        if got:
+            raise RuntimeError(f"asked for {m} workers, got {', '.join(sorted(got))}")
         out[f"{m}_first_pool_s"] = float(np.median([r["seconds"][0] for r in rs]))
         out[f"{m}_second_pool_s"] = float(np.median([r["seconds"][1] for r in rs]))
     return out

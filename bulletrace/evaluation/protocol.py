@@ -138,8 +138,7 @@ def evaluate(checkpoint: str, cfg: EvalConfig, out_dir: str | Path, workers: int
     record_settings(out / "config.json", {"checkpoint_sha": flown, "config": settings_of(cfg)}, "an evaluation")
     ds = EpisodeDataset(out / "flights")
     todo = [s for s in specs if not ds.has(s.name)]
-    if todo:
-        start_worker_server(workers)
+    start_worker_server(workers, len(todo))
     tasks = [{"config": cfg, "spec": s, "checkpoint": checkpoint, "keep_frames": specs.index(s) < video_flights}
              for s in todo]
     shared = flight_assets(track, cfg.laps_dir, [s.lap for s in todo]) if todo else None

@@ -173,8 +173,7 @@ def collect(cfg: CollectConfig, out: str | Path, workers: int | Backend = 1, pro
         {"config": cfg, "entry": entry, "rep": r} for entry in entries for r in range(cfg.repetitions)
         if not ds.has(episode_name(Path(entry["file"]).stem, r))]
     rows: list[dict[str, Any]] = []
-    if tasks:
-        start_worker_server(workers)
+    start_worker_server(workers, len(tasks))
     shared = flight_assets(cfg.track, cfg.laps_dir, [Path(t["entry"]["file"]).stem for t in tasks]) if tasks else None
     bar = tqdm(total=len(tasks), desc=f"collect {cfg.mode}", unit="ep", disable=not progress)
     for result in run_parallel(_collect_flight, tasks, workers, shared):

@@ -1,0 +1,73 @@
+"""How the process pool's workers start (:mod:`bulletrace.parallel`): forked from
+multiprocessing's forkserver, which has imported the slow modules once, or spawned.
+
+A spawned worker imports torch, ONNX and bulletrace (~3.5 s) before its first item, in every
+pool; a forked one starts with them imported, and only the first pool of a driver waits for the
+server's imports (:func:`bulletrace.parallel.start_worker_server` starts it early).
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import sys
+from typing import Any
+
+#: Modules a pool's worker processes start with, imported once by the forkserver: the slow ones
+#: (torch ~1.3 s, onnx ~0.8 s) and the flight workers' own; a name that does not import (an
+#: optional package) is skipped. Not ``__main__`` (the driver's script is not run in the server,
+#: so nothing it makes at module level is forked into every worker), and not ``onnxruntime``: it
+#: starts a thread when imported (a fork copies only the forking thread), and imports in 0.03 s.
+#: The threads numpy's and OpenCV's OpenBLAS start are fork-safe (OpenBLAS shuts its pool down
+#: around a fork); ``tests/test_parallel.py`` runs BLAS, OpenCV, torch and ONNX Runtime in forked
+#: workers.
+WORKER_PRELOAD = ("numpy", "cv2", "torch", "torch.onnx", "pybullet", "casadi", "onnx",
+                  "bulletrace.flights.policy_flights", "bulletrace.flights.collect", "bulletrace.evaluation.protocol",
+                  "bulletrace.vision.inference", "bulletrace.vision.attention_encoder", "bulletrace.vision.features",
+                  "bulletrace.control.mpc")
+
+#: The environment variable that picks how pool workers start: ``forkserver`` (the default where
+#: the platform has it) or ``spawn``.
+WORKER_START_ENV = "BULLETRACE_WORKER_START"
+
+
+def pool_context() -> Any:
+    """The multiprocessing context the process pool starts its workers with: ``forkserver``
+    preloading :data:`WORKER_PRELOAD`, or ``spawn`` (no forkserver on this platform, or
+    ``BULLETRACE_WORKER_START=spawn``); ValueError for another value of that variable.
+
+    The forkserver is multiprocessing's one per process: another user of it in the same process
+    shares it (and whoever starts it first sets what it preloads).
+    """
+    wanted = os.environ.get(WORKER_START_ENV, "forkserver")
+    if wanted not in ("forkserver", "spawn"):
+        raise ValueError(f"{WORKER_START_ENV}={wanted!r}: expected forkserver or spawn")
+    if wanted == "spawn" or "forkserver" not in mp.get_all_start_methods():
+        return mp.get_context("spawn")
+    ctx = mp.get_context("forkserver")
+    ctx.set_forkserver_preload(list(WORKER_PRELOAD))  # read when the server starts; later calls change nothing
+    return ctx
+
+
+def ensure_server() -> None:
+    """Start the forkserver (once per process) with this process's module search path.
+
+    The server runs ``python -c``, which would put its working folder first on its path, and
+    Python before 3.12.8 ignores the path multiprocessing hands it (CPython gh-117378): started
+    from another checkout's folder, it would preload that checkout's bulletrace into every worker.
+    So it starts with ``PYTHONSAFEPATH`` (no working folder) and ``PYTHONPATH`` set to this
+    process's ``sys.path``, and both are put back at once.
+    """
+    from multiprocessing import forkserver
+
+    saved = {k: os.environ.get(k) for k in ("PYTHONPATH", "PYTHONSAFEPATH")}
+    os.environ["PYTHONPATH"] = os.pathsep.join(p or os.getcwd() for p in sys.path)
+    os.environ["PYTHONSAFEPATH"] = "1"
+    try:
+        forkserver.ensure_running()
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
