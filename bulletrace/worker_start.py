@@ -33,13 +33,15 @@ WORKER_START_ENV = "BULLETRACE_WORKER_START"
 
 def pool_context() -> Any:
     """The multiprocessing context the process pool starts its workers with: ``forkserver``
-    preloading :data:`WORKER_PRELOAD`, or ``spawn`` (no forkserver on this platform, or
+    preloading :data:`WORKER_PRELOAD` (the default on Linux), or ``spawn`` (elsewhere: on macOS a
+    forked process may crash in system frameworks, which is why Python spawns there; or with
     ``BULLETRACE_WORKER_START=spawn``); ValueError for another value of that variable.
 
     The forkserver is multiprocessing's one per process: another user of it in the same process
     shares it (and whoever starts it first sets what it preloads).
     """
-    wanted = os.environ.get(WORKER_START_ENV, "forkserver")
+    default = "forkserver" if sys.platform.startswith("linux") else "spawn"  # macOS: a fork may break system libraries
+    wanted = os.environ.get(WORKER_START_ENV, default)
     if wanted not in ("forkserver", "spawn"):
         raise ValueError(f"{WORKER_START_ENV}={wanted!r}: expected forkserver or spawn")
     if wanted == "spawn" or "forkserver" not in mp.get_all_start_methods():

@@ -309,7 +309,7 @@ def test_pool_workers_take_the_drivers_environment_and_run_every_library(monkeyp
     import torch
 
     monkeypatch.delenv(WORKER_START_ENV, raising=False)
-    if "forkserver" in mp.get_all_start_methods():
+    if sys.platform.startswith("linux"):
         assert pool_context().get_start_method() == "forkserver"
     threads = torch.get_num_threads()
     for value in ("first", "second"):
