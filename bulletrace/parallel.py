@@ -9,9 +9,9 @@ Backends (:class:`Backend`):
   (a spawned one spends ~3.5 s importing them, in every pool, every DAgger round). Nothing
   that does not survive a fork (a PyBullet client, a CasADi function, a torch or ONNX
   Runtime session) exists in the server: each worker makes its own after the fork. Each
-  worker takes the driver's environment variables as they are when the pool starts. Where
-  the platform has no forkserver, or ``BULLETRACE_WORKER_START=spawn``, workers are
-  spawned.
+  worker takes the driver's environment variables as they are when the pool starts. Off
+  Linux, or with ``BULLETRACE_WORKER_START=spawn``, workers are spawned
+  (:mod:`bulletrace.worker_start`).
 - ``ray``: one Ray task per item, at most ``workers`` in flight, on a running Ray
   (``ray.init`` already called), on a cluster (``address="auto"`` or ``"host:port"``), or on
   a local instance started for this process (``address=None``: ``workers`` CPUs, no
@@ -53,7 +53,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from bulletrace.worker_start import ensure_server, pool_context
+from bulletrace.worker_start import ready_context
 
 BACKENDS = ("process", "ray")
 
@@ -216,21 +216,18 @@ def start_worker_server(workers: int | Backend, items: int = 2) -> None:
     fewer than two items (they run in this process), or spawn.
     """
     backend = as_backend(workers)
-    if backend.kind != "process" or backend.workers <= 1 or items < 2:
-        return
-    if pool_context().get_start_method() == "forkserver":
-        ensure_server()
+    if backend.kind == "process" and backend.workers > 1 and items >= 2:
+        ready_context()
 
 
-def _init_worker(shared: Any, environ: dict[str, str] | None = None) -> None:
+def _init_worker(shared: Any, environ: dict[str, str]) -> None:
     global _SHARED
     _SHARED = shared
     # A forked worker has the server's environment: it takes the driver's, as a spawned one has
     # it. (What a library read once when the server loaded it, such as OpenBLAS's thread count,
     # keeps the server's value: the driver's when the server started.)
-    if environ is not None:
-        os.environ.clear()
-        os.environ.update(environ)
+    os.environ.clear()
+    os.environ.update(environ)
     _exit_when_orphaned()
 
 
@@ -244,10 +241,7 @@ def _run_pool(fn, items, backend: Backend, shared) -> Iterator[Any]:
     failed: list[tuple[int, str]] = []
     while pending:
         done: set[int] = set()
-        ctx = pool_context()
-        if ctx.get_start_method() == "forkserver":
-            ensure_server()
-        pool = ProcessPoolExecutor(max_workers=min(backend.workers, len(pending)), mp_context=ctx,
+        pool = ProcessPoolExecutor(max_workers=min(backend.workers, len(pending)), mp_context=ready_context(),
                                    initializer=_init_worker, initargs=(shared, dict(os.environ)))
         try:
             futures = {pool.submit(_call_pooled, fn, items[i]): i for i in pending}

@@ -26,8 +26,8 @@ WORKER_PRELOAD = ("numpy", "cv2", "torch", "torch.onnx", "pybullet", "casadi", "
                   "bulletrace.vision.inference", "bulletrace.vision.attention_encoder", "bulletrace.vision.features",
                   "bulletrace.control.mpc")
 
-#: The environment variable that picks how pool workers start: ``forkserver`` (the default where
-#: the platform has it) or ``spawn``.
+#: The environment variable that picks how pool workers start: ``forkserver`` (the default on
+#: Linux) or ``spawn`` (the default elsewhere).
 WORKER_START_ENV = "BULLETRACE_WORKER_START"
 
 
@@ -73,3 +73,11 @@ def ensure_server() -> None:
                 os.environ.pop(k, None)
             else:
                 os.environ[k] = v
+
+
+def ready_context() -> Any:
+    """:func:`pool_context`, with its forkserver started (:func:`ensure_server`) when it has one."""
+    ctx = pool_context()
+    if ctx.get_start_method() == "forkserver":
+        ensure_server()
+    return ctx
