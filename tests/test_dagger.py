@@ -317,13 +317,14 @@ def test_flight_start_outside_the_arena_is_a_clear_error():
 @pytest.mark.unit
 @pytest.mark.parametrize("branch", ["tracks", "attention", "none", "image"])
 def test_daggers_training_step_is_the_declared_networks_step(branch):
-    """DAgger's step (matrix-product convolutions, PointNet's last layer after the mean, fused Adam)
+    """DAgger's step (matrix-product convolutions, PointNet's last layer after the mean, each distinct
+    frame of a batch once, fused Adam)
     trains the same network as the modules applied as declared with plain Adam: losses and
     weights agree after a few steps (within float rounding; dropout off so both draw nothing).
     """
     import torch
 
-    from bulletrace.apps.bench_training import as_declared, random_batch
+    from bulletrace.apps.bench_training import as_declared, random_batch, spelled_out
     from bulletrace.control.dda import DDANet
     from bulletrace.learning.dagger import make_optimizer, train_step
 
@@ -339,7 +340,7 @@ def test_daggers_training_step_is_the_declared_networks_step(branch):
     rng = np.random.default_rng(1)
     for _ in range(3):
         batch = random_batch(branch, 8, cfg.net.history, (24, 32), cfg.net.attention_dim, rng)
-        fast, ref = (train_step(n, o, *batch, cfg.grad_clip) for n, o in zip(nets, opts))
+        fast, ref = (train_step(n, o, *b, cfg.grad_clip) for n, o, b in zip(nets, opts, (batch, spelled_out(batch))))
         assert fast == pytest.approx(ref, rel=1e-4, abs=1e-6)
     for (name, a), b in zip(nets[0].named_parameters(), nets[1].parameters()):
         assert torch.allclose(a, b, atol=1e-5, rtol=1e-4), name

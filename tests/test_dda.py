@@ -19,6 +19,7 @@ from bulletrace.control.dda import (
     BRANCHES,
     DDAConfig,
     DDANet,
+    FrameWindows,
     History,
     PointNet,
     TemporalBranch,
@@ -101,6 +102,33 @@ def test_pointnet_with_its_last_layer_after_the_mean_equals_its_modules_within_r
     g_fast, g_ref = _grads(pn, pn(x)), _grads(pn, pn.net(x.transpose(1, 2)).mean(dim=2))
     for name, g in g_ref.items():
         assert torch.allclose(g_fast[name], g, atol=1e-4, rtol=1e-4), name
+
+
+@pytest.mark.parametrize("branch", ["tracks", "attention", "image"])
+def test_windows_as_distinct_frames_give_the_spelled_out_windows_command_and_gradients(branch):
+    """Training's form (each distinct frame once, an index into them) is the same network as the
+    windows spelled out step by step: values and every gradient within float rounding. The windows
+    repeat frames as at 25 Hz ticks and a 15 Hz camera, and one frame is shared by two windows.
+    """
+    from bulletrace.apps.bench_training import window_frames
+
+    torch.manual_seed(5)
+    net = DDANet(DDAConfig(branch=branch, image_size=(24, 32)))
+    net.visual_mean.uniform_(0.0, 0.5) if branch != "image" else None  # normalisation is applied in both forms
+    frames, index = np.unique(window_frames(6, 8, np.random.default_rng(2)), return_inverse=True)
+    index = torch.from_numpy(index.reshape(6, 8))
+    index[1, :3] = index[0, -1]  # a frame two windows share
+    windows = FrameWindows(_visual(branch, len(frames), 1, torch.Generator().manual_seed(6))[:, 0], index)
+    assert 4 <= len(torch.unique(index[2])) <= 6  # ~5 distinct frames in 8 steps
+    state = torch.randn(6, 8, 30, generator=torch.Generator().manual_seed(7))
+    ref = net(state, windows.full())
+    fast = net(state, windows)
+    assert torch.allclose(fast, ref, atol=1e-5, rtol=1e-5)
+    assert not torch.allclose(net(state, FrameWindows(windows.frames, index.roll(1, dims=1))), ref)  # order counts
+    g_fast, g_ref = _grads(net, net(state, windows)), _grads(net, net(state, windows.full()))
+    for name, g in g_ref.items():
+        assert torch.allclose(g_fast[name], g, atol=1e-4, rtol=1e-4), name
+    assert max(float(g.abs().max()) for g in g_ref.values()) > 1e-3  # the gradients are not all zero
 
 
 def test_state_features_are_rotation_velocity_rates_without_position():
@@ -189,9 +217,10 @@ def test_online_and_offline_windows_are_the_same(tmp_path):
     ep.expert_command[:] = 0.0
     data.add_episode(ep)
     state, visual, _ = data.batch(np.arange(len(ep.t)))
+    assert isinstance(visual, FrameWindows) and len(visual.frames) == len(np.unique(ep.frame_index(ep.t)))
     for k, w in enumerate(windows):
         np.testing.assert_array_equal(state[k].numpy(), w["state"])
-        np.testing.assert_array_equal(visual[k].numpy(), w["visual"])
+        np.testing.assert_array_equal(visual.full()[k].numpy(), w["visual"])
     # At the first tick the window is the first step, eight times.
     np.testing.assert_array_equal(windows[0]["state"], np.repeat(windows[0]["state"][-1:], 8, axis=0))
 

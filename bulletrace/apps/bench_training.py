@@ -3,9 +3,10 @@
 Each branch's network at the CPU preset's settings (:func:`bulletrace.learning.dagger.preset_config`)
 takes DAgger's own step (:func:`bulletrace.learning.dagger.train_step` with its optimiser) on
 batches of the preset's size whose shapes are :class:`~bulletrace.learning.dagger_data.DaggerData`'s
-(random values: the arithmetic does not depend on them). Beside it, the same network computed as
-its modules are declared (each temporal convolution a ``Conv1d``, PointNet's last layer on every
-point) with Adam unfused: what a step cost before issue 23. The two alternate step by step, so
+(random values: the arithmetic does not depend on them; the visual windows repeat frames as a
+flight's do, :func:`window_frames`). Beside it, the same network computed as its modules are
+declared (each temporal convolution a ``Conv1d``, PointNet's last layer on every point, every step
+of every window embedded) with Adam unfused: what a step cost before issue 23. The two alternate step by step, so
 the host's drift (up to 2x over minutes here) falls on both alike.
 """
 
@@ -14,32 +15,60 @@ from __future__ import annotations
 import os
 import time
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
 
 from bulletrace.types import BRANCHES
 
-Batch = tuple[torch.Tensor, torch.Tensor | None, torch.Tensor]  # (state, visual, label), as DaggerData.batch
+if TYPE_CHECKING:
+    from bulletrace.control.dda import FrameWindows
+
+Batch = tuple[torch.Tensor, "FrameWindows | torch.Tensor | None", torch.Tensor]  # (state, visual, label)
+
+
+def window_frames(batch: int, history: int, rng: np.random.Generator, net_hz: float = 25.0,
+                  camera_hz: float = 15.0) -> np.ndarray:
+    """(B, H) frame ids of B windows as a flight records them: each row the latest camera frame at
+    that network tick (so a window repeats frames: ~5 distinct of 8 at 25 / 15 Hz), each window at a
+    random phase and from its own frames, as in a shuffled batch.
+    """
+    ticks = rng.integers(0, 10_000, batch)[:, None] + np.arange(history)
+    f = np.floor(ticks * camera_hz / net_hz).astype(np.int64)
+    return f - f[:, :1] + (np.arange(batch) * (history + 1))[:, None]
 
 
 def random_batch(branch: str, batch: int, history: int, image_size: Sequence[int], attention_dim: int,
-           rng: np.random.Generator) -> Batch:
-    """(state, visual, label) of a batch shaped as DaggerData.batch makes it, random values."""
+                 rng: np.random.Generator) -> Batch:
+    """(state, visual, label) of a batch shaped as DaggerData.batch makes it (the visual windows a
+    :class:`~bulletrace.control.dda.FrameWindows` over :func:`window_frames`), random values.
+    """
+    from bulletrace.control.dda import FrameWindows
+
     state = torch.from_numpy(rng.standard_normal((batch, history, 30), dtype=np.float32))
-    visual = {"tracks": lambda: torch.from_numpy(rng.standard_normal((batch, history, 40, 5), dtype=np.float32)),
-              "attention": lambda: torch.from_numpy(rng.standard_normal((batch, history, attention_dim),
-                                                                        dtype=np.float32)),
-              "image": lambda: torch.from_numpy(rng.integers(0, 256, (batch, history, *image_size, 3), dtype=np.uint8)),
+    frames, index = np.unique(window_frames(batch, history, rng), return_inverse=True)
+    n = len(frames)
+    visual = {"tracks": lambda: torch.from_numpy(rng.standard_normal((n, 40, 5), dtype=np.float32)),
+              "attention": lambda: torch.from_numpy(rng.standard_normal((n, attention_dim), dtype=np.float32)),
+              "image": lambda: torch.from_numpy(rng.integers(0, 256, (n, *image_size, 3), dtype=np.uint8)),
               "none": lambda: None}[branch]()
     label = torch.from_numpy(rng.standard_normal((batch, 4), dtype=np.float32))
-    return state, visual, label
+    windows = None if visual is None else FrameWindows(visual, torch.from_numpy(index.reshape(batch, history)))
+    return state, windows, label
+
+
+def spelled_out(batch: Batch) -> Batch:
+    """``batch`` with its visual windows spelled out step by step (B, H, ...), as before issue 23."""
+    from bulletrace.control.dda import FrameWindows
+
+    state, visual, label = batch
+    return state, visual.full() if isinstance(visual, FrameWindows) else visual, label
 
 
 def as_declared(net: Any) -> Any:
     """``net`` with its temporal branches and PointNet computing through their modules in turn
-    (instance attributes: this network only).
+    (instance attributes: this network only); feed it :func:`spelled_out` batches.
     """
     from bulletrace.control.dda import PointNet, TemporalBranch
 
@@ -75,7 +104,7 @@ def _bench(steps: int, passes: int, warmup: int) -> dict:
     from bulletrace.control.dda import DDANet
     from bulletrace.learning.dagger import make_optimizer, preset_config, train_step
 
-    runs: dict[str, tuple[list[tuple[DDANet, torch.optim.Optimizer]], list[Batch], float]] = {}
+    runs: dict[str, tuple[list[tuple[DDANet, torch.optim.Optimizer]], list[list[Batch]], float]] = {}
     for branch in BRANCHES:
         # the attention checkpoint is only named (the step trains on stored features, not frames)
         cfg = preset_config("cpu", branch, attention="models/attention_net.pt")
@@ -89,14 +118,14 @@ def _bench(steps: int, passes: int, warmup: int) -> dict:
             net.train()
             opt = torch.optim.Adam(net.parameters(), lr=cfg.lr) if reference else make_optimizer(net, cfg.lr)
             pair.append((as_declared(net) if reference else net, opt))
-        runs[branch] = (pair, batches, cfg.grad_clip)
+        runs[branch] = (pair, [batches, [spelled_out(b) for b in batches]], cfg.grad_clip)
     times: dict[str, list[list[float]]] = {b: [[], []] for b in BRANCHES}
     for p in range(passes):
-        for branch, (pair, batches, clip) in runs.items():
+        for branch, (pair, forms, clip) in runs.items():
             for k in range(steps + (warmup if p == 0 else 0)):
                 for which, (net, opt) in enumerate(pair):
                     t = time.perf_counter()
-                    state, visual, label = batches[k % len(batches)]
+                    state, visual, label = forms[which][k % len(forms[which])]
                     train_step(net, opt, state, visual, label, clip)
                     if p > 0 or k >= warmup:
                         times[branch][which].append(time.perf_counter() - t)

@@ -25,7 +25,7 @@ observation repeated).
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
-from typing import Any, Literal
+from typing import Any, Literal, NamedTuple
 
 import numpy as np
 import torch
@@ -145,6 +145,23 @@ def window_indices(k: int | np.ndarray, history: int) -> np.ndarray:
     return np.maximum(idx, 0)
 
 
+class FrameWindows(NamedTuple):
+    """A batch's visual windows as its distinct steps and an index into them (training's form).
+
+    ``frames`` (U, ...): each distinct front-end output the batch's windows hold, once;
+    ``rows`` (B, H) int64: the row of ``frames`` at each step of each window, oldest first. The
+    network ticks at 25 Hz and the camera at 15 Hz, so a window of 8 steps holds about 5
+    distinct frames: a branch's per-step layers then run on U ≈ 5/8 of the B·H steps.
+    """
+
+    frames: torch.Tensor
+    rows: torch.Tensor
+
+    def full(self) -> torch.Tensor:
+        """The (B, H, ...) windows, every step spelled out."""
+        return self.frames[self.rows]
+
+
 class History:
     """The controller's online window: one entry per network step, read with :func:`window_indices`."""
 
@@ -196,20 +213,34 @@ class TemporalBranch(nn.Module):
         self.conv = nn.Sequential(*layers)
         self.dense = nn.Sequential(nn.Flatten(), nn.Linear(64 * history, 128), _act())
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """(B, H, C) per-step features over the history -> (B, 128) embedding.
+    def forward(self, x: torch.Tensor, index: torch.Tensor | None = None) -> torch.Tensor:
+        """(B, H, C) per-step features over the history -> (B, 128) embedding; with ``index``
+        (B, H) int64, ``x`` is (U, C): the distinct steps the windows index (:class:`FrameWindows`).
 
         Computes what ``self.conv`` computes (its modules hold the weights, so checkpoints keep
         their names), but each kernel-2 convolution as one matrix product over the steps and
         their successors, [x_t, x_{t+1}] @ [W_0; W_1]^T, with x_H = 0 ('same' padding): on a CPU
-        these small convolutions cost a third more as Conv1d in training (docs/bench.md).
+        these small convolutions cost a third more as Conv1d in training (docs/bench.md). With
+        ``index`` the first one is x_t W_0^T + x_{t+1} W_1^T, both products taken once per
+        distinct step and gathered into the windows: the same sum, in another order.
         """
         convs = [m for m in self.conv if isinstance(m, nn.Conv1d)]
-        for i, conv in enumerate(convs):
+        first = 0
+        if index is not None:
+            w = convs[0].weight  # (out, in, 2)
+            both = nn.functional.linear(x, torch.cat([w[:, :, 0], w[:, :, 1]], dim=0))  # (U, 2·out)
+            now, nxt = both.split(w.shape[0], dim=1)
+            x = now[index] + nn.functional.pad(nxt[index[:, 1:]], (0, 0, 0, 1))
+            if convs[0].bias is not None:
+                x = x + convs[0].bias
+            if len(convs) > 1:
+                x = nn.functional.leaky_relu(x, LEAKY_SLOPE)
+            first = 1
+        for i in range(first, len(convs)):
             nxt = nn.functional.pad(x[:, 1:], (0, 0, 0, 1))  # x_{t+1}; zero after the newest step
-            w = conv.weight  # (out, in, 2)
+            w = convs[i].weight  # (out, in, 2)
             x = nn.functional.linear(torch.cat([x, nxt], dim=2), torch.cat([w[:, :, 0], w[:, :, 1]], dim=1),
-                                     conv.bias)
+                                     convs[i].bias)
             if i < len(convs) - 1:
                 x = nn.functional.leaky_relu(x, LEAKY_SLOPE)
         return self.dense(x.transpose(1, 2))  # flattened channel-major, as Conv1d's (B, C, H) output
@@ -309,22 +340,35 @@ class DDANet(nn.Module):
             self.visual_mean.fill_(127.5)
             self.visual_std.fill_(127.5)
 
-    def forward(self, state: torch.Tensor, visual: torch.Tensor | None = None) -> torch.Tensor:
-        """Normalised command (B, 4) from the state history (B, H, D) and the branch's visual history."""
+    def forward(self, state: torch.Tensor, visual: torch.Tensor | FrameWindows | None = None) -> torch.Tensor:
+        """Normalised command (B, 4) from the state history (B, H, D) and the branch's visual history
+        ((B, H, ...), or a :class:`FrameWindows`: per-step layers then run once per distinct step).
+        """
         s = (state - self.state_mean) / self.state_std
         feats = [self.state_branch(s)]
         b = self.config.branch
         if b != "none":
             if visual is None:
                 raise ValueError(f"the {b} branch needs its visual input")
+            index = None
+            if isinstance(visual, FrameWindows):
+                if b == "image":  # frames stacked as channels: no per-step layer to share
+                    visual = visual.full()
+                else:
+                    visual, index = visual
             v = (visual.float() - self.visual_mean) / self.visual_std
             if b == "tracks":
-                B, H, N, D = v.shape
-                v = self.pointnet(v.reshape(B * H, N, D)).reshape(B, H, -1)
+                if index is None:
+                    B, H, N, D = v.shape
+                    v = self.pointnet(v.reshape(B * H, N, D)).reshape(B, H, -1)
+                else:
+                    v = self.pointnet(v)  # (U, 128): each distinct frame's tracks once
             elif b == "image":  # (B, H, h, w, 3) -> (B, 3H, h, w), oldest frame first
                 B, H, h, w, C = v.shape
-                v = v.permute(0, 1, 4, 2, 3).reshape(B, H * C, h, w)
-            feats.append(self.visual_dropout(self.visual_branch(v)))
+                # stored channels-last (NHWC), which oneDNN's convolutions run ~1.1x faster in training
+                v = v.permute(0, 2, 3, 1, 4).reshape(B, h, w, H * C).permute(0, 3, 1, 2)
+            branch = self.visual_branch(v, index) if index is not None else self.visual_branch(v)
+            feats.append(self.visual_dropout(branch))
         return self.head(torch.cat(feats, dim=1))
 
     def command(self, state: torch.Tensor, visual: torch.Tensor | None = None) -> torch.Tensor:

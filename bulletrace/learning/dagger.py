@@ -46,7 +46,7 @@ from bulletrace.control.controller import (
     read_controller_checkpoint,
     save_controller,
 )
-from bulletrace.control.dda import DDAConfig, DDANet, recorded_net_settings
+from bulletrace.control.dda import DDAConfig, DDANet, FrameWindows, recorded_net_settings
 from bulletrace.control.teachers import TEACHERS
 from bulletrace.dataset import EpisodeDataset
 from bulletrace.flights.policy_flights import FlightSpec, fly_dagger
@@ -263,8 +263,8 @@ def make_optimizer(net: DDANet, lr: float) -> torch.optim.Optimizer:
     return torch.optim.Adam(net.parameters(), lr=lr, fused=True)
 
 
-def train_step(net: DDANet, opt: torch.optim.Optimizer, state: torch.Tensor, visual: torch.Tensor | None,
-               label: torch.Tensor, grad_clip: float) -> float:
+def train_step(net: DDANet, opt: torch.optim.Optimizer, state: torch.Tensor,
+               visual: torch.Tensor | FrameWindows | None, label: torch.Tensor, grad_clip: float) -> float:
     """One step on a batch: MSE of the normalised command (``label`` in physical units, (B, 4)),
     gradients clipped to ±``grad_clip`` element-wise; returns the batch's loss.
     """

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from bulletrace.control.dda import VISUAL_KEY, state_features
+from bulletrace.control.dda import VISUAL_KEY, FrameWindows, state_features
 from bulletrace.control.privileged import episode_rng, features_from_measurement, privileged_features
 from bulletrace.dataset import read_episode
 from bulletrace.sim.race import next_gate_at
@@ -132,12 +132,18 @@ class DaggerData:
         rows = idx[:, None] - np.arange(self.history - 1, -1, -1)
         return np.maximum(rows, d["start"][idx][:, None])
 
-    def batch(self, idx: np.ndarray) -> tuple[torch.Tensor, torch.Tensor | None, torch.Tensor]:
-        """(state (B, H, 30), visual (B, H, ...) or None, label (B, 4)) tensors for samples ``idx``."""
+    def batch(self, idx: np.ndarray) -> tuple[torch.Tensor, FrameWindows | None, torch.Tensor]:
+        """(state (B, H, 30), visual or None, label (B, 4)) tensors for samples ``idx``; the visual
+        windows as their distinct frames and an index (:class:`~bulletrace.control.dda.FrameWindows`).
+        """
         d = self._data()
         rows = self.windows(idx)
         state = torch.from_numpy(d["state"][rows])
-        visual = torch.from_numpy(d["visual"][d["frame"][rows]]) if self.key is not None else None
+        visual = None
+        if self.key is not None:
+            frames, index = np.unique(d["frame"][rows], return_inverse=True)
+            visual = FrameWindows(torch.from_numpy(d["visual"][frames]),
+                                  torch.from_numpy(index.reshape(rows.shape).astype(np.int64)))
         return state, visual, torch.from_numpy(d["label"][np.asarray(idx)])
 
     def normalisation_arrays(self) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
