@@ -6,8 +6,9 @@ batches of the preset's size whose shapes are :class:`~bulletrace.learning.dagge
 (random values: the arithmetic does not depend on them; the visual windows repeat frames as a
 flight's do, :func:`window_frames`). Beside it, the same network computed as its modules are
 declared (each temporal convolution a ``Conv1d``, PointNet's last layer on every point, every step
-of every window embedded) with Adam unfused: what a step cost before issue 23. The two alternate step by step, so
-the host's drift (up to 2x over minutes here) falls on both alike.
+of every window embedded, the image branch's stacked frames in the default NCHW layout) with Adam
+unfused: what a step cost before issue 23. The two alternate step by step, so the host's drift (up
+to 2x over minutes here) falls on both alike.
 """
 
 from __future__ import annotations
@@ -67,10 +68,11 @@ def spelled_out(batch: Batch) -> Batch:
 
 
 def as_declared(net: Any) -> Any:
-    """``net`` with its temporal branches and PointNet computing through their modules in turn
-    (instance attributes: this network only); feed it :func:`spelled_out` batches.
+    """``net`` with its temporal branches and PointNet computing through their modules in turn and
+    its image branch on frames in the default layout (instance attributes: this network only);
+    feed it :func:`spelled_out` batches.
     """
-    from bulletrace.control.dda import PointNet, TemporalBranch
+    from bulletrace.control.dda import ImageBranch, PointNet, TemporalBranch
 
     def temporal(m: TemporalBranch) -> Callable[[torch.Tensor], torch.Tensor]:
         return lambda x: m.dense(m.conv(x.transpose(1, 2)))
@@ -78,8 +80,13 @@ def as_declared(net: Any) -> Any:
     def pointnet(m: PointNet) -> Callable[[torch.Tensor], torch.Tensor]:
         return lambda x: m.net(x.transpose(1, 2)).mean(dim=2)
 
+    def image(m: ImageBranch) -> Callable[[torch.Tensor], torch.Tensor]:
+        return lambda x: m.net(x.contiguous())  # the stacked frames in the default layout (NCHW)
+
     for m in net.modules():
-        if isinstance(m, TemporalBranch):
+        if isinstance(m, ImageBranch):
+            setattr(m, "forward", image(m))  # noqa: B010
+        elif isinstance(m, TemporalBranch):
             setattr(m, "forward", temporal(m))  # noqa: B010  (an instance attribute, not the class's method)
         elif isinstance(m, PointNet):
             setattr(m, "forward", pointnet(m))  # noqa: B010
