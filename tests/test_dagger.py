@@ -326,7 +326,7 @@ def test_daggers_training_step_is_the_declared_networks_step(branch):
 
     from bulletrace.apps.bench_training import as_declared, random_batch, spelled_out
     from bulletrace.control.dda import DDANet
-    from bulletrace.learning.dagger import make_optimizer, train_step
+    from bulletrace.learning.training import make_optimizer, train_step
 
     cfg = preset_config("cpu", branch, attention="models/attention_net.pt", net={"visual_dropout": 0.0,
                                                                                 "image_size": [24, 32]})

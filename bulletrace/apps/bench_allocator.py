@@ -1,7 +1,7 @@
 """The heap's settings against glibc's defaults on a training step (``tools/bench.py --only allocator``).
 
 Each measurement is a fresh Python process (the allocator's settings are the process's, made once):
-one branch's DAgger training step (:func:`bulletrace.learning.dagger.train_step`, the CPU preset's
+one branch's DAgger training step (:func:`bulletrace.learning.training.train_step`, the CPU preset's
 batch, one thread) with glibc's defaults or with :func:`bulletrace.allocator.keep_freed_memory`,
 its median ms per step and its minor page faults per step. The two kinds alternate, so that the
 host's drift falls on both alike.
@@ -26,7 +26,8 @@ if apply:
     assert keep_freed_memory()
 from bulletrace.apps.bench_training import random_batch
 from bulletrace.control.dda import DDANet
-from bulletrace.learning.dagger import make_optimizer, preset_config, train_step
+from bulletrace.learning.dagger import preset_config
+from bulletrace.learning.training import make_optimizer, train_step
 # the attention checkpoint is only named (the step trains on stored features, not frames)
 cfg = preset_config("cpu", branch, attention="models/attention_net.pt")
 net = DDANet(cfg.net)

@@ -1,7 +1,7 @@
 """The DDA controller's training step, per branch, as DAgger runs it (``tools/bench.py --only training``).
 
 Each branch's network at the CPU preset's settings (:func:`bulletrace.learning.dagger.preset_config`)
-takes DAgger's own step (:func:`bulletrace.learning.dagger.train_step` with its optimiser) on
+takes DAgger's own step (:func:`bulletrace.learning.training.train_step` with its optimiser) on
 batches of the preset's size whose shapes are :class:`~bulletrace.learning.dagger_data.DaggerData`'s
 (random values: the arithmetic does not depend on them; the visual windows repeat frames as a
 flight's do, :func:`window_frames`). Beside it, the same network computed as its modules are
@@ -109,7 +109,8 @@ def bench_training(steps: int = 40, passes: int = 3, warmup: int = 10) -> dict:
 
 def _bench(steps: int, passes: int, warmup: int) -> dict:
     from bulletrace.control.dda import DDANet
-    from bulletrace.learning.dagger import make_optimizer, preset_config, train_step
+    from bulletrace.learning.dagger import preset_config
+    from bulletrace.learning.training import make_optimizer, train_step
 
     runs: dict[str, tuple[list[tuple[DDANet, torch.optim.Optimizer]], list[list[Batch]], float]] = {}
     for branch in BRANCHES:

@@ -46,13 +46,14 @@ from bulletrace.control.controller import (
     read_controller_checkpoint,
     save_controller,
 )
-from bulletrace.control.dda import DDAConfig, DDANet, FrameWindows, recorded_net_settings
+from bulletrace.control.dda import DDAConfig, DDANet, recorded_net_settings
 from bulletrace.control.teachers import TEACHERS
 from bulletrace.dataset import EpisodeDataset
 from bulletrace.flights.policy_flights import FlightSpec, fly_dagger
 from bulletrace.flights.rollout import STATE_SOURCES
 from bulletrace.flights.workers import flight_assets, write_result
 from bulletrace.learning.dagger_data import DaggerData
+from bulletrace.learning.training import import_optimiser, train_epochs
 from bulletrace.limits import FlightSettings
 from bulletrace.parallel import Backend, run_parallel, start_worker_server
 from bulletrace.sim.track import Track
@@ -256,74 +257,6 @@ def _load_tracks(cfg: DaggerConfig) -> dict[str, Track]:
     return {"": load_track(cfg.track), **{t: load_track(t) for t in cfg.extra_tracks}}
 
 
-def make_optimizer(net: DDANet, lr: float) -> torch.optim.Optimizer:
-    """DAgger's optimiser: Adam at ``lr``, fused (one kernel over all parameters: the same update,
-    a third of the unfused optimiser's time on this network).
-    """
-    return torch.optim.Adam(net.parameters(), lr=lr, fused=True)
-
-
-def train_step(net: DDANet, opt: torch.optim.Optimizer, state: torch.Tensor,
-               visual: torch.Tensor | FrameWindows | None, label: torch.Tensor, grad_clip: float) -> float:
-    """One step on a batch: MSE of the normalised command (``label`` in physical units, (B, 4)),
-    gradients clipped to ±``grad_clip`` element-wise; returns the batch's loss.
-    """
-    pred = net(state, visual)
-    loss = torch.mean((pred - (label - net.out_mean) / net.out_std) ** 2)
-    opt.zero_grad(set_to_none=True)
-    loss.backward()
-    torch.nn.utils.clip_grad_value_(net.parameters(), grad_clip)
-    opt.step()
-    return float(loss.detach())
-
-
-def _train_epochs(net: DDANet, data: DaggerData, cfg: DaggerConfig, r: int, state_path: Path,
-                  progress: bool) -> dict[str, Any]:
-    """Train round r's epochs (resuming from ``state_path``); returns the round's loss record."""
-    opt = make_optimizer(net, cfg.lr)
-    start, history = 0, []
-    if state_path.exists():
-        st = torch.load(state_path, map_location="cpu", weights_only=True)
-        if st["round"] == r:
-            net.load_state_dict(st["net"])
-            opt.load_state_dict(st["opt"])
-            start, history = int(st["epoch"]), list(st["history"])
-    train_idx, val_idx = data.samples(split="train"), data.samples(split="val")
-    for epoch in range(start, cfg.epochs[r]):
-        rng = np.random.default_rng([cfg.seed, r, epoch])
-        order = rng.permutation(train_idx)
-        if cfg.max_samples_per_epoch and len(order) > cfg.max_samples_per_epoch:
-            order = order[: cfg.max_samples_per_epoch]
-        net.train()
-        total, n = 0.0, 0
-        batches = range(0, len(order), cfg.batch_size)
-        for b in tqdm(batches, desc=f"round {r} epoch {epoch + 1}/{cfg.epochs[r]}", leave=False,
-                      disable=not progress):
-            state, visual, label = data.batch(order[b:b + cfg.batch_size])
-            total += train_step(net, opt, state, visual, label, cfg.grad_clip) * len(label)
-            n += len(label)
-        history.append({"epoch": epoch + 1, "train_loss": total / max(n, 1),
-                        "val_loss": evaluate_loss(net, data, val_idx)})
-        torch.save({"round": r, "epoch": epoch + 1, "net": net.state_dict(), "opt": opt.state_dict(),
-                    "history": history}, state_path.with_suffix(".tmp"))
-        state_path.with_suffix(".tmp").replace(state_path)
-    return {"epochs": history, "train_loss": history[-1]["train_loss"] if history else None,
-            "val_loss": history[-1]["val_loss"] if history else None}
-
-
-@torch.no_grad()
-def evaluate_loss(net: DDANet, data: DaggerData, idx: np.ndarray, batch: int = 256) -> float | None:
-    """Mean squared error of the normalised command over samples ``idx`` (None when empty)."""
-    if len(idx) == 0:
-        return None
-    net.eval()
-    total = 0.0
-    for b in range(0, len(idx), batch):
-        state, visual, label = data.batch(idx[b:b + batch])
-        total += float(torch.sum((net(state, visual) - (label - net.out_mean) / net.out_std) ** 2)) / 4
-    return total / len(idx)
-
-
 def train_dagger(cfg: DaggerConfig, out_dir: str | Path, workers: int | Backend = 1, progress: bool = True
                  ) -> dict[str, Any]:
     """Run (or resume) DAgger into ``out_dir``; returns the per-round log.
@@ -335,7 +268,7 @@ def train_dagger(cfg: DaggerConfig, out_dir: str | Path, workers: int | Backend 
     """
     cfg.validate()
     start_worker_server(workers)  # the pool's workers' imports, on the other core while this prepares
-    _import_optimiser()
+    import_optimiser()
     out = Path(out_dir)
     tracks = _load_tracks(cfg)
     laps = _training_laps(cfg, tracks)
@@ -364,7 +297,7 @@ def train_dagger(cfg: DaggerConfig, out_dir: str | Path, workers: int | Backend 
         if r == 0 and not (out / "train_state.pt").exists():  # normalisation from the first round's data, then fixed
             net.fit_normalisation(*data.normalisation_arrays())
         t_train = time.perf_counter()
-        losses = _train_epochs(net, data, cfg, r, out / "train_state.pt", progress)
+        losses = train_epochs(net, data, cfg, r, out / "train_state.pt", progress)
         entry = _round_entry(cfg, r, rows, data, losses, t_train - t0, time.perf_counter() - t_train)
         ckpt = controller_checkpoint(net, attention, {"round": r, "config": to_mapping(cfg), "log": entry}, gate_net)
         save_controller(out / f"round_{r}.pt", ckpt)
@@ -376,14 +309,6 @@ def train_dagger(cfg: DaggerConfig, out_dir: str | Path, workers: int | Backend 
         write_text_atomic(log_path, json.dumps(log, indent=1))
         plot_log(log, out / "log.png")
     return log
-
-
-def _import_optimiser() -> None:
-    """Import what torch's first optimiser imports (``torch._dynamo``, ~1.5 s, which
-    ``torch.optim`` loads on first use): before the flights, while the pool's forkserver imports
-    too, rather than on the first round's training time.
-    """
-    import torch._dynamo  # noqa: F401
 
 
 def _embedded_networks(cfg: DaggerConfig) -> tuple[dict[str, Any] | None, dict[str, Any] | None]:

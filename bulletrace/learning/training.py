@@ -1,0 +1,100 @@
+"""DAgger's training: the optimiser, one step on a batch, a round's epochs (resumable), the loss.
+
+:func:`train_epochs` is step 3 of a round (:mod:`bulletrace.learning.dagger`): epochs over every
+sample so far, shuffled by a generator seeded from the run's seed, the round and the epoch (so a
+resumed run draws the same batches), a checkpoint of network and optimiser after each epoch.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from bulletrace.control.dda import DDANet, FrameWindows
+from bulletrace.learning.dagger_data import DaggerData
+
+if TYPE_CHECKING:
+    from bulletrace.learning.dagger import DaggerConfig
+
+
+def import_optimiser() -> None:
+    """Import what torch's first optimiser imports (``torch._dynamo``, ~1.5 s, which
+    ``torch.optim`` loads on first use): before the flights, while the pool's forkserver imports
+    too, rather than on the first round's training time.
+    """
+    import torch._dynamo  # noqa: F401
+
+
+def make_optimizer(net: DDANet, lr: float) -> torch.optim.Optimizer:
+    """DAgger's optimiser: Adam at ``lr``, fused (one kernel over all parameters: the same update,
+    a third of the unfused optimiser's time on this network).
+    """
+    return torch.optim.Adam(net.parameters(), lr=lr, fused=True)
+
+
+def train_step(net: DDANet, opt: torch.optim.Optimizer, state: torch.Tensor,
+               visual: torch.Tensor | FrameWindows | None, label: torch.Tensor, grad_clip: float) -> float:
+    """One step on a batch: MSE of the normalised command (``label`` in physical units, (B, 4)),
+    gradients clipped to ±``grad_clip`` element-wise; returns the batch's loss.
+    """
+    pred = net(state, visual)
+    loss = torch.mean((pred - (label - net.out_mean) / net.out_std) ** 2)
+    opt.zero_grad(set_to_none=True)
+    loss.backward()
+    torch.nn.utils.clip_grad_value_(net.parameters(), grad_clip)
+    opt.step()
+    return float(loss.detach())
+
+
+def train_epochs(net: DDANet, data: DaggerData, cfg: DaggerConfig, r: int, state_path: Path,
+                 progress: bool) -> dict[str, Any]:
+    """Train round ``r``'s ``cfg.epochs[r]`` epochs of ``cfg.batch_size`` samples a step (at most
+    ``cfg.max_samples_per_epoch`` an epoch), resuming from ``state_path`` when it holds this round;
+    returns the round's loss record (per epoch: train and validation MSE of the normalised command).
+    """
+    opt = make_optimizer(net, cfg.lr)
+    start, history = 0, []
+    if state_path.exists():
+        st = torch.load(state_path, map_location="cpu", weights_only=True)
+        if st["round"] == r:
+            net.load_state_dict(st["net"])
+            opt.load_state_dict(st["opt"])
+            start, history = int(st["epoch"]), list(st["history"])
+    train_idx, val_idx = data.samples(split="train"), data.samples(split="val")
+    for epoch in range(start, cfg.epochs[r]):
+        rng = np.random.default_rng([cfg.seed, r, epoch])
+        order = rng.permutation(train_idx)
+        if cfg.max_samples_per_epoch and len(order) > cfg.max_samples_per_epoch:
+            order = order[: cfg.max_samples_per_epoch]
+        net.train()
+        total, n = 0.0, 0
+        batches = range(0, len(order), cfg.batch_size)
+        for b in tqdm(batches, desc=f"round {r} epoch {epoch + 1}/{cfg.epochs[r]}", leave=False,
+                      disable=not progress):
+            state, visual, label = data.batch(order[b:b + cfg.batch_size])
+            total += train_step(net, opt, state, visual, label, cfg.grad_clip) * len(label)
+            n += len(label)
+        history.append({"epoch": epoch + 1, "train_loss": total / max(n, 1),
+                        "val_loss": evaluate_loss(net, data, val_idx)})
+        torch.save({"round": r, "epoch": epoch + 1, "net": net.state_dict(), "opt": opt.state_dict(),
+                    "history": history}, state_path.with_suffix(".tmp"))
+        state_path.with_suffix(".tmp").replace(state_path)
+    return {"epochs": history, "train_loss": history[-1]["train_loss"] if history else None,
+            "val_loss": history[-1]["val_loss"] if history else None}
+
+
+@torch.no_grad()
+def evaluate_loss(net: DDANet, data: DaggerData, idx: np.ndarray, batch: int = 256) -> float | None:
+    """Mean squared error of the normalised command over samples ``idx`` (None when empty)."""
+    if len(idx) == 0:
+        return None
+    net.eval()
+    total = 0.0
+    for b in range(0, len(idx), batch):
+        state, visual, label = data.batch(idx[b:b + batch])
+        total += float(torch.sum((net(state, visual) - (label - net.out_mean) / net.out_std) ** 2)) / 4
+    return total / len(idx)
