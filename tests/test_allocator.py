@@ -10,7 +10,7 @@ from bulletrace.apps.bench_allocator import step_in_fresh_process
 
 @pytest.mark.skipif(glibc_mallopt() is None, reason="not glibc: the allocator's settings do not apply")
 def test_a_training_step_reuses_freed_memory_instead_of_faulting_it_in_again():
-    # Measured here: 3 000-8 800 faults a step with glibc's defaults, 0-280 keeping freed memory
+    # Measured here: 2 800-8 800 faults a step with glibc's defaults, 0-280 keeping freed memory
     # (0-560 with fewer warm-up steps under CI's load): a fourfold fall is the test's margin.
     before = step_in_fresh_process("tracks", keep_freed=False, steps=5, warmup=5)["faults"]
     if before < 250:

@@ -131,6 +131,23 @@ def test_windows_as_distinct_frames_give_the_spelled_out_windows_command_and_gra
     assert max(float(g.abs().max()) for g in g_ref.values()) > 1e-3  # the gradients are not all zero
 
 
+def test_the_image_branch_stacks_frames_oldest_first_channel_minor_laid_out_channels_last():
+    """Channel 3s + c of the stacked input is colour c of step s (the order ``models/image.pt`` was
+    trained on), laid out channels-last: the branch sees what the NCHW stacking gave it, exactly.
+    """
+    torch.manual_seed(6)
+    net = DDANet(DDAConfig(branch="image", image_size=(24, 32)))
+    seen = []
+    net.visual_branch.register_forward_hook(lambda m, args, out: seen.append(args[0]))
+    frames = torch.randint(0, 256, (3, 8, 24, 32, 3), dtype=torch.uint8, generator=torch.Generator().manual_seed(8))
+    net(torch.randn(3, 8, 30), frames)
+    x = seen[0]
+    v = (frames.float() - 127.5) / 127.5
+    assert torch.equal(x, v.permute(0, 1, 4, 2, 3).reshape(3, 24, 24, 32))  # the declared NCHW stacking
+    assert torch.equal(x[1, 3 * 5 + 2], v[1, 5, :, :, 2])  # step 5's blue plane
+    assert x.is_contiguous(memory_format=torch.channels_last)
+
+
 def test_state_features_are_rotation_velocity_rates_without_position():
     s = np.concatenate([[5.0, -3.0, 2.0], quat_from_yaw(np.pi / 2), [1.0, 2.0, 3.0], [0.1, 0.2, 0.3]])
     r = s.copy()
@@ -217,7 +234,8 @@ def test_online_and_offline_windows_are_the_same(tmp_path):
     ep.expert_command[:] = 0.0
     data.add_episode(ep)
     state, visual, _ = data.batch(np.arange(len(ep.t)))
-    assert isinstance(visual, FrameWindows) and len(visual.frames) == len(np.unique(ep.frame_index(ep.t)))
+    assert isinstance(visual, FrameWindows)
+    assert len(visual.frames) == len(np.unique(np.maximum(ep.frame_index(ep.t), 0)))  # each frame once
     for k, w in enumerate(windows):
         np.testing.assert_array_equal(state[k].numpy(), w["state"])
         np.testing.assert_array_equal(visual.full()[k].numpy(), w["visual"])

@@ -298,7 +298,8 @@ class DDANet(nn.Module):
     """The DDA controller network; ``forward(state, visual)`` -> (B, 4) normalised command.
 
     ``state`` (B, H, 30) float; ``visual`` per branch: tracks (B, H, N, 5) float, attention
-    (B, H, 475) float, image (B, H, h, w, 3) uint8 or float in [0, 255], none: ignored.
+    (B, H, 475) float, image (B, H, h, w, 3) uint8 or float in [0, 255], none: ignored; or the
+    same windows as a :class:`FrameWindows` (training's form: each distinct frame once).
     :meth:`command` applies the input and output normalisation.
     """
 

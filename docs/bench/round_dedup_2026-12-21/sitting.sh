@@ -5,11 +5,13 @@
 # Expects worktrees at /tmp/old (20ce6fe), /tmp/prev (5d6c6d3) and /tmp/new (this change).
 set -u
 OUT=/work/main/runs/round_dedup
+mkdir -p $OUT
 run() {  # name dir extra...
   local name=$1 dir=$2; shift 2
   echo "$(date -u +%T) start $name" >> $OUT/sitting.log
   (cd $dir && PYTHONPATH=$dir python tools/train_controller.py --rounds 1 --workers 2 --out $OUT/$name "$@" > $OUT/$name.log 2>&1)
-  echo "$(date -u +%T) end $name rc=$?" >> $OUT/sitting.log
+  local rc=$?  # (as recorded in sitting.log, this sitting's script echoed $? after $(date), always 0)
+  echo "$(date -u +%T) end $name rc=$rc" >> $OUT/sitting.log
 }
 source /work/main/.venv/bin/activate
 echo "filing $(git -C /tmp/old rev-parse --short HEAD) prev $(git -C /tmp/prev rev-parse --short HEAD) new $(git -C /tmp/new rev-parse --short HEAD)" >> $OUT/sitting.log
