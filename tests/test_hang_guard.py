@@ -1,0 +1,33 @@
+"""The suite's hang guard (tests/conftest.py): a test that hangs fails the run instead of holding it."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.unit
+
+
+def test_a_test_stuck_in_its_fixture_is_interrupted_and_fails_the_run(tmp_path):
+    """A fixture blocked on a lock for ever: with the guard at 2 s the run ends, rc 2, at that line."""
+    shutil.copy(Path(__file__).with_name("conftest.py"), tmp_path / "conftest.py")
+    (tmp_path / "test_stuck.py").write_text(
+        "import threading\nimport pytest\n\n\n@pytest.fixture\ndef stuck():\n"
+        "    lock = threading.Lock()\n    lock.acquire()\n    lock.acquire()  # never returns\n\n\n"
+        "def test_stuck(stuck):\n    pass\n\n\ndef test_fine():\n    pass\n")
+    env = {**os.environ, "BULLETRACE_TEST_HANG_S": "2"}
+    run = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-p", "no:xdist",
+                          str(tmp_path)], capture_output=True, text=True, timeout=300, cwd=tmp_path, env=env)
+    out = run.stdout + run.stderr
+    assert run.returncode == 2, out
+    assert "KeyboardInterrupt" in out and "test_stuck.py:9" in out, out
+    # Without the guard the same run would wait for ever; a fine test alone passes under it.
+    fine = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-p", "no:xdist",
+                           str(tmp_path), "-k", "fine"], capture_output=True, text=True, timeout=300,
+                          cwd=tmp_path, env=env)
+    assert fine.returncode == 0, fine.stdout + fine.stderr
