@@ -48,15 +48,14 @@ def random_batch(branch: str, batch: int, history: int, image_size: Sequence[int
     from bulletrace.control.dda import FrameWindows
 
     state = torch.from_numpy(rng.standard_normal((batch, history, 30), dtype=np.float32))
-    frames, index = np.unique(window_frames(batch, history, rng), return_inverse=True)
-    n = len(frames)
+    ids = window_frames(batch, history, rng)
+    n = int(ids.max()) + 1
     visual = {"tracks": lambda: torch.from_numpy(rng.standard_normal((n, 40, 5), dtype=np.float32)),
               "attention": lambda: torch.from_numpy(rng.standard_normal((n, attention_dim), dtype=np.float32)),
               "image": lambda: torch.from_numpy(rng.integers(0, 256, (n, *image_size, 3), dtype=np.uint8)),
               "none": lambda: None}[branch]()
     label = torch.from_numpy(rng.standard_normal((batch, 4), dtype=np.float32))
-    windows = None if visual is None else FrameWindows(visual, torch.from_numpy(index.reshape(batch, history)))
-    return state, windows, label
+    return state, None if visual is None else FrameWindows.select(visual.numpy(), ids), label
 
 
 def spelled_out(batch: Batch) -> Batch:

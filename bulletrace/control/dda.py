@@ -157,6 +157,12 @@ class FrameWindows(NamedTuple):
     frames: torch.Tensor
     rows: torch.Tensor
 
+    @classmethod
+    def select(cls, frames: np.ndarray, ids: np.ndarray) -> FrameWindows:
+        """The windows whose steps are rows ``ids`` (B, H) of ``frames`` (N, ...), each distinct row once."""
+        distinct, rows = np.unique(ids, return_inverse=True)  # rows: (B, H) or flat, by numpy version
+        return cls(torch.from_numpy(frames[distinct]), torch.from_numpy(rows.reshape(ids.shape).astype(np.int64)))
+
     def full(self) -> torch.Tensor:
         """The (B, H, ...) windows, every step spelled out."""
         return self.frames[self.rows]
@@ -230,11 +236,8 @@ class TemporalBranch(nn.Module):
             w = convs[0].weight  # (out, in, 2)
             both = nn.functional.linear(x, torch.cat([w[:, :, 0], w[:, :, 1]], dim=0))  # (U, 2·out)
             now, nxt = both.split(w.shape[0], dim=1)
-            x = now[index] + nn.functional.pad(nxt[index[:, 1:]], (0, 0, 0, 1))
-            if convs[0].bias is not None:
-                x = x + convs[0].bias
-            if len(convs) > 1:
-                x = nn.functional.leaky_relu(x, LEAKY_SLOPE)
+            x = now[index] + nn.functional.pad(nxt[index[:, 1:]], (0, 0, 0, 1)) + convs[0].bias
+            x = nn.functional.leaky_relu(x, LEAKY_SLOPE)  # four layers: an activation follows the first
             first = 1
         for i in range(first, len(convs)):
             nxt = nn.functional.pad(x[:, 1:], (0, 0, 0, 1))  # x_{t+1}; zero after the newest step

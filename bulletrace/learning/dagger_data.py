@@ -139,11 +139,7 @@ class DaggerData:
         d = self._data()
         rows = self.windows(idx)
         state = torch.from_numpy(d["state"][rows])
-        visual = None
-        if self.key is not None:
-            frames, index = np.unique(d["frame"][rows], return_inverse=True)
-            visual = FrameWindows(torch.from_numpy(d["visual"][frames]),
-                                  torch.from_numpy(index.reshape(rows.shape).astype(np.int64)))
+        visual = FrameWindows.select(d["visual"], d["frame"][rows]) if self.key is not None else None
         return state, visual, torch.from_numpy(d["label"][np.asarray(idx)])
 
     def normalisation_arrays(self) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
