@@ -166,6 +166,8 @@ def test_config_validation_names_the_field():
         preset_config("tiny", "attention")
     with pytest.raises(ConfigError, match="noise_p"):
         preset_config("tiny", "none", noise_p=1.5)
+    with pytest.raises(ConfigError, match="train_precision.*one of float32, bfloat16"):
+        preset_config("tiny", "none", train_precision="float16")
     with pytest.raises(ValueError, match="unknown preset"):
         preset_config("huge", "none")
 
@@ -345,3 +347,50 @@ def test_daggers_training_step_is_the_declared_networks_step(branch):
     for (name, a), b in zip(nets[0].named_parameters(), nets[1].parameters()):
         assert torch.allclose(a, b, atol=1e-5, rtol=1e-4), name
     assert all(not torch.equal(a, b) for a, b in zip(nets[0].parameters(), start))  # every weight moved
+
+
+@pytest.mark.unit
+def test_bfloat16_training_step_runs_the_image_front_in_bfloat16_and_the_rest_in_float32():
+    """``train_precision: bfloat16``: the image branch's first two convolutions compute in
+    bfloat16, the later ones in float32 (their outputs' dtypes), weights and Adam's state stay
+    float32; at the preset's 30x40 frames, over repeated steps (oneDNN's bfloat16 weight gradient
+    on the last convolution's 1x1 map returns garbage from the third call or so), the loss and
+    gradients match float32's within bfloat16's rounding (8 bits of mantissa; measured ~1e-5 on
+    the loss, ~1 % on the gradients; stated 1 % and 5 %). Other branches refuse bfloat16.
+    """
+    import torch
+
+    from bulletrace.apps.bench_training import random_batch
+    from bulletrace.control.dda import DDANet
+    from bulletrace.learning.training import make_optimizer, train_step
+
+    cfg = preset_config("cpu", "image", net={"visual_dropout": 0.0})
+    assert list(cfg.net.image_size) == [30, 40]
+    batch = random_batch("image", 16, cfg.net.history, (30, 40), cfg.net.attention_dim, np.random.default_rng(2))
+    for step in range(4):
+        dtypes: list[torch.dtype] = []
+        losses, grads = [], []
+        for precision in ("float32", "bfloat16"):
+            torch.manual_seed(0)
+            net = DDANet(cfg.net)
+            opt = make_optimizer(net, 1e-3)
+            hooks = [m.register_forward_hook(lambda m, i, o, seen=dtypes: seen.append(o.dtype))
+                     for m in net.modules() if isinstance(m, torch.nn.Conv2d)]
+            losses.append(train_step(net, opt, *batch, cfg.grad_clip, precision))
+            for h in hooks:
+                h.remove()
+            assert all(p.dtype == torch.float32 for p in net.parameters())
+            assert all(v.dtype == torch.float32 for st in opt.state.values() for v in st.values()
+                       if v.is_floating_point())
+            grads.append(torch.cat([p.grad.flatten() for p in net.parameters()]))  # the step's, clipped
+        f32, bf16 = torch.float32, torch.bfloat16
+        assert dtypes == [f32] * 5 + [bf16, bf16, f32, f32, f32], step
+        assert losses[1] == pytest.approx(losses[0], rel=1e-2), step
+        assert float(torch.linalg.norm(grads[1] - grads[0]) / torch.linalg.norm(grads[0])) < 0.05, step
+    with pytest.raises(ValueError, match="precision: expected one of float32, bfloat16"):
+        train_step(net, opt, *batch, cfg.grad_clip, "float16")
+    with pytest.raises(ConfigError, match="train_precision.*image branch only"):
+        preset_config("tiny", "tracks", train_precision="bfloat16")
+    blind = DDANet(preset_config("cpu", "none").net)
+    with pytest.raises(ValueError, match="only for the image branch"):
+        blind(torch.zeros(1, cfg.net.history, 30), None, "bfloat16")

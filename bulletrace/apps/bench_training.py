@@ -7,8 +7,9 @@ batches of the preset's size whose shapes are :class:`~bulletrace.learning.dagge
 flight's do, :func:`window_frames`). Beside it, the same network computed as its modules are
 declared (each temporal convolution a ``Conv1d``, PointNet's last layer on every point, every step
 of every window embedded, the image branch's stacked frames in the default NCHW layout) with Adam
-unfused: what a step cost before issue 23. The two alternate step by step, so the host's drift (up
-to 2x over minutes here) falls on both alike.
+unfused: what a step cost before issue 23; and, for the image branch, the step now with its front in
+bfloat16 (DAgger's ``train_precision: bfloat16``). They alternate step by step, so the host's drift
+(up to 2x over minutes here) falls on all alike.
 """
 
 from __future__ import annotations
@@ -80,7 +81,11 @@ def as_declared(net: Any) -> Any:
         return lambda x: m.net(x.transpose(1, 2)).mean(dim=2)
 
     def image(m: ImageBranch) -> Callable[[torch.Tensor], torch.Tensor]:
-        return lambda x: m.net(x.contiguous())  # the stacked frames in the default layout (NCHW)
+        def forward(x: torch.Tensor, bfloat16: bool = False) -> torch.Tensor:
+            assert not bfloat16, "the reference computes in float32"
+            return m.net(x.contiguous())  # the stacked frames in the default layout (NCHW)
+
+        return forward
 
     for m in net.modules():
         if isinstance(m, ImageBranch):
@@ -95,7 +100,8 @@ def as_declared(net: Any) -> Any:
 def bench_training(steps: int = 40, passes: int = 3, warmup: int = 10) -> dict:
     """Median ms per training step and samples per second, per branch, on one thread per core this
     process may use (one, as the tool pins it; DAgger trains on every core); ``*_reference``: the
-    same step as declared, before issue 23 (module docstring).
+    same step as declared, before issue 23; ``image_ms_per_step_bfloat16``: the image branch's step
+    with its front in bfloat16 (module docstring).
     """
     threads = torch.get_num_threads()
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
@@ -104,6 +110,14 @@ def bench_training(steps: int = 40, passes: int = 3, warmup: int = 10) -> dict:
         return _bench(steps, passes, warmup)
     finally:
         torch.set_num_threads(threads)
+
+
+def _kinds(branch: str) -> list[tuple[str, str, bool]]:
+    """(key suffix, precision, as declared) of the steps timed for ``branch``: now, as declared,
+    and (image branch) now with ``train_precision: bfloat16``.
+    """
+    kinds = [("", "float32", False), ("_reference", "float32", True)]
+    return kinds + ([("_bfloat16", "bfloat16", False)] if branch == "image" else [])
 
 
 def _bench(steps: int, passes: int, warmup: int) -> dict:
@@ -118,30 +132,33 @@ def _bench(steps: int, passes: int, warmup: int) -> dict:
         rng = np.random.default_rng(0)
         batches = [random_batch(branch, cfg.batch_size, cfg.net.history, cfg.net.image_size,
                           cfg.net.attention_dim, rng) for _ in range(4)]
-        pair: list[tuple[DDANet, torch.optim.Optimizer]] = []
-        for reference in (False, True):
+        nets: list[tuple[DDANet, torch.optim.Optimizer]] = []
+        for _, _, reference in _kinds(branch):
             torch.manual_seed(0)
             net = DDANet(cfg.net)
             net.train()
             opt = torch.optim.Adam(net.parameters(), lr=cfg.lr) if reference else make_optimizer(net, cfg.lr)
-            pair.append((as_declared(net) if reference else net, opt))
-        runs[branch] = (pair, [batches, [spelled_out(b) for b in batches]], cfg.grad_clip)
-    times: dict[str, list[list[float]]] = {b: [[], []] for b in BRANCHES}
+            nets.append((as_declared(net) if reference else net, opt))
+        forms = [[spelled_out(b) for b in batches] if reference else batches for _, _, reference in _kinds(branch)]
+        runs[branch] = (nets, forms, cfg.grad_clip)
+    times: dict[str, list[list[float]]] = {b: [[] for _ in _kinds(b)] for b in BRANCHES}
     for p in range(passes):
-        for branch, (pair, forms, clip) in runs.items():
+        for branch, (nets, forms, clip) in runs.items():
             for k in range(steps + (warmup if p == 0 else 0)):
-                for which, (net, opt) in enumerate(pair):
+                for which, (net, opt) in enumerate(nets):
                     t = time.perf_counter()
                     state, visual, label = forms[which][k % len(forms[which])]
-                    train_step(net, opt, state, visual, label, clip)
+                    train_step(net, opt, state, visual, label, clip, _kinds(branch)[which][1])
                     if p > 0 or k >= warmup:
                         times[branch][which].append(time.perf_counter() - t)
     out: dict = {"threads": torch.get_num_threads(), "steps": steps * passes,
                  "batch_size": preset_config("cpu", "none").batch_size}
     for branch in BRANCHES:
-        ms, ref = (1e3 * float(np.median(t)) for t in times[branch])
-        out[f"{branch}_ms_per_step"] = ms
-        out[f"{branch}_ms_per_step_reference"] = ref
-        out[f"{branch}_samples_per_s"] = 1e3 * out["batch_size"] / ms
-        out[f"{branch}_speedup"] = ref / ms
+        ms = {suffix: 1e3 * float(np.median(t)) for (suffix, _, _), t in zip(_kinds(branch), times[branch])}
+        for suffix, v in ms.items():
+            out[f"{branch}_ms_per_step{suffix}"] = v
+        out[f"{branch}_samples_per_s"] = 1e3 * out["batch_size"] / ms[""]
+        out[f"{branch}_speedup"] = ms["_reference"] / ms[""]
+        if "_bfloat16" in ms:
+            out[f"{branch}_bfloat16_speedup"] = ms[""] / ms["_bfloat16"]
     return out

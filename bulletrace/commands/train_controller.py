@@ -16,6 +16,7 @@ Examples:
 from typing import Any
 
 from bulletrace.apps import cli
+from bulletrace.control.dda import PRECISIONS
 from bulletrace.control.privileged import PRIVILEGED
 from bulletrace.control.teachers import TEACHERS
 from bulletrace.learning.dagger import DaggerConfig
@@ -62,6 +63,11 @@ def build_parser():
                     help="training epochs in every round (a cut recipe is a new row; none given: the preset's)")
     ap.add_argument("--samples-per-epoch", type=cli.positive_int, default=None,
                     help="samples drawn for each epoch (none given: the preset's cap for the branch)")
+    ap.add_argument("--train-precision", choices=list(PRECISIONS), default="float32",
+                    help="the training step's arithmetic: float32, or bfloat16 (ours, --branch image only: its "
+                         "full-resolution convolutions in bfloat16 under torch.autocast, weights, optimiser and "
+                         "the rest in float32; training ~1.45x faster on a CPU with native bfloat16, slower on "
+                         "one without; docs/bench.md)")
     ap.add_argument("--takeover", type=cli.nonneg_float, default=0.0,
                     help="m: the position takeover (ours; how models/oracle.pt was trained): the expert takes over "
                          "beyond this error to the reference, until back within half of it, with the threshold "
@@ -119,6 +125,8 @@ def main(args) -> None:
     extra: dict[str, Any] = {"net": _net_overrides(args)}
     if args.teacher != "time":
         extra["teacher"] = args.teacher
+    if args.train_precision != "float32":
+        extra["train_precision"] = args.train_precision
     if args.gate_net is not None:
         from bulletrace.vision.gate_net import camera_settings
 

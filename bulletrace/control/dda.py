@@ -49,6 +49,9 @@ def recorded_net_settings(net: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in net.items() if not (k in ADDED_NET_DEFAULTS and ADDED_NET_DEFAULTS[k] == v)}
 
 STATE_DIM = 30
+# The arithmetic of a training forward (and so of its backward): "float32", or "bfloat16" (ours, the
+# image branch only, ImageBranch.forward).
+PRECISIONS = ("float32", "bfloat16")
 OUT_DIM = 4
 VISUAL_KEY = {"tracks": "tracks", "attention": "attention", "image": "image"}
 """The front-end output each branch reads (see :mod:`bulletrace.vision.frontend`)."""
@@ -292,9 +295,28 @@ class ImageBranch(nn.Module):
             nn.Conv2d(128, 256, 3, stride=2, padding=1), _act(),
             nn.AdaptiveAvgPool2d(1), nn.Flatten())
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """(B, 3H, h, w) normalised frames, stacked oldest first -> (B, 256) features."""
-        return self.net(x)
+    # The layers at full resolution (the first two convolutions and their activations): ~96 % of
+    # the branch's arithmetic at 30x40 frames.
+    FRONT = 4
+
+    def forward(self, x: torch.Tensor, bfloat16: bool = False) -> torch.Tensor:
+        """(B, 3H, h, w) normalised frames, stacked oldest first -> (B, 256) float32 features.
+
+        ``bfloat16``: the front's layers compute in bfloat16 (autocast; weights stay float32),
+        ~2x the float32 rate on a CPU with native bfloat16. The coarse layers stay float32:
+        PyTorch 2.13's oneDNN weight gradient for a bfloat16 convolution on a 1x1 map (the last
+        one's at 30x40 frames) reads memory it never wrote (garbage, changing from call to call).
+        """
+        if not bfloat16:
+            return self.net(x)
+        layers = list(self.net)
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            for layer in layers[:self.FRONT]:
+                x = layer(x)
+        x = x.float()
+        for layer in layers[self.FRONT:]:
+            x = layer(x)
+        return x
 
 
 class DDANet(nn.Module):
@@ -344,10 +366,17 @@ class DDANet(nn.Module):
             self.visual_mean.fill_(127.5)
             self.visual_std.fill_(127.5)
 
-    def forward(self, state: torch.Tensor, visual: torch.Tensor | FrameWindows | None = None) -> torch.Tensor:
+    def forward(self, state: torch.Tensor, visual: torch.Tensor | FrameWindows | None = None,
+                precision: str = "float32") -> torch.Tensor:
         """Normalised command (B, 4) from the state history (B, H, D) and the branch's visual history
         ((B, H, ...), or a :class:`FrameWindows`: per-step layers then run once per distinct step).
+        ``precision``: one of :data:`PRECISIONS`; bfloat16 (image branch only) runs the image
+        branch's front in bfloat16 (:meth:`ImageBranch.forward`), the rest in float32.
         """
+        if precision not in PRECISIONS:
+            raise ValueError(f"precision: expected one of {', '.join(PRECISIONS)}, got {precision!r}")
+        if precision == "bfloat16" and self.config.branch != "image":
+            raise ValueError(f"precision bfloat16: only for the image branch, not {self.config.branch}")
         s = (state - self.state_mean) / self.state_std
         feats = [self.state_branch(s)]
         b = self.config.branch
@@ -371,7 +400,10 @@ class DDANet(nn.Module):
                 B, H, h, w, C = v.shape
                 # stored channels-last (NHWC), which oneDNN's convolutions run ~1.1x faster in training
                 v = v.permute(0, 2, 3, 1, 4).reshape(B, h, w, H * C).permute(0, 3, 1, 2)
-            branch = self.visual_branch(v, index) if index is not None else self.visual_branch(v)
+            if b == "image":
+                branch = self.visual_branch(v, precision == "bfloat16")
+            else:
+                branch = self.visual_branch(v, index) if index is not None else self.visual_branch(v)
             feats.append(self.visual_dropout(branch))
         return self.head(torch.cat(feats, dim=1))
 

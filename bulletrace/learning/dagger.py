@@ -46,7 +46,7 @@ from bulletrace.control.controller import (
     read_controller_checkpoint,
     save_controller,
 )
-from bulletrace.control.dda import DDAConfig, DDANet, recorded_net_settings
+from bulletrace.control.dda import PRECISIONS, DDAConfig, DDANet, recorded_net_settings
 from bulletrace.control.teachers import TEACHERS
 from bulletrace.dataset import EpisodeDataset
 from bulletrace.flights.policy_flights import FlightSpec, fly_dagger
@@ -94,6 +94,9 @@ class DaggerConfig(FlightSettings):
     grad_clip: float = 0.2
     max_samples_per_epoch: int = 0  # 0: every sample each epoch; else a random subset of this size
     label_iterations: int = 10  # SQP iterations per label (stops at convergence, MPCConfig.sqp_tol)
+    # The training step's arithmetic (control.dda.PRECISIONS): float32, or bfloat16 (ours, the image
+    # branch only: its full-resolution convolutions in bfloat16, ~1.45x faster training here).
+    train_precision: str = "float32"
     attention: str | None = None
     net: DDAConfig = field(default_factory=DDAConfig)
     # Track files whose training laps join the track's own in every round (e.g. random tracks,
@@ -136,6 +139,9 @@ class DaggerConfig(FlightSettings):
             ("lr", 0 < self.lr < 1 and self.batch_size >= 1 and self.grad_clip > 0,
              "lr in (0, 1), batch_size >= 1, grad_clip > 0"),
             ("label_iterations", self.label_iterations >= 1, "at least 1"),
+            ("train_precision", self.train_precision in PRECISIONS, f"one of {', '.join(PRECISIONS)}"),
+            ("train_precision", self.train_precision == "float32" or self.branch == "image",
+             "float32 (bfloat16 is for the image branch only)"),
             ("seed", 0 <= self.seed < 2**32, "a seed in [0, 2**32)"),
             ("state_source", self.state_source in STATE_SOURCES, f"one of {', '.join(STATE_SOURCES)}"),
             ("extra_tracks", isinstance(self.extra_tracks, list)

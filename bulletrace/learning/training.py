@@ -37,11 +37,13 @@ def make_optimizer(net: DDANet, lr: float) -> torch.optim.Optimizer:
 
 
 def train_step(net: DDANet, opt: torch.optim.Optimizer, state: torch.Tensor,
-               visual: torch.Tensor | FrameWindows | None, label: torch.Tensor, grad_clip: float) -> float:
+               visual: torch.Tensor | FrameWindows | None, label: torch.Tensor, grad_clip: float,
+               precision: str = "float32") -> float:
     """One step on a batch: MSE of the normalised command (``label`` in physical units, (B, 4)),
-    gradients clipped to ±``grad_clip`` element-wise; returns the batch's loss.
+    gradients clipped to ±``grad_clip`` element-wise; returns the batch's loss. ``precision``: one
+    of :data:`~bulletrace.control.dda.PRECISIONS` (:meth:`DDANet.forward`).
     """
-    pred = net(state, visual)
+    pred = net(state, visual, precision)
     loss = torch.mean((pred - (label - net.out_mean) / net.out_std) ** 2)
     opt.zero_grad(set_to_none=True)
     loss.backward()
@@ -76,7 +78,7 @@ def train_epochs(net: DDANet, data: DaggerData, cfg: DaggerConfig, r: int, state
         for b in tqdm(batches, desc=f"round {r} epoch {epoch + 1}/{cfg.epochs[r]}", leave=False,
                       disable=not progress):
             state, visual, label = data.batch(order[b:b + cfg.batch_size])
-            total += train_step(net, opt, state, visual, label, cfg.grad_clip) * len(label)
+            total += train_step(net, opt, state, visual, label, cfg.grad_clip, cfg.train_precision) * len(label)
             n += len(label)
         history.append({"epoch": epoch + 1, "train_loss": total / max(n, 1),
                         "val_loss": evaluate_loss(net, data, val_idx)})
@@ -89,7 +91,9 @@ def train_epochs(net: DDANet, data: DaggerData, cfg: DaggerConfig, r: int, state
 
 @torch.no_grad()
 def evaluate_loss(net: DDANet, data: DaggerData, idx: np.ndarray, batch: int = 256) -> float | None:
-    """Mean squared error of the normalised command over samples ``idx`` (None when empty)."""
+    """Mean squared error of the normalised command over samples ``idx`` (None when empty), in
+    float32 whatever the training's precision (the controller flies in float32).
+    """
     if len(idx) == 0:
         return None
     net.eval()
