@@ -15,17 +15,8 @@ from bulletrace.control.controller import (
     load_controller,
     save_controller,
 )
-from bulletrace.control.dda import (
-    BRANCHES,
-    DDAConfig,
-    DDANet,
-    FrameWindows,
-    History,
-    PointNet,
-    TemporalBranch,
-    state_features,
-    window_indices,
-)
+from bulletrace.control.dda import BRANCHES, DDAConfig, DDANet, PointNet, TemporalBranch
+from bulletrace.control.dda_inputs import FrameWindows, History, state_features, window_indices
 from bulletrace.flights.rollout import RolloutConfig, rollout
 from bulletrace.geometry import quat_from_yaw
 from bulletrace.learning.dagger_data import DaggerData

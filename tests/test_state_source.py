@@ -87,7 +87,7 @@ def test_estimate_round_trips_through_the_episode_file(flights, tmp_path):
 
 
 def test_dagger_learns_from_what_the_network_saw(flights):
-    from bulletrace.control.dda import state_features
+    from bulletrace.control.dda_inputs import state_features
     from bulletrace.learning.dagger_data import DaggerData
 
     ep, _ = flights["estimate"]

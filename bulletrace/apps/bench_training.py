@@ -25,7 +25,7 @@ import torch
 from bulletrace.types import BRANCHES
 
 if TYPE_CHECKING:
-    from bulletrace.control.dda import FrameWindows
+    from bulletrace.control.dda_inputs import FrameWindows
 
 Batch = tuple[torch.Tensor, "FrameWindows | torch.Tensor | None", torch.Tensor]  # (state, visual, label)
 
@@ -44,9 +44,9 @@ def window_frames(batch: int, history: int, rng: np.random.Generator, net_hz: fl
 def random_batch(branch: str, batch: int, history: int, image_size: Sequence[int], attention_dim: int,
                  rng: np.random.Generator) -> Batch:
     """(state, visual, label) of a batch shaped as DaggerData.batch makes it (the visual windows a
-    :class:`~bulletrace.control.dda.FrameWindows` over :func:`window_frames`), random values.
+    :class:`~bulletrace.control.dda_inputs.FrameWindows` over :func:`window_frames`), random values.
     """
-    from bulletrace.control.dda import FrameWindows
+    from bulletrace.control.dda_inputs import FrameWindows
 
     state = torch.from_numpy(rng.standard_normal((batch, history, 30), dtype=np.float32))
     ids = window_frames(batch, history, rng)
@@ -61,7 +61,7 @@ def random_batch(branch: str, batch: int, history: int, image_size: Sequence[int
 
 def spelled_out(batch: Batch) -> Batch:
     """``batch`` with its visual windows spelled out step by step (B, H, ...), as before issue 23."""
-    from bulletrace.control.dda import FrameWindows
+    from bulletrace.control.dda_inputs import FrameWindows
 
     state, visual, label = batch
     return state, visual.full() if isinstance(visual, FrameWindows) else visual, label

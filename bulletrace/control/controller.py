@@ -1,9 +1,9 @@
 """A trained DDA network as a rollout policy, and its checkpoint file.
 
 :class:`DDAController` runs at the network rate (25 Hz by default). At every tick it builds
-the step's inputs from the observation — :func:`bulletrace.control.dda.state_features` of
+the step's inputs from the observation — :func:`bulletrace.control.dda_inputs.state_features` of
 the state and of the reference at that time, and its branch's front-end output for the
-latest frame — pushes them into its :class:`~bulletrace.control.dda.History` and runs the
+latest frame — pushes them into its :class:`~bulletrace.control.dda_inputs.History` and runs the
 network on the window. At the start of a flight (``reset``) the history is empty, so the
 first window is the first step repeated (the rule of :func:`window_indices`). Its
 ``front_end`` is what the rollout runs on each frame.
@@ -34,7 +34,8 @@ import torch
 
 from bulletrace.checksum import non_finite
 from bulletrace.config import ConfigError, from_mapping
-from bulletrace.control.dda import VISUAL_KEY, DDAConfig, DDANet, History, state_features
+from bulletrace.control.dda import VISUAL_KEY, DDAConfig, DDANet
+from bulletrace.control.dda_inputs import History, state_features
 from bulletrace.control.privileged import PrivilegedInput
 from bulletrace.trajectory import reference_state
 from bulletrace.types import Observation

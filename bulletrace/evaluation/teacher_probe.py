@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from bulletrace.control.dda import state_features
+from bulletrace.control.dda_inputs import state_features
 from bulletrace.control.mpc import MPCConfig, MPCExpert
 from bulletrace.control.privileged import gate_centre_body
 from bulletrace.control.teachers import progress_times

@@ -1,7 +1,7 @@
 """DAgger's aggregated training data: network-rate episodes turned into (window, label) samples.
 
 A sample is one network tick k of a flight with a fresh, successful expert label: its
-inputs are the window of steps k−H+1 .. k (:func:`bulletrace.control.dda.window_indices`,
+inputs are the window of steps k−H+1 .. k (:func:`bulletrace.control.dda_inputs.window_indices`,
 clamped at the flight's first step, exactly as the controller builds it online) — the
 state features of each row and the branch's front-end output of the latest frame at that
 row — and its label the expert's command at k. Episodes are recorded at the network
@@ -17,7 +17,8 @@ from typing import Any
 import numpy as np
 import torch
 
-from bulletrace.control.dda import VISUAL_KEY, FrameWindows, state_features
+from bulletrace.control.dda import VISUAL_KEY
+from bulletrace.control.dda_inputs import FrameWindows, state_features
 from bulletrace.control.privileged import episode_rng, features_from_measurement, privileged_features
 from bulletrace.dataset import read_episode
 from bulletrace.sim.race import next_gate_at
@@ -134,7 +135,7 @@ class DaggerData:
 
     def batch(self, idx: np.ndarray) -> tuple[torch.Tensor, FrameWindows | None, torch.Tensor]:
         """(state (B, H, 30), visual or None, label (B, 4)) tensors for samples ``idx``; the visual
-        windows as their distinct frames and an index (:class:`~bulletrace.control.dda.FrameWindows`).
+        windows as their distinct frames and an index (:class:`~bulletrace.control.dda_inputs.FrameWindows`).
         """
         d = self._data()
         rows = self.windows(idx)
