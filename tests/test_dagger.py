@@ -394,3 +394,57 @@ def test_bfloat16_training_step_runs_the_image_front_in_bfloat16_and_the_rest_in
     blind = DDANet(preset_config("cpu", "none").net)
     with pytest.raises(ValueError, match="only for the image branch"):
         blind(torch.zeros(1, cfg.net.history, 30), None, "bfloat16")
+
+
+@pytest.mark.unit
+def test_validation_rows_are_a_fixed_subset_per_round():
+    from bulletrace.learning.training import validation_rows
+
+    val = np.arange(100, 400, 3)  # 100 validation rows
+    sub = validation_rows(val, 30, seed=5, r=2)
+    assert len(sub) == 30 and len(np.unique(sub)) == 30 and np.isin(sub, val).all()
+    assert np.all(np.diff(sub) > 0)  # in val's order
+    np.testing.assert_array_equal(sub, validation_rows(val, 30, seed=5, r=2))  # a resumed run: the same rows
+    assert not np.array_equal(sub, validation_rows(val, 30, seed=5, r=3))  # another round: others
+    assert validation_rows(val, 0, 5, 2) is val and validation_rows(val, 100, 5, 2) is val  # all
+
+
+def test_epochs_before_the_last_validate_on_a_subset_and_train_the_same_weights(tmp_path):
+    """``val_samples_per_epoch``: the epochs before a round's last score that many validation
+    samples, the last every one (the round's loss); the weights are the same as with every sample
+    scored each epoch (validation draws nothing and changes nothing).
+    """
+    import torch
+
+    from bulletrace.control.dda import DDANet
+    from bulletrace.learning.dagger_data import DaggerData
+    from bulletrace.learning.training import train_epochs
+
+    track = load_track("flat")
+    lap = load_lap(ROOT / "worlds/laps/flat/train_00.csv", track)
+    with World(track, WorldConfig(camera=None)) as world:
+        expert = MPCExpert(MPCConfig(rate_hz=25.0, sqp_iterations=3))
+        ep = rollout(world, expert, lap, expert=expert,
+                     config=RolloutConfig(duration=2.0, record_hz=25.0, camera_hz=None))
+    data = DaggerData("none", 8)
+    data.add_episode(ep, split="train", name="a")
+    data.add_episode(ep, split="val", name="b")
+    n_val = len(data.samples(split="val"))
+    assert n_val > 20
+    results = []
+    for n in (0, 20):
+        cfg = preset_config("tiny", "none", epochs=[3], val_samples_per_epoch=n)
+        torch.manual_seed(0)
+        net = DDANet(cfg.net)
+        net.fit_normalisation(*data.normalisation_arrays())
+        log = train_epochs(net, data, cfg, 0, tmp_path / f"state_{n}.pt", progress=False)
+        results.append((log, [p.detach().clone() for p in net.parameters()]))
+    (full, w_full), (sub, w_sub) = results
+    assert [e["val_samples"] for e in full["epochs"]] == [n_val] * 3
+    assert [e["val_samples"] for e in sub["epochs"]] == [20, 20, n_val]
+    assert sub["val_loss"] == pytest.approx(full["val_loss"], rel=1e-6)  # the round's loss: every sample
+    assert sub["epochs"][0]["val_loss"] != full["epochs"][0]["val_loss"]  # a subset's is not
+    for a, b in zip(w_full, w_sub):
+        torch.testing.assert_close(a, b, rtol=0, atol=0)  # same process, same ops: the same weights
+    with pytest.raises(ConfigError, match="val_samples_per_epoch"):
+        preset_config("tiny", "none", val_samples_per_epoch=-1)

@@ -63,6 +63,9 @@ def build_parser():
                     help="training epochs in every round (a cut recipe is a new row; none given: the preset's)")
     ap.add_argument("--samples-per-epoch", type=cli.positive_int, default=None,
                     help="samples drawn for each epoch (none given: the preset's cap for the branch)")
+    ap.add_argument("--val-samples-per-epoch", type=cli.nonneg_int, default=None,
+                    help="validation samples scored after each epoch but a round's last (a fixed random subset "
+                         "per round; 0: every one; the last epoch scores every one; none given: 1024)")
     ap.add_argument("--train-precision", choices=list(PRECISIONS), default="float32",
                     help="the training step's arithmetic: float32, or bfloat16 (ours, --branch image only: its "
                          "full-resolution convolutions in bfloat16 under torch.autocast, weights, optimiser and "
@@ -114,6 +117,8 @@ def _schedule_overrides(args) -> dict[str, Any]:
         out["epochs"] = [args.epochs] * len(out.get("rollouts", per["rollouts"]))
     if args.samples_per_epoch is not None:
         out["max_samples_per_epoch"] = args.samples_per_epoch
+    if args.val_samples_per_epoch is not None:
+        out["val_samples_per_epoch"] = args.val_samples_per_epoch
     return out
 
 

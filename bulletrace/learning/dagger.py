@@ -59,6 +59,11 @@ from bulletrace.parallel import Backend, run_parallel, start_worker_server
 from bulletrace.sim.track import Track
 from bulletrace.tables import record_settings, write_text_atomic
 
+# DaggerConfig fields added after study stages were first recorded: at these values a stage's
+# recorded settings leave them out (evaluation.protocol.settings_of), so studies recorded before
+# them still match (neither changes what an older run trained: bfloat16 is opt-in, validation reports).
+ADDED_DAGGER_DEFAULTS: dict[str, Any] = {"train_precision": "float32", "val_samples_per_epoch": 1024}
+
 
 @dataclass
 class DaggerConfig(FlightSettings):
@@ -93,6 +98,9 @@ class DaggerConfig(FlightSettings):
     batch_size: int = 32
     grad_clip: float = 0.2
     max_samples_per_epoch: int = 0  # 0: every sample each epoch; else a random subset of this size
+    # Validation samples scored after each epoch but a round's last (a fixed random subset per round;
+    # 0: all); the last epoch, whose loss is the round's, scores every one. Reporting only.
+    val_samples_per_epoch: int = 1024
     label_iterations: int = 10  # SQP iterations per label (stops at convergence, MPCConfig.sqp_tol)
     # The training step's arithmetic (control.dda.PRECISIONS): float32, or bfloat16 (ours, the image
     # branch only: its full-resolution convolutions in bfloat16, ~1.45x faster training here).
@@ -139,6 +147,7 @@ class DaggerConfig(FlightSettings):
             ("lr", 0 < self.lr < 1 and self.batch_size >= 1 and self.grad_clip > 0,
              "lr in (0, 1), batch_size >= 1, grad_clip > 0"),
             ("label_iterations", self.label_iterations >= 1, "at least 1"),
+            ("val_samples_per_epoch", self.val_samples_per_epoch >= 0, "0 (every validation sample) or a count"),
             ("train_precision", self.train_precision in PRECISIONS, f"one of {', '.join(PRECISIONS)}"),
             ("train_precision", self.train_precision == "float32" or self.branch == "image",
              "float32 (bfloat16 is for the image branch only)"),

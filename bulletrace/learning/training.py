@@ -57,7 +57,9 @@ def train_epochs(net: DDANet, data: DaggerData, cfg: DaggerConfig, r: int, state
                  progress: bool) -> dict[str, Any]:
     """Train round ``r``'s ``cfg.epochs[r]`` epochs of ``cfg.batch_size`` samples a step (at most
     ``cfg.max_samples_per_epoch`` an epoch), resuming from ``state_path`` when it holds this round;
-    returns the round's loss record (per epoch: train and validation MSE of the normalised command).
+    returns the round's loss record (per epoch: train and validation MSE of the normalised command,
+    and the validation samples it was taken on: :func:`validation_rows` before the round's last
+    epoch, every validation sample at the last; the round's ``val_loss`` is the last epoch's).
     """
     opt = make_optimizer(net, cfg.lr)
     start, history = 0, []
@@ -68,6 +70,7 @@ def train_epochs(net: DDANet, data: DaggerData, cfg: DaggerConfig, r: int, state
             opt.load_state_dict(st["opt"])
             start, history = int(st["epoch"]), list(st["history"])
     train_idx, val_idx = data.samples(split="train"), data.samples(split="val")
+    val_early = validation_rows(val_idx, cfg.val_samples_per_epoch, cfg.seed, r)
     for epoch in range(start, cfg.epochs[r]):
         rng = np.random.default_rng([cfg.seed, r, epoch])
         order = rng.permutation(train_idx)
@@ -81,13 +84,27 @@ def train_epochs(net: DDANet, data: DaggerData, cfg: DaggerConfig, r: int, state
             state, visual, label = data.batch(order[b:b + cfg.batch_size])
             total += train_step(net, opt, state, visual, label, cfg.grad_clip, cfg.train_precision) * len(label)
             n += len(label)
+        val = val_idx if epoch == cfg.epochs[r] - 1 else val_early
         history.append({"epoch": epoch + 1, "train_loss": total / max(n, 1),
-                        "val_loss": evaluate_loss(net, data, val_idx, precision=cfg.train_precision)})
+                        "val_loss": evaluate_loss(net, data, val, precision=cfg.train_precision),
+                        "val_samples": len(val)})
         torch.save({"round": r, "epoch": epoch + 1, "net": net.state_dict(), "opt": opt.state_dict(),
                     "history": history}, state_path.with_suffix(".tmp"))
         state_path.with_suffix(".tmp").replace(state_path)
     return {"epochs": history, "train_loss": history[-1]["train_loss"] if history else None,
             "val_loss": history[-1]["val_loss"] if history else None}
+
+
+def validation_rows(val_idx: np.ndarray, n: int, seed: int, r: int) -> np.ndarray:
+    """The validation samples round ``r``'s epochs before its last are scored on: all of ``val_idx``
+    when ``n`` is 0 or they are no more than ``n``, else ``n`` of them without replacement, drawn
+    from a generator seeded by (``seed``, ``r``) (the same rows in every epoch of the round and in a
+    resumed run), in ``val_idx``'s order. Validation only reports: it changes no weight.
+    """
+    if n == 0 or len(val_idx) <= n:
+        return val_idx
+    keep = np.random.default_rng([seed, r, 0x7A1]).choice(len(val_idx), n, replace=False)
+    return val_idx[np.sort(keep)]
 
 
 @torch.no_grad()
