@@ -353,7 +353,7 @@ def test_daggers_training_step_is_the_declared_networks_step(branch):
 def test_bfloat16_training_step_runs_the_image_front_in_bfloat16_and_the_rest_in_float32():
     """``train_precision: bfloat16``: the image branch's first two convolutions compute in
     bfloat16, the later ones in float32 (their outputs' dtypes), weights and Adam's state stay
-    float32; at the preset's 30x40 frames, over repeated steps (oneDNN's bfloat16 weight gradient
+    float32; at the preset's 30x40 frames, over repeated calls (oneDNN's bfloat16 weight gradient
     on the last convolution's 1x1 map returns garbage from the third call or so), the loss and
     gradients match float32's within bfloat16's rounding (8 bits of mantissa; measured ~1e-5 on
     the loss, ~1 % on the gradients; stated 1 % and 5 %). Other branches refuse bfloat16.
@@ -448,3 +448,17 @@ def test_epochs_before_the_last_validate_on_a_subset_and_train_the_same_weights(
         torch.testing.assert_close(a, b, rtol=0, atol=0)  # same process, same ops: the same weights
     with pytest.raises(ConfigError, match="val_samples_per_epoch"):
         preset_config("tiny", "none", val_samples_per_epoch=-1)
+
+
+@pytest.mark.unit
+def test_study_stages_recorded_before_precision_and_validation_subset_still_match():
+    """``ADDED_DAGGER_DEFAULTS`` are DaggerConfig's defaults, left out of a stage's settings at
+    them (so an older study's hash holds) and kept when changed."""
+    from bulletrace.evaluation.protocol import settings_of
+    from bulletrace.learning.dagger import ADDED_DAGGER_DEFAULTS, DaggerConfig
+
+    defaults = DaggerConfig()
+    assert all(getattr(defaults, k) == v for k, v in ADDED_DAGGER_DEFAULTS.items())
+    assert not set(ADDED_DAGGER_DEFAULTS) & set(settings_of(preset_config("tiny", "image")))
+    changed = settings_of(preset_config("tiny", "image", train_precision="bfloat16", val_samples_per_epoch=0))
+    assert changed["train_precision"] == "bfloat16" and changed["val_samples_per_epoch"] == 0

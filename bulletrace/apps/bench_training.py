@@ -80,7 +80,7 @@ def as_declared(net: Any) -> Any:
     def pointnet(m: PointNet) -> Callable[[torch.Tensor], torch.Tensor]:
         return lambda x: m.net(x.transpose(1, 2)).mean(dim=2)
 
-    def image(m: ImageBranch) -> Callable[[torch.Tensor], torch.Tensor]:
+    def image(m: ImageBranch) -> Callable[..., torch.Tensor]:
         def forward(x: torch.Tensor, bfloat16: bool = False) -> torch.Tensor:
             assert not bfloat16, "the reference computes in float32"
             return m.net(x.contiguous())  # the stacked frames in the default layout (NCHW)

@@ -65,12 +65,12 @@ def build_parser():
                     help="samples drawn for each epoch (none given: the preset's cap for the branch)")
     ap.add_argument("--val-samples-per-epoch", type=cli.nonneg_int, default=None,
                     help="validation samples scored after each epoch but a round's last (a fixed random subset "
-                         "per round; 0: every one; the last epoch scores every one; none given: 1024)")
+                         "per round; 0: every one; the last epoch scores every one; none given: 1024, the default)")
     ap.add_argument("--train-precision", choices=list(PRECISIONS), default="float32",
                     help="the training step's arithmetic: float32, or bfloat16 (ours, --branch image only: its "
                          "full-resolution convolutions in bfloat16 under torch.autocast, weights, optimiser and "
-                         "the rest in float32; training ~1.45x faster on a CPU with native bfloat16, slower on "
-                         "one without; docs/bench.md)")
+                         "the rest in float32; on a CPU with native bfloat16 its steps ~1.45x faster, a round's "
+                         "training ~1.3x; slower on one without; docs/bench.md)")
     ap.add_argument("--takeover", type=cli.nonneg_float, default=0.0,
                     help="m: the position takeover (ours; how models/oracle.pt was trained): the expert takes over "
                          "beyond this error to the reference, until back within half of it, with the threshold "

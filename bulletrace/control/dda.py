@@ -231,7 +231,7 @@ class ImageBranch(nn.Module):
         if not bfloat16:
             return self.net(x)
         layers = list(self.net)
-        with torch.autocast("cpu", dtype=torch.bfloat16):
+        with torch.autocast(x.device.type, dtype=torch.bfloat16):
             for layer in layers[:self.FRONT]:
                 x = layer(x)
         x = x.float()

@@ -103,7 +103,8 @@ class DaggerConfig(FlightSettings):
     val_samples_per_epoch: int = 1024
     label_iterations: int = 10  # SQP iterations per label (stops at convergence, MPCConfig.sqp_tol)
     # The training step's arithmetic (control.dda.PRECISIONS): float32, or bfloat16 (ours, the image
-    # branch only: its full-resolution convolutions in bfloat16, ~1.45x faster training here).
+    # branch only: its full-resolution convolutions in bfloat16; here its steps ~1.45x faster on two
+    # threads, a round's training ~1.3x).
     train_precision: str = "float32"
     attention: str | None = None
     net: DDAConfig = field(default_factory=DDAConfig)

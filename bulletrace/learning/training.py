@@ -58,8 +58,9 @@ def train_epochs(net: DDANet, data: DaggerData, cfg: DaggerConfig, r: int, state
     """Train round ``r``'s ``cfg.epochs[r]`` epochs of ``cfg.batch_size`` samples a step (at most
     ``cfg.max_samples_per_epoch`` an epoch), resuming from ``state_path`` when it holds this round;
     returns the round's loss record (per epoch: train and validation MSE of the normalised command,
-    and the validation samples it was taken on: :func:`validation_rows` before the round's last
-    epoch, every validation sample at the last; the round's ``val_loss`` is the last epoch's).
+    and the validation samples it was taken on: :func:`validation_rows` in the training's precision
+    before the round's last epoch, every validation sample in float32 at the last; the round's
+    ``val_loss`` is the last epoch's).
     """
     opt = make_optimizer(net, cfg.lr)
     start, history = 0, []
@@ -84,9 +85,10 @@ def train_epochs(net: DDANet, data: DaggerData, cfg: DaggerConfig, r: int, state
             state, visual, label = data.batch(order[b:b + cfg.batch_size])
             total += train_step(net, opt, state, visual, label, cfg.grad_clip, cfg.train_precision) * len(label)
             n += len(label)
-        val = val_idx if epoch == cfg.epochs[r] - 1 else val_early
+        last = epoch == cfg.epochs[r] - 1  # the round's loss: every sample, in float32 (as it flies)
+        val, precision = (val_idx, "float32") if last else (val_early, cfg.train_precision)
         history.append({"epoch": epoch + 1, "train_loss": total / max(n, 1),
-                        "val_loss": evaluate_loss(net, data, val, precision=cfg.train_precision),
+                        "val_loss": evaluate_loss(net, data, val, precision=precision),
                         "val_samples": len(val)})
         torch.save({"round": r, "epoch": epoch + 1, "net": net.state_dict(), "opt": opt.state_dict(),
                     "history": history}, state_path.with_suffix(".tmp"))
@@ -111,7 +113,7 @@ def validation_rows(val_idx: np.ndarray, n: int, seed: int, r: int) -> np.ndarra
 def evaluate_loss(net: DDANet, data: DaggerData, idx: np.ndarray, batch: int = 256,
                   precision: str = "float32") -> float | None:
     """Mean squared error of the normalised command over samples ``idx`` (None when empty), the
-    network computing in ``precision`` (the training's; for the image branch in bfloat16, on round
+    network computing in ``precision`` (between epochs the training's; for the image branch in bfloat16, on round
     0's 972 validation samples: ~0.6 of float32's time, the loss 3e-4 above float32's, relative).
     """
     if len(idx) == 0:
