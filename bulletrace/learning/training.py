@@ -113,8 +113,9 @@ def validation_rows(val_idx: np.ndarray, n: int, seed: int, r: int) -> np.ndarra
 def evaluate_loss(net: DDANet, data: DaggerData, idx: np.ndarray, batch: int = 256,
                   precision: str = "float32") -> float | None:
     """Mean squared error of the normalised command over samples ``idx`` (None when empty), the
-    network computing in ``precision`` (between epochs the training's; for the image branch in bfloat16, on round
-    0's 972 validation samples: ~0.6 of float32's time, the loss 3e-4 above float32's, relative).
+    network computing in ``precision`` (between epochs, the training's: for the image branch in
+    bfloat16, on round 0's 972 validation samples, ~0.6 of float32's time and the loss 3e-4 above
+    float32's, relative).
     """
     if len(idx) == 0:
         return None
