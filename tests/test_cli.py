@@ -238,7 +238,7 @@ def test_estimator_check_takes_lap_names_like_fly(tmp_path):
 def test_train_controller_epochs_and_samples_replace_the_presets_schedule():
     """--epochs sets every round's epochs (also with --rounds), --samples-per-epoch the cap; neither: the preset's."""
     import bulletrace.commands.train_controller as mod
-    from bulletrace.learning.dagger import preset_config
+    from bulletrace.learning.dagger_config import preset_config
 
     parse = mod.build_parser().parse_args
     assert mod._schedule_overrides(parse(["--branch", "none"])) == {}
@@ -248,3 +248,22 @@ def test_train_controller_epochs_and_samples_replace_the_presets_schedule():
     cfg = preset_config("cpu", "none", **mod._schedule_overrides(parse(["--branch", "none", "--rounds", "2",
                                                                         "--epochs", "3"])))
     assert cfg.epochs == [3, 3] and cfg.rollouts == [30, 30] and cfg.max_samples_per_epoch == 12000
+
+
+def test_train_controller_attention_runtime_given_replaces_the_presets():
+    """--attention-runtime given (auto included) replaces the preset's (cpu-fast: onnxruntime-int8);
+    none given keeps it; given for another branch it is refused."""
+    import bulletrace.commands.train_controller as mod
+    from bulletrace.learning.dagger_config import preset_config
+
+    parse = mod.build_parser().parse_args
+    args = ["--branch", "attention", "--attention", "models/attention_net.pt", "--preset", "cpu-fast"]
+
+    def runtime(extra: list[str]) -> str:
+        a = parse(args + extra)
+        return preset_config(a.preset, a.branch, attention="a.pt", net=mod._net_overrides(a)).net.attention_runtime
+
+    assert runtime([]) == "onnxruntime-int8"
+    assert runtime(["--attention-runtime", "auto"]) == "auto"
+    with pytest.raises(ValueError, match="--attention-runtime: only for --branch attention"):
+        mod._net_overrides(parse(["--branch", "tracks", "--attention-runtime", "auto"]))

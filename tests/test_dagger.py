@@ -20,7 +20,8 @@ from bulletrace.control.mpc import MPCConfig, MPCExpert
 from bulletrace.evaluation.protocol import wilson_interval
 from bulletrace.flights.policy_flights import DaggerMixer, flight_start
 from bulletrace.flights.rollout import RolloutConfig, rollout
-from bulletrace.learning.dagger import preset_config, train_dagger
+from bulletrace.learning.dagger import train_dagger
+from bulletrace.learning.dagger_config import preset_config
 from bulletrace.sim.track import load_track
 from bulletrace.sim.world import World, WorldConfig
 from bulletrace.trajectory import load_lap
@@ -456,10 +457,33 @@ def test_study_stages_recorded_before_precision_and_validation_subset_still_matc
     """``ADDED_DAGGER_DEFAULTS`` are DaggerConfig's defaults, left out of a stage's settings at
     them (so an older study's hash holds) and kept when changed."""
     from bulletrace.evaluation.protocol import settings_of
-    from bulletrace.learning.dagger import ADDED_DAGGER_DEFAULTS, DaggerConfig
+    from bulletrace.learning.dagger_config import ADDED_DAGGER_DEFAULTS, DaggerConfig
 
     defaults = DaggerConfig()
     assert all(getattr(defaults, k) == v for k, v in ADDED_DAGGER_DEFAULTS.items())
     assert not set(ADDED_DAGGER_DEFAULTS) & set(settings_of(preset_config("tiny", "image")))
     changed = settings_of(preset_config("tiny", "image", train_precision="bfloat16", val_samples_per_epoch=0))
     assert changed["train_precision"] == "bfloat16" and changed["val_samples_per_epoch"] == 0
+
+
+def _flat(d: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in d.items():
+        out.update(_flat(v, f"{prefix}{k}.") if isinstance(v, dict) else {prefix + k: v})
+    return out
+
+
+def test_the_cpu_fast_preset_is_cpu_with_each_camera_at_the_size_its_front_end_reads():
+    """cpu-fast differs from cpu in exactly the cameras (tracks and attention 200×150, image 80×60)
+    and the attention encoder's runtime; the schedule, the networks and the blind branch are cpu's."""
+    from bulletrace.config import to_mapping
+
+    expected = {"tracks": {"width": (400, 200), "height": (300, 150)},
+                "attention": {"width": (400, 200), "height": (300, 150),
+                              "net.attention_runtime": ("auto", "onnxruntime-int8")},
+                "image": {"width": (400, 80), "height": (300, 60)}, "none": {}}
+    for branch, diff in expected.items():
+        cpu, fast = (_flat(to_mapping(preset_config(p, branch, attention="a.pt"))) for p in ("cpu", "cpu-fast"))
+        assert cpu.keys() == fast.keys()
+        assert {k: (cpu[k], fast[k]) for k in cpu if cpu[k] != fast[k]} == diff, branch
+    assert preset_config("cpu-fast", "image").net.image_size == preset_config("cpu", "image").net.image_size

@@ -311,7 +311,8 @@ def test_runs_recorded_before_the_encoder_runtime_existed_still_resume(tmp_path)
     import json
 
     from bulletrace.evaluation.protocol import settings_of
-    from bulletrace.learning.dagger import _check_config, preset_config
+    from bulletrace.learning.dagger import _check_config
+    from bulletrace.learning.dagger_config import preset_config
 
     cfg = preset_config("tiny", "attention", attention="a.pt")
     assert "attention_runtime" not in settings_of(cfg)["net"]  # a study stage's hash is what it was

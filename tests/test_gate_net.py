@@ -123,7 +123,7 @@ def test_the_video_draws_the_measured_gate_where_the_camera_sees_it():
 def test_a_gate_net_controller_flies_with_the_camera_its_gate_net_saw(tmp_path):
     """fly/versus set the camera of a controller that embeds a GateNet from the GateNet's training
     frames (here 120×160 recorded in its info), at the network's rate; others keep what is given."""
-    from bulletrace.apps.fly import gate_net_camera
+    from bulletrace.apps.fly import trained_camera
     from bulletrace.control.controller import controller_checkpoint, save_controller, with_gate_net
     from bulletrace.control.dda import DDAConfig, DDANet
 
@@ -132,9 +132,30 @@ def test_a_gate_net_controller_flies_with_the_camera_its_gate_net_saw(tmp_path):
                                                                                       privileged="gate10"))))
     gate = save_gate_net(tmp_path / "gate.pt", GateNet((30, 40)), {"probe": {"width": 160, "height": 120}})
     vision = with_gate_net(rung, gate, tmp_path / "vision.pt")
-    assert gate_net_camera(str(vision), 400, 300, 15.0, echo=False) == (160, 120, 25.0)
-    assert gate_net_camera(str(rung), 400, 300, 15.0, echo=False) == (400, 300, 15.0)
-    assert gate_net_camera("expert", 400, 300, 15.0) == (400, 300, 15.0)
+    assert trained_camera(str(vision), 400, 300, 15.0, echo=False) == (160, 120, 25.0)
+    assert trained_camera(str(rung), 400, 300, 15.0, echo=False) == (400, 300, 15.0)
+    assert trained_camera("expert", 400, 300, 15.0) == (400, 300, 15.0)
+
+
+def test_a_tracks_controller_flies_with_the_camera_of_its_dagger_run(tmp_path, capsys):
+    """A tracks controller flies at the size and rate its DAgger run recorded (the tracker reads the
+    frame as rendered), said in one line; an image controller, and a tracks checkpoint that records
+    no camera, fly as given."""
+    from bulletrace.apps.fly import trained_camera
+    from bulletrace.control.controller import controller_checkpoint, save_controller
+    from bulletrace.control.dda import DDAConfig, DDANet
+
+    run = {"round": 4, "config": {"width": 200, "height": 150, "camera_hz": 20.0}}
+    paths = {}
+    for name, branch, info in (("tracks", "tracks", run), ("image", "image", run), ("bare", "tracks", None)):
+        torch.manual_seed(0)
+        paths[name] = str(save_controller(tmp_path / f"{name}.pt",
+                                          controller_checkpoint(DDANet(DDAConfig(branch=branch)), info=info)))
+    assert trained_camera(paths["tracks"], 400, 300, 15.0) == (200, 150, 20.0)
+    assert "camera: 200x150 at 20 Hz" in capsys.readouterr().out
+    assert trained_camera(paths["image"], 400, 300, 15.0) == (400, 300, 15.0)
+    assert trained_camera(paths["bare"], 320, 240, 15.0) == (320, 240, 15.0)
+    assert capsys.readouterr().out == ""
 
 
 def test_a_rung_network_can_be_fed_another_input_of_its_size(tmp_path):
@@ -187,7 +208,7 @@ def test_a_visual_branch_on_a_gate_rung_flies_with_both_front_ends(tmp_path):
     """The comparison's controllers (issue 19): an image-branch network trained on a gate rung, with
     GateNet beside its front end: one frame gives both outputs, the camera is its DAgger run's (not
     GateNet's), and a rung without a recorded training camera is refused."""
-    from bulletrace.apps.fly import gate_net_camera
+    from bulletrace.apps.fly import trained_camera
     from bulletrace.control.controller import (
         CheckpointError,
         controller_checkpoint,
@@ -208,7 +229,7 @@ def test_a_visual_branch_on_a_gate_rung_flies_with_both_front_ends(tmp_path):
     assert isinstance(ctrl.front_end, CombinedFrontEnd) and ctrl.privileged.kind == "gatemap10"
     out = ctrl.front_end(np.full((150, 200, 3), 90, np.uint8), 0.0)
     assert out["image"].shape == (30, 40, 3) and out["gate"].shape == (3,) and out["gate_visible"].dtype == bool
-    assert gate_net_camera(str(vision), 400, 300, 15.0, echo=False) == (200, 150, 25.0)
+    assert trained_camera(str(vision), 400, 300, 15.0, echo=False) == (200, 150, 25.0)
     bare = save_controller(tmp_path / "bare.pt", controller_checkpoint(net))
     with pytest.raises(CheckpointError, match="no training camera"):
         with_gate_net(bare, gate, tmp_path / "x.pt")

@@ -8,7 +8,8 @@ import pytest
 
 from bulletrace.dataset import read_episode
 from bulletrace.evaluation.generalisation import generalisation, generalisation_table, make_random_tracks
-from bulletrace.learning.dagger import preset_config, train_dagger
+from bulletrace.learning.dagger import train_dagger
+from bulletrace.learning.dagger_config import preset_config
 from bulletrace.sim.track import load_track
 from bulletrace.trajectory import lap_dir, load_lap, reference_state
 

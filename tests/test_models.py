@@ -125,11 +125,11 @@ def test_the_mixed_vision_controller_flies_an_unseen_track_from_its_camera(tmp_p
     """vision_gatemap_mixed.pt (GateNet trained on a mix of tracks + the map localiser + the mixed
     rung's network; camera, attitude, velocity, no position) on the unseen random track of seed 7,
     with the camera its checkpoint names (160×120 at 25 Hz)."""
-    from bulletrace.control.controller import gate_net_camera
+    from bulletrace.control.controller import trained_camera
     from bulletrace.evaluation.generalisation import fly_random_tracks
 
     ckpt = str(MODELS / "vision_gatemap_mixed.pt")
-    w, h, hz = gate_net_camera(ckpt, 400, 300, 15.0)
+    w, h, hz = trained_camera(ckpt, 400, 300, 15.0)
     assert (w, h, hz) == (160, 120, 25.0)
     s = fly_random_tracks(tmp_path, n=1, seed=7, checkpoint=ckpt, progress=False, size=(w, h), camera_hz=hz)
     assert s["generated"] == 1 and s["gates_fraction"] >= 0.9

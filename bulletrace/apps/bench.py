@@ -240,7 +240,7 @@ def _controller(branch: str, K: np.ndarray, attention_ckpt: str | None = None, r
             from bulletrace.vision.attention_net import model_from_checkpoint
 
             att = AttentionEncoder(model_from_checkpoint(att), runtime=runtime)
-    from bulletrace.learning.dagger import PRESETS
+    from bulletrace.learning.dagger_config import PRESETS
 
     cpu = PRESETS["cpu"]  # the CPU preset's input (image: 30×40)
     h, w = cpu["per_branch"].get(branch, {}).get("net", {}).get("image_size", cpu["net"]["image_size"])

@@ -26,7 +26,7 @@ if apply:
     assert keep_freed_memory()
 from bulletrace.apps.bench_training import random_batch
 from bulletrace.control.dda import DDANet
-from bulletrace.learning.dagger import preset_config
+from bulletrace.learning.dagger_config import preset_config
 from bulletrace.learning.training import make_optimizer, train_step
 # the attention checkpoint is only named (the step trains on stored features, not frames)
 cfg = preset_config("cpu", branch, attention="models/attention_net.pt")

@@ -1,6 +1,6 @@
 """The DDA controller's training step, per branch, as DAgger runs it (``tools/bench.py --only training``).
 
-Each branch's network at the CPU preset's settings (:func:`bulletrace.learning.dagger.preset_config`)
+Each branch's network at the CPU preset's settings (:func:`bulletrace.learning.dagger_config.preset_config`)
 takes DAgger's own step (:func:`bulletrace.learning.training.train_step` with its optimiser) on
 batches of the preset's size whose shapes are :class:`~bulletrace.learning.dagger_data.DaggerData`'s
 (random values: the arithmetic does not depend on them; the visual windows repeat frames as a
@@ -122,7 +122,7 @@ def _kinds(branch: str) -> list[tuple[str, str, bool]]:
 
 def _bench(steps: int, passes: int, warmup: int) -> dict:
     from bulletrace.control.dda import DDANet
-    from bulletrace.learning.dagger import preset_config
+    from bulletrace.learning.dagger_config import preset_config
     from bulletrace.learning.training import make_optimizer, train_step
 
     runs: dict[str, tuple[list[tuple[DDANet, torch.optim.Optimizer]], list[list[Batch]], float]] = {}

@@ -35,7 +35,7 @@ def fly(checkpoint: str, out_dir: str | Path, track: str = "flat", laps: list[st
         require_rerun()  # before flying: the missing extra is said in one line
     if not laps:
         laps = [Path(select_laps(track, [split], laps_dir)[0]["file"]).stem]
-    width, height, camera_hz = gate_net_camera(checkpoint, width, height, camera_hz, echo)
+    width, height, camera_hz = trained_camera(checkpoint, width, height, camera_hz, echo)
     cfg = EvalConfig(track=track, laps=list(laps), laps_dir=laps_dir, repetitions=reps, perturb_pos=perturb_pos,
                      perturb_vel=perturb_vel, seed=seed, width=width, height=height, camera_hz=camera_hz,
                      state_source=state_source)
@@ -102,15 +102,15 @@ def fly(checkpoint: str, out_dir: str | Path, track: str = "flat", laps: list[st
     return summary
 
 
-def gate_net_camera(checkpoint: str, width: int, height: int, camera_hz: float, echo: bool = True
-                    ) -> tuple[int, int, float]:
-    """:func:`bulletrace.control.controller.gate_net_camera`, said in one line when it changes the camera."""
-    from bulletrace.control.controller import gate_net_camera as camera
+def trained_camera(checkpoint: str, width: int, height: int, camera_hz: float, echo: bool = True
+                   ) -> tuple[int, int, float]:
+    """:func:`bulletrace.control.controller.trained_camera`, said in one line when it changes the camera."""
+    from bulletrace.control.controller import trained_camera as camera
     from bulletrace.flights.user_policy import is_policy
 
     if is_policy(checkpoint):  # a user policy sees the camera it is given
         return width, height, camera_hz
     cam = camera(checkpoint, width, height, camera_hz)
     if echo and cam != (width, height, camera_hz):
-        print(f"camera: {cam[0]}x{cam[1]} at {cam[2]:g} Hz (what its GateNet, and any visual branch, were trained on)")
+        print(f"camera: {cam[0]}x{cam[1]} at {cam[2]:g} Hz (what its GateNet, or its feature tracker, was trained on)")
     return cam

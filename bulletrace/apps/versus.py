@@ -54,7 +54,7 @@ def run_versus(checkpoint: str, out_dir: str | Path = "runs/demo", track: str = 
     ``rerun``: also a Rerun recording of the controller's flight there, with the expert's commands
     at its states and the expert's own flight beside it (:mod:`bulletrace.viz.recording`).
     """
-    from bulletrace.apps.fly import gate_net_camera
+    from bulletrace.apps.fly import trained_camera
     from bulletrace.dataset import EpisodeDataset, read_episode
     from bulletrace.sim.camera import CameraConfig, CameraModel
     from bulletrace.sim.track import load_track
@@ -66,7 +66,7 @@ def run_versus(checkpoint: str, out_dir: str | Path = "runs/demo", track: str = 
         from bulletrace.viz.recording import require_rerun
 
         require_rerun()  # before flying: the missing extra is said in one line
-    width, height, camera_hz = gate_net_camera(checkpoint, width, height, camera_hz, progress)
+    width, height, camera_hz = trained_camera(checkpoint, width, height, camera_hz, progress)
     out = Path(out_dir)
     cfg = EvalConfig(track=track, laps=[lap], repetitions=1, perturb_pos=0.0, perturb_vel=0.0, seed=seed,
                      laps_dir=laps_dir, width=width, height=height, camera_hz=camera_hz)

@@ -27,10 +27,10 @@ def build_parser():
 
 
 def main(args) -> None:
-    from bulletrace.control.controller import gate_net_camera
+    from bulletrace.control.controller import trained_camera
     from bulletrace.evaluation.generalisation import fly_random_tracks
 
-    w, h, hz = gate_net_camera(args.ckpt, 400, 300, 15.0)  # a GateNet controller: its GateNet's camera
+    w, h, hz = trained_camera(args.ckpt, 400, 300, 15.0)  # a GateNet or tracks controller: its training's camera
     with cli.output_dir(args.out):
         s = fly_random_tracks(args.out, args.n, args.seed, args.ckpt, args.shape, args.gates, args.reps,
                               cli.backend(args), size=(w, h), camera_hz=hz)

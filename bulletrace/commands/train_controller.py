@@ -2,8 +2,9 @@
 
 Branches: tracks (feature tracks), attention (attention features; needs --attention),
 image (stacked RGB frames), none (state and reference only: the blind ablation).
-Presets: cpu (this 2-core machine, about 30 min), paper (the paper's schedule and resolution,
-for a GPU machine), tiny (a smoke run). Writes under --out: latest.pt (the controller),
+Presets: cpu (this 2-core machine, about 30 min), cpu-fast (ours: cpu with each camera at the
+size its front end reads and the attention encoder in 8 bits, about half the time), paper (the
+paper's schedule and resolution, for a GPU machine), tiny (a smoke run). Writes under --out: latest.pt (the controller),
 round_<r>.pt, log.json and log.png (per round: flights, dropped, share of ticks flown by the
 network, gates, samples, train/validation loss), flights/ (the aggregated data).
 
@@ -19,7 +20,7 @@ from bulletrace.apps import cli
 from bulletrace.control.dda import PRECISIONS
 from bulletrace.control.privileged import PRIVILEGED
 from bulletrace.control.teachers import TEACHERS
-from bulletrace.learning.dagger import DaggerConfig
+from bulletrace.learning.dagger_config import PRESETS, DaggerConfig
 from bulletrace.limits import MAX_RANDOM_TRACKS
 from bulletrace.vision.inference import RUNTIMES
 
@@ -28,16 +29,20 @@ def build_parser():
     ap = cli.parser(__doc__)
     ap.add_argument("--branch", choices=["tracks", "attention", "image", "none"], required=True,
                     help="visual branch of the controller")
-    ap.add_argument("--preset", choices=["cpu", "paper", "tiny"], default="cpu", help="schedule and sizes")
+    ap.add_argument("--preset", choices=list(PRESETS), default="cpu",
+                    help="schedule and sizes (cpu-fast, ours: cpu with each camera at the size its front end "
+                         "reads and the attention encoder in 8 bits; a new row, not a faster copy of cpu; "
+                         "docs/bench.md)")
     ap.add_argument("--attention", type=cli.existing_file, default=None,
                     help="attention-net checkpoint (the attention branch)")
     ap.add_argument("--attention-features", choices=["encoder", "map"], default="encoder",
                     help="attention branch input: encoder (the paper's 475 layer2 features) or map "
                          "(the pooled predicted map and its soft-argmax, 479; ours)")
-    ap.add_argument("--attention-runtime", choices=list(RUNTIMES), default="auto",
+    ap.add_argument("--attention-runtime", choices=list(RUNTIMES), default=None,
                     help="where the attention encoder runs in the flights, and later in the trained controller's: "
                          "auto (ONNX Runtime float32 when installed), or onnxruntime-int8 (ours: 8 bits, ~1 %% off "
-                         "float32's features, 1.7-3x faster; docs/bench.md)")
+                         "float32's features, 1.7-3x faster; docs/bench.md); none given: the preset's (auto; "
+                         "onnxruntime-int8 in cpu-fast)")
     ap.add_argument("--position-input", action="store_true",
                     help="the oracle ablation (ours): the state branch also sees the position error to the "
                          "reference")
@@ -89,12 +94,12 @@ def _net_overrides(args) -> dict[str, Any]:
     """The controller network's settings the options change from the preset's."""
     net: dict[str, Any] = {}
     for flag, value, default in (("--attention-features", args.attention_features, "encoder"),
-                                 ("--attention-runtime", args.attention_runtime, "auto")):
+                                 ("--attention-runtime", args.attention_runtime, None)):
         if value != default and args.branch != "attention":
             raise ValueError(f"{flag}: only for --branch attention")
     if args.attention_features != "encoder":
         net.update(attention_features=args.attention_features, attention_dim=479)
-    if args.attention_runtime != "auto":
+    if args.attention_runtime is not None:
         net["attention_runtime"] = args.attention_runtime
     if args.position_input:
         net["position_input"] = True
@@ -107,8 +112,6 @@ def _schedule_overrides(args) -> dict[str, Any]:
     """The training schedule's fields the options change from the preset's: rounds (each with the
     preset's last round's flights and epochs), epochs per round, samples per epoch.
     """
-    from bulletrace.learning.dagger import PRESETS
-
     per = PRESETS[args.preset]
     out: dict[str, Any] = {}
     if args.rounds is not None:
@@ -125,7 +128,8 @@ def _schedule_overrides(args) -> dict[str, Any]:
 def main(args) -> None:
     import json
 
-    from bulletrace.learning.dagger import preset_config, takeover_settings, train_dagger
+    from bulletrace.learning.dagger import train_dagger
+    from bulletrace.learning.dagger_config import preset_config, takeover_settings
 
     extra: dict[str, Any] = {"net": _net_overrides(args)}
     if args.teacher != "time":

@@ -423,17 +423,27 @@ def _training_camera(ckpt: dict[str, Any], where: str) -> dict[str, Any]:
     return {"width": int(cfg["width"]), "height": int(cfg["height"]), "camera_hz": float(cfg["camera_hz"])}
 
 
-def gate_net_camera(checkpoint: str, width: int, height: int, camera_hz: float) -> tuple[int, int, float]:
-    """(width, height, camera_hz) to fly ``checkpoint`` with: a controller that embeds a GateNet
-    sees the frames it was trained on, at the network's rate (a visual branch's network: the camera
-    of its DAgger run, stored by :func:`with_gate_net`); others (and ``expert``), as given.
+def trained_camera(checkpoint: str, width: int, height: int, camera_hz: float) -> tuple[int, int, float]:
+    """(width, height, camera_hz) to fly ``checkpoint`` with.
+
+    - A controller that embeds a GateNet sees the frames it was trained on, at the network's rate
+      (a visual branch's network: the camera of its DAgger run, stored by :func:`with_gate_net`).
+    - A ``tracks`` controller sees the camera of its DAgger run (its checkpoint's
+      ``info.config``): the tracker reads the frame at the size it is rendered (feature spacing,
+      the tracks' pixel noise) and at its rate (velocities, track counts).
+    - Others (and ``expert``), and a checkpoint that records no camera, fly as given: the
+      attention and image front ends resize every frame to their input.
     """
     if checkpoint == "expert":
         return width, height, camera_hz
     ckpt = read_controller_checkpoint(checkpoint)
-    if "gate_net" not in ckpt:
-        return width, height, camera_hz
-    from bulletrace.vision.gate_net import camera_settings
+    info = ckpt.get("info") or {}
+    if "gate_net" in ckpt:
+        from bulletrace.vision.gate_net import camera_settings
 
-    cam = (ckpt.get("info") or {}).get("camera") or camera_settings(ckpt, float(ckpt["_config"].rate_hz))
-    return int(cam["width"]), int(cam["height"]), float(cam["camera_hz"])
+        cam = info.get("camera") or camera_settings(ckpt, float(ckpt["_config"].rate_hz))
+        return int(cam["width"]), int(cam["height"]), float(cam["camera_hz"])
+    run = info.get("config") or {}
+    if ckpt["_config"].branch == "tracks" and all(k in run for k in ("width", "height", "camera_hz")):
+        return int(run["width"]), int(run["height"]), float(run["camera_hz"])
+    return width, height, camera_hz

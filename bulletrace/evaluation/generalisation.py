@@ -57,17 +57,18 @@ def generalisation(root: str | Path, controllers: dict[str, str], n_tracks: int 
     """Fly every controller in the three conditions (see the module doc); returns the results.
     ``flat_laps``: the flat laps (names or splits; default the 18 test laps); ``size``: the
     camera's (width, height) in px, that of the controllers' training (a controller that embeds a
-    GateNet flies with its GateNet's camera, :func:`bulletrace.control.controller.gate_net_camera`).
+    GateNet, and a tracks controller, fly with the camera they were trained on,
+    :func:`bulletrace.control.controller.trained_camera`).
     """
     from tqdm import tqdm
 
-    from bulletrace.control.controller import gate_net_camera
+    from bulletrace.control.controller import trained_camera
 
     root = Path(root)
     rows: dict[str, Any] = {}
     for name, ckpt in tqdm(controllers.items(), desc="generalisation", unit="controller", disable=not progress):
         laps = list(flat_laps or ["test"])
-        w, h, hz = gate_net_camera(ckpt, size[0], size[1], 15.0)
+        w, h, hz = trained_camera(ckpt, size[0], size[1], 15.0)
         gt = _flat(ckpt, root / "flat_ground_truth" / name, "ground_truth", workers, laps, (w, h), hz)
         est = _flat(ckpt, root / "flat_estimate" / name, "estimate", workers, laps, (w, h), hz)
         u = fly_random_tracks(root / "unseen" / name, n_tracks, seed, ckpt, workers=workers, progress=False,

@@ -51,7 +51,7 @@ def rung_config(rung: Rung, track: str = "flat", seed: int = 0, preset: str = "c
     """The DaggerConfig of a rung: ``oracle.pt``'s recipe (``tools/train_controller.py --branch none
     --takeover 0.5``) with the rung's input and teacher.
     """
-    from bulletrace.learning.dagger import preset_config, takeover_settings
+    from bulletrace.learning.dagger_config import preset_config, takeover_settings
 
     net: dict[str, Any] = {"position_input": True} if rung.kind == ORACLE_KIND else {"privileged": rung.kind}
     return preset_config(preset, "none", attention=None, track=track, seed=seed, teacher=rung.teacher, net=net,

@@ -95,7 +95,7 @@ def settings_of(cfg: Any) -> dict[str, Any]:
     """``to_mapping(cfg)`` without ``laps_dir`` when it is None (folders made before it existed
     hold no such field, and None means the default laps) and without ``state_source`` when it is
     ``ground_truth``, and without a DAgger config's fields and network fields added later at their
-    defaults (:data:`bulletrace.learning.dagger.ADDED_DAGGER_DEFAULTS`,
+    defaults (:data:`bulletrace.learning.dagger_config.ADDED_DAGGER_DEFAULTS`,
     :func:`bulletrace.control.dda.recorded_net_settings`).
     """
     d = to_mapping(cfg)
@@ -105,7 +105,7 @@ def settings_of(cfg: Any) -> dict[str, Any]:
         d.pop("state_source")
     if isinstance(d.get("net"), dict):  # a DAgger config: its later fields and its network's likewise
         from bulletrace.control.dda import recorded_net_settings
-        from bulletrace.learning.dagger import ADDED_DAGGER_DEFAULTS
+        from bulletrace.learning.dagger_config import ADDED_DAGGER_DEFAULTS
 
         d["net"] = recorded_net_settings(d["net"])
         d = {k: v for k, v in d.items() if not (k in ADDED_DAGGER_DEFAULTS and ADDED_DAGGER_DEFAULTS[k] == v)}

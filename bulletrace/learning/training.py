@@ -19,7 +19,7 @@ from bulletrace.control.dda_inputs import FrameWindows
 from bulletrace.learning.dagger_data import DaggerData
 
 if TYPE_CHECKING:
-    from bulletrace.learning.dagger import DaggerConfig
+    from bulletrace.learning.dagger_config import DaggerConfig
 
 
 def import_optimiser() -> None:

@@ -202,7 +202,7 @@ def _dagger_stages(st: Stages, p: Any, root: Path, models: Path | None, att_ckpt
                    laps_dir: str | None, workers: int, progress: bool) -> dict[str, str]:
     """A DAgger run per branch (or the shipped controller in ``models``); branch -> checkpoint."""
     from bulletrace.evaluation.protocol import settings_of as to_mapping
-    from bulletrace.learning.dagger import preset_config
+    from bulletrace.learning.dagger_config import preset_config
 
     ckpts: dict[str, str] = {}
     for branch in branches:
