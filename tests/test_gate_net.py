@@ -152,7 +152,7 @@ def test_a_tracks_controller_flies_with_the_camera_of_its_dagger_run(tmp_path, c
         paths[name] = str(save_controller(tmp_path / f"{name}.pt",
                                           controller_checkpoint(DDANet(DDAConfig(branch=branch)), info=info)))
     assert trained_camera(paths["tracks"], 400, 300, 15.0) == (200, 150, 20.0)
-    assert "camera: 200x150 at 20 Hz" in capsys.readouterr().out
+    assert "camera: 200x150 at 20 Hz, not 400x300 at 15 Hz" in capsys.readouterr().out
     assert trained_camera(paths["image"], 400, 300, 15.0) == (400, 300, 15.0)
     assert trained_camera(paths["bare"], 320, 240, 15.0) == (320, 240, 15.0)
     assert capsys.readouterr().out == ""

@@ -153,3 +153,33 @@ def test_table1_of_a_checkpoint_without_a_mean_map_takes_it_from_the_training_la
     torch.save({**ckpt, "mean_map": torch.full((h, w), 1.0 / (h * w))}, tmp_path / "with_mean.pt")
     res = _table1(tmp_path / "with_mean.pt", data, tmp_path / "att2", 1, False)
     assert np.isnan(res["mean_baseline"]["cc"])
+
+
+def test_the_study_evaluates_a_tracks_controller_on_the_camera_of_its_run(tmp_path, monkeypatch):
+    """The evaluation stage flies each controller on trained_camera's camera and records it in the
+    stage's settings: a tracks controller trained at 200×150 and 20 Hz on that, an image one (and
+    the expert) on the preset's 400×300 at 15 Hz."""
+    import torch
+
+    import bulletrace.study.pipeline as pipeline
+    from bulletrace.control.controller import controller_checkpoint, save_controller
+    from bulletrace.control.dda import DDAConfig, DDANet
+
+    run = {"config": {"width": 200, "height": 150, "camera_hz": 20.0}}
+    ckpts = {}
+    for branch in ("tracks", "image"):
+        torch.manual_seed(0)
+        ckpts[branch] = str(save_controller(tmp_path / f"{branch}.pt",
+                                            controller_checkpoint(DDANet(DDAConfig(branch=branch)), info=run)))
+    flown = {}
+
+    def fake(ckpt, cfg, out, workers, progress):
+        flown[ckpt] = (cfg.width, cfg.height, cfg.camera_hz)
+        return {"train": 0.0}
+
+    monkeypatch.setattr(pipeline, "_evaluation", fake)
+    st = Stages(tmp_path / "study", echo=lambda s: None)
+    assert pipeline._eval_stages(st, pipeline.PRESETS["cpu"], tmp_path, ckpts, None, 1, False) == (400, 300)
+    assert flown == {"expert": (400, 300, 15.0), ckpts["tracks"]: (200, 150, 20.0), ckpts["image"]: (400, 300, 15.0)}
+    rec = json.loads((tmp_path / "study" / "stages" / "eval_tracks.json").read_text())
+    assert (rec["settings"]["config"]["width"], rec["settings"]["config"]["camera_hz"]) == (200, 20.0)

@@ -112,5 +112,6 @@ def trained_camera(checkpoint: str, width: int, height: int, camera_hz: float, e
         return width, height, camera_hz
     cam = camera(checkpoint, width, height, camera_hz)
     if echo and cam != (width, height, camera_hz):
-        print(f"camera: {cam[0]}x{cam[1]} at {cam[2]:g} Hz (what its GateNet, or its feature tracker, was trained on)")
+        print(f"camera: {cam[0]}x{cam[1]} at {cam[2]:g} Hz, not {width}x{height} at {camera_hz:g} Hz: the camera "
+              "this controller was trained with (its GateNet's, or its tracks run's)")
     return cam

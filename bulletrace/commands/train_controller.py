@@ -3,7 +3,8 @@
 Branches: tracks (feature tracks), attention (attention features; needs --attention),
 image (stacked RGB frames), none (state and reference only: the blind ablation).
 Presets: cpu (this 2-core machine, about 30 min), cpu-fast (ours: cpu with each camera at the
-size its front end reads and the attention encoder in 8 bits, about half the time), paper (the
+size its front end reads and the attention encoder in 8 bits; tracks and attention in about half
+the time, RGB with --train-precision bfloat16 too on a CPU with native bfloat16), paper (the
 paper's schedule and resolution, for a GPU machine), tiny (a smoke run). Writes under --out: latest.pt (the controller),
 round_<r>.pt, log.json and log.png (per round: flights, dropped, share of ticks flown by the
 network, gates, samples, train/validation loss), flights/ (the aggregated data).

@@ -73,7 +73,7 @@ def generalisation(root: str | Path, controllers: dict[str, str], n_tracks: int 
         est = _flat(ckpt, root / "flat_estimate" / name, "estimate", workers, laps, (w, h), hz)
         u = fly_random_tracks(root / "unseen" / name, n_tracks, seed, ckpt, workers=workers, progress=False,
                               size=(w, h), tracks_dir=root / "tracks", camera_hz=hz)  # the same tracks for all
-        rows[name] = {"checkpoint": ckpt, "flat_ground_truth": gt, "flat_estimate": est,
+        rows[name] = {"checkpoint": ckpt, "camera": [w, h, hz], "flat_ground_truth": gt, "flat_estimate": est,
                       "unseen": _cell(u["successes"], u["flights"], u["gates_fraction"]),
                       "unseen_tracks": u["generated"]}
     result = {"n_tracks": n_tracks, "seed": seed, "controllers": rows}

@@ -160,8 +160,9 @@ def _with_branches(base: dict[str, Any], per_branch: dict[str, dict[str, Any]]) 
 
 
 # Ours: "cpu" with the speed levers that change what a visual branch sees (docs/bench.md, "DAgger
-# rounds"): each camera at the size its front end reads (tracks and attention 200×150, the attention
-# encoder's input; the image branch 80×60, twice its input) and the attention encoder in 8 bits. A
+# rounds"): each camera at the size its front end reads (tracks and attention 200×150: the input of an
+# encoder from the CPU attention preset, a paper-preset one's frames would be upscaled; the image
+# branch 80×60, twice its input) and the attention encoder in 8 bits. A
 # controller trained on it is a new row, not a faster copy of a "cpu" one; it flies on its own camera
 # (bulletrace.control.controller.trained_camera). Bfloat16 training stays an option (--train-precision):
 # it pays only on a CPU with native bfloat16.

@@ -138,11 +138,16 @@ def reproduce(root: str | Path, preset: str = "cpu", models: str | Path | None =
     ckpts = _dagger_stages(st, p, root, models, att_ckpt, branches, laps_dir, workers, progress)
     w, h = _eval_stages(st, p, root, ckpts, laps_dir, workers, progress)
     if p.unseen_tracks:
+        from bulletrace.control.controller import trained_camera
         from bulletrace.evaluation.generalisation import generalisation
 
         controllers = {"expert": "expert", **ckpts}
-        st.run("generalisation", {"controllers": controllers, "n_tracks": p.unseen_tracks,
-                                  "laps": p.generalisation_laps, "size": [w, h]},
+        settings: dict[str, Any] = {"controllers": controllers, "n_tracks": p.unseen_tracks,
+                                    "laps": p.generalisation_laps, "size": [w, h]}
+        cameras = {k: list(trained_camera(c, w, h, 15.0)) for k, c in controllers.items()}
+        if any(cam != [w, h, 15.0] for cam in cameras.values()):  # recorded only then: older studies match
+            settings["cameras"] = cameras
+        st.run("generalisation", settings,
                functools.partial(generalisation, root / "generalisation", controllers, p.unseen_tracks, 0, workers,
                                  progress, p.generalisation_laps, (w, h)),
                lambda r: ", ".join(f"{k} unseen {100 * (c['unseen']['gates_fraction'] or 0):.0f} % gates"
@@ -222,15 +227,23 @@ def _dagger_stages(st: Stages, p: Any, root: Path, models: Path | None, att_ckpt
 
 def _eval_stages(st: Stages, p: Any, root: Path, ckpts: dict[str, str], laps_dir: str | None, workers: int,
                  progress: bool) -> tuple[int, int]:
-    """The expert's and every controller's evaluation (with the offline errors); the camera (w, h) used."""
+    """The expert's and every controller's evaluation (with the offline errors); the preset's camera
+    (w, h), which a controller flies unless it was trained on another it must see
+    (:func:`bulletrace.control.controller.trained_camera`: a GateNet's, a tracks run's).
+    """
+    from dataclasses import replace
+
+    from bulletrace.control.controller import trained_camera
     from bulletrace.evaluation.protocol import EvalConfig
     from bulletrace.evaluation.protocol import settings_of as to_mapping
 
     w, h = p.eval_size
     ecfg = EvalConfig(laps=p.eval_laps, laps_dir=laps_dir, repetitions=p.eval_reps, width=w, height=h)
     for name, ckpt in [("expert", "expert")] + list(ckpts.items()):
-        st.run(f"eval_{name}", {"checkpoint": ckpt, "config": to_mapping(ecfg)},
-               functools.partial(_evaluation, ckpt, ecfg, root / f"eval_{name}", workers, progress),
+        cw, ch, chz = trained_camera(ckpt, w, h, ecfg.camera_hz)
+        cfg = replace(ecfg, width=cw, height=ch, camera_hz=chz)
+        st.run(f"eval_{name}", {"checkpoint": ckpt, "config": to_mapping(cfg)},
+               functools.partial(_evaluation, ckpt, cfg, root / f"eval_{name}", workers, progress),
                lambda r: ", ".join(f"{k} {100 * v:.0f} %" for k, v in r.items()) if isinstance(r, dict) else "")
     return w, h
 
