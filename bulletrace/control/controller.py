@@ -443,7 +443,10 @@ def trained_camera(checkpoint: str, width: int, height: int, camera_hz: float) -
 
         cam = info.get("camera") or camera_settings(ckpt, float(ckpt["_config"].rate_hz))
         return int(cam["width"]), int(cam["height"]), float(cam["camera_hz"])
-    run = info.get("config") or {}
-    if ckpt["_config"].branch == "tracks" and all(k in run for k in ("width", "height", "camera_hz")):
-        return int(run["width"]), int(run["height"]), float(run["camera_hz"])
+    if ckpt["_config"].branch == "tracks":
+        try:
+            cam = _training_camera(ckpt, ckpt["_where"])
+        except CheckpointError:  # not from a DAgger run: fly as given
+            return width, height, camera_hz
+        return cam["width"], cam["height"], cam["camera_hz"]
     return width, height, camera_hz
