@@ -28,8 +28,12 @@ Choices (see :class:`MPCConfig` for the numbers):
 * **Solver.** One Gauss-Newton SQP iteration per call (real-time iteration),
   linearised around the previous solution shifted by the elapsed time. The QP is by
   default condensed onto the inputs (80 variables, box bounds only) and solved by the
-  dual active-set solver DAQP; ``solver="hpipm"`` instead solves the sparse OCP with
-  HPIPM (structure N, nx, nu, ng), which is slower here. The first call after
+  dual active-set solver DAQP. Before that, a Riccati recursion gives the cost's minimiser
+  without the bounds in O(N) (:mod:`~.riccati`); where it keeps every bound, as in a lap
+  flown as planned, it is the QP's solution and neither condensing nor DAQP runs.
+  ``solver="hpipm"`` instead solves the sparse OCP with HPIPM (structure N, nx, nu, ng),
+  which is slower here. The reference is sampled once ahead on a time grid when solves
+  fall on one (:mod:`~.reference_grid`). The first call after
   :meth:`MPCExpert.reset` iterates up to ``init_iterations`` times from the reference.
 * **Code generation.** The per-interval linearisation (RK4 and its Jacobians) is
   generated as C by CasADi and compiled once with the system C compiler (``$CC``, gcc,
@@ -42,7 +46,8 @@ Choices (see :class:`MPCConfig` for the numbers):
 
 Modules: :mod:`~bulletrace.control.mpc.config` (settings, result), :mod:`~.model` (the
 model and its RK4 discretisation, symbolic and numeric), :mod:`~.codegen` (C code
-generation and its cache), :mod:`~.qp` (the two QP back ends), :mod:`~.expert` (the SQP loop).
+generation and its cache), :mod:`~.qp` (the two QP back ends), :mod:`~.riccati` (the QP
+without bounds), :mod:`~.reference_grid` (the reference windows), :mod:`~.expert` (the SQP loop).
 """
 
 from __future__ import annotations

@@ -13,6 +13,8 @@ from bulletrace.control.mpc.codegen import _Buffered, _compile
 from bulletrace.control.mpc.config import NU, NX, MPCConfig, MPCResult
 from bulletrace.control.mpc.model import _build_functions
 from bulletrace.control.mpc.qp import CondensedQP, SparseQP, condensing_functions
+from bulletrace.control.mpc.reference_grid import ReferenceGrid
+from bulletrace.control.mpc.riccati import riccati_function
 from bulletrace.geometry import GRAVITY, sign_continuous_quats
 from bulletrace.types import Reference
 
@@ -30,8 +32,10 @@ class MPCExpert:
     Call ``expert(t, state, reference)`` (or :meth:`solve`) at ``config.rate_hz`` with
     the reference time ``t`` (s), the true state (13,) = (p m world, q wxyz, v m/s
     world, ω rad/s body; ω is not used) and a reference whose ``sample(times)`` accepts
-    times up to ``t + horizon_s``. Failures never raise: the previous plan's input
-    scheduled for ``t`` is returned (hover thrust before any plan exists) and counted.
+    times up to ``t + horizon_s`` and returns the same samples for the same times (solves a
+    whole number of grid steps apart read it from one table, :class:`ReferenceGrid`).
+    Failures never raise: the previous plan's input scheduled for ``t`` is returned (hover
+    thrust before any plan exists) and counted.
     Not thread-safe; use one expert per worker.
     """
 
@@ -42,10 +46,11 @@ class MPCExpert:
         fns = _build_functions(cfg)
         if cfg.solver == "daqp":
             fns.update(condensing_functions(cfg))
+            fns.update(riccati_function(cfg))
         compiled = _compile(fns, cfg) if cfg.codegen else None
         self.compiled = compiled is not None
         self._u_min, self._u_max = cfg.u_min, cfg.u_max
-        self._tau = np.arange(2 * N + 1) * (0.5 * cfg.dt)
+        self._grid = ReferenceGrid(N, 0.5 * cfg.dt)
 
         # Linearisation buffers. CasADi is column-major: the (10, N) input X̄ is the
         # C-ordered (N, 10) array, and output A (10, 10N) arrives as A_kᵀ blocks.
@@ -55,12 +60,13 @@ class MPCExpert:
         self._lin = _Buffered((compiled or fns)["mpc_lin"], {"Xb": self._xb, "Ub": self._ub},
                               {"A": self._At, "B": self._Bt, "b": self._b, "F": self._F})
         self._qp = (SparseQP(cfg) if cfg.solver == "hpipm" else
-                    CondensedQP(cfg, {k: (compiled or fns)[k] for k in ("mpc_condense", "mpc_expand")}))
+                    CondensedQP(cfg, {k: (compiled or fns)[k] for k in ("mpc_condense", "mpc_expand", "mpc_riccati")}))
         self.reset()
 
     def reset(self) -> None:
         """Forget the previous plan (the next call starts cold) and zero the failure count."""
         self._plan: _Plan | None = None
+        self._grid.reset()
         self.failures = 0
         self.last_result: MPCResult | None = None
 
@@ -97,13 +103,11 @@ class MPCExpert:
 
     def _sample_reference(self, t: float, reference: Reference, q_now: np.ndarray
                           ) -> tuple[np.ndarray, np.ndarray]:
-        """Xr (N+1, 10) at the nodes and Ur (N, 4) at the interval midpoints."""
-        s = reference.sample(t + self._tau)
-        q = sign_continuous_quats(np.asarray(s.q, dtype=float)[0::2], q_now)
-        Xr = np.hstack([np.asarray(s.p, dtype=float)[0::2], q, np.asarray(s.v, dtype=float)[0::2]])
-        Ur = np.column_stack([np.asarray(s.thrust, dtype=float)[1::2],
-                              np.asarray(s.omega, dtype=float)[1::2]])
-        return Xr, Ur
+        """Xr (N+1, 10) at the nodes and Ur (N, 4) at the interval midpoints (see :class:`ReferenceGrid`)."""
+        Xr, Ur = self._grid.window(t, reference)
+        Xr = Xr.copy()
+        Xr[:, 3:7] = sign_continuous_quats(Xr[:, 3:7], q_now)
+        return Xr, Ur.copy()
 
     def _shifted(self, t: float, Xr: np.ndarray | None, Ur: np.ndarray | None
                  ) -> tuple[np.ndarray, np.ndarray] | None:

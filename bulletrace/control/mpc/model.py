@@ -72,7 +72,9 @@ def _build_functions(config: MPCConfig) -> dict[str, ca.Function]:
     for _ in range(config.substeps):
         xk, As, Bs = sub(xk, u, h)
         A, B = (As, Bs) if A is None else (As @ A, As @ B + Bs)
-    interval = ca.Function("mpc_interval", [x, u], [A, B, xk - A @ x - B @ u, xk])
+    # Expanded to scalar operations: its C code is straight-line and skips the Jacobians'
+    # structural zeros, ~3× faster than the chained dense products (and ~4× more code).
+    interval = ca.Function("mpc_interval", [x, u], [A, B, xk - A @ x - B @ u, xk]).expand()
     Xb, Ub = ca.MX.sym("Xb", NX, config.steps), ca.MX.sym("Ub", NU, config.steps)
     outs = interval.map(config.steps)(Xb, Ub)
     return {"mpc_lin": ca.Function("mpc_lin", [Xb, Ub], list(outs),

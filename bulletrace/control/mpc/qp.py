@@ -17,6 +17,7 @@ import numpy as np
 
 from bulletrace.control.mpc.codegen import _Buffered
 from bulletrace.control.mpc.config import NU, NX, MPCConfig
+from bulletrace.control.mpc.riccati import riccati_function
 
 
 def condensing_functions(config: MPCConfig) -> dict[str, ca.Function]:
@@ -77,13 +78,18 @@ def condensing_functions(config: MPCConfig) -> dict[str, ca.Function]:
 class CondensedQP:
     """Eliminate the states (X = Γ U + x_free) and solve the box-constrained QP in U with DAQP.
 
-    ``fns``: :func:`condensing_functions` (compiled, or CasADi's interpreted ones).
+    First the cost's minimiser without the bounds (:mod:`~bulletrace.control.mpc.riccati`): when
+    it lies inside them it is the QP's solution and DAQP is not needed (``unbounded_first``,
+    on by default; :meth:`stats` then reports ``return_status`` "riccati", 0 iterations).
+    ``fns``: :func:`condensing_functions` and :func:`~bulletrace.control.mpc.riccati.riccati_function`
+    (compiled, or CasADi's interpreted ones).
     """
 
-    def __init__(self, config: MPCConfig, fns: dict[str, ca.Function] | None = None):
+    def __init__(self, config: MPCConfig, fns: dict[str, ca.Function] | None = None,
+                 unbounded_first: bool = True):
         N, n = config.steps, config.steps * NU
         self.N = N
-        fns = fns or condensing_functions(config)
+        fns = fns or {**condensing_functions(config), **riccati_function(config)}
         u_min, u_max = config.u_min, config.u_max
         qp = ca.conic("mpc_qp", "daqp", {"h": ca.Sparsity.dense(n, n)},
                       dict(error_on_fail=False, daqp=dict(iter_limit=config.qp_max_iter)))
@@ -101,15 +107,31 @@ class CondensedQP:
                                   "ubx": np.tile(u_max, N), "x0": np.zeros(n),
                                   "lam_x0": np.zeros(n)},
                              {"x": self._u, "cost": np.zeros(1), "lam_x": np.zeros(n)})
+        self._lo, self._hi = np.tile(u_min, (N, 1)), np.tile(u_max, (N, 1))
+        self._U_lq, self._X_lq = np.zeros((N, NU)), np.zeros((N + 1, NX))
+        self._riccati = (_Buffered(fns["mpc_riccati"], {**model, "Xr": self._Xr, "Ur": self._Ur},
+                                   {"U": self._U_lq, "X": self._X_lq}) if unbounded_first else None)
+        self._unbounded = False  # whether the latest solve took the Riccati solution
 
     def stats(self) -> dict:
-        """Solver statistics (iterations, failures) since construction."""
+        """The latest solve's statistics: DAQP's (iterations, failures since construction), or the
+        Riccati solution's when no bound bound.
+        """
+        if self._unbounded:
+            return {"iter_count": 0, "return_status": "riccati", "success": True}
         return self._qp.fb.stats()
 
     def solve(self, x0, Xg, Ug, Xr, Ur, At, Bt, b) -> tuple[np.ndarray, np.ndarray, int]:
         """One SQP step's QP about the guess (Xg, Ug): the new (X, U) and the solver's return code."""
         self._At[:], self._Bt[:], self._b[:] = At, Bt, b
         self._x0[:], self._Xr[:], self._Ur[:] = x0, Xr, Ur
+        self._unbounded = False
+        if self._riccati is not None and self._riccati() == 0:
+            U = self._U_lq
+            # Inside the bounds (NaN fails both tests): the box-constrained QP's solution.
+            if bool((U >= self._lo).all() and (U <= self._hi).all() and np.isfinite(self._X_lq).all()):
+                self._unbounded = True
+                return self._X_lq.copy(), U.copy(), 0
         if self._condense() != 0:
             return Xg, Ug, 1
         ret = self._qp()
