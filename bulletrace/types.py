@@ -20,7 +20,9 @@ BRANCHES: tuple[str, ...] = ("attention", "tracks", "image", "none")
 class Reference(Protocol):
     """A reference lap: ``sample(times)`` returns an object with arrays ``t, p, q, v, a,
     omega, thrust`` (world frame, q = (w, x, y, z), ω body rad/s, thrust m/s²) and the
-    attributes ``t0`` and ``t_end`` (s). See :mod:`bulletrace.trajectory`.
+    attributes ``t0`` and ``t_end`` (s). It is immutable: the same object returns the same samples
+    for the same times (the MPC expert samples ahead and keeps the table). See
+    :mod:`bulletrace.trajectory`.
     """
 
     t0: float

@@ -159,7 +159,7 @@ def benchmark_mpc(n: int = 500, config: MPCConfig | None = None, warmup: int = 5
     expert = MPCExpert(config)
     cfg = expert.config
     ref = reference if reference is not None else SinusoidReference.figure_eight(10.0, 0.92)
-    t = float(ref.t0)
+    t0 = t = float(ref.t0)
     period = 1.0 / cfg.rate_hz
     if math.isfinite(ref.t_end):
         n = min(n, int((ref.t_end - t) / period) - warmup)
@@ -172,7 +172,7 @@ def benchmark_mpc(n: int = 500, config: MPCConfig | None = None, warmup: int = 5
             times.append(res.solve_time_s)
             errors.append(float(np.linalg.norm(x[:3] - ref.sample(t).p[0])))
         x = simulate_model(x, res.command, period, dt=0.005)
-        t += period
+        t = t0 + (i + 1) * period  # as flights time their ticks (t0 + step / rate), not accumulated
     ms = np.asarray(times) * 1e3
     return dict(median_ms=float(np.median(ms)), p99_ms=float(np.percentile(ms, 99)),
                 mean_ms=float(ms.mean()), max_ms=float(ms.max()), n=int(n),

@@ -32,8 +32,8 @@ class MPCExpert:
     Call ``expert(t, state, reference)`` (or :meth:`solve`) at ``config.rate_hz`` with
     the reference time ``t`` (s), the true state (13,) = (p m world, q wxyz, v m/s
     world, ω rad/s body; ω is not used) and a reference whose ``sample(times)`` accepts
-    times up to ``t + horizon_s`` and returns the same samples for the same times (solves a
-    whole number of grid steps apart read it from one table, :class:`ReferenceGrid`).
+    times up to ``max(t, t_end) + horizon_s`` and returns the same samples for the same times
+    (solves at a steady rate read it from one table sampled ahead, :class:`ReferenceGrid`).
     Failures never raise: the previous plan's input scheduled for ``t`` is returned (hover
     thrust before any plan exists) and counted.
     Not thread-safe; use one expert per worker.

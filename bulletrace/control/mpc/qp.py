@@ -82,7 +82,7 @@ class CondensedQP:
     it lies inside them it is the QP's solution and DAQP is not needed (``unbounded_first``,
     on by default; :meth:`stats` then reports ``return_status`` "riccati", 0 iterations).
     ``fns``: :func:`condensing_functions` and :func:`~bulletrace.control.mpc.riccati.riccati_function`
-    (compiled, or CasADi's interpreted ones).
+    (compiled, or CasADi's interpreted ones; without ``mpc_riccati``, DAQP solves every QP).
     """
 
     def __init__(self, config: MPCConfig, fns: dict[str, ca.Function] | None = None,
@@ -109,13 +109,14 @@ class CondensedQP:
                              {"x": self._u, "cost": np.zeros(1), "lam_x": np.zeros(n)})
         self._lo, self._hi = np.tile(u_min, (N, 1)), np.tile(u_max, (N, 1))
         self._U_lq, self._X_lq = np.zeros((N, NU)), np.zeros((N + 1, NX))
-        self._riccati = (_Buffered(fns["mpc_riccati"], {**model, "Xr": self._Xr, "Ur": self._Ur},
-                                   {"U": self._U_lq, "X": self._X_lq}) if unbounded_first else None)
+        riccati = fns.get("mpc_riccati") if unbounded_first else None  # without it: DAQP every time
+        self._riccati = (_Buffered(riccati, {**model, "Xr": self._Xr, "Ur": self._Ur},
+                                   {"U": self._U_lq, "X": self._X_lq}) if riccati is not None else None)
         self._unbounded = False  # whether the latest solve took the Riccati solution
 
     def stats(self) -> dict:
         """The latest solve's statistics: DAQP's (iterations, failures since construction), or the
-        Riccati solution's when no bound bound.
+        Riccati solution's when no bound binds.
         """
         if self._unbounded:
             return {"iter_count": 0, "return_status": "riccati", "success": True}

@@ -26,8 +26,10 @@ import numpy as np
 from bulletrace.control.mpc.config import NU, NX, MPCConfig
 
 
-def _backward_step(q: np.ndarray, r: np.ndarray) -> ca.Function:
-    """(P, p, A, B, b, x_ref, u_ref) of step k+1 -> (P_k, p_k, K_k, k_k)."""
+def _backward_step(q: np.ndarray, r: np.ndarray) -> tuple[ca.Function, ca.Function]:
+    """(P, p, A, B, b, x_ref, u_ref) of step k+1 -> (P_k, p_k, K_k, k_k), and the same inputs
+    -> (K_k, k_k) alone (step 0: its P_0, p_0 are never used).
+    """
     P, p = ca.SX.sym("P", NX, NX), ca.SX.sym("p", NX)
     A, B, b = ca.SX.sym("A", NX, NX), ca.SX.sym("B", NX, NU), ca.SX.sym("b", NX)
     xr, ur = ca.SX.sym("xr", NX), ca.SX.sym("ur", NU)
@@ -41,7 +43,9 @@ def _backward_step(q: np.ndarray, r: np.ndarray) -> ca.Function:
     P_new = Q + A.T @ PA + h_ux.T @ K
     P_new = 0.5 * (P_new + P_new.T)  # keep P exactly symmetric against rounding
     p_new = -Q @ xr + A.T @ w + h_ux.T @ k
-    return ca.Function("mpc_riccati_step", [P, p, A, B, b, xr, ur], [P_new, p_new, K, k])
+    inputs = [P, p, A, B, b, xr, ur]
+    return (ca.Function("mpc_riccati_step", inputs, [P_new, p_new, K, k]),
+            ca.Function("mpc_riccati_gains", inputs, [K, k]))
 
 
 def _forward_step() -> ca.Function:
@@ -60,7 +64,7 @@ def riccati_function(config: MPCConfig) -> dict[str, ca.Function]:
     N = config.steps
     q = np.asarray(config.q_diag, dtype=float)
     qn = config.terminal_scale * q
-    back = _backward_step(q, np.asarray(config.r_diag, dtype=float))
+    back, gains_only = _backward_step(q, np.asarray(config.r_diag, dtype=float))
     fwd = _forward_step()
     A, B = ca.MX.sym("A", NX, NX * N), ca.MX.sym("B", NX, NU * N)
     b, x0 = ca.MX.sym("b", NX, N), ca.MX.sym("x0", NX)
@@ -68,11 +72,14 @@ def riccati_function(config: MPCConfig) -> dict[str, ca.Function]:
     blocks = [(A[:, k * NX:(k + 1) * NX], B[:, k * NU:(k + 1) * NU], b[:, k]) for k in range(N)]
     P: ca.MX = ca.MX(ca.DM(np.diag(qn)))
     p: ca.MX = -ca.mtimes(ca.MX(ca.DM(np.diag(qn))), Xr[:, N])
-    gains: list[tuple[ca.MX, ca.MX]] = [None] * N  # type: ignore[list-item]
-    for k in range(N - 1, -1, -1):
+    gains: list[tuple[ca.MX, ca.MX]] = []  # K_k, k_k from k = N-1 down to 0
+    for k in range(N - 1, 0, -1):
         Ak, Bk, bk = blocks[k]
         P, p, K, kk = back(P, p, Ak, Bk, bk, Xr[:, k], Ur[:, k])
-        gains[k] = (K, kk)
+        gains.append((K, kk))
+    K0, k0 = gains_only(P, p, *blocks[0], Xr[:, 0], Ur[:, 0])
+    gains.append((K0, k0))
+    gains.reverse()
     x, X, U = x0, [x0], []
     for k, (Ak, Bk, bk) in enumerate(blocks):
         u, x = fwd(x, gains[k][0], gains[k][1], Ak, Bk, bk)
