@@ -58,10 +58,14 @@ def ensure_server() -> None:
     Python before 3.12.8 ignores the path multiprocessing hands it (CPython gh-117378): started
     from another checkout's folder, it would preload that checkout's bulletrace into every worker.
     So it starts with ``PYTHONSAFEPATH`` (no working folder) and ``PYTHONPATH`` set to this
-    process's ``sys.path``, and both are put back at once.
+    process's ``sys.path``, and both are put back at once. A server already running is left as
+    it is and the environment untouched: changing it while other threads run is unsafe in C
+    (``setenv`` against another thread's ``getenv``), and every pool calls this.
     """
     from multiprocessing import forkserver
 
+    if _server_running(forkserver):
+        return
     saved = {k: os.environ.get(k) for k in ("PYTHONPATH", "PYTHONSAFEPATH")}
     os.environ["PYTHONPATH"] = os.pathsep.join(p or os.getcwd() for p in sys.path)
     os.environ["PYTHONSAFEPATH"] = "1"
@@ -73,6 +77,19 @@ def ensure_server() -> None:
                 os.environ.pop(k, None)
             else:
                 os.environ[k] = v
+
+
+def _server_running(forkserver: Any) -> bool:
+    """Whether this process's forkserver was started and has not ended (the process is not
+    reaped here: ``ensure_running`` reaps and restarts a dead one itself).
+    """
+    pid = getattr(getattr(forkserver, "_forkserver", None), "_forkserver_pid", None)
+    if pid is None:
+        return False
+    try:
+        return os.waitid(os.P_PID, pid, os.WEXITED | os.WNOHANG | os.WNOWAIT) is None
+    except ChildProcessError:  # not a child of this process (or reaped elsewhere)
+        return False
 
 
 def ready_context() -> Any:

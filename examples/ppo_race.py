@@ -11,7 +11,8 @@ with observations and rewards normalised (VecNormalize) and actions rescaled to 
 metres of progress towards the next gate, +10 per gate, -10 on a crash. Writes under --out:
 ``ppo_race.zip`` (the policy, Stable-Baselines3's format), ``vecnormalize.pkl`` (the observation
 normalisation it needs; both are read by ``examples/ppo_policy.py``), ``learning_curve.png`` and
-``curve.json`` (episode return and gates passed per bin of steps: 10k, or --steps/10 for shorter runs).
+``curve.json`` (episode return and gates passed per bin of steps: 10k, or --steps/10 for shorter runs),
+``sb3_log/progress.csv`` (Stable-Baselines3's own statistics per rollout: losses, entropy, KL).
 """
 
 from __future__ import annotations
@@ -73,6 +74,7 @@ def main() -> None:
     try:
         from stable_baselines3 import PPO
         from stable_baselines3.common.callbacks import BaseCallback
+        from stable_baselines3.common.logger import configure
         from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
     except ImportError:
         raise SystemExit("ppo_race.py: needs stable-baselines3: pip install -e '.[rl]'") from None
@@ -102,6 +104,8 @@ def main() -> None:
     venv = VecNormalize(DummyVecEnv([make_env(args.seed + i) for i in range(args.envs)]), gamma=0.99)
     model = PPO("MultiInputPolicy", venv, n_steps=512, batch_size=256, learning_rate=3e-4, gamma=0.99,
                 ent_coef=0.0, seed=args.seed, verbose=0, device="cpu")
+    # SB3's training statistics go to the run's folder (by default it makes an empty folder in /tmp)
+    model.set_logger(configure(str(out / "sb3_log"), ["csv"]))
     curve = Curve(args.steps)
     t0 = time.perf_counter()
     model.learn(total_timesteps=args.steps, callback=curve, progress_bar=False)

@@ -86,26 +86,47 @@ def kill_when_busy(out: Path, find_pids, log: list):
         th.join(timeout=5)
 
 
+def worker_pids(kind: str, procs: list | None = None) -> list[int]:
+    """Process ids of the workers among ``procs`` (default: this process's descendants, read from
+    /proc by psutil, never multiprocessing's own bookkeeping, which the pool's threads use): Ray's
+    tasks (process title ``ray::_ray_task``); a pool's spawned workers (``spawn_main``) or forked
+    ones (the forkserver's children). Never this process, its forkserver or resource tracker.
+    """
+    import psutil
+
+    if procs is None:
+        procs = psutil.Process().children(recursive=True)
+    names = {}
+    for p in procs:
+        try:
+            names[p.pid] = (" ".join(p.cmdline()), p.ppid())
+        except psutil.Error:  # ended meanwhile
+            pass
+    if kind == "ray":
+        return sorted(pid for pid, (n, _) in names.items() if n.startswith("ray::_ray_task"))
+    servers = {pid for pid, (n, _) in names.items() if "multiprocessing.forkserver" in n}
+    return sorted(pid for pid, (n, parent) in names.items()
+                  if pid != os.getpid() and ("spawn_main" in n or parent in servers))
+
+
 def ray_task_pids() -> list[int]:
-    """Ray workers running a task (their process title is ray::<function>)."""
-    pids = []
-    for d in Path("/proc").iterdir():
-        if d.name.isdigit():
-            try:
-                if (d / "cmdline").read_bytes().startswith(b"ray::_ray_task"):
-                    pids.append(int(d.name))
-            except OSError:
-                pass
-    return pids
+    """This process's Ray workers running a task."""
+    return worker_pids("ray")
+
+
+def _signal_name(returncode: int) -> str:
+    return f"signal {signal.Signals(-returncode).name}" if returncode < 0 else f"exit code {returncode}"
 
 
 def test_killed_pool_worker_costs_only_its_flight(reference_flights, tmp_path):
-    killed: list[int] = []
-    out = tmp_path / "eval"
-    with kill_when_busy(out / "flights", lambda: [p.pid for p in mp.active_children()], killed):
-        evaluate(ORACLE, EVAL, out, workers=Backend("process", 2), progress=False)
-    assert killed, "no worker was killed: the test did not test anything"
-    assert assert_same_episodes(reference_flights, out / "flights") == 8  # every flight, as without the kill
+    """The kill and the evaluation run in a process of their own (tests/pool_kill_check.py, Python's
+    fault handler on), so that nothing a killed worker leaves behind can touch the pytest process."""
+    res = subprocess.run([sys.executable, "-X", "faulthandler", str(Path(__file__).with_name("pool_kill_check.py")),
+                          str(reference_flights), str(tmp_path)], capture_output=True, text=True, timeout=900, cwd=ROOT)
+    assert res.returncode == 0, f"the driver ended with {_signal_name(res.returncode)}: {res.stderr[-3000:]}"
+    out = json.loads(res.stdout.strip().splitlines()[-1])
+    assert out["killed"], "no worker was killed: the test did not test anything"
+    assert out["same_after_kill"] == 8  # every flight, as without the kill
 
 
 _ORPHAN_DRIVER = """
@@ -118,21 +139,8 @@ for _ in run_parallel(signal.sigtimedwait, [[signal.SIGUSR2]] * 4, Backend({kind
 
 
 def _busy_workers(kind: str, procs: list) -> int:
-    """How many of a driver's descendants ``procs`` are its workers: Ray's tasks; a pool's spawned
-    workers (``spawn_main``) or forked ones (the forkserver's children).
-    """
-    import psutil
-
-    names = {}
-    for p in procs:
-        try:
-            names[p.pid] = (" ".join(p.cmdline()), p.ppid())
-        except psutil.Error:  # ended meanwhile
-            pass
-    if kind == "ray":
-        return sum("ray::_ray_task" in n for n, _ in names.values())
-    servers = {pid for pid, (n, _) in names.items() if "forkserver" in n}
-    return sum("spawn_main" in n or parent in servers for n, parent in names.values())
+    """How many of a driver's descendants ``procs`` are its workers (:func:`worker_pids`)."""
+    return len(worker_pids(kind, procs))
 
 
 @pytest.mark.parametrize("kind,start", [("process", "forkserver"), ("process", "spawn"), ("ray", None)])
@@ -143,7 +151,10 @@ def test_workers_end_when_their_driver_is_killed(kind, start):
     import psutil
 
     if kind == "ray":
-        pytest.importorskip("ray")
+        import importlib.util
+
+        if importlib.util.find_spec("ray") is None:  # found, not imported: Ray stays out of the pytest process
+            pytest.skip("Ray is not installed")
     env = {**os.environ, **({WORKER_START_ENV: start} if start else {})}
     driver = subprocess.Popen([sys.executable, "-c", _ORPHAN_DRIVER.format(kind=kind)], cwd=ROOT,
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
@@ -360,6 +371,14 @@ if __name__ == "__main__":
     print(bulletrace.__file__)
     for f in run_parallel(where, [0, 1], Backend("process", 2)):
         print(f)
+    from multiprocessing import forkserver
+    import signal
+    server = forkserver._forkserver._forkserver_pid
+    os.kill(server, signal.SIGKILL)  # a server that died: the next pool starts another, as carefully
+    os.waitid(os.P_PID, server, os.WEXITED | os.WNOWAIT)
+    for f in run_parallel(where, [0, 1], Backend("process", 2)):
+        print(f)
+    assert forkserver._forkserver._forkserver_pid != server
 """
 
 
@@ -377,5 +396,21 @@ def test_pool_workers_import_the_drivers_bulletrace(tmp_path):
     env["PYTHONPATH"] = str(ROOT)  # the driver's bulletrace: this checkout's, whatever the folder
     out = subprocess.run([sys.executable, str(script)], cwd=shadow, capture_output=True, text=True, env=env,
                          check=True).stdout.split()
-    assert len(out) == 3 and "shadow" not in out[0]
-    assert out[1] == out[0] and out[2] == out[0]
+    assert len(out) == 5 and "shadow" not in out[0]
+    assert out[1:] == [out[0]] * 4  # the first server's workers, then its successor's
+
+
+def test_a_running_forkserver_leaves_the_environment_alone(monkeypatch):
+    """Every pool asks for the server; only its start changes the environment (setenv while other
+    threads run is unsafe in C)."""
+    if "forkserver" not in mp.get_all_start_methods():
+        pytest.skip("no forkserver on this platform")
+    from bulletrace.worker_start import ready_context
+
+    monkeypatch.delenv(WORKER_START_ENV, raising=False)
+    assert ready_context().get_start_method() == "forkserver"  # started now, or already running
+    changed: list[str] = []
+    monkeypatch.setattr(os, "putenv", lambda k, v: changed.append(k))
+    monkeypatch.setattr(os, "unsetenv", lambda k: changed.append(k))
+    ready_context()
+    assert changed == []

@@ -91,6 +91,8 @@ def test_the_ppo_example_trains_and_flies_under_the_protocol(tmp_path):
     assert (ppo / "ppo_race.zip").exists() and (ppo / "vecnormalize.pkl").exists()
     curve = json.loads((ppo / "curve.json").read_text())
     assert all(r["steps"] <= 512 for r in curve), "no bin labelled past the steps run"
+    log = (ppo / "sb3_log" / "progress.csv").read_text().splitlines()  # SB3's log in the run's folder, not /tmp
+    assert "time/total_timesteps" in log[0].split(",") and len(log) >= 2
     out = tmp_path / "fly"
     fly = subprocess.run([sys.executable, "-m", "bulletrace", "fly", "--policy", "examples.ppo_policy:policy",
                           "--laps", "test_00", "--no-video", "--out", str(out)],
