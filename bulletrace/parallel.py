@@ -26,8 +26,9 @@ Data flow, the same for both: an item is a small picklable dict; ``shared`` (the
 the reference laps, the policy checkpoint's bytes) travels once per worker, through the
 pool's initializer or Ray's object store, and the worker function is called as
 ``fn(item, shared)``. Workers *return* their results (an episode and its row) and only the
-driver writes files, so a cluster needs no shared storage and no process but the driver
-ever owns a temporary file.
+driver writes the job's files, so a cluster needs no shared storage. (A local pool worker
+hands a large result over through a file in a temporary folder of the driver's, removed when
+the pool is done: :mod:`bulletrace.pool_results` says why.)
 
 Failures: a worker that dies (killed, out of memory) costs the items it was running; they
 are run again, up to ``retries`` more times (Ray: the task's ``max_retries``; process: the
@@ -44,8 +45,10 @@ import hashlib
 import ipaddress
 import multiprocessing as mp
 import os
+import shutil
 import socket
 import sys
+import tempfile
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
@@ -53,6 +56,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from bulletrace.pool_results import spool_result, unspool
 from bulletrace.worker_start import ready_context
 
 BACKENDS = ("process", "ray")
@@ -182,6 +186,7 @@ def run_parallel(fn: Callable[[Any, Any], Any], items: Sequence[Any], workers: i
 # --- process backend ------------------------------------------------------------------------
 
 _SHARED: Any = None  # a pool worker's copy of ``shared`` (set once by the initializer)
+_SPOOL = ""  # a pool worker's folder for large results (the driver's, made per pool run)
 
 
 def _exit_when_orphaned() -> None:
@@ -220,9 +225,9 @@ def start_worker_server(workers: int | Backend, items: int = 2) -> None:
         ready_context()
 
 
-def _init_worker(shared: Any, environ: dict[str, str]) -> None:
-    global _SHARED
-    _SHARED = shared
+def _init_worker(shared: Any, environ: dict[str, str], spool: str) -> None:
+    global _SHARED, _SPOOL
+    _SHARED, _SPOOL = shared, spool
     # A forked worker has the server's environment: it takes the driver's, as a spawned one has
     # it. (What a library read once when the server loaded it, such as OpenBLAS's thread count,
     # keeps the server's value: the driver's when the server started.)
@@ -232,38 +237,42 @@ def _init_worker(shared: Any, environ: dict[str, str]) -> None:
 
 
 def _call_pooled(fn: Callable[[Any, Any], Any], item: Any) -> Any:
-    return fn(item, _SHARED)
+    return spool_result(fn(item, _SHARED), _SPOOL)  # a large result through a file (pool_results)
 
 
 def _run_pool(fn, items, backend: Backend, shared) -> Iterator[Any]:
     tries = [0] * len(items)
     pending = list(range(len(items)))
     failed: list[tuple[int, str]] = []
-    while pending:
-        done: set[int] = set()
-        pool = ProcessPoolExecutor(max_workers=min(backend.workers, len(pending)), mp_context=ready_context(),
-                                   initializer=_init_worker, initargs=(shared, dict(os.environ)))
-        try:
-            futures = {pool.submit(_call_pooled, fn, items[i]): i for i in pending}
-            waiting = set(futures)
-            cause = ""
-            while waiting:
-                finished, waiting = wait(waiting, return_when=FIRST_COMPLETED)
-                for fut in finished:
-                    try:
-                        result = fut.result()
-                    except BrokenProcessPool as e:  # a worker died: every unfinished item is run again
-                        cause = str(e) or "a worker process died"
-                        continue
-                    done.add(futures[fut])
-                    yield result
-        finally:  # also when the caller stops early (an error, Ctrl-C): queued items are not started
-            pool.shutdown(wait=True, cancel_futures=True)
-        rest = [i for i in pending if i not in done]
-        for i in rest:
-            tries[i] += 1
-        failed += [(i, cause) for i in rest if tries[i] > backend.retries]
-        pending = [i for i in rest if tries[i] <= backend.retries]
+    spool = tempfile.mkdtemp(prefix="bulletrace-results-")  # large results (pool_results)
+    try:
+        while pending:  # one pool per round, until every item has a result or has used its retries
+            done: set[int] = set()
+            pool = ProcessPoolExecutor(max_workers=min(backend.workers, len(pending)), mp_context=ready_context(),
+                                       initializer=_init_worker, initargs=(shared, dict(os.environ), spool))
+            try:
+                futures = {pool.submit(_call_pooled, fn, items[i]): i for i in pending}
+                waiting = set(futures)
+                cause = ""
+                while waiting:
+                    finished, waiting = wait(waiting, return_when=FIRST_COMPLETED)
+                    for fut in finished:
+                        try:
+                            result = unspool(fut.result())
+                        except BrokenProcessPool as e:  # a worker died: every unfinished item is run again
+                            cause = str(e) or "a worker process died"
+                            continue
+                        done.add(futures[fut])
+                        yield result
+            finally:  # also when the caller stops early (an error, Ctrl-C): queued items are not started
+                pool.shutdown(wait=True, cancel_futures=True)
+            rest = [i for i in pending if i not in done]
+            for i in rest:
+                tries[i] += 1
+            failed += [(i, cause) for i in rest if tries[i] > backend.retries]
+            pending = [i for i in rest if tries[i] <= backend.retries]
+    finally:  # results left unread (an early stop) and a killed worker's partial file
+        shutil.rmtree(spool, ignore_errors=True)
     if failed:
         raise WorkerDied(failed, len(items))
 

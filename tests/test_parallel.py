@@ -243,6 +243,77 @@ def _die_on(item: int, shared: int) -> int:
     return 2 * item
 
 
+_HANDOVER_DRIVER = """
+import os, signal, sys, threading, time
+from pathlib import Path
+from bulletrace.parallel import Backend, run_parallel
+
+SIZE = 64 << 20
+HANDOVER = {("connection.py", "_send"), ("pool_results.py", "spool_result")}  # old path, new path
+
+
+def kill_during_handover():
+    main = threading.main_thread().ident
+    while True:
+        frame = sys._current_frames().get(main)
+        while frame is not None:
+            if (Path(frame.f_code.co_filename).name, frame.f_code.co_name) in HANDOVER:
+                os.kill(os.getpid(), signal.SIGKILL)
+            frame = frame.f_back
+        time.sleep(0.0005)
+
+
+def big(item, marker):
+    if item == 0 and not os.path.exists(marker):  # first try: killed while its result is handed over
+        open(marker, "w").close()
+        threading.Thread(target=kill_during_handover, daemon=True).start()
+    return bytes([item]) * SIZE
+
+
+if __name__ == "__main__":
+    print(sorted((r[0], len(r)) for r in run_parallel(big, [0, 1], Backend("process", 2), shared=sys.argv[1])))
+"""
+
+
+def test_a_worker_killed_while_handing_over_a_large_result_costs_a_retry(tmp_path):
+    """A worker SIGKILLed while its 64 MB result is on its way to the driver: the item is run again
+    and the run ends. (Through the pool's pipe, half a message would block the pool's reader for
+    ever: bulletrace.pool_results.) The kill is timed by the worker's own stack, not by a clock."""
+    script = tmp_path / "handover.py"
+    script.write_text(_HANDOVER_DRIVER)
+    res = subprocess.run([sys.executable, "-X", "faulthandler", str(script), str(tmp_path / "tried")], cwd=ROOT,
+                         capture_output=True, text=True, timeout=300)  # the old pipe path hung here
+    assert res.returncode == 0, f"{_signal_name(res.returncode)}: {res.stderr[-3000:]}"
+    assert (tmp_path / "tried").exists(), "item 0 never ran its first try: nothing was tested"
+    assert res.stdout.split("\n")[-2] == f"[(0, {64 << 20}), (1, {64 << 20})]"
+
+
+def test_large_and_small_results_arrive_as_returned_and_leave_no_file(tmp_path, monkeypatch):
+    """Results on either side of pool_results.INLINE_BYTES come back equal; the folder that carried
+    the large ones is gone when the pool is done."""
+    import tempfile
+
+    from bulletrace.pool_results import INLINE_BYTES, Spooled, spool_result, unspool
+
+    small, large = b"\1" * (INLINE_BYTES // 2), np.arange(INLINE_BYTES, dtype=np.float64)
+    assert spool_result(small, str(tmp_path)) is small  # through the pipe as it is
+    note = spool_result(large, str(tmp_path))
+    assert isinstance(note, Spooled) and Path(note.path).stat().st_size == note.size
+    assert np.array_equal(unspool(note), large) and not Path(note.path).exists()
+    with pytest.raises(RuntimeError, match="a pool worker's result is gone"):
+        unspool(note)
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))  # the driver's temporary folder, here
+    sizes = [0, INLINE_BYTES // 2, INLINE_BYTES * 4, 3 << 20]
+    got = sorted(run_parallel(_ones, sizes, Backend("process", 2)), key=len)
+    assert [len(g) for g in got] == sizes and all(g == b"\1" * len(g) for g in got)
+    assert list(tmp_path.glob("bulletrace-results-*")) == [] and list(tmp_path.glob("*.pkl")) == []
+
+
+def _ones(item: int, shared: object) -> bytes:
+    return b"\1" * item
+
+
 def test_an_item_that_kills_every_worker_is_reported():
     results, err = [], None
     try:
