@@ -56,7 +56,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from bulletrace.pool_results import spool_result, unspool
+from bulletrace.pool_results import Raised, spool_result, unspool
 from bulletrace.worker_start import ready_context
 
 BACKENDS = ("process", "ray")
@@ -237,7 +237,12 @@ def _init_worker(shared: Any, environ: dict[str, str], spool: str) -> None:
 
 
 def _call_pooled(fn: Callable[[Any, Any], Any], item: Any) -> Any:
-    return spool_result(fn(item, _SHARED), _SPOOL)  # a large result through a file (pool_results)
+    """``fn``'s result or exception, a large one through a file (:mod:`~bulletrace.pool_results`)."""
+    try:
+        result = fn(item, _SHARED)
+    except BaseException as e:  # as the executor's own worker loop does; raised again by unspool
+        return spool_result(Raised.of(e), _SPOOL)
+    return spool_result(result, _SPOOL)
 
 
 def _run_pool(fn, items, backend: Backend, shared) -> Iterator[Any]:

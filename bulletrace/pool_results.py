@@ -6,24 +6,32 @@ workers keep open. A worker killed (SIGKILL, the out-of-memory killer) while it 
 result leaves half a message in that pipe, and the pool's reader thread waits for the rest for
 ever: the pool never notices the dead worker, and the run hangs instead of re-running the item
 (seen: the worker-kill test hung until the suite's hang guard ended it). A message of at most
-``PIPE_BUF`` bytes (4096 on Linux) is written to a pipe in one piece, so a kill cannot split it.
-So a result whose pickle is larger than :data:`INLINE_BYTES` is written by its worker to a
-file in the driver's temporary folder (a temporary name, then a rename: a kill leaves no
-complete-looking file), and only a :class:`Spooled` note of it crosses the pipe.
+``PIPE_BUF`` bytes (4096 on Linux, 512 on macOS) is written to a pipe in one piece, so a kill
+cannot split it. So a result whose pickle is larger than :data:`INLINE_BYTES` is written by its
+worker to a file in the driver's temporary folder (a temporary name, then a rename: a kill
+leaves no complete-looking file), and only a :class:`Spooled` note of it crosses the pipe. An
+exception raised by the worker's function travels the same way (:class:`Raised`: with its
+formatted traceback it is often larger than a pipe's piece), and is raised again in the driver.
+
+Left as it is: a driver killed with SIGKILL leaves its folder (``bulletrace-results-*``, holding
+at most the results in flight) in the temporary folder, for the system to clean.
 """
 
 from __future__ import annotations
 
 import os
 import pickle
+import select
 import tempfile
+import traceback
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
-#: Results whose pickle is at most this many bytes travel through the pipe as they are: with
-#: the executor's own framing they stay well under the 4096 bytes written in one piece.
-INLINE_BYTES = 2048
+#: Results whose pickle is at most this many bytes travel through the pipe as they are: half a
+#: pipe's atomic piece (2048 on Linux, 256 on macOS), so that with the executor's own framing
+#: (about 130 bytes) a message stays within it.
+INLINE_BYTES = getattr(select, "PIPE_BUF", 512) // 2
 
 
 @dataclass(frozen=True)
@@ -32,6 +40,34 @@ class Spooled:
 
     path: str
     size: int
+
+
+class RemoteTraceback(Exception):
+    """The formatted traceback of an exception raised in a pool worker (its ``__cause__``)."""
+
+    def __init__(self, tb: str):
+        super().__init__(tb)
+        self.tb = tb
+
+    def __str__(self) -> str:
+        return self.tb
+
+
+@dataclass(frozen=True)
+class Raised:
+    """An exception raised by a pool worker's function, and its formatted traceback."""
+
+    error: BaseException
+    tb: str
+
+    @classmethod
+    def of(cls, error: BaseException) -> Raised:
+        """In the worker: ``error`` with its traceback as text (a traceback does not pickle)."""
+        return cls(error, "".join(traceback.format_exception(type(error), error, error.__traceback__)))
+
+    def throw(self) -> NoReturn:
+        """In the driver: raise the worker's exception, its traceback text as the cause."""
+        raise self.error from RemoteTraceback(f"\n\"\"\"\n{self.tb}\"\"\"")
 
 
 def spool_result(result: Any, folder: str) -> Any:
@@ -56,10 +92,17 @@ def spool_result(result: Any, folder: str) -> Any:
 
 def unspool(result: Any) -> Any:
     """In the driver: the result a worker returned, read back (and its file removed) if it was
-    spooled; RuntimeError if that file is missing or not the length its worker wrote.
+    spooled, its exception raised if it was :class:`Raised`; RuntimeError if a spooled file is
+    missing or not the length its worker wrote.
     """
-    if not isinstance(result, Spooled):
-        return result
+    if isinstance(result, Spooled):
+        result = _read_spooled(result)
+    if isinstance(result, Raised):
+        result.throw()
+    return result
+
+
+def _read_spooled(result: Spooled) -> Any:
     path = Path(result.path)
     try:
         data = path.read_bytes()

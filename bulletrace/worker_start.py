@@ -11,6 +11,7 @@ from __future__ import annotations
 import multiprocessing as mp
 import os
 import sys
+import threading
 from typing import Any
 
 #: Modules a pool's worker processes start with, imported once by the forkserver: the slow ones
@@ -51,6 +52,9 @@ def pool_context() -> Any:
     return ctx
 
 
+_SERVER_LOCK = threading.Lock()
+
+
 def ensure_server() -> None:
     """Start the forkserver (once per process) with this process's module search path.
 
@@ -64,19 +68,20 @@ def ensure_server() -> None:
     """
     from multiprocessing import forkserver
 
-    if _server_running(forkserver):
-        return
-    saved = {k: os.environ.get(k) for k in ("PYTHONPATH", "PYTHONSAFEPATH")}
-    os.environ["PYTHONPATH"] = os.pathsep.join(p or os.getcwd() for p in sys.path)
-    os.environ["PYTHONSAFEPATH"] = "1"
-    try:
-        forkserver.ensure_running()
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
+    with _SERVER_LOCK:  # two threads starting pools at once: one starts the server, one environment saved
+        if _server_running(forkserver):
+            return
+        saved = {k: os.environ.get(k) for k in ("PYTHONPATH", "PYTHONSAFEPATH")}
+        os.environ["PYTHONPATH"] = os.pathsep.join(p or os.getcwd() for p in sys.path)
+        os.environ["PYTHONSAFEPATH"] = "1"
+        try:
+            forkserver.ensure_running()
+        finally:
+            for k, v in saved.items():
+                if v is None:
+                    os.environ.pop(k, None)
+                else:
+                    os.environ[k] = v
 
 
 def _server_running(forkserver: Any) -> bool:
@@ -84,7 +89,7 @@ def _server_running(forkserver: Any) -> bool:
     reaped here: ``ensure_running`` reaps and restarts a dead one itself).
     """
     pid = getattr(getattr(forkserver, "_forkserver", None), "_forkserver_pid", None)
-    if pid is None:
+    if pid is None or not hasattr(os, "waitid"):  # macOS before Python 3.13: asked as before
         return False
     try:
         return os.waitid(os.P_PID, pid, os.WEXITED | os.WNOHANG | os.WNOWAIT) is None

@@ -1,6 +1,7 @@
 """The process pool's worker-kill check, run by tests/test_parallel.py in a process of its own
 (with ``-X faulthandler``), so that whatever a killed worker leaves behind cannot touch the
-pytest process, and a driver that dies says how (its signal, its threads' tracebacks).
+pytest process, and a driver that dies or hangs says how (its signal; its threads' tracebacks,
+printed after 540 s at the latest).
 
 Usage: python tests/pool_kill_check.py REFERENCE_FLIGHTS_DIR WORK_DIR  -> prints one JSON line.
 
@@ -28,4 +29,9 @@ def main(reference: Path, work: Path) -> dict:
 
 
 if __name__ == "__main__":
+    import faulthandler
+
+    # A hang says where each thread waits (and ends this process) before the test's 600 s timeout,
+    # itself under the suite's 900 s hang guard.
+    faulthandler.dump_traceback_later(540, exit=True)
     print(json.dumps(main(Path(sys.argv[1]), Path(sys.argv[2]))))

@@ -122,7 +122,7 @@ def test_killed_pool_worker_costs_only_its_flight(reference_flights, tmp_path):
     """The kill and the evaluation run in a process of their own (tests/pool_kill_check.py, Python's
     fault handler on), so that nothing a killed worker leaves behind can touch the pytest process."""
     res = subprocess.run([sys.executable, "-X", "faulthandler", str(Path(__file__).with_name("pool_kill_check.py")),
-                          str(reference_flights), str(tmp_path)], capture_output=True, text=True, timeout=900, cwd=ROOT)
+                          str(reference_flights), str(tmp_path)], capture_output=True, text=True, timeout=600, cwd=ROOT)
     assert res.returncode == 0, f"the driver ended with {_signal_name(res.returncode)}: {res.stderr[-3000:]}"
     out = json.loads(res.stdout.strip().splitlines()[-1])
     assert out["killed"], "no worker was killed: the test did not test anything"
@@ -258,6 +258,7 @@ def kill_during_handover():
         frame = sys._current_frames().get(main)
         while frame is not None:
             if (Path(frame.f_code.co_filename).name, frame.f_code.co_name) in HANDOVER:
+                open(sys.argv[1] + ".killed", "w").close()
                 os.kill(os.getpid(), signal.SIGKILL)
             frame = frame.f_back
         time.sleep(0.0005)
@@ -271,6 +272,9 @@ def big(item, marker):
 
 
 if __name__ == "__main__":
+    import faulthandler
+
+    faulthandler.dump_traceback_later(240, exit=True)  # a hang says where it waits, before the test's timeout
     print(sorted((r[0], len(r)) for r in run_parallel(big, [0, 1], Backend("process", 2), shared=sys.argv[1])))
 """
 
@@ -279,13 +283,16 @@ def test_a_worker_killed_while_handing_over_a_large_result_costs_a_retry(tmp_pat
     """A worker SIGKILLed while its 64 MB result is on its way to the driver: the item is run again
     and the run ends. (Through the pool's pipe, half a message would block the pool's reader for
     ever: bulletrace.pool_results.) The kill is timed by the worker's own stack, not by a clock."""
-    script = tmp_path / "handover.py"
+    script, temp = tmp_path / "handover.py", tmp_path / "temp"
     script.write_text(_HANDOVER_DRIVER)
+    temp.mkdir()
     res = subprocess.run([sys.executable, "-X", "faulthandler", str(script), str(tmp_path / "tried")], cwd=ROOT,
-                         capture_output=True, text=True, timeout=300)  # the old pipe path hung here
+                         capture_output=True, text=True, timeout=300,  # the old pipe path hung here
+                         env={**os.environ, "TMPDIR": str(temp)})
     assert res.returncode == 0, f"{_signal_name(res.returncode)}: {res.stderr[-3000:]}"
-    assert (tmp_path / "tried").exists(), "item 0 never ran its first try: nothing was tested"
+    assert (tmp_path / "tried.killed").exists(), "the worker was not killed during the handover: nothing was tested"
     assert res.stdout.split("\n")[-2] == f"[(0, {64 << 20}), (1, {64 << 20})]"
+    assert list(temp.glob("bulletrace-results-*")) == []  # the killed worker's partial file went with its folder
 
 
 def test_large_and_small_results_arrive_as_returned_and_leave_no_file(tmp_path, monkeypatch):
@@ -312,6 +319,29 @@ def test_large_and_small_results_arrive_as_returned_and_leave_no_file(tmp_path, 
 
 def _ones(item: int, shared: object) -> bytes:
     return b"\1" * item
+
+
+def _raise_long(item: int, shared: object) -> None:
+    raise ValueError("x" * item)
+
+
+def test_an_exception_of_any_size_is_raised_as_itself_with_the_workers_traceback(tmp_path):
+    """A worker's exception is raised in the driver as itself; a long one (over a pipe's atomic
+    piece with its traceback) comes through a file, as large results do."""
+    from bulletrace.pool_results import INLINE_BYTES, Raised, Spooled, spool_result, unspool
+
+    try:
+        _raise_long(4 * INLINE_BYTES, None)
+    except ValueError as e:
+        note = spool_result(Raised.of(e), str(tmp_path))
+    assert isinstance(note, Spooled)  # not through the pipe
+    with pytest.raises(ValueError, match="x" * 100):
+        unspool(note)
+    for n in (10, 4 * INLINE_BYTES):
+        with pytest.raises(ValueError) as err:
+            list(run_parallel(_raise_long, [n, n], Backend("process", 2)))
+        assert str(err.value) == "x" * n
+        assert "_raise_long" in str(err.value.__cause__)  # where it was raised, in the worker
 
 
 def test_an_item_that_kills_every_worker_is_reported():
