@@ -1,10 +1,16 @@
 """Ad hoc record (2026-12-21): the wall time per 5 MB result of a 2-worker pool, 32 items x 3 runs."""
-import sys, time
+
+import time
+
 import numpy as np
+
 from bulletrace.parallel import Backend, run_parallel
 
-def five_mb(item, shared):
-    return np.full(5 << 17, float(item))  # 5 MB of float64
+
+def five_mb(item: int, shared: object) -> np.ndarray:
+    """A 5 MB result (float64)."""
+    return np.full(5 << 17, float(item))
+
 
 if __name__ == "__main__":
     b = Backend("process", 2)
