@@ -20,23 +20,38 @@ def pytest_collection_modifyitems(config, items):
 # holding CI to its limit; if even that does not end it, the process exits a minute later. Not a
 # speed bound: the whole suite takes ~5 minutes on 2 cores and no test takes more than a few.
 HANG_S = float(os.environ.get("BULLETRACE_TEST_HANG_S", "900"))
+HANG_GRACE_S = float(os.environ.get("BULLETRACE_TEST_HANG_GRACE_S", "60"))  # after the interrupt
+# Where a hang is written down (what pytest-xdist shows of a worker that had to exit is one line,
+# "node down"): every thread's traceback at the interrupt and at the exit. .ci/run prints it.
+_ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+HANG_REPORT = os.environ.get("BULLETRACE_HANG_REPORT", os.path.join(_ROOT, "hang-report.txt"))
+
+
+def _report_hang(text: str) -> None:
+    import faulthandler
+    import sys
+
+    print(f"\n{text}", file=sys.stderr, flush=True)
+    with open(HANG_REPORT, "a") as f:
+        f.write(f"{text} (pid {os.getpid()}); every thread:\n")
+        f.flush()
+        faulthandler.dump_traceback(file=f, all_threads=True)
+        f.write("\n")
 
 
 def _hung(nodeid: str, stage: int) -> None:
-    import faulthandler
     import signal
-    import sys
     import threading
 
     if stage == 0:
-        print(f"\n{nodeid}: still running after {HANG_S:.0f} s (BULLETRACE_TEST_HANG_S): interrupting it",
-              file=sys.stderr, flush=True)
-        last = threading.Timer(60.0, _hung, args=(nodeid, 1))
+        _report_hang(f"{nodeid}: still running after {HANG_S:.0f} s (BULLETRACE_TEST_HANG_S): interrupting it")
+        last = threading.Timer(HANG_GRACE_S, _hung, args=(nodeid, 1))
         last.daemon = True
         last.start()
         os.kill(os.getpid(), signal.SIGINT)
     else:
-        faulthandler.dump_traceback(all_threads=True)
+        _report_hang(f"{nodeid}: still running {HANG_GRACE_S:.0f} s after the interrupt: this test process "
+                     "exits (code 3)")
         os._exit(3)
 
 

@@ -283,16 +283,24 @@ def test_a_worker_killed_while_handing_over_a_large_result_costs_a_retry(tmp_pat
     """A worker SIGKILLed while its 64 MB result is on its way to the driver: the item is run again
     and the run ends. (Through the pool's pipe, half a message would block the pool's reader for
     ever: bulletrace.pool_results.) The kill is timed by the worker's own stack, not by a clock."""
-    script, temp = tmp_path / "handover.py", tmp_path / "temp"
+    import shutil
+    import tempfile
+
+    script = tmp_path / "handover.py"
     script.write_text(_HANDOVER_DRIVER)
-    temp.mkdir()
-    res = subprocess.run([sys.executable, "-X", "faulthandler", str(script), str(tmp_path / "tried")], cwd=ROOT,
-                         capture_output=True, text=True, timeout=300,  # the old pipe path hung here
-                         env={**os.environ, "TMPDIR": str(temp)})
-    assert res.returncode == 0, f"{_signal_name(res.returncode)}: {res.stderr[-3000:]}"
-    assert (tmp_path / "tried.killed").exists(), "the worker was not killed during the handover: nothing was tested"
-    assert res.stdout.split("\n")[-2] == f"[(0, {64 << 20}), (1, {64 << 20})]"
-    assert list(temp.glob("bulletrace-results-*")) == []  # the killed worker's partial file went with its folder
+    # The driver's temporary folder, short: multiprocessing puts its forkserver's socket there too
+    # (an AF_UNIX path has at most 107 bytes; pytest's tmp_path under xdist can be longer).
+    temp = Path(tempfile.mkdtemp(prefix="bt-"))
+    try:
+        res = subprocess.run([sys.executable, "-X", "faulthandler", str(script), str(tmp_path / "tried")], cwd=ROOT,
+                             capture_output=True, text=True, timeout=300,  # the old pipe path hung here
+                             env={**os.environ, "TMPDIR": str(temp)})
+        assert res.returncode == 0, f"{_signal_name(res.returncode)}: {res.stderr[-3000:]}"
+        assert (tmp_path / "tried.killed").exists(), "the worker was not killed during the handover: nothing tested"
+        assert res.stdout.split("\n")[-2] == f"[(0, {64 << 20}), (1, {64 << 20})]"
+        assert list(temp.glob("bulletrace-results-*")) == []  # the killed worker's partial file went with its folder
+    finally:
+        shutil.rmtree(temp, ignore_errors=True)
 
 
 def test_large_and_small_results_arrive_as_returned_and_leave_no_file(tmp_path, monkeypatch):
@@ -310,6 +318,9 @@ def test_large_and_small_results_arrive_as_returned_and_leave_no_file(tmp_path, 
     with pytest.raises(RuntimeError, match="a pool worker's result is gone"):
         unspool(note)
 
+    from bulletrace.worker_start import ready_context
+
+    ready_context()  # the forkserver first: its socket goes in the temporary folder too, and tmp_path can be too long
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))  # the driver's temporary folder, here
     sizes = [0, INLINE_BYTES // 2, INLINE_BYTES * 4, 3 << 20]
     got = sorted(run_parallel(_ones, sizes, Backend("process", 2)), key=len)
