@@ -48,7 +48,6 @@ import os
 import shutil
 import socket
 import sys
-import tempfile
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
@@ -56,7 +55,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from bulletrace.pool_results import Raised, spool_result, unspool
+from bulletrace.pool_results import Raised, make_spool, spool_result, unspool
 from bulletrace.worker_start import ready_context
 
 BACKENDS = ("process", "ray")
@@ -249,7 +248,7 @@ def _run_pool(fn, items, backend: Backend, shared) -> Iterator[Any]:
     tries = [0] * len(items)
     pending = list(range(len(items)))
     failed: list[tuple[int, str]] = []
-    spool = tempfile.mkdtemp(prefix="bulletrace-results-")  # large results (pool_results)
+    spool = make_spool()  # for large results (pool_results)
     try:
         while pending:  # one pool per round, until every item has a result or has used its retries
             done: set[int] = set()

@@ -13,8 +13,9 @@ leaves no complete-looking file), and only a :class:`Spooled` note of it crosses
 exception raised by the worker's function travels the same way (:class:`Raised`: with its
 formatted traceback it is often larger than a pipe's piece), and is raised again in the driver.
 
-Left as it is: a driver killed with SIGKILL leaves its folder (``bulletrace-results-*``, holding
-at most the results in flight) in the temporary folder, for the system to clean.
+The folder (:func:`make_spool`) is named after the driver's host and process id: one left by a
+driver killed with SIGKILL (holding at most the results that were in flight) is removed by the
+next pool that starts on the same host.
 """
 
 from __future__ import annotations
@@ -22,11 +23,14 @@ from __future__ import annotations
 import os
 import pickle
 import select
+import shutil
 import tempfile
 import traceback
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, NoReturn
+
+from bulletrace.files import host_tag
 
 #: Results whose pickle is at most this many bytes travel through the pipe as they are: half a
 #: pipe's atomic piece (2048 on Linux, 256 on macOS), so that with the executor's own framing
@@ -40,6 +44,32 @@ class Spooled:
 
     path: str
     size: int
+
+
+SPOOL_PREFIX = "bulletrace-results-"
+
+
+def make_spool() -> str:
+    """A new folder in the temporary folder for one pool run's large results, named
+    ``bulletrace-results-<host>-<pid>-<random>``; first, this host's folders whose driver is gone
+    are removed (a driver killed with SIGKILL cannot remove its own).
+    """
+    root, mine = Path(tempfile.gettempdir()), f"{SPOOL_PREFIX}{host_tag()}-"
+    for folder in root.glob(f"{mine}*-*"):
+        pid_text = folder.name[len(mine):].split("-", 1)[0]
+        if pid_text.isdigit() and not _running(int(pid_text)):
+            shutil.rmtree(folder, ignore_errors=True)
+    return tempfile.mkdtemp(prefix=f"{mine}{os.getpid()}-")
+
+
+def _running(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process
+        return True
+    return True
 
 
 class RemoteTraceback(Exception):

@@ -328,6 +328,26 @@ def test_large_and_small_results_arrive_as_returned_and_leave_no_file(tmp_path, 
     assert list(tmp_path.glob("bulletrace-results-*")) == [] and list(tmp_path.glob("*.pkl")) == []
 
 
+def test_a_killed_drivers_result_folder_is_removed_by_the_next_pool(tmp_path, monkeypatch):
+    """Only this host's folders whose driver is gone; a live driver's and another host's stay."""
+    import tempfile
+
+    from bulletrace.files import host_tag
+    from bulletrace.pool_results import SPOOL_PREFIX, make_spool
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    dead = 2**22 + 12345  # above the default pid_max: no such process
+    gone = tmp_path / f"{SPOOL_PREFIX}{host_tag()}-{dead}-abc"
+    alive = tmp_path / f"{SPOOL_PREFIX}{host_tag()}-{os.getpid()}-def"
+    other = tmp_path / f"{SPOOL_PREFIX}otherhost-{dead}-ghi"
+    for d in (gone, alive, other):
+        d.mkdir()
+        (d / "result-x.pkl").write_bytes(b"partial")
+    new = Path(make_spool())
+    assert not gone.exists() and alive.exists() and other.exists()
+    assert new.parent == tmp_path and new.name.startswith(f"{SPOOL_PREFIX}{host_tag()}-{os.getpid()}-")
+
+
 def _ones(item: int, shared: object) -> bytes:
     return b"\1" * item
 
