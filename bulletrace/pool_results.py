@@ -13,6 +13,9 @@ leaves no complete-looking file), and only a :class:`Spooled` note of it crosses
 exception raised by the worker's function travels the same way (:class:`Raised`: with its
 formatted traceback it is often larger than a pipe's piece), and is raised again in the driver.
 
+Still through the pipe at full size: an error of the hand-over itself (a result that does not
+pickle, a full disk), which the executor reports with its traceback; that ends the run anyway.
+
 The folder (:func:`make_spool`) is named after the driver's host and process id: one left by a
 driver killed with SIGKILL (holding at most the results that were in flight) is removed by the
 next pool that starts on the same host.
@@ -75,7 +78,7 @@ def _running(pid: int) -> bool:
 class RemoteTraceback(Exception):
     """The formatted traceback of an exception raised in a pool worker (its ``__cause__``)."""
 
-    def __init__(self, tb: str):
+    def __init__(self, tb: str) -> None:
         super().__init__(tb)
         self.tb = tb
 

@@ -129,7 +129,7 @@ def main() -> None:
         print(f"{r['steps']:>8d} steps  {r['episodes']:4d} episodes  return {r['mean_return']:7.2f}  "
               f"gates {r['mean_gates']:.2f}")
     print(f"{steps_done} steps in {minutes:.1f} min; wrote {out / 'ppo_race.zip'}, {out / 'vecnormalize.pkl'}, "
-          f"{out / 'learning_curve.png'}, {out / 'curve.json'}")
+          f"{out / 'learning_curve.png'}, {out / 'curve.json'}, {out / 'sb3_log'}")
     print(f"fly it under the study's protocol: PPO_DIR={out} bulletrace fly --policy examples.ppo_policy:policy")
 
 

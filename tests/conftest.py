@@ -28,15 +28,20 @@ HANG_REPORT = os.environ.get("BULLETRACE_HANG_REPORT", os.path.join(_ROOT, "hang
 
 
 def _report_hang(text: str) -> None:
+    """On stderr, and with every thread's traceback in HANG_REPORT; never raises (the guard's
+    interrupt and exit must follow whatever happens to the report)."""
     import faulthandler
     import sys
 
     print(f"\n{text}", file=sys.stderr, flush=True)
-    with open(HANG_REPORT, "a") as f:
-        f.write(f"{text} (pid {os.getpid()}); every thread:\n")
-        f.flush()
-        faulthandler.dump_traceback(file=f, all_threads=True)
-        f.write("\n")
+    try:
+        with open(HANG_REPORT, "a") as f:
+            f.write(f"{text} (pid {os.getpid()}); every thread:\n")
+            f.flush()
+            faulthandler.dump_traceback(file=f, all_threads=True)
+            f.write("\n")
+    except OSError as e:
+        print(f"the hang report {HANG_REPORT} could not be written ({e})", file=sys.stderr, flush=True)
 
 
 def _hung(nodeid: str, stage: int) -> None:
@@ -50,9 +55,11 @@ def _hung(nodeid: str, stage: int) -> None:
         last.start()
         os.kill(os.getpid(), signal.SIGINT)
     else:
-        _report_hang(f"{nodeid}: still running {HANG_GRACE_S:.0f} s after the interrupt: this test process "
-                     "exits (code 3)")
-        os._exit(3)
+        try:
+            _report_hang(f"{nodeid}: still running {HANG_GRACE_S:.0f} s after the interrupt: this test process "
+                         "exits (code 3)")
+        finally:
+            os._exit(3)
 
 
 @pytest.hookimpl(hookwrapper=True)

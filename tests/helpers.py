@@ -71,3 +71,10 @@ def no_act_factory():
 def boom_factory():
     """A factory that raises."""
     raise KeyError("weights.zip")
+
+
+def signal_name(returncode: int) -> str:
+    """How a subprocess ended, from its return code: ``signal SIGKILL`` or ``exit code 1``."""
+    import signal
+
+    return f"signal {signal.Signals(-returncode).name}" if returncode < 0 else f"exit code {returncode}"

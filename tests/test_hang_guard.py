@@ -53,3 +53,17 @@ def test_a_test_that_outlives_the_interrupt_ends_its_process_and_is_written_down
     text = report.read_text()
     assert "still running after 2 s" in text and "still running 2 s after the interrupt" in text, text
     assert 'test_stubborn.py", line 10' in text, text  # where it waited the second time
+
+
+def test_a_report_that_cannot_be_written_does_not_stop_the_guard(tmp_path):
+    """The report's folder missing: the stuck test is still interrupted and the run fails."""
+    shutil.copy(Path(__file__).with_name("conftest.py"), tmp_path / "conftest.py")
+    (tmp_path / "test_stuck.py").write_text(
+        "import threading\n\n\ndef test_stuck():\n    lock = threading.Lock()\n    lock.acquire()\n"
+        "    lock.acquire()\n")
+    env = {**os.environ, "BULLETRACE_TEST_HANG_S": "2", "BULLETRACE_HANG_REPORT": str(tmp_path / "no" / "r.txt")}
+    run = subprocess.run([sys.executable, "-m", "pytest", "-q", "-s", "-p", "no:cacheprovider", "-p", "no:xdist",
+                          str(tmp_path)], capture_output=True, text=True, timeout=300, cwd=tmp_path, env=env)
+    out = run.stdout + run.stderr
+    assert run.returncode == 2 and "KeyboardInterrupt" in out, out
+    assert "could not be written" in out, out

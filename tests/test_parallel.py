@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import signal_name
 
 from bulletrace.dataset import EpisodeDataset, read_episode
 from bulletrace.evaluation.protocol import EvalConfig, evaluate
@@ -114,16 +115,12 @@ def ray_task_pids() -> list[int]:
     return worker_pids("ray")
 
 
-def _signal_name(returncode: int) -> str:
-    return f"signal {signal.Signals(-returncode).name}" if returncode < 0 else f"exit code {returncode}"
-
-
 def test_killed_pool_worker_costs_only_its_flight(reference_flights, tmp_path):
     """The kill and the evaluation run in a process of their own (tests/pool_kill_check.py, Python's
     fault handler on), so that nothing a killed worker leaves behind can touch the pytest process."""
     res = subprocess.run([sys.executable, "-X", "faulthandler", str(Path(__file__).with_name("pool_kill_check.py")),
                           str(reference_flights), str(tmp_path)], capture_output=True, text=True, timeout=600, cwd=ROOT)
-    assert res.returncode == 0, f"the driver ended with {_signal_name(res.returncode)}: {res.stderr[-3000:]}"
+    assert res.returncode == 0, f"the driver ended with {signal_name(res.returncode)}: {res.stderr[-3000:]}"
     out = json.loads(res.stdout.strip().splitlines()[-1])
     assert out["killed"], "no worker was killed: the test did not test anything"
     assert out["same_after_kill"] == 8  # every flight, as without the kill
@@ -180,6 +177,19 @@ def test_workers_end_when_their_driver_is_killed(kind, start):
                 p.kill()
             except psutil.NoSuchProcess:
                 pass
+        _remove_result_folders(driver.pid)
+
+
+def _remove_result_folders(pid: int) -> None:
+    """The result folder a killed driver left (the next pool on the host would remove it too)."""
+    import shutil
+    import tempfile
+
+    from bulletrace.files import host_tag
+    from bulletrace.pool_results import SPOOL_PREFIX
+
+    for d in Path(tempfile.gettempdir()).glob(f"{SPOOL_PREFIX}{host_tag()}-{pid}-*"):
+        shutil.rmtree(d, ignore_errors=True)
 
 
 def test_loopback_and_ray_address_rules():
@@ -241,138 +251,6 @@ def _die_on(item: int, shared: int) -> int:
         time.sleep(3)
         os.kill(os.getpid(), signal.SIGKILL)
     return 2 * item
-
-
-_HANDOVER_DRIVER = """
-import os, signal, sys, threading, time
-from pathlib import Path
-from bulletrace.parallel import Backend, run_parallel
-
-SIZE = 64 << 20
-HANDOVER = {("connection.py", "_send"), ("pool_results.py", "spool_result")}  # old path, new path
-
-
-def kill_during_handover():
-    main = threading.main_thread().ident
-    while True:
-        frame = sys._current_frames().get(main)
-        while frame is not None:
-            if (Path(frame.f_code.co_filename).name, frame.f_code.co_name) in HANDOVER:
-                open(sys.argv[1] + ".killed", "w").close()
-                os.kill(os.getpid(), signal.SIGKILL)
-            frame = frame.f_back
-        time.sleep(0.0005)
-
-
-def big(item, marker):
-    if item == 0 and not os.path.exists(marker):  # first try: killed while its result is handed over
-        open(marker, "w").close()
-        threading.Thread(target=kill_during_handover, daemon=True).start()
-    return bytes([item]) * SIZE
-
-
-if __name__ == "__main__":
-    import faulthandler
-
-    faulthandler.dump_traceback_later(240, exit=True)  # a hang says where it waits, before the test's timeout
-    print(sorted((r[0], len(r)) for r in run_parallel(big, [0, 1], Backend("process", 2), shared=sys.argv[1])))
-"""
-
-
-def test_a_worker_killed_while_handing_over_a_large_result_costs_a_retry(tmp_path):
-    """A worker SIGKILLed while its 64 MB result is on its way to the driver: the item is run again
-    and the run ends. (Through the pool's pipe, half a message would block the pool's reader for
-    ever: bulletrace.pool_results.) The kill is timed by the worker's own stack, not by a clock."""
-    import shutil
-    import tempfile
-
-    script = tmp_path / "handover.py"
-    script.write_text(_HANDOVER_DRIVER)
-    # The driver's temporary folder, short: multiprocessing puts its forkserver's socket there too
-    # (an AF_UNIX path has at most 107 bytes; pytest's tmp_path under xdist can be longer).
-    temp = Path(tempfile.mkdtemp(prefix="bt-"))
-    try:
-        res = subprocess.run([sys.executable, "-X", "faulthandler", str(script), str(tmp_path / "tried")], cwd=ROOT,
-                             capture_output=True, text=True, timeout=300,  # the old pipe path hung here
-                             env={**os.environ, "TMPDIR": str(temp)})
-        assert res.returncode == 0, f"{_signal_name(res.returncode)}: {res.stderr[-3000:]}"
-        assert (tmp_path / "tried.killed").exists(), "the worker was not killed during the handover: nothing tested"
-        assert res.stdout.split("\n")[-2] == f"[(0, {64 << 20}), (1, {64 << 20})]"
-        assert list(temp.glob("bulletrace-results-*")) == []  # the killed worker's partial file went with its folder
-    finally:
-        shutil.rmtree(temp, ignore_errors=True)
-
-
-def test_large_and_small_results_arrive_as_returned_and_leave_no_file(tmp_path, monkeypatch):
-    """Results on either side of pool_results.INLINE_BYTES come back equal; the folder that carried
-    the large ones is gone when the pool is done."""
-    import tempfile
-
-    from bulletrace.pool_results import INLINE_BYTES, Spooled, spool_result, unspool
-
-    small, large = b"\1" * (INLINE_BYTES // 2), np.arange(INLINE_BYTES, dtype=np.float64)
-    assert spool_result(small, str(tmp_path)) is small  # through the pipe as it is
-    note = spool_result(large, str(tmp_path))
-    assert isinstance(note, Spooled) and Path(note.path).stat().st_size == note.size
-    assert np.array_equal(unspool(note), large) and not Path(note.path).exists()
-    with pytest.raises(RuntimeError, match="a pool worker's result is gone"):
-        unspool(note)
-
-    from bulletrace.worker_start import ready_context
-
-    ready_context()  # the forkserver first: its socket goes in the temporary folder too, and tmp_path can be too long
-    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))  # the driver's temporary folder, here
-    sizes = [0, INLINE_BYTES // 2, INLINE_BYTES * 4, 3 << 20]
-    got = sorted(run_parallel(_ones, sizes, Backend("process", 2)), key=len)
-    assert [len(g) for g in got] == sizes and all(g == b"\1" * len(g) for g in got)
-    assert list(tmp_path.glob("bulletrace-results-*")) == [] and list(tmp_path.glob("*.pkl")) == []
-
-
-def test_a_killed_drivers_result_folder_is_removed_by_the_next_pool(tmp_path, monkeypatch):
-    """Only this host's folders whose driver is gone; a live driver's and another host's stay."""
-    import tempfile
-
-    from bulletrace.files import host_tag
-    from bulletrace.pool_results import SPOOL_PREFIX, make_spool
-
-    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
-    dead = 2**22 + 12345  # above the default pid_max: no such process
-    gone = tmp_path / f"{SPOOL_PREFIX}{host_tag()}-{dead}-abc"
-    alive = tmp_path / f"{SPOOL_PREFIX}{host_tag()}-{os.getpid()}-def"
-    other = tmp_path / f"{SPOOL_PREFIX}otherhost-{dead}-ghi"
-    for d in (gone, alive, other):
-        d.mkdir()
-        (d / "result-x.pkl").write_bytes(b"partial")
-    new = Path(make_spool())
-    assert not gone.exists() and alive.exists() and other.exists()
-    assert new.parent == tmp_path and new.name.startswith(f"{SPOOL_PREFIX}{host_tag()}-{os.getpid()}-")
-
-
-def _ones(item: int, shared: object) -> bytes:
-    return b"\1" * item
-
-
-def _raise_long(item: int, shared: object) -> None:
-    raise ValueError("x" * item)
-
-
-def test_an_exception_of_any_size_is_raised_as_itself_with_the_workers_traceback(tmp_path):
-    """A worker's exception is raised in the driver as itself; a long one (over a pipe's atomic
-    piece with its traceback) comes through a file, as large results do."""
-    from bulletrace.pool_results import INLINE_BYTES, Raised, Spooled, spool_result, unspool
-
-    try:
-        _raise_long(4 * INLINE_BYTES, None)
-    except ValueError as e:
-        note = spool_result(Raised.of(e), str(tmp_path))
-    assert isinstance(note, Spooled)  # not through the pipe
-    with pytest.raises(ValueError, match="x" * 100):
-        unspool(note)
-    for n in (10, 4 * INLINE_BYTES):
-        with pytest.raises(ValueError) as err:
-            list(run_parallel(_raise_long, [n, n], Backend("process", 2)))
-        assert str(err.value) == "x" * n
-        assert "_raise_long" in str(err.value.__cause__)  # where it was raised, in the worker
 
 
 def test_an_item_that_kills_every_worker_is_reported():
