@@ -57,12 +57,17 @@ def make_spool() -> str:
     ``bulletrace-results-<host>-<pid>-<random>``; first, this host's folders whose driver is gone
     are removed (a driver killed with SIGKILL cannot remove its own).
     """
-    root, mine = Path(tempfile.gettempdir()), f"{SPOOL_PREFIX}{host_tag()}-"
-    for folder in root.glob(f"{mine}*-*"):
+    remove_stale_spools()
+    return tempfile.mkdtemp(prefix=f"{SPOOL_PREFIX}{host_tag()}-{os.getpid()}-")
+
+
+def remove_stale_spools() -> None:
+    """Remove this host's result folders (in the temporary folder) whose driver is gone."""
+    mine = f"{SPOOL_PREFIX}{host_tag()}-"
+    for folder in Path(tempfile.gettempdir()).glob(f"{mine}*-*"):
         pid_text = folder.name[len(mine):].split("-", 1)[0]
         if pid_text.isdigit() and not _running(int(pid_text)):
             shutil.rmtree(folder, ignore_errors=True)
-    return tempfile.mkdtemp(prefix=f"{mine}{os.getpid()}-")
 
 
 def _running(pid: int) -> bool:

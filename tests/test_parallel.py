@@ -177,19 +177,9 @@ def test_workers_end_when_their_driver_is_killed(kind, start):
                 p.kill()
             except psutil.NoSuchProcess:
                 pass
-        _remove_result_folders(driver.pid)
+        from bulletrace.pool_results import remove_stale_spools
 
-
-def _remove_result_folders(pid: int) -> None:
-    """The result folder a killed driver left (the next pool on the host would remove it too)."""
-    import shutil
-    import tempfile
-
-    from bulletrace.files import host_tag
-    from bulletrace.pool_results import SPOOL_PREFIX
-
-    for d in Path(tempfile.gettempdir()).glob(f"{SPOOL_PREFIX}{host_tag()}-{pid}-*"):
-        shutil.rmtree(d, ignore_errors=True)
+        remove_stale_spools()  # the result folder the killed driver left (the next pool would remove it too)
 
 
 def test_loopback_and_ray_address_rules():
