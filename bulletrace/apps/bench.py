@@ -18,6 +18,7 @@ from bulletrace.apps.bench_allocator import bench_allocator
 from bulletrace.apps.bench_floor import bench_floor
 from bulletrace.apps.bench_mpc import bench_mpc
 from bulletrace.apps.bench_pool import bench_pool
+from bulletrace.apps.bench_render import bench_render
 from bulletrace.apps.bench_training import bench_training
 from bulletrace.flights.rollout import Observation, RolloutConfig, rollout
 from bulletrace.geometry import GRAVITY
@@ -401,6 +402,7 @@ def bench_controller_flight(lap: str = "test_00", branch: str = "attention") -> 
 BENCHMARKS: dict[str, Callable[[], dict]] = {
     "physics": bench_physics,
     "camera": bench_camera,
+    "render": bench_render,
     "realtime": bench_realtime,
     "mpc": bench_mpc,
     "expert_flight": bench_expert_flight,

@@ -1,0 +1,138 @@
+"""Where a rendered FPV frame's time goes (``tools/bench.py --only render``).
+
+Two measurements, both of PyBullet's ``getCameraImage`` with TinyRenderer (one core):
+
+- **an empty scene** at three sizes: what PyBullet spends per pixel with nothing to draw
+  (clearing its buffers, copying colour and depth through its client, converting depth);
+- **frames along a racing lap** at 15 Hz (``train_00``, 400×300 by default) with the scene as
+  built, and with each kind of body moved out of view in turn (the gates, the box props, the
+  cylinder props, the drone): the difference is what drawing that kind costs. The camera's
+  whole frame (:meth:`bulletrace.sim.camera.Camera.render`: the raw call, the copy to numpy,
+  the sky and the painted room) is timed on the same frames.
+
+The variants alternate within each repeat, so that the host's drift falls on all alike; each
+figure is the median of the repeats' means (ms a frame).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+
+import numpy as np
+import pybullet as pb
+
+from bulletrace.sim.camera import CameraConfig
+from bulletrace.sim.world import World, WorldConfig
+
+# Far below the arena's floor and out of every camera's view.
+_AWAY = (0.0, 0.0, -1000.0)
+
+
+@contextmanager
+def moved_out_of_view(client: int, bodies: Sequence[int]) -> Iterator[None]:
+    """Move ``bodies`` 1 km under the floor (out of view) for the block, then put them back exactly."""
+    home = [pb.getBasePositionAndOrientation(b, physicsClientId=client) for b in bodies]
+    try:
+        for b in bodies:
+            pb.resetBasePositionAndOrientation(b, _AWAY, (0.0, 0.0, 0.0, 1.0), physicsClientId=client)
+        yield
+    finally:
+        for b, (pos, orn) in zip(bodies, home):
+            pb.resetBasePositionAndOrientation(b, pos, orn, physicsClientId=client)
+
+
+def body_groups(world: World) -> dict[str, list[int]]:
+    """The world's drawn bodies by kind: gates, box props, cylinder props and the drone."""
+    c = world.client
+    props = world.scenery["props"]
+    cylinders = [b for b in props if pb.getVisualShapeData(b, physicsClientId=c)[0][2] == pb.GEOM_CYLINDER]
+    return {"gates": list(world.gate_ids), "box_props": [b for b in props if b not in cylinders],
+            "cylinder_props": cylinders, "drone": [world.quad]}
+
+
+def _raw(client: int, width: int, height: int, view: Sequence[float], proj: Sequence[float]) -> None:
+    pb.getCameraImage(width, height, view, proj, renderer=pb.ER_TINY_RENDERER,
+                      flags=pb.ER_NO_SEGMENTATION_MASK, shadow=0, physicsClientId=client)
+
+
+def empty_scene_ms(width: int, height: int, frames: int = 60, repeats: int = 3) -> float:
+    """Median over ``repeats`` of the mean ms a frame of ``getCameraImage`` in a scene with no bodies."""
+    client = pb.connect(pb.DIRECT)
+    try:
+        view = pb.computeViewMatrix([0, 0, 1], [1, 0, 1], [0, 0, 1], physicsClientId=client)
+        proj = pb.computeProjectionMatrixFOV(60.0, width / height, 0.05, 100.0, physicsClientId=client)
+        _raw(client, width, height, view, proj)
+        means = []
+        for _ in range(repeats):
+            t = time.perf_counter()
+            for _ in range(frames):
+                _raw(client, width, height, view, proj)
+            means.append((time.perf_counter() - t) / frames * 1e3)
+        return float(np.median(means))
+    finally:
+        pb.disconnect(client)
+
+
+def lap_views(world: World, track: str, lap: str, hz: float = 15.0
+              ) -> tuple[list[list[float]], np.ndarray, np.ndarray]:
+    """View matrices of the world's camera along reference ``lap`` of shipped track ``track`` every
+    1/``hz`` s, with the body poses there (positions (n, 3) world m, quaternions (n, 4) wxyz).
+    """
+    from bulletrace.trajectory import lap_dir, load_lap
+
+    cam = world.require_camera()
+    ref = load_lap(lap_dir(track) / f"{lap}.csv", world.track)
+    s = ref.sample(np.arange(ref.t0, ref.t_end, 1.0 / hz))
+    views = [cam.view_matrix(s.p[k], s.q[k]) for k in range(len(s.t))]
+    return views, s.p, s.q
+
+
+def bench_render(track: str = "flat", lap: str = "train_00", size: tuple[int, int] = (400, 300), repeats: int = 3,
+                 stride: int = 1, empty_sizes: Sequence[tuple[int, int]] = ((200, 150), (400, 300), (800, 600))
+                 ) -> dict:
+    """Empty-scene cost per pixel and the per-kind cost of a lap's frames (see the module's docstring).
+
+    ``stride``: use every ``stride``-th frame of the lap (1: all of them, 15 Hz).
+    """
+    out: dict = {}
+    for w, h in empty_sizes:
+        ms = empty_scene_ms(w, h, repeats=repeats)
+        out[f"empty_scene_ms_{w}x{h}"] = ms
+        out[f"empty_scene_ns_per_px_{w}x{h}"] = ms * 1e6 / (w * h)
+    width, height = size
+    key = f"{width}x{height}"
+    with World(track, WorldConfig(camera=CameraConfig(width=width, height=height))) as world:
+        cam = world.require_camera()
+        views, ps, qs = lap_views(world, track, lap)
+        views, ps, qs = views[::stride], ps[::stride], qs[::stride]
+        proj, c = cam._proj, world.client
+        groups = body_groups(world)
+        variants = ["all", *(f"without_{g}" for g in groups), "nothing", "camera_render"]
+        means: dict[str, list[float]] = {v: [] for v in variants}
+        _raw(c, width, height, views[0], proj)
+        for _ in range(repeats):
+            for v in variants:
+                hidden = (groups[v.removeprefix("without_")] if v.startswith("without_")
+                          else [b for g in groups.values() for b in g] if v == "nothing" else [])
+                with moved_out_of_view(c, hidden):
+                    t = time.perf_counter()
+                    if v == "camera_render":
+                        for p, q in zip(ps, qs):
+                            cam.render(p, q)
+                    else:
+                        for view in views:
+                            _raw(c, width, height, view, proj)
+                    means[v].append((time.perf_counter() - t) / len(views) * 1e3)
+        med = {v: float(np.median(m)) for v, m in means.items()}
+    out[f"lap_frames_{key}"] = len(views)
+    out[f"lap_raw_ms_{key}"] = med["all"]
+    out[f"lap_camera_render_ms_{key}"] = med["camera_render"]
+    out[f"lap_raw_ms_{key}_nothing_drawn"] = med["nothing"]
+    for g in groups:
+        out[f"lap_raw_ms_{key}_without_{g}"] = med[f"without_{g}"]
+        out[f"lap_cost_ms_{key}_{g}"] = med["all"] - med[f"without_{g}"]
+        out[f"lap_bodies_{g}"] = len(groups[g])
+    return out
+

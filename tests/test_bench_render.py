@@ -1,0 +1,46 @@
+"""The render benchmark's plumbing (tools/bench.py --only render): hiding bodies hides them and puts
+them back exactly, the groups cover every drawn body, and the figures come out (their values are
+measurements, not asserted)."""
+
+import math
+
+import numpy as np
+import pybullet as pb
+
+from bulletrace.apps.bench_render import bench_render, body_groups, lap_views, moved_out_of_view
+from bulletrace.sim.camera import CameraConfig
+from bulletrace.sim.world import World, WorldConfig
+
+
+def test_hidden_gates_vanish_from_the_frame_and_come_back_exactly():
+    with World("flat", WorldConfig(camera=CameraConfig(width=80, height=60))) as w:
+        views, ps, qs = lap_views(w, "flat", "train_00")
+        p, q = ps[0], qs[0]
+        poses = [pb.getBasePositionAndOrientation(b, physicsClientId=w.client) for b in w.gate_ids]
+        before = w.require_camera().render(p, q)
+        with moved_out_of_view(w.client, w.gate_ids):
+            hidden = w.require_camera().render(p, q)
+        after = w.require_camera().render(p, q)
+        assert [pb.getBasePositionAndOrientation(b, physicsClientId=w.client) for b in w.gate_ids] == poses
+    gate_px = np.any(before != hidden, axis=2).mean()
+    assert gate_px > 0.02  # the first gate fills part of the view from the lap's start
+    np.testing.assert_array_equal(after, before)  # same process, same scene: the same pixels
+
+
+def test_the_groups_are_every_drawn_body_once():
+    with World("flat", WorldConfig(camera=CameraConfig(width=80, height=60))) as w:
+        groups = body_groups(w)
+        ids = [b for g in groups.values() for b in g]
+        assert len(ids) == len(set(ids))
+        assert len(groups["gates"]) == w.track.n_gates
+        assert sorted(groups["box_props"] + groups["cylinder_props"]) == sorted(w.scenery["props"])
+        assert groups["drone"] == [w.quad]
+
+
+def test_the_figures_come_out_for_every_group():
+    out = bench_render(size=(80, 60), repeats=1, stride=20, empty_sizes=((40, 30),))
+    assert out["lap_frames_80x60"] >= 5
+    for g in ("gates", "box_props", "cylinder_props", "drone"):
+        assert math.isfinite(out[f"lap_cost_ms_80x60_{g}"]) and out[f"lap_raw_ms_80x60_without_{g}"] > 0
+    assert out["lap_bodies_gates"] == 10 and out["lap_bodies_drone"] == 1
+    assert out["empty_scene_ns_per_px_40x30"] > 0 and out["lap_camera_render_ms_80x60"] > 0
