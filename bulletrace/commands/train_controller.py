@@ -76,7 +76,8 @@ def build_parser():
                     help="the training step's arithmetic: float32, or bfloat16 (ours, --branch image only: its "
                          "full-resolution convolutions in bfloat16 under torch.autocast, weights, optimiser and "
                          "the rest in float32; on a CPU with native bfloat16 its steps ~1.45x faster, a round's "
-                         "training ~1.3x; slower on one without; docs/bench.md)")
+                         "training ~1.3x; ~9x slower on one without, which the run then says in one line; "
+                         "docs/bench.md)")
     ap.add_argument("--takeover", type=cli.nonneg_float, default=0.0,
                     help="m: the position takeover (ours; how models/oracle.pt was trained): the expert takes over "
                          "beyond this error to the reference, until back within half of it, with the threshold "

@@ -30,6 +30,7 @@ from the last finished epoch. A different configuration in the same folder is an
 from __future__ import annotations
 
 import json
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -46,6 +47,7 @@ from bulletrace.control.controller import (
     save_controller,
 )
 from bulletrace.control.dda import DDANet, recorded_net_settings
+from bulletrace.cpu import precision_notice
 from bulletrace.dataset import EpisodeDataset
 from bulletrace.flights.policy_flights import FlightSpec, fly_dagger
 from bulletrace.flights.workers import flight_assets, write_result
@@ -125,6 +127,8 @@ def train_dagger(cfg: DaggerConfig, out_dir: str | Path, workers: int | Backend 
     normalisation (round 0), train, record, save.
     """
     cfg.validate()
+    if (notice := precision_notice(cfg.train_precision)) is not None:
+        print(notice, file=sys.stderr)
     start_worker_server(workers)  # the pool's workers' imports, on the other core while this prepares
     import_optimiser()
     out = Path(out_dir)
