@@ -321,32 +321,43 @@ def test_flight_start_outside_the_arena_is_a_clear_error():
 @pytest.mark.parametrize("branch", ["tracks", "attention", "none", "image"])
 def test_daggers_training_step_is_the_declared_networks_step(branch):
     """DAgger's step (matrix-product convolutions, PointNet's last layer after the mean, each distinct
-    frame of a batch once, fused Adam)
-    trains the same network as the modules applied as declared with plain Adam: losses and
-    weights agree after a few steps (within float rounding; dropout off so both draw nothing).
+    frame of a batch once, fused Adam) trains the same network as the modules applied as declared
+    with plain Adam: losses and weights agree after a few steps (dropout off so both draw nothing).
+
+    In float64: in float32 the two forms round differently, and Adam moves a weight by about its
+    learning rate whatever the size of its gradient, so a gradient near zero rounded to the other
+    sign moves that weight the other way (on an AVX2 host, 0.7 % of the image branch's first
+    weights ended 4.5e-4 apart after 3 steps). In float64 they agree within ~1e-15 (measured).
     """
     import torch
 
     from bulletrace.apps.bench_training import as_declared, random_batch, spelled_out
     from bulletrace.control.dda import DDANet
+    from bulletrace.control.dda_inputs import FrameWindows
     from bulletrace.learning.training import make_optimizer, train_step
+
+    def float64(batch):
+        state, visual, label = batch
+        if isinstance(visual, FrameWindows) and visual.frames.is_floating_point():
+            visual = FrameWindows(visual.frames.double(), visual.rows)
+        return state.double(), visual, label.double()
 
     cfg = preset_config("cpu", branch, attention="models/attention_net.pt", net={"visual_dropout": 0.0,
                                                                                 "image_size": [24, 32]})
     nets, opts = [], []
     for reference in (False, True):
         torch.manual_seed(0)
-        net = DDANet(cfg.net)
+        net = DDANet(cfg.net).double()
         nets.append(as_declared(net) if reference else net)
         opts.append(torch.optim.Adam(net.parameters(), lr=cfg.lr) if reference else make_optimizer(net, cfg.lr))
     start = [p.detach().clone() for p in nets[0].parameters()]
     rng = np.random.default_rng(1)
     for _ in range(3):
-        batch = random_batch(branch, 8, cfg.net.history, (24, 32), cfg.net.attention_dim, rng)
+        batch = float64(random_batch(branch, 8, cfg.net.history, (24, 32), cfg.net.attention_dim, rng))
         fast, ref = (train_step(n, o, *b, cfg.grad_clip) for n, o, b in zip(nets, opts, (batch, spelled_out(batch))))
-        assert fast == pytest.approx(ref, rel=1e-4, abs=1e-6)
+        assert fast == pytest.approx(ref, rel=1e-10)
     for (name, a), b in zip(nets[0].named_parameters(), nets[1].parameters()):
-        assert torch.allclose(a, b, atol=1e-5, rtol=1e-4), name
+        assert a.dtype == torch.float64 and torch.allclose(a, b, atol=1e-10, rtol=1e-8), name
     assert all(not torch.equal(a, b) for a, b in zip(nets[0].parameters(), start))  # every weight moved
 
 
