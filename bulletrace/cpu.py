@@ -2,7 +2,7 @@
 
 Used to say in one line when an option asks for arithmetic the CPU only emulates: bfloat16
 training (``DaggerConfig.train_precision``) ran ~9x slower than float32 on an AVX2-only host
-and ~1.45x faster on one with AVX-512 BF16 (docs/bench.md).
+and ~1.5x faster on one with AVX-512 BF16 (docs/bench.md).
 """
 
 from __future__ import annotations
@@ -41,4 +41,5 @@ def precision_notice(precision: str, flags: frozenset[str] | None = None) -> str
     if precision != "bfloat16" or native_bfloat16(flags) is not False:
         return None
     return ("bulletrace: train_precision bfloat16 on a CPU without bfloat16 in hardware (no avx512_bf16 or "
-            "amx_bf16 flag): its steps run emulated, ~9x slower than float32 on such a CPU (docs/bench.md)")
+            "amx_bf16 flag): its steps run emulated (measured ~9x slower than float32 on an AVX2 host; "
+            "docs/bench.md)")

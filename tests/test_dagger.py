@@ -324,22 +324,22 @@ def test_daggers_training_step_is_the_declared_networks_step(branch):
     frame of a batch once, fused Adam) trains the same network as the modules applied as declared
     with plain Adam: losses and weights agree after a few steps (dropout off so both draw nothing).
 
-    In float64: in float32 the two forms round differently, and Adam moves a weight by about its
-    learning rate whatever the size of its gradient, so a gradient near zero rounded to the other
-    sign moves that weight the other way (on an AVX2 host, 0.7 % of the image branch's first
-    weights ended 4.5e-4 apart after 3 steps). In float64 they agree within ~1e-15 (measured).
+    In float64 (the visual inputs stay float32, as the network reads them): in float32 the two forms
+    round differently, and Adam moves a weight by about its learning rate whatever the size of its
+    gradient, as long as that is well above Adam's eps (1e-8), so a gradient near zero rounded to the
+    other sign moves that weight the other way (on an AVX2 host, 0.7 % of the image branch's first
+    weights ended 4.5e-4 apart after 3 steps). Float64's rounding (~1e-16) lies far below eps: the
+    weights agree within ~1e-15 (measured). The float32 kernels of the fast form are checked against
+    the spelled-out windows, value and gradient, in tests/test_dda.py.
     """
     import torch
 
     from bulletrace.apps.bench_training import as_declared, random_batch, spelled_out
     from bulletrace.control.dda import DDANet
-    from bulletrace.control.dda_inputs import FrameWindows
     from bulletrace.learning.training import make_optimizer, train_step
 
     def float64(batch):
         state, visual, label = batch
-        if isinstance(visual, FrameWindows) and visual.frames.is_floating_point():
-            visual = FrameWindows(visual.frames.double(), visual.rows)
         return state.double(), visual, label.double()
 
     cfg = preset_config("cpu", branch, attention="models/attention_net.pt", net={"visual_dropout": 0.0,

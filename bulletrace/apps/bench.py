@@ -82,7 +82,7 @@ def bench_camera(sizes=((200, 150), (400, 300), (800, 600)), frames: int = 30) -
                     cam.render(s.p, s.q)
                     t_cam += time.perf_counter() - t
                     t = time.perf_counter()
-                    pb.getCameraImage(width, height, mats[k % len(poses)], cam._proj, renderer=pb.ER_TINY_RENDERER,
+                    pb.getCameraImage(width, height, mats[k % len(poses)], cam.projection, renderer=pb.ER_TINY_RENDERER,
                                       flags=pb.ER_NO_SEGMENTATION_MASK, shadow=0, physicsClientId=w.client)
                     t_raw += time.perf_counter() - t
             suffix = "" if room == "warp" else "_room_pybullet"

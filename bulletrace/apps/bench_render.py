@@ -4,14 +4,16 @@ Two measurements, both of PyBullet's ``getCameraImage`` with TinyRenderer (one c
 
 - **an empty scene** at three sizes: what PyBullet spends per pixel with nothing to draw
   (clearing its buffers, copying colour and depth through its client, converting depth);
-- **frames along a racing lap** at 15 Hz (``train_00``, 400×300 by default) with the scene as
-  built, and with each kind of body moved out of view in turn (the gates, the box props, the
-  cylinder props, the drone): the difference is what drawing that kind costs. The camera's
-  whole frame (:meth:`bulletrace.sim.camera.Camera.render`: the raw call, the copy to numpy,
-  the sky and the painted room) is timed on the same frames.
+- **frames along a racing lap** at 15 Hz (``train_00``, 400×300 by default), the drone's body
+  at each frame's pose as in a flight, with the scene as built and with each kind of body moved
+  out of view in turn (the gates, the box props, the cylinder props, the drone, the room's
+  bodies): the difference is what drawing that kind costs. The camera's whole frame
+  (:meth:`bulletrace.sim.camera.Camera.render`: the raw call, the copy to numpy, the sky and the
+  painted room) is timed on the same frames.
 
-The variants alternate within each repeat, so that the host's drift falls on all alike; each
-figure is the median of the repeats' means (ms a frame).
+The variants alternate within each repeat, so that the host's drift falls on all alike. Each
+time is the median of the repeats' means (ms a frame), with their spread (max - min); each cost
+the median of the repeats' paired differences, with their lowest and highest.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ from contextlib import contextmanager
 import numpy as np
 import pybullet as pb
 
+from bulletrace.geometry import quat_to_pybullet
 from bulletrace.sim.camera import CameraConfig
 from bulletrace.sim.world import World, WorldConfig
 
@@ -44,12 +47,15 @@ def moved_out_of_view(client: int, bodies: Sequence[int]) -> Iterator[None]:
 
 
 def body_groups(world: World) -> dict[str, list[int]]:
-    """The world's drawn bodies by kind: gates, box props, cylinder props and the drone."""
+    """Every body of the world by kind: gates, box props, cylinder props, the drone and the room
+    (the floor's and walls' bodies: with the painted room only the floor's collision plane).
+    """
     c = world.client
     props = world.scenery["props"]
     cylinders = [b for b in props if pb.getVisualShapeData(b, physicsClientId=c)[0][2] == pb.GEOM_CYLINDER]
     return {"gates": list(world.gate_ids), "box_props": [b for b in props if b not in cylinders],
-            "cylinder_props": cylinders, "drone": [world.quad]}
+            "cylinder_props": cylinders, "drone": [world.quad],
+            "room": [*world.scenery["floor"], *world.scenery["walls"]]}
 
 
 def _raw(client: int, width: int, height: int, view: Sequence[float], proj: Sequence[float]) -> None:
@@ -89,7 +95,7 @@ def lap_views(world: World, track: str, lap: str, hz: float = 15.0
     return views, s.p, s.q
 
 
-def bench_render(track: str = "flat", lap: str = "train_00", size: tuple[int, int] = (400, 300), repeats: int = 3,
+def bench_render(track: str = "flat", lap: str = "train_00", size: tuple[int, int] = (400, 300), repeats: int = 5,
                  stride: int = 1, empty_sizes: Sequence[tuple[int, int]] = ((200, 150), (400, 300), (800, 600))
                  ) -> dict:
     """Empty-scene cost per pixel and the per-kind cost of a lap's frames (see the module's docstring).
@@ -107,7 +113,8 @@ def bench_render(track: str = "flat", lap: str = "train_00", size: tuple[int, in
         cam = world.require_camera()
         views, ps, qs = lap_views(world, track, lap)
         views, ps, qs = views[::stride], ps[::stride], qs[::stride]
-        proj, c = cam._proj, world.client
+        drone_poses = [(p.tolist(), quat_to_pybullet(q)) for p, q in zip(ps, qs)]
+        proj, c = cam.projection, world.client
         groups = body_groups(world)
         variants = ["all", *(f"without_{g}" for g in groups), "nothing", "camera_render"]
         means: dict[str, list[float]] = {v: [] for v in variants}
@@ -116,23 +123,26 @@ def bench_render(track: str = "flat", lap: str = "train_00", size: tuple[int, in
             for v in variants:
                 hidden = (groups[v.removeprefix("without_")] if v.startswith("without_")
                           else [b for g in groups.values() for b in g] if v == "nothing" else [])
+                follow = world.quad not in hidden  # the drone's body where the camera is, as in a flight
                 with moved_out_of_view(c, hidden):
                     t = time.perf_counter()
-                    if v == "camera_render":
-                        for p, q in zip(ps, qs):
-                            cam.render(p, q)
-                    else:
-                        for view in views:
+                    for k, view in enumerate(views):
+                        if follow:
+                            pb.resetBasePositionAndOrientation(world.quad, *drone_poses[k], physicsClientId=c)
+                        if v == "camera_render":
+                            cam.render(ps[k], qs[k])
+                        else:
                             _raw(c, width, height, view, proj)
                     means[v].append((time.perf_counter() - t) / len(views) * 1e3)
-        med = {v: float(np.median(m)) for v, m in means.items()}
     out[f"lap_frames_{key}"] = len(views)
-    out[f"lap_raw_ms_{key}"] = med["all"]
-    out[f"lap_camera_render_ms_{key}"] = med["camera_render"]
-    out[f"lap_raw_ms_{key}_nothing_drawn"] = med["nothing"]
+    for name, v in (("raw", "all"), ("camera_render", "camera_render"), ("raw_nothing_drawn", "nothing")):
+        out[f"lap_{name}_ms_{key}"] = float(np.median(means[v]))
+        out[f"lap_{name}_ms_{key}_spread"] = float(np.ptp(means[v]))
     for g in groups:
-        out[f"lap_raw_ms_{key}_without_{g}"] = med[f"without_{g}"]
-        out[f"lap_cost_ms_{key}_{g}"] = med["all"] - med[f"without_{g}"]
+        diff = np.array(means["all"]) - np.array(means[f"without_{g}"])  # paired within each repeat
+        out[f"lap_raw_ms_{key}_without_{g}"] = float(np.median(means[f"without_{g}"]))
+        out[f"lap_cost_ms_{key}_{g}"] = float(np.median(diff))
+        out[f"lap_cost_ms_{key}_{g}_range"] = [float(diff.min()), float(diff.max())]
         out[f"lap_bodies_{g}"] = len(groups[g])
     return out
 

@@ -62,6 +62,11 @@ class Camera(CameraModel):
         horizon, zenith = np.array([200, 215, 230.0]), np.array([70, 120, 190.0])
         self._sky_lut = (horizon + elev[:, None] * (zenith - horizon)).astype(np.uint8).reshape(1, 256, 3)
 
+    @property
+    def projection(self) -> list[float]:
+        """The PyBullet (OpenGL, column-major) projection matrix every frame is rendered with."""
+        return list(self._proj)
+
     def _pick_renderer(self, wanted: str, hardware: bool) -> str:
         if wanted == "tiny":
             return "tiny"
