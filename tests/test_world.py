@@ -215,3 +215,30 @@ def test_world_refuses_a_client_in_use():
     with make_world() as w:
         with pytest.raises(ValueError, match="already has bodies"):
             World("flat", WorldConfig(camera=None), client=w.client)
+
+
+def test_a_pose_is_rendered_with_the_drones_body_there_not_at_its_start():
+    """Near the lap's end the camera looks back at the start, where reset() left the body: drawn
+    there, the drone would be a phantom no flight sees. render_pose (and render(state)) draw the
+    frame as a flight has it, the body behind its camera, and put the body back exactly."""
+    import pybullet as pb
+
+    from bulletrace.apps.bench_render import lap_views, moved_out_of_view
+
+    with World("flat", WorldConfig(camera=CameraConfig(width=200, height=150))) as w:
+        _, ps, qs = lap_views(w, "flat", "train_00")
+        cam, home = w.require_camera(), pb.getBasePositionAndOrientation(w.quad, physicsClientId=w.client)
+        phantom = []
+        for k in range(len(ps) - 30, len(ps), 3):  # the lap's last two seconds
+            with moved_out_of_view(w.client, [w.quad]):
+                unseen = cam.render(ps[k], qs[k])
+            phantom.append(int(np.any(cam.render(ps[k], qs[k]) != unseen, axis=2).sum()))
+            np.testing.assert_array_equal(w.render_pose(ps[k], qs[k]), unseen)
+            state = QuadState(ps[k], qs[k], np.zeros(3), np.zeros(3))
+            np.testing.assert_array_equal(w.render(state), unseen)
+            pos, orn = pb.getBasePositionAndOrientation(w.quad, physicsClientId=w.client)
+            assert pos == home[0] and np.allclose(orn, home[1], rtol=0, atol=1e-15)
+        s, now = w.state(), pb.getBasePositionAndOrientation(w.quad, physicsClientId=w.client)
+        np.testing.assert_array_equal(w.render_pose(s.p, s.q), w.render())  # at its own pose: nothing moves
+        assert pb.getBasePositionAndOrientation(w.quad, physicsClientId=w.client) == now
+    assert max(phantom) > 10  # the phantom is there for a camera that does not move the body

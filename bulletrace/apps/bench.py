@@ -21,7 +21,7 @@ from bulletrace.apps.bench_pool import bench_pool
 from bulletrace.apps.bench_render import bench_render
 from bulletrace.apps.bench_training import bench_training
 from bulletrace.flights.rollout import Observation, RolloutConfig, rollout
-from bulletrace.geometry import GRAVITY
+from bulletrace.geometry import GRAVITY, quat_to_pybullet
 from bulletrace.sim.camera import CameraConfig
 from bulletrace.sim.track import load_track
 from bulletrace.sim.world import QuadState, World, WorldConfig
@@ -78,6 +78,9 @@ def bench_camera(sizes=((200, 150), (400, 300), (800, 600)), frames: int = 30) -
                 t_cam = t_raw = 0.0
                 for k in range(frames):
                     s = poses[k % len(poses)]
+                    # the drone's body at the pose, behind its camera, as in a flight (untimed)
+                    pb.resetBasePositionAndOrientation(w.quad, s.p.tolist(), quat_to_pybullet(s.q),
+                                                       physicsClientId=w.client)
                     t = time.perf_counter()
                     cam.render(s.p, s.q)
                     t_cam += time.perf_counter() - t
@@ -147,7 +150,7 @@ def bench_vision(frames: int = 60) -> dict:
     with World(tr, WorldConfig(camera=CameraConfig())) as w:
         ts = ref.t0 + np.arange(frames) / 15.0
         s = ref.sample(ts)
-        images = [w.require_camera().render(s.p[k], s.q[k]) for k in range(frames)]
+        images = [w.render_pose(s.p[k], s.q[k]) for k in range(frames)]
         tracker = FeatureTracker(w.require_camera().K)
     times, counts = [], []
     for t, img in zip(ts, images):

@@ -82,15 +82,14 @@ def probe_frames(attention: str | None, cfg: ProbeConfig, track: str = "flat",
                         x[3:7] = quat_mul(x[3:7], quat_exp(np.radians(rng.uniform(-cfg.tilt_deg, cfg.tilt_deg, 3))))
                     gate = int(next_gate_at(lap.gate_times, float(t), tr.n_gates))
                     offset = quat_to_rot(x[3:7]).T @ d
-                    frame = _gate_row(rows, world.require_camera(), tr, gate, x[:3] + d, x[3:7], x[7:10], offset,
-                                      cfg.gate_hw)
+                    frame = _gate_row(rows, world, tr, gate, x[:3] + d, x[3:7], x[7:10], offset, cfg.gate_hw)
                     for mode, enc in encoders.items():
                         rows[mode].append(enc(frame[None])[0])
             out[split] = _as_arrays(rows)
     return out
 
 
-def _gate_row(rows: dict[str, list[Any]], cam: Any, track: Any, gate: int, p: np.ndarray, q: np.ndarray,
+def _gate_row(rows: dict[str, list[Any]], world: Any, track: Any, gate: int, p: np.ndarray, q: np.ndarray,
               v: np.ndarray, offset: np.ndarray, gate_hw: tuple[int, int]) -> np.ndarray:
     """Render the pose (p world m, q wxyz) and append one row: ``context`` (rotation, velocity v),
     ``offset`` (body m), the next gate's centre in the body frame, whether it is in view, the
@@ -100,7 +99,7 @@ def _gate_row(rows: dict[str, list[Any]], cam: Any, track: Any, gate: int, p: np
     from bulletrace.geometry import quat_to_rot
     from bulletrace.vision.gate_net import resize_frame
 
-    frame = cam.render(p, q)
+    frame, cam = world.render_pose(p, q), world.require_camera()
     rows["context"].append(np.concatenate([quat_to_rot(q).ravel(), v]))
     rows["offset"].append(offset)
     rows["gate"].append(gate_centre_body(track, np.array([gate]), p[None], q[None])[0])
@@ -276,13 +275,12 @@ def flight_frames(folders: list[str], cfg: ProbeConfig, track: str = "flat", spl
     for name, episodes in by_track.items():
         tr = load_track(name)
         with World(tr, WorldConfig(camera=CameraConfig(width=cfg.width, height=cfg.height))) as world:
-            cam = world.require_camera()
             for path in episodes:
                 ep, _ = read_episode(path, frames=False)
                 gates = next_gate_at(ep.events.get("gate_times", []), ep.t, tr.n_gates)
                 for i in range(0, len(ep.t), every):
                     x = ep.state[i]
-                    _gate_row(rows, cam, tr, int(gates[i]), x[:3], x[3:7], x[7:10], np.zeros(3), cfg.gate_hw)
+                    _gate_row(rows, world, tr, int(gates[i]), x[:3], x[3:7], x[7:10], np.zeros(3), cfg.gate_hw)
                 bar.update(1)
     bar.close()
     return _as_arrays(rows)

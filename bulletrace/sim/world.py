@@ -314,9 +314,33 @@ class World:
         return self.camera
 
     def render(self, state: QuadState | None = None) -> np.ndarray:
-        """FPV image (H, W, 3) uint8 at ``state``'s pose (default: the drone's current pose)."""
-        s = state or self.state()
-        return self.require_camera().render(s.p, s.q)
+        """FPV image (H, W, 3) uint8 at ``state``'s pose (default: the drone's current pose), the
+        drone's own body where ``state`` puts it (see :meth:`render_pose`).
+        """
+        if state is None:
+            s = self.state()
+            return self.require_camera().render(s.p, s.q)
+        return self.render_pose(state.p, state.q)
+
+    def render_pose(self, p: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """FPV image (H, W, 3) uint8 seen from body pose (p world m, q wxyz), the drone's body moved
+        there for the frame, as it is in a flight (behind its camera), then put back.
+
+        A pose rendered while the body sits elsewhere (at the start, where :meth:`reset` leaves
+        it) would show the drone there: a phantom that no flight sees. At the body's own pose
+        nothing moves; elsewhere its position comes back exactly and its orientation within
+        float rounding (PyBullet normalises the quaternion it is given).
+        """
+        c, body = self.client, self.quad
+        pos, orn = pb.getBasePositionAndOrientation(body, physicsClientId=c)
+        at = np.asarray(p, dtype=float).tolist(), quat_to_pybullet(q)
+        if np.allclose(pos, at[0], rtol=0, atol=1e-12) and np.allclose(orn, at[1], rtol=0, atol=1e-12):
+            return self.require_camera().render(p, q)
+        pb.resetBasePositionAndOrientation(body, *at, physicsClientId=c)
+        try:
+            return self.require_camera().render(p, q)
+        finally:
+            pb.resetBasePositionAndOrientation(body, pos, orn, physicsClientId=c)
 
     def close(self) -> None:
         """Disconnect the world's PyBullet client (idempotent)."""

@@ -93,12 +93,11 @@ def calibration_frames(n: int = 40, laps: tuple[str, ...] = ("train_00", "train_
     out = []
     loaded = load_laps(lap_dir("flat"), laps, track)
     with World(track, WorldConfig(camera=CameraConfig())) as world:
-        camera = world.require_camera()
         for i, name in enumerate(laps):
             lap = loaded[name]
             k = n // len(laps) + (i < n % len(laps))
             s = lap.sample(np.linspace(lap.t0, lap.t_end, k))
-            out += [camera.render(p, q) for p, q in zip(s.p, s.q)]
+            out += [world.render_pose(p, q) for p, q in zip(s.p, s.q)]
     return np.stack(out)
 
 
