@@ -218,15 +218,19 @@ def test_world_refuses_a_client_in_use():
 
 
 def test_a_pose_is_rendered_with_the_drones_body_there_not_at_its_start():
-    """Near the lap's end the camera looks back at the start, where reset() left the body: drawn
-    there, the drone would be a phantom no flight sees. render_pose (and render(state)) draw the
-    frame as a flight has it, the body behind its camera, and put the body back exactly."""
+    """Near the lap's end the camera looks back at the start, near which the body is: drawn there,
+    the drone would be a phantom no flight sees. render_pose (and render(state)) draw the frame as
+    a flight has it, the body behind its camera, and put the body back: its position and velocity
+    exactly, its orientation within rounding."""
     import pybullet as pb
 
     from bulletrace.apps.bench_render import lap_views, moved_out_of_view
 
     with World("flat", WorldConfig(camera=CameraConfig(width=200, height=150))) as w:
         _, ps, qs = lap_views(w, "flat", "train_00")
+        w.step([GRAVITY + 2.0, 0.5, -0.3, 0.2], 50)  # moving, so that a lost velocity would show
+        velocity = pb.getBaseVelocity(w.quad, physicsClientId=w.client)
+        assert np.linalg.norm(velocity[0]) > 0.1 and np.linalg.norm(velocity[1]) > 0.1
         cam, home = w.require_camera(), pb.getBasePositionAndOrientation(w.quad, physicsClientId=w.client)
         phantom = []
         for k in range(len(ps) - 30, len(ps), 3):  # the lap's last two seconds
@@ -238,7 +242,8 @@ def test_a_pose_is_rendered_with_the_drones_body_there_not_at_its_start():
             np.testing.assert_array_equal(w.render(state), unseen)
             pos, orn = pb.getBasePositionAndOrientation(w.quad, physicsClientId=w.client)
             assert pos == home[0] and np.allclose(orn, home[1], rtol=0, atol=1e-15)
+            assert pb.getBaseVelocity(w.quad, physicsClientId=w.client) == velocity
         s, now = w.state(), pb.getBasePositionAndOrientation(w.quad, physicsClientId=w.client)
         np.testing.assert_array_equal(w.render_pose(s.p, s.q), w.render())  # at its own pose: nothing moves
         assert pb.getBasePositionAndOrientation(w.quad, physicsClientId=w.client) == now
-    assert max(phantom) > 10  # the phantom is there for a camera that does not move the body
+    assert sum(n > 10 for n in phantom) >= 2  # the phantom is there for a camera that does not move the body

@@ -35,15 +35,20 @@ _AWAY = (0.0, 0.0, -1000.0)
 
 @contextmanager
 def moved_out_of_view(client: int, bodies: Sequence[int]) -> Iterator[None]:
-    """Move ``bodies`` 1 km under the floor (out of view) for the block, then put them back exactly."""
-    home = [pb.getBasePositionAndOrientation(b, physicsClientId=client) for b in bodies]
+    """Move ``bodies`` 1 km under the floor (out of view) for the block, then put them back: their
+    positions and velocities exactly (a reset zeroes the velocity: it is set again), orientations
+    within float rounding (PyBullet normalises quaternions).
+    """
+    home = [(*pb.getBasePositionAndOrientation(b, physicsClientId=client),
+             *pb.getBaseVelocity(b, physicsClientId=client)) for b in bodies]
     try:
         for b in bodies:
             pb.resetBasePositionAndOrientation(b, _AWAY, (0.0, 0.0, 0.0, 1.0), physicsClientId=client)
         yield
     finally:
-        for b, (pos, orn) in zip(bodies, home):
+        for b, (pos, orn, lin, ang) in zip(bodies, home):
             pb.resetBasePositionAndOrientation(b, pos, orn, physicsClientId=client)
+            pb.resetBaseVelocity(b, lin, ang, physicsClientId=client)
 
 
 def body_groups(world: World) -> dict[str, list[int]]:

@@ -328,19 +328,23 @@ class World:
 
         A pose rendered while the body sits elsewhere (at the start, where :meth:`reset` leaves
         it) would show the drone there: a phantom that no flight sees. At the body's own pose
-        nothing moves; elsewhere its position comes back exactly and its orientation within
-        float rounding (PyBullet normalises the quaternion it is given).
+        nothing moves. Elsewhere its position and velocity come back exactly (PyBullet's reset of
+        a pose zeroes the velocity, so it is set again) and its orientation within float rounding
+        (PyBullet normalises the quaternion it is given): render other poses between flights, not
+        in the middle of one.
         """
         c, body = self.client, self.quad
         pos, orn = pb.getBasePositionAndOrientation(body, physicsClientId=c)
         at = np.asarray(p, dtype=float).tolist(), quat_to_pybullet(q)
         if np.allclose(pos, at[0], rtol=0, atol=1e-12) and np.allclose(orn, at[1], rtol=0, atol=1e-12):
             return self.require_camera().render(p, q)
+        lin, ang = pb.getBaseVelocity(body, physicsClientId=c)
         pb.resetBasePositionAndOrientation(body, *at, physicsClientId=c)
         try:
             return self.require_camera().render(p, q)
         finally:
             pb.resetBasePositionAndOrientation(body, pos, orn, physicsClientId=c)
+            pb.resetBaseVelocity(body, lin, ang, physicsClientId=c)
 
     def close(self) -> None:
         """Disconnect the world's PyBullet client (idempotent)."""
