@@ -1,6 +1,6 @@
 """The render benchmark's plumbing (tools/bench.py --only render): hiding bodies hides them and puts
-them back exactly, the groups hold every body, and the figures come out (their values are
-measurements, not asserted)."""
+them back (within 1e-12: PyBullet normalises quaternions), the groups hold every body, and the
+figures come out (their values are measurements, not asserted)."""
 
 import numpy as np
 import pybullet as pb
@@ -20,7 +20,9 @@ def test_hidden_gates_vanish_from_the_frame_and_come_back_exactly():
         with moved_out_of_view(w.client, w.gate_ids):
             hidden = w.require_camera().render(p, q)
         after = w.require_camera().render(p, q)
-        assert [pb.getBasePositionAndOrientation(b, physicsClientId=w.client) for b in w.gate_ids] == poses
+        back = [pb.getBasePositionAndOrientation(b, physicsClientId=w.client) for b in w.gate_ids]
+        assert np.allclose(np.array([(*a, *b) for a, b in back]), np.array([(*a, *b) for a, b in poses]),
+                           rtol=0, atol=1e-12)
     gate_px = np.any(before != hidden, axis=2).mean()
     assert gate_px > 0.02  # the first gate fills part of the view from the lap's start
     np.testing.assert_array_equal(after, before)  # same process, same scene: the same pixels

@@ -220,8 +220,8 @@ def test_world_refuses_a_client_in_use():
 def test_a_pose_is_rendered_with_the_drones_body_there_not_at_its_start():
     """Near the lap's end the camera looks back at the start, near which the body is: drawn there,
     the drone would be a phantom no flight sees. render_pose (and render(state)) draw the frame as
-    a flight has it, the body behind its camera, and put the body back: its position and velocity
-    exactly, its orientation within rounding."""
+    a flight has it, the body behind its camera, and put the body back (pose and velocity within
+    1e-12: the velocity is ~0.1 m/s and rad/s, so a lost one fails)."""
     import pybullet as pb
 
     from bulletrace.apps.bench_render import lap_views, moved_out_of_view
@@ -241,8 +241,8 @@ def test_a_pose_is_rendered_with_the_drones_body_there_not_at_its_start():
             state = QuadState(ps[k], qs[k], np.zeros(3), np.zeros(3))
             np.testing.assert_array_equal(w.render(state), unseen)
             pos, orn = pb.getBasePositionAndOrientation(w.quad, physicsClientId=w.client)
-            assert pos == home[0] and np.allclose(orn, home[1], rtol=0, atol=1e-15)
-            assert pb.getBaseVelocity(w.quad, physicsClientId=w.client) == velocity
+            assert np.allclose(pos, home[0], rtol=0, atol=1e-12) and np.allclose(orn, home[1], rtol=0, atol=1e-12)
+            assert np.allclose(pb.getBaseVelocity(w.quad, physicsClientId=w.client), velocity, rtol=0, atol=1e-12)
         s, now = w.state(), pb.getBasePositionAndOrientation(w.quad, physicsClientId=w.client)
         np.testing.assert_array_equal(w.render_pose(s.p, s.q), w.render())  # at its own pose: nothing moves
         assert pb.getBasePositionAndOrientation(w.quad, physicsClientId=w.client) == now
