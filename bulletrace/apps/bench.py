@@ -201,8 +201,8 @@ def bench_attention(frames: int = 20, steps: int = 6) -> dict:
                 out[f"encoder_ms_per_frame_input_{size[0]}x{size[1]}{suffix}"] = 1e3 * float(np.median(times))
         torch.set_num_threads(max(threads, 1))
         for size, bs in (((150, 200), 32), ((300, 400), 8)):
-            net = AttentionNet(AttentionNetConfig(input_size=size)).to(
-                memory_format=torch.channels_last)  # type: ignore[call-overload]  # torch's stub lacks memory_format
+            net = cast(Any, AttentionNet(AttentionNetConfig(input_size=size))).to(
+                memory_format=torch.channels_last)  # torch's stub lacks memory_format
             opt = torch.optim.Adam(net.parameters(), lr=2e-4)
             x = torch.rand(bs, 3, *size).contiguous(memory_format=torch.channels_last)
             target = torch.softmax(torch.randn(bs, size[0] * size[1]), 1).view(bs, 1, *size)
@@ -349,7 +349,7 @@ def profile_tick(branch: str, ticks: int = 80, top: int = 15, lap: str = "test_0
         prof.enable()
         total = float(_ticks(ctrl, ref, times, states, frames).sum())
         prof.disable()
-    stats = pstats.Stats(prof).stats  # type: ignore[attr-defined]  # pstats' stub lacks the table
+    stats = cast(Any, pstats.Stats(prof)).stats  # pstats' stub lacks the table
     rows = sorted(stats.items(), key=lambda kv: -kv[1][2])[:top]
     return {"branch": branch, "ticks": ticks, "tick_ms_mean": 1e3 * total / ticks,
             "functions": [{"function": f"{Path(k[0]).name}:{k[1]}({k[2]})", "calls_per_tick": v[1] / ticks,

@@ -19,9 +19,9 @@ from importlib import metadata
 
 import numpy as np
 import pybullet as p
-from gym_pybullet_drones.control.DSLPIDControl import DSLPIDControl  # type: ignore[import-not-found]
-from gym_pybullet_drones.envs.CtrlAviary import CtrlAviary  # type: ignore[import-not-found]
-from gym_pybullet_drones.utils.enums import DroneModel  # type: ignore[import-not-found]
+from gym_pybullet_drones.control.DSLPIDControl import DSLPIDControl
+from gym_pybullet_drones.envs.CtrlAviary import CtrlAviary
+from gym_pybullet_drones.utils.enums import DroneModel
 
 
 def fly(settings: dict) -> dict:

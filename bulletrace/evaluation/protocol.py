@@ -22,7 +22,7 @@ import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from tqdm import tqdm
@@ -201,7 +201,8 @@ def write_paths(path: str | Path, ds: EpisodeDataset, names: list[str]) -> Path:
 
     path = Path(path)
     with atomic_output(path, ".npz") as tmp:
-        np.savez_compressed(tmp, **paths)  # type: ignore[arg-type]  # numpy's stub types **kwds as allow_pickle
+        # cast: numpy's stub types **kwds as allow_pickle (a cast stays valid if the stub changes)
+        cast(Any, np.savez_compressed)(tmp, **paths)
     return path
 
 

@@ -38,7 +38,7 @@ registration sets ``max_episode_steps=2000`` (20 s at the default 100 Hz): gymna
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, cast
 
 import gymnasium as gym
 import numpy as np
@@ -134,7 +134,7 @@ class RaceEnv(gym.Env):
         self.action_space = spaces.Box(
             low=np.array([0.0, -qc.max_rate, -qc.max_rate, -qc.max_rate], dtype=np.float32),
             high=np.array([qc.max_collective, qc.max_rate, qc.max_rate, qc.max_rate], dtype=np.float32))
-        self.action_space.description = ACTION_DESCRIPTION  # type: ignore[attr-defined]  # ours, for people and tools
+        cast(Any, self.action_space).description = ACTION_DESCRIPTION  # ours, for people and tools
         self._action_low = self.action_space.low.astype(float)
         self._action_high = self.action_space.high.astype(float)
         obs: dict[str, spaces.Space] = {"state": spaces.Box(-np.inf, np.inf, shape=(13,), dtype=np.float64),

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import copy
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import torch
@@ -131,7 +131,7 @@ class AttentionEncoder:
         trunk = fuse_trunk_for_inference(self.model.encoder) if fuse else copy.deepcopy(self.model.encoder)
         # channels_last: oneDNN's 7x7 stem conv and max-pool are ~4x faster in it on a CPU.
         self._format = torch.channels_last if channels_last else torch.contiguous_format
-        self._trunk = trunk.to(memory_format=self._format).eval()  # type: ignore[call-overload]  # torch's stub lacks it
+        self._trunk = cast(Any, trunk).to(memory_format=self._format).eval()  # torch's stub lacks memory_format
         use_ort = features == "encoder" and self.device.type == "cpu"
         self.runtime = resolve_runtime(runtime) if use_ort else "torch"
         self._sessions: dict[tuple[int, ...], Any] = {}  # input shape -> ONNX Runtime forward (made on first use)

@@ -21,7 +21,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import torch
@@ -288,7 +288,7 @@ def _start_run(config: TrainConfig, data: _Data, ckpt: dict[str, Any] | None, si
         model.load_pretrained_encoder(config.pretrained)
         say(f"encoder initialised from {config.pretrained}")
     fmt = _memory_format(config.channels_last)
-    model.to(device=device, memory_format=fmt)  # type: ignore[call-overload]  # torch's stub lacks memory_format
+    cast(Any, model).to(device=device, memory_format=fmt)  # torch's stub lacks memory_format
     opt = torch.optim.Adam(model.parameters(), lr=config.lr)
     aug_gen = torch.Generator().manual_seed(config.seed + 17)
     mean_map = ckpt.get("mean_map") if ckpt is not None else None

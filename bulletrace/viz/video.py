@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 from pathlib import Path
+from typing import Any, cast
 
 import cv2
 import imageio.v2 as imageio
@@ -36,5 +37,5 @@ def write_mp4(path: str | Path, frames: Iterable[np.ndarray], fps: float) -> Pat
     with atomic_output(path, ".mp4") as tmp, imageio.get_writer(
             str(tmp), fps=fps, codec="libx264", quality=7, macro_block_size=2, ffmpeg_log_level="error") as w:
         for f in frames:
-            w.append_data(np.ascontiguousarray(f))  # type: ignore[attr-defined]  # the ffmpeg writer has it
+            cast(Any, w).append_data(np.ascontiguousarray(f))  # the ffmpeg writer has it; older stubs lack it
     return path

@@ -12,6 +12,7 @@ import subprocess
 import tempfile
 import warnings
 from pathlib import Path
+from typing import Any, cast
 
 import casadi as ca
 import numpy as np
@@ -100,10 +101,11 @@ class _Buffered:
 
     def _bind(self) -> None:
         self.fb, self.evaluate = self.f.buffer()
+        fb = cast(Any, self.fb)  # CasADi's stub wants a size for set_arg/set_res (the buffer carries it)
         for i, a in self.args:
-            self.fb.set_arg(i, memoryview(a))  # type: ignore[call-arg, arg-type]  # CasADi's stub wants a size
+            fb.set_arg(i, a.data)  # the array's own buffer (a memoryview)
         for i, a in self.res:
-            self.fb.set_res(i, memoryview(a))  # type: ignore[call-arg, arg-type]  # (the buffer carries it)
+            fb.set_res(i, a.data)
 
     def __call__(self) -> int:
         if self.fresh:
