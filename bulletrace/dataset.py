@@ -125,8 +125,23 @@ def write_episode(path: str | Path, episode: Episode, extras: dict[str, Any] | N
     ``summary`` (the episode's index row) is stored too, so an index can be rebuilt from the files.
     """
     path = Path(path)
+    if path.is_dir():  # checked first: h5py would write the whole temporary file before the rename fails
+        raise IsADirectoryError(f"{path}: is a folder (expected an episode file to write)")
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = tmp_path(path)  # .<name>.h5.<host>-<pid>.tmp (see EpisodeDataset._remove_stale_tmp)
+    try:
+        _write_episode_file(tmp, episode, extras, summary)
+        with open(tmp, "rb+") as fh:
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return path
+
+
+def _write_episode_file(tmp: Path, episode: Episode, extras: dict[str, Any] | None,
+                        summary: dict[str, Any] | None) -> None:
     with h5py.File(tmp, "w") as f:
         for name in ARRAYS + ARRAYS_V2:
             _dataset(f, name, getattr(episode, name))
@@ -150,10 +165,6 @@ def write_episode(path: str | Path, episode: Episode, extras: dict[str, Any] | N
             f.attrs[key] = text
         f.attrs["attrs_sha256"] = _attrs_sha256(texts)
         f.attrs["format_version"] = FORMAT_VERSION
-    with open(tmp, "rb+") as fh:
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
-    return path
 
 
 def _attr_text(f: h5py.File, key: str) -> str:
@@ -303,13 +314,25 @@ class EpisodeDataset:
                           f"{'; '.join(str(why[p]) for p in self.corrupt[:5])}"
                           f"{' ...' if len(self.corrupt) > 5 else ''}", RuntimeWarning, stacklevel=3)
         bad = {Path(p).stem for p in self.corrupt}
-        self.index = {k: v for k, v in self.index.items() if (self.root / f"{k}.h5").exists() and k not in bad}
+        old = self.index
+        self.index = {k: v for k, v in old.items() if (self.root / f"{k}.h5").exists() and k not in bad}
+        changed = sorted(set(old) - set(self.index))
         for p in sorted(self.root.glob("*.h5")):
-            if p.stem not in self.index and p.stem not in bad:
-                with h5py.File(p, "r") as f:
-                    summary = _json_attr(f, "summary") or _json_attr(f, "events")
+            if p.stem in bad:
+                continue
+            with h5py.File(p, "r") as f:  # checked in full above: its summary is what was written
+                stored = _json_attr(f, "summary")
+                summary = stored or _json_attr(f, "events")
+            if p.stem not in self.index:
                 self.index[p.stem] = {**summary, "recovered": True}
-        if bad:
+            elif stored and {k: v for k, v in self.index[p.stem].items() if k != "recovered"} != stored:
+                self.index[p.stem] = dict(stored)  # an entry edited or damaged in index.json: the file's row
+                changed.append(p.stem)
+        if changed:
+            warnings.warn(f"{self.index_path}: {len(changed)} entr{'y' if len(changed) == 1 else 'ies'} without "
+                          f"a file or unlike its file's summary, taken from the files: {', '.join(changed[:5])}"
+                          f"{' ...' if len(changed) > 5 else ''}", RuntimeWarning, stacklevel=3)
+        if bad or changed:
             self._save_index()
 
     def path(self, name: str) -> Path:

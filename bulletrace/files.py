@@ -12,6 +12,7 @@ same folder, then a rename, so a kill leaves the old file or the new one, never 
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import os
 import re
@@ -153,6 +154,29 @@ def write_text_atomic(path: str | Path, text: str, fsync: bool = False) -> Path:
     return write_bytes_atomic(path, text.encode(), fsync)
 
 
+def refresh_text(path: str | Path, text: str) -> bool:
+    """Make a derived file (a summary made from other results) hold ``text``: written atomically
+    unless it already holds exactly that; a damaged or edited one is replaced. True if written.
+    """
+    path = Path(path)
+    try:
+        if path.is_file() and path.read_bytes() == text.encode():
+            return False
+    except OSError:
+        pass
+    write_text_atomic(path, text)
+    return True
+
+
+def holds_json(path: str | Path, expect: type = dict) -> bool:
+    """True if ``path`` is a readable JSON file whose top level is an ``expect``."""
+    try:
+        read_json(path, "a result file", expect)
+    except (OSError, ValueError):
+        return False
+    return True
+
+
 def safe_name(name: str, what: str) -> str:
     """``name`` if it is a plain file or folder name (letters, digits, ``_ . + -``; not starting
     with a dot, no separator, no ``..``); else :class:`UnsafeFileError`: it would leave its folder.
@@ -163,18 +187,79 @@ def safe_name(name: str, what: str) -> str:
     return name
 
 
+#: File systems that are the kernel's, not storage: an output there is refused before any work.
+PSEUDO_FILE_SYSTEMS = frozenset({
+    "proc", "sysfs", "devtmpfs", "devpts", "cgroup", "cgroup2", "debugfs", "tracefs", "securityfs", "pstore",
+    "bpf", "configfs", "fusectl", "mqueue", "hugetlbfs", "autofs", "binfmt_misc", "efivarfs", "rpc_pipefs", "nsfs"})
+
+
+def _mount_type(path: Path) -> str | None:
+    """The file-system type of the mount holding the existing, resolved ``path`` (None if unknown)."""
+    try:
+        lines = Path("/proc/self/mounts").read_text().splitlines()
+    except OSError:
+        return None
+    best, kind = "", None
+    for line in lines:
+        parts = line.split()
+        if len(parts) < 3:
+            continue
+        mount = parts[1].replace("\\040", " ")
+        if (str(path) == mount or str(path).startswith(mount.rstrip("/") + "/")) and len(mount) >= len(best):
+            best, kind = mount, parts[2]
+    return kind
+
+
+def _path_problem(p: Path) -> str | None:
+    """Why ``p`` cannot be a path at all (a name over the file system's limit, a loop of links), or None."""
+    try:
+        name_max = os.pathconf("/", "PC_NAME_MAX")
+        path_max = os.pathconf("/", "PC_PATH_MAX")
+    except (OSError, ValueError):
+        name_max, path_max = 255, 4096
+    for part in p.parts:
+        if len(os.fsencode(part)) > name_max:
+            return f"the name {part[:24]!r}... is {len(os.fsencode(part))} bytes, more than the {name_max} " \
+                   "the file system allows"
+    if len(os.fsencode(str(p.absolute()))) >= path_max:
+        return f"the path is longer than the {path_max} bytes the system allows"
+    try:
+        p.resolve()
+    except RuntimeError:  # Python < 3.13 raises this for a loop
+        return "it runs through a loop of symbolic links"
+    except OSError as e:
+        return f"it cannot be followed ({e.strerror or type(e).__name__})"
+    for q in [p, *p.parents]:  # every link on the way must lead somewhere or nowhere, never round
+        try:
+            os.stat(q)
+        except FileNotFoundError:
+            continue
+        except OSError as e:
+            if e.errno == errno.ELOOP:
+                return "it runs through a loop of symbolic links"
+            if e.errno != errno.ENOTDIR:
+                return f"{q} cannot be read ({e.strerror})"
+    return None
+
+
 def check_output_path(text: str, kind: str = "folder") -> Path:
     """``text`` as an output path that can be made, checked before any work is done.
 
     ``kind`` ``folder``: an existing directory or a path that can be created (not an existing
     file); ``file``: not an existing directory, its folder existing or creatable. Empty strings,
-    NUL bytes and unwritable parents are refused. Raises ValueError with one line.
+    NUL bytes, names longer than the file system allows, loops of symbolic links, the kernel's
+    pseudo file systems (``/proc``, ``/sys``, …) and unwritable parents are refused. Raises
+    ValueError with one line.
     """
     if not text or not text.strip():
         raise ValueError(f"expected a {kind} path, got an empty string")
     if "\0" in text:
         raise ValueError(f"{text!r}: a path may not contain a NUL byte")
     p = Path(text)
+    shown = text if len(text) <= 80 else text[:60] + "..." + text[-16:]
+    problem = _path_problem(p)
+    if problem:
+        raise ValueError(f"{shown}: cannot be an output {kind}: {problem}")
     if p.exists() or p.is_symlink():
         if kind == "folder" and not p.is_dir():
             raise ValueError(f"{p}: exists and is not a folder (expected an output folder)")
@@ -187,6 +272,9 @@ def check_output_path(text: str, kind: str = "folder") -> Path:
         parent = parent.parent
     if not parent.is_dir():
         raise ValueError(f"{p}: {parent} is not a folder (expected an output {kind})")
+    fs = _mount_type(parent.resolve())
+    if fs in PSEUDO_FILE_SYSTEMS:
+        raise ValueError(f"{p}: {parent} is on the kernel's {fs} file system, not storage (expected an output {kind})")
     if not os.access(parent, os.W_OK | os.X_OK):
         raise ValueError(f"{p}: {parent} is not writable (expected an output {kind})")
     return p

@@ -36,8 +36,25 @@ def record_settings(path: str | Path, settings: dict[str, Any], what: str,
             raise ValueError(f"{path.parent}: holds {what} with other settings ({diff}); "
                              "use another --out or the same settings")
     else:
+        held = results_in(path.parent)
+        if held:  # results whose settings are unknown: resuming would mix them with these
+            raise ValueError(f"{path.parent}: holds results ({held}) but no {path.name}, so the settings they "
+                             f"were made with are unknown; use another --out, or restore its {path.name}")
         path.parent.mkdir(parents=True, exist_ok=True)
         write_text_atomic(path, json.dumps(settings, indent=1))
+
+
+#: What makes a folder a results folder (episode files and their index, checkpoints, result tables).
+RESULT_PATTERNS = ("*.h5", "index.json", "results.json", "summary.json", "report.json", "log.json", "*.pt",
+                   "flights")
+
+
+def results_in(folder: Path) -> str:
+    """The first few result files (:data:`RESULT_PATTERNS`) directly in ``folder``, as text ('' when none)."""
+    if not folder.is_dir():
+        return ""
+    found = sorted({p.name for pattern in RESULT_PATTERNS for p in folder.glob(pattern)})
+    return ", ".join(found[:3]) + (" ..." if len(found) > 3 else "")
 
 
 def _fmt(v: Any, digits: int) -> str:

@@ -53,7 +53,9 @@ def _hung(nodeid: str, stage: int) -> None:
         last = threading.Timer(HANG_GRACE_S, _hung, args=(nodeid, 1))
         last.daemon = True
         last.start()
-        os.kill(os.getpid(), signal.SIGINT)
+        # To the main thread itself: a process-directed kill() may be taken by this timer thread (the
+        # one running), and then the main thread's blocking wait is never woken (seen under load).
+        signal.pthread_kill(threading.main_thread().ident, signal.SIGINT)
     else:
         try:
             _report_hang(f"{nodeid}: still running {HANG_GRACE_S:.0f} s after the interrupt: this test process "

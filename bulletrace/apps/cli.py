@@ -58,6 +58,8 @@ def run(main: Callable[[argparse.Namespace], Any], ap: argparse.ArgumentParser,
     args = ap.parse_args(argv)
     keep_freed_memory()
     try:
+        if getattr(args, "trust_unsigned", False):
+            _sign_trusted(args)
         main(args)
     except KeyboardInterrupt:
         _close_bars()
@@ -253,6 +255,57 @@ def out_file(text: str) -> str:
     except ValueError as e:
         raise argparse.ArgumentTypeError(str(e)) from None
     return text
+
+
+def add_trust_unsigned(ap: argparse.ArgumentParser, *dests: str) -> None:
+    """``--trust-unsigned``: the checkpoints in options ``dests`` may lack a checksum (an older
+    format); each such file is used through a signed copy (:func:`signed_copy`). Without it an
+    unsigned checkpoint is refused, since damage to it could not be detected.
+    """
+    ap.add_argument("--trust-unsigned", action="store_true",
+                    help=f"use {'/'.join('--' + d.replace('_', '-') for d in dests)} even if it carries no checksum "
+                         "(an older format): a signed copy under the cache is used; without it such a file is refused")
+    ap.set_defaults(_trust_dests=dests)
+
+
+def _sign_trusted(args: argparse.Namespace) -> None:
+    for dest in getattr(args, "_trust_dests", ()):
+        value = getattr(args, dest, None)
+        paths = value if isinstance(value, list) else [value]
+        signed = [signed_copy(v) if isinstance(v, str) and Path(v).is_file() else v for v in paths]
+        setattr(args, dest, signed if isinstance(value, list) else signed[0])
+
+
+def signed_copy(path: str) -> str:
+    """``path`` if its checkpoint carries a checksum; else a copy with one, written once under the
+    cache (``trusted/<sha256 of the file>.pt``) and said in one line. Raises ValueError for a file
+    that is not a controller or attention checkpoint.
+    """
+    import hashlib
+    import io
+
+    import torch
+
+    from bulletrace.control.controller import CONTROLLER_KIND, save_controller
+    from bulletrace.files import MAX_CHECKPOINT_BYTES, cache_root, read_bytes
+    from bulletrace.vision.attention_net import CHECKPOINT_KIND, save_checkpoint
+
+    data = read_bytes(path, "a checkpoint .pt", MAX_CHECKPOINT_BYTES)
+    try:
+        ckpt = torch.load(io.BytesIO(data), map_location="cpu", weights_only=True)
+    except Exception as e:  # noqa: BLE001 - the checkpoint's own reader names what is wrong
+        raise ValueError(f"{path}: not a readable checkpoint ({type(e).__name__})") from None
+    kind = ckpt.get("kind") if isinstance(ckpt, dict) else None
+    unsigned = (kind == CONTROLLER_KIND and ckpt.get("format_version") == 1) or \
+               (kind == CHECKPOINT_KIND and ckpt.get("sha256") is None)
+    if not unsigned:
+        return path
+    out = cache_root() / "trusted" / f"{hashlib.sha256(data).hexdigest()}.pt"
+    if not out.exists():
+        out.parent.mkdir(parents=True, exist_ok=True)
+        (save_controller if kind == CONTROLLER_KIND else save_checkpoint)(out, ckpt)
+    print(f"--trust-unsigned: {path} carries no checksum; using its signed copy {out}", file=sys.stderr)
+    return str(out)
 
 
 def plain_name(what: str) -> Callable[[str], str]:

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from bulletrace.control.pilot import Waypoint, WaypointPilot
+from bulletrace.files import write_text_atomic
 from bulletrace.flights.rollout import Episode, RolloutConfig, rollout
 from bulletrace.sim.camera import CameraConfig
 from bulletrace.sim.track import Track, load_track
@@ -129,5 +130,5 @@ def run_demo(out_dir: str | Path = "runs/demo", track: str = "flat", lap: str = 
                "mean_tracking_error_m": float(np.nanmean(ep.position_error())) if reference is not None else None,
                "max_tracking_error_m": float(np.nanmax(ep.position_error())) if reference is not None else None,
                "flight_time_s": float(ep.t[-1] - ep.t[0]), "frames": int(len(ep.frame_t)), "files": files}
-    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=float))
+    write_text_atomic(out / "summary.json", json.dumps(summary, indent=2, default=float))
     return summary

@@ -8,6 +8,7 @@ nothing imports it.
 from __future__ import annotations
 
 import importlib
+import os
 import sys
 from types import ModuleType
 
@@ -51,7 +52,12 @@ def run(name: str, argv: list[str], prog: str | None = None) -> int:
     mod = load(name)
     ap = mod.build_parser()
     ap.prog = prog or f"bulletrace {name}"
-    return cli.run(mod.main, ap, argv)
+    try:
+        return cli.run(mod.main, ap, argv)
+    except BrokenPipeError:  # a tool's output into `| head` (see main)
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 141
 
 
 def usage() -> str:
@@ -64,7 +70,18 @@ def usage() -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """The ``bulletrace`` console script."""
+    """The ``bulletrace`` console script. Output into a pipe that closes early (``| head``) ends it
+    quietly with status 141, as a process ended by SIGPIPE would.
+    """
+    try:
+        return _main(argv)
+    except BrokenPipeError:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())  # Python flushes stdout at exit: into nothing, not the pipe
+        return 141
+
+
+def _main(argv: list[str] | None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or argv[0] in ("-h", "--help"):
         print(usage())

@@ -19,6 +19,7 @@ def build_parser():
     ap.add_argument("--laps", type=cli.positive_int, default=18, help="test laps flown (at most 18)")
     ap.add_argument("--reps", type=cli.FIELD_OPTIONS["repetitions"][1], default=2, help="flights per lap")
     ap.add_argument("--out", type=cli.out_file, default=None, help="also write the JSON to this file")
+    cli.add_trust_unsigned(ap, "ckpt")
     return ap
 
 

@@ -11,7 +11,7 @@ from pathlib import Path
 
 from bulletrace.apps import cli
 from bulletrace.flights.collect import CollectConfig, check_expert, summary_table
-from bulletrace.tables import write_text_atomic
+from bulletrace.files import holds_json, write_text_atomic
 
 
 def build_parser():
@@ -39,7 +39,7 @@ def main(args) -> None:
           f"{100 * r['perturbed_success']:.1f}% of {r['perturbed_total']} flights passed all gates "
           f"(worst max error {r['perturbed_worst_max_err_m']:.3f} m); MPC failures: {r['mpc_failures']}")
     report = Path(args.out) / "report.json"
-    if r["new_flights"] or not report.exists():
+    if r["new_flights"] or not holds_json(report, dict):  # a damaged report is written again
         write_text_atomic(report, json.dumps({k: v for k, v in r.items() if k != "nominal_rows"}, indent=1))
         print(f"wrote {report}")
     else:

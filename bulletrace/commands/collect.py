@@ -1,8 +1,8 @@
 """Fly reference laps (or replay them) and write an episode dataset; resumes where it stopped.
 
 The folder's config.json records the settings; a re-run into it with other settings is an
-error naming what differs. summary.json: the table of the episodes asked for (written when
-this run collected something).
+error naming what differs. summary.json: the table of the episodes asked for (rewritten
+whenever it does not hold that table).
 
 Examples:
   python tools/collect.py --out runs/expert                         # the MPC expert over all 36 laps
@@ -15,7 +15,7 @@ from pathlib import Path
 
 from bulletrace.apps import cli
 from bulletrace.flights.collect import CollectConfig, collect, collected_rows, summary_table
-from bulletrace.tables import write_text_atomic
+from bulletrace.files import refresh_text
 
 
 def build_parser():
@@ -45,13 +45,13 @@ def main(args) -> None:
     rows = collected_rows(cfg, args.out)
     print(summary_table(rows))
     summary = Path(args.out) / "summary.json"
+    written = refresh_text(summary, json.dumps(rows, indent=1, default=float))
     if new:
-        write_text_atomic(summary, json.dumps(rows, indent=1, default=float))
         print(f"{len(new)} new, {len(rows) - len(new)} already on disk; dataset: {args.out}  "
               f"(index.json, one .h5 per episode; the table of these {len(rows)} episodes in {summary})")
     else:
         print(f"nothing new: all {len(rows)} episodes asked for were on disk (with the same settings); "
-              f"{summary} left as it was")
+              + (f"{summary} rewritten (it did not hold their table)" if written else f"{summary} left as it was"))
 
 
 if __name__ == "__main__":

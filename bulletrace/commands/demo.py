@@ -27,6 +27,7 @@ def build_parser():
     ap.add_argument("--rerun", nargs="?", const="", default=None, metavar="FILE.rrd",
                     help="also write a Rerun recording of the (controller's) flight to scrub through (default "
                          "<out>/flight.rrd; pip install 'bulletrace[rerun]', open with: rerun FILE.rrd)")
+    cli.add_trust_unsigned(ap, "ckpt")
     return ap
 
 

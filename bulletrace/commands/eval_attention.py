@@ -16,6 +16,7 @@ def build_parser():
     ap.add_argument("--stride", type=cli.positive_int, default=1, help="evaluate every k-th test frame")
     ap.add_argument("--device", choices=["cpu", "cuda"], default="cpu", help="torch device")
     ap.add_argument("--examples", type=cli.positive_int, default=8, help="frames in the example figure")
+    cli.add_trust_unsigned(ap, "ckpt")
     return ap
 
 

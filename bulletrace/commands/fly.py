@@ -41,6 +41,7 @@ def build_parser():
                     help="also the command errors against the flying MPC (Tables 2-3), one flight per lap")
     ap.add_argument("--out", type=cli.out_dir, default=None,
                     help="output folder (default runs/fly/<checkpoint folder>_<name>)")
+    cli.add_trust_unsigned(ap, "ckpt")
     return ap
 
 

@@ -24,6 +24,7 @@ def build_parser():
     ap.add_argument("--input", choices=[k for k in PRIVILEGED if k != "none"], default=None,
                     help="feed the network this input instead of the one it was trained on (same size)")
     ap.add_argument("--out", type=cli.out_file, required=True, help="the controller checkpoint to write")
+    cli.add_trust_unsigned(ap, "rung")
     return ap
 
 

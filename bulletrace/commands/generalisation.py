@@ -25,6 +25,7 @@ def build_parser():
     ap.add_argument("--seed", type=cli.seed, default=0, help="first random-track seed")
     ap.add_argument("--out", type=cli.out_dir, default="runs/generalisation", help="output folder")
     cli.add_backend_options(ap)
+    cli.add_trust_unsigned(ap, "ckpt")
     return ap
 
 

@@ -58,6 +58,7 @@ def build_parser():
     ap.add_argument("--score", type=cli.existing_file, default=None, metavar="GATE_NET",
                     help="score this GateNet on fresh test frames at --width x --height instead of training one")
     ap.add_argument("--out", type=cli.out_dir, default="runs/probe", help="output folder")
+    cli.add_trust_unsigned(ap, "attention")
     return ap
 
 

@@ -23,6 +23,7 @@ def build_parser():
     ap.add_argument("--reps", type=cli.FIELD_OPTIONS["repetitions"][1], default=1, help="flights per track")
     cli.add_backend_options(ap, "flight workers per track")
     ap.add_argument("--out", type=cli.out_dir, default="runs/random_tracks", help="output folder")
+    cli.add_trust_unsigned(ap, "ckpt")
     return ap
 
 

@@ -25,6 +25,7 @@ def build_parser():
     ap.add_argument("--modes", nargs="+", choices=["process", "ray"], default=["process", "ray"],
                     help="where the episodes run")
     ap.add_argument("--out", type=cli.out_file, default="runs/soak.json", help="JSON report")
+    cli.add_trust_unsigned(ap, "ckpt")
     return ap
 
 

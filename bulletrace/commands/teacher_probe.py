@@ -29,6 +29,7 @@ def build_parser():
     ap.add_argument("--fit-seeds", type=cli.seed, nargs="+", default=[0, 1, 2],
                     help="seeds of the MLP fits (the table gives their mean and range)")
     ap.add_argument("--out", type=cli.out_file, default=None, help="also write the result JSON here")
+    cli.add_trust_unsigned(ap, "student")
     return ap
 
 

@@ -89,6 +89,7 @@ def build_parser():
                     help="first random-track seed (keep clear of the evaluation's, which start at 0)")
     cli.add_backend_options(ap, "DAgger rollout workers")
     ap.add_argument("--out", type=cli.out_dir, default=None, help="run folder (default runs/dagger_<branch>)")
+    cli.add_trust_unsigned(ap, "attention")
     return ap
 
 

@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import hashlib
 import io
-import warnings
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -190,12 +189,13 @@ def _check_header(ckpt: Any, where: str) -> None:
 
 
 def _check_checksum(ckpt: dict[str, Any], where: str) -> None:
-    """Format 2 carries a sha256 of its content, which must match; format 1 has none (a warning)."""
+    """Format 2 carries a sha256 of its content, which must match; format 1 has none and is refused
+    (damage could not be detected): the commands' ``--trust-unsigned`` flies a signed copy of it.
+    """
     if ckpt["format_version"] < 2:
-        warnings.warn(f"{where}: a format-1 controller checkpoint carries no checksum, so damage cannot be "
-                      "detected; re-save it (bulletrace.control.controller.save_controller) to add one",
-                      RuntimeWarning, stacklevel=3)
-        return
+        raise CheckpointError(f"{where}: a format-1 controller checkpoint carries no checksum, so damage cannot be "
+                              "detected: refused. If you trust the file, pass --trust-unsigned (a signed copy is "
+                              "flown), or re-save it with bulletrace.control.controller.save_controller")
     stored = ckpt.get("sha256")
     if not isinstance(stored, str):
         raise CheckpointError(f"{where}: controller checkpoint lacks its 'sha256' checksum (damaged file)")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import io
 import math
 import re
@@ -13,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from bulletrace.config import ConfigError, load_yaml
-from bulletrace.files import MAX_LAP_BYTES, read_text
+from bulletrace.files import MAX_LAP_BYTES, read_bytes
 from bulletrace.geometry import GRAVITY, quat_normalize, sign_continuous_quats
 from bulletrace.sim.track import Track, resolve_track_path
 from bulletrace.trajectory.feasibility import gate_crossings
@@ -71,8 +72,9 @@ def validate_manifest(data: Any, source: str) -> dict[str, Any]:
     ``laps``: a non-empty list of entries, each with a plain ``file`` name ending ``.csv``
     (listed once), a ``split`` name, an integer ``seed``, finite positive ``lap_time`` /
     ``target_lap_time`` / ``duration`` (≤ :data:`MAX_LAP_DURATION`) and increasing finite
-    ``gate_times`` within the duration; ``rate_hz`` in (0, :data:`MAX_LAP_RATE_HZ`];
-    ``track_sha256`` (optional) 64 hex digits. Raises :class:`ConfigError` naming the file and field.
+    ``gate_times`` within the duration, and ``sha256``, the SHA-256 of its CSV file (64 hex
+    digits); ``rate_hz`` in (0, :data:`MAX_LAP_RATE_HZ`]; ``track_sha256`` (optional) 64 hex
+    digits. Raises :class:`ConfigError` naming the file and field.
     """
     if not isinstance(data, dict):
         raise ConfigError(source, "<top level>", "a mapping (a lap set's manifest)", type(data).__name__)
@@ -109,6 +111,10 @@ def validate_manifest(data: Any, source: str) -> dict[str, Any]:
         if not isinstance(gt, list) or not all(_finite(x) for x in gt) or any(b <= a for a, b in zip(gt, gt[1:])) \
                 or any(not 0 <= x <= e["duration"] for x in gt):
             raise ConfigError(source, f"{f}.gate_times", "increasing finite times within [0, duration] s", gt)
+        digest = e.get("sha256")
+        if not (isinstance(digest, str) and re.fullmatch(r"[0-9a-f]{64}", digest)):
+            raise ConfigError(source, f"{f}.sha256", "the SHA-256 of the lap's CSV file, 64 hex digits (a lap set "
+                              "written before laps carried one: make it again with `bulletrace make-laps`)", digest)
     return data
 
 
@@ -213,13 +219,13 @@ def _folder_manifest(folder: Path) -> dict[str, Any] | None:
 
 def _load_lap(path: Path, track: Track | None, manifest: dict[str, Any] | None) -> SampledLap:
     """:func:`load_lap` with the folder's manifest already read (None: there is none)."""
-    header, data = _read_lap_table(path)
+    manifest_path = path.parent / "manifest.yaml"
+    entry = (next((e for e in manifest["laps"] if e["file"] == path.name), None) if manifest is not None else None)
+    header, data = _read_lap_table(path, entry["sha256"] if entry is not None else None, manifest_path)
     col = {name: i for i, name in enumerate(header)}
     missing = [c for c in ("t", "px", "py", "pz", "qw", "qx", "qy", "qz") if c not in col]
     if missing:
         raise ValueError(f"{path}: missing columns {missing} (have {header[:20]})")
-    manifest_path = path.parent / "manifest.yaml"
-    entry = (next((e for e in manifest["laps"] if e["file"] == path.name), None) if manifest is not None else None)
     check_lap_values(path, header, data, track, entry, manifest.get("rate_hz", 100.0) if manifest else None)
     get = lambda names: data[:, [col[n] for n in names]]
     has = lambda names: all(n in col for n in names)
@@ -256,9 +262,20 @@ def _load_lap(path: Path, track: Track | None, manifest: dict[str, Any] | None) 
     return lap
 
 
-def _read_lap_table(path: Path) -> tuple[list[str], np.ndarray]:
-    """Header and (rows, columns) floats of a lap CSV; ValueError naming the file."""
-    text = read_text(path, "a lap CSV", MAX_LAP_BYTES)
+def _read_lap_table(path: Path, sha256: str | None = None, manifest_path: Path | None = None
+                    ) -> tuple[list[str], np.ndarray]:
+    """Header and (rows, columns) floats of a lap CSV; ValueError naming the file. ``sha256``: the
+    digest its manifest records for it (a file that differs in one byte is refused).
+    """
+    raw = read_bytes(path, "a lap CSV", MAX_LAP_BYTES)
+    if sha256 is not None and hashlib.sha256(raw).hexdigest() != sha256:
+        raise ValueError(f"{path}: its content is not what {manifest_path} records (SHA-256 "
+                         f"{hashlib.sha256(raw).hexdigest()[:12]}... against {sha256[:12]}...): the file was changed "
+                         "or damaged; restore it or make the lap set again (bulletrace make-laps)")
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as e:
+        raise ValueError(f"{path}: not UTF-8 text at byte {e.start} (expected a lap CSV)") from None
     first, _, body = text.partition("\n")
     header = [h.strip() for h in first.split(",")]
     if len(set(header)) != len(header):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import math
 import time
 from collections.abc import Sequence
@@ -44,13 +45,17 @@ def write_laps(out_dir: str | Path, laps: Sequence[GeneratedLap], track: Track, 
                params: LapParams = LapParams(), limits: Limits = Limits(), seed: int = 0,
                lap_time_target: dict[str, float] | None = None) -> Path:
     """Write ``<name>.csv`` per lap and ``manifest.yaml`` into ``out_dir`` (each file under a
-    temporary name, then renamed); returns the manifest path. The manifest records the
-    track's content hash (``track_sha256``) and ``lap_time_target`` when one was asked for.
+    temporary name, then renamed); returns the manifest path. The manifest records each CSV's
+    SHA-256 (``laps[i].sha256``, checked when the lap is read), the track's content hash
+    (``track_sha256``) and ``lap_time_target`` when one was asked for.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    digests = {}
     for g in laps:
-        write_text_atomic(out / f"{g.name}.csv", g.lap.to_csv(None, params.rate_hz))
+        text = g.lap.to_csv(None, params.rate_hz)
+        write_text_atomic(out / f"{g.name}.csv", text)
+        digests[g.name] = hashlib.sha256(text.encode()).hexdigest()
     splits: dict[str, int] = {}
     for g in laps:
         splits[g.split] = splits.get(g.split, 0) + 1
@@ -62,7 +67,7 @@ def write_laps(out_dir: str | Path, laps: Sequence[GeneratedLap], track: Track, 
         "float_format": CSV_FLOAT_FORMAT,
         "params": {k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(params).items()},
         "limits": dataclasses.asdict(limits), "nominal_plan": plan.to_dict(),
-        "laps": [g.record() for g in laps],
+        "laps": [{**g.record(), "sha256": digests[g.name]} for g in laps],
     }
     if lap_time_target is not None:
         manifest["lap_time_target"] = dict(lap_time_target)

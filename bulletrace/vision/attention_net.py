@@ -20,7 +20,6 @@ from __future__ import annotations
 import dataclasses
 import os
 import pickle
-import warnings
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -398,9 +397,9 @@ def load_checkpoint(path_or_dict: str | Path | dict[str, Any]) -> dict[str, Any]
         raise CheckpointError(where, "its 'state_dict' is not a dict of parameter names to tensors")
     stored = ckpt.get("sha256")
     if stored is None:
-        warnings.warn(f"{where}: an attention checkpoint without a checksum (written before bulletrace stored "
-                      "one), so damage cannot be detected; re-save it with save_checkpoint to add one",
-                      RuntimeWarning, stacklevel=2)
+        raise CheckpointError(where, "it carries no checksum (written before bulletrace stored one), so damage "
+                                     "cannot be detected: refused. If you trust the file, pass --trust-unsigned (a "
+                                     "signed copy is used), or re-save it with save_checkpoint")
     else:
         try:
             actual = weights_sha256(ckpt)

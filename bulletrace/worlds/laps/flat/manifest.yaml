@@ -87,6 +87,7 @@ nominal_plan:
   fastest_lap_time: 10.019
 laps:
 - file: train_00.csv
+  sha256: 35ccc953ff5d3501c3fc78f5d0f364ae66bba59171015cd833cb66b9fb6fe326
   split: train
   index: 0
   seed: 2968811710
@@ -115,6 +116,7 @@ laps:
     violations: []
     ok: true
 - file: train_01.csv
+  sha256: 7de9c4e3d1a00a81081e1373b6e39b1cb303488395857020db4c2fcc40b69a63
   split: train
   index: 1
   seed: 3831201730
@@ -143,6 +145,7 @@ laps:
     violations: []
     ok: true
 - file: train_02.csv
+  sha256: 4cf7372b232bad951fd8534415f87f8fafdcdc46f1750a9b12505ba91ee97dfb
   split: train
   index: 2
   seed: 2926792190
@@ -171,6 +174,7 @@ laps:
     violations: []
     ok: true
 - file: train_03.csv
+  sha256: a8cd7b42ff014b97eb835ae816ff34adc72975ee7c50e6bf9df16eac4e7681d9
   split: train
   index: 3
   seed: 198478470
@@ -199,6 +203,7 @@ laps:
     violations: []
     ok: true
 - file: train_04.csv
+  sha256: 6e65ae9b4302c2760766f8c35c27942208d2229ac5f1b5ac38f97a0ae5d192da
   split: train
   index: 4
   seed: 53917133
@@ -227,6 +232,7 @@ laps:
     violations: []
     ok: true
 - file: train_05.csv
+  sha256: 830e9c4d3d4a8f43b9e437823274058881315a2565791feb6d396cb99223134f
   split: train
   index: 5
   seed: 1387925762
@@ -255,6 +261,7 @@ laps:
     violations: []
     ok: true
 - file: train_06.csv
+  sha256: 65f2163e63834e17c87329112b567f5921986cfd98091d42226fc4f8e91f8e13
   split: train
   index: 6
   seed: 3226724236
@@ -283,6 +290,7 @@ laps:
     violations: []
     ok: true
 - file: train_07.csv
+  sha256: df9f5c18cb7d12cfedf9e87dd7370e502910fc72ad6c3d9574e5bb3e5c6b39c6
   split: train
   index: 7
   seed: 3185474749
@@ -311,6 +319,7 @@ laps:
     violations: []
     ok: true
 - file: train_08.csv
+  sha256: c01f32d67a84921e9fce0be459db7af3fa647791b3512505a0ecccba6351b612
   split: train
   index: 8
   seed: 2012181747
@@ -339,6 +348,7 @@ laps:
     violations: []
     ok: true
 - file: train_09.csv
+  sha256: bbd1df3bf566de62c97fcfe164e385132abb361b64fa6b42c94083baaa0f4b72
   split: train
   index: 9
   seed: 2790678941
@@ -367,6 +377,7 @@ laps:
     violations: []
     ok: true
 - file: train_10.csv
+  sha256: 807a1b38edb50d26e0dfc15ec45e4eb2e94a70dab5e7f8de6f91d0a5664879ca
   split: train
   index: 10
   seed: 1754190249
@@ -395,6 +406,7 @@ laps:
     violations: []
     ok: true
 - file: train_11.csv
+  sha256: 4b357e645f07cba930b9519b7a79ca84d905e3e3a33a97a6525ecdba12e6da57
   split: train
   index: 11
   seed: 3269583209
@@ -423,6 +435,7 @@ laps:
     violations: []
     ok: true
 - file: train_12.csv
+  sha256: c00859703c1f79d129fc7a13fde95a28e7961d71bd7faac20b338f3e984c93a0
   split: train
   index: 12
   seed: 163117957
@@ -451,6 +464,7 @@ laps:
     violations: []
     ok: true
 - file: train_13.csv
+  sha256: dc451dc2e53223146db8aa51c510c15486aa0eb7222f4a3ad87e1ada6af63c50
   split: train
   index: 13
   seed: 1684409658
@@ -479,6 +493,7 @@ laps:
     violations: []
     ok: true
 - file: train_14.csv
+  sha256: 6d5845ed0da399f5f578671a642625d85e221f4c0b9385a52ee15190104c1056
   split: train
   index: 14
   seed: 2911527299
@@ -507,6 +522,7 @@ laps:
     violations: []
     ok: true
 - file: train_15.csv
+  sha256: 486ba4e03e7158085fbd7a0b127c019a741e0a60f344cbd5ffa7b2d0cebfd601
   split: train
   index: 15
   seed: 817502473
@@ -535,6 +551,7 @@ laps:
     violations: []
     ok: true
 - file: train_16.csv
+  sha256: d4f5791bcae360649bd35106b0b5d02579f219d037dedbfcf058eb690dbefb2e
   split: train
   index: 16
   seed: 3207880346
@@ -563,6 +580,7 @@ laps:
     violations: []
     ok: true
 - file: train_17.csv
+  sha256: 0d4a66a8af2d887db3af4cf88015e4d1b786f4efeda708533cf330eb4cd13dc4
   split: train
   index: 17
   seed: 3077685671
@@ -591,6 +609,7 @@ laps:
     violations: []
     ok: true
 - file: test_00.csv
+  sha256: 47e8e5affa3415f92f53f7b0fad307be3cbc8e821a260e1823ae306410a38de6
   split: test
   index: 0
   seed: 3964924996
@@ -619,6 +638,7 @@ laps:
     violations: []
     ok: true
 - file: test_01.csv
+  sha256: 7323a7bf255f83d122acb5cb1383d35c6a7c1aa38fc7759c3c28812fd4bc71cf
   split: test
   index: 1
   seed: 901243215
@@ -647,6 +667,7 @@ laps:
     violations: []
     ok: true
 - file: test_02.csv
+  sha256: 8ba6ee079526178234917f972697762e53ea28432a1081f817c63d5400291331
   split: test
   index: 2
   seed: 3884055042
@@ -675,6 +696,7 @@ laps:
     violations: []
     ok: true
 - file: test_03.csv
+  sha256: da2b8da49aa866c9f424397a0fc8eea303b27d2804a6b485ecdc6fb32c974b2c
   split: test
   index: 3
   seed: 1680122868
@@ -703,6 +725,7 @@ laps:
     violations: []
     ok: true
 - file: test_04.csv
+  sha256: dc4d125614d7f443843e8132da7ca850049cf1344d22f15515b662622b3bcf7c
   split: test
   index: 4
   seed: 1735430462
@@ -731,6 +754,7 @@ laps:
     violations: []
     ok: true
 - file: test_05.csv
+  sha256: e3234a34890fb3c1576c458b85344de8dd80c18c7baba512a724365f8c264570
   split: test
   index: 5
   seed: 3507651262
@@ -759,6 +783,7 @@ laps:
     violations: []
     ok: true
 - file: test_06.csv
+  sha256: f2fa0742475d1716db6c36384f1c089e8975dbb504fdc2f2ded9f4ad70bbd877
   split: test
   index: 6
   seed: 2628780106
@@ -787,6 +812,7 @@ laps:
     violations: []
     ok: true
 - file: test_07.csv
+  sha256: be24a346db556243cf3cb6600dd63c37f453abda8d95a77fedc5b998bcef119b
   split: test
   index: 7
   seed: 253989330
@@ -815,6 +841,7 @@ laps:
     violations: []
     ok: true
 - file: test_08.csv
+  sha256: 4a09402d5c746c4d67513984d1756fecd221cd789ceedbbb84d00009b7ddec5e
   split: test
   index: 8
   seed: 1236819798
@@ -843,6 +870,7 @@ laps:
     violations: []
     ok: true
 - file: test_09.csv
+  sha256: 07073251d8525048374bce1ce52620e275d4333a899d68aafb8a1064a4d95612
   split: test
   index: 9
   seed: 4206527951
@@ -871,6 +899,7 @@ laps:
     violations: []
     ok: true
 - file: test_10.csv
+  sha256: da4528fda514fbc7d3c9c159e5f4559e994fc2c88514d7848576b7b50720e161
   split: test
   index: 10
   seed: 3374987636
@@ -899,6 +928,7 @@ laps:
     violations: []
     ok: true
 - file: test_11.csv
+  sha256: 30ffc544c6ffdeb74bd7ba8b565470509a0928d39f34a4597d8fd76b496a0948
   split: test
   index: 11
   seed: 3121772807
@@ -927,6 +957,7 @@ laps:
     violations: []
     ok: true
 - file: test_12.csv
+  sha256: 713e0086568596be01fca77934b3aa2e253d818fe8bb1a25cc6fa5ef1991a94c
   split: test
   index: 12
   seed: 2774424488
@@ -955,6 +986,7 @@ laps:
     violations: []
     ok: true
 - file: test_13.csv
+  sha256: 9764bf11c03c8e833e94715681915db107b126884fd7396052ba018bad6190ef
   split: test
   index: 13
   seed: 2525707706
@@ -983,6 +1015,7 @@ laps:
     violations: []
     ok: true
 - file: test_14.csv
+  sha256: a79dd0711ff573753732abd386aedb1058f86528de398209d9001c1372d03278
   split: test
   index: 14
   seed: 3019817973
@@ -1011,6 +1044,7 @@ laps:
     violations: []
     ok: true
 - file: test_15.csv
+  sha256: 867cf0bdbfd10833ebfe46aceaf2f20068ffedb71b0c6f1f03746cf728958b2d
   split: test
   index: 15
   seed: 883346416
@@ -1039,6 +1073,7 @@ laps:
     violations: []
     ok: true
 - file: test_16.csv
+  sha256: e265b797a3a6906b34be9bbe87084cbaa061d83bc3dd9b8cb48e010db5b267b5
   split: test
   index: 16
   seed: 3142248894
@@ -1067,6 +1102,7 @@ laps:
     violations: []
     ok: true
 - file: test_17.csv
+  sha256: 05c972535ed414d89d79a7d06924bf9c3a59245451e3fbc77d87850264f80e4b
   split: test
   index: 17
   seed: 4138840400

@@ -74,6 +74,7 @@ nominal_plan:
   fastest_lap_time: 5.474
 laps:
 - file: train_00.csv
+  sha256: e2bb6942b6393d0ac5d6a07f584a0295224179489787660b48ed9a03277544fd
   split: train
   index: 0
   seed: 2968811710
@@ -101,6 +102,7 @@ laps:
     violations: []
     ok: true
 - file: train_01.csv
+  sha256: 5b99b544df0eacf6a483a15eb53e1d3cd14bd7ef1ecca72e6ed481f4b52010b8
   split: train
   index: 1
   seed: 3831201730
@@ -128,6 +130,7 @@ laps:
     violations: []
     ok: true
 - file: train_02.csv
+  sha256: 26ad18ed96dd02f4180a546abe7f4c907caba424f1a04ddb2bb0177ee0743c56
   split: train
   index: 2
   seed: 2926792190
@@ -155,6 +158,7 @@ laps:
     violations: []
     ok: true
 - file: train_03.csv
+  sha256: 8bcf2df71c22d5545d49ebfdbdaa3a313a73f7f6564c7416106660be0114a359
   split: train
   index: 3
   seed: 198478470
@@ -182,6 +186,7 @@ laps:
     violations: []
     ok: true
 - file: test_00.csv
+  sha256: 6b858d937a954479f18f604722576e68a6e7c38e12b512d125e54e81f2ea7939
   split: test
   index: 0
   seed: 3964924996
@@ -209,6 +214,7 @@ laps:
     violations: []
     ok: true
 - file: test_01.csv
+  sha256: 5a712a698fb06a393b039b6a93b1e3e3515f8a302317031e3a6e6a21a65ad397
   split: test
   index: 1
   seed: 901243215
@@ -236,6 +242,7 @@ laps:
     violations: []
     ok: true
 - file: test_02.csv
+  sha256: e0920fcdb491e5cd2baf4fdc911c5edc1992ccc5b5641c33baa6b15e76610b4c
   split: test
   index: 2
   seed: 3884055042
@@ -263,6 +270,7 @@ laps:
     violations: []
     ok: true
 - file: test_03.csv
+  sha256: ef0af0faf1db80ca236f4d1fd947e10a949182172ae2434eed1508d096faec7d
   split: test
   index: 3
   seed: 1680122868
