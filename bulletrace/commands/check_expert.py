@@ -10,8 +10,8 @@ import json
 from pathlib import Path
 
 from bulletrace.apps import cli
-from bulletrace.flights.collect import CollectConfig, check_expert, summary_table
 from bulletrace.files import holds_json, write_text_atomic
+from bulletrace.flights.collect import CollectConfig, check_expert, summary_table
 
 
 def build_parser():

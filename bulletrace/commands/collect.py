@@ -14,8 +14,8 @@ import json
 from pathlib import Path
 
 from bulletrace.apps import cli
-from bulletrace.flights.collect import CollectConfig, collect, collected_rows, summary_table
 from bulletrace.files import refresh_text
+from bulletrace.flights.collect import CollectConfig, collect, collected_rows, summary_table
 
 
 def build_parser():
