@@ -60,6 +60,9 @@ class DuplicateKeyError(yaml.constructor.ConstructorError):
 #: they refer to). A track or manifest has a few thousand; an "alias bomb" (a few lines of
 #: nested aliases that expand to billions of nodes) is refused before anything walks it.
 MAX_YAML_NODES = 200_000
+#: Largest YAML file read: 4 MiB. The shipped tracks are ~1 KB and the flat laps' manifest (36 laps)
+#: 32 KB; a manifest of 2 x 1000 laps (the split limit) is ~2 MB. Checked before any parsing.
+MAX_YAML_BYTES = 4 << 20
 
 
 class YamlTooLargeError(yaml.YAMLError):
@@ -110,6 +113,16 @@ class UniqueKeyLoader(yaml.SafeLoader):
         expanded_size(node)
         return None if node is None else self.construct_document(node)
 
+    def compose_node(self, parent: yaml.Node | None, index: Any) -> yaml.Node:
+        """Each node as the parser reaches it, counted: a document of more than :data:`MAX_YAML_NODES`
+        nodes is refused while it is read, before it is built in full.
+        """
+        self._composed = getattr(self, "_composed", 0) + 1
+        if self._composed > MAX_YAML_NODES:
+            raise YamlTooLargeError(f"the document has more than {MAX_YAML_NODES} nodes (a track or a lap set's "
+                                    "manifest has a few thousand)")
+        return super().compose_node(parent, index)
+
     def construct_mapping(self, node: yaml.Node, deep: bool = False) -> dict[Any, Any]:
         """A mapping node as a dict; a key given twice is a ConfigError naming it."""
         if isinstance(node, yaml.MappingNode):
@@ -126,6 +139,16 @@ class UniqueKeyLoader(yaml.SafeLoader):
                     raise DuplicateKeyError(key, first.start_mark, key_node.start_mark)
                 seen[key] = key_node
         return super().construct_mapping(node, deep)
+
+
+def _yaml_problem(e: yaml.MarkedYAMLError) -> str:
+    """PyYAML's error as one line: the problem, where (line and column, 1-based) and its context."""
+    mark = e.problem_mark or e.context_mark
+    where = f" at line {mark.line + 1} column {mark.column + 1}" if mark is not None else ""
+    context = f", {e.context}" if e.context else ""
+    if e.context and e.context_mark is not None and e.context_mark is not mark:
+        context += f" (line {e.context_mark.line + 1})"
+    return " ".join(f"{e.problem or 'not YAML'}{where}{context}".split())
 
 
 def _key_path(text: str, mark: yaml.Mark) -> str | None:
@@ -155,16 +178,16 @@ def _key_path(text: str, mark: yaml.Mark) -> str | None:
 def load_yaml(path: str | Path, top: type = dict) -> Any:
     """Read a YAML file whose top level is a mapping (or ``top``).
 
-    The file must be a regular file of at most :data:`bulletrace.files.MAX_TEXT_BYTES`, UTF-8
-    text (a byte-order mark is allowed), expand to at most :data:`MAX_YAML_NODES` nodes and
-    name every key of a mapping once; anything else is a :class:`ConfigError` naming the file.
+    The file must be a regular file of at most :data:`MAX_YAML_BYTES`, UTF-8 text (a byte-order
+    mark is allowed), hold and expand to at most :data:`MAX_YAML_NODES` nodes and name every key
+    of a mapping once; anything else is a :class:`ConfigError` naming the file, in one line.
     """
-    from bulletrace.files import MAX_TEXT_BYTES, UnsafeFileError, read_bytes
+    from bulletrace.files import UnsafeFileError, read_bytes
 
     path = Path(path)
     src = str(path)
     try:
-        raw = read_bytes(path, "a YAML file", MAX_TEXT_BYTES)
+        raw = read_bytes(path, "a YAML file", MAX_YAML_BYTES)
     except FileNotFoundError:
         raise ConfigError(src, "<file>", "an existing YAML file") from None
     except UnsafeFileError as e:  # a directory, a FIFO or device, too large, no permission, ...
@@ -192,8 +215,10 @@ def load_yaml(path: str | Path, top: type = dict) -> Any:
         line = text[:e.position].count("\n") + 1
         raise ConfigError(src, "<file>", f"a UTF-8 text file without control characters (character "
                                          f"#x{e.character:04x} on line {line}: a binary file?)") from None
+    except yaml.MarkedYAMLError as e:  # one line: PyYAML's own message quotes the lines with a caret
+        raise ConfigError(src, "<file>", f"valid YAML ({_yaml_problem(e)})") from None
     except yaml.YAMLError as e:
-        raise ConfigError(src, "<file>", f"valid YAML ({e})") from None
+        raise ConfigError(src, "<file>", f"valid YAML ({' '.join(str(e).split())})") from None
     except (ValueError, TypeError, OverflowError, RecursionError) as e:  # e.g. a timestamp 2024-13-45
         raise ConfigError(src, "<file>", f"valid YAML ({type(e).__name__}: {e})") from None
     finally:

@@ -184,7 +184,9 @@ def test_report_refuses_unknown_branches_empty_studies_and_foreign_folders(tmp_p
     cases = [(["--study", str(study), "--branches", "bogus"], "--branches bogus: not in"),
              (["--study", str(tmp_path)], "holds no study results"),
              (["--study", str(tmp_path / "nope")], "--study: no such folder"),
-             (["--study", str(study), "--export", str(study)], "is the study folder itself")]
+             (["--study", str(study), "--export", str(study)], "is the study folder itself"),
+             (["--study", str(study)], "pass --force to do so, or --export FOLDER"),
+             (["--study", str(study), "--export", "/proc/x"], "on the kernel's proc file system")]
     keep = tmp_path / "kept"
     keep.mkdir()
     (keep / "notes.md").write_text("mine")

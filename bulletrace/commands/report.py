@@ -1,10 +1,12 @@
 """Rebuild a study's report (report.md, report.json, figures) from its stored results, without flying.
 
 Examples:
-  python tools/report.py --study runs/study_cpu
-  python tools/report.py --study docs/study                            # the committed CPU-preset study
+  python tools/report.py --study docs/study --export runs/report       # the committed CPU-preset study, rebuilt there
+  python tools/report.py --study runs/study_cpu --force                # rewrite the report inside the study folder
   python tools/report.py --study runs/study_cpu --export runs/kept     # keep its small results there
 
+Nothing is written into the --study folder unless --force is given: without --export, the report
+would be rewritten there (report.md, report.json, the figures), so that needs --force.
 --branches defaults to every controller the study holds; naming one it does not hold is an error.
 --export refuses a folder that is not empty unless --force (its rows would be replaced).
 """
@@ -19,7 +21,9 @@ def build_parser():
                     help="controllers to include (default: all the study holds)")
     ap.add_argument("--export", "--out", dest="export", type=cli.out_dir, default=None,
                     help="also copy the stored results (no episode files) to this folder and write the report there")
-    ap.add_argument("--force", action="store_true", help="let --export replace a folder that is not empty")
+    ap.add_argument("--force", action="store_true",
+                    help="without --export: rewrite the report inside the study folder; with it: let --export "
+                         "replace a folder that is not empty")
     return ap
 
 
@@ -29,6 +33,9 @@ def main(args) -> None:
     from bulletrace.study.report import check_study, export_study, write_report
 
     branches = check_study(Path(args.study), args.branches)
+    if not args.export and not args.force:
+        raise ValueError(f"--study {args.study}: the report would be rewritten inside the study folder (report.md, "
+                         "report.json, figures); pass --force to do so, or --export FOLDER to write it elsewhere")
     if args.export:
         print(f"wrote {export_study(args.study, args.export, branches, force=args.force)}")
     else:

@@ -303,6 +303,7 @@ _KEEP = {"probe": ("probe.json", "gate_probe.json"), "ladder": ("ladder.json", "
 def export_study(root: str | Path, dest: str | Path, branches: list[str], force: bool = False) -> Path:
     """Copy the stored results of the study at ``root`` (small files only) to ``dest`` and
     write the report there: ``tools/report.py --study dest`` rebuilds it from them alone.
+    Nothing is written under ``root``.
 
     A ``dest`` that exists and holds anything is refused unless ``force`` (an export replaces
     the report and the results it copies, so rows the new study lacks would be lost).
@@ -315,7 +316,6 @@ def export_study(root: str | Path, dest: str | Path, branches: list[str], force:
     if dest.exists() and (not dest.is_dir() or any(dest.iterdir())) and not force:
         raise ValueError(f"--export {dest}: exists and is not empty; its report and results would be replaced "
                          "(pass --force to do so, or export to a new folder)")
-    write_report(root, branches)  # adds paths.npz to evaluations that predate it
     folders = [("attention", "attention"), ("probe", "probe"), ("ladder", "ladder"),
                ("generalisation", "generalisation")] + \
               [(f"dagger_{b}", "dagger") for b in branches] + \
@@ -325,4 +325,11 @@ def export_study(root: str | Path, dest: str | Path, branches: list[str], force:
             if (root / name / f).exists():
                 (dest / name).mkdir(parents=True, exist_ok=True)
                 shutil.copyfile(root / name / f, dest / name / f)
+    for name, _ in folders:  # evaluations flown before paths.npz existed: their paths, made into dest
+        src = root / name
+        if name.startswith("eval_") and not (src / "paths.npz").exists() and (src / "flights" / "index.json").exists():
+            from bulletrace.dataset import EpisodeDataset
+            from bulletrace.evaluation.protocol import write_paths
+
+            write_paths(dest / name / "paths.npz", EpisodeDataset(src / "flights"), [r["episode"] for r in _rows(src)])
     return write_report(dest, branches)

@@ -15,6 +15,7 @@ from bulletrace.trajectory.feasibility import FeasibilityReport, check_feasibili
 from bulletrace.trajectory.lap import PolynomialLap
 from bulletrace.trajectory.params import LapParams, Limits
 from bulletrace.trajectory.racing_line import (
+    InfeasibleLapError,
     LapDraw,
     NominalPlan,
     _dynamics_ok,
@@ -77,7 +78,11 @@ def make_lap(track: Track, seed: int, target_lap_time: float, params: LapParams 
             break
     if chosen is None:
         shape = _plan_shape(track, params, limits, plan)
-        chosen = (0.0, shape, _fastest_lap_time(shape, limits, params.check_rate_hz, target_lap_time))
+        try:
+            chosen = (0.0, shape, _fastest_lap_time(shape, limits, params.check_rate_hz, target_lap_time))
+        except InfeasibleLapError as e:
+            raise InfeasibleLapError(f"{track.source}: the lap of seed {seed} (target {target_lap_time:.2f} s) "
+                                     f"cannot be flown: {e}") from None
     scale, shape, achieved = chosen
     meta = {"seed": int(seed), "target_lap_time": float(target_lap_time), "lap_time": achieved,
             "target_feasible": achieved == float(target_lap_time), "skill_scale": float(scale),

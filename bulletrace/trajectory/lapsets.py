@@ -295,7 +295,7 @@ def regenerate(track_name: str = "flat", out_dir: str | Path | None = None, seed
             plan = nominal_plan(track, params, limits)
         except (RuntimeError, np.linalg.LinAlgError, FloatingPointError) as e:
             raise ValueError(f"{track.source}: no racing line can be planned through its gates "
-                             f"({type(e).__name__}: {str(e).splitlines()[0][:160]})") from None
+                             f"({str(e).splitlines()[0][:300]})") from None
     length = racing_line_length(track, plan, params, limits)
     median, target = target_median(track, plan, length, limits, lap_time, speed)
     targets = default_target_times(track, plan, split_sizes, median=median)

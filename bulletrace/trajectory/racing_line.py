@@ -145,13 +145,56 @@ def _dynamics_ok(shape: _Shape, lap_time: float, limits: Limits, rate_hz: float)
                 and np.linalg.norm(v[:, :2], axis=1).min() >= limits.min_horizontal_speed)
 
 
+class InfeasibleLapError(RuntimeError, ValueError):
+    """No lap time makes a line meet the dynamic limits; the message names the limit and the gate.
+    A ValueError too: a track or lap time a user gave that cannot be flown.
+    """
+
+
+def binding_limit(shape: _Shape, lap_time: float, limits: Limits, rate_hz: float) -> str:
+    """The dynamic limit a line flown in ``lap_time`` (s) misses most, and where (the nearest gate,
+    0-based, in flight order): e.g. ``horizontal speed 1.2 m/s under min_horizontal_speed 2 m/s
+    before gate 2``; '' when every limit is met.
+    """
+    n = int(rate_hz * lap_time / shape.span) + 2
+    c, omega, v = shape.dynamics(lap_time, n)
+    speed = np.linalg.norm(v[:, :2], axis=1)
+    rate = np.abs(omega).max(axis=1)
+    checks = [  # (relative miss per sample, what it is)
+        (c / limits.thrust_max - 1, lambda k: f"collective thrust {c[k]:.1f} m/s² over thrust_max "
+                                              f"{limits.thrust_max:g}"),
+        ((limits.thrust_min - c) / max(limits.thrust_min, 1e-9), lambda k: f"collective thrust {c[k]:.2f} m/s² "
+                                                                          f"under thrust_min {limits.thrust_min:g}"),
+        (rate / limits.rate_max - 1, lambda k: f"body rate {rate[k]:.1f} rad/s over rate_max {limits.rate_max:g}"),
+        (np.linalg.norm(omega, axis=1) / limits.rate_norm_max - 1,
+         lambda k: f"body-rate norm {np.linalg.norm(omega[k]):.1f} rad/s over rate_norm_max {limits.rate_norm_max:g}"),
+        ((limits.min_horizontal_speed - speed) / max(limits.min_horizontal_speed, 1e-9),
+         lambda k: f"horizontal speed {speed[k]:.2f} m/s under min_horizontal_speed {limits.min_horizontal_speed:g} "
+                   "(the heading follows the velocity)"),
+    ]
+    miss, (say, k) = max(((float(m.max()), (say, int(np.argmax(m)))) for m, say in checks), key=lambda x: x[0])
+    if miss <= 0:
+        return ""
+    describe = say(k)
+    s = k / max(n - 1, 1)  # normalised time of the worst sample
+    gates = shape.breaks[shape.gate_idx]
+    i = int(np.argmin(np.abs(gates - s)))
+    where = f"at gate {i}" if abs(gates[i] - s) < 0.02 * shape.span / max(len(gates), 1) else \
+        (f"before gate {i}" if s < gates[i] else f"after gate {i}")
+    return f"{describe} {where}"
+
+
 def _fastest_lap_time(shape: _Shape, limits: Limits, rate_hz: float, guess: float) -> float:
-    """Fastest dynamically feasible lap time of a shape (bisection, rounded up to 1 ms)."""
+    """Fastest dynamically feasible lap time of a shape (bisection, rounded up to 1 ms);
+    :class:`InfeasibleLapError` naming the binding limit and gate when slowing down does not help.
+    """
     lo, hi = 0.5 * guess, guess
     while not _dynamics_ok(shape, hi, limits, rate_hz):
         lo, hi = hi, hi * 1.25
         if hi > 20 * guess:
-            raise RuntimeError("no dynamically feasible lap time (thrust_min or heading limit?)")
+            first, last = binding_limit(shape, guess, limits, rate_hz), binding_limit(shape, lo, limits, rate_hz)
+            raise InfeasibleLapError(f"no dynamically feasible lap time: flown in {guess:.2f} s, {first}; "
+                                     f"still at {lo:.1f} s, {last}")
     while hi - lo > 2.5e-4:
         mid = 0.5 * (lo + hi)
         if _dynamics_ok(shape, mid, limits, rate_hz):
