@@ -11,7 +11,8 @@ from bulletrace.evaluation.protocol import EvalConfig, evaluate, flights_table, 
 
 def fly(checkpoint: str, out_dir: str | Path, track: str = "flat", laps: list[str] | None = None,
         split: str = "test", reps: int = 1, perturb_pos: float = 0.2, perturb_vel: float = 0.5, seed: int = 0,
-        workers: int = 1, width: int = 400, height: int = 300, camera_hz: float = 15.0, video: bool = True,
+        workers: int = 1, width: int | None = None, height: int | None = None, camera_hz: float | None = None,
+        video: bool = True,
         offline: bool = False, progress: bool = True, echo: bool = True,
         laps_dir: str | None = None, state_source: str = "ground_truth", rerun: str | Path | None = None
         ) -> dict[str, Any]:
@@ -20,7 +21,9 @@ def fly(checkpoint: str, out_dir: str | Path, track: str = "flat", laps: list[st
     with ``offline``, also the command errors against the flying MPC (``offline.json``).
     ``laps_dir``: the track's laps folder (default next to the track file, :func:`lap_dir`);
     ``state_source``: what the controller flies on, ``ground_truth`` or ``estimate`` (the EKF);
-    ``rerun``: also write the first flight as a Rerun recording there (:mod:`bulletrace.viz.recording`).
+    ``rerun``: also write the first flight as a Rerun recording there (:mod:`bulletrace.viz.recording`);
+    ``width``, ``height`` (px), ``camera_hz``: None for the camera the controller was trained with
+    (400x300 at 15 Hz for the expert and for controllers that record none).
     """
     from bulletrace.dataset import EpisodeDataset, read_episode
     from bulletrace.flights.laps import select_laps
@@ -102,16 +105,25 @@ def fly(checkpoint: str, out_dir: str | Path, track: str = "flat", laps: list[st
     return summary
 
 
-def trained_camera(checkpoint: str, width: int, height: int, camera_hz: float, echo: bool = True
-                   ) -> tuple[int, int, float]:
-    """:func:`bulletrace.control.controller.trained_camera`, said in one line when it changes the camera."""
+def trained_camera(checkpoint: str, width: int | None, height: int | None, camera_hz: float | None,
+                   echo: bool = True) -> tuple[int, int, float]:
+    """:func:`bulletrace.control.controller.trained_camera`; None for a value the user left to the
+    controller (the default). Said in one line only when it replaces a value the user gave.
+    """
     from bulletrace.control.controller import trained_camera as camera
     from bulletrace.flights.user_policy import is_policy
 
+    asked = (width, height, camera_hz)
+    given = (width or DEFAULT_CAMERA[0], height or DEFAULT_CAMERA[1], camera_hz or DEFAULT_CAMERA[2])
     if is_policy(checkpoint):  # a user policy sees the camera it is given
-        return width, height, camera_hz
-    cam = camera(checkpoint, width, height, camera_hz)
-    if echo and cam != (width, height, camera_hz):
-        print(f"camera: {cam[0]}x{cam[1]} at {cam[2]:g} Hz, not {width}x{height} at {camera_hz:g} Hz: the camera "
-              "this controller was trained with (its GateNet's, or its tracks run's)")
+        return given
+    cam = camera(checkpoint, *given)
+    replaced = [f"{a:g}" for a, c in zip(asked, cam) if a is not None and a != c]
+    if echo and replaced:
+        print(f"camera: {cam[0]}x{cam[1]} at {cam[2]:g} Hz, the camera this controller was trained with (its "
+              f"GateNet's, or its tracks run's), in place of the {', '.join(replaced)} asked for")
     return cam
+
+
+#: (width, height px, rate Hz) of the camera when neither the user nor the controller names one.
+DEFAULT_CAMERA = (400, 300, 15.0)

@@ -45,7 +45,7 @@ def _label(checkpoint: str) -> str:
 
 
 def run_versus(checkpoint: str, out_dir: str | Path = "runs/demo", track: str = "flat", lap: str = "test_00",
-               width: int = 400, height: int = 300, camera_hz: float = 15.0, seed: int = 0,
+               width: int | None = None, height: int | None = None, camera_hz: float | None = None, seed: int = 0,
                progress: bool = True, laps_dir: str | None = None, rerun: str | Path | None = None
                ) -> dict[str, Any]:
     """Fly ``checkpoint`` and the expert on ``lap`` (of ``laps_dir``, default next to the track file);
@@ -83,9 +83,11 @@ def run_versus(checkpoint: str, out_dir: str | Path = "runs/demo", track: str = 
                      "lap_time_s": row["lap_time"], "collision": row["collision"] or "none",
                      "mean_err_m": row["mean_err_m"]})
     (c_name, (c_ep, _)), (e_name, (e_ep, _)) = flights.items()
+    reference = load_lap(lap_dir(track, laps_dir) / f"{lap}.csv", tr)
+    for r, (ep, _) in zip(rows, flights.values()):
+        r["path_err_m"] = path_error(ep.state[:, :3], reference)
     frames = side_by_side(controller_overlay(c_ep, K, tr.n_gates, c_name),
                           controller_overlay(e_ep, K, tr.n_gates, e_name))
-    reference = load_lap(lap_dir(track, laps_dir) / f"{lap}.csv", tr)
     files = {"video": str(write_mp4(out / "versus.mp4", frames, camera_hz)),
              "top_down": str(paths_plot(out / "top_down.png", tr, [(c_name, c_ep), (e_name, e_ep)], reference,
                                         title=f"{c_name} vs MPC expert on {tr.name}, lap {lap}"))}
@@ -101,8 +103,23 @@ def run_versus(checkpoint: str, out_dir: str | Path = "runs/demo", track: str = 
     return summary
 
 
+def path_error(positions: np.ndarray, reference: Any, step: float = 0.02) -> float:
+    """Mean distance (m) from each flown position (n, 3; world frame) to the reference lap's path
+    (sampled every ``step`` s), regardless of when the reference was there.
+    """
+    path = reference.sample(reference.sample_times(1.0 / step)).p
+    d = [np.min(np.linalg.norm(path - p, axis=1)) for p in np.asarray(positions, dtype=float)]
+    return float(np.mean(d)) if d else float("nan")
+
+
+#: What the versus table's two error columns measure (printed under it).
+VERSUS_LEGEND = ("error to timed ref.: mean distance to where the reference lap is at the same time (the expert "
+                 "tracks that);\nerror to path: mean distance to the nearest point of the reference's path (a "
+                 "controller that flies the line ahead of or behind the clock is measured by this one)")
+
+
 def versus_table(summary: dict[str, Any]) -> str:
-    """The terminal table of :func:`run_versus`'s summary."""
+    """The terminal table of :func:`run_versus`'s summary (:data:`VERSUS_LEGEND` says what the errors are)."""
     return table([{"who": r["who"], "gates": r["gates"], "lap time [s]": r["lap_time_s"],
-                   "collision": r["collision"], "mean error [m]": r["mean_err_m"]} for r in summary["flights"]],
-                 digits=2)
+                   "collision": r["collision"], "error to timed ref. [m]": r["mean_err_m"],
+                   "error to path [m]": r.get("path_err_m")} for r in summary["flights"]], digits=2)

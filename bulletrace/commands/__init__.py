@@ -18,7 +18,7 @@ COMMANDS: dict[str, str] = {
     "collect": "collect expert or replay episodes",
     "check-expert": "the expert over every lap, with perturbed starts",
     "make-laps": "generate a track's reference laps",
-    "make-track": "make a track file (random or from gates)",
+    "make-track": "draw a random track file (seeded), optionally with its laps",
     "random-tracks": "random tracks, and flights on them",
     "train-attention": "train the attention network",
     "eval-attention": "Table 1: the attention network on the test laps",

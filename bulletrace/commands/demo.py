@@ -23,7 +23,12 @@ def build_parser():
                     help="versus: --ckpt and the expert side by side; expert or scripted: one flight")
     ap.add_argument("--ckpt", type=cli.shipped_or_file, default="vision_gatemap",
                     help="controller checkpoint of the versus demo")
-    cli.add_config_options(ap, EvalConfig(), ["width", "height", "camera_hz"])
+    camera = "the camera the controller was trained with, else {}"
+    cli.add_config_options(ap, EvalConfig(), ["width", "height", "camera_hz"],
+                           help={"width": "camera image width, px (default: " + camera.format("400") + ")",
+                                 "height": "camera image height, px (default: " + camera.format("300") + ")",
+                                 "camera_hz": "camera rate, Hz (default: " + camera.format("15") + ")"})
+    ap.set_defaults(width=None, height=None, camera_hz=None)
     ap.add_argument("--rerun", nargs="?", const="", default=None, metavar="FILE.rrd",
                     help="also write a Rerun recording of the (controller's) flight to scrub through (default "
                          "<out>/flight.rrd; pip install 'bulletrace[rerun]', open with: rerun FILE.rrd)")
@@ -39,6 +44,8 @@ def main(args) -> None:
 def _main(args) -> None:
     from pathlib import Path
 
+    from bulletrace.apps.fly import DEFAULT_CAMERA
+    from bulletrace.apps.versus import VERSUS_LEGEND
     from bulletrace.files import check_output_path
 
     rerun = None if args.rerun is None else args.rerun or str(Path(args.out) / "flight.rrd")
@@ -50,10 +57,12 @@ def _main(args) -> None:
         s = run_versus(args.ckpt, args.out, args.track, args.lap or "test_00", args.width, args.height,
                        args.camera_hz, laps_dir=args.laps_dir, rerun=rerun)
         print(versus_table(s))
+        print(VERSUS_LEGEND)
         print(f"wrote {', '.join(s['files'].values())}")
         return
-    s = run_demo(args.out, args.track, args.lap or "train_00", args.pilot, args.width, args.height, args.camera_hz,
-                 laps_dir=args.laps_dir, rerun=rerun)
+    w, h, hz = (v if v is not None else d for v, d in zip((args.width, args.height, args.camera_hz), DEFAULT_CAMERA))
+    s = run_demo(args.out, args.track, args.lap or "train_00", args.pilot, w, h, hz, laps_dir=args.laps_dir,
+                 rerun=rerun)
     lap_time = f"{s['lap_time_s']:.2f} s" if s["lap_time_s"] else "-"
     print(f"gates passed: {s['gates_passed']}/{s['n_gates']}, collision: {s['collision'] or 'none'}, "
           f"lap time: {lap_time}")

@@ -3,8 +3,11 @@
 Each flight starts 0.5 s before its reference lap on the lap's straight-line continuation; the
 expert flies that lead-in, the network flies the whole lap from its start (before gate 0).
 Prints gates, success and lap time per flight and the success rate with its 95 % Wilson
-interval; writes under --out: results.json (per flight), fpv.mp4 (the first flight, with the
-controller's front end drawn on it) and top_down.png (flown vs reference paths).
+interval; writes under --out: results.json (per flight), config.json (the settings), flights/
+(episode files), paths.npz (the flown paths), fpv.mp4 (the first flight, with the controller's
+front end drawn on it), top_down.png (flown vs reference path) and, over several laps,
+top_down_all.png (every flight). The camera is the one the controller was trained with unless
+--width/--height/--camera-hz say otherwise.
 
 Examples:
   python tools/fly.py --ckpt runs/dagger_attention/latest.pt            # test_00, 1 flight
@@ -30,7 +33,12 @@ def build_parser():
                           "from the current folder too; see bulletrace/flights/user_policy.py)")
     ap.add_argument("--laps", nargs="*", default=None, help="lap names or splits (default: the first lap of --split)")
     ap.add_argument("--split", choices=["train", "test"], default="test", help="split used when --laps is not given")
-    cli.add_config_options(ap, EvalConfig(repetitions=1), FIELDS)  # the evaluation protocol's defaults
+    camera = "the camera the controller was trained with, else {}"
+    cli.add_config_options(ap, EvalConfig(repetitions=1), FIELDS,  # the evaluation protocol's defaults
+                           help={"width": "camera image width, px (default: " + camera.format("400") + ")",
+                                 "height": "camera image height, px (default: " + camera.format("300") + ")",
+                                 "camera_hz": "camera rate, Hz (default: " + camera.format("15") + ")"})
+    ap.set_defaults(width=None, height=None, camera_hz=None)
     cli.add_backend_options(ap)
     ap.add_argument("--no-video", action="store_true", help="skip fpv.mp4")
     ap.add_argument("--rerun", type=cli.out_file, default=None, metavar="FILE.rrd",
