@@ -19,11 +19,14 @@ PY_OK := import sys, platform; ok = sys.version_info[:2] == (3, 11) and platform
 # Every installed distribution comes from the lock, hash-checked (pip and setuptools included); the
 # project itself goes in editable, without dependencies and built by the locked setuptools. A lock
 # that changed gets a new .venv, so nothing from an older lock stays behind.
+# TORCH_INDEX: an index that holds torch's CPU build where pip's own does not (see README).
+TORCH_INDEX ?=
 $(STAMP): $(LOCK) setup.cfg pyproject.toml
 	@$(PY) -c '$(PY_OK)'
 	rm -rf $(VENV)
 	$(PY) -m venv $(VENV)
-	$(VENV)/bin/python -m pip install -q --require-hashes --no-deps -r $(LOCK)
+	$(VENV)/bin/python -m pip install -q --require-hashes --no-deps $(if $(TORCH_INDEX),--extra-index-url $(TORCH_INDEX)) \
+	  -r $(LOCK)
 	$(VENV)/bin/python -m pip check
 	$(VENV)/bin/python -m pip install -q --no-deps --no-build-isolation -e .
 	touch $(STAMP)

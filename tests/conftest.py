@@ -79,3 +79,14 @@ def pytest_runtest_protocol(item, nextitem):
     finally:
         if timer is not None:
             timer.cancel()
+
+
+def pytest_configure(config):
+    """The guard's interrupt needs Python's SIGINT handler: a suite started in the background by a
+    non-interactive shell (``make test &``) inherits SIGINT ignored, and Python then installs none,
+    so the interrupt would do nothing and every hang would wait for the grace period's exit.
+    """
+    import signal
+
+    if HANG_S > 0 and signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)

@@ -139,7 +139,8 @@ def test_a_gate_net_controller_flies_with_the_camera_its_gate_net_saw(tmp_path):
 
 def test_a_tracks_controller_flies_with_the_camera_of_its_dagger_run(tmp_path, capsys):
     """A tracks controller flies at the size and rate its DAgger run recorded (the tracker reads the
-    frame as rendered), said in one line; an image controller, and a tracks checkpoint that records
+    frame as rendered), said in one line when it replaces a camera asked for (left to the
+    controller, None: nothing to say); an image controller, and a tracks checkpoint that records
     no camera, fly as given."""
     from bulletrace.apps.fly import trained_camera
     from bulletrace.control.controller import controller_checkpoint, save_controller
@@ -152,7 +153,10 @@ def test_a_tracks_controller_flies_with_the_camera_of_its_dagger_run(tmp_path, c
         paths[name] = str(save_controller(tmp_path / f"{name}.pt",
                                           controller_checkpoint(DDANet(DDAConfig(branch=branch)), info=info)))
     assert trained_camera(paths["tracks"], 400, 300, 15.0) == (200, 150, 20.0)
-    assert "camera: 200x150 at 20 Hz, not 400x300 at 15 Hz" in capsys.readouterr().out
+    assert "camera: 200x150 at 20 Hz, the camera this controller was trained with" in capsys.readouterr().out
+    assert trained_camera(paths["tracks"], None, None, None) == (200, 150, 20.0)
+    assert capsys.readouterr().out == ""
+    assert trained_camera(paths["image"], None, None, None) == (400, 300, 15.0)
     assert trained_camera(paths["image"], 400, 300, 15.0) == (400, 300, 15.0)
     assert trained_camera(paths["bare"], 320, 240, 15.0) == (320, 240, 15.0)
     assert capsys.readouterr().out == ""

@@ -88,13 +88,25 @@ def test_non_finite_weights_are_refused_at_load_naming_the_checkpoint(tmp_path):
         read_controller_checkpoint(tmp_path / "nan.pt")
 
 
-def test_a_format_1_checkpoint_still_loads_with_a_warning(tmp_path):
+def test_a_format_1_checkpoint_is_refused_and_trusted_only_through_a_signed_copy(tmp_path, monkeypatch, capsys):
+    """Relabelled format 1, checksum removed, weights x1000: refused; --trust-unsigned flies a signed copy."""
+    from bulletrace.apps import cli
+
     ck = torch.load(MODELS / "oracle.pt", weights_only=True)
     ck.pop("sha256")
     ck["format_version"] = 1
+    name = next(k for k, v in ck["state_dict"].items() if v.is_floating_point())
+    ck["state_dict"][name] = ck["state_dict"][name] * 1000
     torch.save(ck, tmp_path / "old.pt")
-    with pytest.warns(RuntimeWarning, match="carries no checksum"):
+    with pytest.raises(CheckpointError, match=r"old\.pt: a format-1 controller checkpoint carries no checksum.*"
+                                              r"--trust-unsigned"):
         read_controller_checkpoint(tmp_path / "old.pt")
+    monkeypatch.setenv("BULLETRACE_CACHE", str(tmp_path / "cache"))
+    signed = cli.signed_copy(str(tmp_path / "old.pt"))
+    assert signed != str(tmp_path / "old.pt") and "carries no checksum" in capsys.readouterr().err
+    back = read_controller_checkpoint(signed)  # the user's weights, now under a checksum
+    assert torch.equal(back["state_dict"][name], ck["state_dict"][name]) and back["format_version"] == 2
+    assert cli.signed_copy(str(MODELS / "oracle.pt")) == str(MODELS / "oracle.pt")  # a signed one is used as it is
 
 
 def test_a_damaged_checkpoint_is_one_line_in_fly(tmp_path, capsys):
@@ -216,6 +228,20 @@ def laps(tmp_path) -> Path:
     return d
 
 
+def resign(path: Path) -> None:
+    """Record a lap CSV's new SHA-256 in its manifest: the value checks below are the ones a lap
+    set made wrongly (not changed afterwards) meets; a changed file fails its checksum first
+    (tests/test_input_guards.py).
+    """
+    import hashlib
+
+    manifest = path.parent / "manifest.yaml"
+    text = manifest.read_text()
+    start = text.index("  sha256: ", text.index(f"- file: {path.name}"))
+    end = text.index("\n", start)
+    manifest.write_text(text[:start] + f"  sha256: {hashlib.sha256(path.read_bytes()).hexdigest()}" + text[end:])
+
+
 def edit_csv(path: Path, row: int, column: str, value: str) -> None:
     lines = path.read_text().splitlines()
     cols = lines[0].split(",")
@@ -223,6 +249,7 @@ def edit_csv(path: Path, row: int, column: str, value: str) -> None:
     cells[cols.index(column)] = value
     lines[row] = ",".join(cells)
     path.write_text("\n".join(lines) + "\n")
+    resign(path)
 
 
 @pytest.mark.parametrize("column,value,why", [
@@ -244,9 +271,11 @@ def test_a_cut_or_header_only_lap_is_refused(laps):
     path = laps / "test_00.csv"
     text = path.read_text().splitlines()
     path.write_text("\n".join(text[:11]) + "\n")  # the header and 10 rows
+    resign(path)
     with pytest.raises(ValueError, match=r"test_00\.csv: 10 rows ending at t = 0\.09 s, expected the manifest's lap"):
         load_lap(path, load_track("flat"))
     path.write_text(text[0] + "\n")
+    resign(path)
     with pytest.raises(ValueError, match=r"test_00\.csv: 0 data rows, expected a lap"):
         load_lap(path)
 
@@ -259,6 +288,7 @@ def test_a_lap_outside_the_arena_is_refused(laps):
     for r in rows:
         r[cols.index("pz")] = f"{float(r[cols.index('pz')]) + 8:.9g}"  # the whole lap 8 m higher: above the arena
     path.write_text("\n".join([lines[0]] + [",".join(r) for r in rows]) + "\n")
+    resign(path)
     with pytest.raises(ValueError, match=r"lies outside the arena"):
         load_lap(path, load_track("flat"))
 
@@ -347,11 +377,11 @@ def test_fifo_device_and_folder_are_refused_without_blocking(tmp_path):
 
 
 def test_an_oversized_yaml_is_refused_before_parsing(tmp_path, monkeypatch):
-    import bulletrace.files as files
-
     path = tmp_path / "big.yaml"
     path.write_text("name: x\n" + "#" * 5000 + "\n")
-    monkeypatch.setattr(files, "MAX_TEXT_BYTES", 1000)
+    import bulletrace.config as config
+
+    monkeypatch.setattr(config, "MAX_YAML_BYTES", 1000)
     with pytest.raises(ConfigError, match=r"big\.yaml: .*5009 bytes, more than the 1000 allowed"):
         load_yaml(path)
 

@@ -60,7 +60,9 @@ def _main(args) -> None:
         print(VERSUS_LEGEND)
         print(f"wrote {', '.join(s['files'].values())}")
         return
-    w, h, hz = (v if v is not None else d for v, d in zip((args.width, args.height, args.camera_hz), DEFAULT_CAMERA))
+    w = args.width if args.width is not None else DEFAULT_CAMERA[0]
+    h = args.height if args.height is not None else DEFAULT_CAMERA[1]
+    hz = args.camera_hz if args.camera_hz is not None else DEFAULT_CAMERA[2]
     s = run_demo(args.out, args.track, args.lap or "train_00", args.pilot, w, h, hz, laps_dir=args.laps_dir,
                  rerun=rerun)
     lap_time = f"{s['lap_time_s']:.2f} s" if s["lap_time_s"] else "-"
