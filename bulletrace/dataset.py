@@ -15,7 +15,7 @@ Episode file (every array of :class:`bulletrace.types.Episode`, same names)::
     /estimate (N,13)        the drone's own state estimate (only for flights on ``state_source: estimate``)
     /extras/<name>/...      optional per-consumer data (gaze, ...), arrays or groups
     attrs: events (JSON), meta (JSON), summary (JSON), format_version, attrs_sha256
-    every dataset: attr sha256 (of its dtype, shape and bytes; :mod:`bulletrace.checksum`)
+    every dataset: attr sha256 (of its dtype, shape and bytes; :mod:`bulletrace.files`)
 
 Writes are atomic: an interrupted collection leaves at most a ``.tmp`` file, which is
 ignored and overwritten; a re-run skips episodes whose file is complete (see
@@ -40,8 +40,7 @@ from typing import Any
 import h5py
 import numpy as np
 
-from bulletrace.checksum import content_sha256
-from bulletrace.files import host_tag, read_json, tmp_path, write_text_atomic
+from bulletrace.files import content_sha256, host_tag, read_json, tmp_path, write_text_atomic
 from bulletrace.types import Episode
 
 FORMAT_VERSION = 3
@@ -316,7 +315,7 @@ class EpisodeDataset:
         bad = {Path(p).stem for p in self.corrupt}
         old = self.index
         self.index = {k: v for k, v in old.items() if (self.root / f"{k}.h5").exists() and k not in bad}
-        changed = sorted(set(old) - set(self.index))
+        changed = sorted(set(old) - set(self.index) - bad)  # corrupt files: said above
         for p in sorted(self.root.glob("*.h5")):
             if p.stem in bad:
                 continue

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import hashlib
 import json
 import os
 import re
@@ -21,6 +22,8 @@ import stat
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 #: Largest text file read as configuration or settings (YAML, JSON, a manifest): 16 MiB.
 #: The shipped tracks are ~1 KB and a 36-lap manifest ~40 KB; a larger file is a mistake.
@@ -278,3 +281,165 @@ def check_output_path(text: str, kind: str = "folder") -> Path:
     if not os.access(parent, os.W_OK | os.X_OK):
         raise ValueError(f"{p}: {parent} is not writable (expected an output {kind})")
     return p
+
+
+class ChecksumMismatch(ValueError):
+    """Stored and recomputed checksums differ (a damaged file)."""
+
+
+def _feed(h: Any, obj: Any) -> None:
+    if isinstance(obj, (np.ndarray, np.generic)):  # first: np.float64 is also a float
+        _feed_array(h, np.asarray(obj))
+    elif isinstance(obj, bytes):
+        h.update(f"bytes:{len(obj)}:".encode() + obj)
+    elif obj is None or isinstance(obj, (bool, int, str)):
+        h.update(f"{type(obj).__name__}:{obj!r};".encode())
+    elif isinstance(obj, float):
+        h.update(f"float:{obj!r};".encode())
+    elif isinstance(obj, dict):
+        h.update(f"dict:{len(obj)}{{".encode())
+        for key in sorted(obj, key=str):
+            _feed(h, str(key))
+            _feed(h, obj[key])
+        h.update(b"}")
+    elif isinstance(obj, (list, tuple)):
+        h.update(f"list:{len(obj)}[".encode())
+        for v in obj:
+            _feed(h, v)
+        h.update(b"]")
+    elif type(obj).__module__.startswith("torch"):  # a tensor (torch imported only by its users)
+        t = obj.detach().cpu().contiguous()
+        if t.dtype.is_floating_point and t.dtype.itemsize == 2:  # bfloat16 / half: no numpy twin for bf16
+            t = t.float()
+        _feed_array(h, t.numpy())
+    else:
+        raise TypeError(f"cannot checksum a {type(obj).__name__}")
+
+
+def _feed_array(h: Any, a: np.ndarray) -> None:
+    a = np.ascontiguousarray(a)
+    if a.dtype.byteorder == ">":
+        a = a.astype(a.dtype.newbyteorder("<"))
+    h.update(f"array:{a.dtype.str}:{a.shape}[".encode())
+    if a.dtype.kind in "OUS":
+        h.update(repr(a.tolist()).encode())
+    else:
+        h.update(a.tobytes())
+    h.update(b"]")
+
+
+def content_sha256(obj: Any) -> str:
+    """SHA-256 hex digest of a nested structure of plain values, dicts, lists, tensors and arrays."""
+    h = hashlib.sha256()
+    _feed(h, obj)
+    return h.hexdigest()
+
+
+def non_finite(tensors: dict[str, Any]) -> list[str]:
+    """Names of the floating-point tensors or arrays in ``tensors`` holding NaN or ±inf."""
+    bad = []
+    for name, t in tensors.items():
+        if type(t).__module__.startswith("torch"):
+            if t.dtype.is_floating_point and not bool(t.isfinite().all()):
+                bad.append(name)
+        else:
+            a = np.asarray(t)
+            if a.dtype.kind in "fc" and not np.isfinite(a).all():
+                bad.append(name)
+    return bad
+
+
+class CheckpointError(ValueError):
+    """A checkpoint that cannot be used: missing, not a regular file, not a torch file, of another
+    kind, damaged (its content against its sha256), without a checksum, or with non-finite weights.
+    The message is one line naming the file (``<checkpoint>`` for a dict): ``<where>: <problem>``.
+    """
+
+    def __init__(self, where: str, problem: str | None = None):
+        self.source, self.problem = (where, problem) if problem is not None else ("", where)
+        super().__init__(where if problem is None else f"{where}: {problem}")
+
+    def __str__(self) -> str:  # KeyError (a base of a subclass) would quote the message
+        return str(self.args[0])
+
+
+def load_checkpoint_object(source: Any, what: str) -> tuple[Any, str]:
+    """The one way bulletrace reads a torch file: (the object, the name errors give it).
+
+    ``source``: a path (a regular file of at most :data:`MAX_CHECKPOINT_BYTES`), an object with the
+    file's ``data`` bytes and its ``name`` (a worker's Blob), or an already loaded dict. The bytes are
+    read once and unpickled with ``torch.load(weights_only=True)``: tensors and plain values only,
+    never code. :class:`CheckpointError` names the file and ``what`` was expected. Check the result
+    with :func:`verify_checkpoint`.
+    """
+    import io
+    import pickle
+    import zipfile
+
+    import torch  # heavy: imported by the readers of checkpoints only
+
+    if isinstance(source, dict):
+        return source, "<checkpoint>"
+    if hasattr(source, "data") and hasattr(source, "name"):
+        data, where = bytes(source.data), str(source.name)
+    else:
+        where = str(source)
+        if not Path(source).exists():
+            raise _not_found(where, what)
+        if Path(source).is_dir():
+            raise CheckpointError(where, f"expected {what}; it is a directory")
+        try:
+            data = read_bytes(source, what, MAX_CHECKPOINT_BYTES)
+        except UnsafeFileError as e:
+            problem = str(e).split(": ", 1)[-1].replace(f" (expected {what})", "")
+            raise CheckpointError(where, f"expected {what}; {problem}") from None
+    if not data:
+        raise CheckpointError(where, f"expected {what}; the file is empty")
+    try:
+        return torch.load(io.BytesIO(data), map_location="cpu", weights_only=True), where
+    except MemoryError:
+        raise
+    except Exception as e:  # torch / pickle / zip errors of every kind for a damaged or foreign file
+        if not zipfile.is_zipfile(io.BytesIO(data)):
+            problem = (f"it is not a torch file: torch.load cannot read these {len(data)} bytes "
+                       f"({type(e).__name__}); text, other binary data or a truncated checkpoint?")
+        elif isinstance(e, pickle.UnpicklingError) and "weights only" in str(e).lower():
+            problem = ("it is a torch file holding Python objects other than tensors and plain types "
+                       "(dict, list, str, numbers), which are not loaded")
+        else:
+            first = str(e).splitlines()[0][:200] if str(e) else ""
+            problem = f"it is a damaged torch file ({type(e).__name__}: {first})"
+        raise CheckpointError(where, f"expected {what}; {problem}") from None
+
+
+class CheckpointNotFoundError(CheckpointError, FileNotFoundError):
+    """No file at the checkpoint path (also a :class:`FileNotFoundError`)."""
+
+
+def _not_found(where: str, what: str) -> CheckpointNotFoundError:
+    return CheckpointNotFoundError(where, f"expected {what}; no such file")
+
+
+def verify_checkpoint(ckpt: dict[str, Any], where: str, digest: Any, what: str, weights: Any = None) -> None:
+    """The checks every checkpoint passes after :func:`load_checkpoint_object`: its stored
+    ``sha256`` equals ``digest(ckpt)`` (a missing one is refused: damage could not be detected; the
+    commands' ``--trust-unsigned`` signs a copy) and every tensor of ``weights`` (default its
+    ``state_dict``) is finite. ``digest`` None: the file format carries no checksum (a foreign
+    state dict, e.g. pretrained ImageNet weights): only the finite check.
+    """
+    if digest is not None:
+        stored = ckpt.get("sha256")
+        if not isinstance(stored, str):
+            raise CheckpointError(where, f"{what} that carries no checksum, so damage cannot be detected: refused. "
+                                         "If you trust the file, pass --trust-unsigned (a signed copy is used)")
+        try:
+            actual = digest(ckpt)
+        except TypeError as e:
+            raise CheckpointError(where, f"not {what} (a field that is not a checkpoint value: {e})") from None
+        if actual != stored:
+            raise CheckpointError(where, "damaged file: the checkpoint's content does not match its sha256 "
+                                         f"(stored {stored[:12]}, computed {actual[:12]})")
+    bad = non_finite(ckpt.get("state_dict", {}) if weights is None else weights)
+    if bad:
+        raise CheckpointError(where, f"non-finite weights (NaN or inf) in {', '.join(bad[:5])}"
+                                     f"{' ...' if len(bad) > 5 else ''}")

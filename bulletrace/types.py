@@ -215,3 +215,23 @@ class FlightResult(TypedDict):
     episode: Episode
     row: dict[str, Any]
     extras: dict[str, Any] | None
+
+
+#: What a command is: collective thrust (m/s², along the body z axis) and body rates (rad/s, body frame).
+COMMAND_EXPECTED = "4 finite numbers (c m/s², ωx, ωy, ωz rad/s)"
+
+
+def checked_command(command: Any, what: str = "command", note: str = "") -> np.ndarray:
+    """``command`` as a (4,) float array; ValueError naming ``what`` and the entry otherwise (e.g.
+    ``command[2]: expected a finite number, got nan``); ``note`` is added to a non-finite entry's message.
+    """
+    try:
+        cmd = np.asarray(command, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{what}: expected {COMMAND_EXPECTED}, got {command!r}") from None
+    if cmd.shape != (4,):
+        raise ValueError(f"{what}: expected {COMMAND_EXPECTED}, got shape {cmd.shape}")
+    if not np.isfinite(cmd).all():
+        i = int(np.flatnonzero(~np.isfinite(cmd))[0])
+        raise ValueError(f"{what}[{i}]: expected a finite number{note}, got {cmd[i]}")
+    return cmd

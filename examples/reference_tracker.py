@@ -5,7 +5,7 @@ reference with PD feedback on the position and velocity error plus the reference
 through bulletrace's attitude law. It sees the true position, so it is a baseline, not a vision
 controller. Evaluate it exactly as the study evaluates the shipped models:
 
-  python tools/fly.py --policy examples.reference_tracker:factory --laps test --reps 3 --workers 2
+  bulletrace fly --policy examples.reference_tracker:factory --laps test --reps 3 --workers 2
   bulletrace fly --policy examples.reference_tracker:factory --laps test_00     # from an install
 
 (run from the checkout's root, so that ``examples`` imports; results.json, the table, the Wilson

@@ -21,15 +21,10 @@ class HoverPolicy:
 
 
 def tool(name: str):
-    """The module of ``tools/<name>.py`` (its ``build_parser`` and ``main``), loaded from the checkout."""
-    import importlib.util
-    from pathlib import Path
+    """The module of command ``name`` (``fly``, ``make_track``, …: its ``build_parser`` and ``main``)."""
+    from bulletrace.commands import load
 
-    path = Path(__file__).resolve().parent.parent / "tools" / f"{name}.py"
-    spec = importlib.util.spec_from_file_location(f"tool_{name}", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load(name.replace("_", "-"))
 
 
 def hover_factory() -> HoverPolicy:

@@ -18,7 +18,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from test_parallel import EVAL, ORACLE, assert_same_episodes, kill_when_busy, worker_pids  # noqa: E402
 
 from bulletrace.evaluation.protocol import evaluate  # noqa: E402
-from bulletrace.parallel import Backend  # noqa: E402
+from bulletrace.pool.parallel import Backend  # noqa: E402
 
 
 def main(reference: Path, work: Path) -> dict:

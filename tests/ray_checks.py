@@ -25,7 +25,7 @@ from test_parallel import EVAL, ORACLE, assert_same_episodes, kill_when_busy, ra
 
 from bulletrace.evaluation.protocol import EvalConfig, evaluate  # noqa: E402
 from bulletrace.flights.collect import CollectConfig, collect  # noqa: E402
-from bulletrace.parallel import Backend, is_loopback, ray_session, run_parallel  # noqa: E402
+from bulletrace.pool.parallel import Backend, is_loopback, ray_session, run_parallel  # noqa: E402
 
 
 def listening_sockets() -> list[list]:

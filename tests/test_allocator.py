@@ -1,11 +1,11 @@
-"""The heap keeps freed memory for reuse (bulletrace.allocator): a training step of the feature-track
+"""The heap keeps freed memory for reuse (bulletrace.pool.allocator): a training step of the feature-track
 branch, which allocates and frees a few MiB of activations each step, faults its memory in at least
 fourfold less often; BULLETRACE_HEAP=default leaves glibc's defaults."""
 
 import pytest
 
-from bulletrace.allocator import OPT_OUT_ENV, glibc_mallopt, keep_freed_memory
-from bulletrace.apps.bench_allocator import step_in_fresh_process
+from bulletrace.bench.allocator import step_in_fresh_process
+from bulletrace.pool.allocator import OPT_OUT_ENV, glibc_mallopt, keep_freed_memory
 
 
 @pytest.mark.skipif(glibc_mallopt() is None, reason="not glibc: the allocator's settings do not apply")

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bulletrace.vision.attention_maps import (
+from bulletrace.vision.attention.maps import (
     attention_map,
     attention_map_with_validity,
     attention_maps_for_frames,

@@ -9,9 +9,9 @@ import torch
 
 from bulletrace.dataset import write_episode
 from bulletrace.flights.rollout import Episode
-from bulletrace.vision.attention_encoder import AttentionEncoder
-from bulletrace.vision.attention_maps import attention_maps_for_frames, scale_gaze_px
-from bulletrace.vision.attention_net import (
+from bulletrace.vision.attention.encoder import AttentionEncoder
+from bulletrace.vision.attention.maps import attention_maps_for_frames, scale_gaze_px
+from bulletrace.vision.attention.net import (
     AttentionNet,
     AttentionNetConfig,
     kl_loss,
@@ -20,7 +20,7 @@ from bulletrace.vision.attention_net import (
     preprocess,
     weights_sha256,
 )
-from bulletrace.vision.attention_train import (
+from bulletrace.vision.attention.train import (
     AttentionDataset,
     AugmentConfig,
     TrainConfig,
@@ -348,7 +348,7 @@ def test_training_writes_checkpoints_and_resumes_exactly(tiny_data, tmp_path, mo
     for k in a:
         torch.testing.assert_close(a[k], b[k], rtol=1e-5, atol=1e-6, msg=k)
     # Interrupted mid-epoch (after the 3rd step of epoch 1), then resumed: the same weights again.
-    import bulletrace.vision.attention_train as at
+    import bulletrace.vision.attention.train as at
 
     calls = {"n": 0}
 
@@ -419,7 +419,7 @@ def test_evaluation_baselines_and_outputs(tiny_data, tmp_path):
 
 def test_pooled_map_features_centroid_and_spread():
     """A map with all its mass on two pixels: pooled values, centroid and spread by hand."""
-    from bulletrace.vision.attention_encoder import pooled_map_features
+    from bulletrace.vision.attention.encoder import pooled_map_features
 
     maps = torch.zeros(1, 1, 38, 50, dtype=torch.float64)
     # Pooled 2x2 to 19x25: cells (row 4, col 5) and (row 4, col 15) get half the mass each.
@@ -435,7 +435,7 @@ def test_pooled_map_features_centroid_and_spread():
 
 
 def test_map_features_mode_of_the_encoder():
-    from bulletrace.vision.attention_encoder import pooled_map_features
+    from bulletrace.vision.attention.encoder import pooled_map_features
 
     g = torch.Generator().manual_seed(0)
     net = AttentionNet(AttentionNetConfig(input_size=(120, 160)), generator=g)

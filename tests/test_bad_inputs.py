@@ -36,8 +36,8 @@ from bulletrace.sim.track import (
     load_track,
 )
 from bulletrace.sim.world import QuadState, World, WorldConfig
-from bulletrace.vision.attention_encoder import AttentionEncoder
-from bulletrace.vision.attention_net import (
+from bulletrace.vision.attention.encoder import AttentionEncoder
+from bulletrace.vision.attention.net import (
     AttentionNet,
     AttentionNetConfig,
     CheckpointError,

@@ -1,11 +1,11 @@
-"""The encoder's arithmetic floor (tools/bench.py --only floor) counts multiply-accumulates right."""
+"""The encoder's arithmetic floor (bulletrace bench --only floor) counts multiply-accumulates right."""
 
 import pytest
 import torch
 from torch import nn
 
-from bulletrace.apps.bench_floor import count_macs
-from bulletrace.vision.attention_net import AttentionNet, AttentionNetConfig
+from bulletrace.bench.floor import count_macs
+from bulletrace.vision.attention.net import AttentionNet, AttentionNetConfig
 
 
 def test_count_macs_of_a_known_convolution_and_dense_layer():

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from bulletrace.apps import bench_gpd
+from bulletrace.bench import gpd as bench_gpd
 
 
 def test_the_scene_given_to_the_other_simulator_is_the_tracks_gates():

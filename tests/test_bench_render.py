@@ -1,4 +1,4 @@
-"""The render benchmark's plumbing (tools/bench.py --only render): hiding bodies hides them and puts
+"""The render benchmark's plumbing (bulletrace bench --only render): hiding bodies hides them and puts
 them back (within 1e-12: PyBullet normalises quaternions), the groups hold every body, and the
 figures come out (their values are measurements, not asserted)."""
 
@@ -6,7 +6,7 @@ import numpy as np
 import pybullet as pb
 import pytest
 
-from bulletrace.apps.bench_render import bench_render, body_groups, lap_views, moved_out_of_view
+from bulletrace.bench.render import bench_render, body_groups, lap_views, moved_out_of_view
 from bulletrace.sim.camera import CameraConfig
 from bulletrace.sim.world import World, WorldConfig
 

@@ -1,4 +1,4 @@
-"""The round-split table (``tools/bench.py --rounds``) reads DAgger logs' times; foreign folders are refused."""
+"""The round-split table (``bulletrace bench --rounds``) reads DAgger logs' times; foreign folders are refused."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ import json
 import pytest
 from helpers import tool as load_tool
 
-from bulletrace.apps import cli
-from bulletrace.apps.bench_rounds import format_round_split, round_split
+from bulletrace.bench.rounds import format_round_split, round_split
+from bulletrace.commands import cli
 
 pytestmark = pytest.mark.unit
 

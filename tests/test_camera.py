@@ -277,7 +277,7 @@ def test_room_setting_is_validated():
 
 
 def _clip_reference(poly: np.ndarray, normal: np.ndarray, offset: float) -> np.ndarray:
-    """Sutherland-Hodgman on a half-plane x @ normal >= offset, in numpy (the painter's before issue 23)."""
+    """Sutherland-Hodgman on a half-plane x @ normal >= offset, in numpy (the painter's before it was vectorised)."""
     side = poly @ normal - offset
     out = []
     for i in range(len(poly)):
@@ -318,7 +318,7 @@ def test_room_polygon_clipping_matches_sutherland_hodgman():
 
 
 def _visible_polygon_reference(painter, face, centre, r_wc):
-    """RoomPainter._visible_polygon as it was in numpy (before issue 23), for the comparison below."""
+    """RoomPainter._visible_polygon as it was in numpy (before it was vectorised), for the comparison below."""
     from bulletrace.sim.room import TINY_PIXEL_OFFSET
 
     c, K = painter.model.cfg, painter.model.K

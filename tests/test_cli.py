@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 from helpers import tool as load_tool
 
-from bulletrace.apps import cli
+from bulletrace.commands import cli
 
 pytestmark = pytest.mark.unit  # make test-fast
 
@@ -22,7 +22,7 @@ ROOT = Path(__file__).resolve().parent.parent
 CASES = [
     ("collect", ["--workers", "0"], "--workers: expected an integer >= 1, got 0"),
     ("collect", ["--workers", "-3"], "--workers: expected an integer >= 1"),
-    ("collect", ["--seed", "-1"], r"--seed: expected a seed in \[0, 2\*\*32\)"),
+    ("collect", ["--seed", "-1"], r"--seed: expected an integer in \[0, 2\*\*32\) \(a seed\)"),
     ("collect", ["--seed", "1e3"], "--seed: expected an integer"),
     ("collect", ["--perturb-vel", "inf"], "--perturb-vel: expected a finite number"),
     ("collect", ["--perturb-pos", "nan"], "--perturb-pos: expected a finite number"),
@@ -31,8 +31,8 @@ CASES = [
     ("collect", ["--reps", "two"], "--reps: expected an integer, got 'two'"),
     ("collect", ["--camera-hz", "0"], r"--camera-hz: expected a rate in \(0, 100\] Hz"),
     ("collect", ["--camera-hz", "900"], r"--camera-hz: expected a rate in \(0, 100\] Hz, got 900"),
-    ("collect", ["--width", "0"], r"--width: expected an image side in \[8, 2048\] px"),
-    ("collect", ["--width", "1000000"], r"--width: expected an image side in \[8, 2048\] px, got 1000000"),
+    ("collect", ["--width", "0"], r"--width: expected an image width in \[8, 2048\] px"),
+    ("collect", ["--width", "1000000"], r"--width: expected an image width in \[8, 2048\] px, got 1000000"),
     ("collect", ["--reps", "100000000000000000000000"], r"--reps: expected an integer in \[1, 1000\]"),
     ("collect", ["--mode", "fly"], "--mode: invalid choice"),
     ("collect", ["--laps", "train_99"], r"unknown laps or splits for track 'flat': \['train_99'\]"),
@@ -120,7 +120,7 @@ def test_user_mistake_gives_one_line(tool, args, message, tmp_path, capsys):
 
 
 def test_debug_shows_the_traceback():
-    res = subprocess.run([sys.executable, str(ROOT / "tools" / "collect.py"), "--laps", "nope", "--out",
+    res = subprocess.run([sys.executable, "-m", "bulletrace", "collect", "--laps", "nope", "--out",
                           "/tmp/bulletrace_never_written", "--debug"], capture_output=True, text=True, cwd=ROOT)
     assert res.returncode == 2 and "Traceback" in res.stderr and "unknown laps" in res.stderr
     assert not Path("/tmp/bulletrace_never_written").exists()
@@ -205,7 +205,7 @@ def test_an_error_starts_on_its_own_line_after_a_progress_bar(capsys):
     """A bar left open by the failing work is closed first: the error is a line of its own."""
     from tqdm import tqdm
 
-    from bulletrace.apps import cli
+    from bulletrace.commands import cli
 
     def main(args):
         bar = tqdm(total=3, desc="work")
@@ -226,7 +226,7 @@ def test_random_tracks_takes_the_backend_options_and_a_shipped_name():
 
 def test_estimator_check_takes_lap_names_like_fly(tmp_path):
     """estimator_check.py --laps takes lap names of --track (and still CSV paths); an unknown name is one line."""
-    from bulletrace.apps import cli
+    from bulletrace.commands import cli
 
     mod = load_tool("estimator_check")
     out = tmp_path / "r.json"

@@ -51,7 +51,7 @@ def test_replay_with_camera_features_and_gaze(tmp_path):
 def test_collection_killed_with_sigkill_mid_write_resumes(tmp_path):
     """SIGKILL while an episode file is being written (frames make each write take ~0.3 s)."""
     out = tmp_path / "ds"
-    cmd = [sys.executable, str(ROOT / "tools" / "collect.py"), "--out", str(out), "--laps", "train_02", "train_03",
+    cmd = [sys.executable, "-m", "bulletrace", "collect", "--out", str(out), "--laps", "train_02", "train_03",
            "train_04", "--workers", "1", "--camera", "--camera-hz", "10"]
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env, cwd=ROOT)

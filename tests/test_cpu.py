@@ -3,7 +3,7 @@ without it in hardware is said in one line."""
 
 import pytest
 
-from bulletrace.cpu import cpu_flags, native_bfloat16, precision_notice
+from bulletrace.learning.cpu import cpu_flags, native_bfloat16, precision_notice
 
 pytestmark = pytest.mark.unit
 
@@ -47,7 +47,7 @@ def test_dagger_says_the_notice_before_it_starts(tmp_path, monkeypatch, capsys, 
     from bulletrace.learning.dagger_config import preset_config
 
     (tmp_path / "cpuinfo").write_text(cpuinfo)
-    monkeypatch.setattr("bulletrace.cpu.CPUINFO", tmp_path / "cpuinfo")
+    monkeypatch.setattr("bulletrace.learning.cpu.CPUINFO", tmp_path / "cpuinfo")
 
     def stop(workers):
         raise _Stop  # the run's first step after the notice: nothing is flown or trained

@@ -216,7 +216,7 @@ def test_tiny_dagger_end_to_end(tiny_run):
 
 def test_dagger_killed_mid_round_resumes(tmp_path):
     out = tmp_path / "run"
-    cmd = [sys.executable, str(ROOT / "tools" / "train_controller.py"), "--branch", "none", "--preset", "tiny",
+    cmd = [sys.executable, "-m", "bulletrace", "train-controller", "--branch", "none", "--preset", "tiny",
            "--workers", "1", "--out", str(out)]
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env, cwd=ROOT)
@@ -241,7 +241,7 @@ def test_dagger_killed_mid_round_resumes(tmp_path):
 
 def test_fly_tool_on_the_tiny_controller(tiny_run, tmp_path):
     out, _ = tiny_run
-    res = subprocess.run([sys.executable, str(ROOT / "tools" / "fly.py"), "--ckpt", str(out / "latest.pt"),
+    res = subprocess.run([sys.executable, "-m", "bulletrace", "fly", "--ckpt", str(out / "latest.pt"),
                           "--laps", "test_03", "--workers", "1", "--width", "160", "--height", "120",
                           "--camera-hz", "10", "--out", str(tmp_path / "fly")], capture_output=True, text=True,
                          cwd=ROOT)
@@ -254,7 +254,7 @@ def test_fly_tool_on_the_tiny_controller(tiny_run, tmp_path):
     for f in ("fpv.mp4", "top_down.png"):
         assert (tmp_path / "fly" / f).stat().st_size > 1000, f
     # The same folder with other settings is refused, naming what differs.
-    again = subprocess.run([sys.executable, str(ROOT / "tools" / "fly.py"), "--ckpt", str(out / "latest.pt"),
+    again = subprocess.run([sys.executable, "-m", "bulletrace", "fly", "--ckpt", str(out / "latest.pt"),
                             "--laps", "test_03", "--reps", "2", "--workers", "1", "--width", "160", "--height", "120",
                             "--camera-hz", "10", "--out", str(tmp_path / "fly")], capture_output=True, text=True,
                            cwd=ROOT)
@@ -262,9 +262,9 @@ def test_fly_tool_on_the_tiny_controller(tiny_run, tmp_path):
     assert "'repetitions': 1" in again.stderr
     # A user's mistakes: one line, exit 2, nothing left behind.
     for args, msg in ((["--ckpt", str(tmp_path / "nope.pt")], "no such file"),
-                      (["--ckpt", str(ROOT / "README.md")], "not a readable controller checkpoint"),
+                      (["--ckpt", str(ROOT / "README.md")], "controller checkpoint .pt; it is not a torch file"),
                       (["--ckpt", "expert", "--reps", "0"], "--reps: expected an integer in [1, 1000]")):
-        bad = subprocess.run([sys.executable, str(ROOT / "tools" / "fly.py"), *args, "--out", str(tmp_path / "bad")],
+        bad = subprocess.run([sys.executable, "-m", "bulletrace", "fly", *args, "--out", str(tmp_path / "bad")],
                              capture_output=True, text=True, cwd=ROOT)
         assert bad.returncode == 2 and msg in bad.stderr and "Traceback" not in bad.stderr, (args, bad.stderr)
         assert len(bad.stderr.strip().splitlines()) == 1
@@ -272,7 +272,7 @@ def test_fly_tool_on_the_tiny_controller(tiny_run, tmp_path):
 
 
 def test_side_by_side_holds_the_shorter_video_dimmed():
-    from bulletrace.apps.versus import side_by_side
+    from bulletrace.evaluation.versus import side_by_side
 
     left = [np.full((4, 6, 3), 200, np.uint8)] * 3
     right = [np.full((5, 2, 3), 100, np.uint8)] * 5
@@ -288,7 +288,7 @@ def test_versus_demo_on_the_tiny_controller(tiny_run, tmp_path):
     """The demo flies the controller and the expert on one lap and shows both."""
     import cv2
 
-    from bulletrace.apps.versus import run_versus, versus_table
+    from bulletrace.evaluation.versus import run_versus, versus_table
 
     out, _ = tiny_run
     s = run_versus(str(out / "latest.pt"), tmp_path / "demo", lap="test_03", width=160, height=120,
@@ -334,7 +334,7 @@ def test_daggers_training_step_is_the_declared_networks_step(branch):
     """
     import torch
 
-    from bulletrace.apps.bench_training import as_declared, random_batch, spelled_out
+    from bulletrace.bench.training import as_declared, random_batch, spelled_out
     from bulletrace.control.dda import DDANet
     from bulletrace.learning.training import make_optimizer, train_step
 
@@ -372,7 +372,7 @@ def test_bfloat16_training_step_runs_the_image_front_in_bfloat16_and_the_rest_in
     """
     import torch
 
-    from bulletrace.apps.bench_training import random_batch
+    from bulletrace.bench.training import random_batch
     from bulletrace.control.dda import DDANet
     from bulletrace.learning.training import make_optimizer, train_step
 

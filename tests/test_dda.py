@@ -24,7 +24,7 @@ from bulletrace.sim.camera import CameraConfig
 from bulletrace.sim.track import load_track
 from bulletrace.sim.world import World, WorldConfig
 from bulletrace.trajectory import load_lap
-from bulletrace.vision.attention_net import AttentionNet, AttentionNetConfig, make_checkpoint
+from bulletrace.vision.attention.net import AttentionNet, AttentionNetConfig, make_checkpoint
 from bulletrace.vision.frontend import TracksFrontEnd
 
 pytestmark = pytest.mark.unit  # make test-fast
@@ -101,7 +101,7 @@ def test_windows_as_distinct_frames_give_the_spelled_out_windows_command_and_gra
     windows spelled out step by step: values and every gradient within float rounding. The windows
     repeat frames as at 25 Hz ticks and a 15 Hz camera, and one frame is shared by two windows.
     """
-    from bulletrace.apps.bench_training import window_frames
+    from bulletrace.bench.training import window_frames
 
     torch.manual_seed(5)
     net = DDANet(DDAConfig(branch=branch, image_size=(24, 32)))
@@ -282,8 +282,8 @@ def test_bad_checkpoints_are_refused_by_name(tmp_path, attention_ckpt):
     for name in ("bad_branch.pt", "no_attention.pt", "tampered.pt", "wrong_shapes.pt"):  # consistent files:
         cases[name]["sha256"] = controller_sha256(cases[name])  # what refuses them is the check under test
     messages = {
-        "missing.pt": "no such file", "empty.pt": "not a readable controller checkpoint",
-        "random.pt": "not a readable controller checkpoint", "text.pt": "not a readable controller checkpoint",
+        "missing.pt": "no such file", "empty.pt": "expected a controller checkpoint .pt; the file is empty",
+        "random.pt": "it is not a torch file", "text.pt": "it is not a torch file",
         "foreign.pt": "kind is None", "attention.pt": "kind is 'attention_net'.*attention checkpoint",
         "no_config.pt": "lacks the 'config' field", "bad_branch.pt": "config.branch",
         "no_attention.pt": "without its attention network", "tampered.pt": "does not match attention_sha256",
@@ -302,7 +302,7 @@ def test_bad_checkpoints_are_refused_by_name(tmp_path, attention_ckpt):
     torch.save(good, data)
     raw = data.read_bytes()
     data.write_bytes(raw[: len(raw) // 2])
-    with pytest.raises(CheckpointError, match="c.pt: not a readable"):
+    with pytest.raises(CheckpointError, match="c.pt: expected a controller checkpoint .pt; it is not a torch file"):
         load_controller(data)
 
 

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from bulletrace.config import ConfigError, from_mapping
+from bulletrace.estimation.ekf import ErrorStateEkf, EstimatorConfig
 from bulletrace.evaluation.estimator_check import run_on_reference
 from bulletrace.geometry import GRAVITY, attitude_error_deg, quat_exp, quat_mul, quat_to_rot, rot_to_quat
-from bulletrace.sim.estimation import ErrorStateEkf, EstimatorConfig
 from bulletrace.sim.sensors import PoseSensorConfig, SensorConfig, SensorSuite
 
 
@@ -193,15 +193,11 @@ def test_bad_estimator_config_names_the_field(field, value, expected):
 def test_estimator_check_tool_prints_and_writes_json(tmp_path, capsys):
     import importlib.util
     import json
-    from pathlib import Path
 
-    from bulletrace.apps import cli
+    from bulletrace.commands import cli
     from bulletrace.trajectory import LAPS_DIR
 
-    root = Path(__file__).resolve().parent.parent
-    spec = importlib.util.spec_from_file_location("tool_estimator_check", root / "tools" / "estimator_check.py")
-    tool = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(tool)
+    tool = importlib.import_module("bulletrace.commands.estimator_check")
     lines = (LAPS_DIR / "flat" / "test_00.csv").read_text().splitlines()
     short = tmp_path / "short.csv"  # the first 1.5 s of a flat lap
     short.write_text("\n".join(lines[:152]) + "\n")

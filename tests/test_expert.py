@@ -1,5 +1,5 @@
 """The MPC expert flies reference laps in the PyBullet world (motor lag on): a small version of
-``python tools/check_expert.py`` (which flies all 36 laps, and each 10 times perturbed)."""
+``bulletrace check-expert`` (which flies all 36 laps, and each 10 times perturbed)."""
 
 import numpy as np
 import pytest

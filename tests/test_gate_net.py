@@ -46,7 +46,7 @@ def test_checkpoint_round_trip_and_damage(tmp_path):
     with pytest.raises(ValueError, match="does not match its sha256"):
         load_gate_net(tmp_path / "bad.pt")
     (tmp_path / "junk.pt").write_bytes(b"not a checkpoint")
-    with pytest.raises(ValueError, match="not a GateNet checkpoint"):
+    with pytest.raises(ValueError, match="expected a GateNet checkpoint .pt; it is not a torch file"):
         load_gate_net(tmp_path / "junk.pt")
 
 
@@ -123,9 +123,9 @@ def test_the_video_draws_the_measured_gate_where_the_camera_sees_it():
 def test_a_gate_net_controller_flies_with_the_camera_its_gate_net_saw(tmp_path):
     """fly/versus set the camera of a controller that embeds a GateNet from the GateNet's training
     frames (here 120×160 recorded in its info), at the network's rate; others keep what is given."""
-    from bulletrace.apps.fly import trained_camera
     from bulletrace.control.controller import controller_checkpoint, save_controller, with_gate_net
     from bulletrace.control.dda import DDAConfig, DDANet
+    from bulletrace.evaluation.fly import trained_camera
 
     torch.manual_seed(0)
     rung = save_controller(tmp_path / "rung.pt", controller_checkpoint(DDANet(DDAConfig(branch="none",
@@ -142,9 +142,9 @@ def test_a_tracks_controller_flies_with_the_camera_of_its_dagger_run(tmp_path, c
     frame as rendered), said in one line when it replaces a camera asked for (left to the
     controller, None: nothing to say); an image controller, and a tracks checkpoint that records
     no camera, fly as given."""
-    from bulletrace.apps.fly import trained_camera
     from bulletrace.control.controller import controller_checkpoint, save_controller
     from bulletrace.control.dda import DDAConfig, DDANet
+    from bulletrace.evaluation.fly import trained_camera
 
     run = {"round": 4, "config": {"width": 200, "height": 150, "camera_hz": 20.0}}
     paths = {}
@@ -209,10 +209,9 @@ def test_small_frames_are_enlarged_for_the_video_and_the_ring_follows():
 
 
 def test_a_visual_branch_on_a_gate_rung_flies_with_both_front_ends(tmp_path):
-    """The comparison's controllers (issue 19): an image-branch network trained on a gate rung, with
+    """The comparison's controllers (ours): an image-branch network trained on a gate rung, with
     GateNet beside its front end: one frame gives both outputs, the camera is its DAgger run's (not
     GateNet's), and a rung without a recorded training camera is refused."""
-    from bulletrace.apps.fly import trained_camera
     from bulletrace.control.controller import (
         CheckpointError,
         controller_checkpoint,
@@ -221,6 +220,7 @@ def test_a_visual_branch_on_a_gate_rung_flies_with_both_front_ends(tmp_path):
         with_gate_net,
     )
     from bulletrace.control.dda import DDAConfig, DDANet
+    from bulletrace.evaluation.fly import trained_camera
     from bulletrace.vision.frontend import CombinedFrontEnd
 
     torch.manual_seed(0)

@@ -6,7 +6,7 @@ import pytest
 from bulletrace.sim.camera import CameraConfig, CameraModel
 from bulletrace.sim.track import load_track
 from bulletrace.trajectory import lap_dir, load_lap
-from bulletrace.vision.gaze import GazeConfig, load_gaze_log, model_gaze
+from bulletrace.vision.attention.gaze import GazeConfig, load_gaze_log, model_gaze
 
 pytestmark = pytest.mark.unit  # make test-fast
 

@@ -8,8 +8,8 @@ import torch
 
 
 def _encoders(tmp_path, monkeypatch):
-    from bulletrace.vision.attention_encoder import AttentionEncoder
-    from bulletrace.vision.attention_net import AttentionNet, AttentionNetConfig
+    from bulletrace.vision.attention.encoder import AttentionEncoder
+    from bulletrace.vision.attention.net import AttentionNet, AttentionNetConfig
 
     monkeypatch.setenv("BULLETRACE_CACHE", str(tmp_path))
     torch.manual_seed(0)
@@ -76,8 +76,8 @@ def test_the_8_bit_encoder_gives_the_features_within_a_few_per_cent(tmp_path, mo
     float32's, and the quantised model is cached."""
     pytest.importorskip("onnxruntime", reason="the onnx extra (part of .[dev])")
     from bulletrace.study.model_cards import MODELS_DIR
-    from bulletrace.vision.attention_encoder import AttentionEncoder, calibration_frames
-    from bulletrace.vision.attention_net import model_from_checkpoint
+    from bulletrace.vision.attention.encoder import AttentionEncoder, calibration_frames
+    from bulletrace.vision.attention.net import model_from_checkpoint
 
     monkeypatch.setenv("BULLETRACE_CACHE", str(tmp_path))
     net = model_from_checkpoint(MODELS_DIR / "attention_net.pt")

@@ -158,7 +158,7 @@ def test_an_unflyable_line_names_the_limit_and_the_gate(tmp_path):
 
 
 def test_path_error_measures_the_distance_to_the_path_not_the_clock():
-    from bulletrace.apps.versus import path_error
+    from bulletrace.evaluation.versus import path_error
     from bulletrace.sim.track import load_track
     from bulletrace.trajectory import lap_dir, load_lap
 
@@ -180,7 +180,7 @@ def test_help_says_each_default_once():
 
 
 def test_an_attention_checkpoint_without_a_checksum_is_refused(tmp_path):
-    from bulletrace.vision.attention_net import CheckpointError, load_checkpoint
+    from bulletrace.vision.attention.net import CheckpointError, load_checkpoint
 
     ck = torch.load(ROOT / "models" / "attention_net.pt", weights_only=True)
     ck.pop("sha256")

@@ -17,7 +17,6 @@ import pytest
 import torch
 import yaml
 
-from bulletrace.checksum import content_sha256
 from bulletrace.config import ConfigError, load_yaml
 from bulletrace.control.controller import (
     CheckpointError,
@@ -26,12 +25,13 @@ from bulletrace.control.controller import (
     save_controller,
 )
 from bulletrace.dataset import CorruptEpisodeError, EpisodeDataset, read_episode, write_episode
+from bulletrace.files import content_sha256
 from bulletrace.sim.track import WORLDS_DIR, load_track
 from bulletrace.tables import record_settings
 from bulletrace.trajectory import load_lap, read_manifest
 from bulletrace.types import Episode
-from bulletrace.vision.attention_net import CheckpointError as AttentionCheckpointError
-from bulletrace.vision.attention_net import load_checkpoint
+from bulletrace.vision.attention.net import CheckpointError as AttentionCheckpointError
+from bulletrace.vision.attention.net import load_checkpoint
 
 pytestmark = pytest.mark.unit  # make test-fast
 
@@ -90,7 +90,7 @@ def test_non_finite_weights_are_refused_at_load_naming_the_checkpoint(tmp_path):
 
 def test_a_format_1_checkpoint_is_refused_and_trusted_only_through_a_signed_copy(tmp_path, monkeypatch, capsys):
     """Relabelled format 1, checksum removed, weights x1000: refused; --trust-unsigned flies a signed copy."""
-    from bulletrace.apps import cli
+    from bulletrace.commands import cli
 
     ck = torch.load(MODELS / "oracle.pt", weights_only=True)
     ck.pop("sha256")
@@ -112,7 +112,7 @@ def test_a_format_1_checkpoint_is_refused_and_trusted_only_through_a_signed_copy
 def test_a_damaged_checkpoint_is_one_line_in_fly(tmp_path, capsys):
     from helpers import tool
 
-    from bulletrace.apps import cli
+    from bulletrace.commands import cli
 
     bad = tmp_path / "oracle.pt"
     shutil.copyfile(MODELS / "oracle.pt", bad)

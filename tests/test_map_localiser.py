@@ -1,4 +1,4 @@
-"""The map localiser (issue 19): dead reckoning exact for constant acceleration, noisy gate
+"""The map localiser (ours): dead reckoning exact for constant acceleration, noisy gate
 measurements averaged, outliers and far gates refused, and the gatemap10 rung built from it
 carries no true position."""
 
@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from bulletrace.control.privileged import features_from_measurement, gate_centre_body
+from bulletrace.estimation.map_localiser import LocaliserConfig, MapLocaliser
 from bulletrace.geometry import quat_from_yaw, quat_to_rot
 from bulletrace.sim.track import load_track
-from bulletrace.vision.map_localiser import LocaliserConfig, MapLocaliser
 
 pytestmark = pytest.mark.unit
 

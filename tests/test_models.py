@@ -11,7 +11,7 @@ import torch
 from bulletrace.control.controller import load_controller
 from bulletrace.sim.camera import CameraConfig, CameraModel
 from bulletrace.study.model_cards import shipped
-from bulletrace.vision.attention_encoder import AttentionEncoder
+from bulletrace.vision.attention.encoder import AttentionEncoder
 
 MODELS = Path(__file__).resolve().parent.parent / "models"
 EXPECTED = {"attention_net", "attention", "tracks", "image", "none", "oracle", "oracle_mixed", "ladder_line_gate10",

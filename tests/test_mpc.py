@@ -13,7 +13,7 @@ import warnings
 import numpy as np
 import pytest
 
-from bulletrace.apps.bench_mpc import SinusoidReference, benchmark_mpc, simulate_model
+from bulletrace.bench.mpc import SinusoidReference, benchmark_mpc, simulate_model
 from bulletrace.config import ConfigError, from_mapping
 from bulletrace.control.mpc import MPCConfig, MPCExpert, MPCResult, codegen
 from bulletrace.geometry import quat_to_rot

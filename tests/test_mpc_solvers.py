@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bulletrace.apps.bench_mpc import SinusoidReference, simulate_model
+from bulletrace.bench.mpc import SinusoidReference, simulate_model
 from bulletrace.control.mpc import MPCConfig, MPCExpert
 from bulletrace.control.mpc.qp import CondensedQP, condensing_functions
 from bulletrace.control.mpc.reference_grid import ReferenceGrid, _rows

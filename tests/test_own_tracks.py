@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from bulletrace.apps import cli
+from bulletrace.commands import cli
 from bulletrace.flights.collect import CollectConfig, check_expert, collect, collected_rows
 from bulletrace.flights.laps import select_laps
 from bulletrace.sim.track import WORLDS_DIR, load_track
@@ -31,12 +31,9 @@ start: {position: [-14.0, -6.0, 0.6], yaw_deg: 0}
 
 
 def _tool(name):
-    import importlib.util
+    from bulletrace.commands import load
 
-    spec = importlib.util.spec_from_file_location(f"tool_{name}", ROOT / "tools" / f"{name}.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load(name.replace("_", "-"))
 
 
 def test_lap_dir_rule_is_next_to_the_track_file(tmp_path):

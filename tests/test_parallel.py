@@ -26,8 +26,8 @@ from helpers import signal_name
 from bulletrace.dataset import EpisodeDataset, read_episode
 from bulletrace.evaluation.protocol import EvalConfig, evaluate
 from bulletrace.flights.collect import CollectConfig, collect
-from bulletrace.parallel import Backend, WorkerDied, is_loopback, parse_ray_address, ray_session, run_parallel
-from bulletrace.worker_start import WORKER_START_ENV, pool_context
+from bulletrace.pool.parallel import Backend, WorkerDied, is_loopback, parse_ray_address, ray_session, run_parallel
+from bulletrace.pool.worker_start import WORKER_START_ENV, pool_context
 
 ROOT = Path(__file__).resolve().parent.parent
 ORACLE = str(ROOT / "models" / "oracle.pt")  # blind + position: flies without a camera (~1 s a flight)
@@ -128,7 +128,7 @@ def test_killed_pool_worker_costs_only_its_flight(reference_flights, tmp_path):
 
 _ORPHAN_DRIVER = """
 import signal
-from bulletrace.parallel import Backend, run_parallel
+from bulletrace.pool.parallel import Backend, run_parallel
 # each item waits 120 s for a signal that never comes (a builtin: importable by every worker)
 for _ in run_parallel(signal.sigtimedwait, [[signal.SIGUSR2]] * 4, Backend({kind!r}, 2), shared=120.0):
     pass
@@ -177,7 +177,7 @@ def test_workers_end_when_their_driver_is_killed(kind, start):
                 p.kill()
             except psutil.NoSuchProcess:
                 pass
-        from bulletrace.pool_results import remove_stale_spools
+        from bulletrace.pool.results import remove_stale_spools
 
         remove_stale_spools()  # the result folder the killed driver left (the next pool would remove it too)
 
@@ -361,7 +361,7 @@ def test_worker_start_method_is_chosen_by_the_environment(monkeypatch):
 
 _SHADOW_DRIVER = """
 import bulletrace, os, sys
-from bulletrace.parallel import Backend, run_parallel
+from bulletrace.pool.parallel import Backend, run_parallel
 
 def where(item, shared):
     import bulletrace
@@ -405,7 +405,7 @@ def test_a_running_forkserver_leaves_the_environment_alone(monkeypatch):
     threads run is unsafe in C)."""
     if "forkserver" not in mp.get_all_start_methods():
         pytest.skip("no forkserver on this platform")
-    from bulletrace.worker_start import ready_context
+    from bulletrace.pool.worker_start import ready_context
 
     monkeypatch.delenv(WORKER_START_ENV, raising=False)
     assert ready_context().get_start_method() == "forkserver"  # started now, or already running

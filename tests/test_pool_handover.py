@@ -1,4 +1,4 @@
-"""A pool worker's result on its way to the driver (bulletrace.pool_results), through real pools:
+"""A pool worker's result on its way to the driver (bulletrace.pool.results), through real pools:
 a worker killed while it hands 64 MB over costs a retry, never a hang; results and exceptions on
 either side of INLINE_BYTES arrive as returned and raised. (Each path alone: tests/test_pool_results.py.)"""
 
@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 from helpers import signal_name
 
-from bulletrace.parallel import Backend, run_parallel
+from bulletrace.pool.parallel import Backend, run_parallel
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -18,7 +18,7 @@ ROOT = Path(__file__).resolve().parent.parent
 _HANDOVER_DRIVER = """
 import os, signal, sys, threading, time
 from pathlib import Path
-from bulletrace.parallel import Backend, run_parallel
+from bulletrace.pool.parallel import Backend, run_parallel
 
 SIZE = 64 << 20
 HANDOVER = {("connection.py", "_send"), ("pool_results.py", "spool_result")}  # old path, new path
@@ -54,7 +54,7 @@ if __name__ == "__main__":
 def test_a_worker_killed_while_handing_over_a_large_result_costs_a_retry(tmp_path):
     """A worker SIGKILLed while its 64 MB result is on its way to the driver: the item is run again
     and the run ends. (Through the pool's pipe, half a message would block the pool's reader for
-    ever: bulletrace.pool_results.) The kill is timed by the worker's own stack, not by a clock."""
+    ever: bulletrace.pool.results.) The kill is timed by the worker's own stack, not by a clock."""
     import shutil
     import tempfile
 
@@ -80,8 +80,8 @@ def test_large_and_small_results_arrive_as_returned_and_leave_no_file(tmp_path, 
     that carried the large ones is gone when the pool is done (tests/test_pool_results.py: each path alone)."""
     import tempfile
 
-    from bulletrace.pool_results import INLINE_BYTES
-    from bulletrace.worker_start import ready_context
+    from bulletrace.pool.results import INLINE_BYTES
+    from bulletrace.pool.worker_start import ready_context
 
     ready_context()  # the forkserver first: its socket goes in the temporary folder too, and tmp_path can be too long
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))  # the driver's temporary folder, here
@@ -102,7 +102,7 @@ def _raise_long(item: int, shared: object) -> None:
 def test_an_exception_of_any_size_is_raised_as_itself_with_the_workers_traceback():
     """A worker's exception is raised in the driver as itself; a long one (over a pipe's atomic
     piece with its traceback) comes through a file, as large results do."""
-    from bulletrace.pool_results import INLINE_BYTES
+    from bulletrace.pool.results import INLINE_BYTES
 
     for n in (10, 4 * INLINE_BYTES):
         with pytest.raises(ValueError) as err:

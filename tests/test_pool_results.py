@@ -1,4 +1,4 @@
-"""How a pool worker's result reaches the driver (bulletrace.pool_results), each path alone: small
+"""How a pool worker's result reaches the driver (bulletrace.pool.results), each path alone: small
 results as they are, large ones and long exceptions through a file, a missing file said in one
 line, a killed driver's folder removed by the next pool. (Through a real pool, and a worker killed
 mid-handover: tests/test_parallel.py.)"""
@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bulletrace.pool_results import INLINE_BYTES, Raised, Spooled, spool_result, unspool
+from bulletrace.pool.results import INLINE_BYTES, Raised, Spooled, spool_result, unspool
 
 pytestmark = pytest.mark.unit
 
@@ -49,7 +49,7 @@ def test_a_killed_drivers_result_folder_is_removed_by_the_next_pool(tmp_path, mo
     import tempfile
 
     from bulletrace.files import host_tag
-    from bulletrace.pool_results import SPOOL_PREFIX, make_spool
+    from bulletrace.pool.results import SPOOL_PREFIX, make_spool
 
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
     dead = 2**22 + 12345  # above the default pid_max: no such process

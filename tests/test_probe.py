@@ -37,7 +37,7 @@ def test_probe_tool_bad_arguments(bad):
     from pathlib import Path
 
     root = Path(__file__).resolve().parent.parent
-    res = subprocess.run([sys.executable, str(root / "tools" / "probe_features.py"), *bad.split()],
+    res = subprocess.run([sys.executable, "-m", "bulletrace", "probe-features", *bad.split()],
                          capture_output=True, text=True, cwd=root)
     assert res.returncode == 2 and "expected" in res.stderr and "Traceback" not in res.stderr
 

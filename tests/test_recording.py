@@ -85,8 +85,7 @@ def test_expert_commands_are_computed_where_the_flight_had_no_expert(tmp_path, f
 
 
 def test_without_the_extra_one_line_says_how_to_install_it(tmp_path, monkeypatch, capsys):
-    from bulletrace.apps import cli
-    from bulletrace.commands import load
+    from bulletrace.commands import cli, load
 
     monkeypatch.setitem(sys.modules, "rerun", None)  # import rerun raises ImportError
     fly = load("fly")

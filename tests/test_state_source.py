@@ -112,7 +112,7 @@ def test_bad_state_source_is_refused_by_name():
 
 
 def test_cli_choices_are_the_rollouts_state_sources():
-    from bulletrace.apps.cli import CHOICES
+    from bulletrace.commands.cli import CHOICES
     from bulletrace.flights.rollout import STATE_SOURCES
 
     assert CHOICES["state_source"] == STATE_SOURCES

@@ -30,7 +30,7 @@ def test_stage_runs_once_per_settings_and_refuses_others(tmp_path):
 
 
 def _fake_eval(root, name, outcomes, offline=None):
-    """An evaluation folder as tools/fly.py leaves it: results.json and episode files."""
+    """An evaluation folder as bulletrace fly leaves it: results.json and episode files."""
     from bulletrace.evaluation.protocol import summarise
 
     d = root / f"eval_{name}"
@@ -109,7 +109,7 @@ def test_report_from_paths_alone_without_episode_files(tmp_path):
 
 def test_readme_results_are_the_committed_study():
     """The README's closed-loop table is docs/study's, row for row, and the study's report.json holds
-    the same counts (tools/report.py rebuilds both from docs/study's stored results)."""
+    the same counts (bulletrace report rebuilds both from docs/study's stored results)."""
     from pathlib import Path
 
     root = Path(__file__).resolve().parent.parent
@@ -136,7 +136,7 @@ def test_table1_of_a_checkpoint_without_a_mean_map_takes_it_from_the_training_la
     from test_attention_net import make_attention_episode
 
     from bulletrace.study.pipeline import _table1
-    from bulletrace.vision.attention_net import load_checkpoint
+    from bulletrace.vision.attention.net import load_checkpoint
 
     shipped = Path(__file__).resolve().parent.parent / "models" / "attention_net.pt"
     assert load_checkpoint(shipped).get("mean_map") is None

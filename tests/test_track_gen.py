@@ -105,7 +105,7 @@ def test_bad_generator_yaml_names_file_and_field(tmp_path):
 
 
 def test_make_track_tool_writes_a_loadable_track(tmp_path, capsys):
-    from bulletrace.apps import cli
+    from bulletrace.commands import cli
 
     make_track = tool("make_track")
     cfg = tmp_path / "gen.yaml"
@@ -120,7 +120,7 @@ def test_make_track_tool_writes_a_loadable_track(tmp_path, capsys):
 
 
 def test_make_track_tool_puts_laps_where_every_tool_looks(tmp_path):
-    """tools/make_track.py --out DIR/mine.yaml writes the laps to DIR/laps/mine (the one rule), whatever
+    """bulletrace make-track --out DIR/mine.yaml writes the laps to DIR/laps/mine (the one rule), whatever
     the track's name, and the lap tools find them from the track file alone."""
     import subprocess
     import sys
@@ -128,9 +128,8 @@ def test_make_track_tool_puts_laps_where_every_tool_looks(tmp_path):
 
     from bulletrace.flights.laps import select_laps
 
-    root = Path(__file__).resolve().parent.parent
     out = tmp_path / "mine.yaml"
-    res = subprocess.run([sys.executable, str(root / "tools" / "make_track.py"), "--seed", "1", "--gates", "6",
+    res = subprocess.run([sys.executable, "-m", "bulletrace", "make-track", "--seed", "1", "--gates", "6",
                           "--name", "other_name", "--out", str(out), "--train", "1"],
                          capture_output=True, text=True, cwd=tmp_path)
     assert res.returncode == 0, res.stderr[-2000:]

@@ -58,11 +58,11 @@ def test_a_good_policy_passes_its_commands_and_its_source_is_hashed():
 
 @pytest.mark.integration
 def test_fly_evaluates_a_user_policy_by_the_protocol(tmp_path):
-    """The example reference tracker flies a lap through tools/fly.py --policy (results.json, the
+    """The example reference tracker flies a lap through bulletrace fly --policy (results.json, the
     table; the network's part of the flight is the policy's); a broken policy stops the job with
     one line naming it."""
     out = tmp_path / "fly"
-    res = subprocess.run([sys.executable, str(ROOT / "tools" / "fly.py"), "--policy",
+    res = subprocess.run([sys.executable, "-m", "bulletrace", "fly", "--policy",
                           "examples.reference_tracker:factory", "--laps", "test_03", "--no-video", "--out", str(out)],
                          capture_output=True, text=True, cwd=ROOT)
     assert res.returncode == 0, res.stderr[-2000:]
@@ -70,11 +70,12 @@ def test_fly_evaluates_a_user_policy_by_the_protocol(tmp_path):
     row = results["flights"][0]
     assert row["gates"] >= 1 and row["network_share"] > 0.9 and "success" in res.stdout
     assert results["summary"]["checkpoint"] == "policy:examples.reference_tracker:factory"
-    bad = subprocess.run([sys.executable, str(ROOT / "tools" / "fly.py"), "--policy", "helpers:nan_factory",
+    bad = subprocess.run([sys.executable, "-m", "bulletrace", "fly", "--policy", "helpers:nan_factory",
                           "--laps", "test_00", "--no-video", "--out", str(tmp_path / "bad")],
                          capture_output=True, text=True, cwd=TESTS)
     assert bad.returncode == 2
-    assert bad.stderr.strip().splitlines()[-1].startswith("fly.py: error: policy helpers:nan_factory: act() at t")
+    last = bad.stderr.strip().splitlines()[-1]
+    assert last.startswith("bulletrace fly: error: policy helpers:nan_factory: act() at t")
 
 
 def test_the_ppo_example_trains_and_flies_under_the_protocol(tmp_path):

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from bulletrace.apps.bench_mpc import simulate_model
+from bulletrace.bench.mpc import simulate_model
 from bulletrace.geometry import GRAVITY, quat_from_yaw, quat_integrate, quat_to_rot, rot_to_quat
 from bulletrace.sim.camera import CameraConfig
 from bulletrace.sim.quadrotor import QuadrotorConfig
@@ -224,7 +224,7 @@ def test_a_pose_is_rendered_with_the_drones_body_there_not_at_its_start():
     1e-12: the velocity is ~0.1 m/s and rad/s, so a lost one fails)."""
     import pybullet as pb
 
-    from bulletrace.apps.bench_render import lap_views, moved_out_of_view
+    from bulletrace.bench.render import lap_views, moved_out_of_view
 
     with World("flat", WorldConfig(camera=CameraConfig(width=200, height=150))) as w:
         _, ps, qs = lap_views(w, "flat", "train_00")

@@ -47,7 +47,7 @@ def load(name: str) -> ModuleType:
 
 def run(name: str, argv: list[str], prog: str | None = None) -> int:
     """Run command ``name`` on ``argv``; returns its exit status (one-line errors, status 2)."""
-    from bulletrace.apps import cli
+    from bulletrace.commands import cli
 
     mod = load(name)
     ap = mod.build_parser()

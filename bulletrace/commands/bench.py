@@ -5,10 +5,10 @@ frames along test_00) and prints where its time goes, as JSON (docs/bench.md).
 
 --versus-gpd SOURCE instead flies the same camera flight in gym-pybullet-drones (installed from
 SOURCE, a pip requirement, into a scratch virtualenv: never a dependency) and in bulletrace, and
-prints both and their ratio (bulletrace/apps/bench_gpd.py says what is flown).
+prints both and their ratio (bulletrace/bench/gpd.py says what is flown).
 
 --rounds RUN_DIR ... instead reads DAgger runs' log.json and tabulates where each round's wall
-time went (flying, training, the flights' parts) and rounds per hour (bulletrace/apps/bench_rounds.py).
+time went (flying, training, the flights' parts) and rounds per hour (bulletrace/bench/rounds.py).
 """
 
 import json
@@ -18,8 +18,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from bulletrace.apps import cli
-from bulletrace.apps.bench import BENCHMARKS
+from bulletrace.bench.suite import BENCHMARKS
+from bulletrace.commands import cli
 from bulletrace.types import BRANCHES
 
 
@@ -49,16 +49,16 @@ def main(args) -> None:
     results: dict[str, Any] = {"python": sys.version.split()[0], "machine": platform.machine(),
                "cores_used": 1 if not args.all_cores else os.cpu_count()}
     if args.rounds is not None:
-        from bulletrace.apps.bench_rounds import format_round_split, round_split
+        from bulletrace.bench.rounds import format_round_split, round_split
 
         results["rounds"] = round_split(args.rounds)
         print(format_round_split(results["rounds"]), file=sys.stderr)
     if args.profile is not None:
-        from bulletrace.apps.bench import profile_tick
+        from bulletrace.bench.suite import profile_tick
 
         results["profile"] = profile_tick(args.profile)
     if args.versus_gpd is not None:
-        from bulletrace.apps.bench_gpd import side_by_side
+        from bulletrace.bench.gpd import side_by_side
 
         print("setting up gym-pybullet-drones and flying both (a few minutes) ...", file=sys.stderr)
         results["versus_gpd"] = side_by_side(args.versus_gpd, args.gpd_venv)

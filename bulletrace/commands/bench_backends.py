@@ -5,12 +5,12 @@ Prints (and with --out writes) JSON: flights/s per run, Ray's speed-up from 1 to
 (target <= 5 %); Ray's start-up is timed apart (ray_start_s).
 
 Example:
-  python tools/bench_backends.py --out runs/bench_backends.json
+  bulletrace bench-backends --out runs/bench_backends.json
 """
 
 import json
 
-from bulletrace.apps import cli
+from bulletrace.commands import cli
 
 
 def build_parser():
@@ -24,7 +24,7 @@ def build_parser():
 
 
 def main(args) -> None:
-    from bulletrace.apps.soak import bench_backends
+    from bulletrace.bench.soak import bench_backends
 
     if args.laps > 18:
         raise ValueError(f"--laps {args.laps}: the flat track has 18 test laps")

@@ -9,7 +9,7 @@ flew something (or when it is missing).
 import json
 from pathlib import Path
 
-from bulletrace.apps import cli
+from bulletrace.commands import cli
 from bulletrace.files import holds_json, write_text_atomic
 from bulletrace.flights.collect import CollectConfig, check_expert, summary_table
 

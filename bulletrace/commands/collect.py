@@ -5,15 +5,15 @@ error naming what differs. summary.json: the table of the episodes asked for (re
 whenever it does not hold that table).
 
 Examples:
-  python tools/collect.py --out runs/expert                         # the MPC expert over all 36 laps
-  python tools/collect.py --laps train_00 test_03 --reps 10 --perturb-pos 0.2 --perturb-vel 0.5
-  python tools/collect.py --mode replay --camera --gaze --features --out runs/attention_data
+  bulletrace collect --out runs/expert                         # the MPC expert over all 36 laps
+  bulletrace collect --laps train_00 test_03 --reps 10 --perturb-pos 0.2 --perturb-vel 0.5
+  bulletrace collect --mode replay --camera --gaze --features --out runs/attention_data
 """
 
 import json
 from pathlib import Path
 
-from bulletrace.apps import cli
+from bulletrace.commands import cli
 from bulletrace.files import refresh_text
 from bulletrace.flights.collect import CollectConfig, collect, collected_rows, summary_table
 

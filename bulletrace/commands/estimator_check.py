@@ -7,10 +7,10 @@ update on one core (process time; run with OMP_NUM_THREADS=1), and writes the re
 import json
 from pathlib import Path
 
-from bulletrace.apps import cli
+from bulletrace.commands import cli
 from bulletrace.config import from_mapping
+from bulletrace.estimation.ekf import EstimatorConfig
 from bulletrace.evaluation.estimator_check import check_laps, table
-from bulletrace.sim.estimation import EstimatorConfig
 from bulletrace.sim.sensors import SensorConfig, load_sensor_config
 
 

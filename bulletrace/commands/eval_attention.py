@@ -4,8 +4,8 @@ shuffled baselines; KL, CC, NSS, SIM, AUC-Judd) as Markdown + JSON, and a Fig-4-
 
 from pathlib import Path
 
-from bulletrace.apps import cli
-from bulletrace.vision.attention_eval import evaluate_attention, format_table, plot_examples, save_results
+from bulletrace.commands import cli
+from bulletrace.vision.attention.evaluate import evaluate_attention, format_table, plot_examples, save_results
 
 
 def build_parser():

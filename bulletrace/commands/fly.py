@@ -10,12 +10,12 @@ top_down_all.png (every flight). The camera is the one the controller was traine
 --width/--height/--camera-hz say otherwise.
 
 Examples:
-  python tools/fly.py --ckpt runs/dagger_attention/latest.pt            # test_00, 1 flight
-  python tools/fly.py --ckpt models/attention.pt --laps test --reps 3 --workers 2
-  python tools/fly.py --ckpt expert --laps train_03
+  bulletrace fly --ckpt runs/dagger_attention/latest.pt            # test_00, 1 flight
+  bulletrace fly --ckpt models/attention.pt --laps test --reps 3 --workers 2
+  bulletrace fly --ckpt expert --laps train_03
 """
 
-from bulletrace.apps import cli
+from bulletrace.commands import cli
 from bulletrace.evaluation.protocol import EvalConfig
 
 FIELDS = ["track", "laps_dir", "repetitions", "perturb_pos", "perturb_vel", "seed", "width", "height", "camera_hz",
@@ -56,7 +56,7 @@ def build_parser():
 def main(args) -> None:
     from pathlib import Path
 
-    from bulletrace.apps.fly import fly
+    from bulletrace.evaluation.fly import fly
     from bulletrace.study.model_cards import resolve_checkpoint
 
     if args.policy is not None:

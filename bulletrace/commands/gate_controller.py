@@ -1,18 +1,18 @@
 """A vision controller from a ladder rung and GateNet: the rung's network, its gate input measured
-from the camera by GateNet instead of simulated (ours, issue 19).
+from the camera by GateNet instead of simulated (ours).
 
-The result flies like any controller (tools/fly.py); fly it with the camera at the network's rate
+The result flies like any controller (bulletrace fly); fly it with the camera at the network's rate
 and at the frame size GateNet was trained on (the gate probe renders at 160×120).
 
 Example:
-  python tools/gate_controller.py --rung runs/ladder/time_loc10v/latest.pt --gate-net runs/gate_probe/gate_net.pt \
+  bulletrace gate-controller --rung runs/ladder/time_loc10v/latest.pt --gate-net runs/gate_probe/gate_net.pt \
       --out runs/gate_loc10v.pt
-  python tools/fly.py --ckpt runs/gate_loc10v.pt --laps test --width 160 --height 120 --camera-hz 25
+  bulletrace fly --ckpt runs/gate_loc10v.pt --laps test --width 160 --height 120 --camera-hz 25
   # the gate10 rung's network fed the map localiser's gate centre (simulated measurements, no camera)
-  python tools/gate_controller.py --rung models/ladder_line_gate10.pt --input gatemap10 --out runs/gate10_on_map.pt
+  bulletrace gate-controller --rung models/ladder_line_gate10.pt --input gatemap10 --out runs/gate10_on_map.pt
 """
 
-from bulletrace.apps import cli
+from bulletrace.commands import cli
 from bulletrace.control.privileged import PRIVILEGED
 
 

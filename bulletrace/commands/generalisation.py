@@ -6,14 +6,14 @@ controllers trained with `train_controller.py --random-tracks` used seeds from 1
 Prints the table; writes generalisation.json and generalisation.md under --out (resumable).
 
 Examples:
-  python tools/generalisation.py --ckpt expert models/oracle.pt models/attention.pt
-  python tools/generalisation.py --ckpt oracle_mixed=runs/dagger_oracle_mixed/latest.pt --tracks 20
+  bulletrace generalisation --ckpt expert models/oracle.pt models/attention.pt
+  bulletrace generalisation --ckpt oracle_mixed=runs/dagger_oracle_mixed/latest.pt --tracks 20
 """
 
 from pathlib import Path
 
-from bulletrace.apps import cli
-from bulletrace.limits import MAX_RANDOM_TRACKS
+from bulletrace.commands import cli
+from bulletrace.config import MAX_RANDOM_TRACKS
 
 
 def build_parser():

@@ -9,11 +9,11 @@ body frame; range 10 / 30 % and direction 2 / 5° of noise), bearing, bearing3, 
 Teachers (bulletrace/control/teachers.py): time (the paper's), line (ours).
 
 Examples:
-  python tools/ladder.py --rungs line:gate10 time:loc10 --out runs/ladder
-  python tools/ladder.py --rungs line:gate line:none --reps 3 --workers 2
+  bulletrace ladder --rungs line:gate10 time:loc10 --out runs/ladder
+  bulletrace ladder --rungs line:gate line:none --reps 3 --workers 2
 """
 
-from bulletrace.apps import cli
+from bulletrace.commands import cli
 
 
 def rung(text: str):

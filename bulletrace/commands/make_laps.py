@@ -7,12 +7,12 @@ cannot be flown on another track by mistake. Existing laps made with other setti
 shipped laps (worlds/laps/) and re-planning existing laps need --force.
 
 Examples:
-  python tools/make_laps.py --track ~/tracks/mine.yaml --train 2 --test 2 --lap-time 9
-  python tools/make_laps.py --track ~/tracks/mine.yaml --speed 12
-  python tools/make_laps.py --track flat --out runs/laps/flat      # regenerate the shipped laps elsewhere
+  bulletrace make-laps --track ~/tracks/mine.yaml --train 2 --test 2 --lap-time 9
+  bulletrace make-laps --track ~/tracks/mine.yaml --speed 12
+  bulletrace make-laps --track flat --out runs/laps/flat      # regenerate the shipped laps elsewhere
 """
 
-from bulletrace.apps import cli
+from bulletrace.commands import cli
 from bulletrace.trajectory import regenerate
 from bulletrace.trajectory.lapsets import MAX_LAPS_PER_SPLIT
 

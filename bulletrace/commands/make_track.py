@@ -6,7 +6,7 @@ Writes the track file (the format of worlds/flat.yaml) and, with --train/--test,
 import dataclasses
 from pathlib import Path
 
-from bulletrace.apps import cli
+from bulletrace.commands import cli
 from bulletrace.trajectory.lapsets import MAX_LAPS_PER_SPLIT
 from bulletrace.trajectory.track_gen import TrackGenConfig, generate_track, load_track_gen_config, write_track
 

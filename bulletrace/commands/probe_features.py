@@ -13,15 +13,15 @@ gate_probe.json and gate_net.pt (the trained GateNet) under --out; --no-gate ski
 rendered at --width x --height (gate_score.json under --out).
 
 Examples:
-  python tools/probe_features.py --attention models/attention_net.pt --frames-per-lap 100
-  python tools/probe_features.py --score runs/gate_probe_v4/gate_net.pt --width 200 --height 150 \
+  bulletrace probe-features --attention models/attention_net.pt --frames-per-lap 100
+  bulletrace probe-features --score runs/gate_probe_v4/gate_net.pt --width 200 --height 150 \
       --laps 8 --frames-per-lap 60 --lead-s 0.5 --seed 5
 """
 
 import json
 from pathlib import Path
 
-from bulletrace.apps import cli
+from bulletrace.commands import cli
 
 
 def build_parser():

@@ -5,11 +5,11 @@ their laps under --out/tracks/, evaluates each (resumable) and writes --out/resu
 the success rate over the tracks and its 95 % Wilson interval.
 
 Example:
-  python tools/random_tracks.py --n 50 --out runs/random_tracks
+  bulletrace random-tracks --n 50 --out runs/random_tracks
 """
 
-from bulletrace.apps import cli
-from bulletrace.limits import MAX_RANDOM_TRACKS
+from bulletrace.commands import cli
+from bulletrace.config import MAX_RANDOM_TRACKS
 
 
 def build_parser():

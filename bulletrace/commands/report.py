@@ -1,9 +1,9 @@
 """Rebuild a study's report (report.md, report.json, figures) from its stored results, without flying.
 
 Examples:
-  python tools/report.py --study docs/study --export runs/report       # the committed CPU-preset study, rebuilt there
-  python tools/report.py --study runs/study_cpu --force                # rewrite the report inside the study folder
-  python tools/report.py --study runs/study_cpu --export runs/kept     # keep its small results there
+  bulletrace report --study docs/study --export runs/report       # the committed CPU-preset study, rebuilt there
+  bulletrace report --study runs/study_cpu --force                # rewrite the report inside the study folder
+  bulletrace report --study runs/study_cpu --export runs/kept     # keep its small results there
 
 Nothing is written into the --study folder unless --force is given: without --export, the report
 would be rewritten there (report.md, report.json, the figures), so that needs --force.
@@ -11,12 +11,13 @@ would be rewritten there (report.md, report.json, the figures), so that needs --
 --export refuses a folder that is not empty unless --force (its rows would be replaced).
 """
 
-from bulletrace.apps import cli
+from bulletrace.commands import cli
 
 
 def build_parser():
     ap = cli.parser(__doc__)
-    ap.add_argument("--study", type=cli.existing_dir, required=True, help="study folder written by tools/reproduce.py")
+    ap.add_argument("--study", type=cli.existing_dir, required=True,
+                    help="study folder written by bulletrace reproduce")
     ap.add_argument("--branches", nargs="+", default=None,
                     help="controllers to include (default: all the study holds)")
     ap.add_argument("--export", "--out", dest="export", type=cli.out_dir, default=None,

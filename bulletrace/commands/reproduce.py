@@ -7,11 +7,11 @@ A finished stage is skipped when its settings are the same; other settings in th
 are an error saying what differs. --from models/ takes the trained networks from there.
 
 Examples:
-  python tools/reproduce.py --preset smoke --out runs/smoke
-  python tools/reproduce.py --preset cpu --from models/ --workers 2
+  bulletrace reproduce --preset smoke --out runs/smoke
+  bulletrace reproduce --preset cpu --from models/ --workers 2
 """
 
-from bulletrace.apps import cli
+from bulletrace.commands import cli
 from bulletrace.types import BRANCHES
 
 

@@ -7,13 +7,13 @@ the warm-up (target: <= 5 %). Writes the
 samples and the verdict as JSON (--out) and prints a table.
 
 Example:
-  OMP_NUM_THREADS=1 python tools/soak.py --episodes 500 --out runs/soak.json
+  OMP_NUM_THREADS=1 bulletrace soak --episodes 500 --out runs/soak.json
 """
 
 import json
 from pathlib import Path
 
-from bulletrace.apps import cli
+from bulletrace.commands import cli
 
 
 def build_parser():
@@ -30,7 +30,7 @@ def build_parser():
 
 
 def main(args) -> None:
-    from bulletrace.apps.soak import soak
+    from bulletrace.bench.soak import soak
     from bulletrace.tables import table, write_text_atomic
 
     if args.warmup >= args.episodes:

@@ -7,20 +7,20 @@ on the training laps' rows and prints the test R² table (see bulletrace/evaluat
 (the states a student visits) into --data; without it --data is any expert collection.
 
 Examples:
-  python tools/teacher_probe.py --student models/none.pt --data runs/student_states --out runs/teacher_probe.json
-  python tools/collect.py --reps 3 --perturb-pos 0.5 --perturb-vel 1.0 --out runs/teacher_data
-  python tools/teacher_probe.py --data runs/teacher_data
+  bulletrace teacher-probe --student models/none.pt --data runs/student_states --out runs/teacher_probe.json
+  bulletrace collect --reps 3 --perturb-pos 0.5 --perturb-vel 1.0 --out runs/teacher_data
+  bulletrace teacher-probe --data runs/teacher_data
 """
 
 import json
 
-from bulletrace.apps import cli
+from bulletrace.commands import cli
 
 
 def build_parser():
     ap = cli.parser(__doc__)
     ap.add_argument("--data", type=cli.out_dir, required=True,
-                    help="episodes with expert labels (tools/collect.py, or made here with --student)")
+                    help="episodes with expert labels (bulletrace collect, or made here with --student)")
     ap.add_argument("--student", type=cli.existing_file, default=None,
                     help="a controller checkpoint to fly first, the expert labelling and taking over beyond 1 m")
     ap.add_argument("--reps", type=cli.FIELD_OPTIONS["repetitions"][1], default=2, help="student flights per lap")

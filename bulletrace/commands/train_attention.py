@@ -1,17 +1,17 @@
 """Train the attention prediction network on a replayed-lap dataset (frames + gaze).
 
 Make the data first:
-  python tools/collect.py --mode replay --camera --gaze --camera-hz 20 --out runs/attention_data
+  bulletrace collect --mode replay --camera --gaze --camera-hz 20 --out runs/attention_data
 Then:
-  python tools/train_attention.py --preset cpu            # this 2-core machine, under an hour
-  python tools/train_attention.py --preset paper --device cuda
+  bulletrace train-attention --preset cpu            # this 2-core machine, under an hour
+  bulletrace train-attention --preset paper --device cuda
 Checkpoints (last.pt, best.pt) and history.json go to --out; --resume continues an interrupted run.
 """
 
 import json
 
-from bulletrace.apps import cli
-from bulletrace.vision.attention_train import PRESETS, preset, train_attention
+from bulletrace.commands import cli
+from bulletrace.vision.attention.train import PRESETS, preset, train_attention
 
 
 def build_parser():

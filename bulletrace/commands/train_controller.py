@@ -10,19 +10,19 @@ round_<r>.pt, log.json and log.png (per round: flights, dropped, share of ticks 
 network, gates, samples, train/validation loss), flights/ (the aggregated data).
 
 Examples:
-  python tools/train_controller.py --branch tracks
-  python tools/train_controller.py --branch attention --attention runs/attention/best.pt
-  python tools/fly.py --ckpt runs/dagger_tracks/latest.pt
+  bulletrace train-controller --branch tracks
+  bulletrace train-controller --branch attention --attention runs/attention/best.pt
+  bulletrace fly --ckpt runs/dagger_tracks/latest.pt
 """
 
 from typing import Any
 
-from bulletrace.apps import cli
+from bulletrace.commands import cli
+from bulletrace.config import MAX_RANDOM_TRACKS
 from bulletrace.control.dda import PRECISIONS
 from bulletrace.control.privileged import PRIVILEGED
 from bulletrace.control.teachers import TEACHERS
 from bulletrace.learning.dagger_config import PRESETS, DaggerConfig
-from bulletrace.limits import MAX_RANDOM_TRACKS
 from bulletrace.vision.inference import RUNTIMES
 
 
@@ -52,7 +52,7 @@ def build_parser():
                          "state branch (bulletrace/control/privileged.py; with a visual branch: the comparison of "
                          "front ends with a gate input); none: nothing")
     ap.add_argument("--gate-net", type=cli.existing_file, default=None,
-                    help="a GateNet checkpoint (tools/probe_features.py): the rung's gate input is measured from the "
+                    help="a GateNet checkpoint (bulletrace probe-features): the rung's gate input is measured from the "
                          "camera by it in every flight (frames at the size it was trained on, at the network's rate); "
                          "needs --privileged")
     ap.add_argument("--teacher", choices=list(TEACHERS), default="time",
@@ -84,7 +84,7 @@ def build_parser():
                          "widened by 2 per round; 0: the paper's mixing rule alone")
     ap.add_argument("--random-tracks", type=cli.bounded_int(0, MAX_RANDOM_TRACKS, "random_tracks"), default=0,
                     help="also fly the training laps of this many random tracks (seeds from --random-seed, made "
-                         "under <out>/tracks with 2 training laps each; ours, issue 14's generalisation study)")
+                         "under <out>/tracks with 2 training laps each; ours: the generalisation study)")
     ap.add_argument("--random-seed", type=cli.seed, default=10000,
                     help="first random-track seed (keep clear of the evaluation's, which start at 0)")
     cli.add_backend_options(ap, "DAgger rollout workers")

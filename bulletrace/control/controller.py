@@ -31,21 +31,17 @@ from typing import Any
 import numpy as np
 import torch
 
-from bulletrace.checksum import non_finite
 from bulletrace.config import ConfigError, from_mapping
 from bulletrace.control.dda import VISUAL_KEY, DDAConfig, DDANet
 from bulletrace.control.dda_inputs import History, state_features
 from bulletrace.control.privileged import PrivilegedInput
+from bulletrace.files import CheckpointError, load_checkpoint_object, non_finite, verify_checkpoint
 from bulletrace.trajectory import reference_state
 from bulletrace.types import Observation
 
 CONTROLLER_KIND = "bulletrace.dda_controller"
 CONTROLLER_FORMAT = 2
 READABLE_FORMATS = (1, 2)  # 1: before the checkpoint's own sha256
-
-
-class CheckpointError(ValueError):
-    """A file is not a usable controller checkpoint; the message names the file and why."""
 
 
 def _versions() -> dict[str, str]:
@@ -95,9 +91,9 @@ def controller_checkpoint(net: DDANet, attention: dict[str, Any] | None = None,
 
 def controller_sha256(ckpt: dict[str, Any]) -> str:
     """SHA-256 of a controller checkpoint's content: every field but ``sha256`` itself and the
-    reader's own ``_``-prefixed notes (see :func:`bulletrace.checksum.content_sha256`).
+    reader's own ``_``-prefixed notes (see :func:`bulletrace.files.content_sha256`).
     """
-    from bulletrace.checksum import content_sha256
+    from bulletrace.files import content_sha256
 
     return content_sha256({k: v for k, v in ckpt.items() if k != "sha256" and not str(k).startswith("_")})
 
@@ -120,13 +116,9 @@ def save_controller(path: str | Path, ckpt: dict[str, Any]) -> Path:
 
 def read_controller_checkpoint(path: str | Path | dict[str, Any] | Any) -> dict[str, Any]:
     """Read and check a controller checkpoint; :class:`CheckpointError` names the file and what is wrong."""
-    ckpt, where = _load_checkpoint_dict(path)
+    ckpt, where = load_checkpoint_object(path, "a controller checkpoint .pt")
     _check_header(ckpt, where)
     _check_checksum(ckpt, where)
-    bad = non_finite(ckpt["state_dict"])
-    if bad:
-        raise CheckpointError(f"{where}: non-finite weights (NaN or inf) in {', '.join(bad[:5])}"
-                              f"{' ...' if len(bad) > 5 else ''}")
     try:
         cfg = from_mapping(DDAConfig, ckpt["config"], where, "config.")
     except ConfigError as e:
@@ -142,30 +134,6 @@ def read_controller_checkpoint(path: str | Path | dict[str, Any] | Any) -> dict[
             raise CheckpointError(str(e)) from None
     ckpt["_config"], ckpt["_where"] = cfg, where
     return ckpt
-
-
-def _load_checkpoint_dict(path: str | Path | dict[str, Any] | Any) -> tuple[Any, str]:
-    """(the unpickled object, the name errors give it) for a path, a worker's Blob or a dict."""
-    from bulletrace.files import MAX_CHECKPOINT_BYTES, UnsafeFileError, read_bytes
-    from bulletrace.parallel import Blob
-
-    if isinstance(path, dict):
-        return path, "<checkpoint>"
-    where = str(path.name if isinstance(path, Blob) else path)
-    if isinstance(path, Blob):  # a checkpoint's bytes, sent to a worker
-        data = path.data
-    elif not Path(path).exists():
-        raise CheckpointError(f"{where}: no such file (expected a controller checkpoint .pt)")
-    else:
-        try:
-            data = read_bytes(path, "a controller checkpoint .pt", MAX_CHECKPOINT_BYTES)
-        except UnsafeFileError as e:
-            raise CheckpointError(str(e)) from None
-    try:
-        return torch.load(io.BytesIO(data), map_location="cpu", weights_only=True), where
-    except Exception as e:  # torch raises many types for damaged or foreign files
-        raise CheckpointError(f"{where}: not a readable controller checkpoint "
-                              f"({type(e).__name__}: {str(e).splitlines()[0][:160] if str(e) else ''})") from None
 
 
 def _check_header(ckpt: Any, where: str) -> None:
@@ -189,23 +157,15 @@ def _check_header(ckpt: Any, where: str) -> None:
 
 
 def _check_checksum(ckpt: dict[str, Any], where: str) -> None:
-    """Format 2 carries a sha256 of its content, which must match; format 1 has none and is refused
-    (damage could not be detected): the commands' ``--trust-unsigned`` flies a signed copy of it.
+    """Format 2 carries a sha256 of its content, which must match, and finite weights; format 1 has
+    no checksum and is refused (damage could not be detected): the commands' ``--trust-unsigned``
+    flies a signed copy of it.
     """
     if ckpt["format_version"] < 2:
         raise CheckpointError(f"{where}: a format-1 controller checkpoint carries no checksum, so damage cannot be "
                               "detected: refused. If you trust the file, pass --trust-unsigned (a signed copy is "
                               "flown), or re-save it with bulletrace.control.controller.save_controller")
-    stored = ckpt.get("sha256")
-    if not isinstance(stored, str):
-        raise CheckpointError(f"{where}: controller checkpoint lacks its 'sha256' checksum (damaged file)")
-    try:
-        actual = controller_sha256(ckpt)
-    except TypeError as e:
-        raise CheckpointError(f"{where}: not a controller checkpoint ({e})") from None
-    if actual != stored:
-        raise CheckpointError(f"{where}: damaged file: the checkpoint's content does not match its sha256 "
-                              f"(stored {stored[:12]}, computed {actual[:12]})")
+    verify_checkpoint(ckpt, where, controller_sha256, "a controller checkpoint")
 
 
 def _check_embedded_attention(ckpt: dict[str, Any], where: str) -> None:

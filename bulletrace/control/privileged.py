@@ -1,6 +1,6 @@
 """Privileged gate inputs for the state branch: the ladder that says what perception must deliver.
 
-Not the paper's controllers (ours, issue 19). A rung replaces a camera's front end by what a
+Not the paper's controllers (ours). A rung replaces a camera's front end by what a
 perfect — or realistically imperfect — detector of the *next gate* would report, computed from
 the simulator, so a state-only network trained on it says whether that information suffices to
 imitate a teacher. "Next gate" is the race's progress (:func:`bulletrace.sim.race.next_gate_at`
@@ -23,7 +23,7 @@ Kinds (values appended to the 30 state features, per network step):
   sees (p̂ += v dt), from the flight's start point when no gate was seen yet: what a detector
   that sees only the image could deliver, with the simplest filter;
 - ``gatemap10``: the next gate's centre in the body frame, R^T (g − p̂), where p̂ is a Kalman
-  filter's position against the known map (:class:`bulletrace.vision.map_localiser.MapLocaliser`)
+  filter's position against the known map (:class:`bulletrace.estimation.map_localiser.MapLocaliser`)
   fed with ``gate10``-sized measurements while the gate is in view (and where the filter expects
   it), carried by the velocity between, from the reference lap's start point: the next gate
   always, from what a camera and the state branch observe — no position.
@@ -152,8 +152,8 @@ def features_from_measurement(kind: str, track: Track, gate: np.ndarray, state: 
 def _localised(track: Track, gate: np.ndarray, state: np.ndarray, reference: np.ndarray, centre: np.ndarray,
                visible: np.ndarray, t: np.ndarray, carry: dict[str, Any]) -> np.ndarray:
     """``gatemap10``'s values: each row's next gate from the map-localised position (in order)."""
+    from bulletrace.estimation.map_localiser import MapLocaliser
     from bulletrace.sim.camera_model import default_camera_model
-    from bulletrace.vision.map_localiser import MapLocaliser
 
     cam = default_camera_model()
     out = np.empty((len(state), 3))

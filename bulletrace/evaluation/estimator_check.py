@@ -2,7 +2,7 @@
 
 The truth is the reference lap sampled at the IMU rate (p, q, v, a, ω from
 :meth:`bulletrace.trajectory.ReferenceLap.sample`); :class:`bulletrace.sim.sensors.SensorSuite`
-senses it, :class:`bulletrace.sim.estimation.ErrorStateEkf` estimates from those readings,
+senses it, :class:`bulletrace.estimation.ekf.ErrorStateEkf` estimates from those readings,
 started at the true initial pose and velocity with zero bias estimates (the true biases
 are the sensor's turn-on draws). Errors: position ‖p̂ − p‖ (m), attitude angle of q̂⁻¹ q
 (deg), velocity ‖v̂ − v‖ (m/s), RMS over all IMU steps after ``settle_s``. Cost: process
@@ -19,8 +19,8 @@ from typing import Any
 
 import numpy as np
 
+from bulletrace.estimation.ekf import ErrorStateEkf, EstimatorConfig
 from bulletrace.geometry import attitude_error_deg
-from bulletrace.sim.estimation import ErrorStateEkf, EstimatorConfig
 from bulletrace.sim.sensors import SensorConfig, SensorSuite
 from bulletrace.trajectory import ReferenceLap, load_lap
 

@@ -8,9 +8,9 @@ For every controller (a checkpoint, or ``"expert"``):
   estimate (``state_source: estimate``);
 - **unseen tracks**: one test lap on each of ``n_tracks`` random tracks (seeds ``seed ..``;
   :func:`fly_random_tracks`). Controllers trained on a mix of random tracks
-  (``tools/train_controller.py --random-tracks``, seeds from 10000) never saw these.
+  (``bulletrace train-controller --random-tracks``, seeds from 10000) never saw these.
 
-Random tracks (``tools/random_tracks.py``): flights on tracks no one trained on, drawn by
+Random tracks (``bulletrace random-tracks``): flights on tracks no one trained on, drawn by
 :mod:`bulletrace.trajectory.track_gen`, one held-out lap each, flown by the MPC expert (or a
 controller) under the evaluation protocol. ``fly_random_tracks(out, n=50)`` draws tracks
 from seeds ``seed .. seed + n - 1``, writes each track file and its laps under
@@ -33,7 +33,7 @@ from typing import Any, cast
 from tqdm import tqdm
 
 from bulletrace.evaluation.protocol import EvalConfig, evaluate, wilson_interval
-from bulletrace.parallel import Backend
+from bulletrace.pool.parallel import Backend
 from bulletrace.tables import record_settings, table, write_text_atomic
 
 

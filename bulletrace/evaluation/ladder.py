@@ -1,4 +1,4 @@
-"""The privileged ladder: what perception must deliver for a teacher to be imitated (issue 19, ours).
+"""The privileged ladder: what perception must deliver for a teacher to be imitated (ours).
 
 Each rung is a state-only (``none`` branch) DDA network trained by DAgger exactly as
 ``models/oracle.pt`` (preset ``cpu``, the 0.5 m position takeover), with one privileged input
@@ -20,7 +20,7 @@ from typing import Any
 from bulletrace.control.privileged import PRIVILEGED
 from bulletrace.control.teachers import TEACHERS
 from bulletrace.files import write_text_atomic
-from bulletrace.parallel import Backend
+from bulletrace.pool.parallel import Backend
 
 ORACLE_KIND = "p_err"
 
@@ -48,7 +48,7 @@ class Rung:
 
 
 def rung_config(rung: Rung, track: str = "flat", seed: int = 0, preset: str = "cpu") -> Any:
-    """The DaggerConfig of a rung: ``oracle.pt``'s recipe (``tools/train_controller.py --branch none
+    """The DaggerConfig of a rung: ``oracle.pt``'s recipe (``bulletrace train-controller --branch none
     --takeover 0.5``) with the rung's input and teacher.
     """
     from bulletrace.learning.dagger_config import preset_config, takeover_settings

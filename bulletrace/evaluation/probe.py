@@ -59,8 +59,8 @@ def probe_frames(attention: str | None, cfg: ProbeConfig, track: str = "flat",
     from bulletrace.sim.track import load_track
     from bulletrace.sim.world import World, WorldConfig
     from bulletrace.trajectory import lap_dir, load_lap, reference_state
-    from bulletrace.vision.attention_encoder import AttentionEncoder
-    from bulletrace.vision.attention_net import model_from_checkpoint
+    from bulletrace.vision.attention.encoder import AttentionEncoder
+    from bulletrace.vision.attention.net import model_from_checkpoint
 
     rng = np.random.default_rng(cfg.seed)
     tr = load_track(track)

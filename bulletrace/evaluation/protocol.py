@@ -27,13 +27,12 @@ from typing import Any, cast
 import numpy as np
 from tqdm import tqdm
 
-from bulletrace.config import ConfigError, to_mapping
+from bulletrace.config import ConfigError, FlightSettings, to_mapping
 from bulletrace.dataset import EpisodeDataset
 from bulletrace.flights.policy_flights import FlightSpec, fly_eval, fly_offline
 from bulletrace.flights.user_policy import PREFIX, is_policy, load_policy, source_sha256
 from bulletrace.flights.workers import flight_assets, write_result
-from bulletrace.limits import FlightSettings
-from bulletrace.parallel import Backend, run_parallel, start_worker_server
+from bulletrace.pool.parallel import Backend, run_parallel, start_worker_server
 from bulletrace.sim.track import Track
 from bulletrace.tables import record_settings, table, write_text_atomic
 
@@ -42,7 +41,7 @@ COMMANDS = ("throttle", "roll_rate", "pitch_rate", "yaw_rate")
 
 @dataclass
 class EvalConfig(FlightSettings):
-    """Which flights (the shared flight settings: :class:`bulletrace.limits.FlightSettings`, with the
+    """Which flights (the shared flight settings: :class:`bulletrace.config.FlightSettings`, with the
     paper's start perturbations): ``laps`` (names or splits), ``repetitions`` each, ``lead_s`` (s
     flown by the expert before the lap's start) and ``extra_time`` (s flown past the reference's end).
     With ``state_source: estimate`` the controller (and the lead's expert) fly on the EKF.
@@ -80,13 +79,13 @@ def wilson_interval(successes: int, trials: int, z: float = 1.959963984540054) -
 
 def flight_specs(cfg: EvalConfig, track: Track | None = None) -> list[FlightSpec]:
     """Every flight of ``cfg``: laps × repetitions, a seed per flight (``track``: ``cfg.track``, loaded)."""
-    from bulletrace.flights.laps import select_laps
+    from bulletrace.flights.laps import flight_seeds, select_laps
 
     specs = []
     for e in select_laps(track if track is not None else cfg.track, cfg.laps, cfg.laps_dir):
         lap = Path(e["file"]).stem
         for rep in range(cfg.repetitions):
-            seed = int(np.random.SeedSequence([cfg.seed, int(e["seed"]) % 2**32, rep]).generate_state(1)[0])
+            seed = int(flight_seeds(cfg.seed, e["seed"], rep).generate_state(1)[0])
             specs.append(FlightSpec(name=f"{lap}_r{rep:02d}", lap=lap, split=e["split"], seed=seed, repetition=rep))
     return specs
 
@@ -127,7 +126,7 @@ def evaluate(checkpoint: str, cfg: EvalConfig, out_dir: str | Path, workers: int
         policy_id = f"{checkpoint}@{source_sha256(checkpoint)[:16]}"
     elif checkpoint != "expert":
         from bulletrace.control.controller import read_controller_checkpoint
-        from bulletrace.parallel import Blob
+        from bulletrace.pool.parallel import Blob
 
         # The bytes read once: the id recorded is that of the network flown, even if the file changes meanwhile.
         blob = Blob.from_path(checkpoint)
@@ -216,7 +215,7 @@ def load_results(out_dir: str | Path) -> dict[str, Any]:
     """The stored summary and per-flight rows of an evaluation folder (no flying)."""
     path = Path(out_dir) / "results.json"
     if not path.exists():
-        raise FileNotFoundError(f"{path}: no evaluation results here (run tools/fly.py --out {out_dir})")
+        raise FileNotFoundError(f"{path}: no evaluation results here (run bulletrace fly --out {out_dir})")
     return json.loads(path.read_text())
 
 

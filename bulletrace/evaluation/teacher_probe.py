@@ -79,7 +79,7 @@ def student_states(out: str | Path, checkpoint: str | Path, track: str = "flat",
     from tqdm import tqdm
 
     from bulletrace.control.controller import load_controller
-    from bulletrace.flights.laps import select_laps
+    from bulletrace.flights.laps import flight_seeds, select_laps
     from bulletrace.flights.policy_flights import DaggerMixer
     from bulletrace.flights.rollout import RolloutConfig, rollout
     from bulletrace.sim.world import World, WorldConfig
@@ -94,7 +94,7 @@ def student_states(out: str | Path, checkpoint: str | Path, track: str = "flat",
     for entry, rep in tqdm(todo, desc="student flights", unit="flight", disable=not progress):
         name = Path(entry["file"]).stem
         lap = load_lap(lap_dir(track) / entry["file"], tr)
-        rng = np.random.default_rng([seed, int(entry["seed"]) % 2**32, rep])
+        rng = np.random.default_rng(flight_seeds(seed, entry["seed"], rep))
         mixer = DaggerMixer(lap.t0 + 0.5, 1e9, 0.0, np.zeros(4), rng, expert.config.u_min, expert.config.u_max,
                             takeover_m, release_m)
         ep = rollout(world, ctrl, lap, expert=expert, config=RolloutConfig(record_hz=ctrl.rate_hz, camera_hz=None),
@@ -121,7 +121,7 @@ def collect_rows(dataset: str | Path, track: str = "flat", seed: int = 0) -> dic
         if r is not None:
             parts.append(r)
     if not parts:
-        raise ValueError(f"{dataset}: no labelled rows (an expert collection: tools/collect.py)")
+        raise ValueError(f"{dataset}: no labelled rows (an expert collection: bulletrace collect)")
     return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
 
 

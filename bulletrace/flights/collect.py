@@ -24,14 +24,13 @@ from typing import Any, Literal
 import numpy as np
 from tqdm import tqdm
 
-from bulletrace.config import ConfigError, to_mapping
+from bulletrace.config import ConfigError, FlightSettings, to_mapping
 from bulletrace.control.mpc import MPCConfig
 from bulletrace.dataset import EpisodeDataset
-from bulletrace.flights.laps import episode_name, lap_set_sha256, perturbed_start, select_laps
+from bulletrace.flights.laps import episode_name, flight_seeds, lap_set_sha256, perturbed_start, select_laps
 from bulletrace.flights.rollout import STATE_SOURCES, Episode, RolloutConfig, rollout
 from bulletrace.flights.workers import episode_result, flight_assets, worker_cache, write_result
-from bulletrace.limits import FlightSettings
-from bulletrace.parallel import Backend, run_parallel, start_worker_server
+from bulletrace.pool.parallel import Backend, run_parallel, start_worker_server
 from bulletrace.sim.camera import CameraConfig
 from bulletrace.sim.track import Track, load_track
 from bulletrace.sim.world import QuadState, World, WorldConfig
@@ -42,7 +41,7 @@ from bulletrace.vision.frontend import TracksFrontEnd
 
 @dataclass
 class CollectConfig(FlightSettings):
-    """What to collect (the shared flight settings: :class:`bulletrace.limits.FlightSettings`; the
+    """What to collect (the shared flight settings: :class:`bulletrace.config.FlightSettings`; the
     starts are not perturbed by default). ``laps``: lap names (``train_03``) or split names
     (``train``); empty = all.
     """
@@ -111,7 +110,7 @@ def summarise(name: str, ep: Episode, wall_s: float) -> dict[str, Any]:
 def front_end_extras(cfg: CollectConfig, world: World, track: Track, ep: Episode, reference,
                      rng: np.random.Generator) -> dict[str, Any]:
     """Modelled gaze for an episode (feature tracks come from the front end in the loop)."""
-    from bulletrace.vision.gaze import GazeConfig, model_gaze
+    from bulletrace.vision.attention.gaze import GazeConfig, model_gaze
 
     extras: dict[str, Any] = {}
     if cfg.gaze:
@@ -137,7 +136,7 @@ def _collect_flight(task: dict[str, Any], shared: dict[str, Any]) -> FlightResul
     world = c.world(track, cfg.world_config())
     expert = c.expert(cfg.mpc)
     name = episode_name(lap_name, rep)
-    rng = np.random.default_rng([cfg.seed, int(entry["seed"]) % (2**32), rep])
+    rng = np.random.default_rng(flight_seeds(cfg.seed, entry["seed"], rep))
     start: QuadState | None = perturbed_start(reference, rng, cfg.perturb_pos, cfg.perturb_vel)
     if cfg.mode == "replay":
         start = None
@@ -162,7 +161,7 @@ def collect(cfg: CollectConfig, out: str | Path, workers: int | Backend = 1, pro
 
     ``out/config.json`` records :func:`dataset_settings`; a folder holding episodes made with
     other settings is a ValueError naming the fields that differ (nothing is flown or written).
-    ``workers``: a number of local processes or a :class:`~bulletrace.parallel.Backend`; one
+    ``workers``: a number of local processes or a :class:`~bulletrace.pool.parallel.Backend`; one
     task per episode, written here (by the driver) as it arrives.
     """
     cfg.validate()

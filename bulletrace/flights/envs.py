@@ -49,6 +49,7 @@ from bulletrace.sim.camera import CameraConfig
 from bulletrace.sim.quadrotor import QuadrotorConfig
 from bulletrace.sim.track import Track, load_track
 from bulletrace.sim.world import QuadState, World, WorldConfig, checked_state
+from bulletrace.types import checked_command
 
 ENV_ID = "bulletrace/Race-v0"
 MAX_EPISODE_STEPS = 2000  # 20 s at the default control rate
@@ -191,17 +192,8 @@ class RaceEnv(gym.Env):
 
     def step(self, action):
         """One control period; ``action`` is clipped to the Box, a non-finite one is a ValueError."""
-        expected = "4 finite numbers (c m/s², ωx, ωy, ωz rad/s)"
-        try:
-            a = np.asarray(action, dtype=float)
-        except (TypeError, ValueError):
-            raise ValueError(f"action: expected {expected}, got {action!r}") from None
-        if a.shape != (4,):
-            raise ValueError(f"action: expected {expected}, got shape {a.shape}")
-        if not np.isfinite(a).all():
-            i = int(np.flatnonzero(~np.isfinite(a))[0])
-            raise ValueError(f"action[{i}]: expected a finite number (finite actions outside the Box are "
-                             f"clipped to it; NaN and inf are refused), got {a[i]}")
+        a = checked_command(action, "action", " (finite actions outside the Box are clipped to it; NaN and inf "
+                                              "are refused)")
         a = np.clip(a, self._action_low, self._action_high)
         gate_before = self._gate_index()
         info = self.world.step(a, self.n_sub)

@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from bulletrace.config import SEED_LIMIT
 from bulletrace.sim.track import Track, load_track
 from bulletrace.sim.world import QuadState
 from bulletrace.trajectory import check_laps_track, lap_dir, read_manifest, reference_state
@@ -33,7 +34,7 @@ def select_laps(track: str | Track, wanted: Iterable[str] = (),
     named = tr.name if isinstance(track, Track) else track  # as the user called it (a loaded track: its name)
     track = tr.source if isinstance(track, Track) else track
     if not (d / "manifest.yaml").exists():
-        make = f"python tools/make_laps.py --track {track}" + (f" --out {laps_dir}" if laps_dir is not None else "")
+        make = f"bulletrace make-laps --track {track}" + (f" --out {laps_dir}" if laps_dir is not None else "")
         raise FileNotFoundError(f"no reference laps for track '{track}' in {d} (make them with: {make})")
     manifest = read_manifest(d)
     check_laps_track(manifest, d / "manifest.yaml", tr)
@@ -67,3 +68,11 @@ def perturbed_start(reference, rng: np.random.Generator, dp: float, dv: float, t
     s.p = s.p + rng.uniform(-dp, dp, 3)
     s.v = s.v + rng.uniform(-dv, dv, 3)
     return s
+
+
+def flight_seeds(seed: int, lap_seed: int, repetition: int) -> np.random.SeedSequence:
+    """The seed sequence of one flight: the job's ``seed``, its lap's own seed (from the manifest)
+    and the repetition; collection, evaluation and the teacher probe draw each flight's start
+    from it, so a flight is the same whichever job flies it and in whatever order.
+    """
+    return np.random.SeedSequence([int(seed), int(lap_seed) % SEED_LIMIT, int(repetition)])

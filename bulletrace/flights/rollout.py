@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from bulletrace.limits import STATE_SOURCES
+from bulletrace.config import STATE_SOURCES
 from bulletrace.sim.world import QuadState, World
 from bulletrace.trajectory import reference_state
 from bulletrace.types import Episode, FrontEnd, Mixer, Observation, Policy
@@ -49,7 +49,7 @@ class RolloutConfig:
     kinematic: bool = False
     # What the policy and the expert see as the state: the simulator's ``ground_truth``, or the
     # drone's own ``estimate`` (simulated IMU + pose sensor fused by the EKF at every physics
-    # step, bulletrace.sim.estimation.OnboardEstimator; ``sensors`` None: the defaults). The
+    # step, bulletrace.estimation.ekf.OnboardEstimator; ``sensors`` None: the defaults). The
     # episode records both (``state`` true, ``estimate`` estimated).
     state_source: str = "ground_truth"
     sensors: Any = None
@@ -178,7 +178,7 @@ def _start_estimator(cfg: RolloutConfig, world: World, rng: np.random.Generator 
     """The on-board EKF for ``state_source: estimate`` (None on ground truth), started at the true state."""
     if cfg.state_source != "estimate":
         return None
-    from bulletrace.sim.estimation import OnboardEstimator
+    from bulletrace.estimation.ekf import OnboardEstimator
 
     estimator = OnboardEstimator(cfg.sensors)
     sensor_rng = np.random.default_rng((rng if rng is not None else np.random.default_rng(0)).integers(2**63))

@@ -27,6 +27,8 @@ from typing import Any
 
 import numpy as np
 
+from bulletrace.types import checked_command
+
 PREFIX = "policy:"
 """A policy reference where a checkpoint goes: ``policy:pkg.module:factory``."""
 
@@ -120,10 +122,7 @@ class CheckedPolicy:
             raise PolicyError(f"policy {self.name}: act() at t = {obs.t:.2f} s raised "
                               f"{type(e).__name__}: {e}") from None
         try:
-            out = np.asarray(cmd, dtype=float).reshape(-1)
+            return checked_command(np.asarray(cmd, dtype=float).reshape(-1))
         except (TypeError, ValueError):
-            out = np.array([np.nan])
-        if out.shape != (4,) or not np.all(np.isfinite(out)):
             raise PolicyError(f"policy {self.name}: act() at t = {obs.t:.2f} s returned {cmd!r}: expected 4 finite "
-                              "numbers (collective thrust m/s², body rates rad/s)")
-        return out
+                              "numbers (collective thrust m/s², body rates rad/s)") from None

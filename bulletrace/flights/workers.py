@@ -1,8 +1,8 @@
 """What a flight worker needs and keeps: the assets that travel to it, and its cache.
 
 The driver gathers a job's :func:`flight_assets` once: the track, the reference laps the
-job flies (loaded, not paths) and the policy checkpoint's bytes (:class:`~bulletrace.parallel.Blob`).
-They reach every worker as ``shared`` (see :mod:`bulletrace.parallel`), so a worker on
+job flies (loaded, not paths) and the policy checkpoint's bytes (:class:`~bulletrace.pool.parallel.Blob`).
+They reach every worker as ``shared`` (see :mod:`bulletrace.pool.parallel`), so a worker on
 another machine reads no file of the driver's.
 
 A worker process keeps one world per (track, world settings), experts and the current
@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from bulletrace.parallel import Blob
+from bulletrace.pool.parallel import Blob
 from bulletrace.sim.track import Track
 from bulletrace.sim.world import World, WorldConfig
 from bulletrace.types import FlightResult
@@ -111,13 +111,13 @@ _CACHE: WorkerCache | None = None
 
 def worker_cache() -> WorkerCache:
     """This process's cache (made on first use, with torch on one thread: one worker per core, and
-    the heap keeping freed memory for reuse, :func:`bulletrace.allocator.keep_freed_memory`).
+    the heap keeping freed memory for reuse, :func:`bulletrace.pool.allocator.keep_freed_memory`).
     """
     global _CACHE
     if _CACHE is None:
         import torch
 
-        from bulletrace.allocator import keep_freed_memory
+        from bulletrace.pool.allocator import keep_freed_memory
 
         torch.set_num_threads(1)
         keep_freed_memory()

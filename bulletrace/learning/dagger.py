@@ -47,14 +47,14 @@ from bulletrace.control.controller import (
     save_controller,
 )
 from bulletrace.control.dda import DDANet, recorded_net_settings
-from bulletrace.cpu import precision_notice
 from bulletrace.dataset import EpisodeDataset
 from bulletrace.flights.policy_flights import FlightSpec, fly_dagger
 from bulletrace.flights.workers import flight_assets, write_result
+from bulletrace.learning.cpu import precision_notice
 from bulletrace.learning.dagger_config import DaggerConfig
 from bulletrace.learning.dagger_data import DaggerData
 from bulletrace.learning.training import import_optimiser, train_epochs
-from bulletrace.parallel import Backend, run_parallel, start_worker_server
+from bulletrace.pool.parallel import Backend, run_parallel, start_worker_server
 from bulletrace.sim.track import Track
 from bulletrace.tables import record_settings, write_text_atomic
 
@@ -175,7 +175,7 @@ def train_dagger(cfg: DaggerConfig, out_dir: str | Path, workers: int | Backend 
 
 def _embedded_networks(cfg: DaggerConfig) -> tuple[dict[str, Any] | None, dict[str, Any] | None]:
     """The attention checkpoint (attention branch) and the GateNet checkpoint the run's controllers carry."""
-    from bulletrace.vision.attention_net import load_checkpoint
+    from bulletrace.vision.attention.net import load_checkpoint
 
     attention = load_checkpoint(cfg.attention) if cfg.branch == "attention" and cfg.attention else None
     gate_net = None

@@ -1,6 +1,6 @@
 """A DAgger run's configuration: :class:`DaggerConfig`, its presets and the recipe helpers.
 
-:func:`bulletrace.learning.dagger.train_dagger` runs one; ``tools/train_controller.py`` builds it from a
+:func:`bulletrace.learning.dagger.train_dagger` runs one; ``bulletrace train-controller`` builds it from a
 preset (:data:`PRESETS`) and its options. Units: times in s, command thresholds and noise in m/s² (c) and
 rad/s (ω), positions in m.
 """
@@ -11,11 +11,9 @@ import json
 from dataclasses import dataclass, field
 from typing import Any
 
-from bulletrace.config import ConfigError, from_mapping
+from bulletrace.config import ConfigError, FlightSettings, from_mapping
 from bulletrace.control.dda import PRECISIONS, DDAConfig
 from bulletrace.control.teachers import TEACHERS
-from bulletrace.flights.rollout import STATE_SOURCES
-from bulletrace.limits import FlightSettings
 
 # DaggerConfig fields added after study stages were first recorded: at these values a stage's
 # recorded settings leave them out (evaluation.protocol.settings_of), so studies recorded before
@@ -27,7 +25,7 @@ ADDED_DAGGER_DEFAULTS: dict[str, Any] = {"train_precision": "float32", "val_samp
 class DaggerConfig(FlightSettings):
     """A DAgger run. Times in s, thresholds in m/s² (c) and rad/s (ω), noise the same units.
 
-    The shared flight settings (:class:`bulletrace.limits.FlightSettings`, with the paper's start
+    The shared flight settings (:class:`bulletrace.config.FlightSettings`, with the paper's start
     perturbations; ``state_source: estimate``: network and expert fly, and the network learns, on
     the EKF). ``rollouts`` / ``epochs``: per round (a list, one entry per round). ``val_laps``:
     training laps whose flights are only used for validation. ``attention``: the attention
@@ -67,7 +65,7 @@ class DaggerConfig(FlightSettings):
     attention: str | None = None
     net: DDAConfig = field(default_factory=DDAConfig)
     # Track files whose training laps join the track's own in every round (e.g. random tracks,
-    # tools/train_controller.py --random-tracks); their flights never go to validation.
+    # bulletrace train-controller --random-tracks); their flights never go to validation.
     extra_tracks: list[str] = field(default_factory=list)
     # What the expert tracks when it labels (control.teachers): "time", the paper's time-indexed
     # reference; "line" (ours), the racing line fixed to the gates, from the drone's progress.
@@ -110,8 +108,6 @@ class DaggerConfig(FlightSettings):
             ("train_precision", self.train_precision in PRECISIONS, f"one of {', '.join(PRECISIONS)}"),
             ("train_precision", self.train_precision == "float32" or self.branch == "image",
              "float32 (bfloat16 is for the image branch only)"),
-            ("seed", 0 <= self.seed < 2**32, "a seed in [0, 2**32)"),
-            ("state_source", self.state_source in STATE_SOURCES, f"one of {', '.join(STATE_SOURCES)}"),
             ("extra_tracks", isinstance(self.extra_tracks, list)
              and all(isinstance(t, str) and t for t in self.extra_tracks), "a list of track files"),
             ("teacher", self.teacher in TEACHERS, f"one of {', '.join(TEACHERS)}"),

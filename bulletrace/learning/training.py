@@ -16,6 +16,7 @@ from tqdm import tqdm
 
 from bulletrace.control.dda import DDANet
 from bulletrace.control.dda_inputs import FrameWindows
+from bulletrace.files import load_checkpoint_object
 from bulletrace.learning.dagger_data import DaggerData
 
 if TYPE_CHECKING:
@@ -65,7 +66,7 @@ def train_epochs(net: DDANet, data: DaggerData, cfg: DaggerConfig, r: int, state
     opt = make_optimizer(net, cfg.lr)
     start, history = 0, []
     if state_path.exists():
-        st = torch.load(state_path, map_location="cpu", weights_only=True)
+        st, _ = load_checkpoint_object(state_path, "a training round's resume state (.pt)")
         if st["round"] == r:
             net.load_state_dict(st["net"])
             opt.load_state_dict(st["opt"])

@@ -13,9 +13,8 @@ from typing import Literal
 
 import numpy as np
 
-from bulletrace.config import ConfigError
+from bulletrace.config import MAX_IMAGE_SIDE, MIN_IMAGE_SIDE, ConfigError
 from bulletrace.geometry import quat_to_rot
-from bulletrace.limits import MAX_IMAGE_SIDE, MIN_IMAGE_SIDE
 
 
 @dataclass

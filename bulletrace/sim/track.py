@@ -48,7 +48,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bulletrace.config import ConfigError, from_mapping, load_yaml
+from bulletrace.config import FLIGHT_CHECKS, ConfigError, from_mapping, load_yaml
 
 # Tracks, URDFs and reference laps are package data (in a checkout, ./worlds links here).
 WORLDS_DIR = Path(str(files("bulletrace").joinpath("worlds"))).resolve()
@@ -200,8 +200,8 @@ class SceneryConfig:
         def integer(v) -> bool:
             return isinstance(v, (int, np.integer)) and not isinstance(v, bool)
 
-        if not (integer(self.seed) and 0 <= self.seed < 2**32):
-            raise ConfigError(source, prefix + "seed", "an integer in [0, 2**32)", self.seed)
+        if not (integer(self.seed) and FLIGHT_CHECKS["seed"][0](self.seed)):
+            raise ConfigError(source, prefix + "seed", FLIGHT_CHECKS["seed"][1], self.seed)
         if not (integer(self.props) and 0 <= self.props <= MAX_PROPS):
             raise ConfigError(source, prefix + "props", f"an integer in [0, {MAX_PROPS}]", self.props)
 

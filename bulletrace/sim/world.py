@@ -24,6 +24,7 @@ from bulletrace.sim.race import RaceMonitor, StepInfo
 from bulletrace.sim.room import room_faces
 from bulletrace.sim.scenery import build_gates, build_scenery
 from bulletrace.sim.track import WORLDS_DIR, Track, load_track
+from bulletrace.types import checked_command
 
 
 @dataclass
@@ -221,16 +222,7 @@ class World:
         e.g. ``command[2]: expected a finite number, got nan``) or a negative ``n_steps``.
         Finite commands beyond the drone's range are clipped by the controller.
         """
-        expected = "4 finite numbers (c m/s², ωx, ωy, ωz rad/s)"
-        try:
-            cmd = np.asarray(command, dtype=float)
-        except (TypeError, ValueError):
-            raise ValueError(f"command: expected {expected}, got {command!r}") from None
-        if cmd.shape != (4,):
-            raise ValueError(f"command: expected {expected}, got shape {cmd.shape}")
-        if not np.isfinite(cmd).all():
-            i = _first_bad(cmd)
-            raise ValueError(f"command[{i}]: expected a finite number, got {cmd[i]}")
+        cmd = checked_command(command)
         if not (isinstance(n_steps, (int, np.integer)) and not isinstance(n_steps, bool)
                 and 0 <= n_steps <= MAX_STEPS_PER_CALL):
             raise ValueError(f"n_steps: expected an integer in [0, {MAX_STEPS_PER_CALL}], got {n_steps!r}")

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from bulletrace.control.controller import read_controller_checkpoint, save_controller, slim_attention_checkpoint
-from bulletrace.vision.attention_net import load_checkpoint, save_checkpoint
+from bulletrace.vision.attention.net import load_checkpoint, save_checkpoint
 
 
 def _git_version() -> str:
@@ -36,14 +36,14 @@ def ship(out_dir: str | Path, attention: str | Path | None, controllers: dict[st
 
     ``controllers``: branch -> DAgger run folder (its ``latest.pt`` and ``log.json``);
     ``evaluations``: branch -> evaluation folder (``results.json``, ``offline.json``) for the cards;
-    ``attention_metrics``: a Table 1 JSON (``tools/eval_attention.py``).
+    ``attention_metrics``: a Table 1 JSON (``bulletrace eval-attention``).
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     version = _git_version()
     cards = ["# Shipped models", "", "Trained on this project's CPU preset on a 2-core machine; load a controller "
              "with `bulletrace.control.controller.load_controller(path, camera_K)` or fly it with "
-             "`python tools/fly.py --ckpt models/<branch>.pt`.", ""]
+             "`bulletrace fly --ckpt models/<branch>.pt`.", ""]
     if attention is not None:
         ck = load_checkpoint(attention)
         slim = slim_attention_checkpoint(ck)
@@ -53,7 +53,8 @@ def ship(out_dir: str | Path, attention: str | Path | None, controllers: dict[st
                   "- **What**: attention prediction network (ResNet-18 conv1..layer2 encoder from scratch, the paper's "
                   "decoder), input " + "×".join(map(str, slim["input_size"])) + ".",
                   "- **Data**: kinematic replays of the 18 training laps of the flat track with modelled gaze "
-                  "(`tools/collect.py --mode replay --camera --gaze --camera-hz 20`), 3 laps held out for validation.",
+                  "(`bulletrace collect --mode replay --camera --gaze --camera-hz 20`), 3 laps held out for "
+                  "validation.",
                   f"- **Training**: preset cpu, {len(hist)} epochs, "
                   f"{sum(h.get('train_s', 0) for h in hist) / 60:.0f} min on 2 cores; best validation KL "
                   f"{_fmt(ck.get('best_val_loss', min((h['val_loss'] for h in hist), default=float('nan'))))}."]

@@ -1,4 +1,4 @@
-"""The paper's study in one command (``tools/reproduce.py``): stages, each recorded and resumable.
+"""The paper's study in one command (``bulletrace reproduce``): stages, each recorded and resumable.
 
 Stages, in order (folders under the study root)::
 
@@ -164,8 +164,8 @@ def _attention_stages(st: Stages, p: Any, root: Path, models: Path | None, laps_
     """
     from bulletrace.evaluation.protocol import settings_of as to_mapping  # without laps_dir when None
     from bulletrace.flights.collect import CollectConfig, collect
-    from bulletrace.vision.attention_train import preset as att_preset
-    from bulletrace.vision.attention_train import train_attention
+    from bulletrace.vision.attention.train import preset as att_preset
+    from bulletrace.vision.attention.train import train_attention
 
     data = root / "attention_data"
     ccfg = CollectConfig(laps=p.replay_laps, laps_dir=laps_dir, mode="replay", camera=True, gaze=True,
@@ -193,8 +193,8 @@ def _table1(att_ckpt: Path, data: Path, att_dir: Path, stride: int, progress: bo
     The mean baseline is the checkpoint's stored mean training map; a checkpoint without one (the
     shipped ``models/attention_net.pt`` is stored without it) takes it from ``data``'s training laps.
     """
-    from bulletrace.vision.attention_net import load_checkpoint
-    from bulletrace.vision.attention_train import evaluate_attention, plot_examples, save_results
+    from bulletrace.vision.attention.net import load_checkpoint
+    from bulletrace.vision.attention.train import evaluate_attention, plot_examples, save_results
 
     train_data = None if load_checkpoint(att_ckpt).get("mean_map") is not None else data
     res = evaluate_attention(str(att_ckpt), data, train_data=train_data, frame_stride=stride, progress=progress)

@@ -1,4 +1,4 @@
-"""The study's report, rebuilt from stored results alone (``tools/report.py``): no flying.
+"""The study's report, rebuilt from stored results alone (``bulletrace report``): no flying.
 
 Reads under the study root ``attention/table1.json``, ``eval_<name>/results.json`` and
 ``offline.json``, ``dagger_<branch>/log.json``, and writes ``report.md``, ``report.json`` and
@@ -156,7 +156,7 @@ def probe_table(probe: dict[str, Any]) -> str:
     return ("\n".join(rows) + f"\n\nThe camera at reference poses displaced by up to ±{cfg['offset_m']} m per axis, "
             f"{cfg['frames_per_lap']} frames per lap; an MLP fitted on the 18 training laps predicts the body-frame "
             "offset, scored on the 18 test laps (R² 1: read exactly; 0: no better than the mean). Context = the "
-            "reference's attitude and velocity, which the controller also has (`tools/probe_features.py`).")
+            "reference's attitude and velocity, which the controller also has (`bulletrace probe-features`).")
 
 
 #: The order of a report's rows: the paper's four controllers, then ours.
@@ -200,7 +200,7 @@ def check_study(root: str | Path, branches: list[str] | None) -> list[str]:
     has_any = held or (root / "eval_expert" / "results.json").exists() or (root / "attention" / "table1.json").exists()
     if not has_any:
         raise ValueError(f"--study {root}: holds no study results (no eval_*/, dagger_*/ or attention/table1.json; "
-                         "a folder written by tools/reproduce.py or exported with --export)")
+                         "a folder written by bulletrace reproduce or exported with --export)")
     if branches is None:
         return held
     unknown = [b for b in branches if b not in held]
@@ -302,7 +302,7 @@ _KEEP = {"probe": ("probe.json", "gate_probe.json"), "ladder": ("ladder.json", "
 
 def export_study(root: str | Path, dest: str | Path, branches: list[str], force: bool = False) -> Path:
     """Copy the stored results of the study at ``root`` (small files only) to ``dest`` and
-    write the report there: ``tools/report.py --study dest`` rebuilds it from them alone.
+    write the report there: ``bulletrace report --study dest`` rebuilds it from them alone.
     Nothing is written under ``root``.
 
     A ``dest`` that exists and holds anything is refused unless ``force`` (an export replaces

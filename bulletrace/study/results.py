@@ -1,6 +1,6 @@
 """The paper's numbers and our stored results side by side (Markdown tables, no flying).
 
-:func:`success_table` reads the ``results.json`` of evaluation folders (``tools/fly.py --out``),
+:func:`success_table` reads the ``results.json`` of evaluation folders (``bulletrace fly --out``),
 :func:`offline_tables` their ``offline.json`` (``--offline``): Tables 2–3 and Figs 5–6 of
 Pfeiffer et al. (2022) with the paper's figures in adjacent columns.
 """

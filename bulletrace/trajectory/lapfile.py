@@ -45,7 +45,7 @@ def check_laps_track(manifest: dict[str, Any], manifest_path: str | Path, track:
     raise ValueError(
         f"{manifest_path}: these laps were made for another track ({manifest.get('track_file')}, gates/arena "
         f"sha256 {made_for[:12]}) than {track.source} (sha256 {track.content_sha256()[:12]}); make laps for "
-        f"it with: python tools/make_laps.py --track {track.source} (and pass their folder as --laps-dir)")
+        f"it with: bulletrace make-laps --track {track.source} (and pass their folder as --laps-dir)")
 
 
 # Limits on what a lap file may hold. A lap outside them is a damaged or foreign file, not a

@@ -67,7 +67,7 @@ class AttentionFrontEnd:
         """The front end of an attention checkpoint (path or dict) with ``features`` encoder or map,
         the encoder run by ``runtime`` (:class:`AttentionEncoder`).
         """
-        from bulletrace.vision.attention_encoder import AttentionEncoder
+        from bulletrace.vision.attention.encoder import AttentionEncoder
 
         return cls(AttentionEncoder.from_checkpoint(checkpoint, features=features, runtime=runtime))
 
@@ -158,7 +158,7 @@ def make_front_end(branch: str, K: np.ndarray, attention: Any = None,
         attention: an attention checkpoint (path or dict) or an :class:`AttentionEncoder` (attention).
         image_size: (h, w) of the image baseline's input.
         attention_features: ``encoder`` or ``map`` (see
-            :data:`bulletrace.vision.attention_net.ATTENTION_FEATURES`).
+            :data:`bulletrace.vision.attention.net.ATTENTION_FEATURES`).
         attention_runtime: where the attention encoder runs when built here from a checkpoint
             (:data:`bulletrace.vision.inference.RUNTIMES`).
     """

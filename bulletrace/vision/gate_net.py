@@ -1,4 +1,4 @@
-"""GateNet (ours, issue 19): the next gate's centre measured from one FPV frame.
+"""GateNet (ours): the next gate's centre measured from one FPV frame.
 
 A small CNN regresses, from a 60×80 RGB frame, the centre of the gate the drone must pass next
 in the OpenCV camera frame (x right, y down, z forward) as a unit bearing and the log of its
@@ -129,7 +129,7 @@ GATE_NET_FORMAT = 1
 
 def gate_net_checkpoint(net: GateNet, info: dict[str, Any] | None = None) -> dict[str, Any]:
     """The checkpoint dict of ``net`` with its content sha256 (a controller can embed it)."""
-    from bulletrace.checksum import content_sha256
+    from bulletrace.files import content_sha256
 
     ckpt = {"format_version": GATE_NET_FORMAT, "kind": "gate_net", "hw": list(net.hw),
             "state_dict": {k: v.detach().cpu() for k, v in net.state_dict().items()}, "info": dict(info or {})}
@@ -141,15 +141,12 @@ def gate_net_from_checkpoint(ckpt: Any, where: str = "<gate net>") -> GateNet:
     """A GateNet from a checkpoint dict; ValueError naming ``where`` when it is not one, or its
     content does not match its checksum, or a weight is not finite.
     """
-    from bulletrace.checksum import content_sha256, non_finite
+    from bulletrace.files import CheckpointError, content_sha256, verify_checkpoint
 
     if not isinstance(ckpt, dict) or ckpt.get("kind") != "gate_net" or "sha256" not in ckpt:
-        raise ValueError(f"{where}: not a GateNet checkpoint (expected kind 'gate_net' with a sha256)")
-    if content_sha256({k: v for k, v in ckpt.items() if k != "sha256"}) != ckpt["sha256"]:
-        raise ValueError(f"{where}: content does not match its sha256 (damaged or edited)")
-    bad = non_finite(ckpt["state_dict"])
-    if bad:
-        raise ValueError(f"{where}: non-finite weights in {', '.join(bad[:3])}")
+        raise CheckpointError(where, "not a GateNet checkpoint (expected kind 'gate_net' with a sha256)")
+    verify_checkpoint(ckpt, where, lambda c: content_sha256({k: v for k, v in c.items() if k != "sha256"}),
+                      "a GateNet checkpoint")
     net = GateNet(tuple(ckpt["hw"]))
     net.load_state_dict(ckpt["state_dict"])
     return net.eval()
@@ -170,15 +167,9 @@ def save_gate_net(path: Any, net: GateNet, info: dict[str, Any] | None = None) -
 
 def read_gate_net_checkpoint(path: Any) -> dict[str, Any]:
     """The checked checkpoint dict of a GateNet file (see :func:`gate_net_from_checkpoint`)."""
-    import io
+    from bulletrace.files import load_checkpoint_object
 
-    from bulletrace.files import MAX_CHECKPOINT_BYTES, read_bytes
-
-    data = read_bytes(path, "a GateNet checkpoint .pt", MAX_CHECKPOINT_BYTES)
-    try:
-        ckpt = torch.load(io.BytesIO(data), map_location="cpu", weights_only=True)
-    except Exception as e:  # noqa: BLE001 - any unpickling failure means the same to the user
-        raise ValueError(f"{path}: not a GateNet checkpoint ({type(e).__name__})") from None
+    ckpt, _ = load_checkpoint_object(path, "a GateNet checkpoint .pt")
     gate_net_from_checkpoint(ckpt, str(path))
     return ckpt
 

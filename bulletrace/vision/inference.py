@@ -1,9 +1,10 @@
-"""Where a frozen network runs at flight time: PyTorch eager, or ONNX Runtime (issue 23).
+"""Where a frozen network runs at flight time: PyTorch eager, or ONNX Runtime (the faster on a CPU
+for the attention encoder).
 
 Training stays in PyTorch; a front end's frozen network (the attention encoder) may run its
 forward pass in ONNX Runtime instead, which measured 6–9 % faster than PyTorch eager (folded
 BatchNorm, channels-last) for the encoder on one quiet core of this machine: 15.1 against 16.5 ms a
-frame at 150×200 (`python tools/bench.py --only attention`, `docs/bench.md`). The outputs agree
+frame at 150×200 (`bulletrace bench --only attention`, `docs/bench.md`). The outputs agree
 within float rounding (``tests/test_inference.py`` compares them at 1e-4).
 
 ``runtime``: ``"torch"``; ``"onnxruntime"`` (the optional extra ``pip install

@@ -160,10 +160,13 @@ def torchvision_resnet18_shapes(num_classes: int = 1000) -> dict[str, tuple[int,
 
 def _as_state_dict(path_or_dict: str | Path | Mapping[str, Any]) -> dict[str, torch.Tensor]:
     if isinstance(path_or_dict, (str, Path)):
-        path = Path(path_or_dict)
-        if not path.exists():
-            raise FileNotFoundError(f"no ResNet-18 state dict at {path}")
-        sd = torch.load(path, map_location="cpu", weights_only=True)
+        from bulletrace.files import load_checkpoint_object, verify_checkpoint
+
+        sd, where = load_checkpoint_object(path_or_dict, "a ResNet-18 state dict (.pth)")
+        if isinstance(sd, Mapping):  # a foreign file (ImageNet weights): no checksum to check, finite weights
+            inner = sd.get("state_dict", sd)
+            verify_checkpoint({}, where, None, "a ResNet-18 state dict",
+                              weights={k: v for k, v in inner.items() if isinstance(v, torch.Tensor)})
     else:
         sd = path_or_dict
     if not isinstance(sd, Mapping):

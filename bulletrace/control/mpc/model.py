@@ -8,7 +8,7 @@ collective thrust, ω rad/s body)::
 :func:`model_rates` is the model's one definition, on CasADi symbols and on floats alike;
 :func:`_build_functions` gives the MPC's per-interval linearisation (CasADi). A numpy
 plant of the same model (with a body-rate lag and a thrust error) for benchmarks and
-tests is :func:`bulletrace.apps.bench_mpc.simulate_model`.
+tests is :func:`bulletrace.bench.mpc.simulate_model`.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ def model_rates(q, c, w) -> tuple[tuple, tuple]:
     """(q̇, v̇) of the model as 4- and 3-tuples, from q (w, x, y, z), c (m/s²) and ω (rad/s body).
 
     The model's one definition: the arithmetic works on CasADi symbols (the MPC) and on
-    floats (:func:`bulletrace.apps.bench_mpc.simulate_model`) alike.
+    floats (:func:`bulletrace.bench.mpc.simulate_model`) alike.
     """
     qw, qx, qy, qz = q[0], q[1], q[2], q[3]
     q_dot = (0.5 * (-qx * w[0] - qy * w[1] - qz * w[2]),

@@ -12,9 +12,9 @@ import time
 import numpy as np
 import torch
 
-from bulletrace.apps.bench_training import as_declared, random_batch, spelled_out
+from bulletrace.bench.training import as_declared, random_batch, spelled_out
 from bulletrace.control.dda import DDANet
-from bulletrace.cpu import cpu_flags
+from bulletrace.learning.cpu import cpu_flags
 from bulletrace.learning.dagger_config import preset_config
 from bulletrace.learning.training import make_optimizer, train_step
 

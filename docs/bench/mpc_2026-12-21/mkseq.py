@@ -1,6 +1,6 @@
 # Ad hoc record (2026-12-21): the states a closed-loop MPC flight visits (t, x), for levers.py.
 import numpy as np, math
-from bulletrace.apps.bench_mpc import simulate_model, sampled_figure_eight, SinusoidReference
+from bulletrace.bench.mpc import simulate_model, sampled_figure_eight, SinusoidReference
 from bulletrace.control.mpc import MPCExpert
 from bulletrace.sim.track import load_track
 from bulletrace.trajectory import lap_dir, load_lap

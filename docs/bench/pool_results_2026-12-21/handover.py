@@ -4,7 +4,7 @@ import time
 
 import numpy as np
 
-from bulletrace.parallel import Backend, run_parallel
+from bulletrace.pool.parallel import Backend, run_parallel
 
 
 def five_mb(item: int, shared: object) -> np.ndarray:

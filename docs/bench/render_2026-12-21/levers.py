@@ -24,7 +24,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 import pybullet as pb
 
-from bulletrace.apps.bench_render import body_groups, lap_views, moved_out_of_view
+from bulletrace.bench.render import body_groups, lap_views, moved_out_of_view
 from bulletrace.geometry import quat_to_pybullet
 from bulletrace.sim.camera import CameraConfig
 from bulletrace.sim.world import World, WorldConfig

@@ -1,0 +1,129 @@
+"""``bulletrace fly``: fly a controller (or the expert), print the flights, write video and plot."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from bulletrace.evaluation.protocol import EvalConfig, evaluate, flights_table, summary_lines
+
+
+def fly(checkpoint: str, out_dir: str | Path, track: str = "flat", laps: list[str] | None = None,
+        split: str = "test", reps: int = 1, perturb_pos: float = 0.2, perturb_vel: float = 0.5, seed: int = 0,
+        workers: int = 1, width: int | None = None, height: int | None = None, camera_hz: float | None = None,
+        video: bool = True,
+        offline: bool = False, progress: bool = True, echo: bool = True,
+        laps_dir: str | None = None, state_source: str = "ground_truth", rerun: str | Path | None = None
+        ) -> dict[str, Any]:
+    """Evaluate ``checkpoint`` on ``laps`` (default: the first lap of ``split``) and write
+    ``results.json``, ``fpv.mp4`` (first flight) and ``top_down.png`` under ``out_dir``;
+    with ``offline``, also the command errors against the flying MPC (``offline.json``).
+    ``laps_dir``: the track's laps folder (default next to the track file, :func:`lap_dir`);
+    ``state_source``: what the controller flies on, ``ground_truth`` or ``estimate`` (the EKF);
+    ``rerun``: also write the first flight as a Rerun recording there (:mod:`bulletrace.viz.recording`);
+    ``width``, ``height`` (px), ``camera_hz``: None for the camera the controller was trained with
+    (400x300 at 15 Hz for the expert and for controllers that record none).
+    """
+    from bulletrace.dataset import EpisodeDataset, read_episode
+    from bulletrace.flights.laps import select_laps
+    from bulletrace.sim.track import load_track
+    from bulletrace.trajectory import lap_dir, load_lap
+    from bulletrace.viz.flight_plots import controller_overlay, paths_plot
+    from bulletrace.viz.video import write_mp4
+
+    if rerun is not None:
+        from bulletrace.viz.recording import require_rerun
+
+        require_rerun()  # before flying: the missing extra is said in one line
+    if not laps:
+        laps = [Path(select_laps(track, [split], laps_dir)[0]["file"]).stem]
+    width, height, camera_hz = trained_camera(checkpoint, width, height, camera_hz, echo)
+    cfg = EvalConfig(track=track, laps=list(laps), laps_dir=laps_dir, repetitions=reps, perturb_pos=perturb_pos,
+                     perturb_vel=perturb_vel, seed=seed, width=width, height=height, camera_hz=camera_hz,
+                     state_source=state_source)
+    out = Path(out_dir)
+    summary = evaluate(checkpoint, cfg, out, workers=workers, video_flights=1 if video or rerun else 0,
+                       progress=progress)
+    ds = EpisodeDataset(out / "flights")
+    rows = json.loads((out / "results.json").read_text())["flights"]  # in flight order: the first kept frames
+    tr = load_track(track)
+    files = {"results": str(out / "results.json")}
+    from bulletrace.flights.user_policy import PREFIX, is_policy
+
+    on_estimate = ", on the EKF's estimate" if state_source == "estimate" else ""
+    name = ("MPC expert" if checkpoint == "expert" else checkpoint.removeprefix(PREFIX) if is_policy(checkpoint)
+            else f"{Path(checkpoint).parent.name}/{Path(checkpoint).stem}")
+    first = rows[0]["episode"] if rows else None
+    if first:
+        ep0, _ = read_episode(ds.path(first))
+        reference = load_lap(lap_dir(track, laps_dir) / f"{rows[0]['lap']}.csv", tr)
+        eps: list[tuple[str, Any]] = [(r["episode"], read_episode(ds.path(r["episode"]), frames=False)[0]) for r in rows
+               if r["lap"] == rows[0]["lap"]][:12]  # the flights of the plotted reference
+        laps_flown = sorted({r["lap"] for r in rows})
+        more = f" (of {len(rows)} over {len(laps_flown)} laps: top_down_all.png)" if len(laps_flown) > 1 else ""
+        files["top_down"] = str(paths_plot(out / "top_down.png", tr, eps, reference,
+                                           title=f"{name} on {tr.name}: {len(eps)} flight(s) of "
+                                                 f"{rows[0]['lap']}{more}{on_estimate}"))
+        if len(laps_flown) > 1:
+            from bulletrace.evaluation.protocol import load_paths
+            from bulletrace.viz.flight_plots import outcomes_plot
+
+            files["top_down_all"] = str(outcomes_plot(
+                out / "top_down_all.png", tr, load_paths(out / "paths.npz"), rows,
+                title=f"{name} on {tr.name}: all {len(rows)} flights over {len(laps_flown)} laps{on_estimate}"))
+        from bulletrace.sim.camera import CameraConfig, CameraModel
+
+        camera = CameraModel(CameraConfig(width=width, height=height))
+        if video and ep0.frames is not None:
+            files["fpv"] = str(write_mp4(out / "fpv.mp4", controller_overlay(ep0, camera.K, tr.n_gates, name),
+                                         camera_hz))
+        if rerun is not None:
+            from bulletrace.viz.recording import write_recording
+
+            files["rerun"] = str(write_recording(rerun, ep0, tr, camera.K, name=f"{name}: {first}",
+                                                 reference=reference, camera=camera))
+    if offline and checkpoint != "expert" and not is_policy(checkpoint):
+        from bulletrace.evaluation.protocol import offline_errors
+
+        errs = offline_errors(checkpoint, cfg, workers=workers, progress=progress)
+        (out / "offline.json").write_text(json.dumps(errs, indent=1))
+        files["offline"] = str(out / "offline.json")
+        summary["offline"] = errs
+        if echo:
+            for split, e in errs.items():
+                print(f"offline ({split}, {e['ticks']} ticks): MSE " + ", ".join(f"{k} {v:.3f}" for k, v in
+                                                                                e["mse"].items())
+                      + " | L1 " + ", ".join(f"{k} {v:.3f}" for k, v in e["l1"].items()))
+    summary["files"] = files
+    if echo:
+        print(flights_table(rows, tr.n_gates))
+        print("\n".join(summary_lines(summary)))
+        if on_estimate:
+            print("flown on the EKF's estimate of the state (--state-source estimate), not ground truth")
+        print("wrote " + ", ".join(files.values()))
+    return summary
+
+
+def trained_camera(checkpoint: str, width: int | None, height: int | None, camera_hz: float | None,
+                   echo: bool = True) -> tuple[int, int, float]:
+    """:func:`bulletrace.control.controller.trained_camera`; None for a value the user left to the
+    controller (the default). Said in one line only when it replaces a value the user gave.
+    """
+    from bulletrace.control.controller import trained_camera as camera
+    from bulletrace.flights.user_policy import is_policy
+
+    asked = (width, height, camera_hz)
+    given = (width or DEFAULT_CAMERA[0], height or DEFAULT_CAMERA[1], camera_hz or DEFAULT_CAMERA[2])
+    if is_policy(checkpoint):  # a user policy sees the camera it is given
+        return given
+    cam = camera(checkpoint, *given)
+    replaced = [f"{a:g}" for a, c in zip(asked, cam) if a is not None and a != c]
+    if echo and replaced:
+        print(f"camera: {cam[0]}x{cam[1]} at {cam[2]:g} Hz, the camera this controller was trained with (its "
+              f"GateNet's, or its tracks run's), in place of the {', '.join(replaced)} asked for")
+    return cam
+
+
+#: (width, height px, rate Hz) of the camera when neither the user nor the controller names one.
+DEFAULT_CAMERA = (400, 300, 15.0)
