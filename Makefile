@@ -40,10 +40,10 @@ test-fast: $(STAMP)
 	$(VENV)/bin/python -m pytest -q -m unit
 
 demo: $(STAMP)
-	$(VENV)/bin/python tools/demo.py
+	$(VENV)/bin/bulletrace demo
 
 bench: $(STAMP)
-	$(VENV)/bin/python tools/bench.py
+	$(VENV)/bin/bulletrace bench
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check bulletrace tools tests examples
