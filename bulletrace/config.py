@@ -18,6 +18,8 @@ from typing import Any, TypeVar
 
 import yaml
 
+from bulletrace.files import UnsafeFileError, read_bytes
+
 T = TypeVar("T")
 
 
@@ -183,8 +185,6 @@ def load_yaml(path: str | Path, top: type = dict) -> Any:
     mark is allowed), hold and expand to at most :data:`MAX_YAML_NODES` nodes and name every key
     of a mapping once; anything else is a :class:`ConfigError` naming the file, in one line.
     """
-    from bulletrace.files import UnsafeFileError, read_bytes
-
     path = Path(path)
     src = str(path)
     try:

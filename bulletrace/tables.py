@@ -6,7 +6,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from bulletrace.files import write_text_atomic
+from bulletrace.files import read_json, write_text_atomic
 
 __all__ = ["record_settings", "settings_diff", "table", "write_text_atomic"]
 
@@ -26,7 +26,6 @@ def record_settings(path: str | Path, settings: dict[str, Any], what: str,
     """
     import json
 
-    from bulletrace.files import read_json
 
     path = Path(path)
     if path.exists():

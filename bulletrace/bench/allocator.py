@@ -16,6 +16,8 @@ import sys
 
 import numpy as np
 
+from bulletrace.pool.allocator import OPT_OUT_ENV, glibc_mallopt
+
 _STEP = """
 import json, resource, sys, time
 import numpy as np, torch
@@ -50,8 +52,6 @@ def step_in_fresh_process(branch: str, keep_freed: bool, steps: int = 40, warmup
     """``{"ms": median ms per step, "faults": minor page faults per step}`` of ``branch``'s training
     step in a new Python process, with the heap's settings (``keep_freed``) or glibc's defaults.
     """
-    from bulletrace.pool.allocator import OPT_OUT_ENV
-
     env = {k: v for k, v in os.environ.items() if k != OPT_OUT_ENV}
     out = subprocess.run([sys.executable, "-c", _STEP, branch, "1" if keep_freed else "0", str(warmup), str(steps)],
                          capture_output=True, text=True, check=True, env=env)
@@ -62,8 +62,6 @@ def bench_allocator(branches: tuple[str, ...] = ("tracks", "attention", "image")
     """Per branch: median over ``passes`` alternating pairs of processes of the ms and faults per step,
     with glibc's defaults (``*_default``) and with the heap keeping freed memory (``*_keep_freed``).
     """
-    from bulletrace.pool.allocator import glibc_mallopt
-
     if glibc_mallopt() is None:
         return {"applies": False}
     out: dict[str, float | bool] = {"applies": True}

@@ -52,6 +52,7 @@ def gemm_gflops(sizes: tuple[int, ...] = (512, 1024, 2048), repeats: int = 5) ->
     import torch
     from torch import nn
 
+    # here, not at the top: heavy (torch, PyBullet, SciPy) for a command's start
     from bulletrace.vision.inference import OrtForward, onnxruntime_available
 
     out = {}
@@ -81,6 +82,7 @@ def bench_floor(frames: int = 20) -> dict:
     """
     import torch
 
+    # here, not at the top: heavy (torch, PyBullet, SciPy) for a command's start
     from bulletrace.vision.attention.encoder import AttentionEncoder
     from bulletrace.vision.attention.net import AttentionNet, AttentionNetConfig
     from bulletrace.vision.inference import onnxruntime_available

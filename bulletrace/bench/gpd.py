@@ -31,6 +31,15 @@ from typing import Any
 import numpy as np
 import pybullet as pb
 
+from bulletrace.control.mpc import MPCExpert
+from bulletrace.files import cache_root, write_text_atomic
+from bulletrace.flights.rollout import RolloutConfig, rollout
+from bulletrace.sim.camera import CameraConfig
+from bulletrace.sim.scenery import gate_urdf_file
+from bulletrace.sim.track import load_track
+from bulletrace.sim.world import World, WorldConfig
+from bulletrace.trajectory import lap_dir, load_lap
+
 #: What gym-pybullet-drones' CtrlAviary and DSLPIDControl import beyond the standard library.
 GPD_RUNTIME = ("numpy", "scipy", "gymnasium", "transforms3d", "pillow", "setuptools<81")
 
@@ -54,8 +63,6 @@ def scratch_venv(source: str, venv: Path | None = None) -> Path:
 
     A marker file records the source installed; another source reinstalls the package.
     """
-    from bulletrace.files import cache_root, write_text_atomic
-
     venv = venv or cache_root() / "gpd-venv"
     python = venv / "bin" / "python"
     marker = venv / "bulletrace-gpd-source.txt"
@@ -71,7 +78,6 @@ def scratch_venv(source: str, venv: Path | None = None) -> Path:
 
 
 def _scene(track: Any) -> list[dict[str, Any]]:
-    from bulletrace.sim.scenery import gate_urdf_file
 
     return [{"urdf": str(gate_urdf_file(float(track.sizes[i]), track.frame_width)),
              "pos": track.positions[i].tolist(),
@@ -81,9 +87,6 @@ def _scene(track: Any) -> list[dict[str, Any]]:
 
 def _flat_lap(lap_name: str) -> tuple[Any, Any]:
     """The flat track and its reference lap ``lap_name``."""
-    from bulletrace.sim.track import load_track
-    from bulletrace.trajectory import lap_dir, load_lap
-
     track = load_track("flat")
     return track, load_lap(lap_dir("flat") / f"{lap_name}.csv", track)
 
@@ -91,11 +94,6 @@ def _flat_lap(lap_name: str) -> tuple[Any, Any]:
 def bulletrace_flight(lap_name: str = "train_00", width: int = 400, height: int = 300,
                       camera_hz: float = 15.0) -> dict[str, Any]:
     """The MPC expert flying the flat lap with the camera: real-time factor and where the time went."""
-    from bulletrace.control.mpc import MPCExpert
-    from bulletrace.flights.rollout import RolloutConfig, rollout
-    from bulletrace.sim.camera import CameraConfig
-    from bulletrace.sim.world import World, WorldConfig
-
     track, lap = _flat_lap(lap_name)
     with World(track, WorldConfig(camera=CameraConfig(width=width, height=height))) as world:
         start = time.perf_counter()

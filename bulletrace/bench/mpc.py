@@ -11,7 +11,12 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from bulletrace.control.mpc import MPCExpert
+from bulletrace.control.mpc.model import model_rates  # CasADi loads only when this runs
 from bulletrace.geometry import GRAVITY, rot_to_quat
+from bulletrace.sim.track import load_track
+from bulletrace.trajectory import lap_dir, load_lap
+from bulletrace.trajectory.lap import SampledLap
 
 if TYPE_CHECKING:
     from bulletrace.control.mpc import MPCConfig
@@ -118,8 +123,6 @@ def simulate_model(state: np.ndarray, command: np.ndarray, duration: float, dt: 
     a first-order lag of ``rate_tau`` s (0: ω = ω_cmd at once, the MPC's own model); the
     thrust produced is ``thrust_gain`` · c (a model error). q is renormalised every step.
     """
-    from bulletrace.control.mpc.model import model_rates  # CasADi loads only when this runs
-
     command = np.asarray(command, dtype=float)
     c = thrust_gain * command[0]
 
@@ -155,7 +158,6 @@ def benchmark_mpc(n: int = 500, config: MPCConfig | None = None, warmup: int = 5
     ``reference``: another reference to track instead (e.g. a :class:`bulletrace.trajectory.SampledLap`,
     as in flights), from its ``t0``; at most ``n`` solves, none past its ``t_end``.
     """
-    from bulletrace.control.mpc import MPCExpert
     expert = MPCExpert(config)
     cfg = expert.config
     ref = reference if reference is not None else SinusoidReference.figure_eight(10.0, 0.92)
@@ -186,8 +188,6 @@ def sampled_figure_eight(duration_s: float = 30.0, hz: float = 500.0) -> Any:
     :class:`bulletrace.trajectory.SampledLap` as flights' stored laps are (the analytic reference
     computes the flatness of every horizon node at every solve, which flights never do).
     """
-    from bulletrace.trajectory.lap import SampledLap
-
     s = SinusoidReference.figure_eight(10.0, 0.92).sample(np.arange(0.0, duration_s, 1.0 / hz))
     return SampledLap(s.t, s.p, s.q, s.v, s.a, s.omega, s.thrust)
 
@@ -197,9 +197,6 @@ def bench_mpc(n: int = 500) -> dict:
     tabulated as flights sample a lap, ``mpc_sampled_*``) and along the flat track's lap ``train_00``
     as flights sample it (a stored lap; see :func:`benchmark_mpc`).
     """
-    from bulletrace.sim.track import load_track
-    from bulletrace.trajectory import lap_dir, load_lap
-
     r = {f"mpc_{k}": v for k, v in benchmark_mpc(n).items()}
     r.update({f"mpc_sampled_{k}": v for k, v in benchmark_mpc(n, reference=sampled_figure_eight()).items()})
     lap = load_lap(lap_dir("flat") / "train_00.csv", load_track("flat"))

@@ -19,6 +19,8 @@ import sys
 
 import numpy as np
 
+from bulletrace.pool.worker_start import WORKER_START_ENV
+
 _DRIVER = """
 import json, time
 from bulletrace.bench.pool import worker_ready
@@ -51,8 +53,6 @@ def pools_in_fresh_process(method: str) -> dict:
     """``{"method", "seconds": [first pool, second pool]}`` from a new driver process
     whose pools start their workers with ``method`` (``forkserver`` or ``spawn``).
     """
-    from bulletrace.pool.worker_start import WORKER_START_ENV
-
     env = {**os.environ, WORKER_START_ENV: method}
     out = subprocess.run([sys.executable, "-c", _DRIVER], capture_output=True, text=True, check=True, env=env)
     return dict(json.loads(out.stdout.strip().splitlines()[-1]))

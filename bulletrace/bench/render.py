@@ -28,6 +28,7 @@ import pybullet as pb
 from bulletrace.geometry import quat_to_pybullet
 from bulletrace.sim.camera import CameraConfig
 from bulletrace.sim.world import World, WorldConfig
+from bulletrace.trajectory import lap_dir, load_lap
 
 # Far below the arena's floor and out of every camera's view.
 _AWAY = (0.0, 0.0, -1000.0)
@@ -91,8 +92,6 @@ def lap_views(world: World, track: str, lap: str, hz: float = 15.0
     """View matrices of the world's camera along reference ``lap`` of shipped track ``track`` every
     1/``hz`` s, with the body poses there (positions (n, 3) world m, quaternions (n, 4) wxyz).
     """
-    from bulletrace.trajectory import lap_dir, load_lap
-
     cam = world.require_camera()
     ref = load_lap(lap_dir(track) / f"{lap}.csv", world.track)
     s = ref.sample(np.arange(ref.t0, ref.t_end, 1.0 / hz))

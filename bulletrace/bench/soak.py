@@ -23,6 +23,15 @@ from typing import Any
 
 import numpy as np
 
+from bulletrace.control.controller import load_controller
+from bulletrace.evaluation.protocol import EvalConfig, evaluate
+from bulletrace.flights.rollout import RolloutConfig, rollout
+from bulletrace.pool.parallel import Backend, ray_session
+from bulletrace.sim.camera import CameraConfig
+from bulletrace.sim.track import load_track
+from bulletrace.sim.world import QuadState, World, WorldConfig
+from bulletrace.trajectory import lap_dir, load_lap, reference_state
+
 
 def rss_mib() -> float:
     """This process's resident set size now (MiB), from /proc (ru_maxrss, the peak, elsewhere)."""
@@ -42,12 +51,6 @@ def soak_loop(episodes: int, checkpoint: str, warmup: int = 50, every: int = 10,
 
     import torch
 
-    from bulletrace.control.controller import load_controller
-    from bulletrace.flights.rollout import RolloutConfig, rollout
-    from bulletrace.sim.camera import CameraConfig
-    from bulletrace.sim.track import load_track
-    from bulletrace.sim.world import QuadState, World, WorldConfig
-    from bulletrace.trajectory import lap_dir, load_lap, reference_state
 
     torch.set_num_threads(1)
     tr = load_track(track)
@@ -89,7 +92,6 @@ def soak(episodes: int = 500, checkpoint: str | Path = "models/oracle.pt", modes
         if mode == "process":
             out[mode] = soak_loop(episodes, str(checkpoint), **kw)
         elif mode == "ray":
-            from bulletrace.pool.parallel import Backend, ray_session
 
             ray = ray_session(Backend("ray", 1))
             task = ray.remote(num_cpus=1, max_retries=0)(soak_loop)
@@ -104,8 +106,6 @@ def bench_backends(checkpoint: str | Path = "models/oracle.pt", laps: int = 18, 
     """Throughput of the same evaluation (``laps`` test laps × ``reps``) per backend and worker count."""
     import shutil
 
-    from bulletrace.evaluation.protocol import EvalConfig, evaluate
-    from bulletrace.pool.parallel import Backend, ray_session
 
     cfg = EvalConfig(laps=[f"test_{i:02d}" for i in range(laps)], repetitions=reps)
     n = laps * reps

@@ -20,11 +20,17 @@ from bulletrace.bench.mpc import bench_mpc
 from bulletrace.bench.pool import bench_pool
 from bulletrace.bench.render import bench_render
 from bulletrace.bench.training import bench_training
+from bulletrace.control.mpc import MPCConfig, MPCExpert
+from bulletrace.flights.policy_flights import HandOver, flight_start
 from bulletrace.flights.rollout import Observation, RolloutConfig, rollout
 from bulletrace.geometry import GRAVITY, quat_to_pybullet
 from bulletrace.sim.camera import CameraConfig
 from bulletrace.sim.track import load_track
 from bulletrace.sim.world import QuadState, World, WorldConfig
+from bulletrace.trajectory import lap_dir, load_lap
+from bulletrace.vision.attention.maps import attention_map
+from bulletrace.vision.features import FeatureTracker
+from bulletrace.vision.frontend import make_front_end
 
 
 class _HoverPolicy:
@@ -120,9 +126,6 @@ def bench_expert_flight(lap: str = "train_00") -> dict:
     in both room modes (painted by default, and drawn by TinyRenderer), and 200×150 (the attention
     encoder's input in the CPU preset: a flight rendering only what that consumer reads).
     """
-    from bulletrace.control.mpc import MPCExpert
-    from bulletrace.trajectory import lap_dir, load_lap
-
     tr = load_track("flat")
     ref = load_lap(lap_dir("flat") / f"{lap}.csv", tr)
     out = {}
@@ -141,10 +144,6 @@ def bench_expert_flight(lap: str = "train_00") -> dict:
 
 def bench_vision(frames: int = 60) -> dict:
     """Feature tracker ms per 400×300 frame along a lap, and one 400×300 attention map (25 samples)."""
-    from bulletrace.trajectory import lap_dir, load_lap
-    from bulletrace.vision.attention.maps import attention_map
-    from bulletrace.vision.features import FeatureTracker
-
     tr = load_track("flat")
     ref = load_lap(lap_dir("flat") / "train_00.csv", tr)
     with World(tr, WorldConfig(camera=CameraConfig())) as w:
@@ -175,6 +174,7 @@ def bench_attention(frames: int = 20, steps: int = 6) -> dict:
     """Attention encoder: ms per 400×300 frame for the 475 features (one thread); training img/s."""
     import torch
 
+    # here, not at the top: heavy (torch, PyBullet, SciPy) for a command's start
     from bulletrace.vision.attention.encoder import AttentionEncoder
     from bulletrace.vision.attention.net import AttentionNet, AttentionNetConfig, kl_loss
 
@@ -184,6 +184,7 @@ def bench_attention(frames: int = 20, steps: int = 6) -> dict:
         torch.set_num_threads(1)
         rng = np.random.default_rng(0)
         batch = rng.integers(0, 255, (1, 300, 400, 3), dtype=np.uint8)
+        # here, not at the top: heavy (torch, PyBullet, SciPy) for a command's start
         from bulletrace.vision.inference import onnxruntime_available
 
         runtimes = ("torch", "onnxruntime", "onnxruntime-int8") if onnxruntime_available() else ("torch",)
@@ -229,10 +230,10 @@ def _controller(branch: str, K: np.ndarray, attention_ckpt: str | None = None, r
     """
     import torch
 
+    # here, not at the top: heavy (torch, PyBullet, SciPy) for a command's start
     from bulletrace.control.controller import DDAController
     from bulletrace.control.dda import DDAConfig, DDANet
     from bulletrace.vision.attention.net import AttentionNet, AttentionNetConfig, make_checkpoint
-    from bulletrace.vision.frontend import make_front_end
 
     torch.manual_seed(0)
     att: Any = None
@@ -240,10 +241,12 @@ def _controller(branch: str, K: np.ndarray, attention_ckpt: str | None = None, r
         path = attention_ckpt or "runs/attention/best.pt"
         att = path if Path(path).exists() else make_checkpoint(AttentionNet(AttentionNetConfig(input_size=(150, 200))))
         if runtime is not None:  # the encoder in another runtime than AttentionEncoder's default
+            # here, not at the top: heavy (torch, PyBullet, SciPy) for a command's start
             from bulletrace.vision.attention.encoder import AttentionEncoder
             from bulletrace.vision.attention.net import model_from_checkpoint
 
             att = AttentionEncoder(model_from_checkpoint(att), runtime=runtime)
+    # here, not at the top: heavy (torch, PyBullet, SciPy) for a command's start
     from bulletrace.learning.dagger_config import PRESETS
 
     cpu = PRESETS["cpu"]  # the CPU preset's input (image: 30×40)
@@ -259,8 +262,6 @@ def _tick_frames(world: World, lap: str, ticks: int, camera_hz: float | None = 1
     consecutive frames at ``camera_hz`` from the lap's start (what a flight's front end sees), or
     with None spread evenly over the whole lap (~0.2 s apart: larger image motion).
     """
-    from bulletrace.trajectory import lap_dir, load_lap
-
     ref = load_lap(lap_dir("flat") / f"{lap}.csv", world.track)
     if camera_hz is None:
         times = np.linspace(ref.t0, ref.t_end, ticks)
@@ -274,8 +275,6 @@ def _tick_frames(world: World, lap: str, ticks: int, camera_hz: float | None = 1
 
 def _ticks(ctrl: Any, ref: Any, times: np.ndarray, states: list[QuadState], frames: list[np.ndarray]) -> np.ndarray:
     """Seconds of each tick: the controller's front end on the tick's frame, then its network."""
-    from bulletrace.types import Observation
-
     fe = ctrl.front_end
     if fe is not None:
         fe.reset(np.random.default_rng(0))
@@ -369,9 +368,6 @@ def controller_flight(lap: str = "test_00", branch: str = "attention", size: tup
     """
     import torch
 
-    from bulletrace.control.mpc import MPCConfig, MPCExpert
-    from bulletrace.flights.policy_flights import HandOver, flight_start
-    from bulletrace.trajectory import lap_dir, load_lap
 
     torch.set_num_threads(1)
     with World("flat", WorldConfig(camera=CameraConfig(width=size[0], height=size[1]))) as w:

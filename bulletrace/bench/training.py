@@ -47,6 +47,7 @@ def random_batch(branch: str, batch: int, history: int, image_size: Sequence[int
     """(state, visual, label) of a batch shaped as DaggerData.batch makes it (the visual windows a
     :class:`~bulletrace.control.dda_inputs.FrameWindows` over :func:`window_frames`), random values.
     """
+    # here, not at the top: heavy (torch, PyBullet, SciPy) for a command's start
     from bulletrace.control.dda_inputs import FrameWindows
 
     state = torch.from_numpy(rng.standard_normal((batch, history, 30), dtype=np.float32))
@@ -62,6 +63,7 @@ def random_batch(branch: str, batch: int, history: int, image_size: Sequence[int
 
 def spelled_out(batch: Batch) -> Batch:
     """``batch`` with its visual windows spelled out step by step (B, H, ...), as before they were fused."""
+    # here, not at the top: heavy (torch, PyBullet, SciPy) for a command's start
     from bulletrace.control.dda_inputs import FrameWindows
 
     state, visual, label = batch
@@ -73,6 +75,7 @@ def as_declared(net: Any) -> Any:
     its image branch on frames in the default layout (instance attributes: this network only);
     feed it :func:`spelled_out` batches.
     """
+    # here, not at the top: heavy (torch, PyBullet, SciPy) for a command's start
     from bulletrace.control.dda import ImageBranch, PointNet, TemporalBranch
 
     def temporal(m: TemporalBranch) -> Callable[[torch.Tensor], torch.Tensor]:
@@ -122,6 +125,7 @@ def _kinds(branch: str) -> list[tuple[str, str, bool]]:
 
 
 def _bench(steps: int, passes: int, warmup: int) -> dict:
+    # here, not at the top: heavy (torch, PyBullet, SciPy) for a command's start
     from bulletrace.control.dda import DDANet
     from bulletrace.learning.dagger_config import preset_config
     from bulletrace.learning.training import make_optimizer, train_step

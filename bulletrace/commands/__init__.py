@@ -1,8 +1,12 @@
 """The command lines: one module per command, each with ``build_parser()`` and ``main(args)``.
 
-``bulletrace <command> …`` (the console script, :func:`main`) and ``python tools/<name>.py …``
-(thin shims in a checkout) run the same code. The top floor: it may import every subpackage;
-nothing imports it.
+``bulletrace <command> …`` (the console script, :func:`main`), ``python -m bulletrace <command> …``
+and ``python tools/bench.py`` (the one shim in a checkout) run the same code. A command module
+parses arguments only (with :mod:`bulletrace.commands.cli`); its work lives in the stage it belongs
+to. The top floor: it may import every subpackage; nothing imports it.
+
+Its modules import their stage's code inside ``main()``, not at the top: that code brings torch and
+PyBullet (3 s), and ``--help`` and a user's mistake answer at once without them (0.6 s).
 """
 
 from __future__ import annotations

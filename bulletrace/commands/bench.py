@@ -18,8 +18,11 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from bulletrace.bench.gpd import side_by_side
+from bulletrace.bench.rounds import format_round_split, round_split
 from bulletrace.bench.suite import BENCHMARKS
 from bulletrace.commands import cli
+from bulletrace.files import write_text_atomic
 from bulletrace.types import BRANCHES
 
 
@@ -49,16 +52,15 @@ def main(args) -> None:
     results: dict[str, Any] = {"python": sys.version.split()[0], "machine": platform.machine(),
                "cores_used": 1 if not args.all_cores else os.cpu_count()}
     if args.rounds is not None:
-        from bulletrace.bench.rounds import format_round_split, round_split
 
         results["rounds"] = round_split(args.rounds)
         print(format_round_split(results["rounds"]), file=sys.stderr)
     if args.profile is not None:
+        # here, not at the top: heavy (torch, PyBullet, SciPy) for a command's start
         from bulletrace.bench.suite import profile_tick
 
         results["profile"] = profile_tick(args.profile)
     if args.versus_gpd is not None:
-        from bulletrace.bench.gpd import side_by_side
 
         print("setting up gym-pybullet-drones and flying both (a few minutes) ...", file=sys.stderr)
         results["versus_gpd"] = side_by_side(args.versus_gpd, args.gpd_venv)
@@ -69,7 +71,6 @@ def main(args) -> None:
     text = json.dumps(results, indent=2)
     print(text)
     if args.out:
-        from bulletrace.files import write_text_atomic
 
         write_text_atomic(args.out, text + "\n")
 

@@ -11,6 +11,7 @@ Example:
 import json
 
 from bulletrace.commands import cli
+from bulletrace.files import write_text_atomic
 
 
 def build_parser():
@@ -24,6 +25,7 @@ def build_parser():
 
 
 def main(args) -> None:
+    # here, not at the top: heavy (torch, PyBullet, SciPy) for a command's start
     from bulletrace.bench.soak import bench_backends
 
     if args.laps > 18:
@@ -31,7 +33,6 @@ def main(args) -> None:
     text = json.dumps(bench_backends(args.ckpt, args.laps, args.reps), indent=2)
     print(text)
     if args.out:
-        from bulletrace.files import write_text_atomic
 
         write_text_atomic(args.out, text + "\n")
 

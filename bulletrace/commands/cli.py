@@ -20,6 +20,9 @@ from pathlib import Path
 from typing import Any
 
 from bulletrace.config import FLIGHT_CHECKS, MAX_IMAGE_SIDE, MIN_IMAGE_SIDE, STATE_SOURCES
+from bulletrace.files import UnsafeFileError, cache_root, check_output_path, load_checkpoint_object, safe_name
+from bulletrace.pool.allocator import keep_freed_memory
+from bulletrace.pool.parallel import BACKENDS, Backend, default_workers, parse_ray_address
 
 USER_ERRORS = (ValueError, FileNotFoundError, IsADirectoryError, NotADirectoryError, PermissionError)
 
@@ -53,8 +56,6 @@ def run(main: Callable[[argparse.Namespace], Any], ap: argparse.ArgumentParser,
     """Parse ``argv``, call ``main(args)``; a user error prints one line and returns 2. The
     process's heap keeps freed memory for reuse first (:func:`bulletrace.pool.allocator.keep_freed_memory`).
     """
-    from bulletrace.pool.allocator import keep_freed_memory
-
     args = ap.parse_args(argv)
     keep_freed_memory()
     try:
@@ -183,8 +184,6 @@ def config_values(args: argparse.Namespace, fields: list[str]) -> dict[str, Any]
 
 def add_backend_options(ap: argparse.ArgumentParser, workers_help: str = "parallel workers") -> None:
     """``--workers``, ``--backend process|ray`` and ``--ray-address`` (see :mod:`bulletrace.pool.parallel`)."""
-    from bulletrace.pool.parallel import BACKENDS, default_workers
-
     ap.add_argument("--workers", type=positive_int, default=default_workers(),
                     help=f"{workers_help} (process backend: local processes; a local Ray: its CPUs)")
     ap.add_argument("--backend", choices=BACKENDS, default="process",
@@ -196,8 +195,6 @@ def add_backend_options(ap: argparse.ArgumentParser, workers_help: str = "parall
 
 def ray_address(text: str) -> str:
     """``auto`` or ``host:port`` (see :func:`bulletrace.pool.parallel.parse_ray_address`)."""
-    from bulletrace.pool.parallel import parse_ray_address
-
     try:
         parse_ray_address(text)
     except ValueError as e:
@@ -207,8 +204,6 @@ def ray_address(text: str) -> str:
 
 def backend(args: argparse.Namespace) -> Any:
     """The :class:`bulletrace.pool.parallel.Backend` of :func:`add_backend_options`' options."""
-    from bulletrace.pool.parallel import Backend
-
     return Backend(args.backend, args.workers, args.ray_address)
 
 
@@ -222,7 +217,8 @@ def existing_file(text: str) -> str:
 
 def shipped_or_file(text: str) -> str:
     """An existing file, ``expert``, or a shipped model's name (``vision_gatemap``, ``oracle``, …: its path)."""
-    from bulletrace.study.model_cards import resolve_checkpoint
+    # here, not at the top: heavy (torch, PyBullet, SciPy) for a command's start
+    from bulletrace.study.model_cards import resolve_checkpoint  # here: torch (heavy), only for --ckpt
 
     try:
         return resolve_checkpoint(text)
@@ -242,8 +238,6 @@ def out_dir(text: str) -> str:
     """An output folder that exists or can be made (not a file, not '', its parent writable),
     checked when the options are parsed, before any work.
     """
-    from bulletrace.files import check_output_path
-
     try:
         check_output_path(text, "folder")
     except ValueError as e:
@@ -253,8 +247,6 @@ def out_dir(text: str) -> str:
 
 def out_file(text: str) -> str:
     """An output file path whose folder exists or can be made (not a folder, not '')."""
-    from bulletrace.files import check_output_path
-
     try:
         check_output_path(text, "file")
     except ValueError as e:
@@ -288,8 +280,8 @@ def signed_copy(path: str) -> str:
     """
     import hashlib
 
+    # here, not at the top: torch (heavy); every command imports cli when it parses its arguments
     from bulletrace.control.controller import CONTROLLER_KIND, save_controller
-    from bulletrace.files import cache_root, load_checkpoint_object
     from bulletrace.vision.attention.net import CHECKPOINT_KIND, save_checkpoint
 
     ckpt, _ = load_checkpoint_object(path, "a controller or attention checkpoint .pt")
@@ -310,8 +302,6 @@ def signed_copy(path: str) -> str:
 def plain_name(what: str) -> Callable[[str], str]:
     """An argument type for a file or lap name that cannot leave its folder (see files.safe_name)."""
     def parse(text: str) -> str:
-        from bulletrace.files import UnsafeFileError, safe_name
-
         try:
             return safe_name(text, what)
         except UnsafeFileError as e:

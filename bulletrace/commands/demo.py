@@ -11,6 +11,7 @@ modelled gaze drawn, top_down.png, tracking_error.png).
 from bulletrace.commands import cli
 from bulletrace.evaluation.demo import run_demo
 from bulletrace.evaluation.protocol import EvalConfig
+from bulletrace.files import check_output_path
 
 
 def build_parser():
@@ -44,14 +45,15 @@ def main(args) -> None:
 def _main(args) -> None:
     from pathlib import Path
 
+    # here, not at the top: heavy (torch, PyBullet, SciPy) for a command's start
     from bulletrace.evaluation.fly import DEFAULT_CAMERA
     from bulletrace.evaluation.versus import VERSUS_LEGEND
-    from bulletrace.files import check_output_path
 
     rerun = None if args.rerun is None else args.rerun or str(Path(args.out) / "flight.rrd")
     if rerun is not None:
         check_output_path(rerun, "file")
     if args.pilot == "versus":
+        # here, not at the top: heavy (torch, PyBullet, SciPy) for a command's start
         from bulletrace.evaluation.versus import run_versus, versus_table
 
         s = run_versus(args.ckpt, args.out, args.track, args.lap or "test_00", args.width, args.height,

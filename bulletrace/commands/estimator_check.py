@@ -11,7 +11,9 @@ from bulletrace.commands import cli
 from bulletrace.config import from_mapping
 from bulletrace.estimation.ekf import EstimatorConfig
 from bulletrace.evaluation.estimator_check import check_laps, table
+from bulletrace.flights.laps import select_laps
 from bulletrace.sim.sensors import SensorConfig, load_sensor_config
+from bulletrace.trajectory import lap_dir
 
 
 def build_parser():
@@ -30,9 +32,6 @@ def build_parser():
 
 def _lap_files(laps: list[str], track: str, laps_dir: str | None) -> list[str | Path]:
     """CSV files as given; lap names and splits of ``track`` as their files (one error naming the unknown)."""
-    from bulletrace.flights.laps import select_laps
-    from bulletrace.trajectory import lap_dir
-
     files: list[str | Path] = [s for s in laps if s.endswith(".csv") and Path(s).is_file()]
     names = [s for s in laps if s not in files]
     if names:

@@ -17,6 +17,7 @@ Examples:
 
 from bulletrace.commands import cli
 from bulletrace.evaluation.protocol import EvalConfig
+from bulletrace.flights.user_policy import policy_ref
 
 FIELDS = ["track", "laps_dir", "repetitions", "perturb_pos", "perturb_vel", "seed", "width", "height", "camera_hz",
           "state_source"]
@@ -56,6 +57,7 @@ def build_parser():
 def main(args) -> None:
     from pathlib import Path
 
+    # here, not at the top: heavy (torch, PyBullet, SciPy) for a command's start
     from bulletrace.evaluation.fly import fly
     from bulletrace.study.model_cards import resolve_checkpoint
 
@@ -63,7 +65,6 @@ def main(args) -> None:
         import os
         import sys
 
-        from bulletrace.flights.user_policy import policy_ref
 
         args.ckpt = policy_ref(args.policy)
         if os.getcwd() not in sys.path:  # as python -m does; spawned workers inherit the path

@@ -29,6 +29,7 @@ def build_parser():
 
 
 def main(args) -> None:
+    # here, not at the top: heavy (torch, PyBullet, SciPy) for a command's start
     from bulletrace.control.controller import with_gate_net
 
     if args.gate_net is None and args.input is None:

@@ -30,6 +30,7 @@ def build_parser():
 
 
 def main(args) -> None:
+    # here, not at the top: heavy (torch, PyBullet, SciPy) for a command's start
     from bulletrace.evaluation.generalisation import generalisation, generalisation_table
 
     controllers = {}

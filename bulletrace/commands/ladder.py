@@ -17,6 +17,7 @@ from bulletrace.commands import cli
 
 
 def rung(text: str):
+    # here, not at the top: heavy (torch, PyBullet, SciPy) for a command's start
     from bulletrace.evaluation.ladder import Rung
 
     try:
@@ -41,6 +42,7 @@ def build_parser():
 
 
 def main(args) -> None:
+    # here, not at the top: heavy (torch, PyBullet, SciPy) for a command's start
     from bulletrace.evaluation.ladder import markdown, run_ladder
 
     with cli.output_dir(args.out):

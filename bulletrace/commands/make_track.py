@@ -7,6 +7,7 @@ import dataclasses
 from pathlib import Path
 
 from bulletrace.commands import cli
+from bulletrace.trajectory import lap_dir
 from bulletrace.trajectory.lapsets import MAX_LAPS_PER_SPLIT
 from bulletrace.trajectory.track_gen import TrackGenConfig, generate_track, load_track_gen_config, write_track
 
@@ -31,7 +32,6 @@ def build_parser():
 
 
 def main(args) -> None:
-    from bulletrace.trajectory import lap_dir
 
     cfg = load_track_gen_config(args.config) if args.config else TrackGenConfig()
     overrides = {k: v for k, v in (("n_gates", args.gates), ("shape", args.shape)) if v is not None}

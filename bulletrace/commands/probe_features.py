@@ -22,6 +22,9 @@ import json
 from pathlib import Path
 
 from bulletrace.commands import cli
+from bulletrace.files import write_text_atomic
+from bulletrace.flights.laps import select_laps
+from bulletrace.tables import table
 
 
 def build_parser():
@@ -63,6 +66,7 @@ def build_parser():
 
 
 def main(args) -> None:
+    # here, not at the top: heavy (torch, PyBullet, SciPy) for a command's start
     from bulletrace.evaluation.probe import (
         ProbeConfig,
         add_frames,
@@ -71,8 +75,7 @@ def main(args) -> None:
         position_probe,
         probe_frames,
     )
-    from bulletrace.files import write_text_atomic
-    from bulletrace.tables import table
+    # here, not at the top: heavy (torch, PyBullet, SciPy) for a command's start
     from bulletrace.vision.gate_net import save_gate_net
 
     if args.gate_only and args.no_gate:
@@ -88,7 +91,6 @@ def main(args) -> None:
         attention = None if args.gate_only else args.attention
         data = probe_frames(attention, cfg, args.track, laps_dir=args.laps_dir)
         for extra in args.extra_tracks:  # more training frames: every training lap of another track
-            from bulletrace.flights.laps import select_laps
 
             names = [Path(e["file"]).stem for e in select_laps(extra, ["train"])]
             add_frames(data, probe_frames(attention, cfg, extra, laps={"train": names})["train"])
@@ -116,9 +118,8 @@ def main(args) -> None:
 
 
 def _score(args) -> None:
+    # here, not at the top: heavy (torch, PyBullet, SciPy) for a command's start
     from bulletrace.evaluation.probe import ProbeConfig, score_gate_net
-    from bulletrace.files import write_text_atomic
-    from bulletrace.tables import table
 
     cfg = ProbeConfig(frames_per_lap=args.frames_per_lap, offset_m=args.offset, laps_per_split=args.laps,
                       seed=args.seed, width=args.width, height=args.height, lead_s=args.lead_s, tilt_deg=args.tilt)

@@ -28,6 +28,7 @@ def build_parser():
 
 
 def main(args) -> None:
+    # here, not at the top: heavy (torch, PyBullet, SciPy) for a command's start
     from bulletrace.control.controller import trained_camera
     from bulletrace.evaluation.generalisation import fly_random_tracks
 

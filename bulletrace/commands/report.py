@@ -31,6 +31,7 @@ def build_parser():
 def main(args) -> None:
     from pathlib import Path
 
+    # here, not at the top: heavy (torch, PyBullet, SciPy) for a command's start
     from bulletrace.study.report import check_study, export_study, write_report
 
     branches = check_study(Path(args.study), args.branches)

@@ -12,6 +12,7 @@ Examples:
 """
 
 from bulletrace.commands import cli
+from bulletrace.tables import table
 from bulletrace.types import BRANCHES
 
 
@@ -30,8 +31,8 @@ def build_parser():
 
 
 def main(args) -> None:
+    # here, not at the top: heavy (torch, PyBullet, SciPy) for a command's start
     from bulletrace.study.pipeline import reproduce
-    from bulletrace.tables import table
 
     out = args.out or f"runs/study_{args.preset}"
     with cli.output_dir(out):

@@ -14,6 +14,7 @@ import json
 from pathlib import Path
 
 from bulletrace.commands import cli
+from bulletrace.tables import table, write_text_atomic
 
 
 def build_parser():
@@ -30,8 +31,8 @@ def build_parser():
 
 
 def main(args) -> None:
+    # here, not at the top: heavy (torch, PyBullet, SciPy) for a command's start
     from bulletrace.bench.soak import soak
-    from bulletrace.tables import table, write_text_atomic
 
     if args.warmup >= args.episodes:
         raise ValueError(f"--warmup {args.warmup}: expected fewer than --episodes ({args.episodes})")

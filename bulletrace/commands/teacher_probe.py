@@ -15,6 +15,7 @@ Examples:
 import json
 
 from bulletrace.commands import cli
+from bulletrace.files import write_text_atomic
 
 
 def build_parser():
@@ -34,8 +35,8 @@ def build_parser():
 
 
 def main(args) -> None:
+    # here, not at the top: heavy (torch, PyBullet, SciPy) for a command's start
     from bulletrace.evaluation.teacher_probe import collect_rows, markdown, student_states, teacher_table
-    from bulletrace.files import write_text_atomic
 
     if args.student:
         student_states(args.data, args.student, args.track, args.reps, seed=args.seed)

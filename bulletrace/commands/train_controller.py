@@ -23,6 +23,7 @@ from bulletrace.control.dda import PRECISIONS
 from bulletrace.control.privileged import PRIVILEGED
 from bulletrace.control.teachers import TEACHERS
 from bulletrace.learning.dagger_config import PRESETS, DaggerConfig
+from bulletrace.tables import table
 from bulletrace.vision.inference import RUNTIMES
 
 
@@ -131,6 +132,7 @@ def _schedule_overrides(args) -> dict[str, Any]:
 def main(args) -> None:
     import json
 
+    # here, not at the top: heavy (torch, PyBullet, SciPy) for a command's start
     from bulletrace.learning.dagger import train_dagger
     from bulletrace.learning.dagger_config import preset_config, takeover_settings
 
@@ -140,6 +142,7 @@ def main(args) -> None:
     if args.train_precision != "float32":
         extra["train_precision"] = args.train_precision
     if args.gate_net is not None:
+        # here, not at the top: heavy (torch, PyBullet, SciPy) for a command's start
         from bulletrace.vision.gate_net import camera_settings
 
         if args.privileged == "none":
@@ -157,6 +160,7 @@ def main(args) -> None:
         extra["state_source"] = args.state_source
     out = args.out or f"runs/dagger_{args.branch}"
     if args.random_tracks:
+        # here, not at the top: heavy (torch, PyBullet, SciPy) for a command's start
         from bulletrace.evaluation.generalisation import make_random_tracks
 
         made = make_random_tracks(f"{out}/tracks", args.random_tracks, args.random_seed, splits={"train": 2})
@@ -172,7 +176,6 @@ def main(args) -> None:
     with cli.output_dir(out):
         log = train_dagger(cfg, out, workers=cli.backend(args))
     rows = [{k: v for k, v in r.items() if k != "epochs"} for r in log["rounds"]]
-    from bulletrace.tables import table
 
     print(table(rows, ["round", "rollouts", "dropped", "network_share", "gates_mean", "success", "samples_train",
                        "train_loss", "val_loss", "fly_s", "train_s"]))

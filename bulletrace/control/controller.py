@@ -31,13 +31,22 @@ from typing import Any
 import numpy as np
 import torch
 
+from bulletrace import version
 from bulletrace.config import ConfigError, from_mapping
 from bulletrace.control.dda import VISUAL_KEY, DDAConfig, DDANet
 from bulletrace.control.dda_inputs import History, state_features
-from bulletrace.control.privileged import PrivilegedInput
-from bulletrace.files import CheckpointError, load_checkpoint_object, non_finite, verify_checkpoint
+from bulletrace.control.privileged import PrivilegedInput, privileged_dim
+from bulletrace.files import (
+    CheckpointError,
+    content_sha256,
+    load_checkpoint_object,
+    non_finite,
+    verify_checkpoint,
+    write_bytes_atomic,
+)
 from bulletrace.trajectory import reference_state
 from bulletrace.types import Observation
+from bulletrace.vision.frontend import CombinedFrontEnd, GateFrontEnd, make_front_end
 
 CONTROLLER_KIND = "bulletrace.dda_controller"
 CONTROLLER_FORMAT = 2
@@ -45,7 +54,6 @@ READABLE_FORMATS = (1, 2)  # 1: before the checkpoint's own sha256
 
 
 def _versions() -> dict[str, str]:
-    from bulletrace import version
 
     return {"bulletrace": version(), "torch": str(torch.__version__)}
 
@@ -93,8 +101,6 @@ def controller_sha256(ckpt: dict[str, Any]) -> str:
     """SHA-256 of a controller checkpoint's content: every field but ``sha256`` itself and the
     reader's own ``_``-prefixed notes (see :func:`bulletrace.files.content_sha256`).
     """
-    from bulletrace.files import content_sha256
-
     return content_sha256({k: v for k, v in ckpt.items() if k != "sha256" and not str(k).startswith("_")})
 
 
@@ -102,8 +108,6 @@ def save_controller(path: str | Path, ckpt: dict[str, Any]) -> Path:
     """Write a checkpoint dict atomically (temporary name, then rename); its ``sha256`` is
     (re)computed, so a dict changed after :func:`controller_checkpoint` is saved consistently.
     """
-    from bulletrace.files import write_bytes_atomic
-
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     ckpt = {k: v for k, v in ckpt.items() if not str(k).startswith("_")}
@@ -126,6 +130,7 @@ def read_controller_checkpoint(path: str | Path | dict[str, Any] | Any) -> dict[
     if cfg.branch == "attention":
         _check_embedded_attention(ckpt, where)
     if "gate_net" in ckpt:
+        # here, not at the top: heavy (torch, PyBullet, SciPy) for a command's start
         from bulletrace.vision.gate_net import gate_net_from_checkpoint
 
         try:
@@ -213,6 +218,7 @@ class DDAController:
     """
 
     def __init__(self, net: DDANet, front_end: Any = None, threads: int | None = None, runtime: str = "auto"):
+        # here, not at the top: heavy (torch, PyBullet, SciPy) for a command's start
         from bulletrace.vision.inference import resolve_runtime
 
         if runtime == "onnxruntime-int8":
@@ -292,6 +298,7 @@ class DDAController:
         """The network's command in ONNX Runtime, exported again when the weights changed in place
         (checked once a flight, in :meth:`reset`: 0.1 ms, too much for every tick).
         """
+        # here, not at the top: heavy (torch, PyBullet, SciPy) for a command's start
         from bulletrace.vision.inference import OrtForward
 
         if self._ort is None or self._ort.shapes != tuple(tuple(a.shape) for a in args):
@@ -322,8 +329,6 @@ def load_controller(path: str | Path | dict[str, Any] | Any, camera_K: np.ndarra
     ``camera_K`` (3, 3): the intrinsics of the frames the tracks front end will see
     (required for the ``tracks`` branch); ``runtime``: where the network runs (:class:`DDAController`).
     """
-    from bulletrace.vision.frontend import make_front_end
-
     ckpt = read_controller_checkpoint(path)
     net = net_from_checkpoint(ckpt)
     branch = net.config.branch
@@ -333,7 +338,7 @@ def load_controller(path: str | Path | dict[str, Any] | Any, camera_K: np.ndarra
                            (int(net.config.image_size[0]), int(net.config.image_size[1])),
                            net.config.attention_features, net.config.attention_runtime)
     if "gate_net" in ckpt:  # a rung network flying on the camera: GateNet measures its gate input
-        from bulletrace.vision.frontend import CombinedFrontEnd, GateFrontEnd
+        # here, not at the top: heavy (torch, PyBullet, SciPy) for a command's start
         from bulletrace.vision.gate_net import gate_net_from_checkpoint
 
         gate = GateFrontEnd(gate_net_from_checkpoint(ckpt["gate_net"], ckpt["_where"]))
@@ -353,7 +358,7 @@ def with_gate_net(rung: str | Path, gate_net: str | Path | None, out: str | Path
     network fed ``gatemap10``, the map localiser's gate centre); ``gate_net`` None keeps the input
     simulated (only with ``privileged``).
     """
-    from bulletrace.control.privileged import privileged_dim
+    # here, not at the top: heavy (torch, PyBullet, SciPy) for a command's start
     from bulletrace.vision.gate_net import read_gate_net_checkpoint
 
     ckpt = read_controller_checkpoint(rung)
@@ -399,6 +404,7 @@ def trained_camera(checkpoint: str, width: int, height: int, camera_hz: float) -
     ckpt = read_controller_checkpoint(checkpoint)
     info = ckpt.get("info") or {}
     if "gate_net" in ckpt:
+        # here, not at the top: heavy (torch, PyBullet, SciPy) for a command's start
         from bulletrace.vision.gate_net import camera_settings
 
         cam = info.get("camera") or camera_settings(ckpt, float(ckpt["_config"].rate_hz))

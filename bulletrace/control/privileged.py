@@ -38,7 +38,9 @@ from typing import Any
 
 import numpy as np
 
+from bulletrace.estimation.map_localiser import MapLocaliser
 from bulletrace.geometry import quat_to_rot
+from bulletrace.sim.camera_model import default_camera_model
 from bulletrace.sim.track import Track
 
 PRIVILEGED: dict[str, int] = {"none": 0, "gate": 3, "gate10": 3, "gate30": 3, "bearing": 3, "bearing3": 3,
@@ -103,7 +105,6 @@ def simulated_measurement(kind: str, track: Track, gate: np.ndarray, state: np.n
         c = _tilt(bearing, 3.0, rng) * dist
     visible = np.ones(len(c), dtype=bool)
     if kind in SEQUENTIAL:
-        from bulletrace.sim.camera_model import default_camera_model
 
         cam = default_camera_model()
         for i in range(len(c)):
@@ -152,9 +153,6 @@ def features_from_measurement(kind: str, track: Track, gate: np.ndarray, state: 
 def _localised(track: Track, gate: np.ndarray, state: np.ndarray, reference: np.ndarray, centre: np.ndarray,
                visible: np.ndarray, t: np.ndarray, carry: dict[str, Any]) -> np.ndarray:
     """``gatemap10``'s values: each row's next gate from the map-localised position (in order)."""
-    from bulletrace.estimation.map_localiser import MapLocaliser
-    from bulletrace.sim.camera_model import default_camera_model
-
     cam = default_camera_model()
     out = np.empty((len(state), 3))
     for i in range(len(state)):

@@ -60,6 +60,7 @@ from bulletrace.sim.sensors import (
     PoseMeasurement,
     SensorConfig,
     SensorReadings,
+    SensorSuite,
 )
 
 _I3 = np.eye(3)
@@ -294,7 +295,6 @@ class OnboardEstimator:
     """
 
     def __init__(self, sensors: SensorConfig | None = None, estimator: EstimatorConfig | None = None):
-        from bulletrace.sim.sensors import SensorSuite
 
         self.sensors = sensors or SensorConfig()
         self.sensors.validate()

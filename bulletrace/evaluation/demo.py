@@ -8,14 +8,21 @@ from pathlib import Path
 
 import numpy as np
 
+from bulletrace.control.mpc import MPCExpert
 from bulletrace.control.pilot import Waypoint, WaypointPilot
 from bulletrace.files import write_text_atomic
 from bulletrace.flights.rollout import Episode, RolloutConfig, rollout
 from bulletrace.sim.camera import CameraConfig
+from bulletrace.sim.camera_model import CameraModel
 from bulletrace.sim.track import Track, load_track
 from bulletrace.sim.world import QuadState, World, WorldConfig
+from bulletrace.trajectory import SampledLap, lap_dir, load_lap
+from bulletrace.vision.attention.gaze import model_gaze
+from bulletrace.vision.attention.maps import attention_maps_for_frames
 from bulletrace.vision.frontend import TracksFrontEnd
-from bulletrace.viz.plots import top_down
+from bulletrace.vision.overlay import draw_attention, draw_gaze, draw_tracks
+from bulletrace.viz.plots import top_down, tracking_error
+from bulletrace.viz.recording import require_rerun, write_recording
 from bulletrace.viz.video import hud, write_mp4
 
 
@@ -39,11 +46,6 @@ def overlay_frames(episode: Episode, world: World, track: Track, rng: np.random.
     """FPV frames with the front ends drawn: the 40 feature tracks the controllers read (arrows; the
     tracks front end ran in the loop, ``episode.front_end``), modelled gaze attention (blue).
     """
-    from bulletrace.trajectory import SampledLap
-    from bulletrace.vision.attention.gaze import model_gaze
-    from bulletrace.vision.attention.maps import attention_maps_for_frames
-    from bulletrace.vision.overlay import draw_attention, draw_gaze, draw_tracks
-
     poses = SampledLap.from_states(episode.t, episode.state, np.asarray(episode.events.get("gate_times", [])))
     gaze = model_gaze(poses, track, world.require_camera(), rng)
     if episode.frames is None:
@@ -81,12 +83,7 @@ def run_demo(out_dir: str | Path = "runs/demo", track: str = "flat", lap: str = 
     a waypoint pilot takes off, climbs, turns towards gate 0 and flies through it. ``rerun``: also
     a Rerun recording of the flight there (:mod:`bulletrace.viz.recording`).
     """
-    from bulletrace.control.mpc import MPCExpert
-    from bulletrace.trajectory import lap_dir, load_lap
-    from bulletrace.viz.plots import tracking_error
-
     if rerun is not None:
-        from bulletrace.viz.recording import require_rerun
 
         require_rerun()  # before flying: the missing extra is said in one line
     out = Path(out_dir)
@@ -116,8 +113,6 @@ def run_demo(out_dir: str | Path = "runs/demo", track: str = "flat", lap: str = 
                                                      ep.events.get("gate_times", []),
                                                      title=f"MPC expert on {track}/{lap}"))
     if rerun is not None:
-        from bulletrace.sim.camera_model import CameraModel
-        from bulletrace.viz.recording import write_recording
 
         camera = CameraModel(CameraConfig(width=width, height=height))
         files["rerun"] = str(write_recording(rerun, ep, tr, camera.K, name=f"{pilot} demo", camera=camera))

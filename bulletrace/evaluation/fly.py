@@ -6,7 +6,24 @@ import json
 from pathlib import Path
 from typing import Any
 
-from bulletrace.evaluation.protocol import EvalConfig, evaluate, flights_table, summary_lines
+from bulletrace.control.controller import trained_camera as camera
+from bulletrace.dataset import EpisodeDataset, read_episode
+from bulletrace.evaluation.protocol import (
+    EvalConfig,
+    evaluate,
+    flights_table,
+    load_paths,
+    offline_errors,
+    summary_lines,
+)
+from bulletrace.flights.laps import select_laps
+from bulletrace.flights.user_policy import PREFIX, is_policy
+from bulletrace.sim.camera import CameraConfig, CameraModel
+from bulletrace.sim.track import load_track
+from bulletrace.trajectory import lap_dir, load_lap
+from bulletrace.viz.flight_plots import controller_overlay, outcomes_plot, paths_plot
+from bulletrace.viz.recording import require_rerun, write_recording
+from bulletrace.viz.video import write_mp4
 
 
 def fly(checkpoint: str, out_dir: str | Path, track: str = "flat", laps: list[str] | None = None,
@@ -25,15 +42,7 @@ def fly(checkpoint: str, out_dir: str | Path, track: str = "flat", laps: list[st
     ``width``, ``height`` (px), ``camera_hz``: None for the camera the controller was trained with
     (400x300 at 15 Hz for the expert and for controllers that record none).
     """
-    from bulletrace.dataset import EpisodeDataset, read_episode
-    from bulletrace.flights.laps import select_laps
-    from bulletrace.sim.track import load_track
-    from bulletrace.trajectory import lap_dir, load_lap
-    from bulletrace.viz.flight_plots import controller_overlay, paths_plot
-    from bulletrace.viz.video import write_mp4
-
     if rerun is not None:
-        from bulletrace.viz.recording import require_rerun
 
         require_rerun()  # before flying: the missing extra is said in one line
     if not laps:
@@ -49,7 +58,6 @@ def fly(checkpoint: str, out_dir: str | Path, track: str = "flat", laps: list[st
     rows = json.loads((out / "results.json").read_text())["flights"]  # in flight order: the first kept frames
     tr = load_track(track)
     files = {"results": str(out / "results.json")}
-    from bulletrace.flights.user_policy import PREFIX, is_policy
 
     on_estimate = ", on the EKF's estimate" if state_source == "estimate" else ""
     name = ("MPC expert" if checkpoint == "expert" else checkpoint.removeprefix(PREFIX) if is_policy(checkpoint)
@@ -66,25 +74,20 @@ def fly(checkpoint: str, out_dir: str | Path, track: str = "flat", laps: list[st
                                            title=f"{name} on {tr.name}: {len(eps)} flight(s) of "
                                                  f"{rows[0]['lap']}{more}{on_estimate}"))
         if len(laps_flown) > 1:
-            from bulletrace.evaluation.protocol import load_paths
-            from bulletrace.viz.flight_plots import outcomes_plot
 
             files["top_down_all"] = str(outcomes_plot(
                 out / "top_down_all.png", tr, load_paths(out / "paths.npz"), rows,
                 title=f"{name} on {tr.name}: all {len(rows)} flights over {len(laps_flown)} laps{on_estimate}"))
-        from bulletrace.sim.camera import CameraConfig, CameraModel
 
         camera = CameraModel(CameraConfig(width=width, height=height))
         if video and ep0.frames is not None:
             files["fpv"] = str(write_mp4(out / "fpv.mp4", controller_overlay(ep0, camera.K, tr.n_gates, name),
                                          camera_hz))
         if rerun is not None:
-            from bulletrace.viz.recording import write_recording
 
             files["rerun"] = str(write_recording(rerun, ep0, tr, camera.K, name=f"{name}: {first}",
                                                  reference=reference, camera=camera))
     if offline and checkpoint != "expert" and not is_policy(checkpoint):
-        from bulletrace.evaluation.protocol import offline_errors
 
         errs = offline_errors(checkpoint, cfg, workers=workers, progress=progress)
         (out / "offline.json").write_text(json.dumps(errs, indent=1))
@@ -110,9 +113,6 @@ def trained_camera(checkpoint: str, width: int | None, height: int | None, camer
     """:func:`bulletrace.control.controller.trained_camera`; None for a value the user left to the
     controller (the default). Said in one line only when it replaces a value the user gave.
     """
-    from bulletrace.control.controller import trained_camera as camera
-    from bulletrace.flights.user_policy import is_policy
-
     asked = (width, height, camera_hz)
     given = (width or DEFAULT_CAMERA[0], height or DEFAULT_CAMERA[1], camera_hz or DEFAULT_CAMERA[2])
     if is_policy(checkpoint):  # a user policy sees the camera it is given

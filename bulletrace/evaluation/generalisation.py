@@ -32,9 +32,12 @@ from typing import Any, cast
 
 from tqdm import tqdm
 
+from bulletrace.control.controller import read_controller_checkpoint, trained_camera
 from bulletrace.evaluation.protocol import EvalConfig, evaluate, wilson_interval
 from bulletrace.pool.parallel import Backend
 from bulletrace.tables import record_settings, table, write_text_atomic
+from bulletrace.trajectory import lap_dir
+from bulletrace.trajectory.track_gen import TrackGenConfig, generate_track, write_track
 
 
 def _cell(successes: int, flights: int, gates_fraction: float | None) -> dict[str, Any]:
@@ -62,7 +65,6 @@ def generalisation(root: str | Path, controllers: dict[str, str], n_tracks: int 
     """
     from tqdm import tqdm
 
-    from bulletrace.control.controller import trained_camera
 
     root = Path(root)
     rows: dict[str, Any] = {}
@@ -149,9 +151,6 @@ def make_random_tracks(folder: str | Path, n: int, seed: int, shape: str = "loop
     per seed: ``track``, ``seed``, ``path``, ``generated`` (False with a ``reason`` when no
     feasible track was drawn).
     """
-    from bulletrace.trajectory import lap_dir
-    from bulletrace.trajectory.track_gen import TrackGenConfig, generate_track, write_track
-
     cfg = TrackGenConfig(n_gates=gates, shape=cast(Any, shape))  # validated by TrackGenConfig
     cfg.validate()
     rows = []
@@ -178,8 +177,6 @@ def fly_random_tracks(out_dir: str | Path, n: int = 50, seed: int = 0, checkpoin
     ``tracks_dir``: where the tracks are made (default ``out/tracks``; runs may share one);
     ``size`` (width, height) px and ``camera_hz``: the camera.
     """
-    from bulletrace.control.controller import read_controller_checkpoint
-
     if n < 1 or reps < 1:
         raise ValueError(f"n = {n}, reps = {reps}: expected at least one track and one repetition")
     if checkpoint != "expert":

@@ -19,7 +19,10 @@ from typing import Any
 
 from bulletrace.control.privileged import PRIVILEGED
 from bulletrace.control.teachers import TEACHERS
+from bulletrace.evaluation.protocol import EvalConfig, evaluate
 from bulletrace.files import write_text_atomic
+from bulletrace.learning.dagger import train_dagger
+from bulletrace.learning.dagger_config import preset_config, takeover_settings
 from bulletrace.pool.parallel import Backend
 
 ORACLE_KIND = "p_err"
@@ -51,8 +54,6 @@ def rung_config(rung: Rung, track: str = "flat", seed: int = 0, preset: str = "c
     """The DaggerConfig of a rung: ``oracle.pt``'s recipe (``bulletrace train-controller --branch none
     --takeover 0.5``) with the rung's input and teacher.
     """
-    from bulletrace.learning.dagger_config import preset_config, takeover_settings
-
     net: dict[str, Any] = {"position_input": True} if rung.kind == ORACLE_KIND else {"privileged": rung.kind}
     return preset_config(preset, "none", attention=None, track=track, seed=seed, teacher=rung.teacher, net=net,
                          **takeover_settings(0.5))
@@ -64,9 +65,6 @@ def run_ladder(rungs: list[Rung], out: str | Path, workers: int | Backend = 1, r
     on the training and test laps (``reps`` flights each, seeds from ``eval_seed``), and write
     ``out/ladder.json`` and ``out/ladder.md`` (the rungs asked for). Returns one row per rung.
     """
-    from bulletrace.evaluation.protocol import EvalConfig, evaluate
-    from bulletrace.learning.dagger import train_dagger
-
     out = Path(out)
     rows = []
     for rung in rungs:

@@ -21,6 +21,24 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from bulletrace.control.privileged import gate_centre_body
+from bulletrace.dataset import EpisodeDataset, read_episode
+from bulletrace.geometry import quat_exp, quat_mul, quat_to_rot
+from bulletrace.sim.camera import CameraConfig, CameraModel
+from bulletrace.sim.race import next_gate_at
+from bulletrace.sim.track import load_track
+from bulletrace.sim.world import World, WorldConfig
+from bulletrace.trajectory import lap_dir, load_lap, reference_state
+from bulletrace.vision.attention.encoder import AttentionEncoder
+from bulletrace.vision.attention.net import model_from_checkpoint
+from bulletrace.vision.gate_net import (
+    gate_errors,
+    gate_net_from_checkpoint,
+    read_gate_net_checkpoint,
+    resize_frame,
+    train_gate_net,
+)
+
 FEATURES = ("encoder", "map", "moments", "context")
 """Feature sets scored: the paper's 475 encoder features, the pooled map (479), only the map's
 soft-argmax (centroid and spread, 4), the context alone (each but the last with the context)."""
@@ -53,15 +71,6 @@ def probe_frames(attention: str | None, cfg: ProbeConfig, track: str = "flat",
     resized for GateNet (:mod:`bulletrace.vision.gate_net`, ``cfg.gate_hw``). ``laps``: split ->
     lap names (default ``cfg.laps_per_split`` of each, ``train_00``…, ``test_00``…).
     """
-    from bulletrace.geometry import quat_exp, quat_mul, quat_to_rot
-    from bulletrace.sim.camera import CameraConfig
-    from bulletrace.sim.race import next_gate_at
-    from bulletrace.sim.track import load_track
-    from bulletrace.sim.world import World, WorldConfig
-    from bulletrace.trajectory import lap_dir, load_lap, reference_state
-    from bulletrace.vision.attention.encoder import AttentionEncoder
-    from bulletrace.vision.attention.net import model_from_checkpoint
-
     rng = np.random.default_rng(cfg.seed)
     tr = load_track(track)
     # attention None: no attention features (the gate probe's GateNet and context only, much faster)
@@ -95,10 +104,6 @@ def _gate_row(rows: dict[str, list[Any]], world: Any, track: Any, gate: int, p: 
     ``offset`` (body m), the next gate's centre in the body frame, whether it is in view, the
     frame resized for GateNet. Returns the full frame (for the attention features).
     """
-    from bulletrace.control.privileged import gate_centre_body
-    from bulletrace.geometry import quat_to_rot
-    from bulletrace.vision.gate_net import resize_frame
-
     frame, cam = world.render_pose(p, q), world.require_camera()
     rows["context"].append(np.concatenate([quat_to_rot(q).ravel(), v]))
     rows["offset"].append(offset)
@@ -205,9 +210,6 @@ def gate_probe(data: dict[str, dict[str, np.ndarray]], cfg: ProbeConfig | None =
     laps, over all frames and over those where the gate is in view; ``cnn`` is GateNet trained on
     the training frames' pixels (the ceiling). ``data``: :func:`probe_frames`'s.
     """
-    from bulletrace.sim.camera import CameraModel
-    from bulletrace.vision.gate_net import gate_errors, train_gate_net
-
     cfg = cfg or ProbeConfig()
     _add_moments(data)
     tr, te = data["train"], data["test"]
@@ -255,12 +257,6 @@ def flight_frames(folders: list[str], cfg: ProbeConfig, track: str = "flat", spl
     where it names none), with the next gate's centre (body frame) and whether it is in view; keys
     as :func:`probe_frames`' ``context``, ``offset`` (zeros), ``gate``, ``visible``, ``pixels``.
     """
-    from bulletrace.dataset import EpisodeDataset, read_episode
-    from bulletrace.sim.camera import CameraConfig
-    from bulletrace.sim.race import next_gate_at
-    from bulletrace.sim.track import load_track
-    from bulletrace.sim.world import World, WorldConfig
-
     rows: dict[str, list[Any]] = {"context": [], "offset": [], "gate": [], "visible": [], "pixels": []}
     by_track: dict[str, list[Path]] = {}
     for folder in folders:
@@ -292,9 +288,6 @@ def score_gate_net(gate_net: str | Path, cfg: ProbeConfig, track: str = "flat", 
     frames rendered at ``cfg.width`` × ``cfg.height`` and area-resized to its input: ``all`` frames
     and those with the gate ``visible``; no training. How a GateNet fares at another render size.
     """
-    from bulletrace.sim.camera_model import CameraModel
-    from bulletrace.vision.gate_net import gate_errors, gate_net_from_checkpoint, read_gate_net_checkpoint
-
     net = gate_net_from_checkpoint(read_gate_net_checkpoint(gate_net), str(gate_net))
     cfg = ProbeConfig(**{**cfg.__dict__, "gate_hw": tuple(net.hw)})
     laps = {"test": [f"test_{i:02d}" for i in range(cfg.laps_per_split)]}

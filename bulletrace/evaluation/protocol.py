@@ -103,6 +103,7 @@ def settings_of(cfg: Any) -> dict[str, Any]:
     if d.get("state_source") == "ground_truth":  # likewise: the default, and what older folders flew on
         d.pop("state_source")
     if isinstance(d.get("net"), dict):  # a DAgger config: its later fields and its network's likewise
+        # here, not at the top: heavy (torch, PyBullet, SciPy) for a command's start
         from bulletrace.control.dda import recorded_net_settings
         from bulletrace.learning.dagger_config import ADDED_DAGGER_DEFAULTS
 
@@ -125,6 +126,7 @@ def evaluate(checkpoint: str, cfg: EvalConfig, out_dir: str | Path, workers: int
         load_policy(checkpoint)  # a bad one fails here, once, with its name
         policy_id = f"{checkpoint}@{source_sha256(checkpoint)[:16]}"
     elif checkpoint != "expert":
+        # here, not at the top: heavy (torch, PyBullet, SciPy) for a command's start
         from bulletrace.control.controller import read_controller_checkpoint
         from bulletrace.pool.parallel import Blob
 

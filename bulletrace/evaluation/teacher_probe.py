@@ -32,13 +32,18 @@ from typing import Any
 import numpy as np
 import torch
 
+from bulletrace.control.controller import load_controller
 from bulletrace.control.dda_inputs import state_features
 from bulletrace.control.mpc import MPCConfig, MPCExpert
 from bulletrace.control.privileged import gate_centre_body
 from bulletrace.control.teachers import progress_times
 from bulletrace.dataset import EpisodeDataset
+from bulletrace.flights.laps import flight_seeds, select_laps
+from bulletrace.flights.policy_flights import DaggerMixer
+from bulletrace.flights.rollout import RolloutConfig, rollout
 from bulletrace.sim.race import next_gate_at
 from bulletrace.sim.track import Track, load_track
+from bulletrace.sim.world import World, WorldConfig
 from bulletrace.trajectory import lap_dir, load_lap, nominal_lap
 
 INPUTS = ("blind", "+gate", "+gate_noisy", "+p_err", "+p_err_own")
@@ -78,11 +83,6 @@ def student_states(out: str | Path, checkpoint: str | Path, track: str = "flat",
     """
     from tqdm import tqdm
 
-    from bulletrace.control.controller import load_controller
-    from bulletrace.flights.laps import flight_seeds, select_laps
-    from bulletrace.flights.policy_flights import DaggerMixer
-    from bulletrace.flights.rollout import RolloutConfig, rollout
-    from bulletrace.sim.world import World, WorldConfig
 
     tr = load_track(track)
     ds = EpisodeDataset(out)

@@ -15,8 +15,16 @@ from typing import Any
 
 import numpy as np
 
+from bulletrace.dataset import EpisodeDataset, read_episode
+from bulletrace.evaluation.fly import trained_camera
 from bulletrace.evaluation.protocol import EvalConfig, evaluate
+from bulletrace.sim.camera import CameraConfig, CameraModel
+from bulletrace.sim.track import load_track
 from bulletrace.tables import table, write_text_atomic
+from bulletrace.trajectory import lap_dir, load_lap
+from bulletrace.viz.flight_plots import controller_overlay, paths_plot
+from bulletrace.viz.recording import require_rerun, write_recording
+from bulletrace.viz.video import write_mp4
 
 
 def side_by_side(left: list[np.ndarray], right: list[np.ndarray], gap: int = 4) -> list[np.ndarray]:
@@ -54,16 +62,7 @@ def run_versus(checkpoint: str, out_dir: str | Path = "runs/demo", track: str = 
     ``rerun``: also a Rerun recording of the controller's flight there, with the expert's commands
     at its states and the expert's own flight beside it (:mod:`bulletrace.viz.recording`).
     """
-    from bulletrace.dataset import EpisodeDataset, read_episode
-    from bulletrace.evaluation.fly import trained_camera
-    from bulletrace.sim.camera import CameraConfig, CameraModel
-    from bulletrace.sim.track import load_track
-    from bulletrace.trajectory import lap_dir, load_lap
-    from bulletrace.viz.flight_plots import controller_overlay, paths_plot
-    from bulletrace.viz.video import write_mp4
-
     if rerun is not None:
-        from bulletrace.viz.recording import require_rerun
 
         require_rerun()  # before flying: the missing extra is said in one line
     width, height, camera_hz = trained_camera(checkpoint, width, height, camera_hz, progress)
@@ -92,7 +91,6 @@ def run_versus(checkpoint: str, out_dir: str | Path = "runs/demo", track: str = 
              "top_down": str(paths_plot(out / "top_down.png", tr, [(c_name, c_ep), (e_name, e_ep)], reference,
                                         title=f"{c_name} vs MPC expert on {tr.name}, lap {lap}"))}
     if rerun is not None:
-        from bulletrace.viz.recording import write_recording
 
         files["rerun"] = str(write_recording(rerun, c_ep, tr, K, name=f"{c_name} on {lap}", reference=reference,
                                              camera=CameraModel(CameraConfig(width=width, height=height)),

@@ -45,10 +45,11 @@ import numpy as np
 from gymnasium import spaces
 
 from bulletrace.geometry import quat_from_yaw, quat_to_rot
-from bulletrace.sim.camera import CameraConfig
+from bulletrace.sim.camera import Camera, CameraConfig
 from bulletrace.sim.quadrotor import QuadrotorConfig
 from bulletrace.sim.track import Track, load_track
 from bulletrace.sim.world import QuadState, World, WorldConfig, checked_state
+from bulletrace.trajectory import lap_dir, load_lap, reference_state
 from bulletrace.types import checked_command
 
 ENV_ID = "bulletrace/Race-v0"
@@ -115,7 +116,6 @@ class RaceEnv(gym.Env):
         self.track = track if isinstance(track, Track) else load_track(track)
         self.reference = None
         if lap is not None:
-            from bulletrace.trajectory import lap_dir, load_lap
 
             path = lap_dir(self.track.source) / f"{lap}.csv"  # laps live under the track file's stem
             if not path.exists():
@@ -160,7 +160,6 @@ class RaceEnv(gym.Env):
         s = self.world.state()
         out = race_observation(self.track, s.as_array(), self.world.race.next_gate, self.world.t - self._t0)
         if self.reference is not None:
-            from bulletrace.trajectory import reference_state
 
             out["reference"] = reference_state(self.reference, self.world.t)
         if self.world.camera is not None:
@@ -177,7 +176,6 @@ class RaceEnv(gym.Env):
             dp = self.np_random.uniform(-self.start_noise_pos, self.start_noise_pos, 3)
             dv = self.np_random.uniform(-self.start_noise_vel, self.start_noise_vel, 3)
             if self.reference is not None:
-                from bulletrace.trajectory import reference_state
 
                 t0 = float(self.reference.t0)
                 x = QuadState.from_array(reference_state(self.reference, t0))
@@ -216,7 +214,6 @@ class RaceEnv(gym.Env):
         if self.world.camera is not None:
             return self.world.render()
         if self._render_camera is None:
-            from bulletrace.sim.camera import Camera
 
             self._render_camera = Camera(self.world.client, CameraConfig())
         s = self.world.state()

@@ -29,6 +29,7 @@ import numpy as np
 
 from bulletrace.control.mpc import MPCConfig
 from bulletrace.control.teachers import LineTeacher
+from bulletrace.flights.laps import perturbed_start
 from bulletrace.flights.rollout import RolloutConfig, rollout
 from bulletrace.flights.workers import episode_result, worker_cache
 from bulletrace.sim.camera import CameraConfig
@@ -137,8 +138,6 @@ def flight_start(reference: Any, lead_s: float, perturb_pos: float, perturb_vel:
     (the lead-in runs back along gate 0's approach, ``3 m + lead_s × entry speed``) instead of a
     flight that ends at once with ``collision: arena``.
     """
-    from bulletrace.flights.laps import perturbed_start
-
     t_start = float(reference.t0) - lead_s
     x0 = perturbed_start(reference, rng, perturb_pos, perturb_vel, t_start)
     if arena is not None:

@@ -178,6 +178,7 @@ def _start_estimator(cfg: RolloutConfig, world: World, rng: np.random.Generator 
     """The on-board EKF for ``state_source: estimate`` (None on ground truth), started at the true state."""
     if cfg.state_source != "estimate":
         return None
+    # here, not at the top: heavy (torch, PyBullet, SciPy) for a command's start
     from bulletrace.estimation.ekf import OnboardEstimator
 
     estimator = OnboardEstimator(cfg.sensors)

@@ -18,9 +18,13 @@ from typing import Any
 
 import numpy as np
 
+from bulletrace.control.mpc import MPCExpert
+from bulletrace.flights.user_policy import load_policy
+from bulletrace.pool.allocator import keep_freed_memory
 from bulletrace.pool.parallel import Blob
-from bulletrace.sim.track import Track
+from bulletrace.sim.track import Track, load_track
 from bulletrace.sim.world import World, WorldConfig
+from bulletrace.trajectory import lap_dir, load_laps, nominal_lap
 from bulletrace.types import FlightResult
 
 
@@ -31,9 +35,6 @@ def flight_assets(track: str | Track, laps_dir: str | None, laps: list[str], che
     racing line (:func:`bulletrace.trajectory.nominal_lap` at the lap's lap time), what the ``line``
     teacher tracks.
     """
-    from bulletrace.sim.track import load_track
-    from bulletrace.trajectory import lap_dir, load_laps, nominal_lap
-
     tr = track if isinstance(track, Track) else load_track(track)
     folder = lap_dir(tr.source, laps_dir)
     assets: dict[str, Any] = {
@@ -64,6 +65,7 @@ class WorkerCache:
         """Whether the checkpoint's controller needs the camera (a visual branch, or an embedded
         GateNet), read once per checkpoint (not once per flight).
         """
+        # here, not at the top: heavy (torch, PyBullet, SciPy) for a command's start
         from bulletrace.control.controller import read_controller_checkpoint
 
         if blob.sha256 not in self.looks_cache:
@@ -78,8 +80,6 @@ class WorkerCache:
 
     def expert(self, config: Any) -> Any:
         """An MPC expert with ``config`` (an MPCConfig); reset by every rollout that uses it."""
-        from bulletrace.control.mpc import MPCExpert
-
         key = repr(config)
         if key not in self.experts:
             self.experts[key] = MPCExpert(config)
@@ -87,6 +87,7 @@ class WorkerCache:
 
     def controller(self, blob: Blob, K: np.ndarray) -> Any:
         """The controller of checkpoint ``blob`` (loaded once per worker), its front end for intrinsics ``K``."""
+        # here, not at the top: heavy (torch, PyBullet, SciPy) for a command's start
         from bulletrace.control.controller import load_controller
 
         if blob.sha256 not in self.controllers:
@@ -97,8 +98,6 @@ class WorkerCache:
 
     def user_policy(self, ref: str) -> Any:
         """A researcher's policy (``policy:pkg.module:factory``), made once per worker and reset every flight."""
-        from bulletrace.flights.user_policy import load_policy
-
         key = "user:" + ref
         if key not in self.controllers:
             self.controllers.clear()
@@ -117,7 +116,6 @@ def worker_cache() -> WorkerCache:
     if _CACHE is None:
         import torch
 
-        from bulletrace.pool.allocator import keep_freed_memory
 
         torch.set_num_threads(1)
         keep_freed_memory()

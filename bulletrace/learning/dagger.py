@@ -48,15 +48,20 @@ from bulletrace.control.controller import (
 )
 from bulletrace.control.dda import DDANet, recorded_net_settings
 from bulletrace.dataset import EpisodeDataset
+from bulletrace.flights.laps import select_laps
 from bulletrace.flights.policy_flights import FlightSpec, fly_dagger
+from bulletrace.flights.rollout import WALL_PARTS
 from bulletrace.flights.workers import flight_assets, write_result
 from bulletrace.learning.cpu import precision_notice
 from bulletrace.learning.dagger_config import DaggerConfig
 from bulletrace.learning.dagger_data import DaggerData
 from bulletrace.learning.training import import_optimiser, train_epochs
 from bulletrace.pool.parallel import Backend, run_parallel, start_worker_server
-from bulletrace.sim.track import Track
+from bulletrace.sim.track import Track, load_track
 from bulletrace.tables import record_settings, write_text_atomic
+from bulletrace.vision.attention.net import load_checkpoint
+from bulletrace.vision.gate_net import read_gate_net_checkpoint
+from bulletrace.viz.plots import save_figure
 
 
 def _check_config(out: Path, cfg: DaggerConfig) -> None:
@@ -88,8 +93,6 @@ def _training_laps(cfg: DaggerConfig, tracks: dict[str, Track]) -> list[dict[str
     """The training laps of the track and of every extra track (``tracks``: :func:`_load_tracks`),
     interleaved (so that a round of fewer flights than laps still visits every track).
     """
-    from bulletrace.flights.laps import select_laps
-
     own = list(select_laps(tracks[""], ["train"], cfg.laps_dir))
     extra = [[{**e, "track": t} for e in select_laps(tracks[t], ["train"])] for t in cfg.extra_tracks]
     if not extra:
@@ -112,8 +115,6 @@ def _round_assets(cfg: DaggerConfig, specs: list[FlightSpec], checkpoint: str, t
 
 def _load_tracks(cfg: DaggerConfig) -> dict[str, Track]:
     """The run's tracks, each loaded once: "" the own track, then every extra track by its file."""
-    from bulletrace.sim.track import load_track
-
     return {"": load_track(cfg.track), **{t: load_track(t) for t in cfg.extra_tracks}}
 
 
@@ -175,12 +176,9 @@ def train_dagger(cfg: DaggerConfig, out_dir: str | Path, workers: int | Backend 
 
 def _embedded_networks(cfg: DaggerConfig) -> tuple[dict[str, Any] | None, dict[str, Any] | None]:
     """The attention checkpoint (attention branch) and the GateNet checkpoint the run's controllers carry."""
-    from bulletrace.vision.attention.net import load_checkpoint
-
     attention = load_checkpoint(cfg.attention) if cfg.branch == "attention" and cfg.attention else None
     gate_net = None
     if cfg.gate_net is not None:
-        from bulletrace.vision.gate_net import read_gate_net_checkpoint
 
         gate_net = read_gate_net_checkpoint(cfg.gate_net)
     return attention, gate_net
@@ -224,8 +222,6 @@ def _fly_parts(rows: list[dict[str, Any]]) -> dict[str, float]:
     physics), summed over flights: worker-seconds, so on W workers about W × ``fly_s`` in all.
     Flights logged before the parts were timed count as zero.
     """
-    from bulletrace.flights.rollout import WALL_PARTS
-
     return {part: float(sum(x.get("wall_s", {}).get(part, 0.0) for x in rows)) for part in WALL_PARTS}
 
 
@@ -236,7 +232,6 @@ def plot_log(log: dict[str, Any], path: str | Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from bulletrace.viz.plots import save_figure
 
     rounds = log["rounds"]
     r = [x["round"] for x in rounds]

@@ -11,9 +11,10 @@ from pathlib import Path
 import numpy as np
 import pybullet as pb
 
+from bulletrace.files import write_text_atomic
 from bulletrace.sim.room import build_room
 from bulletrace.sim.textures import cache_dir, not_gate_colored
-from bulletrace.sim.track import Track
+from bulletrace.sim.track import WORLDS_DIR, Track
 
 
 def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
@@ -104,8 +105,6 @@ def gate_urdf(size: float = 2.5, bar: float = 0.2) -> str:
 
 def gate_urdf_file(size: float, bar: float) -> Path:
     """The shipped ``worlds/gate.urdf`` for the default gate, else a generated, cached one."""
-    from bulletrace.sim.track import WORLDS_DIR
-
     text = gate_urdf(size, bar)
     shipped = WORLDS_DIR / "gate.urdf"
     if shipped.exists() and shipped.read_text() == text:
@@ -113,7 +112,6 @@ def gate_urdf_file(size: float, bar: float) -> Path:
     path = cache_dir().parent / "urdf" / f"gate_{size:.4g}_{bar:.4g}.urdf"
     path.parent.mkdir(parents=True, exist_ok=True)
     if not path.exists() or path.read_text() != text:
-        from bulletrace.files import write_text_atomic
 
         write_text_atomic(path, text)
     return path

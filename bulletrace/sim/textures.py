@@ -12,13 +12,13 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from bulletrace.files import atomic_output, cache_root
+
 TEXTURE_VERSION = 3
 
 
 def cache_dir() -> Path:
     """Where generated assets go: ``$BULLETRACE_CACHE`` or ``~/.cache/bulletrace``."""
-    from bulletrace.files import cache_root
-
     d = cache_root() / "textures"
     d.mkdir(parents=True, exist_ok=True)
     return d
@@ -64,7 +64,6 @@ def texture_file(seed: int, name: str, width: int, height: int, palette: str) ->
     if not path.exists():
         rng = np.random.default_rng([seed, sum(map(ord, name))])
         img = make_texture(rng, width, height, palette)
-        from bulletrace.files import atomic_output
 
         with atomic_output(path, ".png") as tmp:
             cv2.imwrite(str(tmp), cv2.cvtColor(img, cv2.COLOR_RGB2BGR))

@@ -27,8 +27,19 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from bulletrace.control.controller import trained_camera
+from bulletrace.evaluation.generalisation import generalisation
+from bulletrace.evaluation.protocol import EvalConfig, evaluate, offline_errors
+from bulletrace.evaluation.protocol import settings_of as to_mapping  # without laps_dir when None
+from bulletrace.flights.collect import CollectConfig, collect
+from bulletrace.learning.dagger import train_dagger
+from bulletrace.learning.dagger_config import preset_config
+from bulletrace.study.report import write_report
 from bulletrace.tables import settings_diff, write_text_atomic
 from bulletrace.types import BRANCHES
+from bulletrace.vision.attention.net import load_checkpoint
+from bulletrace.vision.attention.train import evaluate_attention, plot_examples, save_results, train_attention
+from bulletrace.vision.attention.train import preset as att_preset
 
 
 @dataclass
@@ -113,8 +124,6 @@ def _plain(x: Any) -> bool:
 
 def _dagger_wall_s(cfg: Any, out: Path, workers: Any, progress: bool) -> float:
     """Train one DAgger controller; its wall-clock time (s), the stage's record."""
-    from bulletrace.learning.dagger import train_dagger
-
     return float(train_dagger(cfg, out, workers, progress)["wall_s"])
 
 
@@ -126,8 +135,6 @@ def reproduce(root: str | Path, preset: str = "cpu", models: str | Path | None =
     the attention data, the attention network and its Table 1, a DAgger run per branch, an
     evaluation per controller (and the expert), the unseen tracks, the report.
     """
-    from bulletrace.study.report import write_report
-
     if preset not in PRESETS:
         raise ValueError(f"unknown preset {preset!r}: expected one of {', '.join(PRESETS)}")
     p = PRESETS[preset]
@@ -138,8 +145,6 @@ def reproduce(root: str | Path, preset: str = "cpu", models: str | Path | None =
     ckpts = _dagger_stages(st, p, root, models, att_ckpt, branches, laps_dir, workers, progress)
     w, h = _eval_stages(st, p, root, ckpts, laps_dir, workers, progress)
     if p.unseen_tracks:
-        from bulletrace.control.controller import trained_camera
-        from bulletrace.evaluation.generalisation import generalisation
 
         controllers = {"expert": "expert", **ckpts}
         settings: dict[str, Any] = {"controllers": controllers, "n_tracks": p.unseen_tracks,
@@ -162,11 +167,6 @@ def _attention_stages(st: Stages, p: Any, root: Path, models: Path | None, laps_
     """The replays with gaze, the attention network (or the shipped one in ``models``) and its Table 1;
     the attention checkpoint's path.
     """
-    from bulletrace.evaluation.protocol import settings_of as to_mapping  # without laps_dir when None
-    from bulletrace.flights.collect import CollectConfig, collect
-    from bulletrace.vision.attention.train import preset as att_preset
-    from bulletrace.vision.attention.train import train_attention
-
     data = root / "attention_data"
     ccfg = CollectConfig(laps=p.replay_laps, laps_dir=laps_dir, mode="replay", camera=True, gaze=True,
                          camera_hz=p.replay_camera_hz)
@@ -193,9 +193,6 @@ def _table1(att_ckpt: Path, data: Path, att_dir: Path, stride: int, progress: bo
     The mean baseline is the checkpoint's stored mean training map; a checkpoint without one (the
     shipped ``models/attention_net.pt`` is stored without it) takes it from ``data``'s training laps.
     """
-    from bulletrace.vision.attention.net import load_checkpoint
-    from bulletrace.vision.attention.train import evaluate_attention, plot_examples, save_results
-
     train_data = None if load_checkpoint(att_ckpt).get("mean_map") is not None else data
     res = evaluate_attention(str(att_ckpt), data, train_data=train_data, frame_stride=stride, progress=progress)
     save_results(res, att_dir / "table1")
@@ -206,9 +203,6 @@ def _table1(att_ckpt: Path, data: Path, att_dir: Path, stride: int, progress: bo
 def _dagger_stages(st: Stages, p: Any, root: Path, models: Path | None, att_ckpt: Path, branches: tuple[str, ...],
                    laps_dir: str | None, workers: int, progress: bool) -> dict[str, str]:
     """A DAgger run per branch (or the shipped controller in ``models``); branch -> checkpoint."""
-    from bulletrace.evaluation.protocol import settings_of as to_mapping
-    from bulletrace.learning.dagger_config import preset_config
-
     ckpts: dict[str, str] = {}
     for branch in branches:
         shipped = models / f"{branch}.pt" if models is not None else None
@@ -233,9 +227,6 @@ def _eval_stages(st: Stages, p: Any, root: Path, ckpts: dict[str, str], laps_dir
     """
     from dataclasses import replace
 
-    from bulletrace.control.controller import trained_camera
-    from bulletrace.evaluation.protocol import EvalConfig
-    from bulletrace.evaluation.protocol import settings_of as to_mapping
 
     w, h = p.eval_size
     ecfg = EvalConfig(laps=p.eval_laps, laps_dir=laps_dir, repetitions=p.eval_reps, width=w, height=h)
@@ -250,8 +241,6 @@ def _eval_stages(st: Stages, p: Any, root: Path, ckpts: dict[str, str], laps_dir
 
 def _evaluation(ckpt: str, ecfg: Any, out: Path, workers: int, progress: bool) -> dict[str, float]:
     """Evaluate ``ckpt`` (and, for a controller, its offline errors) into ``out``; success rate per split."""
-    from bulletrace.evaluation.protocol import evaluate, offline_errors
-
     s = evaluate(ckpt, ecfg, out, workers=workers, video_flights=1, progress=progress)
     if ckpt != "expert":
         write_text_atomic(out / "offline.json", json.dumps(offline_errors(ckpt, ecfg, workers, progress), indent=1))

@@ -15,8 +15,16 @@ from typing import Any
 
 import numpy as np
 
+from bulletrace.dataset import EpisodeDataset, read_episode
+from bulletrace.evaluation.generalisation import generalisation_table, plot_generalisation
+from bulletrace.evaluation.ladder import markdown as ladder_markdown
+from bulletrace.evaluation.protocol import load_paths, wilson_interval, write_paths
+from bulletrace.sim.track import load_track
 from bulletrace.study.results import NAMES, PAPER_SUCCESS, offline_tables, success_table, training_table
+from bulletrace.trajectory import lap_dir, load_lap
 from bulletrace.types import BRANCHES
+from bulletrace.viz.flight_plots import paths_plot
+from bulletrace.viz.plots import save_figure
 
 SHORT = {"attention_takeover": "Attention (takeover)", "attention_map": "Attention map (takeover)",
          "oracle": "Oracle (+ position)", "oracle_mixed": "Oracle, mixed tracks",
@@ -56,7 +64,6 @@ def _figures(root: Path, names: list[str]) -> dict[str, str]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from bulletrace.viz.plots import save_figure
 
     figs: dict[str, str] = {}
     data = {n: _rows(root / f"eval_{n}") for n in names}
@@ -66,7 +73,6 @@ def _figures(root: Path, names: list[str]) -> dict[str, str]:
             sel = [r for r in data[n] if r["split"] == split]
             if not sel:
                 continue
-            from bulletrace.evaluation.protocol import wilson_interval
 
             k = sum(r["success"] for r in sel)
             lo, hi = wilson_interval(k, len(sel))
@@ -111,11 +117,6 @@ def _figures(root: Path, names: list[str]) -> dict[str, str]:
 
 
 def _flight_plots(root: Path, names: list[str]) -> dict[str, str]:
-    from bulletrace.dataset import read_episode
-    from bulletrace.evaluation.protocol import load_paths
-    from bulletrace.sim.track import load_track
-    from bulletrace.trajectory import lap_dir, load_lap
-    from bulletrace.viz.flight_plots import paths_plot
 
     tr, out = load_track("flat"), {}
     for n in names:
@@ -217,8 +218,6 @@ def write_report(root: str | Path, branches: list[str]) -> Path:
     evals = {n: root / f"eval_{n}" for n in names}
     for folder in evals.values():  # evaluations flown before paths.npz existed
         if not (folder / "paths.npz").exists() and (folder / "flights" / "index.json").exists():
-            from bulletrace.dataset import EpisodeDataset
-            from bulletrace.evaluation.protocol import write_paths
 
             write_paths(folder / "paths.npz", EpisodeDataset(folder / "flights"),
                         [r["episode"] for r in _rows(folder)])
@@ -242,7 +241,6 @@ def write_report(root: str | Path, branches: list[str]) -> Path:
                probe_table(json.loads(probe.read_text())), ""]
     ladder = root / "ladder" / "ladder.json"
     if ladder.exists():
-        from bulletrace.evaluation.ladder import markdown as ladder_markdown
 
         lad = json.loads(ladder.read_text())
         md += ["## What perception must deliver (ours): the privileged ladder", "",
@@ -256,7 +254,6 @@ def write_report(root: str | Path, branches: list[str]) -> Path:
                gate_probe_table(json.loads(gate_probe.read_text())), ""]
     gen = root / "generalisation" / "generalisation.json"
     if gen.exists():
-        from bulletrace.evaluation.generalisation import generalisation_table
 
         g = json.loads(gen.read_text())
         md += ["## Generalisation (ours): unseen random tracks and the on-board estimate", "",
@@ -265,7 +262,6 @@ def write_report(root: str | Path, branches: list[str]) -> Path:
                f"track{'s' * (g['n_tracks'] != 1)} "
                f"(seeds from {g['seed']}) no controller trained on.", "",
                generalisation_table(g, NAMES), ""]
-        from bulletrace.evaluation.generalisation import plot_generalisation
 
         (root / "report").mkdir(exist_ok=True)
         plot_generalisation(g, root / "report" / "generalisation.png",
@@ -328,8 +324,6 @@ def export_study(root: str | Path, dest: str | Path, branches: list[str], force:
     for name, _ in folders:  # evaluations flown before paths.npz existed: their paths, made into dest
         src = root / name
         if name.startswith("eval_") and not (src / "paths.npz").exists() and (src / "flights" / "index.json").exists():
-            from bulletrace.dataset import EpisodeDataset
-            from bulletrace.evaluation.protocol import write_paths
 
             write_paths(dest / name / "paths.npz", EpisodeDataset(src / "flights"), [r["episode"] for r in _rows(src)])
     return write_report(dest, branches)

@@ -16,6 +16,7 @@ import yaml
 
 from bulletrace.sim.track import WORLDS_DIR, Track, load_track
 from bulletrace.tables import settings_diff, write_text_atomic
+from bulletrace.trajectory import reference_state
 from bulletrace.trajectory.generate import (
     GENERATOR_VERSION,
     GeneratedLap,
@@ -24,7 +25,7 @@ from bulletrace.trajectory.generate import (
     make_lap,
 )
 from bulletrace.trajectory.lap import CSV_COLUMNS, CSV_FLOAT_FORMAT
-from bulletrace.trajectory.lapfile import lap_dir, read_manifest
+from bulletrace.trajectory.lapfile import MAX_LAP_SPEED, lap_dir, read_manifest
 from bulletrace.trajectory.params import LapParams, Limits
 from bulletrace.trajectory.racing_line import NominalPlan, _plan_shape, nominal_plan
 
@@ -204,8 +205,6 @@ def quick_target_check(track: Track, limits: Limits, lap_time: float | None, spe
     a ``lap_time`` shorter than the gates' straight-line path at that top speed or longer than
     twice it at the minimum speed. (:func:`target_median` checks against the planned line later.).
     """
-    from bulletrace.trajectory.lapfile import MAX_LAP_SPEED
-
     if track.n_gates < 2:
         raise ValueError(f"{track.source}: {track.n_gates} gate; a lap needs at least 2 gates (gate 0 to the last)")
     centres = np.array([g.position for g in track.spec.gates], dtype=float)
@@ -315,8 +314,6 @@ def low_starts(laps: list[Any], floor_z: float = 0.0, lead_s: float = 0.5, clear
     m): the evaluation and DAgger start ``lead_s`` before the lap, on its straight continuation back
     along gate 0's approach, which runs down towards the floor when the approach climbs steeply.
     """
-    from bulletrace.trajectory import reference_state
-
     out = []
     for g in laps:
         lap = g.lap

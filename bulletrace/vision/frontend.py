@@ -26,6 +26,8 @@ from typing import Any
 
 import numpy as np
 
+from bulletrace.sim.camera_model import CameraModel
+from bulletrace.types import BRANCHES
 from bulletrace.vision.features import FeatureTracker, TrackerConfig, sample_tracks
 
 N_TRACKS = 40
@@ -67,6 +69,7 @@ class AttentionFrontEnd:
         """The front end of an attention checkpoint (path or dict) with ``features`` encoder or map,
         the encoder run by ``runtime`` (:class:`AttentionEncoder`).
         """
+        # here, not at the top: heavy (torch, PyBullet, SciPy) for a command's start
         from bulletrace.vision.attention.encoder import AttentionEncoder
 
         return cls(AttentionEncoder.from_checkpoint(checkpoint, features=features, runtime=runtime))
@@ -108,7 +111,6 @@ class GateFrontEnd:
     name = "gate"
 
     def __init__(self, net: Any, camera: Any = None):
-        from bulletrace.sim.camera_model import CameraModel
 
         self.net = net
         self.camera = camera if camera is not None else CameraModel()
@@ -119,6 +121,7 @@ class GateFrontEnd:
 
     def __call__(self, image: np.ndarray, t: float) -> dict[str, np.ndarray]:
         """GateNet's ``gate`` (body frame, m) and whether its measured centre is in the image."""
+        # here, not at the top: heavy (torch, PyBullet, SciPy) for a command's start
         from bulletrace.vision.gate_net import resize_frame
 
         cam = self.camera
@@ -174,6 +177,5 @@ def make_front_end(branch: str, K: np.ndarray, attention: Any = None,
         if isinstance(attention, (str, Path, dict)):
             return AttentionFrontEnd.from_checkpoint(attention, attention_features, attention_runtime)
         return AttentionFrontEnd(attention)
-    from bulletrace.types import BRANCHES
 
     raise ValueError(f"unknown branch {branch!r}: expected one of {', '.join(BRANCHES)}")

@@ -18,6 +18,14 @@ import numpy as np
 import torch
 from torch import nn
 
+from bulletrace.files import (
+    CheckpointError,
+    content_sha256,
+    load_checkpoint_object,
+    verify_checkpoint,
+    write_bytes_atomic,
+)
+
 INPUT_HW: tuple[int, int] = (60, 80)
 
 
@@ -129,8 +137,6 @@ GATE_NET_FORMAT = 1
 
 def gate_net_checkpoint(net: GateNet, info: dict[str, Any] | None = None) -> dict[str, Any]:
     """The checkpoint dict of ``net`` with its content sha256 (a controller can embed it)."""
-    from bulletrace.files import content_sha256
-
     ckpt = {"format_version": GATE_NET_FORMAT, "kind": "gate_net", "hw": list(net.hw),
             "state_dict": {k: v.detach().cpu() for k, v in net.state_dict().items()}, "info": dict(info or {})}
     ckpt["sha256"] = content_sha256(ckpt)
@@ -141,8 +147,6 @@ def gate_net_from_checkpoint(ckpt: Any, where: str = "<gate net>") -> GateNet:
     """A GateNet from a checkpoint dict; ValueError naming ``where`` when it is not one, or its
     content does not match its checksum, or a weight is not finite.
     """
-    from bulletrace.files import CheckpointError, content_sha256, verify_checkpoint
-
     if not isinstance(ckpt, dict) or ckpt.get("kind") != "gate_net" or "sha256" not in ckpt:
         raise CheckpointError(where, "not a GateNet checkpoint (expected kind 'gate_net' with a sha256)")
     verify_checkpoint(ckpt, where, lambda c: content_sha256({k: v for k, v in c.items() if k != "sha256"}),
@@ -157,7 +161,6 @@ def save_gate_net(path: Any, net: GateNet, info: dict[str, Any] | None = None) -
     import io
     from pathlib import Path
 
-    from bulletrace.files import write_bytes_atomic
 
     buf = io.BytesIO()
     torch.save(gate_net_checkpoint(net, info), buf)
@@ -167,8 +170,6 @@ def save_gate_net(path: Any, net: GateNet, info: dict[str, Any] | None = None) -
 
 def read_gate_net_checkpoint(path: Any) -> dict[str, Any]:
     """The checked checkpoint dict of a GateNet file (see :func:`gate_net_from_checkpoint`)."""
-    from bulletrace.files import load_checkpoint_object
-
     ckpt, _ = load_checkpoint_object(path, "a GateNet checkpoint .pt")
     gate_net_from_checkpoint(ckpt, str(path))
     return ckpt

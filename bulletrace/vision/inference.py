@@ -32,6 +32,8 @@ import numpy as np
 import torch
 from torch import nn
 
+from bulletrace.files import atomic_output, cache_root, write_text_atomic
+
 RUNTIMES = ("auto", "torch", "onnxruntime", "onnxruntime-int8")
 _WARNED: set[str] = set()
 
@@ -62,7 +64,6 @@ def resolve_runtime(runtime: str) -> str:
 
 
 def _cache_dir() -> Path:
-    from bulletrace.files import cache_root
 
     return cache_root() / "onnx"
 
@@ -84,8 +85,6 @@ def _cached_bytes(path: Path, make: Callable[[Path], None]) -> bytes:
     Written to a temporary name and renamed, with its SHA-256 beside it (``.sha256``); a cached
     file that does not match is said in one line and made again.
     """
-    from bulletrace.files import atomic_output, write_text_atomic
-
     check = path.with_suffix(".sha256")
     if path.exists():
         data = path.read_bytes()

@@ -23,6 +23,8 @@ from typing import Any
 import torch
 from torch import nn
 
+from bulletrace.files import load_checkpoint_object, verify_checkpoint
+
 IMAGENET_MEAN: tuple[float, float, float] = (0.485, 0.456, 0.406)
 IMAGENET_STD: tuple[float, float, float] = (0.229, 0.224, 0.225)
 
@@ -160,7 +162,6 @@ def torchvision_resnet18_shapes(num_classes: int = 1000) -> dict[str, tuple[int,
 
 def _as_state_dict(path_or_dict: str | Path | Mapping[str, Any]) -> dict[str, torch.Tensor]:
     if isinstance(path_or_dict, (str, Path)):
-        from bulletrace.files import load_checkpoint_object, verify_checkpoint
 
         sd, where = load_checkpoint_object(path_or_dict, "a ResNet-18 state dict (.pth)")
         if isinstance(sd, Mapping):  # a foreign file (ImageNet weights): no checksum to check, finite weights

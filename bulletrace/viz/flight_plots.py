@@ -10,7 +10,11 @@ from typing import Any
 import cv2
 import numpy as np
 
+from bulletrace.sim.camera_model import default_camera_model
 from bulletrace.types import Episode
+from bulletrace.vision.overlay import draw_attention
+from bulletrace.viz.plots import draw_track, save_figure, top_down
+from bulletrace.viz.video import hud
 
 
 def controller_overlay(episode: Episode, K: np.ndarray, n_gates: int, label: str = "") -> list[np.ndarray]:
@@ -21,9 +25,6 @@ def controller_overlay(episode: Episode, K: np.ndarray, n_gates: int, label: str
     gates, who flies; "no front end" for a flight that reads no camera, e.g. the oracle or the
     expert). Frames narrower than 320 px are enlarged (nearest pixel) so the HUD fits.
     """
-    from bulletrace.vision.overlay import draw_attention
-    from bulletrace.viz.video import hud
-
     if episode.frames is None:
         raise ValueError("this episode kept no frames: fly it with keep_frames to make a video")
     fe, out = episode.front_end, []
@@ -67,8 +68,6 @@ def controller_overlay(episode: Episode, K: np.ndarray, n_gates: int, label: str
 
 def _draw_gate_measurement(frame: np.ndarray, centre_body: np.ndarray, visible: bool, K: np.ndarray) -> None:
     """A ring at GateNet's measured gate centre (projected with the default camera mount) and its range."""
-    from bulletrace.sim.camera_model import default_camera_model
-
     cam = default_camera_model()
     c = cam.R_body_cam.T @ (np.asarray(centre_body, dtype=float) - cam.mount)  # body -> OpenCV camera
     if c[2] <= 1e-3:
@@ -86,8 +85,6 @@ def paths_plot(path: str | Path, track: Any, episodes: list[tuple[str, Episode |
     """Top-down PNG: the reference (grey) and each flown path: an Episode, (N, 3) positions or (N, 4)
     rows of (t, x, y, z) as :func:`bulletrace.evaluation.protocol.write_paths` stores them.
     """
-    from bulletrace.viz.plots import top_down
-
     paths: dict[str, np.ndarray] = {}
     if reference is not None:
         times = reference.sample_times(50.0)
@@ -109,7 +106,6 @@ def outcomes_plot(path: str | Path, track: Any, paths: dict[str, np.ndarray], ro
     """
     import matplotlib.pyplot as plt
 
-    from bulletrace.viz.plots import draw_track, save_figure
 
     fig, ax = plt.subplots(figsize=(10, 5.8), dpi=120)
     draw_track(ax, track)

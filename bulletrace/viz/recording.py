@@ -26,6 +26,9 @@ from typing import Any
 
 import numpy as np
 
+from bulletrace.control.mpc import MPCConfig, MPCExpert
+from bulletrace.files import atomic_output
+from bulletrace.sim.camera_model import CameraModel
 from bulletrace.types import Episode, Observation
 
 COMMANDS = ("c", "wx", "wy", "wz")
@@ -52,8 +55,6 @@ def expert_commands(episode: Episode, reference: Any, rate_hz: float = 25.0) -> 
     (solved in order, warm-started, at ``rate_hz`` = the record rate); what the teacher would have
     commanded where the flight went.
     """
-    from bulletrace.control.mpc import MPCConfig, MPCExpert
-
     expert = MPCExpert(MPCConfig(rate_hz=rate_hz))
     expert.reset()
     return np.array([expert.act(Observation(t=float(t), state=x, reference=reference))
@@ -79,10 +80,8 @@ def write_recording(path: str | Path, episode: Episode, track: Any, K: np.ndarra
             and ``world/<name>/drone`` (e.g. the expert's own flight in the versus demo).
     """
     rr = require_rerun()
-    from bulletrace.sim.camera_model import CameraModel
 
     camera = camera if camera is not None else CameraModel()
-    from bulletrace.files import atomic_output
 
     path = Path(path)
     if expert is None and not np.isfinite(episode.expert_command).any() and reference is not None:

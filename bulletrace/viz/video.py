@@ -10,6 +10,8 @@ import cv2
 import imageio.v2 as imageio
 import numpy as np
 
+from bulletrace.files import atomic_output
+
 
 def hud(frame: np.ndarray, lines: list[str]) -> np.ndarray:
     """Copy of an RGB frame with text lines in the top-left corner, white on a dark band.
@@ -31,8 +33,6 @@ def hud(frame: np.ndarray, lines: list[str]) -> np.ndarray:
 
 def write_mp4(path: str | Path, frames: Iterable[np.ndarray], fps: float) -> Path:
     """Write RGB uint8 frames (H, W, 3) to an MP4, atomically (temporary name, then rename)."""
-    from bulletrace.files import atomic_output
-
     path = Path(path)
     with atomic_output(path, ".mp4") as tmp, imageio.get_writer(
             str(tmp), fps=fps, codec="libx264", quality=7, macro_block_size=2, ffmpeg_log_level="error") as w:

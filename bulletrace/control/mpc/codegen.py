@@ -18,12 +18,12 @@ import casadi as ca
 import numpy as np
 
 from bulletrace.control.mpc.config import MPCConfig
+from bulletrace.files import cache_root
 
 
 def _cache_root(config: MPCConfig) -> Path:
     if config.cache_dir:
         return Path(config.cache_dir)
-    from bulletrace.files import cache_root
 
     return cache_root() / "mpc"
 

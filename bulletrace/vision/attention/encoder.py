@@ -17,6 +17,10 @@ import torch.nn.functional as F
 from torch import nn
 from torch.nn.utils.fusion import fuse_conv_bn_eval
 
+from bulletrace.sim.camera import CameraConfig
+from bulletrace.sim.track import load_track
+from bulletrace.sim.world import World, WorldConfig
+from bulletrace.trajectory import lap_dir, load_laps
 from bulletrace.vision.attention.net import AttentionNet, AttentionNetConfig, ResNet18Trunk, model_from_checkpoint
 
 
@@ -84,11 +88,6 @@ def calibration_frames(n: int = 40, laps: tuple[str, ...] = ("train_00", "train_
     lap's reference pose, the default camera): what the 8-bit encoder's activation ranges are
     calibrated on. Deterministic, so the quantised model's cache key is.
     """
-    from bulletrace.sim.camera import CameraConfig
-    from bulletrace.sim.track import load_track
-    from bulletrace.sim.world import World, WorldConfig
-    from bulletrace.trajectory import lap_dir, load_laps
-
     track = load_track("flat")
     out = []
     loaded = load_laps(lap_dir("flat"), laps, track)
@@ -120,6 +119,7 @@ class AttentionEncoder:
 
     def __init__(self, model: AttentionNet, device: str | torch.device = "cpu", fuse: bool = True,
                  channels_last: bool = True, features: str = "encoder", runtime: str = "auto"):
+        # here, not at the top: heavy (torch, PyBullet, SciPy) for a command's start
         from bulletrace.vision.inference import resolve_runtime
 
         if features not in ATTENTION_FEATURES:
@@ -174,6 +174,7 @@ class AttentionEncoder:
 
     def _ort_forward(self, x: torch.Tensor) -> torch.Tensor:
         """The encoder features of preprocessed ``x`` in ONNX Runtime (one session per input shape)."""
+        # here, not at the top: heavy (torch, PyBullet, SciPy) for a command's start
         from bulletrace.vision.inference import OrtForward
 
         key = tuple(x.shape)

@@ -17,6 +17,7 @@ from bulletrace.vision import metrics
 from bulletrace.vision.attention.data import AttentionDataset, scan_episodes
 from bulletrace.vision.attention.encoder import AttentionEncoder
 from bulletrace.vision.attention.net import AttentionNet, load_checkpoint, model_from_checkpoint
+from bulletrace.vision.overlay import draw_attention
 
 Predictor = Callable[[np.ndarray], np.ndarray]
 
@@ -262,7 +263,6 @@ def plot_examples(
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    from bulletrace.vision.overlay import draw_attention
 
     predict, model_size, _ = _resolve_predictor(model_or_ckpt, device)
     infos = scan_episodes(data)

@@ -30,7 +30,13 @@ from torch import nn
 
 from bulletrace import version
 from bulletrace.config import ConfigError, from_mapping
-from bulletrace.files import CheckpointError, load_checkpoint_object, verify_checkpoint
+from bulletrace.files import (
+    CheckpointError,
+    content_sha256,
+    load_checkpoint_object,
+    verify_checkpoint,
+    write_bytes_atomic,
+)
 from bulletrace.vision.resnet import (
     IMAGENET_MEAN,
     IMAGENET_STD,
@@ -272,8 +278,6 @@ def weights_sha256(ckpt: dict[str, Any]) -> str:
     """SHA-256 of an attention checkpoint's network: its config, input normalisation and weights
     (:data:`HASHED_FIELDS`; training history and optimiser state are not covered).
     """
-    from bulletrace.files import content_sha256
-
     return content_sha256({k: ckpt[k] for k in HASHED_FIELDS if k in ckpt})
 
 
@@ -281,7 +285,6 @@ def save_checkpoint(path: str | Path, ckpt: dict[str, Any]) -> Path:
     """Write an attention checkpoint atomically, with its ``sha256`` (re)computed."""
     import io
 
-    from bulletrace.files import write_bytes_atomic
 
     ckpt = dict(ckpt)
     ckpt["sha256"] = weights_sha256(ckpt)
