@@ -40,7 +40,7 @@ from typing import Any
 import h5py
 import numpy as np
 
-from bulletrace.files import content_sha256, host_tag, read_json, tmp_path, write_text_atomic
+from bulletrace.files import atomic_output, content_sha256, host_tag, read_json, write_text_atomic
 from bulletrace.types import Episode
 
 FORMAT_VERSION = 3
@@ -126,16 +126,10 @@ def write_episode(path: str | Path, episode: Episode, extras: dict[str, Any] | N
     path = Path(path)
     if path.is_dir():  # checked first: h5py would write the whole temporary file before the rename fails
         raise IsADirectoryError(f"{path}: is a folder (expected an episode file to write)")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = tmp_path(path)  # .<name>.h5.<host>-<pid>.tmp (see EpisodeDataset._remove_stale_tmp)
-    try:
+    with atomic_output(path) as tmp:  # .<name>.h5.<host>-<pid>.tmp (see EpisodeDataset._remove_stale_tmp)
         _write_episode_file(tmp, episode, extras, summary)
         with open(tmp, "rb+") as fh:
             os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
     return path
 
 

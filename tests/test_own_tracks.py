@@ -69,7 +69,7 @@ def test_laps_made_for_other_gates_are_refused(tmp_path):
     assert str(path) in str(e.value) and "worlds/flat.yaml" in str(e.value)
     with pytest.raises(ValueError, match="made for another track"):
         load_lap(shipped / "test_00.csv", load_track(path))
-    with pytest.raises(FileNotFoundError, match=r"make_laps\.py --track"):  # the rule: tmp/laps/flat, none there
+    with pytest.raises(FileNotFoundError, match=r"bulletrace make-laps --track"):  # the rule: tmp/laps/flat, none there
         select_laps(str(path))
 
 

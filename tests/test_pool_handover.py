@@ -21,7 +21,8 @@ from pathlib import Path
 from bulletrace.pool.parallel import Backend, run_parallel
 
 SIZE = 64 << 20
-HANDOVER = {("connection.py", "_send"), ("pool_results.py", "spool_result")}  # old path, new path
+# the old path (the pool's pipe), the new one (bulletrace/pool/results.py)
+HANDOVER = {("connection.py", "_send"), ("results.py", "spool_result")}
 
 
 def kill_during_handover():

@@ -75,6 +75,7 @@ def main(args) -> None:
         position_probe,
         probe_frames,
     )
+
     # here, not at the top: heavy (torch, PyBullet, SciPy) for a command's start
     from bulletrace.vision.gate_net import save_gate_net
 
