@@ -42,7 +42,9 @@ class Observation:
     of the flight's front end (see :class:`FrontEnd`) for that frame. ``executed`` is
     the command executed since the previous tick (the mixer may have picked the
     expert's), (4,) = (c m/s², ωx, ωy, ωz rad/s). ``next_gate``: the race's next gate (only
-    the privileged ladder rungs read it, :mod:`bulletrace.control.privileged`).
+    the privileged ladder rungs read it, :mod:`bulletrace.control.privileged`). ``onboard``: the
+    state and the next gate are the drone's own estimate (``state_source: onboard``); nothing may
+    then be simulated from them in place of a measurement.
     """
 
     t: float
@@ -54,6 +56,7 @@ class Observation:
     front_end: dict[str, np.ndarray] | None = None
     executed: np.ndarray | None = None
     next_gate: int | None = None
+    onboard: bool = False
 
 
 class Policy(Protocol):

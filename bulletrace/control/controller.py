@@ -262,6 +262,9 @@ class DDAController:
         fe = obs.front_end
         if fe is not None and "gate" in fe:  # a gate front end measures what the rung was trained on
             extra = self.privileged.measured(obs.state, ref, obs.next_gate, obs.t, fe["gate"], bool(fe["gate_visible"]))
+        elif obs.onboard:
+            raise ValueError(f"the {self.privileged.kind} input needs a gate measurement from the front end: on the "
+                             "onboard state source nothing is simulated in its place (give the controller a GateNet)")
         else:
             extra = self.privileged(obs.state, ref, obs.next_gate, obs.t)
         return np.concatenate([feats, extra]).astype(np.float32)

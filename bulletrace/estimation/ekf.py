@@ -157,6 +157,7 @@ class ErrorStateEkf:
         self._h[3:6, 6:9] = _I3
         self._q_dt, self._q_mat = -1.0, np.zeros((15, 15))
         self.kf = KalmanFilter(dim_x=15, dim_z=6)
+        self._kf3 = KalmanFilter(dim_x=15, dim_z=3)  # position-only updates (gate detections)
         self.reset(0.0, np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]))
 
     # -- state ----------------------------------------------------------------------------
@@ -239,7 +240,36 @@ class ErrorStateEkf:
         z = np.concatenate([p_m - self.p, quat_log(quat_mul(quat_conj(self.q), q_m))])
         self.kf.x = np.zeros((15, 1))
         self.kf.update(z.reshape(6, 1), R=self._r, H=self._h)
-        dx = self.kf.x.ravel()
+        self._inject(self.kf)
+
+    def update_landmark(self, c_m: np.ndarray, landmark: np.ndarray, cov: np.ndarray,
+                        chi2: float | None = None) -> bool:
+        """Fuse a measurement ``c_m`` (3,) m, body frame, of a landmark at the known world point
+        ``landmark`` (3,) m (a gate's centre: map-anchored), with covariance ``cov`` (3, 3) m², now.
+
+        Model: c = Rᵀ (g − p); with q_true = q ⊗ Exp(δθ), c_true ≈ c − Rᵀ δp + [c]× δθ, so the
+        detection corrects the position and the attitude (yaw included) together. Refused,
+        returning False, when the normalised innovation exceeds ``chi2`` (None: never).
+        """
+        r_wb = _rot(self.q)
+        c = r_wb.T @ (np.asarray(landmark, dtype=float) - self.p)
+        h = np.zeros((3, 15))
+        h[:, 0:3] = -r_wb.T
+        h[:, 6:9] = skew(c)
+        res = np.asarray(c_m, dtype=float) - c
+        nis = float(res @ np.linalg.solve(h @ self.kf.P @ h.T + cov, res))
+        if not math.isfinite(nis) or (chi2 is not None and nis > chi2):
+            return False
+        kf3 = self._kf3
+        kf3.x, kf3.P = np.zeros((15, 1)), self.kf.P
+        kf3.update(res.reshape(3, 1), R=np.asarray(cov, dtype=float), H=h)
+        self._inject(kf3)
+        self.n_updates += 1
+        return True
+
+    def _inject(self, kf: KalmanFilter) -> None:
+        """Fold the error-state correction of ``kf``'s last update into the nominal state and reset it."""
+        dx = kf.x.ravel()
         self.p = self.p + dx[0:3]
         self.v = self.v + dx[3:6]
         self.q = _qmul_exp(self.q, dx[6:9])
@@ -247,7 +277,7 @@ class ErrorStateEkf:
         self.bias_gyro = self.bias_gyro + dx[12:15]
         g = np.eye(15)
         g[6:9, 6:9] = _I3 - skew(0.5 * dx[6:9])
-        self.kf.P = g @ self.kf.P @ g.T
+        self.kf.P = g @ kf.P @ g.T
         self.kf.x = np.zeros((15, 1))
 
     def update_pose(self, meas: PoseMeasurement) -> None:

@@ -50,7 +50,10 @@ class RolloutConfig:
     # What the policy and the expert see as the state: the simulator's ``ground_truth``, or the
     # drone's own ``estimate`` (simulated IMU + pose sensor fused by the EKF at every physics
     # step, bulletrace.estimation.ekf.OnboardEstimator; ``sensors`` None: the defaults). The
-    # episode records both (``state`` true, ``estimate`` estimated).
+    # episode records both (``state`` true, ``estimate`` estimated). ``onboard``: the state the
+    # drone's own sensors give, the simulated IMU and the front end's gate detections against the
+    # known track (bulletrace.estimation.onboard), started from the reference's start; nothing else
+    # of the simulator reaches the policy, the next gate included.
     state_source: str = "ground_truth"
     sensors: Any = None
 
@@ -67,7 +70,7 @@ class RolloutConfig:
         if self.state_source not in STATE_SOURCES:
             raise ValueError(f"rollout: state_source = {self.state_source!r}: expected one of "
                              f"{', '.join(STATE_SOURCES)}")
-        if self.state_source == "estimate" and self.kinematic:
+        if self.state_source != "ground_truth" and self.kinematic:
             raise ValueError("rollout: a kinematic replay has no sensors: state_source must be ground_truth")
         if not 0 <= self.finish_hold_s <= 10:
             raise ValueError(f"rollout: finish_hold_s = {self.finish_hold_s!r}: expected a time in [0, 10] s")
@@ -174,8 +177,70 @@ class _Recorder:
             estimate=arr["estimate"].reshape(-1, 13) if self.estimator is not None else None, meta=meta)
 
 
-def _start_estimator(cfg: RolloutConfig, world: World, rng: np.random.Generator | None) -> Any:
-    """The on-board EKF for ``state_source: estimate`` (None on ground truth), started at the true state."""
+class _Onboard:
+    """``state_source: onboard``: the simulated IMU (:class:`bulletrace.sim.sensors.Imu`, sensing the
+    true motion as a sensor does) feeding :class:`~bulletrace.estimation.onboard.InertialGateEstimator`,
+    which sees nothing else but the front end's gate detections and the known start.
+    """
+
+    def __init__(self, world: World, start: np.ndarray, t0: float, sensors: Any, rng: np.random.Generator):
+        # here, not at the top: heavy (torch, PyBullet, SciPy) for a command's start
+        from bulletrace.estimation.onboard import InertialGateEstimator
+        from bulletrace.sim.sensors import Imu, SensorConfig
+
+        sensors = sensors or SensorConfig()
+        self.imu = Imu(sensors.imu, rng)
+        self.imu.reset(rng, t0)
+        self.estimator = InertialGateEstimator(world.track, sensors)
+        self.estimator.reset(t0, start)
+        self._t_prev, self._v_prev = t0, np.asarray(start[7:10], dtype=float).copy()
+
+    def observe(self, t: float, true_state: np.ndarray) -> None:
+        """The IMU senses the true motion of the physics step that ended at ``t`` (s)."""
+        v = true_state[7:10]
+        dt = t - self._t_prev
+        a_world = (v - self._v_prev) / dt if dt > 0 else np.zeros(3)
+        self._t_prev, self._v_prev = t, v.copy()
+        sample = self.imu.update(t, true_state[3:7], a_world, true_state[10:13])
+        if sample is not None:
+            self.estimator.predict(sample)
+
+    def observe_frame(self, front_end: dict[str, np.ndarray] | None) -> None:
+        """A frame's gate detection, if the front end has a gate detector."""
+        if front_end is not None and "gate" in front_end:
+            self.estimator.observe_gate(front_end["gate"], bool(front_end["gate_visible"]))
+
+    @property
+    def next_gate(self) -> int:
+        """The gate the estimator believes is next (from p̂'s crossings, not the race's)."""
+        return self.estimator.next_gate
+
+    def state(self) -> np.ndarray:
+        """The estimate (13,)."""
+        return self.estimator.state()
+
+
+def _truth_for_policy(state: QuadState) -> np.ndarray:
+    """The simulator's true state, given to the policy on ``ground_truth`` (the one place it is)."""
+    return state.as_array()
+
+
+def _true_next_gate(world: World) -> int:
+    """The race's true next gate, given to the policy unless the state is onboard (the one place it is)."""
+    return int(world.race.next_gate)
+
+
+def _start_estimator(cfg: RolloutConfig, world: World, rng: np.random.Generator | None, reference: Any = None,
+                     t0: float = 0.0) -> Any:
+    """The on-board EKF for ``state_source: estimate`` (started at the true state), the onboard
+    estimator for ``onboard`` (started at the reference's start: the drone knows its start pad, not
+    the protocol's perturbation of it), None on ground truth.
+    """
+    if cfg.state_source == "onboard":
+        if reference is None:
+            raise ValueError("rollout: state_source onboard starts from the reference's start: give a reference")
+        sensor_rng = np.random.default_rng((rng if rng is not None else np.random.default_rng(0)).integers(2**63))
+        return _Onboard(world, reference_state(reference, t0), t0, cfg.sensors, sensor_rng)
     if cfg.state_source != "estimate":
         return None
     # here, not at the top: heavy (torch, PyBullet, SciPy) for a command's start
@@ -213,12 +278,12 @@ def _capture_frame(world: World, t: float, held: _Held, front_end: FrontEnd | No
 
 def _act(t: float, step: int, seen: np.ndarray, reference: Any, held: _Held, policy: Policy,
          expert: Policy | None, mixer: Mixer | None, act_policy: bool, act_expert: bool, next_gate: int,
-         wall: dict[str, float]) -> None:
+         wall: dict[str, float], onboard: bool = False) -> None:
     """The policy's and/or the expert's tick on what they see (``seen``: the true or estimated
     state), and the mixer's choice of the executed command; their seconds are added to ``wall``.
     """
     obs = Observation(t, seen, reference, held.image, held.image_t, held.new_image, held.front_end, held.cmd.copy(),
-                      next_gate)
+                      next_gate, onboard)
     t_wall = time.perf_counter()
     if act_policy:
         held.policy_cmd = np.asarray(policy.act(obs), dtype=float)
@@ -350,7 +415,8 @@ def rollout(world: World, policy: Policy, reference: Any = None, expert: Policy 
     t0, duration, n_total, schedule, front_end, use_camera = _start(world, policy, reference, expert, initial_state,
                                                                     t0, cfg, front_end, rng)
     hz = world.cfg.physics_hz
-    estimator = _start_estimator(cfg, world, rng)
+    estimator = _start_estimator(cfg, world, rng, reference, t0)
+    onboard = isinstance(estimator, _Onboard)
     recorder, held = _Recorder(reference, estimator, cfg.keep_frames), _Held()
     finish: tuple[float, dict] | None = None  # (time, events) when the lap was completed
     step, info = 0, world.info()
@@ -359,13 +425,16 @@ def rollout(world: World, policy: Policy, reference: Any = None, expert: Policy 
         t, state = world.t, None
         if schedule.due("camera", step):
             state = _capture_frame(world, t, held, front_end, recorder, on_frame, wall)
+            if onboard:
+                estimator.observe_frame(held.front_end)
             schedule.done("camera")
         act_policy, act_expert = schedule.due("policy", step), schedule.due("expert", step)
         if act_policy or act_expert:
             state = state or world.state()
-            seen = estimator.state() if estimator is not None else state.as_array()
+            seen = estimator.state() if estimator is not None else _truth_for_policy(state)
+            next_gate = estimator.next_gate if onboard else _true_next_gate(world)
             _act(t, step, seen, reference, held, policy, expert, mixer, act_policy, act_expert,
-                 min(world.race.next_gate, world.track.n_gates - 1), wall)
+                 min(next_gate, world.track.n_gates - 1), wall, onboard)
             for name, acted in (("policy", act_policy), ("expert", act_expert)):
                 if acted:
                     schedule.done(name)
