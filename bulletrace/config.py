@@ -358,7 +358,9 @@ MIN_IMAGE_SIDE, MAX_IMAGE_SIDE = 8, 2048
 MAX_RANDOM_TRACKS = 1000
 SEED_LIMIT = 2**32  # numpy's SeedSequence entropy words
 
-STATE_SOURCES = ("ground_truth", "estimate", "onboard")
+#: What a flight's policy sees: the simulator's truth, the EKF over the IMU and a motion-capture-like
+#: pose sensor, or the drone's own sensors (onboard; the two ablations switch one component off).
+STATE_SOURCES = ("ground_truth", "estimate", "onboard", "onboard_without_gates", "onboard_without_odometry")
 
 #: field name -> (check, expected), for the fields a flight config may have: the one statement of
 #: each rule, used by :func:`check_flight_settings` and by the command-line options

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from bulletrace.estimation.accuracy import estimate_accuracy
-from bulletrace.estimation.onboard import InertialGateEstimator
+from bulletrace.estimation.onboard import InertialGateEstimator, OnboardConfig
 from bulletrace.geometry import quat_to_rot
 from bulletrace.sim.sensors import Imu, SensorConfig
 from bulletrace.sim.track import load_track
@@ -27,7 +27,7 @@ def _fly_reference(gates: bool, seed: int = 0, noise_m: float = 0.0):
     imu = Imu(sensors.imu, rng)
     t0, t1, hz = float(lap.t0), float(lap.gate_times[-1]) + 0.5, 500.0
     imu.reset(rng, t0)
-    est = InertialGateEstimator(track, sensors)
+    est = InertialGateEstimator(track, sensors, OnboardConfig(range_frac=0.05, bearing_deg=2.0))  # this detector's
     start = reference_state(lap, t0)
     est.reset(t0, start + np.r_[rng.uniform(-0.2, 0.2, 3), np.zeros(4), np.zeros(6)])  # the start known to ±0.2 m
     ts = t0 + np.arange(int((t1 - t0) * hz)) / hz
@@ -60,7 +60,7 @@ def test_gate_detections_bound_the_drift_of_inertial_odometry():
 
 def test_a_detection_far_from_the_prediction_is_refused():
     track = load_track("flat")
-    est = InertialGateEstimator(track)
+    est = InertialGateEstimator(track, config=OnboardConfig(range_frac=0.15, bearing_deg=5.0))
     lap = load_lap(lap_dir("flat") / "test_00.csv", track)
     s = reference_state(lap, float(lap.t0))
     est.reset(float(lap.t0), s)

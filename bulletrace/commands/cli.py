@@ -154,8 +154,10 @@ FIELD_OPTIONS: dict[str, tuple[str, Callable[[str], Any] | None, str]] = {
     "height": ("--height", _setting("height", int), "camera image height, px"),
     "camera_hz": ("--camera-hz", _setting("camera_hz", float), "camera rate, Hz"),
     "seed": ("--seed", _setting("seed", int), "seed (every flight derives its own from it)"),
-    "state_source": ("--state-source", None, "what the policy and the expert fly on: the simulator's ground_truth, "
-                                             "or the estimate of the on-board EKF (simulated IMU + pose sensor)"),
+    "state_source": ("--state-source", None, "what the policy and the expert fly on: the simulator's ground_truth; "
+                                             "estimate, the EKF over the IMU and a motion-capture-like pose sensor; "
+                                             "onboard, the drone's own IMU and camera (gate detections) and the "
+                                             "known track, nothing else"),
 }
 CHOICES: dict[str, tuple[str, ...]] = {"state_source": STATE_SOURCES}
 

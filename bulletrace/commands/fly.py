@@ -50,11 +50,19 @@ def build_parser():
                     help="also the command errors against the flying MPC (Tables 2-3), one flight per lap")
     ap.add_argument("--out", type=cli.out_dir, default=None,
                     help="output folder (default runs/fly/<checkpoint folder>_<name>)")
+    ap.add_argument("--without", choices=["gates", "odometry"], default=None,
+                    help="with --state-source onboard: switch one component of the onboard estimator off (gates: "
+                         "no gate detections, the IMU alone; odometry: no IMU, the gate detections alone)")
     cli.add_trust_unsigned(ap, "ckpt")
     return ap
 
 
 def main(args) -> None:
+    if args.without is not None:
+        if args.state_source != "onboard":
+            raise ValueError(f"--without {args.without}: switches off a part of the onboard estimator, so it needs "
+                             f"--state-source onboard (got {args.state_source})")
+        args.state_source = f"onboard_without_{args.without}"
     from pathlib import Path
 
     # here, not at the top: heavy (torch, PyBullet, SciPy) for a command's start

@@ -30,7 +30,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from bulletrace.estimation.ekf import ErrorStateEkf, EstimatorConfig
-from bulletrace.sim.sensors import ImuSample, SensorConfig
+from bulletrace.geometry import quat_to_rot
+from bulletrace.sim.sensors import GRAVITY_WORLD, ImuSample, SensorConfig
 from bulletrace.sim.track import Track
 
 
@@ -41,11 +42,17 @@ class OnboardConfig:
     prior_position_m: float = 0.3  # the start's uncertainty per axis (the protocol perturbs by ±0.2 m)
     prior_velocity_m_s: float = 0.5  # per axis (the protocol perturbs by ±0.5 m/s)
     prior_attitude_deg: float = 2.0
-    range_frac: float = 0.15  # a gate measurement's relative range error (GateNet's, in view)
-    bearing_deg: float = 5.0  # its direction error
+    # A gate measurement's relative range error and its direction error: GateNet's range is off by
+    # up to 40 % near a gate (1.9 m at 4.9 m seen on test_00); chosen on the flat *train* laps among
+    # 0.15/5°, 0.4/5°, 0.8/8° (median ATE 2.01, 2.04, 0.82 m; docs/estimation.md, "Onboard").
+    range_frac: float = 0.8
+    bearing_deg: float = 8.0
     max_range_m: float = 6.0  # measurements of gates further away are not used
     gate_chi2: float = 11.34  # 3 dof, 99 %: a measurement further from the prediction is refused
     crossing_margin_m: float = 0.5  # p̂ may pass this far outside a gate's opening and still count as through it
+    # Without odometry: the process noise as a multiple of the IMU's (≈ 5 m/s²/√Hz and 0.3 rad/s/√Hz of
+    # unmodelled acceleration and rotation, a racing drone's manoeuvres).
+    no_odometry_noise_scale: float = 7000.0
 
     def validate(self) -> None:
         """ValueError naming the first setting out of range."""
@@ -63,14 +70,18 @@ class InertialGateEstimator:
     estimate (13,) and ``next_gate`` the gate it believes is next.
     """
 
-    def __init__(self, track: Track, sensors: SensorConfig | None = None, config: OnboardConfig | None = None):
+    def __init__(self, track: Track, sensors: SensorConfig | None = None, config: OnboardConfig | None = None,
+                 odometry: bool = True):
         self.track = track
         self.cfg = config if config is not None else OnboardConfig()
         self.cfg.validate()
+        self.odometry = odometry
         base = EstimatorConfig.matching(sensors or SensorConfig())
         self.ekf = ErrorStateEkf(EstimatorConfig(**{
             **base.__dict__, "init_position_std": self.cfg.prior_position_m,
-            "init_velocity_std": self.cfg.prior_velocity_m_s, "init_attitude_std_deg": self.cfg.prior_attitude_deg}))
+            "init_velocity_std": self.cfg.prior_velocity_m_s, "init_attitude_std_deg": self.cfg.prior_attitude_deg,
+            # without odometry the IMU is not read: constant velocity and attitude, their changes as noise
+            **({} if odometry else {"process_noise_scale": self.cfg.no_odometry_noise_scale})}))
         yaws = np.asarray(track.yaws, dtype=float)
         self._normals = np.stack([np.cos(yaws), np.sin(yaws), np.zeros_like(yaws)], axis=1)
         self._centres = np.asarray(track.positions, dtype=float)
@@ -90,8 +101,16 @@ class InertialGateEstimator:
         """(13,) p (m, world), q (w, x, y, z), v (m/s, world), ω (rad/s, body: the bias-corrected gyro)."""
         return self.ekf.state()
 
-    def predict(self, sample: ImuSample) -> None:
-        """Propagate with one IMU sample, then count a gate p̂ has just flown through."""
+    def predict(self, sample: ImuSample | None, t: float | None = None, dt: float | None = None) -> None:
+        """Propagate with one IMU sample, then count a gate p̂ has just flown through. Without
+        odometry (``sample`` None, the clock ``t`` and step ``dt`` s given): a constant-velocity,
+        constant-attitude step whose unmodelled motion is the filter's process noise.
+        """
+        if sample is None:
+            if t is None or dt is None:
+                raise ValueError("predict without an IMU sample needs the clock t and the step dt")
+            still = quat_to_rot(self.ekf.q).T @ -GRAVITY_WORLD + self.ekf.bias_accel  # reads as no acceleration
+            sample = ImuSample(float(t), still, self.ekf.bias_gyro.copy(), float(dt))
         self.ekf.predict(sample)
         self._advance_gate()
 

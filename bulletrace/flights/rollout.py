@@ -183,7 +183,8 @@ class _Onboard:
     which sees nothing else but the front end's gate detections and the known start.
     """
 
-    def __init__(self, world: World, start: np.ndarray, t0: float, sensors: Any, rng: np.random.Generator):
+    def __init__(self, world: World, start: np.ndarray, t0: float, sensors: Any, rng: np.random.Generator,
+                 without: str = ""):
         # here, not at the top: heavy (torch, PyBullet, SciPy) for a command's start
         from bulletrace.estimation.onboard import InertialGateEstimator
         from bulletrace.sim.sensors import Imu, SensorConfig
@@ -191,7 +192,8 @@ class _Onboard:
         sensors = sensors or SensorConfig()
         self.imu = Imu(sensors.imu, rng)
         self.imu.reset(rng, t0)
-        self.estimator = InertialGateEstimator(world.track, sensors)
+        self.use_gates, self.use_imu = without != "gates", without != "odometry"
+        self.estimator = InertialGateEstimator(world.track, sensors, odometry=self.use_imu)
         self.estimator.reset(t0, start)
         self._t_prev, self._v_prev = t0, np.asarray(start[7:10], dtype=float).copy()
 
@@ -203,11 +205,11 @@ class _Onboard:
         self._t_prev, self._v_prev = t, v.copy()
         sample = self.imu.update(t, true_state[3:7], a_world, true_state[10:13])
         if sample is not None:
-            self.estimator.predict(sample)
+            self.estimator.predict(sample if self.use_imu else None, sample.t, sample.dt)
 
     def observe_frame(self, front_end: dict[str, np.ndarray] | None) -> None:
         """A frame's gate detection, if the front end has a gate detector."""
-        if front_end is not None and "gate" in front_end:
+        if self.use_gates and front_end is not None and "gate" in front_end:
             self.estimator.observe_gate(front_end["gate"], bool(front_end["gate_visible"]))
 
     @property
@@ -236,11 +238,12 @@ def _start_estimator(cfg: RolloutConfig, world: World, rng: np.random.Generator 
     estimator for ``onboard`` (started at the reference's start: the drone knows its start pad, not
     the protocol's perturbation of it), None on ground truth.
     """
-    if cfg.state_source == "onboard":
+    if cfg.state_source.startswith("onboard"):
         if reference is None:
             raise ValueError("rollout: state_source onboard starts from the reference's start: give a reference")
         sensor_rng = np.random.default_rng((rng if rng is not None else np.random.default_rng(0)).integers(2**63))
-        return _Onboard(world, reference_state(reference, t0), t0, cfg.sensors, sensor_rng)
+        return _Onboard(world, reference_state(reference, t0), t0, cfg.sensors, sensor_rng,
+                        cfg.state_source.removeprefix("onboard").removeprefix("_without_"))
     if cfg.state_source != "estimate":
         return None
     # here, not at the top: heavy (torch, PyBullet, SciPy) for a command's start
