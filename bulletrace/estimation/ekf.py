@@ -227,10 +227,11 @@ class ErrorStateEkf:
 
     def predict(self, sample: ImuSample) -> None:
         """Propagate with ``sample`` held from ``sample.t`` for ``sample.dt`` seconds."""
-        self._history.append((self._nominal(), sample))
         horizon = self.config.history_s
-        while self._history and self._history[0][1].t < sample.t - horizon:
-            self._history.popleft()
+        if horizon > 0:  # kept for delayed measurements (none: nothing to keep)
+            self._history.append((self._nominal(), sample))
+            while self._history and self._history[0][1].t < sample.t - horizon:
+                self._history.popleft()
         self._propagate(sample)
         self.n_predictions += 1
 

@@ -80,6 +80,7 @@ class InertialGateEstimator:
         self.ekf = ErrorStateEkf(EstimatorConfig(**{
             **base.__dict__, "init_position_std": self.cfg.prior_position_m,
             "init_velocity_std": self.cfg.prior_velocity_m_s, "init_attitude_std_deg": self.cfg.prior_attitude_deg,
+            "history_s": 0.0,  # every measurement is fused when it is made: no past states to keep
             # without odometry the IMU is not read: constant velocity and attitude, their changes as noise
             **({} if odometry else {"process_noise_scale": self.cfg.no_odometry_noise_scale})}))
         yaws = np.asarray(track.yaws, dtype=float)
