@@ -15,6 +15,7 @@ import numpy as np
 import pybullet as pb
 
 from bulletrace.bench.allocator import bench_allocator
+from bulletrace.bench.estimator import bench_estimator
 from bulletrace.bench.floor import bench_floor
 from bulletrace.bench.mpc import bench_mpc
 from bulletrace.bench.pool import bench_pool
@@ -413,4 +414,5 @@ BENCHMARKS: dict[str, Callable[[], dict]] = {
     "floor": bench_floor,
     "allocator": bench_allocator,
     "pool": bench_pool,
+    "estimator": bench_estimator,
 }
