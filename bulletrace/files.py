@@ -213,7 +213,7 @@ def _mount_type(path: Path) -> str | None:
     return kind
 
 
-def _path_problem(p: Path) -> str | None:
+def path_problem(p: Path) -> str | None:
     """Why ``p`` cannot be a path at all (a name over the file system's limit, a loop of links), or None."""
     try:
         name_max = os.pathconf("/", "PC_NAME_MAX")
@@ -260,7 +260,7 @@ def check_output_path(text: str, kind: str = "folder") -> Path:
         raise ValueError(f"{text!r}: a path may not contain a NUL byte")
     p = Path(text)
     shown = text if len(text) <= 80 else text[:60] + "..." + text[-16:]
-    problem = _path_problem(p)
+    problem = path_problem(p)
     if problem:
         raise ValueError(f"{shown}: cannot be an output {kind}: {problem}")
     if p.exists() or p.is_symlink():

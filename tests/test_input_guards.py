@@ -188,3 +188,23 @@ def test_an_attention_checkpoint_without_a_checksum_is_refused(tmp_path):
     with pytest.raises(CheckpointError, match="carries no checksum.*--trust-unsigned"):
         load_checkpoint(tmp_path / "old.pt")
     assert os.path.getsize(tmp_path / "old.pt") > 0
+
+
+def test_a_laps_folder_through_a_link_loop_is_said_as_such(tmp_path):
+    from bulletrace.flights.laps import select_laps
+
+    (tmp_path / "a").symlink_to(tmp_path / "b")
+    (tmp_path / "b").symlink_to(tmp_path / "a")
+    with pytest.raises(ValueError, match="cannot hold the laps of track 'flat': it runs through a loop"):
+        select_laps("flat", ["test"], tmp_path / "a")
+
+
+def test_a_warning_in_a_command_is_one_line_naming_it(tmp_path, capsys):
+    import warnings
+
+    from bulletrace.commands import cli
+
+    ap = cli.parser("doc", prog="bulletrace demo")
+    code = cli.run(lambda args: warnings.warn("the index was rebuilt", RuntimeWarning, stacklevel=2), ap, [])
+    err = capsys.readouterr().err
+    assert code == 0 and err == "bulletrace demo: warning: the index was rebuilt\n"

@@ -14,6 +14,7 @@ import math
 import shutil
 import sys
 import traceback
+import warnings
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -59,9 +60,12 @@ def run(main: Callable[[argparse.Namespace], Any], ap: argparse.ArgumentParser,
     args = ap.parse_args(argv)
     keep_freed_memory()
     try:
-        if getattr(args, "trust_unsigned", False):
-            _sign_trusted(args)
-        main(args)
+        with warnings.catch_warnings():  # a warning is one line naming the command, as an error is
+            warnings.showwarning = lambda message, *_, **__: print(f"{ap.prog}: warning: {message}",
+                                                                   file=sys.stderr)
+            if getattr(args, "trust_unsigned", False):
+                _sign_trusted(args)
+            main(args)
     except KeyboardInterrupt:
         _close_bars()
         print(f"{ap.prog}: interrupted", file=sys.stderr)

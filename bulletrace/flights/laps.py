@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from bulletrace.config import SEED_LIMIT
+from bulletrace.files import path_problem
 from bulletrace.sim.track import Track, load_track
 from bulletrace.sim.world import QuadState
 from bulletrace.trajectory import check_laps_track, lap_dir, read_manifest, reference_state
@@ -34,6 +35,9 @@ def select_laps(track: str | Track, wanted: Iterable[str] = (),
     named = tr.name if isinstance(track, Track) else track  # as the user called it (a loaded track: its name)
     track = tr.source if isinstance(track, Track) else track
     if not (d / "manifest.yaml").exists():
+        problem = path_problem(d)
+        if problem:  # a folder no command can use: say why, not how to fill it
+            raise ValueError(f"--laps-dir {d}: cannot hold the laps of track '{track}': {problem}")
         make = f"bulletrace make-laps --track {track}" + (f" --out {laps_dir}" if laps_dir is not None else "")
         raise FileNotFoundError(f"no reference laps for track '{track}' in {d} (make them with: {make})")
     manifest = read_manifest(d)
