@@ -42,6 +42,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from filterpy.kalman import KalmanFilter
@@ -107,6 +108,9 @@ class EstimatorConfig:
     init_accel_bias_std: float = ACCEL_BIAS_INIT_STD  # m/s²
     init_gyro_bias_std: float = GYRO_BIAS_INIT_STD  # rad/s
     history_s: float = 0.25  # s of predictions kept to fuse delayed measurements
+    # The covariance is propagated every this many IMU samples (the nominal state at every one):
+    # 1, exact; more, a cheaper step over the window (before any update it is brought up to date).
+    covariance_every: int = 1
 
     def validate(self, source: str = "<EstimatorConfig>", prefix: str = "") -> None:
         """ConfigError naming ``source`` and the field for the first setting out of range."""
@@ -116,6 +120,12 @@ class EstimatorConfig:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v >= 0):
                 raise ConfigError(source, prefix + name, "a finite number >= 0", v)
+        if not (isinstance(self.covariance_every, int) and not isinstance(self.covariance_every, bool)
+                and 1 <= self.covariance_every <= 100):
+            raise ConfigError(source, prefix + "covariance_every", "an integer in [1, 100]", self.covariance_every)
+        if self.covariance_every > 1 and self.history_s > 0:
+            raise ConfigError(source, prefix + "covariance_every", "1 while history_s > 0 (a delayed measurement "
+                                                                   "replays exact steps)", self.covariance_every)
         for name in ("pose_position_std", "pose_attitude_std_deg"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0):
@@ -126,7 +136,8 @@ class EstimatorConfig:
     def matching(cls, sensors: SensorConfig, **overrides) -> EstimatorConfig:
         """A configuration whose noise model is that of ``sensors`` (other fields default)."""
         imu, pose = sensors.imu, sensors.pose
-        kw = dict(accel_noise_density=imu.accel_noise_density, gyro_noise_density=imu.gyro_noise_density,
+        kw: dict[str, Any] = dict(accel_noise_density=imu.accel_noise_density,
+                  gyro_noise_density=imu.gyro_noise_density,
                   accel_bias_random_walk=imu.accel_bias_random_walk,
                   gyro_bias_random_walk=imu.gyro_bias_random_walk,
                   pose_position_std=max(pose.position_std, 1e-4),
@@ -179,6 +190,7 @@ class ErrorStateEkf:
         self.kf.x = np.zeros((15, 1))
         self.kf.P = np.diag(std ** 2)
         self._history: deque = deque()
+        self._pending: list | None = None  # the samples whose covariance step is still to come
         self.late_updates = 0
         self.n_predictions = 0
         self.n_updates = 0
@@ -200,6 +212,7 @@ class ErrorStateEkf:
     @property
     def covariance(self) -> np.ndarray:
         """(15, 15) error-state covariance over δp, δv, δθ (rad, body), δb_a, δb_g."""
+        self._flush_covariance()
         return self.kf.P
 
     # -- propagation ----------------------------------------------------------------------
@@ -214,6 +227,22 @@ class ErrorStateEkf:
         self.v = self.v + a * dt
         self.q = _qmul_exp(self.q, w * dt)
         self.omega = w
+        self.t = sample.t + dt
+        if self.config.covariance_every == 1:
+            self._predict_covariance(dt, f, w, r)
+            return
+        if self._pending is None:  # the window's start: its attitude, then the sums of f dt and ω dt
+            self._pending = [0, 0.0, np.zeros(3), np.zeros(3), r]
+        acc = self._pending
+        acc[0] += 1
+        acc[1] += dt
+        acc[2] = acc[2] + f * dt
+        acc[3] = acc[3] + w * dt
+        if acc[0] >= self.config.covariance_every:
+            self._flush_covariance()
+
+    def _predict_covariance(self, dt: float, f: np.ndarray, w: np.ndarray, r: np.ndarray) -> None:
+        """P ← F P Fᵀ + Q over ``dt`` s with the specific force ``f``, rate ``w`` (body) and attitude ``r``."""
         F = np.eye(15)
         F[0:3, 3:6] = _I3 * dt
         F[3:6, 6:9] = -(r @ skew(f)) * dt
@@ -223,7 +252,16 @@ class ErrorStateEkf:
         if dt != self._q_dt:  # the discrete process noise, cached for the usual constant dt
             self._q_dt, self._q_mat = dt, np.diag(self._q_diag * dt)
         self.kf.predict(F=F, Q=self._q_mat)
-        self.t = sample.t + dt
+
+    def _flush_covariance(self) -> None:
+        """Propagate P over the samples gathered since the last time (``covariance_every`` > 1): one
+        step of their length with their mean specific force and rate, at the window's first attitude.
+        """
+        if self._pending is None:
+            return
+        _, span, f_dt, w_dt, r = self._pending
+        self._pending = None
+        self._predict_covariance(span, f_dt / span, w_dt / span, r)
 
     def predict(self, sample: ImuSample) -> None:
         """Propagate with ``sample`` held from ``sample.t`` for ``sample.dt`` seconds."""
@@ -238,6 +276,7 @@ class ErrorStateEkf:
     # -- correction -----------------------------------------------------------------------
 
     def _correct(self, p_m: np.ndarray, q_m: np.ndarray) -> None:
+        self._flush_covariance()
         z = np.concatenate([p_m - self.p, quat_log(quat_mul(quat_conj(self.q), q_m))])
         self.kf.x = np.zeros((15, 1))
         self.kf.update(z.reshape(6, 1), R=self._r, H=self._h)
@@ -252,6 +291,7 @@ class ErrorStateEkf:
         detection corrects the position and the attitude (yaw included) together. Refused,
         returning False, when the normalised innovation exceeds ``chi2`` (None: never).
         """
+        self._flush_covariance()
         r_wb = _rot(self.q)
         c = r_wb.T @ (np.asarray(landmark, dtype=float) - self.p)
         h = np.zeros((3, 15))

@@ -24,6 +24,7 @@ Frames: world ENU m; body FLU m; q (w, x, y, z) body -> world.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -53,6 +54,7 @@ class OnboardConfig:
     # Without odometry: the process noise as a multiple of the IMU's (≈ 5 m/s²/√Hz and 0.3 rad/s/√Hz of
     # unmodelled acceleration and rotation, a racing drone's manoeuvres).
     no_odometry_noise_scale: float = 7000.0
+    covariance_every: int = 5  # IMU samples per covariance step (10 ms at 500 Hz; brought up to date before an update)
 
     def validate(self) -> None:
         """ValueError naming the first setting out of range."""
@@ -77,12 +79,13 @@ class InertialGateEstimator:
         self.cfg.validate()
         self.odometry = odometry
         base = EstimatorConfig.matching(sensors or SensorConfig())
-        self.ekf = ErrorStateEkf(EstimatorConfig(**{
-            **base.__dict__, "init_position_std": self.cfg.prior_position_m,
-            "init_velocity_std": self.cfg.prior_velocity_m_s, "init_attitude_std_deg": self.cfg.prior_attitude_deg,
-            "history_s": 0.0,  # every measurement is fused when it is made: no past states to keep
+        self.ekf = ErrorStateEkf(dataclasses.replace(
+            base, init_position_std=self.cfg.prior_position_m, init_velocity_std=self.cfg.prior_velocity_m_s,
+            init_attitude_std_deg=self.cfg.prior_attitude_deg,
+            history_s=0.0,  # every measurement is fused when it is made: no past states to keep
+            covariance_every=self.cfg.covariance_every,
             # without odometry the IMU is not read: constant velocity and attitude, their changes as noise
-            **({} if odometry else {"process_noise_scale": self.cfg.no_odometry_noise_scale})}))
+            process_noise_scale=base.process_noise_scale if odometry else self.cfg.no_odometry_noise_scale))
         yaws = np.asarray(track.yaws, dtype=float)
         self._normals = np.stack([np.cos(yaws), np.sin(yaws), np.zeros_like(yaws)], axis=1)
         self._centres = np.asarray(track.positions, dtype=float)
