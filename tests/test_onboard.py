@@ -114,3 +114,34 @@ def test_truth_hidden_onboard_flight_flies_bit_for_bit(monkeypatch):
         except ValueError:  # NaN reached the command: the world refuses it
             differs = True
     assert differs
+
+
+def test_a_batched_covariance_step_is_checked_and_brought_up_to_date_before_an_update():
+    from bulletrace.config import ConfigError
+    from bulletrace.estimation.ekf import ErrorStateEkf, EstimatorConfig
+
+    with pytest.raises(ConfigError, match="covariance_every"):
+        EstimatorConfig(covariance_every=0).validate()
+    with pytest.raises(ConfigError, match="1 while history_s > 0"):
+        EstimatorConfig(covariance_every=5, history_s=0.25).validate()
+    track = load_track("flat")
+    lap = load_lap(lap_dir("flat") / "test_00.csv", track)
+    rng = np.random.default_rng(1)
+    imu = Imu(SensorConfig().imu, rng)
+    imu.reset(rng, float(lap.t0))
+    ts = float(lap.t0) + np.arange(12) / 500.0
+    acc = lap.sample(ts).a
+    samples = [imu.sample(t, reference_state(lap, t)[3:7], acc[k], reference_state(lap, t)[10:13], 0.002)
+               for k, t in enumerate(ts)]
+    exact, batched = (ErrorStateEkf(EstimatorConfig(history_s=0.0, covariance_every=n)) for n in (1, 4))
+    for f in (exact, batched):
+        f.reset(float(lap.t0), *np.split(reference_state(lap, float(lap.t0))[:10], [3, 7]))
+    p0 = exact.covariance.copy()
+    for f in (exact, batched):
+        for s in samples[:10]:  # 10 samples: two windows of 4, and 2 pending
+            f.predict(s)
+    assert np.array_equal(exact.state(), batched.state())  # the nominal state is the same step by step
+    grown_exact, grown_batched = exact.covariance - p0, batched.covariance - p0  # the pending 2 flushed first
+    miss = np.max(np.abs(grown_batched - grown_exact)) / np.max(np.abs(grown_exact))
+    assert miss < 0.05, miss  # 2 samples left out would miss a fifth of the growth
+    assert not np.array_equal(grown_batched, grown_exact)  # and it is the batched step, not the exact one
