@@ -7,7 +7,6 @@ import os
 import shutil
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -48,18 +47,24 @@ def test_a_closed_pipe_ends_the_command_quietly():
     assert run.returncode == 141 and "Traceback" not in run.stderr and run.stderr == "", run.stderr
 
 
-def test_yaml_is_refused_by_size_before_parsing_and_by_node_count_while_reading(tmp_path):
+def test_yaml_is_refused_by_size_before_parsing_and_by_node_count_while_reading(tmp_path, monkeypatch):
+    import bulletrace.config as config
+
     big = tmp_path / "big.yaml"
     big.write_text("gates:\n" + "  - [1, 2, 3]\n" * (MAX_YAML_BYTES // 13 + 10))
-    t0 = time.process_time()
+    composed = []
+    real = config.UniqueKeyLoader.compose_node
+    monkeypatch.setattr(config.UniqueKeyLoader, "compose_node",
+                        lambda self, *a: composed.append(1) or real(self, *a))
     with pytest.raises(ConfigError, match=f"more than the {MAX_YAML_BYTES} allowed for a YAML file"):
         load_yaml(big)
-    assert time.process_time() - t0 < 5.0  # refused from its size alone (CPU seconds; parsing took 120 s)
+    assert composed == []  # refused from its size alone, before a node is built (parsing it took 120 s)
     many = tmp_path / "many.yaml"
     many.write_text("gates: [" + "1," * (MAX_YAML_NODES + 10) + "1]\n")
     with pytest.raises(ConfigError, match=f"more than {MAX_YAML_NODES} nodes") as e:
         load_yaml(many)
     assert "alias bomb" not in str(e.value)  # it has no alias: said as what it is
+    assert MAX_YAML_NODES < len(composed) <= MAX_YAML_NODES + 2  # stopped while reading, not after
 
 
 def test_a_yaml_syntax_error_is_one_line_with_its_position(tmp_path):

@@ -145,3 +145,23 @@ def test_a_batched_covariance_step_is_checked_and_brought_up_to_date_before_an_u
     miss = np.max(np.abs(grown_batched - grown_exact)) / np.max(np.abs(grown_exact))
     assert miss < 0.05, miss  # 2 samples left out would miss a fifth of the growth
     assert not np.array_equal(grown_batched, grown_exact)  # and it is the batched step, not the exact one
+
+
+def test_the_imu_senses_the_true_motion_from_the_first_step_not_the_plan():
+    """The start's perturbation stays unknown to the estimator: the IMU's first step is the true
+    motion's, not a spike from the planned start velocity to the true one."""
+    from bulletrace.flights.rollout import _Onboard
+    from bulletrace.sim.world import QuadState, World, WorldConfig
+
+    track = load_track("flat")
+    lap = load_lap(lap_dir("flat") / "test_00.csv", track)
+    plan = reference_state(lap, float(lap.t0))
+    true = plan + np.r_[np.zeros(7), 0.5, -0.5, 0.5, np.zeros(3)]  # the protocol's velocity perturbation
+    with World(track, WorldConfig()) as world:
+        world.reset(QuadState.from_array(true), t=float(lap.t0))
+        onboard = _Onboard(world, plan, float(lap.t0), None, np.random.default_rng(0))
+        for _ in range(10):
+            world.step(np.array([9.81, 0.0, 0.0, 0.0]), 1)
+            onboard.observe(world.t, world.state().as_array())
+    drift = np.linalg.norm(onboard.state()[7:10] - plan[7:10])
+    assert drift < 0.2, drift  # a spike would have carried it 0.87 m/s to the true velocity

@@ -92,7 +92,6 @@ def soak(episodes: int = 500, checkpoint: str | Path = "models/oracle.pt", modes
         if mode == "process":
             out[mode] = soak_loop(episodes, str(checkpoint), **kw)
         elif mode == "ray":
-
             ray = ray_session(Backend("ray", 1))
             task = ray.remote(num_cpus=1, max_retries=0)(soak_loop)
             out[mode] = ray.get(task.remote(episodes, str(Path(checkpoint).resolve()), **kw))

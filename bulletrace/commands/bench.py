@@ -52,7 +52,6 @@ def main(args) -> None:
     results: dict[str, Any] = {"python": sys.version.split()[0], "machine": platform.machine(),
                "cores_used": 1 if not args.all_cores else os.cpu_count()}
     if args.rounds is not None:
-
         results["rounds"] = round_split(args.rounds)
         print(format_round_split(results["rounds"]), file=sys.stderr)
     if args.profile is not None:
@@ -61,7 +60,6 @@ def main(args) -> None:
 
         results["profile"] = profile_tick(args.profile)
     if args.versus_gpd is not None:
-
         print("setting up gym-pybullet-drones and flying both (a few minutes) ...", file=sys.stderr)
         results["versus_gpd"] = side_by_side(args.versus_gpd, args.gpd_venv)
     instead = args.profile is not None or args.versus_gpd is not None or args.rounds is not None
@@ -71,7 +69,6 @@ def main(args) -> None:
     text = json.dumps(results, indent=2)
     print(text)
     if args.out:
-
         write_text_atomic(args.out, text + "\n")
 
 

@@ -33,7 +33,6 @@ def main(args) -> None:
     text = json.dumps(bench_backends(args.ckpt, args.laps, args.reps), indent=2)
     print(text)
     if args.out:
-
         write_text_atomic(args.out, text + "\n")
 
 

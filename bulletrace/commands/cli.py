@@ -23,7 +23,7 @@ from typing import Any
 from bulletrace.config import FLIGHT_CHECKS, MAX_IMAGE_SIDE, MIN_IMAGE_SIDE, STATE_SOURCES
 from bulletrace.files import UnsafeFileError, cache_root, check_output_path, load_checkpoint_object, safe_name
 from bulletrace.pool.allocator import keep_freed_memory
-from bulletrace.pool.parallel import BACKENDS, Backend, default_workers, parse_ray_address
+from bulletrace.pool.parallel import BACKENDS, Backend, Blob, default_workers, parse_ray_address
 
 USER_ERRORS = (ValueError, FileNotFoundError, IsADirectoryError, NotADirectoryError, PermissionError)
 
@@ -284,20 +284,18 @@ def signed_copy(path: str) -> str:
     cache (``trusted/<sha256 of the file>.pt``) and said in one line. Raises ValueError for a file
     that is not a controller or attention checkpoint.
     """
-    import hashlib
-
     # here, not at the top: torch (heavy); every command imports cli when it parses its arguments
     from bulletrace.control.controller import CONTROLLER_KIND, save_controller
     from bulletrace.vision.attention.net import CHECKPOINT_KIND, save_checkpoint
 
-    ckpt, _ = load_checkpoint_object(path, "a controller or attention checkpoint .pt")
-    data = Path(path).read_bytes()
+    blob = Blob.from_path(path)  # read once, bounded: what is hashed is what is signed
+    ckpt, _ = load_checkpoint_object(blob, "a controller or attention checkpoint .pt")
     kind = ckpt.get("kind") if isinstance(ckpt, dict) else None
     unsigned = (kind == CONTROLLER_KIND and ckpt.get("format_version") == 1) or \
                (kind == CHECKPOINT_KIND and ckpt.get("sha256") is None)
     if not unsigned:
         return path
-    out = cache_root() / "trusted" / f"{hashlib.sha256(data).hexdigest()}.pt"
+    out = cache_root() / "trusted" / f"{blob.sha256}.pt"
     if not out.exists():
         out.parent.mkdir(parents=True, exist_ok=True)
         (save_controller if kind == CONTROLLER_KIND else save_checkpoint)(out, ckpt)

@@ -105,7 +105,6 @@ def simulated_measurement(kind: str, track: Track, gate: np.ndarray, state: np.n
         c = _tilt(bearing, 3.0, rng) * dist
     visible = np.ones(len(c), dtype=bool)
     if kind in SEQUENTIAL:
-
         cam = default_camera_model()
         for i in range(len(c)):
             centre = np.asarray(track.spec.gates[int(gate[i])].position, dtype=float)[None]

@@ -373,8 +373,7 @@ class OnboardEstimator:
         self.config.validate()
         self.suite = SensorSuite(self.sensors, np.random.default_rng(0))
         self.ekf = ErrorStateEkf(self.config)
-        self._v_prev = np.zeros(3)
-        self._t_prev: float | None = None
+        self._accel = StepAcceleration(np.zeros(3))
         self._est = np.full(13, np.nan)
 
     def reset(self, t: float, state: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -382,16 +381,13 @@ class OnboardEstimator:
         state = np.asarray(state, dtype=float)
         self.suite.reset(rng, t)
         self.ekf.reset(t, state[0:3], state[3:7], state[7:10])
-        self._t_prev, self._v_prev = None, state[7:10].copy()
+        self._accel = StepAcceleration(state[7:10])
         return self.observe(t, state)
 
     def observe(self, t: float, state: np.ndarray) -> np.ndarray:
         """Sense the true ``state`` (13,) at physics time ``t``; returns the estimate (13,) at t."""
         p, q, v, w = state[0:3], state[3:7], state[7:10], state[10:13]
-        dt = t - self._t_prev if self._t_prev is not None else 0.0
-        a_world = (v - self._v_prev) / dt if dt > 0 else np.zeros(3)
-        self._t_prev, self._v_prev = t, v.copy()
-        out = self.suite.step(t, p, q, v, w, a_world)
+        out = self.suite.step(t, p, q, v, w, self._accel(t, v))
         for m in out.poses:
             self.ekf.update_pose(m)
         est = self.ekf.state()

@@ -43,11 +43,11 @@ class OnboardConfig:
     prior_position_m: float = 0.3  # the start's uncertainty per axis (the protocol perturbs by ±0.2 m)
     prior_velocity_m_s: float = 0.5  # per axis (the protocol perturbs by ±0.5 m/s)
     prior_attitude_deg: float = 2.0
-    # A gate measurement's relative range error and its direction error: GateNet's range is off by
-    # up to 40 % near a gate (1.9 m at 4.9 m seen on test_00); chosen on the flat *train* laps among
-    # 0.15/5°, 0.4/5°, 0.8/8° (median ATE 2.01, 2.04, 0.82 m; docs/estimation.md, "Onboard").
-    range_frac: float = 0.8
-    bearing_deg: float = 8.0
+    # A gate measurement's relative range error and its direction error: the map localiser's (GateNet's
+    # in-view error). Decided on the flat *train* laps among 0.15/5°, 0.4/5°, 0.8/8° (median ATE 0.89,
+    # 1.05, 1.30 m; docs/estimation/onboard_2026-12-25/lever.py).
+    range_frac: float = 0.15
+    bearing_deg: float = 5.0
     max_range_m: float = 6.0  # measurements of gates further away are not used
     gate_chi2: float = 11.34  # 3 dof, 99 %: a measurement further from the prediction is refused
     crossing_margin_m: float = 0.5  # p̂ may pass this far outside a gate's opening and still count as through it

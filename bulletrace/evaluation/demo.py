@@ -84,7 +84,6 @@ def run_demo(out_dir: str | Path = "runs/demo", track: str = "flat", lap: str = 
     a Rerun recording of the flight there (:mod:`bulletrace.viz.recording`).
     """
     if rerun is not None:
-
         require_rerun()  # before flying: the missing extra is said in one line
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -113,7 +112,6 @@ def run_demo(out_dir: str | Path = "runs/demo", track: str = "flat", lap: str = 
                                                      ep.events.get("gate_times", []),
                                                      title=f"MPC expert on {track}/{lap}"))
     if rerun is not None:
-
         camera = CameraModel(CameraConfig(width=width, height=height))
         files["rerun"] = str(write_recording(rerun, ep, tr, camera.K, name=f"{pilot} demo", camera=camera))
     title = f"{pilot} on '{tr.name}'" + (f", lap {lap}" if reference is not None else "")

@@ -6,8 +6,11 @@ import json
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from bulletrace.control.controller import trained_camera as camera
 from bulletrace.dataset import EpisodeDataset, read_episode
+from bulletrace.estimation.accuracy import accuracy_table
 from bulletrace.evaluation.protocol import (
     EvalConfig,
     evaluate,
@@ -16,6 +19,7 @@ from bulletrace.evaluation.protocol import (
     offline_errors,
     summary_lines,
 )
+from bulletrace.files import write_text_atomic
 from bulletrace.flights.laps import select_laps
 from bulletrace.flights.user_policy import PREFIX, is_policy
 from bulletrace.sim.camera import CameraConfig, CameraModel
@@ -43,7 +47,6 @@ def fly(checkpoint: str, out_dir: str | Path, track: str = "flat", laps: list[st
     (400x300 at 15 Hz for the expert and for controllers that record none).
     """
     if rerun is not None:
-
         require_rerun()  # before flying: the missing extra is said in one line
     if not laps:
         laps = [Path(select_laps(track, [split], laps_dir)[0]["file"]).stem]
@@ -59,7 +62,7 @@ def fly(checkpoint: str, out_dir: str | Path, track: str = "flat", laps: list[st
     tr = load_track(track)
     files = {"results": str(out / "results.json")}
 
-    on_estimate = ", on the EKF's estimate" if state_source == "estimate" else ""
+    on_estimate = {"estimate": ", on the EKF's estimate", "ground_truth": ""}.get(state_source, f", {state_source}")
     name = ("MPC expert" if checkpoint == "expert" else checkpoint.removeprefix(PREFIX) if is_policy(checkpoint)
             else f"{Path(checkpoint).parent.name}/{Path(checkpoint).stem}")
     first = rows[0]["episode"] if rows else None
@@ -74,7 +77,6 @@ def fly(checkpoint: str, out_dir: str | Path, track: str = "flat", laps: list[st
                                            title=f"{name} on {tr.name}: {len(eps)} flight(s) of "
                                                  f"{rows[0]['lap']}{more}{on_estimate}"))
         if len(laps_flown) > 1:
-
             files["top_down_all"] = str(outcomes_plot(
                 out / "top_down_all.png", tr, load_paths(out / "paths.npz"), rows,
                 title=f"{name} on {tr.name}: all {len(rows)} flights over {len(laps_flown)} laps{on_estimate}"))
@@ -84,13 +86,11 @@ def fly(checkpoint: str, out_dir: str | Path, track: str = "flat", laps: list[st
             files["fpv"] = str(write_mp4(out / "fpv.mp4", controller_overlay(ep0, camera.K, tr.n_gates, name),
                                          camera_hz))
         if rerun is not None:
-
             files["rerun"] = str(write_recording(rerun, ep0, tr, camera.K, name=f"{name}: {first}",
                                                  reference=reference, camera=camera))
     if offline and checkpoint != "expert" and not is_policy(checkpoint):
-
         errs = offline_errors(checkpoint, cfg, workers=workers, progress=progress)
-        (out / "offline.json").write_text(json.dumps(errs, indent=1))
+        write_text_atomic(out / "offline.json", json.dumps(errs, indent=1))
         files["offline"] = str(out / "offline.json")
         summary["offline"] = errs
         if echo:
@@ -98,12 +98,21 @@ def fly(checkpoint: str, out_dir: str | Path, track: str = "flat", laps: list[st
                 print(f"offline ({split}, {e['ticks']} ticks): MSE " + ", ".join(f"{k} {v:.3f}" for k, v in
                                                                                 e["mse"].items())
                       + " | L1 " + ", ".join(f"{k} {v:.3f}" for k, v in e["l1"].items()))
+    if state_source != "ground_truth" and rows:
+        accuracy = estimate_summary(ds, rows)
+        files["estimate_accuracy"] = str(write_text_atomic(out / "estimate_accuracy.json",
+                                                           json.dumps(accuracy, indent=1)))
+        summary["estimate_accuracy"] = accuracy["splits"]
     summary["files"] = files
     if echo:
         print(flights_table(rows, tr.n_gates))
         print("\n".join(summary_lines(summary)))
         if on_estimate:
-            print("flown on the EKF's estimate of the state (--state-source estimate), not ground truth")
+            print(f"flown on the estimate of the state (--state-source {state_source}), not ground truth; "
+                  "the estimate's error (median of the flights):")
+            for split, m in summary["estimate_accuracy"].items():
+                print(f"  {split}: position RMS {m['ate_m']:.2f} m, velocity RMS {m['vel_rms_m_s']:.2f} m/s, yaw RMS "
+                      f"{m['yaw_rms_deg']:.2f} deg, final error {m['final_err_pct']:.1f} % of {m['distance_m']:.0f} m")
         print("wrote " + ", ".join(files.values()))
     return summary
 
@@ -125,5 +134,20 @@ def trained_camera(checkpoint: str, width: int | None, height: int | None, camer
     return cam
 
 
-#: (width, height px, rate Hz) of the camera when neither the user nor the controller names one.
-DEFAULT_CAMERA = (400, 300, 15.0)
+#: (width, height px, rate Hz) of the camera when neither the user nor the controller names one:
+#: the evaluation protocol's defaults.
+DEFAULT_CAMERA = (EvalConfig.width, EvalConfig.height, EvalConfig.camera_hz)
+
+
+def estimate_summary(ds: EpisodeDataset, rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """The estimate's error per flight (:func:`bulletrace.estimation.accuracy.estimate_accuracy`) and
+    its medians per split, for flights on a state source other than ground truth.
+    """
+    episodes = {r["episode"]: read_episode(ds.path(r["episode"]), frames=False)[0] for r in rows}
+    flights = {row["flight"]: row for row in accuracy_table(episodes)}
+    splits: dict[str, dict[str, float]] = {}
+    for split in sorted({r["split"] for r in rows}):
+        mine = [flights[r["episode"]] for r in rows if r["split"] == split and r["episode"] in flights]
+        if mine:
+            splits[split] = {k: float(np.median([f[k] for f in mine])) for k in mine[0] if k != "flight"}
+    return {"flights": list(flights.values()), "splits": splits}

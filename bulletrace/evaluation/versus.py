@@ -63,7 +63,6 @@ def run_versus(checkpoint: str, out_dir: str | Path = "runs/demo", track: str = 
     at its states and the expert's own flight beside it (:mod:`bulletrace.viz.recording`).
     """
     if rerun is not None:
-
         require_rerun()  # before flying: the missing extra is said in one line
     width, height, camera_hz = trained_camera(checkpoint, width, height, camera_hz, progress)
     out = Path(out_dir)
@@ -91,7 +90,6 @@ def run_versus(checkpoint: str, out_dir: str | Path = "runs/demo", track: str = 
              "top_down": str(paths_plot(out / "top_down.png", tr, [(c_name, c_ep), (e_name, e_ep)], reference,
                                         title=f"{c_name} vs MPC expert on {tr.name}, lap {lap}"))}
     if rerun is not None:
-
         files["rerun"] = str(write_recording(rerun, c_ep, tr, K, name=f"{c_name} on {lap}", reference=reference,
                                              camera=CameraModel(CameraConfig(width=width, height=height)),
                                              also=[("expert", e_ep)]))

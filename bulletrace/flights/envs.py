@@ -116,7 +116,6 @@ class RaceEnv(gym.Env):
         self.track = track if isinstance(track, Track) else load_track(track)
         self.reference = None
         if lap is not None:
-
             path = lap_dir(self.track.source) / f"{lap}.csv"  # laps live under the track file's stem
             if not path.exists():
                 raise ValueError(f"lap: expected a lap of track '{self.track.name}' (a file {path}), got {lap!r}")
@@ -160,7 +159,6 @@ class RaceEnv(gym.Env):
         s = self.world.state()
         out = race_observation(self.track, s.as_array(), self.world.race.next_gate, self.world.t - self._t0)
         if self.reference is not None:
-
             out["reference"] = reference_state(self.reference, self.world.t)
         if self.world.camera is not None:
             out["image"] = self.world.require_camera().render(s.p, s.q)
@@ -176,7 +174,6 @@ class RaceEnv(gym.Env):
             dp = self.np_random.uniform(-self.start_noise_pos, self.start_noise_pos, 3)
             dv = self.np_random.uniform(-self.start_noise_vel, self.start_noise_vel, 3)
             if self.reference is not None:
-
                 t0 = float(self.reference.t0)
                 x = QuadState.from_array(reference_state(self.reference, t0))
                 state = QuadState(x.p + dp, x.q, x.v + dv, x.omega)
@@ -214,7 +211,6 @@ class RaceEnv(gym.Env):
         if self.world.camera is not None:
             return self.world.render()
         if self._render_camera is None:
-
             self._render_camera = Camera(self.world.client, CameraConfig())
         s = self.world.state()
         return self._render_camera.render(s.p, s.q)

@@ -187,7 +187,7 @@ class _Onboard:
                  without: str = ""):
         # here, not at the top: heavy (torch, PyBullet, SciPy) for a command's start
         from bulletrace.estimation.onboard import InertialGateEstimator
-        from bulletrace.sim.sensors import Imu, SensorConfig
+        from bulletrace.sim.sensors import Imu, SensorConfig, StepAcceleration
 
         sensors = sensors or SensorConfig()
         self.imu = Imu(sensors.imu, rng)
@@ -195,15 +195,13 @@ class _Onboard:
         self.use_gates, self.use_imu = without != "gates", without != "odometry"
         self.estimator = InertialGateEstimator(world.track, sensors, odometry=self.use_imu)
         self.estimator.reset(t0, start)
-        self._t_prev, self._v_prev = t0, np.asarray(start[7:10], dtype=float).copy()
+        # The sensor's side: the true velocity at the start (the estimator's side starts from the plan;
+        # starting the sensor there too would show it the start's perturbation as one step's spike).
+        self.accel = StepAcceleration(world.state().v, t0)
 
     def observe(self, t: float, true_state: np.ndarray) -> None:
         """The IMU senses the true motion of the physics step that ended at ``t`` (s)."""
-        v = true_state[7:10]
-        dt = t - self._t_prev
-        a_world = (v - self._v_prev) / dt if dt > 0 else np.zeros(3)
-        self._t_prev, self._v_prev = t, v.copy()
-        sample = self.imu.update(t, true_state[3:7], a_world, true_state[10:13])
+        sample = self.imu.update(t, true_state[3:7], self.accel(t, true_state[7:10]), true_state[10:13])
         if sample is not None:
             self.estimator.predict(sample if self.use_imu else None, sample.t, sample.dt)
 

@@ -179,7 +179,6 @@ def _embedded_networks(cfg: DaggerConfig) -> tuple[dict[str, Any] | None, dict[s
     attention = load_checkpoint(cfg.attention) if cfg.branch == "attention" and cfg.attention else None
     gate_net = None
     if cfg.gate_net is not None:
-
         gate_net = read_gate_net_checkpoint(cfg.gate_net)
     return attention, gate_net
 

@@ -55,6 +55,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from bulletrace.files import MAX_CHECKPOINT_BYTES, read_bytes
 from bulletrace.pool.results import Raised, make_spool, spool_result, unspool
 from bulletrace.pool.worker_start import ready_context
 
@@ -148,8 +149,10 @@ class Blob:
 
     @classmethod
     def from_path(cls, path: str | Path) -> Blob:
-        """The file's bytes and their SHA-256 (read once)."""
-        data = Path(path).read_bytes()
+        """The file's bytes and their SHA-256 (read once, as every checkpoint is: a regular file of
+        sane size, :func:`bulletrace.files.load_checkpoint_object`'s reader).
+        """
+        data = read_bytes(path, "a checkpoint .pt", MAX_CHECKPOINT_BYTES)
         return cls(str(path), data, hashlib.sha256(data).hexdigest())
 
 

@@ -112,7 +112,6 @@ def gate_urdf_file(size: float, bar: float) -> Path:
     path = cache_dir().parent / "urdf" / f"gate_{size:.4g}_{bar:.4g}.urdf"
     path.parent.mkdir(parents=True, exist_ok=True)
     if not path.exists() or path.read_text() != text:
-
         write_text_atomic(path, text)
     return path
 

@@ -307,6 +307,23 @@ class SensorSuite:
         return SensorReadings(self.imu.update(t, q, a_world, omega), self.pose.update(t, p, q))
 
 
+class StepAcceleration:
+    """The world acceleration (m/s², gravity excluded) over each physics step, the finite difference of
+    the true velocity between successive calls: what an IMU senses of the motion. Zero for the first
+    call when no earlier time is known (``t_prev`` None) or for a step of no length.
+    """
+
+    def __init__(self, v_prev: np.ndarray, t_prev: float | None = None):
+        self.v_prev, self.t_prev = np.asarray(v_prev, dtype=float).copy(), t_prev
+
+    def __call__(self, t: float, v: np.ndarray) -> np.ndarray:
+        """The acceleration of the step that ended at ``t`` (s) with velocity ``v`` (3,) m/s, world."""
+        dt = t - self.t_prev if self.t_prev is not None else 0.0
+        a_world = (v - self.v_prev) / dt if dt > 0 else np.zeros(3)
+        self.t_prev, self.v_prev = t, np.asarray(v, dtype=float).copy()
+        return a_world
+
+
 def imu_inputs_from_states(t: np.ndarray, v: np.ndarray) -> np.ndarray:
     """World accelerations (N, 3) m/s² (gravity excluded) from velocities (N, 3) m/s at times
     (N,) s by central differences, for callers that only have successive states.

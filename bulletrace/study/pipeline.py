@@ -145,7 +145,6 @@ def reproduce(root: str | Path, preset: str = "cpu", models: str | Path | None =
     ckpts = _dagger_stages(st, p, root, models, att_ckpt, branches, laps_dir, workers, progress)
     w, h = _eval_stages(st, p, root, ckpts, laps_dir, workers, progress)
     if p.unseen_tracks:
-
         controllers = {"expert": "expert", **ckpts}
         settings: dict[str, Any] = {"controllers": controllers, "n_tracks": p.unseen_tracks,
                                     "laps": p.generalisation_laps, "size": [w, h]}

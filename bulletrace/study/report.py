@@ -218,7 +218,6 @@ def write_report(root: str | Path, branches: list[str]) -> Path:
     evals = {n: root / f"eval_{n}" for n in names}
     for folder in evals.values():  # evaluations flown before paths.npz existed
         if not (folder / "paths.npz").exists() and (folder / "flights" / "index.json").exists():
-
             write_paths(folder / "paths.npz", EpisodeDataset(folder / "flights"),
                         [r["episode"] for r in _rows(folder)])
     md = ["# bulletrace study report", ""]
@@ -241,7 +240,6 @@ def write_report(root: str | Path, branches: list[str]) -> Path:
                probe_table(json.loads(probe.read_text())), ""]
     ladder = root / "ladder" / "ladder.json"
     if ladder.exists():
-
         lad = json.loads(ladder.read_text())
         md += ["## What perception must deliver (ours): the privileged ladder", "",
                "State-only networks trained by DAgger as `oracle.pt`, each given one simulated measurement of the "
@@ -254,7 +252,6 @@ def write_report(root: str | Path, branches: list[str]) -> Path:
                gate_probe_table(json.loads(gate_probe.read_text())), ""]
     gen = root / "generalisation" / "generalisation.json"
     if gen.exists():
-
         g = json.loads(gen.read_text())
         md += ["## Generalisation (ours): unseen random tracks and the on-board estimate", "",
                f"Success [95 % Wilson] and share of gates passed: one flight per flat test lap on ground truth and "
@@ -324,6 +321,5 @@ def export_study(root: str | Path, dest: str | Path, branches: list[str], force:
     for name, _ in folders:  # evaluations flown before paths.npz existed: their paths, made into dest
         src = root / name
         if name.startswith("eval_") and not (src / "paths.npz").exists() and (src / "flights" / "index.json").exists():
-
             write_paths(dest / name / "paths.npz", EpisodeDataset(src / "flights"), [r["episode"] for r in _rows(src)])
     return write_report(dest, branches)

@@ -162,7 +162,6 @@ def torchvision_resnet18_shapes(num_classes: int = 1000) -> dict[str, tuple[int,
 
 def _as_state_dict(path_or_dict: str | Path | Mapping[str, Any]) -> dict[str, torch.Tensor]:
     if isinstance(path_or_dict, (str, Path)):
-
         sd, where = load_checkpoint_object(path_or_dict, "a ResNet-18 state dict (.pth)")
         if isinstance(sd, Mapping):  # a foreign file (ImageNet weights): no checksum to check, finite weights
             inner = sd.get("state_dict", sd)
