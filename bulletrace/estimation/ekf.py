@@ -62,6 +62,7 @@ from bulletrace.sim.sensors import (
     SensorConfig,
     SensorReadings,
     SensorSuite,
+    StepAcceleration,
 )
 
 _I3 = np.eye(3)
